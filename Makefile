@@ -1,0 +1,93 @@
+# torsiond — one hand-written Makefile. `make` builds build/torsion;
+# `make check` installs missing packages, builds, and runs every test
+# (plain and ASan+UBSan builds of the unit tests, then the CLI tests).
+
+CC      ?= cc
+BUILD   := build
+WARN    := -Wall -Wextra -Wpedantic -Wshadow -Werror
+CFLAGS  ?= -O2 -g
+CFLAGS  += -std=c17 $(WARN) -D_XOPEN_SOURCE=700 -MMD -MP -I. -I$(BUILD)/gen
+LDLIBS  := -llapacke -llapack -lblas -lcjson -lm
+SANFLAGS := -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
+
+LIB_SRC  := $(wildcard model/*.c)
+GEN_SRC  := $(BUILD)/gen/plant_reference_json.c
+CLI_SRC  := $(wildcard cli/*.c)
+TEST_SRC := $(wildcard tests/unit/test_*.c)
+BENCH_SRC := $(wildcard bench/*.c)
+
+LIB_OBJ  := $(LIB_SRC:%.c=$(BUILD)/obj/%.o) $(BUILD)/obj/gen/plant_reference_json.o
+ASAN_OBJ := $(LIB_SRC:%.c=$(BUILD)/asan/%.o) $(BUILD)/asan/gen/plant_reference_json.o
+TESTS    := $(TEST_SRC:tests/unit/%.c=$(BUILD)/tests/%)
+ASAN_TESTS := $(TEST_SRC:tests/unit/%.c=$(BUILD)/asan/tests/%)
+BENCHES  := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
+
+.PHONY: all check test unit asan-unit cli-test bench deps format clean run calibrate
+all: $(BUILD)/torsion
+
+deps:
+	@scripts/deps.sh build
+
+$(GEN_SRC): plants/pulverizer.json scripts/embed.sh
+	@mkdir -p $(@D)
+	scripts/embed.sh plant_reference_json $< > $@
+
+$(BUILD)/obj/gen/%.o: $(BUILD)/gen/%.c
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) -c $< -o $@
+$(BUILD)/obj/%.o: %.c
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) -c $< -o $@
+$(BUILD)/asan/gen/%.o: $(BUILD)/gen/%.c
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $(SANFLAGS) -c $< -o $@
+$(BUILD)/asan/%.o: %.c
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $(SANFLAGS) -c $< -o $@
+
+$(BUILD)/libtorsion.a: $(LIB_OBJ)
+	$(AR) rcs $@ $^
+$(BUILD)/asan/libtorsion.a: $(ASAN_OBJ)
+	$(AR) rcs $@ $^
+
+$(BUILD)/torsion: $(CLI_SRC:%.c=$(BUILD)/obj/%.o) $(BUILD)/libtorsion.a
+	$(CC) $(CFLAGS) $^ $(LDLIBS) -o $@
+
+$(BUILD)/tests/%: $(BUILD)/obj/tests/unit/%.o $(BUILD)/libtorsion.a
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $^ -lcmocka $(LDLIBS) -o $@
+$(BUILD)/asan/tests/%: $(BUILD)/asan/tests/unit/%.o $(BUILD)/asan/libtorsion.a
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $(SANFLAGS) $^ -lcmocka $(LDLIBS) -o $@
+
+$(BUILD)/bench/%: $(BUILD)/obj/bench/%.o $(BUILD)/libtorsion.a
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $^ $(LDLIBS) -o $@
+
+unit: $(TESTS)
+	@set -e; for t in $(TESTS); do echo "== $$t"; $$t; done
+asan-unit: $(ASAN_TESTS)
+	@set -e; for t in $(ASAN_TESTS); do echo "== $$t (asan+ubsan)"; \
+	  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 $$t; done
+cli-test: $(BUILD)/torsion
+	@set -e; for t in tests/cli/*.sh; do echo "== $$t"; TORSION=$(BUILD)/torsion sh $$t; done
+
+check:
+	@scripts/deps.sh check
+	@$(MAKE) --no-print-directory all $(TESTS) $(ASAN_TESTS)
+	@$(MAKE) --no-print-directory unit asan-unit cli-test
+
+bench: $(BENCHES)
+	@set -e; for b in $(BENCHES); do echo "== $$b"; $$b; done
+
+calibrate: $(BUILD)/torsion
+	$(BUILD)/torsion calibrate --plant plants/pulverizer.json --write plants/pulverizer.json
+
+format:
+	clang-format -i $(LIB_SRC) $(CLI_SRC) $(TEST_SRC) $(BENCH_SRC) model/*.h
+
+clean:
+	rm -rf $(BUILD)
+
+.SECONDARY:
+-include $(shell find $(BUILD) -name '*.d' 2>/dev/null)

@@ -1,0 +1,87 @@
+/* torsion calibrate: recompute the coupling stiffnesses, tool inertia and
+ * housing inertia of a plant from the paper's published figures. */
+#include <stdio.h>
+#include <stdlib.h>
+
+#include "args.h"
+#include "cmds.h"
+#include "model/calibrate.h"
+#include "model/err.h"
+
+static const char *calibrate_help =
+    "usage: torsion calibrate [--plant FILE] [--f1 HZ] [--f2 HZ] [--f3 HZ] [--inertia KGM2]\n"
+    "                         [--f-housing HZ] [--housing-mode N] [--write FILE]\n"
+    "Solves, in this order: the tool inertia for the inertia reduced to the motor\n"
+    "shaft (default 0.78), the coupling stiffnesses for the rigid-housing modes\n"
+    "f1 f2 f3 (defaults 4.883, 42, 51.42 Hz), and gear 0's housing inertia for\n"
+    "elastic-housing mode N (default 4) at --f-housing (default 92.248 Hz).\n"
+    "--write FILE saves the calibrated plant (plants/pulverizer.json for the reference).\n";
+
+int cmd_calibrate(int argc, char **argv)
+{
+    arg_opt_t opts[] = {{"plant", true, NULL},     {"f1", true, NULL},
+                        {"f2", true, NULL},        {"f3", true, NULL},
+                        {"inertia", true, NULL},   {"f-housing", true, NULL},
+                        {"housing-mode", true, NULL}, {"write", true, NULL},
+                        {"help", false, NULL},     {NULL, false, NULL}};
+    if (args_parse("calibrate", argc, argv, opts))
+        return 2;
+    if (args_get(opts, "help")) {
+        fputs(calibrate_help, stdout);
+        return 0;
+    }
+    calib_target_t t = {.reduced_inertia = 0.78,
+                        .f_rigid = {4.883, 42.0, 51.42},
+                        .n_rigid = 3,
+                        .f_housing = 92.248,
+                        .housing_mode = 4};
+    const char *num[] = {"f1", "f2", "f3", "inertia", "f-housing", "housing-mode"};
+    double *dst[] = {&t.f_rigid[0], &t.f_rigid[1], &t.f_rigid[2], &t.reduced_inertia,
+                     &t.f_housing, NULL};
+    double hm = t.housing_mode;
+    dst[5] = &hm;
+    for (int i = 0; i < 6; i++) {
+        const char *v = args_get(opts, num[i]);
+        if (v && args_double("calibrate", num[i], v, dst[i]))
+            return 2;
+        if (!(*dst[i] > 0)) {
+            fprintf(stderr, "torsion calibrate: --%s: must be > 0, got %g\n", num[i], *dst[i]);
+            return 2;
+        }
+    }
+    t.housing_mode = (int)hm;
+    if (!(t.f_rigid[0] < t.f_rigid[1] && t.f_rigid[1] < t.f_rigid[2])) {
+        fprintf(stderr, "torsion calibrate: --f1 < --f2 < --f3 required\n");
+        return 2;
+    }
+    plant_t p;
+    if (cli_load_plant("calibrate", args_get(opts, "plant"), &p))
+        return 2;
+    calib_report_t rep;
+    int rc = calib_solve(&p, &t, &rep);
+    if (rc) {
+        fprintf(stderr, "torsion calibrate: %s (targets do not fit this plant)\n", td_strerror(rc));
+        return rc == TD_EINVAL ? 2 : 1;
+    }
+    printf("calibrated in %d iterations, largest relative error %.2e\n", rep.iterations,
+           rep.max_rel_error);
+    for (int i = 0; i < p.n_elements; i++)
+        if (p.elements[i].kind == PLANT_COUPLING)
+            printf("  %-16s stiffness %.6g N m/rad\n", p.elements[i].name, p.elements[i].stiffness);
+    printf("  %-16s inertia   %.6g kg m^2\n", p.bodies[p.tool].name, p.bodies[p.tool].inertia);
+    if (p.n_gears > 0)
+        printf("  %-16s inertia   %.6g kg m^2\n", "housing", p.gears[0].housing_inertia);
+    const char *out = args_get(opts, "write");
+    if (out) {
+        char *js = plant_to_json(&p);
+        FILE *f = js ? fopen(out, "w") : NULL;
+        if (!f || fputs(js, f) < 0 || fputc('\n', f) < 0 || fclose(f) != 0) {
+            fprintf(stderr, "torsion calibrate: %s: cannot write\n", out);
+            free(js);
+            return 1;
+        }
+        free(js);
+        printf("wrote %s\n", out);
+    }
+    return 0;
+}

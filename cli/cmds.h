@@ -1,0 +1,19 @@
+/* The torsion subcommands; each returns the process exit status
+ * (0 success, 1 runtime failure, 2 bad usage or bad input). */
+#ifndef TORSION_CLI_CMDS_H
+#define TORSION_CLI_CMDS_H
+
+#include "model/chain.h"
+#include "model/plant.h"
+
+int cmd_eigen(int argc, char **argv);
+int cmd_calibrate(int argc, char **argv);
+
+/* Loads the plant at path, or the built-in reference drive if path is NULL.
+ * Prints "torsion CMD: PATH: reason" and returns 2 on a bad file. */
+int cli_load_plant(const char *cmd, const char *path, plant_t *p);
+
+/* Parses --housing rigid|elastic (NULL: the plant's own). Returns 0 or 2. */
+int cli_housing(const char *cmd, const char *text, chain_housing_t *out);
+
+#endif

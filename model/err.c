@@ -1,0 +1,24 @@
+/* Names and messages of the td_err codes. */
+#include "err.h"
+
+const char *td_err_name(int code)
+{
+    switch (code) {
+    case TD_OK: return "OK";
+#define XX(c, _) case TD_##c: return #c;
+    TD_ERRNO_MAP(XX)
+#undef XX
+    default: return "EUNKNOWN";
+    }
+}
+
+const char *td_strerror(int code)
+{
+    switch (code) {
+    case TD_OK: return "success";
+#define XX(c, msg) case TD_##c: return msg;
+    TD_ERRNO_MAP(XX)
+#undef XX
+    default: return "unknown error";
+    }
+}

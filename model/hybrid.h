@@ -1,0 +1,58 @@
+/* Hybrid (discrete-continuous) model of the drive chain (paper eqs. 1-3):
+ * every shaft macro-element is a continuous wave-equation member with the
+ * analytic local solution
+ *   theta(s) = [u_a sin(beta (l - s)) + u_b sin(beta s)] / sin(beta l),
+ *   beta = omega sqrt(rho (J_E + J_I) / (G J_E)),
+ * written in its end rotations u_a, u_b; couplings are massless springs and
+ * rigid bodies, gears and housings enter through the boundary conditions
+ * (1a), (1b), (2a)-(2c). Eliminating the sun by (2a) and assembling the
+ * dynamic boundary conditions gives the characteristic matrix C(omega) of
+ * eq. (3) over the junction rotations and housing angles; the natural
+ * frequencies are the roots of det C(omega) = 0, bracketed without misses by
+ * the Wittrick-Williams count and refined by bisection. */
+#ifndef TORSION_HYBRID_H
+#define TORSION_HYBRID_H
+
+#include "chain.h"
+#include "modes.h"
+
+typedef struct hybrid hybrid_t;
+
+/* Builds the hybrid model of plant p (copied). NULL on allocation failure or
+ * a bad housing override (*why says why). */
+hybrid_t *hybrid_create(const plant_t *p, chain_housing_t housing, const char **why);
+void hybrid_destroy(hybrid_t *h);
+
+const chain_t *hybrid_chain(const hybrid_t *h);
+
+/* Characteristic (dynamic stiffness) matrix C(omega), n_red x n_red,
+ * row-major, written to c. omega in rad/s, >= 0. */
+void hybrid_char_matrix(const hybrid_t *h, double omega, double *c);
+
+/* Number of natural angular frequencies strictly below omega > 0, counting
+ * the rigid-body mode (Wittrick-Williams: J = J0 + s{C(omega)}).
+ * Returns the count or TD_ELAPACK. */
+int hybrid_count_below(hybrid_t *h, double omega);
+
+/* log10 |det C(omega)| and its sign in *sign (for plots and tests). */
+double hybrid_log_det(hybrid_t *h, double omega, int *sign);
+
+/* All modes with frequency <= fmax_hz, the rigid-body mode first (exact:
+ * every shaft section at its gear ratio, housings still). Amplitudes at the
+ * junction nodes from the null space of C(omega_k); modal masses exact.
+ * Returns 0, TD_ENOMEM, TD_ELAPACK or TD_ENOCONV. Caller frees *out. */
+int hybrid_eigen(hybrid_t *h, double fmax_hz, modes_t *out);
+
+/* Mode k's rotation and slope d theta/dx at local coordinate s (m) of
+ * member `member` (one per plant element). */
+double hybrid_value(const hybrid_t *h, const modes_t *m, int k, int member, double s);
+double hybrid_slope(const hybrid_t *h, const modes_t *m, int k, int member, double s);
+
+/* Mass and stiffness inner products of modes i and j:
+ *   M_ij = sum int rho J theta_i theta_j dx + sum I u_i u_j,
+ *   K_ij = sum int G J_E theta_i' theta_j' dx + sum k du_i du_j + K0 phi_i phi_j.
+ * Orthogonality: M_ij = K_ij = 0 for i != j; K_ii / M_ii = omega_i^2. */
+double hybrid_inner_mass(const hybrid_t *h, const modes_t *m, int i, int j);
+double hybrid_inner_stiffness(const hybrid_t *h, const modes_t *m, int i, int j);
+
+#endif

@@ -1,0 +1,30 @@
+#!/bin/sh
+# Installs the Debian packages torsiond needs to build and test, if any is missing.
+# Usage: scripts/deps.sh [build|check]   (check adds what the test suite needs)
+set -eu
+
+want="build-essential pkg-config liblapacke-dev libcjson-dev"
+case "${1:-build}" in
+  build) ;;
+  check) want="$want libcmocka-dev" ;;
+  *) echo "deps.sh: unknown target '$1' (build|check)" >&2; exit 2 ;;
+esac
+
+missing=""
+for p in $want; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing="$missing $p"
+  fi
+done
+[ -z "$missing" ] && exit 0
+
+if [ "$(id -u)" -ne 0 ]; then
+  echo "deps.sh: missing Debian packages:$missing" >&2
+  echo "deps.sh: run as root, or: sudo apt-get install -y$missing" >&2
+  exit 1
+fi
+echo "deps.sh: installing$missing" >&2
+export DEBIAN_FRONTEND=noninteractive
+apt-get update -qq >&2 || apt-get update >&2
+# shellcheck disable=SC2086
+apt-get install -y -qq --no-install-recommends $missing >&2
