@@ -1,5 +1,6 @@
 /* torsion calibrate: recompute the coupling stiffnesses, tool inertia and
  * housing inertia of a plant from the paper's published figures. */
+#include <cjson/cJSON.h>
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -16,6 +17,67 @@ static const char *calibrate_help =
     "f1 f2 f3 (defaults 4.883, 42, 51.42 Hz), and gear 0's housing inertia for\n"
     "elastic-housing mode N (default 4) at --f-housing (default 92.248 Hz).\n"
     "--write FILE saves the calibrated plant (plants/pulverizer.json for the reference).\n";
+
+extern const char plant_reference_json[];
+
+/* Reads a whole file into a malloc'd NUL-terminated string, or NULL. */
+static char *slurp(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return NULL;
+    char *buf = NULL;
+    if (fseek(f, 0, SEEK_END) == 0) {
+        long n = ftell(f);
+        if (n >= 0 && fseek(f, 0, SEEK_SET) == 0 && (buf = malloc((size_t)n + 1)) != NULL) {
+            if (fread(buf, 1, (size_t)n, f) != (size_t)n) {
+                free(buf);
+                buf = NULL;
+            } else {
+                buf[n] = '\0';
+            }
+        }
+    }
+    fclose(f);
+    return buf;
+}
+
+static void set_number(cJSON *obj, const char *key, double v)
+{
+    cJSON *it = cJSON_GetObjectItemCaseSensitive(obj, key);
+    if (it)
+        cJSON_SetNumberValue(it, v);
+    else
+        cJSON_AddNumberToObject(obj, key, v);
+}
+
+/* Writes the source plant file with only the calibrated numbers replaced, so
+ * its layout (diameters, key order) survives. Returns 0 or 1. */
+static int write_patched(const char *src_path, const char *out, const plant_t *p)
+{
+    char *src = src_path ? slurp(src_path) : NULL;
+    cJSON *root = cJSON_Parse(src_path ? (src ? src : "") : plant_reference_json);
+    free(src);
+    if (!root)
+        return 1;
+    cJSON *els = cJSON_GetObjectItemCaseSensitive(root, "elements");
+    for (int i = 0; i < p->n_elements; i++)
+        if (p->elements[i].kind == PLANT_COUPLING)
+            set_number(cJSON_GetArrayItem(els, i), "stiffness", p->elements[i].stiffness);
+    set_number(cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(root, "bodies"), p->tool),
+               "inertia", p->bodies[p->tool].inertia);
+    if (p->n_gears > 0)
+        set_number(cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(root, "gears"), 0),
+                   "housing_inertia", p->gears[0].housing_inertia);
+    char *js = cJSON_Print(root);
+    cJSON_Delete(root);
+    FILE *f = js ? fopen(out, "w") : NULL;
+    int bad = !f || fputs(js, f) < 0 || fputc('\n', f) < 0;
+    if (f && fclose(f) != 0)
+        bad = 1;
+    free(js);
+    return bad;
+}
 
 int cmd_calibrate(int argc, char **argv)
 {
@@ -73,14 +135,10 @@ int cmd_calibrate(int argc, char **argv)
         printf("  %-16s inertia   %.6g kg m^2\n", "housing", p.gears[0].housing_inertia);
     const char *out = args_get(opts, "write");
     if (out) {
-        char *js = plant_to_json(&p);
-        FILE *f = js ? fopen(out, "w") : NULL;
-        if (!f || fputs(js, f) < 0 || fputc('\n', f) < 0 || fclose(f) != 0) {
+        if (write_patched(args_get(opts, "plant"), out, &p)) {
             fprintf(stderr, "torsion calibrate: %s: cannot write\n", out);
-            free(js);
             return 1;
         }
-        free(js);
         printf("wrote %s\n", out);
     }
     return 0;

@@ -24,8 +24,12 @@ int cli_load_plant(const char *cmd, const char *path, plant_t *p)
     int rc = path ? plant_load(path, p, &err) : plant_reference(p);
     if (rc == 0)
         return 0;
-    fprintf(stderr, "torsion %s: %s: %s\n", cmd, path ? path : "built-in reference plant",
-            err.message[0] ? err.message : td_strerror(rc));
+    const char *why = err.message[0] ? err.message : td_strerror(rc);
+    const char *where = path ? path : "built-in reference plant";
+    if (strncmp(why, where, strlen(where)) == 0) /* the loader named the file already */
+        fprintf(stderr, "torsion %s: %s\n", cmd, why);
+    else
+        fprintf(stderr, "torsion %s: %s: %s\n", cmd, where, why);
     return 2;
 }
 

@@ -88,6 +88,8 @@ static int solve_couplings(plant_t *p, const calib_target_t *t, calib_report_t *
             if (rc == 0 && np < norm)
                 break;
         }
+        if (rc == 0 && !(np < norm) && norm < 1e-10)
+            return 0; /* at the floor of the frequencies' rounding */
         if (rc || !(np < norm))
             return rc ? rc : TD_ENOCONV;
         memcpy(r, rp, sizeof r);
