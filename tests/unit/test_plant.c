@@ -17,7 +17,48 @@
 #include "model/err.h"
 #include "model/plant.h"
 
-extern const char plant_reference_json[];
+/* A frozen copy of an early reference drive: the loader's tests must not
+ * depend on the calibration of plants/pulverizer.json. */
+static const char fixture_json[] =
+    "{\n"
+    "  \"name\": \"coal-pulverizer drive (reference)\",\n"
+    "  \"mesh_size\": 0.01,\n"
+    "  \"elements\": [\n"
+    "    {\"name\": \"rotor_core\", \"type\": \"shaft\", \"length\": 0.35, \"G\": 80.77e9, \"density\": 7850,\n"
+    "     \"outer_diameter\": 0.075, \"J_I\": 1.70e-4, \"tau\": 1e-4, \"motor\": true},\n"
+    "    {\"name\": \"motor_shaft_de\", \"type\": \"shaft\", \"length\": 0.15, \"G\": 80.77e9, \"density\": 7850,\n"
+    "     \"outer_diameter\": 0.055, \"tau\": 1e-4},\n"
+    "    {\"name\": \"coupling_1\", \"type\": \"coupling\", \"length\": 0.12, \"stiffness\": 2.0e4,\n"
+    "     \"hub_inertia\": [0.02, 0.02], \"tau\": 1e-4},\n"
+    "    {\"name\": \"torque_meter_1\", \"type\": \"shaft\", \"length\": 0.30, \"G\": 80.77e9, \"density\": 7850,\n"
+    "     \"outer_diameter\": 0.050, \"tau\": 1e-4},\n"
+    "    {\"name\": \"coupling_2\", \"type\": \"coupling\", \"length\": 0.12, \"stiffness\": 2.0e4,\n"
+    "     \"hub_inertia\": [0.015, 0.015], \"tau\": 1e-4},\n"
+    "    {\"name\": \"sun_shaft\", \"type\": \"shaft\", \"length\": 0.21, \"G\": 80.77e9, \"density\": 7850,\n"
+    "     \"outer_diameter\": 0.050, \"tau\": 1e-4},\n"
+    "    {\"name\": \"carrier_shaft\", \"type\": \"shaft\", \"length\": 0.25, \"G\": 80.77e9, \"density\": 7850,\n"
+    "     \"outer_diameter\": 0.090, \"tau\": 1e-4},\n"
+    "    {\"name\": \"torque_meter_2\", \"type\": \"shaft\", \"length\": 0.30, \"G\": 80.77e9, \"density\": 7850,\n"
+    "     \"outer_diameter\": 0.080, \"tau\": 1e-4},\n"
+    "    {\"name\": \"coupling_3\", \"type\": \"coupling\", \"length\": 0.15, \"stiffness\": 2.0e5,\n"
+    "     \"hub_inertia\": [0.1, 0.1], \"tau\": 1e-4},\n"
+    "    {\"name\": \"tool_shaft\", \"type\": \"shaft\", \"length\": 0.40, \"G\": 80.77e9, \"density\": 7850,\n"
+    "     \"outer_diameter\": 0.100, \"tau\": 1e-4}\n"
+    "  ],\n"
+    "  \"bodies\": [\n"
+    "    {\"name\": \"working_tool\", \"at\": 10, \"inertia\": 10.0}\n"
+    "  ],\n"
+    "  \"gears\": [\n"
+    "    {\"at\": 6, \"ratio_rR_rS\": 3.25, \"sun_inertia\": 0.002, \"carrier_inertia\": 0.25,\n"
+    "     \"housing_inertia\": 0.02,\n"
+    "     \"housing\": {\"support\": \"elastic\", \"K0\": 7900, \"actuators\": 2, \"arm_radius\": 0.25,\n"
+    "                 \"damping_Nspm\": 0, \"c_min\": 0, \"c_max\": 5000, \"lag_s\": 0.015}}\n"
+    "  ],\n"
+    "  \"torque_meters\": {\"input\": \"torque_meter_1\", \"output\": \"torque_meter_2\"},\n"
+    "  \"tool\": \"working_tool\"\n"
+    "}\n";
+
+static int fixture_plant(plant_t *p) { return plant_parse(fixture_json, p, NULL); }
 
 #define PI 3.14159265358979323846
 
@@ -88,7 +129,7 @@ static void edit(cJSON *root, const char *ptr, const char *value)
  * Caller frees. */
 static char *edited(const char *ptr, ...)
 {
-    cJSON *root = cJSON_Parse(plant_reference_json);
+    cJSON *root = cJSON_Parse(fixture_json);
     va_list ap;
     char *text;
 
@@ -180,7 +221,12 @@ static void test_reference(void **state)
     const plant_gear_t *g;
     (void)state;
 
+    /* the compiled-in reference drive loads and validates */
     assert_int_equal(plant_reference(&p), 0);
+    assert_int_equal(plant_validate(&p, &err), 0);
+    assert_string_equal(p.bodies[p.tool].name, "working_tool");
+
+    assert_int_equal(fixture_plant(&p), 0);
     assert_int_equal(plant_validate(&p, &err), 0);
     assert_string_equal(p.name, "coal-pulverizer drive (reference)");
     assert_int_equal(p.n_elements, 10);
@@ -242,7 +288,7 @@ static void test_round_trip_reference(void **state)
     char *json;
     (void)state;
 
-    assert_int_equal(plant_reference(&p), 0);
+    assert_int_equal(fixture_plant(&p), 0);
     assert_round_trip(&p);
     json = plant_to_json(&p);
     assert_non_null(json);
@@ -259,7 +305,7 @@ static void test_round_trip_awkward(void **state)
     plant_t p;
     (void)state;
 
-    assert_int_equal(plant_reference(&p), 0);
+    assert_int_equal(fixture_plant(&p), 0);
     p.elements[0].length = 0.1 + 0.2;
     p.elements[1].length = 1.0 / 3;
     p.elements[1].J_I = 5e-324;
@@ -410,7 +456,7 @@ static void test_gear_position(void **state)
 
 static void test_counts(void **state)
 {
-    cJSON *root = cJSON_Parse(plant_reference_json), *arr;
+    cJSON *root = cJSON_Parse(fixture_json), *arr;
     char name[32];
     (void)state;
 
@@ -502,7 +548,7 @@ static void test_validate_in_code(void **state)
     plant_t ref, p;
     (void)state;
 
-    assert_int_equal(plant_reference(&ref), 0);
+    assert_int_equal(fixture_plant(&ref), 0);
     p = ref;
     p.elements[3].length = -0.2;
     expect_invalid(&p, "elements[3].length: must be > 0, got -0.2");
@@ -557,7 +603,7 @@ static void test_speed_ratio(void **state)
     assert_close(plant_speed_ratio(&p, 2), 0.25, 0); /* carrier side of the gear */
     assert_close(plant_speed_ratio(&p, 3), 0.25, 0);
 
-    assert_int_equal(plant_reference(&p), 0); /* kappa = 4.25 at junction 6 */
+    assert_int_equal(fixture_plant(&p), 0); /* kappa = 4.25 at junction 6 */
     assert_close(plant_speed_ratio(&p, 5), 1, 0);
     assert_close(plant_speed_ratio(&p, 6), 1 / 4.25, 1e-15);
     assert_close(plant_speed_ratio(&p, 10), 1 / 4.25, 1e-15);
@@ -595,7 +641,7 @@ static void test_geometry(void **state)
     double D = 0.075;
     (void)state;
 
-    assert_int_equal(plant_reference(&p), 0);
+    assert_int_equal(fixture_plant(&p), 0);
     assert_close(plant_junction_x(&p, 0), 0, 0);
     assert_close(plant_junction_x(&p, 3), 0.62, 1e-12);
     assert_close(plant_junction_x(&p, 10), 2.35, 1e-12);
@@ -625,10 +671,10 @@ static void test_load(void **state)
     assert_true(fd >= 0);
     f = fdopen(fd, "w");
     assert_non_null(f);
-    fputs(plant_reference_json, f);
+    fputs(fixture_json, f);
     fclose(f);
     assert_int_equal(plant_load(path, &p, &err), 0);
-    assert_int_equal(plant_reference(&ref), 0);
+    assert_int_equal(fixture_plant(&ref), 0);
     assert_memory_equal(&p, &ref, sizeof p);
 
     f = fopen(path, "w");

@@ -1,0 +1,85 @@
+#!/bin/sh
+# CLI tests of `torsion eigen` and `torsion calibrate`: output contracts,
+# bad plant files and bad options (exit 2 with a message naming the problem).
+set -u
+T=${TORSION:-build/torsion}
+dir=$(dirname "$0")
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+pass=0 fail=0
+ok() { pass=$((pass + 1)); }
+bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+
+# expect STATUS SUBSTRING -- command...: exit status and a stderr substring
+expect() {
+    want=$1 msg=$2; shift 2
+    "$@" >"$tmp/out" 2>"$tmp/err"; got=$?
+    if [ "$got" -ne "$want" ]; then bad "$* -> exit $got, want $want"; return; fi
+    if [ -n "$msg" ] && ! grep -qF -- "$msg" "$tmp/err"; then
+        bad "$*: stderr lacks '$msg': $(cat "$tmp/err")"; return
+    fi
+    ok
+}
+
+# default table: hybrid, elastic, five modes below 200 Hz, 92.248 Hz
+expect 0 "" "$T" eigen
+grep -q "hybrid model, elastic housing" "$tmp/out" && ok || bad "eigen header"
+[ "$(grep -cE '^ +[0-9]+ +[0-9]+\.[0-9]{3} ' "$tmp/out")" -eq 5 ] && ok || bad "eigen: 5 modes expected"
+grep -qE '^ +4 +92\.2[45][0-9] ' "$tmp/out" && ok || bad "eigen: mode 4 at 92.248 Hz"
+
+# rigid housing, FEM: 4 modes, 4.883 and 51.420
+expect 0 "" "$T" eigen --model fem --housing rigid
+grep -qE '^ +1 +4\.88[0-9] ' "$tmp/out" && ok || bad "fem rigid f1"
+grep -qE '^ +3 +51\.4[0-9]{2} ' "$tmp/out" && ok || bad "fem rigid f3"
+grep -q "215 rod elements" "$tmp/out" && ok || bad "fem: 215 rod elements"
+
+# --json: exactly one object with the documented fields
+expect 0 "" "$T" eigen --json
+if command -v python3 >/dev/null 2>&1; then
+    python3 - "$tmp/out" <<'PY' && ok || bad "eigen --json contract"
+import json, sys
+o = json.load(open(sys.argv[1]))
+assert o["model"] == "hybrid" and o["housing"] == "elastic", o
+m = o["modes"]
+assert len(m) == 5 and m[0]["frequency_hz"] == 0.0
+assert all(a["frequency_hz"] < b["frequency_hz"] for a, b in zip(m, m[1:]))
+assert abs(m[4]["frequency_hz"] - 92.248) < 0.09 and abs(m[4]["housing_displacement"]) > 0.5
+PY
+else
+    bad "python3 needed to parse --json output"
+fi
+
+# --shapes: header with x_m, kind and one column per mode; shaft and housing rows
+expect 0 "" "$T" eigen --housing rigid --shapes "$tmp/s.csv"
+head -1 "$tmp/s.csv" | grep -q '^x_m,kind,mode0_0.000Hz,mode1_4.883Hz,mode2_42.000Hz,mode3_51.420Hz$' && ok || bad "shapes header: $(head -1 "$tmp/s.csv")"
+[ "$(grep -c ',shaft,' "$tmp/s.csv")" -gt 100 ] && ok || bad "shapes: shaft rows"
+[ "$(grep -c ',housing,' "$tmp/s.csv")" -eq 1 ] && ok || bad "shapes: housing row"
+awk -F, 'NR > 1 && NF != 6 { exit 1 }' "$tmp/s.csv" && ok || bad "shapes: ragged rows"
+
+# calibrate reproduces the shipped plant
+expect 0 "" "$T" calibrate --plant plants/pulverizer.json --write "$tmp/cal.json"
+"$T" eigen --plant "$tmp/cal.json" | sed 1d >"$tmp/a" && "$T" eigen | sed 1d >"$tmp/b" && cmp -s "$tmp/a" "$tmp/b" && ok || bad "calibrate: rewritten plant differs"
+
+# bad plant files: exit 2 and the path-qualified rule
+while IFS="$(printf '\t')" read -r file msg; do
+    [ -n "$file" ] || continue
+    expect 2 "$msg" "$T" eigen --plant "$dir/bad_plants/$file"
+done <"$dir/bad_plants/EXPECTED"
+printf '{"elements": [' >"$tmp/trunc.json"
+expect 2 "malformed JSON" "$T" eigen --plant "$tmp/trunc.json"
+expect 2 "cannot read" "$T" eigen --plant "$tmp/missing.json"
+
+# bad options
+expect 2 "--model: expected hybrid or fem, got 'modal'" "$T" eigen --model modal
+expect 2 "--housing: expected rigid or elastic" "$T" eigen --housing floating
+expect 2 "--fmax: must be > 0" "$T" eigen --fmax -5
+expect 2 "--fmax: expected a number, got 'abc'" "$T" eigen --fmax abc
+expect 2 "unknown option '--fmx'" "$T" eigen --fmx 3
+expect 2 "needs a value" "$T" eigen --plant
+expect 2 "unknown command 'eigne'" "$T" eigne
+expect 2 "--f2: must be > 0" "$T" calibrate --f2 0
+expect 0 "" "$T" eigen --help
+expect 1 "cannot write" "$T" eigen --shapes /nonexistent/dir/x.csv
+
+echo "$pass passed, $fail failed"
+[ "$fail" -eq 0 ]
