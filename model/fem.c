@@ -93,31 +93,33 @@ int fem_eigen(const fem_t *f, double fmax_hz, modes_t *out)
     size_t nn = (size_t)n * (size_t)n;
     double *a = malloc(nn * sizeof *a);
     double *b = malloc(nn * sizeof *b);
+    double *z = malloc(nn * sizeof *z);
     double *w = malloc((size_t)n * sizeof *w);
     double *ured = malloc((size_t)n * sizeof *ured);
+    lapack_int *ifail = malloc((size_t)n * sizeof *ifail);
     int rc = TD_ENOMEM;
     memset(out, 0, sizeof *out);
-    if (!a || !b || !w || !ured)
+    if (!a || !b || !z || !w || !ured || !ifail)
         goto out_free;
     memcpy(a, f->k, nn * sizeof *a);
     memcpy(b, f->m, nn * sizeof *b);
-    rc = TD_ELAPACK;
-    if (LAPACKE_dsygvd(LAPACK_ROW_MAJOR, 1, 'V', 'U', n, a, n, b, n, w) != 0)
-        goto out_free;
+    /* only the eigenpairs with w^2 in (-inf, wmax^2]: dsygvx, range 'V' */
     double wmax = 2.0 * M_PI * fmax_hz;
-    /* eigenvalues below 1e-9 of the largest kept are the rigid-body mode */
-    int nm = 0;
-    while (nm < n && w[nm] <= wmax * wmax)
-        nm++;
+    lapack_int nm = 0;
+    rc = TD_ELAPACK;
+    if (LAPACKE_dsygvx(LAPACK_ROW_MAJOR, 1, 'V', 'V', 'U', n, a, n, b, n, -1.0, wmax * wmax, 0, 0,
+                       0.0, &nm, w, z, n, ifail) != 0)
+        goto out_free;
     rc = modes_alloc(out, ch, nm);
     if (rc)
         goto out_free;
+    /* eigenvalues below 1e-12 of the largest kept are the rigid-body mode */
     double wref = nm > 0 ? fabs(w[nm - 1]) : 1.0;
     for (int k = 0; k < nm; k++) {
         double lam = w[k];
         out->freq_hz[k] = (lam <= 1e-12 * wref) ? 0.0 : sqrt(lam) / (2.0 * M_PI);
         for (int i = 0; i < n; i++)
-            ured[i] = a[i * n + k]; /* eigenvectors are the columns, M-normalised */
+            ured[i] = z[(size_t)i * n + k]; /* eigenvectors are the columns, M-normalised */
         chain_expand(ch, ured, out->u_full + (size_t)k * ch->n_full);
         out->modal_mass[k] = 1.0;
         for (int g = 0; g < ch->plant.n_gears; g++)
@@ -129,7 +131,9 @@ int fem_eigen(const fem_t *f, double fmax_hz, modes_t *out)
 out_free:
     free(a);
     free(b);
+    free(z);
     free(w);
     free(ured);
+    free(ifail);
     return rc;
 }
