@@ -22,7 +22,7 @@ TESTS    := $(TEST_SRC:tests/unit/%.c=$(BUILD)/tests/%)
 ASAN_TESTS := $(TEST_SRC:tests/unit/%.c=$(BUILD)/asan/tests/%)
 BENCHES  := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
 
-.PHONY: all check test unit asan-unit cli-test bench deps format clean run calibrate
+.PHONY: all check unit asan-unit cli-test bench deps format clean run calibrate
 all: $(BUILD)/torsion
 
 deps:
@@ -79,6 +79,11 @@ check:
 
 bench: $(BENCHES)
 	@set -e; for b in $(BENCHES); do echo "== $$b"; $$b; done
+
+run:
+	@scripts/deps.sh build
+	@$(MAKE) --no-print-directory all
+	$(BUILD)/torsion eigen
 
 calibrate: $(BUILD)/torsion
 	$(BUILD)/torsion calibrate --plant plants/pulverizer.json --write plants/pulverizer.json
