@@ -86,6 +86,13 @@ static void test_two_disks(void **state)
     /* disks move in opposite senses, amplitude ratio -I1/I2 */
     const double *u = m.u_full + m.n_full;
     assert_true(rel(u[1] / u[0], -0.3 / 0.7) < 1e-10);
+    fem_t *f = fem_create(&p, CHAIN_HOUSING_PLANT, 0, NULL);
+    modes_t mf;
+    assert_int_equal(fem_eigen(f, 100, &mf), 0);
+    assert_int_equal(mf.n_modes, 2);
+    assert_true(rel(mf.freq_hz[1], w / (2 * M_PI)) < 1e-12);
+    modes_free(&mf);
+    fem_destroy(f);
     modes_free(&m);
     hybrid_destroy(h);
 }
@@ -113,6 +120,13 @@ static void test_reflected_inertia(void **state)
     const chain_t *ch = hybrid_chain(h);
     assert_true(rel(u0[ch->carrier_full[0]] / u0[0], 1 / kap) < 1e-14);
     assert_true(m.housing[0] == 0.0);
+    fem_t *fe = fem_create(&p, CHAIN_HOUSING_RIGID, 0, NULL);
+    modes_t mf;
+    assert_int_equal(fem_eigen(fe, 1000, &mf), 0);
+    assert_int_equal(mf.n_modes, 2);
+    assert_true(rel(mf.freq_hz[1], f) < 1e-6);
+    modes_free(&mf);
+    fem_destroy(fe);
     modes_free(&m);
     hybrid_destroy(h);
 }
@@ -212,6 +226,35 @@ static void test_count_and_fem_agreement(void **state)
     hybrid_destroy(h);
 }
 
+/* Two gear stages in series, both housings elastic: the models agree and
+ * the rigid-body mode turns the last section at 1 / (kappa1 kappa2). */
+static void test_two_stages(void **state)
+{
+    (void)state;
+    plant_t p = mixed_plant();
+    fx_gear(&p, 5, 2.0, 0.01, 0.3, 0.05, 2e4);
+    hybrid_t *h = hybrid_create(&p, CHAIN_HOUSING_PLANT, NULL);
+    fem_t *f = fem_create(&p, CHAIN_HOUSING_PLANT, 0.005, NULL);
+    modes_t mh, mf;
+    assert_int_equal(hybrid_eigen(h, 1500, &mh), 0);
+    assert_int_equal(fem_eigen(f, 1500, &mf), 0);
+    assert_int_equal(mh.n_modes, mf.n_modes);
+    for (int k = 1; k < mh.n_modes; k++) {
+        assert_true(rel(mf.freq_hz[k], mh.freq_hz[k]) < 1e-3);
+        for (int i = 0; i < k; i++)
+            assert_true(fabs(hybrid_inner_mass(h, &mh, i, k)) <
+                        1e-9 * sqrt(mh.modal_mass[i] * mh.modal_mass[k]));
+    }
+    const chain_t *ch = hybrid_chain(h);
+    const double *u0 = mh.u_full;
+    assert_true(rel(u0[ch->n_full - 1] / u0[0], 1.0 / (4.25 * 3.0)) < 1e-14);
+    assert_true(mh.housing[1] == 0.0);
+    modes_free(&mh);
+    modes_free(&mf);
+    fem_destroy(f);
+    hybrid_destroy(h);
+}
+
 /* Modes are mass-orthogonal and satisfy the Rayleigh quotient exactly. */
 static void test_orthogonality(void **state)
 {
@@ -272,6 +315,7 @@ int main(void)
         cmocka_unit_test(test_reflected_inertia),
         cmocka_unit_test(test_housing_mode),
         cmocka_unit_test(test_count_and_fem_agreement),
+        cmocka_unit_test(test_two_stages),
         cmocka_unit_test(test_orthogonality),
         cmocka_unit_test(test_fem_convergence),
     };
