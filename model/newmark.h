@@ -1,0 +1,39 @@
+/* Newmark time integration (average acceleration, beta = 1/4, gamma = 1/2:
+ * unconditionally stable, second order, energy-conserving for linear undamped
+ * systems) of  M a + (C + c0(t) e_d e_d^T) v + K u = f(t)  (paper eq. 5),
+ * where the only time-varying term, the housing damping C0(t), acts on one
+ * coordinate d. The effective matrix is factorised once (banded LU); C0(t)
+ * enters each step through a Sherman-Morrison rank-one correction, so a
+ * changing damping never forces a refactorisation. */
+#ifndef TORSION_NEWMARK_H
+#define TORSION_NEWMARK_H
+
+typedef struct newmark newmark_t;
+
+typedef struct {
+    long steps;          /* steps taken */
+    long factorisations; /* LU factorisations of the effective matrix */
+    long solves;         /* banded triangular solves */
+} newmark_stats_t;
+
+/* Creates an integrator for the n-dof system with dense row-major n x n
+ * matrices m, c, k (copied; their bandwidth is detected), step h > 0 s, and
+ * time-varying damping on coordinate damp_dof (-1: none). Returns NULL on
+ * allocation failure, h <= 0, or a singular effective matrix. */
+newmark_t *newmark_create(int n, const double *m, const double *c, const double *k, double h,
+                          int damp_dof);
+void newmark_destroy(newmark_t *nm);
+
+/* Consistent initial acceleration a = M^-1 (f - (C + c0 e e^T) v - K u).
+ * Returns 0 or TD_ELAPACK. Allocates nothing. */
+int newmark_init_accel(newmark_t *nm, const double *f, double c0, const double *u,
+                       const double *v, double *a);
+
+/* Advances (u, v, a) in place by one step h with the load f and the damping
+ * c0 (N m s/rad) at the end of the step. Allocates nothing, no I/O. */
+int newmark_step(newmark_t *nm, const double *f_next, double c0_next, double *u, double *v,
+                 double *a);
+
+newmark_stats_t newmark_stats(const newmark_t *nm);
+
+#endif
