@@ -2,6 +2,7 @@
 #include "fem.h"
 
 #include <lapacke.h>
+#include <stdbool.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -113,11 +114,12 @@ int fem_eigen(const fem_t *f, double fmax_hz, modes_t *out)
     rc = modes_alloc(out, ch, nm);
     if (rc)
         goto out_free;
-    /* eigenvalues below 1e-12 of the largest kept are the rigid-body mode */
-    double wref = nm > 0 ? fabs(w[nm - 1]) : 1.0;
+    /* a free chain has exactly one rigid-body mode: the lowest eigenvalue,
+     * which is round-off (< 1e-6 of the first elastic one), is exactly 0 */
     for (int k = 0; k < nm; k++) {
         double lam = w[k];
-        out->freq_hz[k] = (lam <= 1e-12 * wref) ? 0.0 : sqrt(lam) / (2.0 * M_PI);
+        bool rigid = k == 0 && (nm < 2 || fabs(lam) < 1e-6 * w[1]);
+        out->freq_hz[k] = (rigid || lam <= 0) ? 0.0 : sqrt(lam) / (2.0 * M_PI);
         for (int i = 0; i < n; i++)
             ured[i] = z[(size_t)i * n + k]; /* eigenvectors are the columns, M-normalised */
         chain_expand(ch, ured, out->u_full + (size_t)k * ch->n_full);

@@ -39,7 +39,8 @@ double hybrid_log_det(hybrid_t *h, double omega, int *sign);
 
 /* All modes with frequency <= fmax_hz, the rigid-body mode first (exact:
  * every shaft section at its gear ratio, housings still). Amplitudes at the
- * junction nodes from the null space of C(omega_k); modal masses exact.
+ * junction nodes from the null space of C(omega_k); modal masses by 20-point
+ * Gauss-Legendre per member (round-off accurate for beta l < pi).
  * Returns 0, TD_ENOMEM, TD_ELAPACK or TD_ENOCONV. Caller frees *out. */
 int hybrid_eigen(hybrid_t *h, double fmax_hz, modes_t *out);
 

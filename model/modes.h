@@ -1,8 +1,9 @@
 /* Natural modes of a drive chain, as both models report them.
  * Normalisation (ours; the paper does not state its own): each mode is scaled
- * so that the largest |displacement| over all shaft cross-sections and
- * housings is 1, with a non-negative value at the motor end (x = 0); modal
- * masses are given for that scaling. */
+ * so that the largest |displacement| over the shaft cross-sections sampled
+ * (FEM: every mesh node; hybrid: every junction and 15 interior points per
+ * macro-element) and the housings is 1, with a non-negative value at the
+ * motor end (x = 0); modal masses are given for that scaling. */
 #ifndef TORSION_MODES_H
 #define TORSION_MODES_H
 
