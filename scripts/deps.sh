@@ -16,6 +16,10 @@ for p in $want; do
     missing="$missing $p"
   fi
 done
+# the CLI tests parse JSON with python3; any python3 on PATH will do
+if [ "${1:-build}" = check ] && ! command -v python3 >/dev/null 2>&1; then
+  missing="$missing python3"
+fi
 [ -z "$missing" ] && exit 0
 
 if [ "$(id -u)" -ne 0 ]; then
