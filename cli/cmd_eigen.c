@@ -37,12 +37,12 @@ static int write_shapes(const char *path, const chain_t *ch, const modes_t *m, c
     FILE *f = fopen(path, "w");
     if (!f)
         return TD_EIO;
+    double v[256]; /* --shapes writes at most the 256 lowest modes */
+    int n = m->n_modes < 256 ? m->n_modes : 256;
     fputs("x_m,kind", f);
-    for (int k = 0; k < m->n_modes; k++)
+    for (int k = 0; k < n; k++)
         fprintf(f, ",mode%d_%.3fHz", k, m->freq_hz[k]);
     fputc('\n', f);
-    double v[256];
-    int n = m->n_modes < 256 ? m->n_modes : 256;
     const plant_t *p = &ch->plant;
     if (h) { /* sample each macro-element at about the plant's mesh size */
         for (int e = 0; e < ch->n_members; e++) {

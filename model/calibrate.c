@@ -14,15 +14,23 @@ static int spectrum(const plant_t *p, chain_housing_t housing, int first, int n,
     hybrid_t *h = hybrid_create(p, housing, NULL);
     if (!h)
         return TD_ENOMEM;
-    modes_t m;
-    int rc = hybrid_eigen(h, 5000.0, &m);
-    if (rc == 0) {
-        if (m.n_modes < first + n)
-            rc = TD_ERANGE;
-        else
+    /* widen the band until it holds modes 0..first+n-1 (no more roots than needed) */
+    int rc = TD_ERANGE;
+    for (double fmax = 200.0; fmax <= 1e5 && rc == TD_ERANGE; fmax *= 4.0) {
+        int have = hybrid_count_below(h, 2.0 * M_PI * fmax);
+        if (have < 0) {
+            rc = have;
+            break;
+        }
+        if (have < first + n)
+            continue;
+        modes_t m;
+        rc = hybrid_eigen(h, fmax, &m);
+        if (rc == 0) {
             for (int i = 0; i < n; i++)
                 f[i] = m.freq_hz[first + i];
-        modes_free(&m);
+            modes_free(&m);
+        }
     }
     hybrid_destroy(h);
     return rc;

@@ -327,8 +327,9 @@ int hybrid_eigen(hybrid_t *h, double fmax_hz, modes_t *out)
             memset(ured, 0, (size_t)h->n * sizeof *ured);
             rigid_mode(ch, ured);
         } else {
-            /* mode k is where the count steps from <= k to >= k + 1 */
-            double lo = 0.0, hi = wmax * (1.0 + 1e-12);
+            /* mode k is where the count steps from <= k to >= k + 1; it lies
+             * above mode k - 1 */
+            double lo = 2.0 * M_PI * out->freq_hz[k - 1], hi = wmax * (1.0 + 1e-12);
             int it = 0;
             while (hi - lo > 1e-14 * hi && it++ < 200) {
                 double mid = 0.5 * (lo + hi);
