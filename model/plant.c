@@ -51,6 +51,7 @@ typedef struct {
 #define EL(f) offsetof(plant_element_t, f)
 #define BO(f) offsetof(plant_body_t, f)
 #define GE(f) offsetof(plant_gear_t, f)
+#define MO(f) offsetof(motor_params_t, f)
 
 static const field_t top_fields[] = {
     {"mesh_size", T_NUM, offsetof(plant_t, mesh_size), R_GT0, OPT, 0.01},
@@ -92,15 +93,27 @@ static const field_t housing_fields[] = {
     {"c_max", T_NUM, GE(c_max), R_ANY, OPT, 5000}, /* >= c_min */
     {"lag_s", T_NUM, GE(lag), R_GT0, OPT, 0.015},
 };
+static const field_t motor_fields[] = {
+    /* stored in plant_t.motor; L1 >= M, L2 >= M and some leakage: check_motor */
+    {"U", T_NUM, MO(U), R_GE0, REQ, 0},
+    {"f0", T_NUM, MO(f0), R_GT0, REQ, 0},
+    {"pole_pairs", T_INT, MO(p), R_GE1, REQ, 0},
+    {"R1", T_NUM, MO(R1), R_GE0, REQ, 0},
+    {"R2", T_NUM, MO(R2), R_GT0, REQ, 0},
+    {"L1", T_NUM, MO(L1), R_GT0, REQ, 0},
+    {"L2", T_NUM, MO(L2), R_GT0, REQ, 0},
+    {"M", T_NUM, MO(M), R_GT0, REQ, 0},
+};
 
 static const char *const top_extra[] = {"name",          "elements", "bodies", "gears",
-                                        "torque_meters", "tool",     NULL};
+                                        "torque_meters", "tool",     "motor",  NULL};
 static const char *const shaft_extra[] = {"name", "type", "outer_diameter", "inner_diameter", NULL};
 static const char *const coupling_extra[] = {"name", "type", NULL};
 static const char *const body_extra[] = {"name", NULL};
 static const char *const gear_extra[] = {"housing", NULL};
 static const char *const housing_extra[] = {"support", NULL};
 static const char *const meters_extra[] = {"input", "output", NULL};
+static const char *const no_extra[] = {NULL};
 
 static const schema_t top_schema = {"plant", top_fields, LEN(top_fields), top_extra};
 static const schema_t shaft_schema = {"shaft", shaft_fields, LEN(shaft_fields), shaft_extra};
@@ -111,6 +124,7 @@ static const schema_t gear_schema = {"gear", gear_fields, LEN(gear_fields), gear
 static const schema_t housing_schema = {"housing", housing_fields, LEN(housing_fields),
                                         housing_extra};
 static const schema_t meters_schema = {"torque_meters", NULL, 0, meters_extra};
+static const schema_t motor_schema = {"motor", motor_fields, LEN(motor_fields), no_extra};
 
 static const schema_t *kind_schema(plant_elem_kind_t kind)
 {
@@ -542,7 +556,14 @@ static int parse_plant(const cJSON *root, plant_t *p, plant_error_t *err)
         return rc;
     if ((p->tool = body_named(p, s)) < 0)
         return fail(err, "", "tool", "no body named \"%s\"", s);
-    return 0;
+
+    it = cJSON_GetObjectItemCaseSensitive(root, "motor");
+    if (!it)
+        return 0;
+    p->has_motor = true;
+    if ((rc = open_object(it, "motor", &motor_schema, NULL, err)))
+        return rc;
+    return read_fields(it, "motor", &motor_schema, &p->motor, err);
 }
 
 int plant_parse(const char *json, plant_t *out, plant_error_t *err)
@@ -786,6 +807,36 @@ static int check_body(const plant_t *p, int i, plant_error_t *err)
     return 0;
 }
 
+/* The table's ranges, then the rules motor_check adds, each with its own
+ * message; the same inductances and threshold as motor.c, so the two agree. */
+static int check_motor(const motor_params_t *m, plant_error_t *err)
+{
+    double Ls, Lr, Lm, D;
+    int rc;
+
+    if ((rc = check_fields(&motor_schema, m, "motor", err)))
+        return rc;
+    if (!(m->L1 >= m->M))
+        return fail(err, "motor", NULL,
+                    "L1 must be >= M (leakage L1 - M >= 0), got L1 = %g, M = %g", m->L1, m->M);
+    if (!(m->L2 >= m->M))
+        return fail(err, "motor", NULL,
+                    "L2 must be >= M (leakage L2 - M >= 0), got L2 = %g, M = %g", m->L2, m->M);
+    /* alpha-beta Ls = L1 + M/2, Lr = L2 + M/2, Lm = 3M/2 (docs/motor.md section 2) */
+    Ls = m->L1 + 0.5 * m->M;
+    Lr = m->L2 + 0.5 * m->M;
+    Lm = 1.5 * m->M;
+    D = Ls * Lr - Lm * Lm;
+    if (!(D > 1e-12 * Ls * Lr))
+        return fail(err, "motor", NULL,
+                    "needs some leakage (L1 > M or L2 > M; the inductance matrix is singular), "
+                    "got L1 - M = %g, L2 - M = %g",
+                    m->L1 - m->M, m->L2 - m->M);
+    if (motor_check(m))
+        return fail(err, "motor", NULL, "rejected by motor_check");
+    return 0;
+}
+
 /* The input meter lies before the first gear, the output after the last. */
 static int check_meter(const plant_t *p, const char *key, int i, bool input, int first, int last,
                        plant_error_t *err)
@@ -856,6 +907,8 @@ int plant_validate(const plant_t *p, plant_error_t *err)
                     "body \"%s\" at junction %d must lie after the last gear "
                     "(junction %d)",
                     p->bodies[p->tool].name, p->bodies[p->tool].at, last);
+    if (p->has_motor && (rc = check_motor(&p->motor, err)))
+        return rc;
     return 0;
 }
 
@@ -961,6 +1014,10 @@ char *plant_to_json(const plant_t *p)
     put_str(o, "input", p->elements[p->tm_input].name, &ok);
     put_str(o, "output", p->elements[p->tm_output].name, &ok);
     put_str(root, "tool", p->bodies[p->tool].name, &ok);
+    if (p->has_motor) {
+        o = attach(root, "motor", cJSON_CreateObject(), &ok);
+        put_fields(o, &motor_schema, &p->motor, &ok);
+    }
     if (ok)
         text = cJSON_Print(root);
     cJSON_Delete(root);

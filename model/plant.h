@@ -1,6 +1,7 @@
 /* Plant description: the drive train as plain data (macro-elements along the
- * axis, rigid bodies at junctions, planetary gear stages, torque-meters),
- * loaded from a JSON plant file and validated completely.
+ * axis, rigid bodies at junctions, planetary gear stages, torque-meters and,
+ * optionally, the induction motor's parameters), loaded from a JSON plant file
+ * and validated completely.
  * Junction j lies between elements[j-1] and elements[j]; junction 0 is the
  * left (motor) free end and junction n_elements the right free end. */
 #ifndef TORSION_PLANT_H
@@ -8,6 +9,8 @@
 
 #include <stdbool.h>
 #include <stddef.h>
+
+#include "motor.h"
 
 #define PLANT_MAX_ELEMENTS 64
 #define PLANT_MAX_BODIES 64
@@ -71,6 +74,9 @@ typedef struct plant {
     int tm_input;          /* element index of the input torque-meter section */
     int tm_output;         /* element index of the output torque-meter section */
     int tool;              /* body index of the working tool */
+    bool has_motor;        /* the file has a "motor" object */
+    motor_params_t motor;  /* valid when has_motor: U peak phase voltage, V; f0, Hz;
+                            * p pole pairs; R1, R2, ohm; L1, L2, M, H (motor.h) */
     double mesh_size;      /* default FEM element length, m */
 } plant_t;
 

@@ -60,6 +60,11 @@ static const char fixture_json[] =
 
 static int fixture_plant(plant_t *p) { return plant_parse(fixture_json, p, NULL); }
 
+/* A "motor" object for the fixture (JSON with ' for "): round numbers that
+ * satisfy every rule, leakages 0.004 and 0.006 H. */
+static const char motor_json[] = "{'U': 565.685424949238, 'f0': 50, 'pole_pairs': 2, 'R1': 0.6,"
+                                 " 'R2': 0.44, 'L1': 0.126, 'L2': 0.128, 'M': 0.122}";
+
 #define PI 3.14159265358979323846
 
 #define assert_close(a, b, tol) check_close((a), (b), (tol), #a, __FILE__, __LINE__)
@@ -87,16 +92,17 @@ static char *dq(const char *s)
 }
 
 /* Applies one edit to the tree: ptr is a '/'-separated path ("elements/3/length",
- * "bodies/-" appends), value JSON text with ' for " (NULL deletes). */
+ * "bodies/-" appends), value JSON text with ' for " (NULL deletes). An object
+ * or array value is parsed, so later edits can reach into it. */
 static void edit(cJSON *root, const char *ptr, const char *value)
 {
     char *path = strdup(ptr), *tok, *next, *save = NULL;
     cJSON *parent = root, *item = NULL;
 
     assert_non_null(path);
-    if (value) { /* raw: printed verbatim, so "1e999" reaches the parser */
+    if (value) { /* else raw: printed verbatim, so "1e999" reaches the parser */
         char *text = dq(value);
-        item = cJSON_CreateRaw(text);
+        item = text[0] == '{' || text[0] == '[' ? cJSON_Parse(text) : cJSON_CreateRaw(text);
         free(text);
         assert_non_null(item);
     }
@@ -228,6 +234,7 @@ static void test_reference(void **state)
 
     assert_int_equal(fixture_plant(&p), 0);
     assert_int_equal(plant_validate(&p, &err), 0);
+    assert_false(p.has_motor); /* no "motor" object */
     assert_string_equal(p.name, "coal-pulverizer drive (reference)");
     assert_int_equal(p.n_elements, 10);
     assert_int_equal(p.n_bodies, 1);
@@ -280,6 +287,28 @@ static void test_defaults(void **state)
     assert_string_equal(p.name, "plant");
 }
 
+/* The reference drive carries exactly motor_reference()'s motor. */
+static void test_reference_motor(void **state)
+{
+    plant_t p;
+    motor_params_t m;
+    (void)state;
+
+    assert_int_equal(plant_reference(&p), 0);
+    motor_reference(&m);
+    assert_true(p.has_motor);
+    assert_close(p.motor.U, m.U, 0);
+    assert_close(p.motor.f0, m.f0, 0);
+    assert_int_equal(p.motor.p, m.p);
+    assert_close(p.motor.R1, m.R1, 0);
+    assert_close(p.motor.R2, m.R2, 0);
+    assert_close(p.motor.L1, m.L1, 0);
+    assert_close(p.motor.L2, m.L2, 0);
+    assert_close(p.motor.M, m.M, 0);
+    assert_memory_equal(&p.motor, &m, sizeof m);
+    assert_int_equal(motor_check(&p.motor), 0);
+}
+
 /* ---- round trips ----------------------------------------------------------- */
 
 static void test_round_trip_reference(void **state)
@@ -295,7 +324,22 @@ static void test_round_trip_reference(void **state)
     assert_non_null(strstr(json, "\"J_E\""));
     assert_null(strstr(json, "outer_diameter"));
     assert_non_null(strstr(json, "\"lag_s\""));
+    assert_null(strstr(json, "\"pole_pairs\"")); /* no motor, no "motor" object */
     free(json);
+
+    /* with a motor: the fixture's and the compiled-in reference drive's */
+    json = edited("motor", motor_json, NULL);
+    parse_ok(json, &p);
+    free(json);
+    assert_true(p.has_motor);
+    assert_round_trip(&p);
+    json = plant_to_json(&p);
+    assert_non_null(json);
+    assert_non_null(strstr(json, "\"pole_pairs\":\t2"));
+    free(json);
+    assert_int_equal(plant_reference(&p), 0);
+    assert_true(p.has_motor);
+    assert_round_trip(&p);
 }
 
 /* Numbers that defeat 15-digit printing (cJSON 1.7.15 prints 0.1 + 0.2 as 0.3),
@@ -317,6 +361,19 @@ static void test_round_trip_awkward(void **state)
     p.gears[0].K0 = 0;
     p.gears[0].damping = 4999.999999999999;
     p.mesh_size = 0.007;
+    assert_int_equal(plant_validate(&p, NULL), 0);
+    assert_round_trip(&p);
+
+    /* a motor with awkward numbers; U = 0 and R1 = 0 are allowed */
+    assert_int_equal(plant_reference(&p), 0);
+    p.motor.U = 0;
+    p.motor.R1 = 0;
+    p.motor.f0 = 0.1 + 0.2;
+    p.motor.R2 = 5e-324;
+    p.motor.M = 1.0 / 3;
+    p.motor.L1 = p.motor.M;
+    p.motor.L2 = 2.0 / 3;
+    p.motor.p = INT32_MAX;
     assert_int_equal(plant_validate(&p, NULL), 0);
     assert_round_trip(&p);
 
@@ -360,6 +417,133 @@ static void test_diameters(void **state)
     EXPECT("elements[5].outer_diameter: must be > 0, got 0", "elements/5/outer_diameter", "0");
     EXPECT("elements[5].J_E: must be > 0, got -1", "elements/5/outer_diameter", NULL,
            "elements/5/J_E", "-1");
+}
+
+/* ---- the motor ------------------------------------------------------------- */
+
+static void test_motor_rules(void **state)
+{
+    static const char *const keys[] = {"U", "f0", "pole_pairs", "R1", "R2", "L1", "L2", "M"};
+    char ptr[32], msg[64];
+    plant_t p;
+    char *json;
+    (void)state;
+
+    json = edited("motor", motor_json, NULL);
+    parse_ok(json, &p);
+    free(json);
+    assert_true(p.has_motor);
+    assert_close(p.motor.U, 565.685424949238, 0);
+    assert_close(p.motor.f0, 50, 0);
+    assert_int_equal(p.motor.p, 2);
+    assert_close(p.motor.R1, 0.6, 0);
+    assert_close(p.motor.R2, 0.44, 0);
+    assert_close(p.motor.L1, 0.126, 0);
+    assert_close(p.motor.L2, 0.128, 0);
+    assert_close(p.motor.M, 0.122, 0);
+
+    /* every key is required */
+    for (size_t k = 0; k < sizeof keys / sizeof keys[0]; k++) {
+        snprintf(ptr, sizeof ptr, "motor/%s", keys[k]);
+        snprintf(msg, sizeof msg, "motor.%s: required", keys[k]);
+        EXPECT(msg, "motor", motor_json, ptr, NULL);
+    }
+    EXPECT("motor: unknown key \"X\"", "motor", motor_json, "motor/X", "1");
+    EXPECT("motor: unknown key \"p\"", "motor", motor_json, "motor/p", "2");
+    EXPECT("motor: must be an object, got array", "motor", "[565.7, 50]");
+    EXPECT("motor.U: required", "motor", "{}");
+    EXPECT("motor.f0: must be a number, got string", "motor", motor_json, "motor/f0", "'50'");
+
+    /* the table's ranges */
+    EXPECT("motor.U: must be >= 0, got -1", "motor", motor_json, "motor/U", "-1");
+    EXPECT("motor.U: must be finite, got inf", "motor", motor_json, "motor/U", "1e999");
+    EXPECT("motor.f0: must be > 0, got 0", "motor", motor_json, "motor/f0", "0");
+    EXPECT("motor.pole_pairs: must be >= 1, got 0", "motor", motor_json, "motor/pole_pairs", "0");
+    EXPECT("motor.pole_pairs: must be an integer, got 1.5", "motor", motor_json,
+           "motor/pole_pairs", "1.5");
+    EXPECT("motor.R1: must be >= 0, got -0.1", "motor", motor_json, "motor/R1", "-0.1");
+    EXPECT("motor.R2: must be > 0, got -1", "motor", motor_json, "motor/R2", "-1");
+    EXPECT("motor.R2: must be > 0, got 0", "motor", motor_json, "motor/R2", "0");
+    EXPECT("motor.L1: must be > 0, got 0", "motor", motor_json, "motor/L1", "0");
+    EXPECT("motor.L2: must be > 0, got -0.1", "motor", motor_json, "motor/L2", "-0.1");
+    EXPECT("motor.M: must be > 0, got 0", "motor", motor_json, "motor/M", "0");
+
+    /* the rules motor_check adds */
+    EXPECT("motor: L1 must be >= M (leakage L1 - M >= 0), got L1 = 0.12, M = 0.122", "motor",
+           motor_json, "motor/L1", "0.12");
+    EXPECT("motor: L2 must be >= M (leakage L2 - M >= 0), got L2 = 0.1, M = 0.122", "motor",
+           motor_json, "motor/L2", "0.1");
+    EXPECT("motor: needs some leakage (L1 > M or L2 > M; the inductance matrix is singular), "
+           "got L1 - M = 0, L2 - M = 0",
+           "motor", motor_json, "motor/L1", "0.122", "motor/L2", "0.122");
+
+    /* one leakage suffices */
+    json = edited("motor", motor_json, "motor/L1", "0.122", NULL);
+    parse_ok(json, &p);
+    free(json);
+    assert_int_equal(motor_check(&p.motor), 0);
+}
+
+/* plant_validate and motor_check accept and reject the same motors. */
+static void test_motor_in_code(void **state)
+{
+    plant_t ref, p;
+    (void)state;
+
+    assert_int_equal(plant_reference(&ref), 0);
+    p = ref;
+    p.motor.L1 = NAN;
+    expect_invalid(&p, "motor.L1: must be finite, got nan");
+    assert_int_equal(motor_check(&p.motor), TD_EINVAL);
+    p = ref;
+    p.motor.p = 0;
+    expect_invalid(&p, "motor.pole_pairs: must be >= 1, got 0");
+    assert_int_equal(motor_check(&p.motor), TD_EINVAL);
+    p = ref;
+    p.motor.f0 = -50;
+    expect_invalid(&p, "motor.f0: must be > 0, got -50");
+    assert_int_equal(motor_check(&p.motor), TD_EINVAL);
+    p = ref;
+    p.motor.U = -1;
+    expect_invalid(&p, "motor.U: must be >= 0, got -1");
+    assert_int_equal(motor_check(&p.motor), TD_EINVAL);
+    p = ref;
+    p.motor.R1 = -0.5;
+    expect_invalid(&p, "motor.R1: must be >= 0, got -0.5");
+    assert_int_equal(motor_check(&p.motor), TD_EINVAL);
+    p = ref;
+    p.motor.R2 = 0;
+    expect_invalid(&p, "motor.R2: must be > 0, got 0");
+    assert_int_equal(motor_check(&p.motor), TD_EINVAL);
+    p = ref;
+    p.motor.M = INFINITY;
+    expect_invalid(&p, "motor.M: must be finite, got inf");
+    assert_int_equal(motor_check(&p.motor), TD_EINVAL);
+    p = ref;
+    p.motor.L2 = 0.1;
+    expect_invalid(&p, "motor: L2 must be >= M (leakage L2 - M >= 0), got L2 = 0.1, M = 0.122474");
+    assert_int_equal(motor_check(&p.motor), TD_EINVAL);
+    p = ref;
+    p.motor.L1 = p.motor.L2 = p.motor.M = 0.5;
+    expect_invalid(&p, "motor: needs some leakage (L1 > M or L2 > M; the inductance matrix is "
+                       "singular), got L1 - M = 0, L2 - M = 0");
+    assert_int_equal(motor_check(&p.motor), TD_EINVAL);
+
+    /* the leakage threshold is motor_check's own: just below it and above it */
+    p = ref;
+    p.motor.L1 = p.motor.M;
+    p.motor.L2 = p.motor.M * (1 + 1e-14);
+    assert_int_equal(plant_validate(&p, NULL), TD_EINVAL);
+    assert_int_equal(motor_check(&p.motor), TD_EINVAL);
+    p.motor.L2 = p.motor.M * (1 + 1e-9);
+    assert_int_equal(plant_validate(&p, NULL), 0);
+    assert_int_equal(motor_check(&p.motor), 0);
+
+    /* without has_motor the motor fields are not looked at */
+    p = ref;
+    p.has_motor = false;
+    p.motor.R2 = -1;
+    assert_int_equal(plant_validate(&p, NULL), 0);
 }
 
 /* ---- one rule each --------------------------------------------------------- */
@@ -690,10 +874,13 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_reference),
+        cmocka_unit_test(test_reference_motor),
         cmocka_unit_test(test_defaults),
         cmocka_unit_test(test_round_trip_reference),
         cmocka_unit_test(test_round_trip_awkward),
         cmocka_unit_test(test_diameters),
+        cmocka_unit_test(test_motor_rules),
+        cmocka_unit_test(test_motor_in_code),
         cmocka_unit_test(test_missing_field),
         cmocka_unit_test(test_wrong_type),
         cmocka_unit_test(test_number_rules),
