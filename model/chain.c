@@ -104,6 +104,8 @@ chain_t *chain_create(const plant_t *p, chain_housing_t housing, const int *subd
         }
     }
     c->n_full = n;
+    memcpy(c->junction_left, left_of, (size_t)(pl->n_elements + 1) * sizeof left_of[0]);
+    memcpy(c->junction_right, right_of, (size_t)(pl->n_elements + 1) * sizeof right_of[0]);
     /* close each element's last member on the following junction's left node */
     for (int j = 0; j < pl->n_elements; j++) {
         chain_member_t *last = &c->members[c->elem_first_member[j] + c->elem_members[j] - 1];

@@ -44,6 +44,8 @@ typedef struct {
     int housing_full[PLANT_MAX_GEARS];
     int sun_full[PLANT_MAX_GEARS];
     int carrier_full[PLANT_MAX_GEARS];
+    int junction_left[PLANT_MAX_ELEMENTS + 1];  /* full node ending elements[j-1] (sun side) */
+    int junction_right[PLANT_MAX_ELEMENTS + 1]; /* full node starting elements[j] (carrier side) */
     int elem_first_member[PLANT_MAX_ELEMENTS];
     int elem_members[PLANT_MAX_ELEMENTS];
 } chain_t;

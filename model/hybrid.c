@@ -235,39 +235,49 @@ double hybrid_slope(const hybrid_t *h, const modes_t *m, int k, int member, doub
     return member_slope(mb, mode_omega(m, k), u[mb->a], u[mb->b], s);
 }
 
-static double inner(const hybrid_t *h, const modes_t *m, int i, int j, bool stiff)
+typedef enum { INNER_MASS, INNER_STIFFNESS, INNER_VOIGT } inner_kind_t;
+
+static double inner(const hybrid_t *h, const modes_t *m, int i, int j, inner_kind_t kind)
 {
     const chain_t *ch = h->chain;
     const double *ui = m->u_full + (size_t)i * m->n_full, *uj = m->u_full + (size_t)j * m->n_full;
+    const bool mass = kind == INNER_MASS;
     double sum = 0.0;
     for (int e = 0; e < ch->n_members; e++) {
         const chain_member_t *mb = &ch->members[e];
+        double w = kind == INNER_VOIGT ? mb->tau : 1.0;
         if (mb->spring) {
-            if (stiff)
-                sum += mb->k * (ui[mb->b] - ui[mb->a]) * (uj[mb->b] - uj[mb->a]);
+            if (!mass)
+                sum += w * mb->k * (ui[mb->b] - ui[mb->a]) * (uj[mb->b] - uj[mb->a]);
             continue;
         }
         double acc = 0.0;
         for (int q = 0; q < GL_N; q++) {
             double s = h->gl_x[q] * mb->len;
-            acc += h->gl_w[q] * (stiff ? hybrid_slope(h, m, i, e, s) * hybrid_slope(h, m, j, e, s)
-                                       : hybrid_value(h, m, i, e, s) * hybrid_value(h, m, j, e, s));
+            acc += h->gl_w[q] * (mass ? hybrid_value(h, m, i, e, s) * hybrid_value(h, m, j, e, s)
+                                      : hybrid_slope(h, m, i, e, s) * hybrid_slope(h, m, j, e, s));
         }
-        sum += acc * mb->len * (stiff ? mb->gj : mb->rhoj);
+        sum += w * acc * mb->len * (mass ? mb->rhoj : mb->gj);
     }
-    for (int n = 0; n < ch->n_full; n++)
-        sum += (stiff ? ch->nodes[n].stiffness : ch->nodes[n].inertia) * ui[n] * uj[n];
+    if (kind != INNER_VOIGT)
+        for (int n = 0; n < ch->n_full; n++)
+            sum += (mass ? ch->nodes[n].inertia : ch->nodes[n].stiffness) * ui[n] * uj[n];
     return sum;
 }
 
 double hybrid_inner_mass(const hybrid_t *h, const modes_t *m, int i, int j)
 {
-    return inner(h, m, i, j, false);
+    return inner(h, m, i, j, INNER_MASS);
 }
 
 double hybrid_inner_stiffness(const hybrid_t *h, const modes_t *m, int i, int j)
 {
-    return inner(h, m, i, j, true);
+    return inner(h, m, i, j, INNER_STIFFNESS);
+}
+
+double hybrid_inner_voigt(const hybrid_t *h, const modes_t *m, int i, int j)
+{
+    return inner(h, m, i, j, INNER_VOIGT);
 }
 
 /* Null vector of C(omega): right singular vector of the smallest singular value. */
@@ -359,7 +369,7 @@ int hybrid_eigen(hybrid_t *h, double fmax_hz, modes_t *out)
                 ch->housing_red[g] >= 0 ? ured[ch->housing_red[g]] : 0.0;
         out->modal_mass[k] = 1.0;
         normalise(h, out, k);
-        out->modal_mass[k] = hybrid_inner_mass(h, out, k, k);
+        out->modal_mass[k] = inner(h, out, k, k, INNER_MASS);
     }
     rc = 0;
 out_free:

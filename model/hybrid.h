@@ -56,4 +56,10 @@ double hybrid_slope(const hybrid_t *h, const modes_t *m, int k, int member, doub
 double hybrid_inner_mass(const hybrid_t *h, const modes_t *m, int i, int j);
 double hybrid_inner_stiffness(const hybrid_t *h, const modes_t *m, int i, int j);
 
+/* Voigt damping of modes i and j, N m s/rad: the stiffness inner product with
+ * each member (shaft or coupling) weighted by its retardation time tau. The
+ * housing support is excluded (its damping is C0). Equals tau K_ij when every
+ * member has the same tau. */
+double hybrid_inner_voigt(const hybrid_t *h, const modes_t *m, int i, int j);
+
 #endif

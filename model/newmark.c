@@ -14,14 +14,14 @@
 
 struct newmark {
     int n, bw;           /* size, half-bandwidth */
-    int d;               /* damped coordinate or -1 */
+    double *b;           /* rank-one damping direction, NULL if none */
     double h;
     double *m, *c, *k;   /* banded (general band, row-major (2bw+1) x n diagonals) */
     double *lu;          /* LAPACK band LU storage, column-major ldab = 3bw+1 */
     lapack_int *ipiv;
     double *mlu;         /* band LU of M, for the initial acceleration */
     lapack_int *mpiv;
-    double *z;           /* A0^-1 e_d */
+    double *z;           /* A0^-1 b */
     double *rhs, *tmp;
     newmark_stats_t st;
 };
@@ -31,6 +31,14 @@ struct newmark {
 static double *band_at(const newmark_t *nm, double *b, int i, int j)
 {
     return &b[(size_t)(j - i + nm->bw) * nm->n + i];
+}
+
+static double dot(const double *x, const double *y, int n)
+{
+    double s = 0.0;
+    for (int i = 0; i < n; i++)
+        s += x[i] * y[i];
+    return s;
 }
 
 static void band_mv(const newmark_t *nm, const double *b, const double *x, double *y, double s)
@@ -74,16 +82,15 @@ static int band_solve(newmark_t *nm, const double *lu, const lapack_int *piv, do
 }
 
 newmark_t *newmark_create(int n, const double *m, const double *c, const double *k, double h,
-                          int damp_dof)
+                          const double *b)
 {
-    if (n < 1 || !(h > 0) || damp_dof >= n)
+    if (n < 1 || !(h > 0))
         return NULL;
     newmark_t *nm = calloc(1, sizeof *nm);
     if (!nm)
         return NULL;
     nm->n = n;
     nm->h = h;
-    nm->d = damp_dof;
     int bw = 0;
     for (int i = 0; i < n; i++)
         for (int j = 0; j < n; j++)
@@ -101,6 +108,8 @@ newmark_t *newmark_create(int n, const double *m, const double *c, const double 
     nm->z = calloc((size_t)n, sizeof(double));
     nm->rhs = calloc((size_t)n, sizeof(double));
     nm->tmp = calloc((size_t)n, sizeof(double));
+    if (b && (nm->b = malloc((size_t)n * sizeof(double))) == NULL)
+        goto out_destroy;
     if (!nm->m || !nm->c || !nm->k || !nm->lu || !nm->mlu || !nm->ipiv || !nm->mpiv || !nm->z ||
         !nm->rhs || !nm->tmp)
         goto out_destroy;
@@ -118,8 +127,9 @@ newmark_t *newmark_create(int n, const double *m, const double *c, const double 
     const double so[3] = {1.0, 0.0, 0.0};
     if (band_factor(nm, mo, so, nm->mlu, nm->mpiv))
         goto out_destroy;
-    if (damp_dof >= 0) {
-        nm->z[damp_dof] = 1.0;
+    if (b) {
+        memcpy(nm->b, b, (size_t)n * sizeof(double));
+        memcpy(nm->z, b, (size_t)n * sizeof(double));
         if (band_solve(nm, nm->lu, nm->ipiv, nm->z))
             goto out_destroy;
     }
@@ -143,6 +153,7 @@ void newmark_destroy(newmark_t *nm)
     free(nm->z);
     free(nm->rhs);
     free(nm->tmp);
+    free(nm->b);
     free(nm);
 }
 
@@ -152,8 +163,11 @@ int newmark_init_accel(newmark_t *nm, const double *f, double c0, const double *
     memcpy(a, f, (size_t)nm->n * sizeof *a);
     band_mv(nm, nm->c, v, a, -1.0);
     band_mv(nm, nm->k, u, a, -1.0);
-    if (nm->d >= 0)
-        a[nm->d] -= c0 * v[nm->d];
+    if (nm->b) {
+        double bv = c0 * dot(nm->b, v, nm->n);
+        for (int i = 0; i < nm->n; i++)
+            a[i] -= bv * nm->b[i];
+    }
     return band_solve(nm, nm->mlu, nm->mpiv, a);
 }
 
@@ -172,13 +186,17 @@ int newmark_step(newmark_t *nm, const double *f_next, double c0_next, double *u,
     for (int i = 0; i < n; i++)
         t[i] = b0 * u[i] + b1 * v[i] + b2 * a[i];
     band_mv(nm, nm->c, t, rhs, 1.0);
-    if (nm->d >= 0)
-        rhs[nm->d] += c0_next * t[nm->d];
+    if (nm->b) {
+        double bt = c0_next * dot(nm->b, t, n);
+        for (int i = 0; i < n; i++)
+            rhs[i] += bt * nm->b[i];
+    }
     int rc = band_solve(nm, nm->lu, nm->ipiv, rhs);
     if (rc)
         return rc;
-    if (nm->d >= 0 && c0_next != 0.0) { /* (A0 + al e e^T)^-1 = A0^-1 - ... */
-        double al = b0 * c0_next, corr = al * rhs[nm->d] / (1.0 + al * nm->z[nm->d]);
+    if (nm->b && c0_next != 0.0) { /* (A0 + al b b^T)^-1 y = x - al (b.x) z / (1 + al b.z) */
+        double al = b0 * c0_next;
+        double corr = al * dot(nm->b, rhs, n) / (1.0 + al * dot(nm->b, nm->z, n));
         for (int i = 0; i < n; i++)
             rhs[i] -= corr * nm->z[i];
     }

@@ -1,10 +1,11 @@
 /* Newmark time integration (average acceleration, beta = 1/4, gamma = 1/2:
  * unconditionally stable, second order, energy-conserving for linear undamped
- * systems) of  M a + (C + c0(t) e_d e_d^T) v + K u = f(t)  (paper eq. 5),
- * where the only time-varying term, the housing damping C0(t), acts on one
- * coordinate d. The effective matrix is factorised once (banded LU); C0(t)
- * enters each step through a Sherman-Morrison rank-one correction, so a
- * changing damping never forces a refactorisation. */
+ * systems) of  M a + (C + c0(t) b b^T) v + K u = f(t)  (paper eq. 5),
+ * where the only time-varying term, the housing damping C0(t) b b^T, is of
+ * rank one (FEM: b = e_d on the housing coordinate; modal model: b = the
+ * modes' housing displacements, eq. 4's D_C). The effective matrix is
+ * factorised once (banded LU); C0(t) enters each step through a
+ * Sherman-Morrison correction, so a changing damping never refactorises. */
 #ifndef TORSION_NEWMARK_H
 #define TORSION_NEWMARK_H
 
@@ -18,13 +19,14 @@ typedef struct {
 
 /* Creates an integrator for the n-dof system with dense row-major n x n
  * matrices m, c, k (copied; their bandwidth is detected), step h > 0 s, and
- * time-varying damping on coordinate damp_dof (-1: none). Returns NULL on
- * allocation failure, h <= 0, or a singular effective matrix. */
+ * the direction b (n doubles, copied; NULL: no time-varying damping) of the
+ * rank-one damping. Returns NULL on allocation failure, n < 1, h <= 0, or a
+ * singular effective matrix. */
 newmark_t *newmark_create(int n, const double *m, const double *c, const double *k, double h,
-                          int damp_dof);
+                          const double *b);
 void newmark_destroy(newmark_t *nm);
 
-/* Consistent initial acceleration a = M^-1 (f - (C + c0 e e^T) v - K u).
+/* Consistent initial acceleration a = M^-1 (f - (C + c0 b b^T) v - K u).
  * Returns 0 or TD_ELAPACK. Allocates nothing. */
 int newmark_init_accel(newmark_t *nm, const double *f, double c0, const double *u,
                        const double *v, double *a);

@@ -44,6 +44,10 @@ static void test_layout_elastic(void **state)
     assert_true(c->nodes[car].inertia == 0.02 + 0.1); /* carrier + coupling's left hub */
     assert_true(c->nodes[5].inertia == 0.2 + 3.0);    /* right hub + tool */
     assert_true(fabs(c->nodes[1].x - 0.2) < 1e-15);
+    assert_int_equal(c->junction_left[1], sun);
+    assert_int_equal(c->junction_right[1], car);
+    assert_int_equal(c->junction_left[0], 0);
+    assert_int_equal(c->junction_left[2], 5);
     /* u_sun = kappa u_carrier - r phi_R */
     double ured[5] = {0.1, 0.2, 0.3, 0.4, 0.5}, uf[6];
     chain_expand(c, ured, uf);

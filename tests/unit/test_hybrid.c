@@ -271,6 +271,15 @@ static void test_orthogonality(void **state)
             assert_true(kii < 1e-9 * hybrid_inner_stiffness(h, &m, 1, 1));
         else
             assert_true(rel(kii / mii, w * w) < 1e-9);
+        /* uniform tau on every member: Voigt damping is tau times the elastic
+         * stiffness without the housing support */
+        plant_t q = p;
+        for (int e = 0; e < q.n_elements; e++)
+            q.elements[e].tau = 2e-4;
+        hybrid_t *hq = hybrid_create(&q, CHAIN_HOUSING_PLANT, NULL);
+        double kel = kii - 7900 * m.housing[i * PLANT_MAX_GEARS] * m.housing[i * PLANT_MAX_GEARS];
+        assert_true(fabs(hybrid_inner_voigt(hq, &m, i, i) - 2e-4 * kel) <= 1e-9 * 2e-4 * kii);
+        hybrid_destroy(hq);
         for (int j = 0; j < i; j++) {
             double mjj = hybrid_inner_mass(h, &m, j, j);
             assert_true(fabs(hybrid_inner_mass(h, &m, i, j)) < 1e-9 * sqrt(mii * mjj));

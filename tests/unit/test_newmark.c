@@ -19,7 +19,7 @@ static void test_oscillator_exact(void **state)
 {
     (void)state;
     const double w = 2 * M_PI * 5.0, h = 1e-3, m = 2.0, k = m * w * w, c = 0;
-    newmark_t *nm = newmark_create(1, &m, &c, &k, h, -1);
+    newmark_t *nm = newmark_create(1, &m, &c, &k, h, NULL);
     assert_non_null(nm);
     double u = 1, v = 0, a, f = 0;
     assert_int_equal(newmark_init_accel(nm, &f, 0, &u, &v, &a), 0);
@@ -43,7 +43,8 @@ static void test_damped_convergence(void **state)
     double err[3];
     for (int r = 0; r < 3; r++) {
         double h = 4e-3 / (1 << r);
-        newmark_t *nm = newmark_create(1, &m, &c, &k, h, 0);
+        const double one = 1.0;
+        newmark_t *nm = newmark_create(1, &m, &c, &k, h, &one);
         double u = 1, v = 0, a, f = 0;
         newmark_init_accel(nm, &f, c0, &u, &v, &a);
         int steps = (int)lround(1.0 / h);
@@ -70,7 +71,9 @@ static void test_rank_one_matches_refactorisation(void **state)
     const chain_t *ch = fem_chain(f);
     int n = fem_n_dof(f), d = ch->housing_red[0];
     const double h = 1e-4;
-    newmark_t *nm = newmark_create(n, fem_mass(f), fem_damping(f), fem_stiffness(f), h, d);
+    double *e = calloc((size_t)n, sizeof *e);
+    e[d] = 1.0;
+    newmark_t *nm = newmark_create(n, fem_mass(f), fem_damping(f), fem_stiffness(f), h, e);
     assert_non_null(nm);
     double *u = calloc((size_t)n, sizeof *u), *v = calloc((size_t)n, sizeof *v);
     double *a = calloc((size_t)n, sizeof *a), *F = calloc((size_t)n, sizeof *F);
@@ -87,7 +90,7 @@ static void test_rank_one_matches_refactorisation(void **state)
     for (int seg = 0; seg < 3; seg++) {
         memcpy(cfull, fem_damping(f), (size_t)n * n * sizeof *cfull);
         cfull[d * n + d] += c0s[seg];
-        newmark_t *ref = newmark_create(n, fem_mass(f), cfull, fem_stiffness(f), h, -1);
+        newmark_t *ref = newmark_create(n, fem_mass(f), cfull, fem_stiffness(f), h, NULL);
         assert_non_null(ref);
         for (int s = 0; s < 200; s++) {
             assert_int_equal(newmark_step(nm, F, c0s[seg], u, v, a), 0);
@@ -103,7 +106,7 @@ static void test_rank_one_matches_refactorisation(void **state)
         newmark_destroy(ref);
     }
     assert_int_equal(newmark_stats(nm).factorisations, 2); /* never refactorised */
-    free(u), free(v), free(a), free(F), free(u2), free(v2), free(a2), free(cfull);
+    free(u), free(v), free(a), free(F), free(u2), free(v2), free(a2), free(cfull), free(e);
     newmark_destroy(nm);
     fem_destroy(f);
 }
@@ -118,7 +121,7 @@ static void test_energy_conservation(void **state)
     fem_t *f = fem_create(&p, CHAIN_HOUSING_ELASTIC, 0, NULL);
     int n = fem_n_dof(f);
     double *zero = calloc((size_t)n * n, sizeof *zero);
-    newmark_t *nm = newmark_create(n, fem_mass(f), zero, fem_stiffness(f), 1e-4, -1);
+    newmark_t *nm = newmark_create(n, fem_mass(f), zero, fem_stiffness(f), 1e-4, NULL);
     double *u = calloc((size_t)n, sizeof *u), *v = calloc((size_t)n, sizeof *v);
     double *a = calloc((size_t)n, sizeof *a), *F = calloc((size_t)n, sizeof *F);
     for (int i = 0; i < n; i++)
@@ -143,13 +146,45 @@ static void test_energy_conservation(void **state)
     fem_destroy(f);
 }
 
+/* A general direction b (the modal model's housing displacements): the
+ * rank-one update equals C + c0 b b^T built in. */
+static void test_rank_one_general_direction(void **state)
+{
+    (void)state;
+    enum { N = 4 };
+    double m[N * N] = {0}, c[N * N] = {0}, k[N * N] = {0}, full[N * N];
+    const double b[N] = {0.2, -0.7, 1.0, 0.4}, c0 = 35.0, h = 1e-3;
+    for (int i = 0; i < N; i++) {
+        m[i * N + i] = 1.0 + i;
+        k[i * N + i] = 1e4 * (i + 1) * (i + 1);
+        c[i * N + i] = 0.5;
+    }
+    for (int i = 0; i < N * N; i++)
+        full[i] = c[i] + c0 * b[i / N] * b[i % N];
+    newmark_t *r1 = newmark_create(N, m, c, k, h, b), *ref = newmark_create(N, m, full, k, h, NULL);
+    double u1[N] = {0.01, 0, -0.02, 0}, v1[N] = {0}, a1[N], u2[N], v2[N] = {0}, a2[N],
+           f[N] = {1, 0, 0, 0};
+    memcpy(u2, u1, sizeof u1);
+    newmark_init_accel(r1, f, c0, u1, v1, a1);
+    newmark_init_accel(ref, f, 0, u2, v2, a2);
+    for (int i = 0; i < N; i++)
+        assert_true(fabs(a1[i] - a2[i]) < 1e-9 * (1 + fabs(a2[i])));
+    for (int s = 0; s < 500; s++) {
+        newmark_step(r1, f, c0, u1, v1, a1);
+        newmark_step(ref, f, 0, u2, v2, a2);
+    }
+    for (int i = 0; i < N; i++)
+        assert_true(fabs(u1[i] - u2[i]) < 1e-12);
+    newmark_destroy(r1);
+    newmark_destroy(ref);
+}
+
 static void test_bad_arguments(void **state)
 {
     (void)state;
     double m = 1, c = 0, k = 1;
-    assert_null(newmark_create(1, &m, &c, &k, 0.0, -1));
-    assert_null(newmark_create(1, &m, &c, &k, 1e-3, 1));
-    assert_null(newmark_create(0, &m, &c, &k, 1e-3, -1));
+    assert_null(newmark_create(1, &m, &c, &k, 0.0, NULL));
+    assert_null(newmark_create(0, &m, &c, &k, 1e-3, NULL));
     newmark_destroy(NULL);
 }
 
@@ -160,6 +195,7 @@ int main(void)
         cmocka_unit_test(test_damped_convergence),
         cmocka_unit_test(test_rank_one_matches_refactorisation),
         cmocka_unit_test(test_energy_conservation),
+        cmocka_unit_test(test_rank_one_general_direction),
         cmocka_unit_test(test_bad_arguments),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
