@@ -13,6 +13,7 @@ static void usage(FILE *f)
           "commands:\n"
           "  eigen       natural frequencies and mode shapes (hybrid or FEM model)\n"
           "  calibrate   recompute the reference drive's calibration\n"
+          "  simulate    start-up and nominal operation, time series as CSV\n"
           "\n"
           "Run 'torsion COMMAND --help' for a command's options.\n",
           f);
@@ -63,6 +64,8 @@ int main(int argc, char **argv)
         return cmd_eigen(argc - 2, argv + 2);
     if (strcmp(cmd, "calibrate") == 0)
         return cmd_calibrate(argc - 2, argv + 2);
+    if (strcmp(cmd, "simulate") == 0)
+        return cmd_simulate(argc - 2, argv + 2);
     fprintf(stderr, "torsion: unknown command '%s'\n", cmd);
     usage(stderr);
     return 2;
