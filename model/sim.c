@@ -445,14 +445,26 @@ void sim_frame(const sim_t *s, sim_frame_t *f)
     f->stator_current_A = s->cfg.motor_on ? motor_stator_current(&p->motor, s->x) : 0.0;
 }
 
+void sim_get_state(const sim_t *s, double *q, double *v)
+{
+    memcpy(q, s->q, (size_t)s->n * sizeof *q);
+    memcpy(v, s->v, (size_t)s->n * sizeof *v);
+}
+
 void sim_energy(const sim_t *s, sim_energy_t *e)
 {
     *e = s->en;
     const int n = s->n;
-    double kin = 0.0, pot = 0.0;
+    double kin = 0.0, pot = 0.0, qr = dot(s->p_rigid, s->q, n);
+    /* strain energy of q less its rigid-body part (K q_rigid = 0): the angles
+     * grow without bound while the twist stays small, so this avoids the
+     * cancellation in q^T K q */
+    double *qe = s->tmp;
+    for (int i = 0; i < n; i++)
+        qe[i] = s->q[i] - qr * s->q_rigid[i];
     for (int i = 0; i < n; i++) {
         kin += 0.5 * s->v[i] * dot(s->M + (size_t)i * n, s->v, n);
-        pot += 0.5 * s->q[i] * dot(s->K + (size_t)i * n, s->q, n);
+        pot += 0.5 * qe[i] * dot(s->K + (size_t)i * n, qe, n);
     }
     e->kinetic = kin;
     e->potential = pot;

@@ -81,6 +81,9 @@ void sim_destroy(sim_t *s);
 int sim_step(sim_t *s, double c_cmd);
 
 void sim_frame(const sim_t *s, sim_frame_t *f);
+/* Energies and the work/dissipation accumulated since creation (the latter
+ * only with track_energy). Uses the simulator's scratch space: not
+ * concurrently with sim_step. */
 void sim_energy(const sim_t *s, sim_energy_t *e);
 
 /* Mechanical coordinates (FEM: reduced nodal angles; hybrid: modal). */
@@ -88,6 +91,8 @@ int sim_n_dof(const sim_t *s);
 /* Replaces the mechanical state (q, q'; n = sim_n_dof) and recomputes the
  * acceleration; for tests and restarts. Returns 0 or TD_ELAPACK. */
 int sim_set_state(sim_t *s, const double *q, const double *v);
+/* Copies the mechanical state (n = sim_n_dof doubles each). */
+void sim_get_state(const sim_t *s, double *q, double *v);
 /* Rigid-body state: every section at angle 0 and motor speed rpm. */
 int sim_set_speed(sim_t *s, double motor_rpm);
 
