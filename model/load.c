@@ -34,12 +34,14 @@ static uint64_t mix(uint64_t z)
 
 double load_level(const load_t *l, double theta_r)
 {
-    double ph = l->k * theta_r;
-    if (l->kind == LOAD_SQUARE) {
-        double s = sin(ph);
-        return s > 0 ? 1.0 : (s < 0 ? -1.0 : 0.0);
+    double ph = l->k * theta_r / M_PI;
+    double fl = floor(ph);
+    if (l->kind == LOAD_SQUARE) { /* sgn(sin(pi ph)): +1 on even half-periods */
+        if (ph == fl)
+            return 0.0;
+        return fmod(fl, 2.0) == 0.0 ? 1.0 : -1.0;
     }
-    int64_t j = (int64_t)floor(ph / M_PI);
+    int64_t j = (int64_t)fl;
     uint64_t h = mix(l->seed ^ mix((uint64_t)j));
     return 2.0 * ((double)(h >> 11) * 0x1.0p-53) - 1.0;
 }

@@ -81,8 +81,15 @@ void motor_currents(const motor_params_t *m, const double x[4], double i[4])
 void motor_derivs(const motor_params_t *m, double t, const double x[4], double omega_mech,
                   double dxdt[4])
 {
-    double u[2], i[4];
+    double u[2];
     motor_voltage(m, t, u);
+    motor_derivs_u(m, u, x, omega_mech, dxdt);
+}
+
+void motor_derivs_u(const motor_params_t *m, const double u[2], const double x[4],
+                    double omega_mech, double dxdt[4])
+{
+    double i[4];
     motor_currents(m, x, i);
     const double wr = m->p * omega_mech; /* electrical rotor speed, rad/s */
     dxdt[0] = u[0] - m->R1 * i[0];

@@ -57,6 +57,11 @@ int motor_check(const motor_params_t *m);
 void motor_derivs(const motor_params_t *m, double t, const double x[4], double omega_mech,
                   double dxdt[4]);
 
+/* The same with the supply voltage space vector u (V, as motor_voltage
+ * gives it) supplied by the caller, e.g. from a phasor it rotates. */
+void motor_derivs_u(const motor_params_t *m, const double u[2], const double x[4],
+                    double omega_mech, double dxdt[4]);
+
 /* Electromagnetic torque on the rotor, N m (eq. 7 in stator-frame terms):
  * T = p (psi_s_alpha i_s_beta - psi_s_beta i_s_alpha). */
 double motor_torque(const motor_params_t *m, const double x[4]);

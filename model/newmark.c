@@ -1,8 +1,8 @@
-/* Newmark average-acceleration integrator with banded LU and a rank-one
- * update for the housing damping (Sherman-Morrison). */
+/* Newmark average-acceleration integrator with a banded Cholesky factor of
+ * the effective matrix and a rank-one update for the housing damping
+ * (Sherman-Morrison). */
 #include "newmark.h"
 
-#include <lapacke.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -16,22 +16,13 @@ struct newmark {
     int n, bw;           /* size, half-bandwidth */
     double *b;           /* rank-one damping direction, NULL if none */
     double h;
-    double *m, *c, *k;   /* banded (general band, row-major (2bw+1) x n diagonals) */
-    double *lu;          /* LAPACK band LU storage, column-major ldab = 3bw+1 */
-    lapack_int *ipiv;
-    double *mlu;         /* band LU of M, for the initial acceleration */
-    lapack_int *mpiv;
+    double *m, *c, *k;   /* band rows: row i holds (i, i-bw .. i+bw), row-major (2bw+1) x n */
+    double *lf;          /* Cholesky factor of the effective matrix A0, lower band rows (bw+1) */
+    double *mf;          /* Cholesky factor of M, for the initial acceleration */
     double *z;           /* A0^-1 b */
-    double *rhs, *tmp;
+    double *rhs, *tmp, *tmp2;
     newmark_stats_t st;
 };
-
-/* element (i, j) of a dense n x n row-major matrix in the diagonal-major
- * band copy: b[(j - i + bw) * n + i] */
-static double *band_at(const newmark_t *nm, double *b, int i, int j)
-{
-    return &b[(size_t)(j - i + nm->bw) * nm->n + i];
-}
 
 static double dot(const double *x, const double *y, int n)
 {
@@ -41,44 +32,87 @@ static double dot(const double *x, const double *y, int n)
     return s;
 }
 
-static void band_mv(const newmark_t *nm, const double *b, const double *x, double *y, double s)
+/* y += A x + B z for band-row matrices A, B (B may be NULL). */
+static void band_mv2(const newmark_t *nm, const double *A, const double *x, const double *B,
+                     const double *z, double *y)
 {
-    const int n = nm->n, bw = nm->bw;
+    const int n = nm->n, bw = nm->bw, w = 2 * bw + 1;
     for (int i = 0; i < n; i++) {
-        double acc = 0.0;
         int j0 = i - bw < 0 ? 0 : i - bw, j1 = i + bw >= n ? n - 1 : i + bw;
-        for (int j = j0; j <= j1; j++)
-            acc += b[(size_t)(j - i + bw) * n + i] * x[j];
-        y[i] += s * acc;
+        const double *a = A + (size_t)i * w + (j0 - i + bw), *bb = B ? B + (size_t)i * w + (j0 - i + bw) : NULL;
+        double acc = 0.0;
+        for (int j = j0; j <= j1; j++, a++)
+            acc += *a * x[j];
+        if (bb)
+            for (int j = j0; j <= j1; j++, bb++)
+                acc += *bb * z[j];
+        y[i] += acc;
     }
 }
 
-/* LAPACK general-band storage (column-major, kl = ku = bw, ldab = 3bw + 1) of
- * a + s b (band copies), then LU. */
-static int band_factor(newmark_t *nm, const double *const mats[3], const double s[3], double *lu,
-                       lapack_int *piv)
+/* Banded Cholesky A = L L^T of sum s_q mats_q (symmetric positive definite),
+ * L in lower band rows: l[i (bw+1) + (j - i + bw)], j in [i-bw, i]; the
+ * diagonal is stored inverted for the solves. */
+static int band_cholesky(newmark_t *nm, const double *const mats[3], const double s[3], double *l)
 {
-    const int n = nm->n, bw = nm->bw, ld = 3 * bw + 1;
-    memset(lu, 0, (size_t)ld * n * sizeof *lu);
-    for (int i = 0; i < n; i++)
-        for (int j = (i - bw < 0 ? 0 : i - bw); j <= (i + bw >= n ? n - 1 : i + bw); j++) {
-            double v = 0.0;
+    const int n = nm->n, bw = nm->bw, w = 2 * bw + 1, lw = bw + 1;
+    nm->st.factorisations++;
+    for (int i = 0; i < n; i++) {
+        for (int j = (i - bw < 0 ? 0 : i - bw); j <= i; j++) {
+            double a = 0.0;
             for (int q = 0; q < 3; q++)
                 if (mats[q])
-                    v += s[q] * mats[q][(size_t)(j - i + bw) * n + i];
-            lu[(size_t)j * ld + (2 * bw + i - j)] = v; /* AB(kl+ku+i-j, j) */
+                    a += s[q] * mats[q][(size_t)i * w + (j - i + bw)];
+            int k0 = i - bw > j - bw ? i - bw : j - bw;
+            for (int k = k0 < 0 ? 0 : k0; k < j; k++)
+                a -= l[(size_t)i * lw + (k - i + bw)] * l[(size_t)j * lw + (k - j + bw)];
+            if (i == j) {
+                if (!(a > 0))
+                    return TD_ELAPACK; /* not positive definite */
+                l[(size_t)i * lw + bw] = 1.0 / sqrt(a);
+            } else {
+                l[(size_t)i * lw + (j - i + bw)] = a * l[(size_t)j * lw + bw];
+            }
         }
-    nm->st.factorisations++;
-    return LAPACKE_dgbtrf(LAPACK_COL_MAJOR, n, n, bw, bw, lu, ld, piv) == 0 ? 0 : TD_ELAPACK;
+    }
+    return 0;
 }
 
-static int band_solve(newmark_t *nm, const double *lu, const lapack_int *piv, double *x)
+/* Turns the Cholesky factor into A = L D L^T with unit L (off-diagonals
+ * scaled by 1 / L_kk), storing D^-1 on the diagonal: the substitutions then
+ * carry one multiply-add per band entry on their dependency chain. */
+static void band_to_ldlt(const newmark_t *nm, double *l)
 {
+    const int n = nm->n, bw = nm->bw, lw = bw + 1;
+    for (int i = 0; i < n; i++)
+        for (int k = i - bw < 0 ? 0 : i - bw; k < i; k++)
+            l[(size_t)i * lw + (k - i + bw)] *= l[(size_t)k * lw + bw];
+    for (int i = 0; i < n; i++)
+        l[(size_t)i * lw + bw] *= l[(size_t)i * lw + bw];
+}
+
+/* x <- A^-1 x with the L D L^T factor l: forward, scale, backward. */
+static void band_solve(newmark_t *nm, const double *l, double *x)
+{
+    const int n = nm->n, bw = nm->bw, lw = bw + 1;
     nm->st.solves++;
-    return LAPACKE_dgbtrs(LAPACK_COL_MAJOR, 'N', nm->n, nm->bw, nm->bw, 1, lu, 3 * nm->bw + 1, piv,
-                          x, nm->n) == 0
-               ? 0
-               : TD_ELAPACK;
+    for (int i = 1; i < n; i++) {
+        const double *row = l + (size_t)i * lw + bw;
+        int kmax = i < bw ? i : bw;
+        double acc = x[i];
+        for (int d = kmax; d >= 1; d--)
+            acc -= row[-d] * x[i - d];
+        x[i] = acc;
+    }
+    for (int i = 0; i < n; i++)
+        x[i] *= l[(size_t)i * lw + bw];
+    for (int i = n - 2; i >= 0; i--) {
+        int kmax = n - 1 - i < bw ? n - 1 - i : bw;
+        double acc = x[i];
+        for (int d = kmax; d >= 1; d--)
+            acc -= l[(size_t)(i + d) * lw + (bw - d)] * x[i + d];
+        x[i] = acc;
+    }
 }
 
 newmark_t *newmark_create(int n, const double *m, const double *c, const double *k, double h,
@@ -97,41 +131,42 @@ newmark_t *newmark_create(int n, const double *m, const double *c, const double 
             if ((m[i * n + j] != 0 || c[i * n + j] != 0 || k[i * n + j] != 0) && abs(i - j) > bw)
                 bw = abs(i - j);
     nm->bw = bw;
-    size_t band = (size_t)(2 * bw + 1) * n, ldab = (size_t)(3 * bw + 1) * n;
+    size_t band = (size_t)(2 * bw + 1) * n, lband = (size_t)(bw + 1) * n;
     nm->m = calloc(band, sizeof(double));
     nm->c = calloc(band, sizeof(double));
     nm->k = calloc(band, sizeof(double));
-    nm->lu = calloc(ldab, sizeof(double));
-    nm->mlu = calloc(ldab, sizeof(double));
-    nm->ipiv = calloc((size_t)n, sizeof(lapack_int));
-    nm->mpiv = calloc((size_t)n, sizeof(lapack_int));
+    nm->lf = calloc(lband, sizeof(double));
+    nm->mf = calloc(lband, sizeof(double));
     nm->z = calloc((size_t)n, sizeof(double));
     nm->rhs = calloc((size_t)n, sizeof(double));
     nm->tmp = calloc((size_t)n, sizeof(double));
+    nm->tmp2 = calloc((size_t)n, sizeof(double));
     if (b && (nm->b = malloc((size_t)n * sizeof(double))) == NULL)
         goto out_destroy;
-    if (!nm->m || !nm->c || !nm->k || !nm->lu || !nm->mlu || !nm->ipiv || !nm->mpiv || !nm->z ||
-        !nm->rhs || !nm->tmp)
+    if (!nm->m || !nm->c || !nm->k || !nm->lf || !nm->mf || !nm->z || !nm->rhs || !nm->tmp ||
+        !nm->tmp2)
         goto out_destroy;
+    const int w = 2 * bw + 1;
     for (int i = 0; i < n; i++)
         for (int j = (i - bw < 0 ? 0 : i - bw); j <= (i + bw >= n ? n - 1 : i + bw); j++) {
-            *band_at(nm, nm->m, i, j) = m[i * n + j];
-            *band_at(nm, nm->c, i, j) = c[i * n + j];
-            *band_at(nm, nm->k, i, j) = k[i * n + j];
+            nm->m[(size_t)i * w + (j - i + bw)] = m[i * n + j];
+            nm->c[(size_t)i * w + (j - i + bw)] = c[i * n + j];
+            nm->k[(size_t)i * w + (j - i + bw)] = k[i * n + j];
         }
     const double *mats[3] = {nm->m, nm->c, nm->k};
     const double s[3] = {1.0 / (BETA * h * h), GAMMA / (BETA * h), 1.0};
-    if (band_factor(nm, mats, s, nm->lu, nm->ipiv))
+    if (band_cholesky(nm, mats, s, nm->lf))
         goto out_destroy;
+    band_to_ldlt(nm, nm->lf);
     const double *mo[3] = {nm->m, NULL, NULL};
     const double so[3] = {1.0, 0.0, 0.0};
-    if (band_factor(nm, mo, so, nm->mlu, nm->mpiv))
+    if (band_cholesky(nm, mo, so, nm->mf))
         goto out_destroy;
+    band_to_ldlt(nm, nm->mf);
     if (b) {
         memcpy(nm->b, b, (size_t)n * sizeof(double));
         memcpy(nm->z, b, (size_t)n * sizeof(double));
-        if (band_solve(nm, nm->lu, nm->ipiv, nm->z))
-            goto out_destroy;
+        band_solve(nm, nm->lf, nm->z);
     }
     return nm;
 out_destroy:
@@ -146,13 +181,12 @@ void newmark_destroy(newmark_t *nm)
     free(nm->m);
     free(nm->c);
     free(nm->k);
-    free(nm->lu);
-    free(nm->mlu);
-    free(nm->ipiv);
-    free(nm->mpiv);
+    free(nm->lf);
+    free(nm->mf);
     free(nm->z);
     free(nm->rhs);
     free(nm->tmp);
+    free(nm->tmp2);
     free(nm->b);
     free(nm);
 }
@@ -160,15 +194,20 @@ void newmark_destroy(newmark_t *nm)
 int newmark_init_accel(newmark_t *nm, const double *f, double c0, const double *u,
                        const double *v, double *a)
 {
-    memcpy(a, f, (size_t)nm->n * sizeof *a);
-    band_mv(nm, nm->c, v, a, -1.0);
-    band_mv(nm, nm->k, u, a, -1.0);
+    const int n = nm->n;
+    for (int i = 0; i < n; i++) {
+        nm->tmp[i] = -v[i];
+        nm->tmp2[i] = -u[i];
+    }
+    memcpy(a, f, (size_t)n * sizeof *a);
+    band_mv2(nm, nm->c, nm->tmp, nm->k, nm->tmp2, a);
     if (nm->b) {
         double bv = c0 * dot(nm->b, v, nm->n);
         for (int i = 0; i < nm->n; i++)
             a[i] -= bv * nm->b[i];
     }
-    return band_solve(nm, nm->mlu, nm->mpiv, a);
+    band_solve(nm, nm->mf, a);
+    return 0;
 }
 
 int newmark_step(newmark_t *nm, const double *f_next, double c0_next, double *u, double *v,
@@ -178,22 +217,19 @@ int newmark_step(newmark_t *nm, const double *f_next, double c0_next, double *u,
     const double h = nm->h, a0 = 1.0 / (BETA * h * h), a1 = 1.0 / (BETA * h),
                  a2 = 1.0 / (2.0 * BETA) - 1.0, b0 = GAMMA / (BETA * h), b1 = GAMMA / BETA - 1.0,
                  b2 = h * (GAMMA / (2.0 * BETA) - 1.0);
-    double *rhs = nm->rhs, *t = nm->tmp;
+    double *rhs = nm->rhs, *tm = nm->tmp2, *t = nm->tmp;
     memcpy(rhs, f_next, (size_t)n * sizeof *rhs);
-    for (int i = 0; i < n; i++)
-        t[i] = a0 * u[i] + a1 * v[i] + a2 * a[i];
-    band_mv(nm, nm->m, t, rhs, 1.0);
-    for (int i = 0; i < n; i++)
+    for (int i = 0; i < n; i++) {
+        tm[i] = a0 * u[i] + a1 * v[i] + a2 * a[i];
         t[i] = b0 * u[i] + b1 * v[i] + b2 * a[i];
-    band_mv(nm, nm->c, t, rhs, 1.0);
+    }
+    band_mv2(nm, nm->m, tm, nm->c, t, rhs);
     if (nm->b) {
         double bt = c0_next * dot(nm->b, t, n);
         for (int i = 0; i < n; i++)
             rhs[i] += bt * nm->b[i];
     }
-    int rc = band_solve(nm, nm->lu, nm->ipiv, rhs);
-    if (rc)
-        return rc;
+    band_solve(nm, nm->lf, rhs);
     if (nm->b && c0_next != 0.0) { /* (A0 + al b b^T)^-1 y = x - al (b.x) z / (1 + al b.z) */
         double al = b0 * c0_next;
         double corr = al * dot(nm->b, rhs, n) / (1.0 + al * dot(nm->b, nm->z, n));

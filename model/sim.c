@@ -15,6 +15,13 @@
 #include "motor.h"
 #include "newmark.h"
 
+/* A sparse view of a dense row: FEM load and output rows touch few nodes. */
+typedef struct {
+    int nnz;
+    int *idx;
+    double *val;
+} sparse_t;
+
 struct sim {
     plant_t plant;
     sim_config_t cfg;
@@ -28,8 +35,12 @@ struct sim {
     double *p_rigid;         /* M q_rigid / (q_rigid^T M q_rigid): drive speed = p_rigid . v */
     double *q, *v, *a;
     double *F, *tmp, *q_old, *v_old;
+    sparse_t sfm, sfl, sb, sin_, sout, spr; /* sparse views of fm, fl, b, r_in, r_out, p_rigid */
     newmark_t *nm;
     double x[4];             /* motor fluxes (motor.h) */
+    double ph[2];            /* supply phasor [cos, sin](2 pi f0 t) */
+    double rot[2];           /* its rotation over half a step */
+    double u_amp;            /* sqrt(3/2) U, V */
     double t;
     double T_el, T_el_prev;  /* electromagnetic torque at t_n, t_n-1 */
     double T_used, Mr_used;  /* torques that entered the last step's equilibrium */
@@ -70,6 +81,39 @@ static double dot(const double *x, const double *y, int n)
     double s = 0.0;
     for (int i = 0; i < n; i++)
         s += x[i] * y[i];
+    return s;
+}
+
+static int sparse_of(const double *d, int n, sparse_t *sp)
+{
+    sp->nnz = 0;
+    if (!d)
+        return 0;
+    for (int i = 0; i < n; i++)
+        sp->nnz += d[i] != 0.0;
+    sp->idx = malloc((size_t)(sp->nnz ? sp->nnz : 1) * sizeof *sp->idx);
+    sp->val = malloc((size_t)(sp->nnz ? sp->nnz : 1) * sizeof *sp->val);
+    if (!sp->idx || !sp->val)
+        return TD_ENOMEM;
+    for (int i = 0, k = 0; i < n; i++)
+        if (d[i] != 0.0) {
+            sp->idx[k] = i;
+            sp->val[k++] = d[i];
+        }
+    return 0;
+}
+
+static void sparse_free(sparse_t *sp)
+{
+    free(sp->idx);
+    free(sp->val);
+}
+
+static double spdot(const sparse_t *sp, const double *x)
+{
+    double s = 0.0;
+    for (int k = 0; k < sp->nnz; k++)
+        s += sp->val[k] * x[sp->idx[k]];
     return s;
 }
 
@@ -224,8 +268,11 @@ out:
 /* Equilibrium load at the current state with the given torques. */
 static void load_vector(sim_t *s, double t_el, double m_r)
 {
-    for (int i = 0; i < s->n; i++)
-        s->F[i] = t_el * s->fm[i] - m_r * s->fl[i];
+    memset(s->F, 0, (size_t)s->n * sizeof *s->F);
+    for (int k = 0; k < s->sfm.nnz; k++)
+        s->F[s->sfm.idx[k]] += t_el * s->sfm.val[k];
+    for (int k = 0; k < s->sfl.nnz; k++)
+        s->F[s->sfl.idx[k]] -= m_r * s->sfl.val[k];
 }
 
 static double retarding(const sim_t *s, double theta_r, double omega_r)
@@ -254,6 +301,12 @@ sim_t *sim_create(const plant_t *p, const sim_config_t *cfg, char *why, size_t w
     s->plant = *p;
     s->cfg = *cfg;
     s->ratio = plant_speed_ratio(p, p->bodies[p->tool].at);
+    s->ph[0] = 1.0; /* switched on at t = 0: u = sqrt(3/2) U [cos, sin](2 pi f0 t) */
+    if (p->has_motor) {
+        s->rot[0] = cos(M_PI * p->motor.f0 * cfg->dt);
+        s->rot[1] = sin(M_PI * p->motor.f0 * cfg->dt);
+        s->u_amp = sqrt(1.5) * p->motor.U;
+    }
     if (p->n_gears > 0) {
         const plant_gear_t *g = &p->gears[0];
         s->c0_scale = g->actuators * g->arm_radius * g->arm_radius;
@@ -283,6 +336,10 @@ sim_t *sim_create(const plant_t *p, const sim_config_t *cfg, char *why, size_t w
     }
     for (int i = 0; i < n; i++)
         s->p_rigid[i] /= jr;
+    if (sparse_of(s->fm, n, &s->sfm) || sparse_of(s->fl, n, &s->sfl) || sparse_of(s->b, n, &s->sb) ||
+        sparse_of(s->r_in, n, &s->sin_) || sparse_of(s->r_out, n, &s->sout) ||
+        sparse_of(s->p_rigid, n, &s->spr))
+        goto out_destroy;
     s->nm = newmark_create(n, s->M, s->C, s->K, cfg->dt, s->b);
     if (!s->nm) {
         why_set(why, why_len, "cannot factorise the effective matrix");
@@ -301,6 +358,8 @@ void sim_destroy(sim_t *s)
     if (!s)
         return;
     newmark_destroy(s->nm);
+    sparse_free(&s->sfm), sparse_free(&s->sfl), sparse_free(&s->sb);
+    sparse_free(&s->sin_), sparse_free(&s->sout), sparse_free(&s->spr);
     free(s->M), free(s->C), free(s->K), free(s->b), free(s->fm), free(s->fl);
     free(s->r_in), free(s->r_out), free(s->q_rigid), free(s->p_rigid);
     free(s->q), free(s->v), free(s->a), free(s->F), free(s->tmp), free(s->q_old), free(s->v_old);
@@ -319,7 +378,7 @@ int sim_set_state(sim_t *s, const double *q, const double *v)
         memcpy(s->q, q, (size_t)s->n * sizeof *q);
     if (v != s->v)
         memcpy(s->v, v, (size_t)s->n * sizeof *v);
-    s->Mr = retarding(s, dot(s->fl, s->q, s->n), dot(s->fl, s->v, s->n));
+    s->Mr = retarding(s, spdot(&s->sfl, s->q), spdot(&s->sfl, s->v));
     s->T_used = s->cfg.motor_on ? s->T_el : 0.0;
     s->Mr_used = s->Mr;
     load_vector(s, s->T_used, s->Mr_used);
@@ -336,21 +395,30 @@ int sim_set_speed(sim_t *s, double motor_rpm)
     return sim_set_state(s, s->q, s->v);
 }
 
-/* RK4 over [t, t + h] with the rotor speed linear from w0 to w1. */
-static void motor_advance(const motor_params_t *m, double t, double h, double w0, double w1,
-                          double x[4])
+/* RK4 over [t, t + h] with the rotor speed linear from w0 to w1; the supply
+ * voltage comes from the phasor, rotated by half steps (no libm call). */
+static void motor_advance(sim_t *s, double h, double w0, double w1)
 {
-    double k1[4], k2[4], k3[4], k4[4], y[4], wm = 0.5 * (w0 + w1);
-    motor_derivs(m, t, x, w0, k1);
+    const motor_params_t *m = &s->plant.motor;
+    double k1[4], k2[4], k3[4], k4[4], y[4], wm = 0.5 * (w0 + w1), *x = s->x;
+    double *ph = s->ph, c = s->rot[0], sn = s->rot[1];
+    double u0[2] = {s->u_amp * ph[0], s->u_amp * ph[1]};
+    double p1[2] = {ph[0] * c - ph[1] * sn, ph[0] * sn + ph[1] * c};
+    double p2[2] = {p1[0] * c - p1[1] * sn, p1[0] * sn + p1[1] * c};
+    double g = 1.5 - 0.5 * (p2[0] * p2[0] + p2[1] * p2[1]); /* keep |phasor| = 1 */
+    ph[0] = g * p2[0];
+    ph[1] = g * p2[1];
+    double uh[2] = {s->u_amp * p1[0], s->u_amp * p1[1]}, u1[2] = {s->u_amp * ph[0], s->u_amp * ph[1]};
+    motor_derivs_u(m, u0, x, w0, k1);
     for (int i = 0; i < 4; i++)
         y[i] = x[i] + 0.5 * h * k1[i];
-    motor_derivs(m, t + 0.5 * h, y, wm, k2);
+    motor_derivs_u(m, uh, y, wm, k2);
     for (int i = 0; i < 4; i++)
         y[i] = x[i] + 0.5 * h * k2[i];
-    motor_derivs(m, t + 0.5 * h, y, wm, k3);
+    motor_derivs_u(m, uh, y, wm, k3);
     for (int i = 0; i < 4; i++)
         y[i] = x[i] + h * k3[i];
-    motor_derivs(m, t + h, y, w1, k4);
+    motor_derivs_u(m, u1, y, w1, k4);
     for (int i = 0; i < 4; i++)
         x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
 }
@@ -373,9 +441,9 @@ int sim_step(sim_t *s, double c_cmd)
     double t_el = s->steps > 0 ? 2.0 * s->T_el - s->T_el_prev : s->T_el;
     if (!s->cfg.motor_on)
         t_el = 0.0;
-    double th = dot(s->fl, s->q, n), wr = dot(s->fl, s->v, n), ar = dot(s->fl, s->a, n);
+    double th = spdot(&s->sfl, s->q), wr = spdot(&s->sfl, s->v), ar = spdot(&s->sfl, s->a);
     double m_r = retarding(s, th + h * wr + 0.5 * h * h * ar, wr + h * ar);
-    double wm0 = dot(s->fm, s->v, n);
+    double wm0 = spdot(&s->sfm, s->v);
     if (s->cfg.track_energy) {
         memcpy(s->q_old, s->q, (size_t)n * sizeof(double));
         memcpy(s->v_old, s->v, (size_t)n * sizeof(double));
@@ -385,15 +453,15 @@ int sim_step(sim_t *s, double c_cmd)
     int rc = newmark_step(s->nm, s->F, c0_of(s), s->q, s->v, s->a);
     if (rc)
         return rc;
-    double wm1 = dot(s->fm, s->v, n);
+    double wm1 = spdot(&s->sfm, s->v);
     if (s->cfg.motor_on)
-        motor_advance(&p->motor, s->t, h, wm0, wm1, s->x);
+        motor_advance(s, h, wm0, wm1);
     s->t += h;
     s->T_used = t_el;
     s->Mr_used = m_r;
     s->T_el_prev = s->T_el;
     s->T_el = s->cfg.motor_on ? motor_torque(&p->motor, s->x) : 0.0;
-    s->Mr = retarding(s, dot(s->fl, s->q, n), dot(s->fl, s->v, n));
+    s->Mr = retarding(s, spdot(&s->sfl, s->q), spdot(&s->sfl, s->v));
     s->steps++;
     if (!isfinite(s->T_el) || !isfinite(wm1))
         return TD_ERANGE;
@@ -425,20 +493,19 @@ int sim_step(sim_t *s, double c_cmd)
 
 void sim_frame(const sim_t *s, sim_frame_t *f)
 {
-    const int n = s->n;
     const plant_t *p = &s->plant;
     memset(f, 0, sizeof *f);
     f->t = s->t;
-    f->motor_speed_rpm = dot(s->fm, s->v, n) * 30.0 / M_PI;
-    f->tool_speed_rpm = dot(s->fl, s->v, n) * 30.0 / M_PI;
-    f->drive_speed_rpm = dot(s->p_rigid, s->v, n) * 30.0 / M_PI;
+    f->motor_speed_rpm = spdot(&s->sfm, s->v) * 30.0 / M_PI;
+    f->tool_speed_rpm = spdot(&s->sfl, s->v) * 30.0 / M_PI;
+    f->drive_speed_rpm = spdot(&s->spr, s->v) * 30.0 / M_PI;
     f->motor_torque_Nm = s->T_el;
     f->load_torque_Nm = s->Mr;
-    f->shaft_in_torque_Nm = dot(s->r_in, s->q, n) + s->tau_in * dot(s->r_in, s->v, n);
-    f->shaft_out_torque_Nm = dot(s->r_out, s->q, n) + s->tau_out * dot(s->r_out, s->v, n);
+    f->shaft_in_torque_Nm = spdot(&s->sin_, s->q) + s->tau_in * spdot(&s->sin_, s->v);
+    f->shaft_out_torque_Nm = spdot(&s->sout, s->q) + s->tau_out * spdot(&s->sout, s->v);
     if (s->b) {
-        f->housing_angle_rad = dot(s->b, s->q, n);
-        f->housing_rate_rads = dot(s->b, s->v, n);
+        f->housing_angle_rad = spdot(&s->sb, s->q);
+        f->housing_rate_rads = spdot(&s->sb, s->v);
         f->housing_torque_Nm = s->K0 * f->housing_angle_rad + c0_of(s) * f->housing_rate_rads;
     }
     f->damping_Nspm = p->n_gears > 0 ? s->c : 0.0;
