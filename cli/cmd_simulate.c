@@ -152,9 +152,21 @@ int cmd_simulate(int argc, char **argv)
         return 1;
     }
     long steps = lround(duration / cfg.dt);
+    if (steps < 1) {
+        fprintf(stderr, "torsion simulate: --duration: must be at least one step (dt = %g s), got %g\n",
+                cfg.dt, duration);
+        sim_destroy(s);
+        if (out)
+            fclose(f);
+        return 2;
+    }
     long every = lround(1.0 / (rate * cfg.dt));
     if (every < 1)
         every = 1;
+    if (fabs(every * cfg.dt * rate - 1.0) > 1e-9)
+        fprintf(stderr, "torsion simulate: --rate %g Hz is not a whole number of steps: writing every "
+                        "%ld steps (%g Hz)\n",
+                rate, every, 1.0 / (every * cfg.dt));
     fputs(columns, f);
     sim_frame_t fr;
     sim_frame(s, &fr);

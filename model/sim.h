@@ -5,10 +5,12 @@
  * tool, and the MR actuators' first-order lag on the housing.
  *
  * Coupling: staggered step-by-step extrapolation, as in the paper. Over a
- * step t_n -> t_n+1 the motor and load torques are extrapolated linearly
- * from the last two steps, the mechanics take one Newmark step, and the motor
- * fluxes are integrated with the rotor speed interpolated between the old and
- * the new value; the new electromagnetic torque then enters the next step.
+ * step t_n -> t_n+1 the electromagnetic torque is extrapolated linearly from
+ * the last two steps and the retarding torque is evaluated at the tool state
+ * predicted by a Taylor step (angle, speed, acceleration at t_n); the
+ * mechanics take one Newmark step; the motor fluxes are integrated by RK4
+ * with the rotor speed interpolated between the old and the new value; the
+ * new electromagnetic torque then enters the next step.
  *
  * Both models are reduced to the same plain data: M q'' + (C + C0 b b^T) q'
  * + K q = T_el f_m - M_r f_l, with output rows for the measured channels. */
@@ -35,7 +37,7 @@ typedef struct {
     bool track_energy;       /* accumulate work and dissipation (costs a dense product) */
 } sim_config_t;
 
-/* Defaults: hybrid, plant's housing, dt = 5e-4 s (docs/model.md convergence
+/* Defaults: hybrid, plant's housing, dt = 5e-4 s (docs/simulation.md convergence
  * study), modes up to 1000 Hz, paper load (k = 1, a = 1), everything on. */
 void sim_config_default(sim_config_t *c);
 

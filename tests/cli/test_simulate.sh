@@ -83,6 +83,8 @@ csv "$tmp/out" 'len(rows) == 151' 'rows[-1]["motor_speed_rpm"] > 1300' && ok || 
 expect 2 "--model: expected hybrid or fem, got 'x'" "$T" simulate --model x
 expect 2 "--housing: expected rigid or elastic" "$T" simulate --housing x
 expect 2 "--k: must be in" "$T" simulate --k 0
+expect 2 "--duration: must be at least one step" "$T" simulate --duration 0.001 --dt 0.01
+expect 0 "not a whole number of steps" "$T" simulate --duration 0.01 --rate 300
 expect 2 "--k: must be in" "$T" simulate --k -1
 expect 2 "--a: must be in" "$T" simulate --a -1
 expect 2 "--dt: must be in" "$T" simulate --dt 0
