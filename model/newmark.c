@@ -21,6 +21,7 @@ struct newmark {
     double *mf;          /* Cholesky factor of M, for the initial acceleration */
     double *z;           /* A0^-1 b */
     double *rhs, *tmp, *tmp2;
+    double *ku;          /* K u, updated by increments (see newmark_step) */
     newmark_stats_t st;
 };
 
@@ -141,10 +142,11 @@ newmark_t *newmark_create(int n, const double *m, const double *c, const double 
     nm->rhs = calloc((size_t)n, sizeof(double));
     nm->tmp = calloc((size_t)n, sizeof(double));
     nm->tmp2 = calloc((size_t)n, sizeof(double));
+    nm->ku = calloc((size_t)n, sizeof(double));
     if (b && (nm->b = malloc((size_t)n * sizeof(double))) == NULL)
         goto out_destroy;
     if (!nm->m || !nm->c || !nm->k || !nm->lf || !nm->mf || !nm->z || !nm->rhs || !nm->tmp ||
-        !nm->tmp2)
+        !nm->tmp2 || !nm->ku)
         goto out_destroy;
     const int w = 2 * bw + 1;
     for (int i = 0; i < n; i++)
@@ -187,20 +189,27 @@ void newmark_destroy(newmark_t *nm)
     free(nm->rhs);
     free(nm->tmp);
     free(nm->tmp2);
+    free(nm->ku);
     free(nm->b);
     free(nm);
+}
+
+void newmark_set_displacement(newmark_t *nm, const double *u)
+{
+    memset(nm->ku, 0, (size_t)nm->n * sizeof *nm->ku);
+    band_mv2(nm, nm->k, u, NULL, NULL, nm->ku);
 }
 
 int newmark_init_accel(newmark_t *nm, const double *f, double c0, const double *u,
                        const double *v, double *a)
 {
     const int n = nm->n;
+    newmark_set_displacement(nm, u);
     for (int i = 0; i < n; i++) {
         nm->tmp[i] = -v[i];
-        nm->tmp2[i] = -u[i];
+        a[i] = f[i] - nm->ku[i];
     }
-    memcpy(a, f, (size_t)n * sizeof *a);
-    band_mv2(nm, nm->c, nm->tmp, nm->k, nm->tmp2, a);
+    band_mv2(nm, nm->c, nm->tmp, NULL, NULL, a);
     if (nm->b) {
         double bv = c0 * dot(nm->b, v, nm->n);
         for (int i = 0; i < nm->n; i++)
@@ -210,6 +219,10 @@ int newmark_init_accel(newmark_t *nm, const double *f, double c0, const double *
     return 0;
 }
 
+/* Incremental form: (a0 M + b0 C + K) du = f - K u + M t1 + C t2, with
+ * t1 = a1 v + a2 a, t2 = b1 v + b2 a; K u is carried along by increments, so
+ * a drive that has turned through thousands of radians loses no digits to
+ * its rigid-body angle (the absolute form subtracts a0 u_n from a0 u_n+1). */
 int newmark_step(newmark_t *nm, const double *f_next, double c0_next, double *u, double *v,
                  double *a)
 {
@@ -217,30 +230,31 @@ int newmark_step(newmark_t *nm, const double *f_next, double c0_next, double *u,
     const double h = nm->h, a0 = 1.0 / (BETA * h * h), a1 = 1.0 / (BETA * h),
                  a2 = 1.0 / (2.0 * BETA) - 1.0, b0 = GAMMA / (BETA * h), b1 = GAMMA / BETA - 1.0,
                  b2 = h * (GAMMA / (2.0 * BETA) - 1.0);
-    double *rhs = nm->rhs, *tm = nm->tmp2, *t = nm->tmp;
-    memcpy(rhs, f_next, (size_t)n * sizeof *rhs);
+    double *du = nm->rhs, *t1 = nm->tmp2, *t2 = nm->tmp;
     for (int i = 0; i < n; i++) {
-        tm[i] = a0 * u[i] + a1 * v[i] + a2 * a[i];
-        t[i] = b0 * u[i] + b1 * v[i] + b2 * a[i];
+        du[i] = f_next[i] - nm->ku[i];
+        t1[i] = a1 * v[i] + a2 * a[i];
+        t2[i] = b1 * v[i] + b2 * a[i];
     }
-    band_mv2(nm, nm->m, tm, nm->c, t, rhs);
+    band_mv2(nm, nm->m, t1, nm->c, t2, du);
     if (nm->b) {
-        double bt = c0_next * dot(nm->b, t, n);
+        double bt = c0_next * dot(nm->b, t2, n);
         for (int i = 0; i < n; i++)
-            rhs[i] += bt * nm->b[i];
+            du[i] += bt * nm->b[i];
     }
-    band_solve(nm, nm->lf, rhs);
+    band_solve(nm, nm->lf, du);
     if (nm->b && c0_next != 0.0) { /* (A0 + al b b^T)^-1 y = x - al (b.x) z / (1 + al b.z) */
         double al = b0 * c0_next;
-        double corr = al * dot(nm->b, rhs, n) / (1.0 + al * dot(nm->b, nm->z, n));
+        double corr = al * dot(nm->b, du, n) / (1.0 + al * dot(nm->b, nm->z, n));
         for (int i = 0; i < n; i++)
-            rhs[i] -= corr * nm->z[i];
+            du[i] -= corr * nm->z[i];
     }
+    band_mv2(nm, nm->k, du, NULL, NULL, nm->ku);
     for (int i = 0; i < n; i++) {
-        double an = a0 * (rhs[i] - u[i]) - a1 * v[i] - a2 * a[i];
+        double an = a0 * du[i] - t1[i];
         v[i] += h * ((1.0 - GAMMA) * a[i] + GAMMA * an);
         a[i] = an;
-        u[i] = rhs[i];
+        u[i] += du[i];
     }
     nm->st.steps++;
     return 0;

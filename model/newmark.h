@@ -32,8 +32,15 @@ void newmark_destroy(newmark_t *nm);
 int newmark_init_accel(newmark_t *nm, const double *f, double c0, const double *u,
                        const double *v, double *a);
 
+/* Tells the integrator that u was changed outside newmark_step (recomputes
+ * the K u it carries); a and v are taken as they are. */
+void newmark_set_displacement(newmark_t *nm, const double *u);
+
 /* Advances (u, v, a) in place by one step h with the load f and the damping
- * c0 (N m s/rad) at the end of the step. Allocates nothing, no I/O. */
+ * c0 (N m s/rad) at the end of the step. u must be what the last
+ * newmark_init_accel, newmark_set_displacement or newmark_step saw (K u is
+ * carried internally).
+ * Allocates nothing, no I/O. */
 int newmark_step(newmark_t *nm, const double *f_next, double c0_next, double *u, double *v,
                  double *a);
 

@@ -92,6 +92,7 @@ static void test_rank_one_matches_refactorisation(void **state)
         cfull[d * n + d] += c0s[seg];
         newmark_t *ref = newmark_create(n, fem_mass(f), cfull, fem_stiffness(f), h, NULL);
         assert_non_null(ref);
+        newmark_set_displacement(ref, u2);
         for (int s = 0; s < 200; s++) {
             assert_int_equal(newmark_step(nm, F, c0s[seg], u, v, a), 0);
             assert_int_equal(newmark_step(ref, F, 0, u2, v2, a2), 0);
@@ -179,6 +180,25 @@ static void test_rank_one_general_direction(void **state)
     newmark_destroy(ref);
 }
 
+/* A free mass turning at constant speed through 10^4 rad, with a small
+ * oscillator beside it: the incremental form keeps the energy of both to
+ * round-off (the absolute form loses digits to the growing angle). */
+static void test_large_rotation(void **state)
+{
+    (void)state;
+    double m[4] = {0.78, 0, 0, 0.24}, c[4] = {0}, k[4] = {0, 0, 0, 0.24 * 800.0};
+    newmark_t *nm = newmark_create(2, m, c, k, 5e-4, NULL);
+    double u[2] = {0, 0}, v[2] = {150.0, 5.0}, a[2], f[2] = {0, 0};
+    newmark_init_accel(nm, f, 0, u, v, a);
+    double e0 = 0.5 * 0.24 * 25.0;
+    for (int s = 0; s < 80000; s++)
+        newmark_step(nm, f, 0, u, v, a);
+    assert_true(u[0] > 5000);
+    assert_true(fabs((0.5 * 0.24 * v[1] * v[1] + 0.5 * k[3] * u[1] * u[1]) / e0 - 1) < 1e-9);
+    assert_true(fabs(v[0] / 150.0 - 1) < 1e-9);
+    newmark_destroy(nm);
+}
+
 static void test_bad_arguments(void **state)
 {
     (void)state;
@@ -196,6 +216,7 @@ int main(void)
         cmocka_unit_test(test_rank_one_matches_refactorisation),
         cmocka_unit_test(test_energy_conservation),
         cmocka_unit_test(test_rank_one_general_direction),
+        cmocka_unit_test(test_large_rotation),
         cmocka_unit_test(test_bad_arguments),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

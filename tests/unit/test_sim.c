@@ -166,7 +166,7 @@ static void test_energy_conservation(void **state)
     c.motor_on = c.load_on = c.voigt_on = false;
     for (int m = 0; m < 2; m++) {
         c.model = m ? SIM_FEM : SIM_HYBRID;
-        double duration = m ? 1.0 : 10.0; /* FEM: 2000 steps of 215 rods is enough */
+        double duration = 10.0;
         sim_t *s = make(&p, &c);
         int n = sim_n_dof(s);
         assert_int_equal(sim_set_speed(s, 1465.0), 0);
