@@ -10,7 +10,7 @@ CFLAGS  += -std=c17 $(WARN) -D_XOPEN_SOURCE=700 -MMD -MP -I. -I$(BUILD)/gen
 LDLIBS  := -llapacke -llapack -lblas -lcjson -lm
 SANFLAGS := -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
 
-LIB_SRC  := $(wildcard model/*.c)
+LIB_SRC  := $(wildcard model/*.c control/*.c)
 GEN_SRC  := $(BUILD)/gen/plant_reference_json.c
 CLI_SRC  := $(wildcard cli/*.c)
 TEST_SRC := $(wildcard tests/unit/test_*.c)
@@ -89,7 +89,7 @@ calibrate: $(BUILD)/torsion
 	$(BUILD)/torsion calibrate --plant plants/pulverizer.json --write plants/pulverizer.json
 
 format:
-	clang-format -i $(LIB_SRC) $(CLI_SRC) $(TEST_SRC) $(BENCH_SRC) model/*.h
+	clang-format -i $(LIB_SRC) $(CLI_SRC) $(TEST_SRC) $(BENCH_SRC) model/*.h $(wildcard control/*.h)
 
 clean:
 	rm -rf $(BUILD)

@@ -11,6 +11,7 @@
 #include "model/err.h"
 #include "model/fem.h"
 #include "model/hybrid.h"
+#include "model/linear.h"
 
 static const char *eigen_help =
     "usage: torsion eigen [--plant FILE] [--model hybrid|fem] [--housing rigid|elastic]\n"
@@ -21,7 +22,12 @@ static const char *eigen_help =
     "  --fmax HZ        highest frequency reported (default 200)\n"
     "  --mesh M         FEM element length in m (default: the plant's mesh_size)\n"
     "  --json           print one JSON object instead of the table\n"
-    "  --shapes FILE    write mode shapes (abscissa in m, one column per mode) as CSV\n";
+    "  --shapes FILE    write mode shapes (abscissa in m, one column per mode) as CSV\n"
+    "  --operating nominal   linearise the full electromechanical model (motor\n"
+    "                   fluxes, load, housing damping) at the nominal operating point\n"
+    "                   and print the coupled modes with damping ratio and housing\n"
+    "                   participation\n"
+    "  --damping-c C    with --operating: per-actuator damping, N s/m (default c_min)\n";
 
 /* Writes one CSV row: x, kind, then each mode's value. */
 static void shape_row(FILE *f, double x, const char *kind, const double *v, int n)
@@ -100,11 +106,84 @@ static void print_json(const char *model, const char *housing, const plant_t *p,
     cJSON_Delete(o);
 }
 
+/* --operating nominal: the linearised electromechanical modes. */
+static int operating(const arg_opt_t *opts, const plant_t *p, const char *model,
+                     const char *housing, chain_housing_t hs, double fmax)
+{
+    if (strcmp(args_get(opts, "operating"), "nominal") != 0) {
+        fprintf(stderr, "torsion eigen: --operating: expected nominal, got '%s'\n",
+                args_get(opts, "operating"));
+        return 2;
+    }
+    if (args_get(opts, "shapes")) {
+        fprintf(stderr, "torsion eigen: --shapes does not apply to --operating\n");
+        return 2;
+    }
+    double c = p->n_gears > 0 ? p->gears[0].c_min : 0.0;
+    if (args_get(opts, "damping-c")) {
+        if (args_double("eigen", "damping-c", args_get(opts, "damping-c"), &c))
+            return 2;
+        if (p->n_gears == 0 || c < p->gears[0].c_min || c > p->gears[0].c_max) {
+            fprintf(stderr, "torsion eigen: --damping-c: must be in [c_min, c_max] = [%g, %g], got %g\n",
+                    p->n_gears ? p->gears[0].c_min : 0.0, p->n_gears ? p->gears[0].c_max : 0.0, c);
+            return 2;
+        }
+    }
+    sim_config_t cfg;
+    sim_config_default(&cfg);
+    cfg.model = model[0] == 'h' ? SIM_HYBRID : SIM_FEM;
+    cfg.housing = hs;
+    static lin_result_t r; /* about 20 kB: not on the stack */
+    char why[256] = "";
+    int rc = lin_operating_modes(p, &cfg, c, fmax, &r, why, sizeof why);
+    if (rc) {
+        fprintf(stderr, "torsion eigen: %s\n", why);
+        return rc == TD_EINVAL ? 2 : 1;
+    }
+    if (args_get(opts, "json")) {
+        cJSON *o = cJSON_CreateObject();
+        cJSON_AddStringToObject(o, "model", model);
+        cJSON_AddStringToObject(o, "housing", housing);
+        cJSON_AddStringToObject(o, "operating", "nominal");
+        cJSON_AddNumberToObject(o, "damping_Nspm", c);
+        cJSON_AddNumberToObject(o, "speed_rpm", r.speed_rpm);
+        cJSON_AddNumberToObject(o, "slip", r.slip);
+        cJSON_AddNumberToObject(o, "torque_Nm", r.torque_Nm);
+        cJSON_AddNumberToObject(o, "states", r.n_states);
+        cJSON *arr = cJSON_AddArrayToObject(o, "modes");
+        for (int k = 0; k < r.n_modes; k++) {
+            cJSON *md = cJSON_CreateObject();
+            cJSON_AddNumberToObject(md, "frequency_hz", r.modes[k].freq_hz);
+            cJSON_AddNumberToObject(md, "damping_ratio", r.modes[k].damping_ratio);
+            cJSON_AddNumberToObject(md, "real_per_s", r.modes[k].re);
+            cJSON_AddNumberToObject(md, "housing_participation", r.modes[k].housing);
+            cJSON_AddNumberToObject(md, "electrical_share", r.modes[k].electrical);
+            cJSON_AddItemToArray(arr, md);
+        }
+        char *js = cJSON_Print(o);
+        if (js)
+            puts(js);
+        free(js);
+        cJSON_Delete(o);
+        return 0;
+    }
+    printf("%s model, %s housing, linearised at %.2f rpm (slip %.4f, %.2f N m), c = %g N s/m, "
+           "%d states\n",
+           model, housing, r.speed_rpm, r.slip, r.torque_Nm, c, r.n_states);
+    printf("%4s %14s %14s %10s %11s %10s\n", "mode", "frequency_Hz", "damping_ratio", "housing",
+           "Re_1/s", "electric");
+    for (int k = 0; k < r.n_modes; k++)
+        printf("%4d %14.3f %14.4f %10.4f %11.2f %10.3f\n", k + 1, r.modes[k].freq_hz,
+               r.modes[k].damping_ratio, r.modes[k].housing, r.modes[k].re, r.modes[k].electrical);
+    return 0;
+}
+
 int cmd_eigen(int argc, char **argv)
 {
     arg_opt_t opts[] = {{"plant", true, NULL}, {"model", true, NULL},  {"housing", true, NULL},
                         {"fmax", true, NULL},  {"mesh", true, NULL},   {"json", false, NULL},
-                        {"shapes", true, NULL}, {"help", false, NULL}, {NULL, false, NULL}};
+                        {"shapes", true, NULL}, {"help", false, NULL}, {"operating", true, NULL},
+                        {"damping-c", true, NULL}, {NULL, false, NULL}};
     if (args_parse("eigen", argc, argv, opts))
         return 2;
     if (args_get(opts, "help")) {
@@ -136,6 +215,12 @@ int cmd_eigen(int argc, char **argv)
     plant_t p;
     if (cli_load_plant("eigen", args_get(opts, "plant"), &p))
         return 2;
+    if (args_get(opts, "operating"))
+        return operating(opts, &p, model, housing, hs, fmax);
+    if (args_get(opts, "damping-c")) {
+        fprintf(stderr, "torsion eigen: --damping-c needs --operating nominal\n");
+        return 2;
+    }
 
     const char *why = NULL;
     hybrid_t *h = NULL;

@@ -367,6 +367,20 @@ void sim_destroy(sim_t *s)
 }
 
 int sim_n_dof(const sim_t *s) { return s->n; }
+
+void sim_system(const sim_t *s, sim_system_t *sys)
+{
+    sys->n = s->n;
+    sys->M = s->M;
+    sys->C = s->C;
+    sys->K = s->K;
+    sys->b = s->b;
+    sys->fm = s->fm;
+    sys->fl = s->fl;
+    sys->r_in = s->r_in;
+    sys->r_out = s->r_out;
+    sys->c0 = s->b ? s->c0_scale * s->c : 0.0;
+}
 double sim_tool_ratio(const sim_t *s) { return s->ratio; }
 long sim_steps(const sim_t *s) { return s->steps; }
 

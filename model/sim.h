@@ -98,6 +98,17 @@ void sim_get_state(const sim_t *s, double *q, double *v);
 /* Rigid-body state: every section at angle 0 and motor speed rpm. */
 int sim_set_speed(sim_t *s, double motor_rpm);
 
+/* The mechanical system as plain data (borrowed; valid while s lives):
+ * M q'' + (C + c0 b b^T) q' + K q = T_el fm - M_r fl, dense n x n row-major;
+ * b is NULL for a rigid housing. c0 is the current C0 = n c R^2. */
+typedef struct {
+    int n;
+    const double *M, *C, *K, *b, *fm, *fl;
+    const double *r_in, *r_out; /* shaft torque rows (torque = r.q + tau r.v) */
+    double c0;                  /* N m s/rad */
+} sim_system_t;
+void sim_system(const sim_t *s, sim_system_t *sys);
+
 /* Speed ratio tool / motor in rigid motion (1 / kappa). */
 double sim_tool_ratio(const sim_t *s);
 long sim_steps(const sim_t *s);

@@ -81,5 +81,21 @@ expect 2 "--f2: must be > 0" "$T" calibrate --f2 0
 expect 0 "" "$T" eigen --help
 expect 1 "cannot write" "$T" eigen --shapes /nonexistent/dir/x.csv
 
+# --operating nominal: the linearised electromechanical modes
+expect 0 "" "$T" eigen --operating nominal --json
+python3 - "$tmp/out" <<'PY' && ok || bad "eigen --operating --json contract"
+import json, sys
+o = json.load(open(sys.argv[1]))
+assert o["operating"] == "nominal" and abs(o["speed_rpm"] - 1465) < 1
+m = [x for x in o["modes"] if x["frequency_hz"] > 0]
+assert all("damping_ratio" in x and "housing_participation" in x for x in o["modes"])
+assert 1.0 < m[0]["frequency_hz"] < 4.883 and 0.05 < m[0]["damping_ratio"] < 0.5, m[0]
+PY
+expect 0 "" "$T" eigen --operating nominal --damping-c 1125
+grep -q "c = 1125 N s/m" "$tmp/out" && ok || bad "eigen --operating header"
+expect 2 "--operating: expected nominal" "$T" eigen --operating idle
+expect 2 "--damping-c: must be in [c_min, c_max]" "$T" eigen --operating nominal --damping-c 1e6
+expect 2 "--damping-c needs --operating" "$T" eigen --damping-c 100
+
 echo "$pass passed, $fail failed"
 [ "$fail" -eq 0 ]
