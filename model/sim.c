@@ -3,6 +3,7 @@
  * extrapolation between them (paper section 3, last paragraph). */
 #include "sim.h"
 
+#include <lapacke.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -31,6 +32,9 @@ struct sim {
     double *fm, *fl;         /* motor (distributed, unit total) and tool load vectors */
     double *r_in, *r_out;    /* shaft torque rows: torque = r.q + tau r.v */
     double tau_in, tau_out;
+    double rho_in[3], rho_out[3]; /* static correction of the shaft torques for the modes the
+                                   * hybrid model leaves out, per unit motor torque, retarding
+                                   * torque and housing torque (0 for FEM) */
     double *q_rigid;         /* rigid-body motion at unit motor speed */
     double *p_rigid;         /* M q_rigid / (q_rigid^T M q_rigid): drive speed = p_rigid . v */
     double *q, *v, *a;
@@ -194,6 +198,93 @@ static int build_fem(sim_t *s, char *why, size_t wl)
     return 0;
 }
 
+/* Static correction (mode-acceleration idea) of the hybrid model's shaft
+ * torques: the modes above mode_fmax respond quasi-statically to the loads,
+ * and a torque-meter reading converges slowly in the modes (a large housing
+ * damping torque, in particular, twists the shafts through many of them).
+ * The exact quasi-static torque per unit load comes from the continuous
+ * model's static stiffness C(0) with inertia relief; the truncated modal sum
+ * is subtracted; the difference rho is added to every reading. */
+static int static_correction(sim_t *s, hybrid_t *h, const modes_t *m)
+{
+    const chain_t *ch = hybrid_chain(h);
+    const plant_t *p = &ch->plant;
+    const int nr = ch->n_red, n = s->n;
+    size_t nn = (size_t)nr * nr;
+    double *Ks = malloc(nn * sizeof *Ks), *A = malloc(nn * sizeof *A);
+    double *qr = calloc((size_t)nr, sizeof *qr), *mv = calloc((size_t)nr, sizeof *mv);
+    double *f = calloc((size_t)nr, sizeof *f), *uf = calloc((size_t)ch->n_full, sizeof *uf);
+    lapack_int *piv = malloc((size_t)nr * sizeof *piv);
+    int rc = TD_ENOMEM;
+    if (!Ks || !A || !qr || !mv || !f || !uf || !piv)
+        goto out;
+    hybrid_char_matrix(h, 0.0, Ks);
+    /* rigid-body motion (mode 0) in reduced coordinates, and its inertia forces */
+    for (int i = 0; i < ch->n_full; i++) {
+        const chain_node_t *nd = &ch->nodes[i];
+        if (nd->red[0] >= 0 && nd->red[1] < 0 && nd->coef[0] == 1.0)
+            qr[nd->red[0]] = m->u_full[i];
+    }
+    memset(A, 0, nn * sizeof *A);
+    chain_add_lumped(ch, A, NULL);
+    for (int e = 0; e < ch->n_members; e++) { /* uniform inertia load: half to each end */
+        const chain_member_t *mb = &ch->members[e];
+        if (!mb->spring) {
+            chain_scatter1(ch, mb->a, 0.5 * mb->rhoj * mb->len, A);
+            chain_scatter1(ch, mb->b, 0.5 * mb->rhoj * mb->len, A);
+        }
+    }
+    for (int i = 0; i < nr; i++)
+        mv[i] = dot(A + (size_t)i * nr, qr, nr);
+    double jr = dot(qr, mv, nr), mm = dot(mv, mv, nr), tr = 0.0;
+    for (int i = 0; i < nr; i++)
+        tr += Ks[(size_t)i * nr + i];
+    /* Ks + (tr / n) mv mv^T / |mv|^2: regular, and equal to Ks on loads orthogonal to qr */
+    for (int i = 0; i < nr; i++)
+        for (int j = 0; j < nr; j++)
+            A[(size_t)i * nr + j] = Ks[(size_t)i * nr + j] + tr / nr * mv[i] * mv[j] / mm;
+    rc = TD_ELAPACK;
+    if (LAPACKE_dgetrf(LAPACK_ROW_MAJOR, nr, nr, A, nr, piv) != 0)
+        goto out;
+    double lr = rotor_length(p);
+    const int tms[2] = {p->tm_input, p->tm_output};
+    for (int load = 0; load < 3; load++) {
+        memset(f, 0, (size_t)nr * sizeof *f);
+        const double *modal = load == 0 ? s->fm : (load == 1 ? s->fl : s->b);
+        if (load == 2 && !s->b)
+            continue;
+        if (load == 0) {
+            for (int e = 0; e < ch->n_members; e++)
+                if (!ch->members[e].spring && p->elements[ch->members[e].elem].motor) {
+                    row_add_node(ch, ch->members[e].a, 0.5 * ch->members[e].len / lr, f);
+                    row_add_node(ch, ch->members[e].b, 0.5 * ch->members[e].len / lr, f);
+                }
+        } else if (load == 1) {
+            row_add_node(ch, ch->junction_left[p->bodies[p->tool].at], 1.0, f);
+        } else {
+            f[ch->housing_red[0]] = 1.0;
+        }
+        double a = dot(qr, f, nr) / jr; /* rigid-body acceleration: inertia relief */
+        for (int i = 0; i < nr; i++)
+            f[i] -= a * mv[i];
+        if (LAPACKE_dgetrs(LAPACK_ROW_MAJOR, 'N', nr, 1, A, nr, piv, f, 1) != 0)
+            goto out;
+        chain_expand(ch, f, uf);
+        for (int t = 0; t < 2; t++) {
+            const chain_member_t *mb = &ch->members[tms[t]];
+            double exact = -mb->gj * (uf[mb->b] - uf[mb->a]) / mb->len, trunc = 0.0;
+            const double *row = t ? s->r_out : s->r_in;
+            for (int k = 1; k < n; k++)
+                trunc += row[k] * modal[k] / s->K[(size_t)k * n + k];
+            (t ? s->rho_out : s->rho_in)[load] = exact - trunc;
+        }
+    }
+    rc = 0;
+out:
+    free(Ks), free(A), free(qr), free(mv), free(f), free(uf), free(piv);
+    return rc;
+}
+
 /* Hybrid: coupled modal equations (4) on the modes below mode_fmax. */
 static int build_hybrid(sim_t *s, char *why, size_t wl)
 {
@@ -259,6 +350,8 @@ static int build_hybrid(sim_t *s, char *why, size_t wl)
     s->tau_in = s->cfg.voigt_on ? p->elements[p->tm_input].tau : 0.0;
     s->tau_out = s->cfg.voigt_on ? p->elements[p->tm_output].tau : 0.0;
     s->q_rigid[0] = 1.0 / s->fm[0]; /* mode 0 is the rigid-body mode */
+    if ((rc = static_correction(s, h, &m)) != 0)
+        why_set(why, wl, "static correction: %s", td_strerror(rc));
 out:
     modes_free(&m);
     hybrid_destroy(h);
@@ -515,8 +608,14 @@ void sim_frame(const sim_t *s, sim_frame_t *f)
     f->drive_speed_rpm = spdot(&s->spr, s->v) * 30.0 / M_PI;
     f->motor_torque_Nm = s->T_el;
     f->load_torque_Nm = s->Mr;
+    double rate = s->b ? spdot(&s->sb, s->v) : 0.0;
+    const double load[3] = {s->T_el, -s->Mr, -c0_of(s) * rate}; /* as they act on the shafts */
     f->shaft_in_torque_Nm = spdot(&s->sin_, s->q) + s->tau_in * spdot(&s->sin_, s->v);
     f->shaft_out_torque_Nm = spdot(&s->sout, s->q) + s->tau_out * spdot(&s->sout, s->v);
+    for (int i = 0; i < 3; i++) {
+        f->shaft_in_torque_Nm += s->rho_in[i] * load[i];
+        f->shaft_out_torque_Nm += s->rho_out[i] * load[i];
+    }
     if (s->b) {
         f->housing_angle_rad = spdot(&s->sb, s->q);
         f->housing_rate_rads = spdot(&s->sb, s->v);

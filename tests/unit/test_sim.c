@@ -156,6 +156,29 @@ static void test_fem_matches_hybrid(void **state)
     assert_true(fabs(r[1].t95 - r[0].t95) < 0.01);
 }
 
+/* With a large housing damping the hybrid model's shaft torques converge
+ * only through the static correction of the left-out modes: 7 modes then
+ * agree with FEM (without it they read 40 % low at c = 5000 N s/m). */
+static void test_damped_hybrid_matches_fem(void **state)
+{
+    (void)state;
+    plant_t p = ref();
+    p.gears[0].damping = 5000.0;
+    sim_config_t c;
+    sim_config_default(&c);
+    c.load.k = 0.425;
+    run_t r[2];
+    for (int m = 0; m < 2; m++) {
+        c.model = m ? SIM_FEM : SIM_HYBRID;
+        sim_t *s = make(&p, &c);
+        r[m] = run(s, 4.0, 3.0, 5000.0);
+        sim_destroy(s);
+    }
+    assert_true(fabs(r[0].in_max / r[1].in_max - 1) < 0.01);
+    assert_true(fabs(r[0].out_max / r[1].out_max - 1) < 0.01);
+    assert_true(fabs(r[0].in_min / r[1].in_min - 1) < 0.02);
+}
+
 /* Undamped, unloaded, unpowered: energy conserved to 1e-6 over 10 s. */
 static void test_energy_conservation(void **state)
 {
@@ -285,6 +308,7 @@ int main(void)
         cmocka_unit_test(test_subharmonic_resonance),
         cmocka_unit_test(test_step_convergence),
         cmocka_unit_test(test_fem_matches_hybrid),
+        cmocka_unit_test(test_damped_hybrid_matches_fem),
         cmocka_unit_test(test_energy_conservation),
         cmocka_unit_test(test_energy_balance),
         cmocka_unit_test(test_actuator_lag),
