@@ -9,17 +9,20 @@
 #include "args.h"
 #include "cmds.h"
 #include "model/err.h"
+#include "control/scenario.h"
 #include "model/sim.h"
 
 static const char *simulate_help =
     "usage: torsion simulate [--plant FILE] [--model hybrid|fem] [--housing rigid|elastic]\n"
     "                        [--k K] [--a A] [--load square|stochastic] [--seed N]\n"
-    "                        [--damping off|constant:C] [--duration S] [--dt S] [--rate HZ]\n"
+    "                        [--damping off|constant:C|semi-active] [--epsilon E] [--c-base C]\n"
+    "                        [--duration S] [--dt S] [--rate HZ]\n"
     "                        [--modes-fmax HZ] [--out FILE.csv]\n"
     "  Start-up from standstill (motor switched on at t = 0), then nominal operation.\n"
     "  --k, --a         retarding torque (8): frequency parameter (1) and step ratio (1)\n"
     "  --load           square (eq. 8) or stochastic (seeded random steps, --seed)\n"
-    "  --damping        off (c_min) or constant:C (N s/m per actuator); default off\n"
+    "  --damping        off (c_min), constant:C (N s/m per actuator) or semi-active (eq. 9,\n"
+    "                   control period 1 ms; --epsilon, --c-base: its parameters); default off\n"
     "  --duration S     simulated time (default 3 s); --dt S fixed step (default 5e-4)\n"
     "  --rate HZ        output rate (default 1000); --out FILE (default stdout)\n"
     "  --modes-fmax HZ  hybrid model: modes up to this frequency (default 1000)\n"
@@ -35,6 +38,18 @@ static void write_row(FILE *f, const sim_frame_t *fr)
             fr->motor_speed_rpm, fr->tool_speed_rpm, fr->drive_speed_rpm, fr->motor_torque_Nm, fr->load_torque_Nm,
             fr->shaft_in_torque_Nm, fr->shaft_out_torque_Nm, fr->housing_angle_rad,
             fr->housing_torque_Nm, fr->damping_Nspm, fr->stator_current_A);
+}
+
+typedef struct {
+    FILE *f;
+    long every, n;
+} csv_sink_t;
+
+static void write_sink(const sim_frame_t *fr, void *arg)
+{
+    csv_sink_t *s = arg;
+    if (s->n++ % s->every == 0)
+        write_row(s->f, fr);
 }
 
 static double wall(void)
@@ -69,7 +84,8 @@ int cmd_simulate(int argc, char **argv)
                         {"k", true, NULL},        {"a", true, NULL},       {"load", true, NULL},
                         {"seed", true, NULL},     {"damping", true, NULL}, {"duration", true, NULL},
                         {"dt", true, NULL},       {"rate", true, NULL},    {"out", true, NULL},
-                        {"modes-fmax", true, NULL}, {"help", false, NULL}, {NULL, false, NULL}};
+                        {"modes-fmax", true, NULL}, {"help", false, NULL}, {"epsilon", true, NULL},
+                        {"c-base", true, NULL}, {NULL, false, NULL}};
     if (args_parse("simulate", argc, argv, opts))
         return 2;
     if (args_get(opts, "help")) {
@@ -112,52 +128,23 @@ int cmd_simulate(int argc, char **argv)
     plant_t p;
     if (cli_load_plant("simulate", args_get(opts, "plant"), &p))
         return 2;
-    double c_cmd = p.n_gears > 0 ? p.gears[0].c_min : 0.0;
-    const char *damping = args_get(opts, "damping") ? args_get(opts, "damping") : "off";
-    if (strncmp(damping, "constant:", 9) == 0) {
-        char *end;
-        c_cmd = strtod(damping + 9, &end);
-        if (end == damping + 9 || *end || !isfinite(c_cmd) || p.n_gears == 0 ||
-            c_cmd < p.gears[0].c_min || c_cmd > p.gears[0].c_max) {
-            fprintf(stderr,
-                    "torsion simulate: --damping: constant:C needs C in [c_min, c_max] = [%g, %g] "
-                    "N s/m, got '%s'\n",
-                    p.n_gears ? p.gears[0].c_min : 0.0, p.n_gears ? p.gears[0].c_max : 0.0,
-                    damping + 9);
-            return 2;
-        }
-    } else if (strcmp(damping, "semi-active") == 0) {
-        fprintf(stderr, "torsion simulate: --damping semi-active: the closed-loop controller is "
-                        "not available yet (control issue); use off or constant:C\n");
-        return 2;
-    } else if (strcmp(damping, "off") != 0) {
-        fprintf(stderr, "torsion simulate: --damping: expected off, constant:C or semi-active, got "
-                        "'%s'\n",
-                damping);
+    if (p.n_gears == 0 && strcmp(args_get(opts, "damping") ? args_get(opts, "damping") : "off", "off")) {
+        fprintf(stderr, "torsion simulate: --damping: the plant has no gear housing to damp\n");
         return 2;
     }
-    if (p.n_gears > 0)
-        p.gears[0].damping = c_cmd; /* start with the fluid at the commanded level */
-    char why[256];
-    sim_t *s = sim_create(&p, &cfg, why, sizeof why);
-    if (!s) {
-        fprintf(stderr, "torsion simulate: %s\n", why);
-        return 2;
-    }
-    const char *out = args_get(opts, "out");
-    FILE *f = out ? fopen(out, "w") : stdout;
-    if (!f) {
-        fprintf(stderr, "torsion simulate: %s: cannot write\n", out);
-        sim_destroy(s);
-        return 1;
-    }
+    ctl_config_t cc;
+    plant_gear_t nogear = {.actuators = 1, .arm_radius = 1.0, .c_max = 1.0, .lag = 0.015};
+    ctl_config_default(&cc, p.n_gears > 0 ? &p.gears[0] : &nogear);
+    int rc = cli_damping("simulate", opts, &p, &cc);
+    if (rc)
+        return rc;
+    scenario_t sc = {.sim = cfg, .duration = duration, .from = 0, .to = duration, .period = 1e-3};
+    if (sc.period < cfg.dt)
+        sc.period = cfg.dt;
     long steps = lround(duration / cfg.dt);
     if (steps < 1) {
         fprintf(stderr, "torsion simulate: --duration: must be at least one step (dt = %g s), got %g\n",
                 cfg.dt, duration);
-        sim_destroy(s);
-        if (out)
-            fclose(f);
         return 2;
     }
     long every = lround(1.0 / (rate * cfg.dt));
@@ -167,36 +154,32 @@ int cmd_simulate(int argc, char **argv)
         fprintf(stderr, "torsion simulate: --rate %g Hz is not a whole number of steps: writing every "
                         "%ld steps (%g Hz)\n",
                 rate, every, 1.0 / (every * cfg.dt));
-    fputs(columns, f);
-    sim_frame_t fr;
-    sim_frame(s, &fr);
-    write_row(f, &fr);
-    int status = 0;
-    double t0 = wall(), compute = 0.0;
-    for (long i = 1; i <= steps; i++) {
-        double c0 = wall();
-        int rc = sim_step(s, c_cmd);
-        compute += wall() - c0;
-        if (rc) {
-            fprintf(stderr, "torsion simulate: step %ld (t = %g s): %s\n", i, i * cfg.dt,
-                    td_strerror(rc));
-            status = 1;
-            break;
-        }
-        if (i % every == 0) {
-            sim_frame(s, &fr);
-            write_row(f, &fr);
-        }
+    const char *out = args_get(opts, "out");
+    FILE *f = out ? fopen(out, "w") : stdout;
+    if (!f) {
+        fprintf(stderr, "torsion simulate: %s: cannot write\n", out);
+        return 1;
     }
+    fputs(columns, f);
+    csv_sink_t sink = {.f = f, .every = every};
+    char why[256] = "";
+    scenario_metrics_t m;
+    double t0 = wall();
+    rc = scenario_run(&p, &sc, &cc, &m, write_sink, &sink, why, sizeof why);
     double w = wall() - t0;
+    int status = 0;
+    if (rc) {
+        fprintf(stderr, "torsion simulate: %s\n", why);
+        status = rc == TD_EINVAL ? 2 : 1;
+    }
     if ((out && fclose(f) != 0) || (!out && fflush(f) != 0)) {
         fprintf(stderr, "torsion simulate: %s: write failed\n", out ? out : "stdout");
         status = 1;
     }
-    fprintf(stderr,
-            "torsion simulate: %s model, %.3f s simulated in %.3f s wall (%.3f s stepping): "
-            "real-time factor %.0f (%.0f stepping only)\n",
-            model, steps * cfg.dt, w, compute, steps * cfg.dt / w, steps * cfg.dt / compute);
-    sim_destroy(s);
+    if (status == 0)
+        fprintf(stderr,
+                "torsion simulate: %s model, %s damping, %.3f s simulated in %.3f s wall "
+                "(CSV included): real-time factor %.0f; controller fallbacks %lu\n",
+                model, ctl_mode_name(cc.mode), steps * cfg.dt, w, steps * cfg.dt / w, m.fallbacks);
     return status;
 }

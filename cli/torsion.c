@@ -1,6 +1,8 @@
 /* torsion: offline model work on a drive-train plant (eigen analysis,
  * calibration; simulation and control studies as they land). */
+#include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "cmds.h"
@@ -14,6 +16,7 @@ static void usage(FILE *f)
           "  eigen       natural frequencies and mode shapes (hybrid or FEM model)\n"
           "  calibrate   recompute the reference drive's calibration\n"
           "  simulate    start-up and nominal operation, time series as CSV\n"
+          "  optimize    optimal constant damping / semi-active epsilon over simulated runs\n"
           "\n"
           "Run 'torsion COMMAND --help' for a command's options.\n",
           f);
@@ -49,6 +52,43 @@ int cli_housing(const char *cmd, const char *text, chain_housing_t *out)
     return 0;
 }
 
+int cli_damping(const char *cmd, const arg_opt_t *opts, plant_t *p, ctl_config_t *cc)
+{
+    const char *damping = args_get(opts, "damping") ? args_get(opts, "damping") : "off";
+    if (strncmp(damping, "constant:", 9) == 0) {
+        char *end;
+        double c = strtod(damping + 9, &end);
+        if (end == damping + 9 || *end || !isfinite(c) || c < cc->c_min || c > cc->c_max) {
+            fprintf(stderr,
+                    "torsion %s: --damping: constant:C needs C in [c_min, c_max] = [%g, %g] N s/m, "
+                    "got '%s'\n",
+                    cmd, cc->c_min, cc->c_max, damping + 9);
+            return 2;
+        }
+        cc->mode = CTL_CONSTANT;
+        cc->constant_Nspm = c;
+    } else if (ctl_mode_parse(damping, &cc->mode) != 0 || cc->mode == CTL_CONSTANT) {
+        fprintf(stderr, "torsion %s: --damping: expected off, constant:C or semi-active, got '%s'\n",
+                cmd, damping);
+        return 2;
+    }
+    if ((args_get(opts, "epsilon") || args_get(opts, "c-base")) && cc->mode != CTL_SEMI_ACTIVE) {
+        fprintf(stderr, "torsion %s: --epsilon and --c-base need --damping semi-active\n", cmd);
+        return 2;
+    }
+    if (args_get(opts, "epsilon") && args_double(cmd, "epsilon", args_get(opts, "epsilon"), &cc->epsilon))
+        return 2;
+    if (args_get(opts, "c-base") && args_double(cmd, "c-base", args_get(opts, "c-base"), &cc->c_base_Nspm))
+        return 2;
+    char why[256];
+    if (ctl_config_check(cc, why, sizeof why)) {
+        fprintf(stderr, "torsion %s: %s\n", cmd, why);
+        return 2;
+    }
+    (void)p;
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     if (argc < 2) {
@@ -66,6 +106,8 @@ int main(int argc, char **argv)
         return cmd_calibrate(argc - 2, argv + 2);
     if (strcmp(cmd, "simulate") == 0)
         return cmd_simulate(argc - 2, argv + 2);
+    if (strcmp(cmd, "optimize") == 0)
+        return cmd_optimize(argc - 2, argv + 2);
     fprintf(stderr, "torsion: unknown command '%s'\n", cmd);
     usage(stderr);
     return 2;

@@ -94,7 +94,14 @@ expect 2 "--load: expected square or stochastic, got 'triangle'" "$T" simulate -
 expect 2 "--damping: constant:C needs C in" "$T" simulate --damping constant:abc
 expect 2 "--damping: constant:C needs C in" "$T" simulate --damping constant:99999
 expect 2 "--damping: expected off, constant:C or semi-active, got 'sometimes'" "$T" simulate --damping sometimes
-expect 2 "not available yet" "$T" simulate --damping semi-active
+expect 0 "semi-active damping" "$T" simulate --damping semi-active --k 0.425 --duration 1 --rate 100
+python3 - "$tmp/out" <<'PY' && ok || bad "semi-active: damping within [c_min, c_max] and varying"
+import csv, sys
+c = [float(r["damping_Nspm"]) for r in csv.DictReader(open(sys.argv[1]))]
+assert all(0 <= x <= 5000 for x in c) and max(c) - min(c) > 1, (min(c), max(c))
+PY
+expect 2 "--epsilon and --c-base need --damping semi-active" "$T" simulate --epsilon 2
+expect 2 "epsilon: must be in" "$T" simulate --damping semi-active --epsilon -1
 expect 2 "--seed: must be a whole number" "$T" simulate --seed 1.5
 expect 2 "unknown option '--speed'" "$T" simulate --speed 3
 python3 - plants/pulverizer.json "$tmp/nomotor.json" <<'PY' && ok || bad "cannot make a plant without motor"
