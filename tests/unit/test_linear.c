@@ -97,23 +97,27 @@ static void test_rigid_and_coupling(void **state)
     assert_int_equal(found, 1);
 }
 
-/* More housing damping, more damping of the first coupled mode (until the
- * housing locks); every mode stays stable. */
-static void test_damping_trend(void **state)
+/* Housing damping adds damping to the first coupled mode up to an interior
+ * optimum; beyond it the housing locks and the mode tends to its
+ * rigid-housing damping. Every mode stays stable. */
+static void test_damping_optimum(void **state)
 {
     (void)state;
     plant_t p;
     assert_int_equal(plant_reference(&p), 0);
-    double prev = 0;
     const double cs[3] = {0.0, 1125.0, 5000.0};
+    double z[3];
     for (int i = 0; i < 3; i++) {
         lin(&p, SIM_HYBRID, CHAIN_HOUSING_ELASTIC, cs[i], &r1);
-        const lin_mode_t *m1 = first_oscillatory(&r1);
-        assert_true(m1->damping_ratio > prev);
-        prev = m1->damping_ratio;
+        z[i] = first_oscillatory(&r1)->damping_ratio;
         for (int k = 0; k < r1.n_modes; k++)
             assert_true(r1.modes[k].re < 0);
     }
+    assert_true(z[1] > z[0] + 0.02);
+    assert_true(z[1] > z[2]);
+    lin(&p, SIM_HYBRID, CHAIN_HOUSING_RIGID, 0.0, &r2);
+    double zr = first_oscillatory(&r2)->damping_ratio;
+    assert_true(fabs(z[2] - zr) < fabs(z[1] - zr));
 }
 
 static void test_needs_motor(void **state)
@@ -135,7 +139,7 @@ int main(void)
         cmocka_unit_test(test_operating_point),
         cmocka_unit_test(test_fem_matches_hybrid),
         cmocka_unit_test(test_rigid_and_coupling),
-        cmocka_unit_test(test_damping_trend),
+        cmocka_unit_test(test_damping_optimum),
         cmocka_unit_test(test_needs_motor),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
