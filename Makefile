@@ -22,7 +22,7 @@ TESTS    := $(TEST_SRC:tests/unit/%.c=$(BUILD)/tests/%)
 ASAN_TESTS := $(TEST_SRC:tests/unit/%.c=$(BUILD)/asan/tests/%)
 BENCHES  := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
 
-.PHONY: all check unit asan-unit cli-test bench deps format clean run calibrate
+.PHONY: all check unit asan-unit cli-test bench deps format clean run calibrate validate
 all: $(BUILD)/torsion
 
 deps:
@@ -84,6 +84,11 @@ run:
 	@scripts/deps.sh build
 	@$(MAKE) --no-print-directory all
 	$(BUILD)/torsion eigen
+
+# the whole validation table against the paper (make check runs its fast rows
+# through tests/cli/test_control.sh); exits non-zero while any row fails
+validate: $(BUILD)/torsion
+	$(BUILD)/torsion validate
 
 calibrate: $(BUILD)/torsion
 	$(BUILD)/torsion calibrate --plant plants/pulverizer.json --write plants/pulverizer.json

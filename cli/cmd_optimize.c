@@ -133,15 +133,22 @@ int cmd_optimize(int argc, char **argv)
             status = 1;
             break;
         }
-        scenario_metrics_t best;
+        scenario_metrics_t best, passive;
         objective(r.x, &a, &rc);
         best = a.last;
         /* the passive reference: rigid housing, no actuators */
-        opt_arg_t pa = a;
-        pa.sc.sim.housing = CHAIN_HOUSING_RIGID;
-        pa.cc.mode = CTL_OFF;
-        double jp = objective(0, &pa, &rc);
-        scenario_metrics_t passive = pa.last;
+        scenario_t ps = a.sc;
+        ps.sim.housing = CHAIN_HOUSING_RIGID;
+        ctl_config_t pc = a.cc;
+        pc.mode = CTL_OFF;
+        if (rc == 0)
+            rc = scenario_run(&p, &ps, &pc, &passive, NULL, NULL, a.why, sizeof a.why);
+        if (rc) {
+            fprintf(stderr, "torsion optimize: %s\n", a.why[0] ? a.why : td_strerror(rc));
+            status = 1;
+            break;
+        }
+        double jp = scenario_criterion(&passive, ps.sim.load.Mn, plant_speed_ratio(&p, p.bodies[p.tool].at));
         const char *name = which == 0 ? "resonant" : "startup";
         double red = 1.0 - r.fx / jp;
         if (!args_get(opts, "json")) {

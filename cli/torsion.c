@@ -17,6 +17,8 @@ static void usage(FILE *f)
           "  calibrate   recompute the reference drive's calibration\n"
           "  simulate    start-up and nominal operation, time series as CSV\n"
           "  optimize    optimal constant damping / semi-active epsilon over simulated runs\n"
+          "  sensitivity derivatives of the shaft torques w.r.t. the damping characteristics\n"
+          "  validate    the model against the paper's published figures\n"
           "\n"
           "Run 'torsion COMMAND --help' for a command's options.\n",
           f);
@@ -108,6 +110,10 @@ int main(int argc, char **argv)
         return cmd_simulate(argc - 2, argv + 2);
     if (strcmp(cmd, "optimize") == 0)
         return cmd_optimize(argc - 2, argv + 2);
+    if (strcmp(cmd, "validate") == 0)
+        return cmd_validate(argc - 2, argv + 2);
+    if (strcmp(cmd, "sensitivity") == 0)
+        return cmd_sensitivity(argc - 2, argv + 2);
     fprintf(stderr, "torsion: unknown command '%s'\n", cmd);
     usage(stderr);
     return 2;
