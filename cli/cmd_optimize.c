@@ -16,7 +16,7 @@
 static const char *optimize_help =
     "usage: torsion optimize [--plant FILE] [--model hybrid|fem] [--scenario resonant|startup|both]\n"
     "                        [--param c|epsilon] [--lo X] [--hi X] [--scan N] [--tol X]\n"
-    "                        [--c-base C] [--json]\n"
+    "                        [--c-base C] [--no-static-correction] [--json]\n"
     "Minimises J = (pp_in / M_n + pp_out / (kappa M_n)) / 2, the mean of the input and\n"
     "output shafts' peak-to-peak torques each over its rated level, over simulated runs:\n"
     "  resonant: k = 0.425, steady state (window 3..8 s of an 8 s run)\n"
@@ -56,7 +56,7 @@ int cmd_optimize(int argc, char **argv)
     arg_opt_t opts[] = {{"plant", true, NULL}, {"model", true, NULL},  {"scenario", true, NULL},
                         {"param", true, NULL}, {"lo", true, NULL},     {"hi", true, NULL},
                         {"scan", true, NULL},  {"tol", true, NULL},    {"c-base", true, NULL},
-                        {"json", false, NULL}, {"help", false, NULL},  {NULL, false, NULL}};
+                        {"json", false, NULL}, {"help", false, NULL}, {"no-static-correction", false, NULL},  {NULL, false, NULL}};
     if (args_parse("optimize", argc, argv, opts))
         return 2;
     if (args_get(opts, "help")) {
@@ -123,6 +123,7 @@ int cmd_optimize(int argc, char **argv)
             scenario_startup(&a.sc);
         a.sc.sim.model = model[0] == 'h' ? SIM_HYBRID : SIM_FEM;
         a.sc.sim.housing = CHAIN_HOUSING_ELASTIC;
+        a.sc.sim.no_static_correction = args_get(opts, "no-static-correction") != NULL;
         ctl_config_default(&a.cc, g);
         a.cc.mode = ip == 0 ? CTL_CONSTANT : CTL_SEMI_ACTIVE;
         a.cc.c_base_Nspm = cbase;

@@ -26,6 +26,7 @@ static const char *simulate_help =
     "  --duration S     simulated time (default 3 s); --dt S fixed step (default 5e-4)\n"
     "  --rate HZ        output rate (default 1000); --out FILE (default stdout)\n"
     "  --modes-fmax HZ  hybrid model: modes up to this frequency (default 1000)\n"
+    "  --no-static-correction  hybrid model: raw modal shaft torques (diagnostic)\n"
     "Prints a one-line summary (simulated s, wall s, real-time factor) on stderr.\n";
 
 static const char *columns =
@@ -84,7 +85,7 @@ int cmd_simulate(int argc, char **argv)
                         {"k", true, NULL},        {"a", true, NULL},       {"load", true, NULL},
                         {"seed", true, NULL},     {"damping", true, NULL}, {"duration", true, NULL},
                         {"dt", true, NULL},       {"rate", true, NULL},    {"out", true, NULL},
-                        {"modes-fmax", true, NULL}, {"help", false, NULL}, {"epsilon", true, NULL},
+                        {"modes-fmax", true, NULL}, {"help", false, NULL}, {"no-static-correction", false, NULL}, {"epsilon", true, NULL},
                         {"c-base", true, NULL}, {NULL, false, NULL}};
     if (args_parse("simulate", argc, argv, opts))
         return 2;
@@ -125,6 +126,7 @@ int cmd_simulate(int argc, char **argv)
         return 2;
     }
     cfg.load.seed = (uint64_t)seed;
+    cfg.no_static_correction = args_get(opts, "no-static-correction") != NULL;
     plant_t p;
     if (cli_load_plant("simulate", args_get(opts, "plant"), &p))
         return 2;

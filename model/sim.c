@@ -350,7 +350,7 @@ static int build_hybrid(sim_t *s, char *why, size_t wl)
     s->tau_in = s->cfg.voigt_on ? p->elements[p->tm_input].tau : 0.0;
     s->tau_out = s->cfg.voigt_on ? p->elements[p->tm_output].tau : 0.0;
     s->q_rigid[0] = 1.0 / s->fm[0]; /* mode 0 is the rigid-body mode */
-    if ((rc = static_correction(s, h, &m)) != 0)
+    if (!s->cfg.no_static_correction && (rc = static_correction(s, h, &m)) != 0)
         why_set(why, wl, "static correction: %s", td_strerror(rc));
 out:
     modes_free(&m);

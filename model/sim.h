@@ -35,6 +35,8 @@ typedef struct {
     bool load_on;            /* false: no retarding torque */
     bool voigt_on;           /* false: material damping off (energy tests) */
     bool track_energy;       /* accumulate work and dissipation (costs a dense product) */
+    bool no_static_correction; /* hybrid: leave out the static correction of the shaft
+                                * torques (a diagnostic: shows the truncation error) */
 } sim_config_t;
 
 /* Defaults: hybrid, plant's housing, dt = 5e-4 s (docs/simulation.md convergence
