@@ -34,16 +34,6 @@ struct ctl {
     double cmd;   /* last command, N s/m */
 };
 
-static void why_set(char *why, size_t len, const char *fmt, ...)
-{
-    if (!why || len == 0)
-        return;
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(why, len, fmt, ap);
-    va_end(ap);
-}
-
 static double clip(double x, double lo, double hi)
 {
     return x < lo ? lo : (x > hi ? hi : x);
@@ -83,10 +73,10 @@ static int check_range(const char *name, double v, double lo, bool lo_open, doub
     if (ok)
         return 0;
     if (isinf(hi))
-        why_set(why, len, "%s: must be finite and %s %g, got %g", name, lo_open ? ">" : ">=", lo,
+        td_why(why, len, "%s: must be finite and %s %g, got %g", name, lo_open ? ">" : ">=", lo,
                 v);
     else
-        why_set(why, len, "%s: must be in %c%g, %g%c, got %g", name, lo_open ? '(' : '[', lo, hi,
+        td_why(why, len, "%s: must be in %c%g, %g%c, got %g", name, lo_open ? '(' : '[', lo, hi,
                 hi_open ? ')' : ']', v);
     return TD_EINVAL;
 }
@@ -94,15 +84,15 @@ static int check_range(const char *name, double v, double lo, bool lo_open, doub
 int ctl_config_check(const ctl_config_t *cfg, char *why, size_t why_len)
 {
     if (!cfg) {
-        why_set(why, why_len, "config: missing");
+        td_why(why, why_len, "config: missing");
         return TD_EINVAL;
     }
     if (cfg->mode != CTL_OFF && cfg->mode != CTL_CONSTANT && cfg->mode != CTL_SEMI_ACTIVE) {
-        why_set(why, why_len, "mode: must be off, constant or semi-active, got %d", (int)cfg->mode);
+        td_why(why, why_len, "mode: must be off, constant or semi-active, got %d", (int)cfg->mode);
         return TD_EINVAL;
     }
     if (cfg->actuators < 1) {
-        why_set(why, why_len, "actuators: must be >= 1, got %d", cfg->actuators);
+        td_why(why, why_len, "actuators: must be >= 1, got %d", cfg->actuators);
         return TD_EINVAL;
     }
     const double inf = INFINITY;
@@ -112,7 +102,7 @@ int ctl_config_check(const ctl_config_t *cfg, char *why, size_t why_len)
         return rc;
     RANGE(c_min, 0, false, inf, true);
     if (!(isfinite(cfg->c_max) && cfg->c_max >= cfg->c_min)) {
-        why_set(why, why_len, "c_max: must be finite and >= c_min (%g), got %g", cfg->c_min,
+        td_why(why, why_len, "c_max: must be finite and >= c_min (%g), got %g", cfg->c_min,
                 cfg->c_max);
         return TD_EINVAL;
     }
@@ -122,7 +112,7 @@ int ctl_config_check(const ctl_config_t *cfg, char *why, size_t why_len)
     RANGE(a_c1, 0, true, inf, true);
     if (!(isfinite(cfg->c_base_Nspm) && cfg->c_base_Nspm >= cfg->c_min &&
           cfg->c_base_Nspm <= cfg->c_max)) {
-        why_set(why, why_len, "c_base_Nspm: must be in [c_min, c_max] = [%g, %g], got %g",
+        td_why(why, why_len, "c_base_Nspm: must be in [c_min, c_max] = [%g, %g], got %g",
                 cfg->c_min, cfg->c_max, cfg->c_base_Nspm);
         return TD_EINVAL;
     }
@@ -146,7 +136,7 @@ ctl_t *ctl_create(const ctl_config_t *cfg, char *why, size_t why_len)
         return NULL;
     ctl_t *c = calloc(1, sizeof *c);
     if (!c) {
-        why_set(why, why_len, "controller: out of memory");
+        td_why(why, why_len, "controller: out of memory");
         return NULL;
     }
     c->cfg = *cfg;
@@ -167,7 +157,7 @@ static bool check_time(ctl_t *c, double t, double *dt, char *why, size_t len)
 {
     *dt = 0;
     if (!isfinite(t)) {
-        why_set(why, len, "t: not finite");
+        td_why(why, len, "t: not finite");
         return false;
     }
     if (!c->have_t) {
@@ -180,14 +170,14 @@ static bool check_time(ctl_t *c, double t, double *dt, char *why, size_t len)
     c->t_prev = t; /* a reset clock becomes the new reference */
     if (t < prev) {
         c->repeats = 0;
-        why_set(why, len, "t: goes backwards, %.4g s after %.4g s", t, prev);
+        td_why(why, len, "t: goes backwards, %.4g s after %.4g s", t, prev);
         return false;
     }
     if (t == prev) {
         c->repeats++;
         double age = (double)c->repeats * c->cfg.period_s;
         if (age > c->cfg.stale_s) {
-            why_set(why, len, "t: stale for %.4g s", age);
+            td_why(why, len, "t: stale for %.4g s", age);
             return false;
         }
         return true;
@@ -195,7 +185,7 @@ static bool check_time(ctl_t *c, double t, double *dt, char *why, size_t len)
     c->repeats = 0;
     *dt = t - prev;
     if (*dt > c->cfg.stale_s) {
-        why_set(why, len, "t: stale for %.4g s", *dt);
+        td_why(why, len, "t: stale for %.4g s", *dt);
         return false;
     }
     return true;
@@ -205,7 +195,7 @@ static bool check_meas(ctl_t *c, const ctl_meas_t *m, double *dt, char *why, siz
 {
     *dt = 0;
     if (!m) {
-        why_set(why, len, "measurement: missing");
+        td_why(why, len, "measurement: missing");
         return false;
     }
     if (!check_time(c, m->t, dt, why, len))
@@ -227,12 +217,12 @@ static bool check_meas(ctl_t *c, const ctl_meas_t *m, double *dt, char *why, siz
     const size_t nf = sizeof f / sizeof f[0];
     for (size_t i = 0; i < nf; i++)
         if (!isfinite(f[i].v)) {
-            why_set(why, len, "%s: not finite", f[i].name);
+            td_why(why, len, "%s: not finite", f[i].name);
             return false;
         }
     for (size_t i = 0; i < nf; i++)
         if (f[i].max > 0 && fabs(f[i].v) > f[i].max) {
-            why_set(why, len, "%s: |%.4g| > %.4g", f[i].name, f[i].v, f[i].max);
+            td_why(why, len, "%s: |%.4g| > %.4g", f[i].name, f[i].v, f[i].max);
             return false;
         }
     return true;
@@ -334,7 +324,7 @@ void ctl_get_config(const ctl_t *c, ctl_config_t *cfg)
 int ctl_set_config(ctl_t *c, const ctl_config_t *cfg, char *why, size_t why_len)
 {
     if (!c) {
-        why_set(why, why_len, "controller: missing");
+        td_why(why, why_len, "controller: missing");
         return TD_EINVAL;
     }
     int rc = ctl_config_check(cfg, why, why_len);

@@ -1,6 +1,9 @@
 /* Names and messages of the td_err codes. */
 #include "err.h"
 
+#include <stdarg.h>
+#include <stdio.h>
+
 const char *td_err_name(int code)
 {
     switch (code) {
@@ -21,4 +24,14 @@ const char *td_strerror(int code)
 #undef XX
     default: return "unknown error";
     }
+}
+
+void td_why(char *why, size_t len, const char *fmt, ...)
+{
+    if (!why || len == 0)
+        return;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(why, len, fmt, ap);
+    va_end(ap);
 }

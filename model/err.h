@@ -26,4 +26,13 @@ typedef enum {
 const char *td_err_name(int code);
 const char *td_strerror(int code);
 
+/* Writes a printf-style reason into why[len] (nothing if why is NULL or len
+ * is 0): the "why" out-parameter of constructors that can refuse input. */
+#include <stddef.h>
+void td_why(char *why, size_t len, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+
 #endif

@@ -11,16 +11,6 @@
 #include "err.h"
 #include "motor.h"
 
-static void why_set(char *why, size_t len, const char *fmt, ...)
-{
-    if (!why || len == 0)
-        return;
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(why, len, fmt, ap);
-    va_end(ap);
-}
-
 /* Motor flux derivatives in the frame turning at the supply frequency, where
  * the supply is the constant vector (sqrt(3/2) U, 0): the stationary-frame
  * equations rotated (they commute with rotations) minus the frame's motion. */
@@ -64,7 +54,7 @@ int lin_operating_modes(const plant_t *p, const sim_config_t *cfg, double c, dou
 {
     memset(out, 0, sizeof *out);
     if (!p->has_motor) {
-        why_set(why, why_len, "plant has no \"motor\" object");
+        td_why(why, why_len, "plant has no \"motor\" object");
         return TD_EINVAL;
     }
     plant_t q = *p;
@@ -210,7 +200,7 @@ out_free:
     free(A), free(Minv), free(wr), free(wi), free(vr), free(Mc), free(piv);
 out_sim:
     if (rc && why && why_len && !why[0])
-        why_set(why, why_len, "%s", td_strerror(rc));
+        td_why(why, why_len, "%s", td_strerror(rc));
     sim_destroy(s);
     return rc;
 }

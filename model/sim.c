@@ -57,16 +57,6 @@ struct sim {
     sim_energy_t en;
 };
 
-static void why_set(char *why, size_t len, const char *fmt, ...)
-{
-    if (!why || len == 0)
-        return;
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(why, len, fmt, ap);
-    va_end(ap);
-}
-
 void sim_config_default(sim_config_t *c)
 {
     memset(c, 0, sizeof *c);
@@ -144,7 +134,7 @@ static int build_fem(sim_t *s, char *why, size_t wl)
     const char *w = NULL;
     fem_t *f = fem_create(&s->plant, s->cfg.housing, s->cfg.mesh_size, &w);
     if (!f) {
-        why_set(why, wl, "%s", w ? w : "out of memory");
+        td_why(why, wl, "%s", w ? w : "out of memory");
         return TD_EINVAL;
     }
     const chain_t *ch = fem_chain(f);
@@ -291,13 +281,13 @@ static int build_hybrid(sim_t *s, char *why, size_t wl)
     const char *w = NULL;
     hybrid_t *h = hybrid_create(&s->plant, s->cfg.housing, &w);
     if (!h) {
-        why_set(why, wl, "%s", w ? w : "out of memory");
+        td_why(why, wl, "%s", w ? w : "out of memory");
         return TD_EINVAL;
     }
     modes_t m;
     int rc = hybrid_eigen(h, s->cfg.mode_fmax, &m);
     if (rc) {
-        why_set(why, wl, "hybrid eigen analysis failed: %s", td_strerror(rc));
+        td_why(why, wl, "hybrid eigen analysis failed: %s", td_strerror(rc));
         hybrid_destroy(h);
         return rc;
     }
@@ -351,7 +341,7 @@ static int build_hybrid(sim_t *s, char *why, size_t wl)
     s->tau_out = s->cfg.voigt_on ? p->elements[p->tm_output].tau : 0.0;
     s->q_rigid[0] = 1.0 / s->fm[0]; /* mode 0 is the rigid-body mode */
     if (!s->cfg.no_static_correction && (rc = static_correction(s, h, &m)) != 0)
-        why_set(why, wl, "static correction: %s", td_strerror(rc));
+        td_why(why, wl, "static correction: %s", td_strerror(rc));
 out:
     modes_free(&m);
     hybrid_destroy(h);
@@ -375,17 +365,17 @@ static double retarding(const sim_t *s, double theta_r, double omega_r)
 
 sim_t *sim_create(const plant_t *p, const sim_config_t *cfg, char *why, size_t why_len)
 {
-    why_set(why, why_len, "out of memory");
+    td_why(why, why_len, "out of memory");
     if (!(cfg->dt > 0) || !(cfg->dt <= 0.01)) {
-        why_set(why, why_len, "dt: must be in (0, 0.01] s, got %g", cfg->dt);
+        td_why(why, why_len, "dt: must be in (0, 0.01] s, got %g", cfg->dt);
         return NULL;
     }
     if (cfg->load_on && load_check(&cfg->load)) {
-        why_set(why, why_len, "load: k > 0, a >= 0, M_n > 0 and nominal speed > 0 required");
+        td_why(why, why_len, "load: k > 0, a >= 0, M_n > 0 and nominal speed > 0 required");
         return NULL;
     }
     if (cfg->motor_on && !p->has_motor) {
-        why_set(why, why_len, "plant has no \"motor\" object");
+        td_why(why, why_len, "plant has no \"motor\" object");
         return NULL;
     }
     sim_t *s = calloc(1, sizeof *s);
@@ -435,7 +425,7 @@ sim_t *sim_create(const plant_t *p, const sim_config_t *cfg, char *why, size_t w
         goto out_destroy;
     s->nm = newmark_create(n, s->M, s->C, s->K, cfg->dt, s->b);
     if (!s->nm) {
-        why_set(why, why_len, "cannot factorise the effective matrix");
+        td_why(why, why_len, "cannot factorise the effective matrix");
         goto out_destroy;
     }
     if (sim_set_state(s, s->q, s->v))

@@ -2,21 +2,7 @@
 # CLI tests of torsion optimize, sensitivity and validate: output contracts,
 # exit statuses, bad input.
 set -u
-T=${TORSION:-build/torsion}
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
-expect() {
-    want=$1 msg=$2; shift 2
-    "$@" >"$tmp/out" 2>"$tmp/err"; got=$?
-    if [ "$got" -ne "$want" ]; then bad "$* -> exit $got, want $want: $(head -c 300 "$tmp/err")"; return; fi
-    if [ -n "$msg" ] && ! grep -qF -- "$msg" "$tmp/err"; then
-        bad "$*: stderr lacks '$msg': $(cat "$tmp/err")"; return
-    fi
-    ok
-}
+. "$(dirname "$0")/lib.sh"
 
 # validate --fast: the eigen rows, all passing; --json contract
 expect 0 "" "$T" validate --fast
@@ -70,5 +56,4 @@ PY
 expect 2 "--step: must be in" "$T" sensitivity --step 0
 expect 2 "must stay in [c_min, c_max]" "$T" sensitivity --c 4900
 
-echo "$pass passed, $fail failed"
-[ "$fail" -eq 0 ]
+finish

@@ -2,24 +2,8 @@
 # CLI tests of `torsion eigen` and `torsion calibrate`: output contracts,
 # bad plant files and bad options (exit 2 with a message naming the problem).
 set -u
-T=${TORSION:-build/torsion}
 dir=$(dirname "$0")
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
-
-# expect STATUS SUBSTRING -- command...: exit status and a stderr substring
-expect() {
-    want=$1 msg=$2; shift 2
-    "$@" >"$tmp/out" 2>"$tmp/err"; got=$?
-    if [ "$got" -ne "$want" ]; then bad "$* -> exit $got, want $want"; return; fi
-    if [ -n "$msg" ] && ! grep -qF -- "$msg" "$tmp/err"; then
-        bad "$*: stderr lacks '$msg': $(cat "$tmp/err")"; return
-    fi
-    ok
-}
+. "$(dirname "$0")/lib.sh"
 
 # default table: hybrid, elastic, five modes below 200 Hz, 92.248 Hz
 expect 0 "" "$T" eigen
@@ -97,5 +81,4 @@ expect 2 "--operating: expected nominal" "$T" eigen --operating idle
 expect 2 "--damping-c: must be in [c_min, c_max]" "$T" eigen --operating nominal --damping-c 1e6
 expect 2 "--damping-c needs --operating" "$T" eigen --damping-c 100
 
-echo "$pass passed, $fail failed"
-[ "$fail" -eq 0 ]
+finish

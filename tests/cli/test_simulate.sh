@@ -3,23 +3,7 @@
 # the stderr summary, damping and load options, reproducible stochastic load,
 # and bad input (exit 2 with a message naming the option; exit 1 on I/O).
 set -u
-T=${TORSION:-build/torsion}
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
-
-# expect STATUS SUBSTRING -- command...: exit status and a stderr substring
-expect() {
-    want=$1 msg=$2; shift 2
-    "$@" >"$tmp/out" 2>"$tmp/err"; got=$?
-    if [ "$got" -ne "$want" ]; then bad "$* -> exit $got, want $want"; return; fi
-    if [ -n "$msg" ] && ! grep -qF -- "$msg" "$tmp/err"; then
-        bad "$*: stderr lacks '$msg': $(cat "$tmp/err")"; return
-    fi
-    ok
-}
+. "$(dirname "$0")/lib.sh"
 
 # csv FILE CHECK...: python3 assertions on the parsed CSV (rows: dicts of floats)
 csv() {
@@ -115,5 +99,4 @@ expect 1 "cannot write" "$T" simulate --duration 0.1 --out /nonexistent/x.csv
 expect 0 "" "$T" simulate --help
 grep -q -- "--damping" "$tmp/out" && ok || bad "--help lacks --damping"
 
-echo "$pass passed, $fail failed"
-[ "$fail" -eq 0 ]
+finish

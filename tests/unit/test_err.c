@@ -26,8 +26,21 @@ static void test_names(void **state)
     }
 }
 
+static void test_why(void **state)
+{
+    (void)state;
+    char buf[16];
+    td_why(buf, sizeof buf, "%s: %d", "dt", 42);
+    assert_string_equal(buf, "dt: 42");
+    td_why(buf, 4, "%s", "truncated");
+    assert_string_equal(buf, "tru");
+    td_why(NULL, 10, "%s", "ignored"); /* no crash */
+    td_why(buf, 0, "%s", "ignored");
+    assert_string_equal(buf, "tru");
+}
+
 int main(void)
 {
-    const struct CMUnitTest tests[] = {cmocka_unit_test(test_names)};
+    const struct CMUnitTest tests[] = {cmocka_unit_test(test_names), cmocka_unit_test(test_why)};
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
