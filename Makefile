@@ -22,7 +22,7 @@ TESTS    := $(TEST_SRC:tests/unit/%.c=$(BUILD)/tests/%)
 ASAN_TESTS := $(TEST_SRC:tests/unit/%.c=$(BUILD)/asan/tests/%)
 BENCHES  := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
 
-.PHONY: all check unit asan-unit cli-test bench deps format clean run calibrate validate
+.PHONY: all check unit asan-unit cli-test bench deps format clean run calibrate validate docs
 all: $(BUILD)/torsion
 
 deps:
@@ -70,7 +70,7 @@ asan-unit: $(ASAN_TESTS)
 	@set -e; for t in $(ASAN_TESTS); do echo "== $$t (asan+ubsan)"; \
 	  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 $$t; done
 cli-test: $(BUILD)/torsion
-	@set -e; for t in tests/cli/*.sh; do echo "== $$t"; TORSION=$(BUILD)/torsion sh $$t; done
+	@set -e; for t in tests/cli/test_*.sh; do echo "== $$t"; TORSION=$(BUILD)/torsion sh $$t; done
 
 check:
 	@scripts/deps.sh check
@@ -89,6 +89,12 @@ run:
 # through tests/cli/test_control.sh); exits non-zero while any row fails
 validate: $(BUILD)/torsion
 	$(BUILD)/torsion validate
+
+# the paper's figures 6-10 and a damping sweep as PNGs in docs/figures/ (CSVs in
+# build/figures/), from torsion simulate / eigen runs; installs gnuplot if missing
+docs: $(BUILD)/torsion
+	@scripts/deps.sh docs
+	scripts/figures.sh
 
 calibrate: $(BUILD)/torsion
 	$(BUILD)/torsion calibrate --plant plants/pulverizer.json --write plants/pulverizer.json

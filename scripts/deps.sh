@@ -1,13 +1,15 @@
 #!/bin/sh
 # Installs the Debian packages torsiond needs to build and test, if any is missing.
-# Usage: scripts/deps.sh [build|check]   (check adds what the test suite needs)
+# Usage: scripts/deps.sh [build|check|docs]   (check adds what the test suite needs,
+#        docs what scripts/figures.sh needs: gnuplot and python3)
 set -eu
 
 want="build-essential pkg-config liblapacke-dev libcjson-dev"
 case "${1:-build}" in
   build) ;;
   check) want="$want libcmocka-dev" ;;
-  *) echo "deps.sh: unknown target '$1' (build|check)" >&2; exit 2 ;;
+  docs) ;;
+  *) echo "deps.sh: unknown target '$1' (build|check|docs)" >&2; exit 2 ;;
 esac
 
 missing=""
@@ -16,9 +18,13 @@ for p in $want; do
     missing="$missing $p"
   fi
 done
-# the CLI tests parse JSON with python3; any python3 on PATH will do
-if [ "${1:-build}" = check ] && ! command -v python3 >/dev/null 2>&1; then
-  missing="$missing python3"
+# the CLI tests and scripts/figures.sh parse JSON with python3; any python3 on PATH will do
+case "${1:-build}" in check|docs)
+  if ! command -v python3 >/dev/null 2>&1; then missing="$missing python3"; fi ;;
+esac
+# scripts/figures.sh plots with gnuplot; any gnuplot on PATH will do
+if [ "${1:-build}" = docs ] && ! command -v gnuplot >/dev/null 2>&1; then
+  missing="$missing gnuplot-nox"
 fi
 [ -z "$missing" ] && exit 0
 
