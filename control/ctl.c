@@ -253,7 +253,7 @@ double ctl_update(ctl_t *c, const ctl_meas_t *m)
     c->meas_ok = ok;
     if (!ok) {
         c->bad_samples++;
-        memcpy(c->reason, why, sizeof why);
+        snprintf(c->reason, sizeof c->reason, "%s", why); /* no uninitialised tail */
         c->holding = true;
         c->good_run = false;
         c->C_var = 0; /* not in effect while holding; the smoothing restarts from 0 */
