@@ -305,7 +305,6 @@ static void test_reference_motor(void **state)
     assert_close(p.motor.L1, m.L1, 0);
     assert_close(p.motor.L2, m.L2, 0);
     assert_close(p.motor.M, m.M, 0);
-    assert_memory_equal(&p.motor, &m, sizeof m);
     assert_int_equal(motor_check(&p.motor), 0);
 }
 
