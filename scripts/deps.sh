@@ -4,10 +4,10 @@
 #        docs what scripts/figures.sh needs: gnuplot and python3)
 set -eu
 
-want="build-essential pkg-config liblapacke-dev libcjson-dev"
+want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev"
 case "${1:-build}" in
   build) ;;
-  check) want="$want libcmocka-dev" ;;
+  check) want="$want libcmocka-dev curl sqlite3" ;;
   docs) ;;
   *) echo "deps.sh: unknown target '$1' (build|check|docs)" >&2; exit 2 ;;
 esac
