@@ -1,0 +1,93 @@
+/* HTTP API of torsiond (libmicrohttpd + cJSON): routes, JSON errors,
+ * bearer-token authentication, limits, server-sent events, Prometheus
+ * metrics, static dashboard files. Handlers stay thin: they parse and
+ * validate the request, call the backend (the daemon), and serialise.
+ * Reference: docs/api.md and docs/openapi.yaml. */
+#ifndef TORSION_API_H
+#define TORSION_API_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+typedef struct {
+    int status;          /* HTTP status, e.g. 400 */
+    char code[32];       /* "bad_request", "not_found", "precondition_failed", ... */
+    char message[256];   /* names the field: "setpoints.epsilon: must be in [0, 10]" */
+} api_error_t;
+
+typedef struct {
+    char address[64];    /* client IP as text */
+    char token_id[48];   /* name of the token used ("" if none) */
+} api_client_t;
+
+typedef struct {
+    const char *channels[32];  /* requested channel names */
+    int n_channels;
+    double from, to;     /* Unix seconds */
+    int points;          /* buckets requested (<= 10000) */
+    bool csv;            /* format=csv */
+} api_history_req_t;
+
+/* What the server asks of the daemon. Every char * returned is malloc'd and
+ * freed by the server; NULL means an internal error (500). Calls may come
+ * from several server threads at once: the backend synchronises. */
+typedef struct {
+    void *ctx;
+    char *(*status_json)(void *ctx);
+    /* current setpoints as JSON, and their ETag (a quoted string) in etag */
+    char *(*setpoints_json)(void *ctx, char *etag, size_t etag_len);
+    /* partial update (the request body, a JSON object); if_match is the
+     * If-Match header or NULL. On success returns 0 and the new ETag; else a
+     * negative value with *err filled (400 bad field, 412 stale ETag, ...). */
+    int (*setpoints_put)(void *ctx, const char *body, const char *if_match,
+                         const api_client_t *who, char *etag, size_t etag_len, api_error_t *err);
+    /* POST /api/v1/scenario: {"action": "startup"} or {"load": {...}} */
+    int (*scenario_post)(void *ctx, const char *body, const api_client_t *who, api_error_t *err);
+    char *(*channels_json)(void *ctx);
+    /* history in JSON or CSV (q->csv); NULL with *err on bad requests */
+    char *(*history)(void *ctx, const api_history_req_t *q, api_error_t *err);
+    char *(*events_json)(void *ctx, long after_id, int limit);
+    char *(*audit_json)(void *ctx, long after_id, int limit);
+    char *(*eigen_json)(void *ctx);
+    /* the daemon's part of /metrics (Prometheus text); the server appends
+     * its own HTTP counters */
+    char *(*metrics_text)(void *ctx);
+    bool (*ready)(void *ctx);
+} api_backend_t;
+
+typedef struct {
+    const char *bind;          /* "127.0.0.1" */
+    int port;                  /* 8080; 0 = any free port (see api_port) */
+    const char *token_file;    /* lines "NAME TOKEN rw|ro"; NULL: writes refused (401) */
+    bool protect_reads;        /* reads need a token too */
+    const char *static_dir;    /* dashboard files served under / (NULL: none) */
+    int max_connections;       /* 256 */
+    int max_per_ip;            /* 64 */
+    int timeout_s;             /* 10 */
+    size_t max_body;           /* 65536 bytes: larger gets 413 */
+    int threads;               /* worker threads (2) */
+} api_config_t;
+
+void api_config_default(api_config_t *c);
+
+typedef struct api api_t;
+
+/* Starts listening; NULL with why on failure (bad address, port in use,
+ * unreadable or malformed token file: "tokens: line 3: expected NAME TOKEN rw|ro").
+ * The backend is copied; its ctx must outlive the server. */
+api_t *api_start(const api_config_t *cfg, const api_backend_t *be, char *why, size_t why_len);
+
+/* The port actually bound (useful with port 0). */
+int api_port(const api_t *a);
+
+/* Stops accepting, ends streams, waits for handlers, frees. NULL accepted. */
+void api_stop(api_t *a);
+
+/* HTTP requests served so far by status class, for status and metrics. */
+typedef struct {
+    unsigned long requests, by_class[6]; /* [2] = 2xx, [4] = 4xx, ... */
+    unsigned long streams_open;
+} api_stats_t;
+void api_stats(const api_t *a, api_stats_t *st);
+
+#endif
