@@ -451,6 +451,14 @@ void sim_destroy(sim_t *s)
 
 int sim_n_dof(const sim_t *s) { return s->n; }
 
+int sim_set_load(sim_t *s, const load_t *l)
+{
+    if (load_check(l))
+        return TD_EINVAL;
+    s->cfg.load = *l;
+    return 0;
+}
+
 void sim_system(const sim_t *s, sim_system_t *sys)
 {
     sys->n = s->n;

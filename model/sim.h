@@ -90,6 +90,10 @@ void sim_frame(const sim_t *s, sim_frame_t *f);
  * concurrently with sim_step. */
 void sim_energy(const sim_t *s, sim_energy_t *e);
 
+/* Changes the retarding torque's parameters for the following steps (the
+ * drive keeps running). Returns 0 or TD_EINVAL (load_check). */
+int sim_set_load(sim_t *s, const load_t *l);
+
 /* Mechanical coordinates (FEM: reduced nodal angles; hybrid: modal). */
 int sim_n_dof(const sim_t *s);
 /* Replaces the mechanical state (q, q'; n = sim_n_dof) and recomputes the

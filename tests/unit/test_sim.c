@@ -280,6 +280,31 @@ static void test_actuator_lag(void **state)
     sim_destroy(s);
 }
 
+/* The load can change under a running drive; bad loads are refused. */
+static void test_set_load(void **state)
+{
+    (void)state;
+    plant_t p = ref();
+    sim_config_t c;
+    sim_config_default(&c);
+    sim_t *s = make(&p, &c);
+    for (int i = 0; i < 4000; i++)
+        sim_step(s, 0.0);
+    load_t l = c.load;
+    l.a = 0.0; /* smooth load: the torque follows the speed */
+    assert_int_equal(sim_set_load(s, &l), 0);
+    for (int i = 0; i < 4000; i++)
+        sim_step(s, 0.0);
+    sim_frame_t f;
+    sim_frame(s, &f);
+    double wn = 1465 * M_PI / 30, ratio = sim_tool_ratio(s);
+    double expect = 143.0 / ratio / (wn * ratio) * f.tool_speed_rpm * M_PI / 30;
+    assert_true(fabs(f.load_torque_Nm - expect) < 1e-6 * expect);
+    l.k = -1;
+    assert_int_equal(sim_set_load(s, &l), TD_EINVAL);
+    sim_destroy(s);
+}
+
 /* Bad configurations are refused with a reason. */
 static void test_bad_config(void **state)
 {
@@ -312,6 +337,7 @@ int main(void)
         cmocka_unit_test(test_energy_conservation),
         cmocka_unit_test(test_energy_balance),
         cmocka_unit_test(test_actuator_lag),
+        cmocka_unit_test(test_set_load),
         cmocka_unit_test(test_bad_config),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -1,0 +1,490 @@
+/* Real-time engine: paced simulation + controller loop (daemon/engine.h). */
+#include "daemon/engine.h"
+
+#include <errno.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <string.h>
+#include <time.h>
+
+#include "control/scenario.h"
+#include "model/err.h"
+
+const char *const frame_channel_names[FRAME_N_CHANNELS] = {
+#define XX(name, unit) #name,
+    FRAME_CHANNELS(XX)
+#undef XX
+};
+const char *const frame_channel_units[FRAME_N_CHANNELS] = {
+#define XX(name, unit) unit,
+    FRAME_CHANNELS(XX)
+#undef XX
+};
+
+#define CMD_MAX 16
+#define EVENT_MAX 64
+#define HIST_US 4000 /* lateness / compute histogram: 1 us buckets up to 4 ms */
+
+struct engine {
+    plant_t plant;
+    engine_config_t cfg;
+    sim_t *sim;
+    ctl_t *ctl;
+    setpoints_t sp;
+    uint64_t sp_version;
+    double c_cmd;
+    double epoch;            /* Unix time of plant time 0 (daemon start) */
+    double plant_clock;      /* plant seconds since the daemon started */
+    double run_start;        /* plant_clock at the current start-up */
+    double step_acc;         /* fractional control periods owed */
+    unsigned long startups;
+    bool was_fallback;
+    /* 1 s windows of the shaft torques */
+    double win_lo[2], win_hi[2], win_sq[2];
+    long win_n;
+    double win_t0;
+    double pp[2], rms[2];
+    /* timing */
+    unsigned lat_hist[HIST_US + 1], cmp_hist[HIST_US + 1];
+    double lat_max, cmp_max;
+    unsigned long periods, overruns, overruns_reported;
+    engine_timing_t timing;
+    struct timespec t_start;
+    /* thread */
+    pthread_t thread;
+    _Atomic bool stop;
+    bool started;
+    /* latest slot */
+    pthread_mutex_t latest_mu;
+    engine_snapshot_t latest;
+    /* commands in, events out */
+    pthread_mutex_t cmd_mu;
+    engine_cmd_t cmds[CMD_MAX];
+    int n_cmds;
+    pthread_mutex_t ev_mu;
+    engine_event_t evs[EVENT_MAX];
+    int ev_head, ev_n;
+    engine_event_t pending_ev[8];
+    int n_pending_ev;
+    ring_t ring;
+    unsigned long frames;
+};
+
+static double wall_unix(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_REALTIME, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static double mono_s(const struct timespec *ts) { return ts->tv_sec + 1e-9 * ts->tv_nsec; }
+
+int engine_check_setpoints(const engine_t *e, const setpoints_t *sp, char *why, size_t why_len)
+{
+    const plant_gear_t *g = e->plant.n_gears > 0 ? &e->plant.gears[0] : NULL;
+    double cmin = g ? g->c_min : 0, cmax = g ? g->c_max : 0;
+#define RANGE(field, lo, hi)                                                                       \
+    if (!(sp->field >= (lo) && sp->field <= (hi))) {                                               \
+        td_why(why, why_len, "setpoints.%s: must be in [%g, %g], got %g", #field, (double)(lo),    \
+               (double)(hi), (double)sp->field);                                                   \
+        return TD_EINVAL;                                                                          \
+    }
+    RANGE(damping_Nspm, cmin, cmax);
+    RANGE(c_base_Nspm, cmin, cmax);
+    RANGE(epsilon, 1e-3, 100);
+    RANGE(smoothing_s, 0, 1);
+    RANGE(k, 1e-3, 100);
+    RANGE(a, 0, 10);
+    RANGE(speed_factor, 0.01, 1000);
+#undef RANGE
+    if (sp->mode != CTL_OFF && sp->mode != CTL_CONSTANT && sp->mode != CTL_SEMI_ACTIVE) {
+        td_why(why, why_len, "setpoints.damping_mode: must be off, constant or semi-active");
+        return TD_EINVAL;
+    }
+    if (sp->load_kind != LOAD_SQUARE && sp->load_kind != LOAD_STOCHASTIC) {
+        td_why(why, why_len, "setpoints.load.kind: must be square or stochastic");
+        return TD_EINVAL;
+    }
+    return 0;
+}
+
+static void ctl_config_from(const engine_t *e, const setpoints_t *sp, ctl_config_t *c)
+{
+    ctl_config_default(c, &e->plant.gears[0]);
+    c->mode = sp->mode;
+    c->constant_Nspm = sp->damping_Nspm;
+    c->epsilon = sp->epsilon;
+    c->c_base_Nspm = sp->c_base_Nspm;
+    c->smoothing_s = sp->smoothing_s;
+    c->period_s = e->cfg.period_s;
+}
+
+/* A new simulation from standstill with the current load (a start-up). */
+static int restart(engine_t *e, char *why, size_t why_len)
+{
+    sim_config_t sc = e->cfg.sim;
+    sc.load.k = e->sp.k;
+    sc.load.a = e->sp.a;
+    sc.load.kind = e->sp.load_kind;
+    sc.load.seed = e->sp.seed;
+    plant_t p = e->plant;
+    if (p.n_gears > 0)
+        p.gears[0].damping = e->c_cmd;
+    sim_t *s = sim_create(&p, &sc, why, why_len);
+    if (!s)
+        return TD_EINVAL;
+    sim_destroy(e->sim);
+    e->sim = s;
+    e->run_start = e->plant_clock;
+    e->startups++;
+    return 0;
+}
+
+static void queue_event(engine_t *e, const char *kind, const char *fmt, const char *arg)
+{
+    if (e->n_pending_ev >= (int)(sizeof e->pending_ev / sizeof e->pending_ev[0]))
+        return;
+    engine_event_t *ev = &e->pending_ev[e->n_pending_ev++];
+    ev->t = e->epoch + e->plant_clock;
+    snprintf(ev->kind, sizeof ev->kind, "%s", kind);
+    snprintf(ev->message, sizeof ev->message, fmt, arg);
+}
+
+/* Moves pending events to the shared queue (trylock: never waits). */
+static void flush_events(engine_t *e)
+{
+    if (e->n_pending_ev == 0 || pthread_mutex_trylock(&e->ev_mu) != 0)
+        return;
+    for (int i = 0; i < e->n_pending_ev; i++) {
+        if (e->ev_n == EVENT_MAX) { /* drop the oldest */
+            e->ev_head = (e->ev_head + 1) % EVENT_MAX;
+            e->ev_n--;
+        }
+        e->evs[(e->ev_head + e->ev_n++) % EVENT_MAX] = e->pending_ev[i];
+    }
+    e->n_pending_ev = 0;
+    pthread_mutex_unlock(&e->ev_mu);
+}
+
+static void apply_commands(engine_t *e)
+{
+    engine_cmd_t cmds[CMD_MAX];
+    int n = 0;
+    if (pthread_mutex_trylock(&e->cmd_mu) != 0)
+        return;
+    n = e->n_cmds;
+    memcpy(cmds, e->cmds, (size_t)n * sizeof cmds[0]);
+    e->n_cmds = 0;
+    pthread_mutex_unlock(&e->cmd_mu);
+    for (int i = 0; i < n; i++) {
+        char why[200];
+        if (cmds[i].kind == ENGINE_CMD_STARTUP) {
+            if (restart(e, why, sizeof why) == 0)
+                queue_event(e, "startup", "%s", "start-up from standstill (operator)");
+            continue;
+        }
+        setpoints_t old = e->sp, *sp = &cmds[i].sp;
+        ctl_config_t cc;
+        ctl_config_from(e, sp, &cc);
+        if (ctl_set_config(e->ctl, &cc, why, sizeof why) != 0)
+            continue; /* validated by the API already; keep the old set */
+        e->sp = *sp;
+        e->sp_version++;
+        if (old.mode != sp->mode)
+            queue_event(e, "mode", "damping mode %s", ctl_mode_name(sp->mode));
+        if (old.k != sp->k || old.a != sp->a || old.load_kind != sp->load_kind ||
+            old.seed != sp->seed) {
+            load_t l = e->cfg.sim.load;
+            l.k = sp->k;
+            l.a = sp->a;
+            l.kind = sp->load_kind;
+            l.seed = sp->seed;
+            if (sim_set_load(e->sim, &l) == 0)
+                queue_event(e, "load", "%s", sp->load_kind == LOAD_SQUARE ? "load changed (square)"
+                                                                           : "load changed (stochastic)");
+        }
+    }
+}
+
+static void hist_add(unsigned *h, double us)
+{
+    int b = us < 0 ? 0 : (us > HIST_US ? HIST_US : (int)us);
+    h[b]++;
+}
+
+static double hist_pct(const unsigned *h, unsigned long n, double q)
+{
+    unsigned long want = (unsigned long)ceil(q * (double)n), acc = 0;
+    for (int b = 0; b <= HIST_US; b++) {
+        acc += h[b];
+        if (acc >= want && acc > 0)
+            return b;
+    }
+    return HIST_US;
+}
+
+static void publish(engine_t *e, const frame_t *f)
+{
+    if (pthread_mutex_trylock(&e->latest_mu) != 0)
+        return; /* a reader is copying: publish next period */
+    engine_snapshot_t *s = &e->latest;
+    s->frame = *f;
+    ctl_status(e->ctl, &s->ctl);
+    s->sp = e->sp;
+    s->sp_version = e->sp_version;
+    struct timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    s->uptime_s = mono_s(&now) - mono_s(&e->t_start);
+    s->pp_in = e->pp[0];
+    s->pp_out = e->pp[1];
+    s->rms_in = e->rms[0];
+    s->rms_out = e->rms[1];
+    s->timing = e->timing; /* percentiles: refreshed once a second */
+    s->timing.periods = e->periods;
+    s->timing.overruns = e->overruns;
+    s->frames = e->frames;
+    s->dropped = atomic_load(&e->ring.dropped);
+    s->startups = e->startups;
+    s->running = true;
+    s->n_alarms = 0;
+    const double Mn = e->cfg.sim.load.Mn;
+    if (fabs(f->v[FRAME_CH_shaft_out_torque_Nm]) > 10 * Mn)
+        snprintf(s->alarms[s->n_alarms++], sizeof s->alarms[0], "output shaft torque above 10 M_n");
+    if (fabs(f->v[FRAME_CH_shaft_in_torque_Nm]) > 3 * Mn)
+        snprintf(s->alarms[s->n_alarms++], sizeof s->alarms[0], "input shaft torque above 3 M_n");
+    if (s->ctl.fallback)
+        snprintf(s->alarms[s->n_alarms++], sizeof s->alarms[0], "controller in fallback");
+    pthread_mutex_unlock(&e->latest_mu);
+}
+
+/* One control period of plant time: two (or dt-dependent) simulation steps,
+ * the controller on the measurements, a frame. */
+static int control_period(engine_t *e)
+{
+    const double dt = e->cfg.sim.dt;
+    long steps = lround(e->cfg.period_s / dt);
+    for (long i = 0; i < steps; i++) {
+        if (sim_step(e->sim, e->c_cmd) != 0) {
+            char why[200];
+            queue_event(e, "error", "%s", "simulation diverged: restarting");
+            return restart(e, why, sizeof why);
+        }
+    }
+    e->plant_clock += steps * dt;
+    sim_frame_t f;
+    sim_frame(e->sim, &f);
+    ctl_meas_t m;
+    scenario_meas(&f, &m);
+    m.t = e->plant_clock;
+    e->c_cmd = ctl_update(e->ctl, &m);
+    ctl_status_t st;
+    ctl_status(e->ctl, &st);
+    if (st.fallback != e->was_fallback) {
+        queue_event(e, st.fallback ? "fallback" : "recovered", "%s",
+                    st.fallback ? st.reason : "measurements good again");
+        e->was_fallback = st.fallback;
+    }
+    frame_t fr = {.t = e->epoch + e->plant_clock, .plant_t = e->plant_clock - e->run_start};
+    fr.v[FRAME_CH_motor_speed_rpm] = f.motor_speed_rpm;
+    fr.v[FRAME_CH_tool_speed_rpm] = f.tool_speed_rpm;
+    fr.v[FRAME_CH_motor_torque_Nm] = f.motor_torque_Nm;
+    fr.v[FRAME_CH_load_torque_Nm] = f.load_torque_Nm;
+    fr.v[FRAME_CH_shaft_in_torque_Nm] = f.shaft_in_torque_Nm;
+    fr.v[FRAME_CH_shaft_out_torque_Nm] = f.shaft_out_torque_Nm;
+    fr.v[FRAME_CH_housing_angle_rad] = f.housing_angle_rad;
+    fr.v[FRAME_CH_housing_torque_Nm] = f.housing_torque_Nm;
+    fr.v[FRAME_CH_damping_Nspm] = f.damping_Nspm;
+    fr.v[FRAME_CH_damping_cmd_Nspm] = e->c_cmd;
+    fr.v[FRAME_CH_stator_current_A] = f.stator_current_A;
+    ring_push(&e->ring, &fr);
+    e->frames++;
+    /* 1 s windows of the shaft torques, normalised by M_n */
+    const double Mn = e->cfg.sim.load.Mn;
+    double tq[2] = {f.shaft_in_torque_Nm / Mn, f.shaft_out_torque_Nm / Mn};
+    if (e->win_n == 0)
+        e->win_t0 = e->plant_clock;
+    for (int k = 0; k < 2; k++) {
+        e->win_lo[k] = e->win_n ? fmin(e->win_lo[k], tq[k]) : tq[k];
+        e->win_hi[k] = e->win_n ? fmax(e->win_hi[k], tq[k]) : tq[k];
+        e->win_sq[k] = (e->win_n ? e->win_sq[k] : 0) + tq[k] * tq[k];
+    }
+    e->win_n++;
+    if (e->plant_clock - e->win_t0 >= 1.0 - 1e-9) {
+        for (int k = 0; k < 2; k++) {
+            e->pp[k] = e->win_hi[k] - e->win_lo[k];
+            e->rms[k] = sqrt(e->win_sq[k] / e->win_n);
+        }
+        e->win_n = 0;
+    }
+    publish(e, &fr);
+    return 0;
+}
+
+static void *engine_main(void *arg)
+{
+    engine_t *e = arg;
+    const double period = e->cfg.period_s;
+    struct timespec next;
+    clock_gettime(CLOCK_MONOTONIC, &next);
+    e->t_start = next;
+    double last_stats = mono_s(&next);
+    while (!atomic_load(&e->stop)) {
+        long ns = next.tv_nsec + (long)lround(period * 1e9);
+        next.tv_sec += ns / 1000000000L;
+        next.tv_nsec = ns % 1000000000L;
+        while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, NULL) == EINTR)
+            ;
+        struct timespec woke, done;
+        clock_gettime(CLOCK_MONOTONIC, &woke);
+        double late_us = (mono_s(&woke) - mono_s(&next)) * 1e6;
+        apply_commands(e);
+        /* plant time owed this period */
+        e->step_acc += e->sp.speed_factor;
+        while (e->step_acc >= 1.0 - 1e-12) {
+            control_period(e);
+            e->step_acc -= 1.0;
+        }
+        flush_events(e);
+        clock_gettime(CLOCK_MONOTONIC, &done);
+        double cmp_us = (mono_s(&done) - mono_s(&woke)) * 1e6;
+        e->periods++;
+        hist_add(e->lat_hist, late_us);
+        hist_add(e->cmp_hist, cmp_us);
+        e->lat_max = fmax(e->lat_max, late_us);
+        e->cmp_max = fmax(e->cmp_max, cmp_us);
+        if (late_us + cmp_us > period * 1e6) {
+            e->overruns++;
+            if (mono_s(&done) - mono_s(&next) > 10 * period) /* far behind: resynchronise */
+                next = done;
+        }
+        if (mono_s(&done) - last_stats >= 1.0) {
+            last_stats = mono_s(&done);
+            e->timing.jitter_p50_us = hist_pct(e->lat_hist, e->periods, 0.5);
+            e->timing.jitter_p99_us = hist_pct(e->lat_hist, e->periods, 0.99);
+            e->timing.jitter_max_us = e->lat_max;
+            e->timing.compute_p50_us = hist_pct(e->cmp_hist, e->periods, 0.5);
+            e->timing.compute_max_us = e->cmp_max;
+            e->timing.periods = e->periods;
+            e->timing.overruns = e->overruns;
+            if (e->overruns > e->overruns_reported) {
+                char msg[64];
+                snprintf(msg, sizeof msg, "%lu", e->overruns - e->overruns_reported);
+                queue_event(e, "overrun", "%s period overrun(s) in the last second", msg);
+                e->overruns_reported = e->overruns;
+            }
+        }
+    }
+    return NULL;
+}
+
+engine_t *engine_create(const engine_config_t *cfg, char *why, size_t why_len)
+{
+    if (cfg->plant->n_gears < 1 || !cfg->plant->has_motor) {
+        td_why(why, why_len, "plant: needs a gear stage with a housing and a motor");
+        return NULL;
+    }
+    engine_t *e = calloc(1, sizeof *e);
+    if (!e) {
+        td_why(why, why_len, "out of memory");
+        return NULL;
+    }
+    e->plant = *cfg->plant;
+    e->cfg = *cfg;
+    e->cfg.plant = &e->plant;
+    e->sp = cfg->initial;
+    pthread_mutex_init(&e->latest_mu, NULL);
+    pthread_mutex_init(&e->cmd_mu, NULL);
+    pthread_mutex_init(&e->ev_mu, NULL);
+    if (engine_check_setpoints(e, &e->sp, why, why_len) ||
+        ring_init(&e->ring, cfg->ring_frames ? cfg->ring_frames : 1 << 16))
+        goto out_destroy;
+    ctl_config_t cc;
+    ctl_config_from(e, &e->sp, &cc);
+    if (!(e->ctl = ctl_create(&cc, why, why_len)))
+        goto out_destroy;
+    ctl_meas_t m0 = {.t = -cfg->period_s};
+    e->c_cmd = ctl_update(e->ctl, &m0); /* the fluid starts at the first command */
+    e->epoch = wall_unix();
+    if (restart(e, why, why_len))
+        goto out_destroy;
+    queue_event(e, "startup", "%s", "start-up from standstill (daemon start)");
+    return e;
+out_destroy:
+    engine_destroy(e);
+    return NULL;
+}
+
+int engine_start(engine_t *e)
+{
+    atomic_store(&e->stop, false);
+    if (pthread_create(&e->thread, NULL, engine_main, e) != 0)
+        return TD_ENOMEM;
+    e->started = true;
+    return 0;
+}
+
+void engine_stop(engine_t *e)
+{
+    if (!e || !e->started)
+        return;
+    atomic_store(&e->stop, true);
+    pthread_join(e->thread, NULL);
+    e->started = false;
+    flush_events(e);
+}
+
+void engine_destroy(engine_t *e)
+{
+    if (!e)
+        return;
+    engine_stop(e);
+    sim_destroy(e->sim);
+    ctl_destroy(e->ctl);
+    ring_free(&e->ring);
+    pthread_mutex_destroy(&e->latest_mu);
+    pthread_mutex_destroy(&e->cmd_mu);
+    pthread_mutex_destroy(&e->ev_mu);
+    free(e);
+}
+
+void engine_snapshot(engine_t *e, engine_snapshot_t *s)
+{
+    pthread_mutex_lock(&e->latest_mu);
+    *s = e->latest;
+    pthread_mutex_unlock(&e->latest_mu);
+    if (!s->running) { /* before the first period */
+        s->sp = e->sp;
+        s->sp_version = e->sp_version;
+    }
+}
+
+int engine_submit(engine_t *e, const engine_cmd_t *c)
+{
+    pthread_mutex_lock(&e->cmd_mu);
+    int rc = TD_ERANGE;
+    if (e->n_cmds < CMD_MAX) {
+        e->cmds[e->n_cmds++] = *c;
+        rc = 0;
+    }
+    pthread_mutex_unlock(&e->cmd_mu);
+    return rc;
+}
+
+ring_t *engine_ring(engine_t *e) { return &e->ring; }
+
+bool engine_pop_event(engine_t *e, engine_event_t *ev)
+{
+    pthread_mutex_lock(&e->ev_mu);
+    bool ok = e->ev_n > 0;
+    if (ok) {
+        *ev = e->evs[e->ev_head];
+        e->ev_head = (e->ev_head + 1) % EVENT_MAX;
+        e->ev_n--;
+    }
+    pthread_mutex_unlock(&e->ev_mu);
+    return ok;
+}
+
+const plant_t *engine_plant(const engine_t *e) { return &e->plant; }

@@ -1,0 +1,108 @@
+/* The real-time engine of torsiond: one thread owns the plant simulation and
+ * the controller and steps them paced to CLOCK_MONOTONIC with absolute
+ * sleeps, one control period at a time. It never blocks: frames go to a
+ * lock-free ring (read by the storage writer), the latest state to a slot
+ * the API copies, setpoint changes arrive through a queue drained between
+ * periods, and events leave through a queue the writer drains (both taken
+ * with trylock, so a busy reader only delays them by a period). */
+#ifndef TORSION_ENGINE_H
+#define TORSION_ENGINE_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "control/ctl.h"
+#include "daemon/frame.h"
+#include "daemon/ring.h"
+#include "model/sim.h"
+
+/* What an operator may change (PUT /api/v1/setpoints). */
+typedef struct {
+    ctl_mode_t mode;        /* damping_mode */
+    double damping_Nspm;    /* constant mode's c */
+    double epsilon;         /* semi-active */
+    double c_base_Nspm;     /* semi-active constant part */
+    double smoothing_s;     /* semi-active smoothing */
+    double k, a;            /* load (eq. 8) */
+    load_kind_t load_kind;
+    uint64_t seed;
+    double speed_factor;    /* plant seconds per wall second */
+} setpoints_t;
+
+typedef struct {
+    const plant_t *plant;   /* copied */
+    sim_config_t sim;       /* model, housing, dt */
+    setpoints_t initial;
+    double period_s;        /* control period (1e-3) */
+    size_t ring_frames;     /* capacity of the frame ring */
+} engine_config_t;
+
+/* Engine timing (wall clock), published once a second. */
+typedef struct {
+    double jitter_p50_us, jitter_p99_us, jitter_max_us; /* lateness of the wake-ups */
+    double compute_p50_us, compute_max_us;             /* work per period */
+    unsigned long periods, overruns;                   /* overrun: work exceeded the period */
+} engine_timing_t;
+
+#define ENGINE_MAX_ALARMS 4
+
+/* A consistent copy of the engine's latest state. */
+typedef struct {
+    frame_t frame;
+    ctl_status_t ctl;
+    setpoints_t sp;
+    uint64_t sp_version;    /* increments with every applied setpoint change */
+    double uptime_s;        /* wall time since start */
+    double pp_in, rms_in, pp_out, rms_out; /* last complete plant second, / M_n */
+    engine_timing_t timing;
+    unsigned long frames, dropped;
+    unsigned long startups;
+    bool running;           /* the first step has been taken */
+    int n_alarms;
+    char alarms[ENGINE_MAX_ALARMS][64];
+} engine_snapshot_t;
+
+typedef enum { ENGINE_CMD_SETPOINTS = 0, ENGINE_CMD_STARTUP = 1 } engine_cmd_kind_t;
+
+typedef struct {
+    engine_cmd_kind_t kind;
+    setpoints_t sp;         /* ENGINE_CMD_SETPOINTS: the complete new set */
+} engine_cmd_t;
+
+typedef struct {
+    double t;               /* Unix s */
+    char kind[24];          /* "startup", "mode", "fallback", "recovered", "alarm", "overrun" */
+    char message[160];
+} engine_event_t;
+
+typedef struct engine engine_t;
+
+/* Builds the simulation and the controller (not started). NULL with why. */
+engine_t *engine_create(const engine_config_t *cfg, char *why, size_t why_len);
+/* Starts the engine thread. 0 or a negative code. */
+int engine_start(engine_t *e);
+/* Stops the thread (returns within a period). */
+void engine_stop(engine_t *e);
+void engine_destroy(engine_t *e);
+
+/* Copies the latest state (brief lock, never waits on the engine's work). */
+void engine_snapshot(engine_t *e, engine_snapshot_t *s);
+
+/* Queues a command for the next period. 0, or TD_ERANGE if the queue is full. */
+int engine_submit(engine_t *e, const engine_cmd_t *c);
+
+/* The frame ring (consumer side belongs to the storage writer). */
+ring_t *engine_ring(engine_t *e);
+
+/* Pops one pending event; false if none. For the storage writer. */
+bool engine_pop_event(engine_t *e, engine_event_t *ev);
+
+/* Checks a setpoint set against the plant's actuator limits and sane ranges;
+ * 0 or TD_EINVAL with "setpoints.FIELD: rule, got X" in why. */
+int engine_check_setpoints(const engine_t *e, const setpoints_t *sp, char *why, size_t why_len);
+
+/* The plant the engine runs (for the eigen route). */
+const plant_t *engine_plant(const engine_t *e);
+
+#endif
