@@ -1,0 +1,566 @@
+/* API backend of torsiond: JSON views of the engine and the store. */
+#include "daemon/backend.h"
+
+#include <cjson/cJSON.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "model/err.h"
+#include "model/hybrid.h"
+#include "storage/store.h"
+
+static double wall_unix(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_REALTIME, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static char *print(cJSON *o)
+{
+    char *s = cJSON_PrintUnformatted(o);
+    cJSON_Delete(o);
+    return s;
+}
+
+static const char *load_kind_name(load_kind_t k) { return k == LOAD_STOCHASTIC ? "stochastic" : "square"; }
+
+static cJSON *setpoints_obj(const setpoints_t *sp)
+{
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddStringToObject(o, "damping_mode", ctl_mode_name(sp->mode));
+    cJSON_AddNumberToObject(o, "damping_Nspm", sp->damping_Nspm);
+    cJSON_AddNumberToObject(o, "epsilon", sp->epsilon);
+    cJSON_AddNumberToObject(o, "c_base_Nspm", sp->c_base_Nspm);
+    cJSON_AddNumberToObject(o, "smoothing_s", sp->smoothing_s);
+    cJSON *l = cJSON_AddObjectToObject(o, "load");
+    cJSON_AddNumberToObject(l, "k", sp->k);
+    cJSON_AddNumberToObject(l, "a", sp->a);
+    cJSON_AddStringToObject(l, "kind", load_kind_name(sp->load_kind));
+    cJSON_AddNumberToObject(l, "seed", (double)sp->seed);
+    cJSON_AddNumberToObject(o, "speed_factor", sp->speed_factor);
+    return o;
+}
+
+static int want_number(const cJSON *it, const char *path, double *out, char *why, size_t wl)
+{
+    if (!cJSON_IsNumber(it) || !isfinite(it->valuedouble)) {
+        td_why(why, wl, "%s: must be a number", path);
+        return TD_EINVAL;
+    }
+    *out = it->valuedouble;
+    return 0;
+}
+
+int backend_parse_setpoints(const char *json, setpoints_t *sp, char *why, size_t why_len)
+{
+    cJSON *root = cJSON_Parse(json ? json : "");
+    if (!root || !cJSON_IsObject(root)) {
+        cJSON_Delete(root);
+        td_why(why, why_len, "setpoints: body must be a JSON object");
+        return TD_EPARSE;
+    }
+    int rc = 0;
+    for (const cJSON *it = root->child; it && !rc; it = it->next) {
+        const char *k = it->string;
+        char path[96];
+        snprintf(path, sizeof path, "setpoints.%s", k);
+        if (!strcmp(k, "damping_mode")) {
+            if (!cJSON_IsString(it) || ctl_mode_parse(it->valuestring, &sp->mode)) {
+                td_why(why, why_len, "%s: must be off, constant or semi-active", path);
+                rc = TD_EINVAL;
+            }
+        } else if (!strcmp(k, "damping_Nspm")) {
+            rc = want_number(it, path, &sp->damping_Nspm, why, why_len);
+        } else if (!strcmp(k, "epsilon")) {
+            rc = want_number(it, path, &sp->epsilon, why, why_len);
+        } else if (!strcmp(k, "c_base_Nspm")) {
+            rc = want_number(it, path, &sp->c_base_Nspm, why, why_len);
+        } else if (!strcmp(k, "smoothing_s")) {
+            rc = want_number(it, path, &sp->smoothing_s, why, why_len);
+        } else if (!strcmp(k, "speed_factor")) {
+            rc = want_number(it, path, &sp->speed_factor, why, why_len);
+        } else if (!strcmp(k, "load")) {
+            if (!cJSON_IsObject(it)) {
+                td_why(why, why_len, "%s: must be an object", path);
+                rc = TD_EINVAL;
+            }
+            for (const cJSON *l = it->child; l && !rc; l = l->next) {
+                char lp[128];
+                snprintf(lp, sizeof lp, "%s.%s", path, l->string);
+                double seed;
+                if (!strcmp(l->string, "k"))
+                    rc = want_number(l, lp, &sp->k, why, why_len);
+                else if (!strcmp(l->string, "a"))
+                    rc = want_number(l, lp, &sp->a, why, why_len);
+                else if (!strcmp(l->string, "kind")) {
+                    if (cJSON_IsString(l) && !strcmp(l->valuestring, "square"))
+                        sp->load_kind = LOAD_SQUARE;
+                    else if (cJSON_IsString(l) && !strcmp(l->valuestring, "stochastic"))
+                        sp->load_kind = LOAD_STOCHASTIC;
+                    else {
+                        td_why(why, why_len, "%s: must be square or stochastic", lp);
+                        rc = TD_EINVAL;
+                    }
+                } else if (!strcmp(l->string, "seed")) {
+                    rc = want_number(l, lp, &seed, why, why_len);
+                    if (!rc && (seed < 0 || seed > 9007199254740992.0 || floor(seed) != seed)) {
+                        td_why(why, why_len, "%s: must be a whole number >= 0", lp);
+                        rc = TD_EINVAL;
+                    }
+                    if (!rc)
+                        sp->seed = (uint64_t)seed;
+                } else {
+                    td_why(why, why_len, "%s: unknown field", lp);
+                    rc = TD_EINVAL;
+                }
+            }
+        } else {
+            td_why(why, why_len, "%s: unknown field", path);
+            rc = TD_EINVAL;
+        }
+    }
+    cJSON_Delete(root);
+    return rc;
+}
+
+static void fill_err(api_error_t *err, int status, const char *code, const char *msg)
+{
+    err->status = status;
+    snprintf(err->code, sizeof err->code, "%s", code);
+    snprintf(err->message, sizeof err->message, "%s", msg);
+}
+
+/* ---- callbacks ---- */
+
+static char *status_json(void *ctx)
+{
+    backend_t *b = ctx;
+    engine_snapshot_t s;
+    engine_snapshot(b->engine, &s);
+    writer_stats_t ws;
+    writer_stats(b->writer, &ws);
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddStringToObject(o, "source", "simulation");
+    cJSON_AddStringToObject(o, "mode", s.running ? "running" : "starting");
+    cJSON_AddNumberToObject(o, "time", s.frame.t);
+    cJSON_AddNumberToObject(o, "uptime_s", s.uptime_s);
+    cJSON_AddNumberToObject(o, "plant_time_s", s.frame.plant_t);
+    cJSON_AddBoolToObject(o, "crashed_last_run", b->crashed);
+    cJSON *ch = cJSON_AddObjectToObject(o, "channels");
+    for (int i = 0; i < FRAME_N_CHANNELS; i++)
+        cJSON_AddNumberToObject(ch, frame_channel_names[i], s.frame.v[i]);
+    cJSON *sh = cJSON_AddObjectToObject(o, "shaft_torque_1s");
+    cJSON_AddNumberToObject(sh, "input_pp_per_Mn", s.pp_in);
+    cJSON_AddNumberToObject(sh, "input_rms_per_Mn", s.rms_in);
+    cJSON_AddNumberToObject(sh, "output_pp_per_Mn", s.pp_out);
+    cJSON_AddNumberToObject(sh, "output_rms_per_Mn", s.rms_out);
+    cJSON *d = cJSON_AddObjectToObject(o, "damping");
+    cJSON_AddStringToObject(d, "mode", ctl_mode_name(s.sp.mode));
+    cJSON_AddNumberToObject(d, "command_Nspm", s.ctl.command_Nspm);
+    cJSON_AddNumberToObject(d, "actual_Nspm", s.frame.v[FRAME_CH_damping_Nspm]);
+    cJSON *c = cJSON_AddObjectToObject(o, "controller");
+    cJSON_AddBoolToObject(c, "fallback", s.ctl.fallback);
+    cJSON_AddStringToObject(c, "reason", s.ctl.reason);
+    cJSON_AddNumberToObject(c, "fallbacks", (double)s.ctl.fallbacks);
+    cJSON *e = cJSON_AddObjectToObject(o, "engine");
+    cJSON_AddNumberToObject(e, "speed_factor", s.sp.speed_factor);
+    cJSON_AddNumberToObject(e, "jitter_p50_us", s.timing.jitter_p50_us);
+    cJSON_AddNumberToObject(e, "jitter_p99_us", s.timing.jitter_p99_us);
+    cJSON_AddNumberToObject(e, "jitter_max_us", s.timing.jitter_max_us);
+    cJSON_AddNumberToObject(e, "compute_p50_us", s.timing.compute_p50_us);
+    cJSON_AddNumberToObject(e, "compute_max_us", s.timing.compute_max_us);
+    cJSON_AddNumberToObject(e, "periods", (double)s.timing.periods);
+    cJSON_AddNumberToObject(e, "overruns", (double)s.timing.overruns);
+    cJSON_AddNumberToObject(e, "frames", (double)s.frames);
+    cJSON_AddNumberToObject(e, "frames_dropped", (double)s.dropped);
+    cJSON_AddNumberToObject(e, "startups", (double)s.startups);
+    cJSON *st = cJSON_AddObjectToObject(o, "storage");
+    cJSON_AddNumberToObject(st, "samples", (double)ws.samples);
+    cJSON_AddNumberToObject(st, "commits", (double)ws.commits);
+    cJSON_AddNumberToObject(st, "errors", (double)ws.errors);
+    cJSON_AddNumberToObject(st, "lag_frames", (double)ws.lag);
+    cJSON_AddNumberToObject(st, "last_commit_ms", 1e3 * ws.last_commit_s);
+    cJSON_AddNumberToObject(st, "file_bytes", (double)ws.file_bytes);
+    cJSON *al = cJSON_AddArrayToObject(o, "alarms");
+    for (int i = 0; i < s.n_alarms; i++)
+        cJSON_AddItemToArray(al, cJSON_CreateString(s.alarms[i]));
+    return print(o);
+}
+
+static char *setpoints_json(void *ctx, char *etag, size_t etag_len)
+{
+    backend_t *b = ctx;
+    pthread_mutex_lock(&b->sp_mu);
+    cJSON *o = setpoints_obj(&b->sp);
+    snprintf(etag, etag_len, "\"sp-%lu\"", b->sp_rev);
+    pthread_mutex_unlock(&b->sp_mu);
+    return print(o);
+}
+
+/* Audits each changed field: field, old and new value as JSON text. */
+static void audit_changes(backend_t *b, const setpoints_t *o, const setpoints_t *n,
+                          const api_client_t *who)
+{
+    cJSON *a = setpoints_obj(o), *c = setpoints_obj(n);
+    double t = wall_unix();
+    for (cJSON *x = a->child, *y = c->child; x && y; x = x->next, y = y->next) {
+        char *xs = cJSON_PrintUnformatted(x), *ys = cJSON_PrintUnformatted(y);
+        if (xs && ys && strcmp(xs, ys))
+            writer_audit(b->writer, t, who->address, who->token_id, x->string, xs, ys);
+        free(xs);
+        free(ys);
+    }
+    cJSON_Delete(a);
+    cJSON_Delete(c);
+}
+
+static int setpoints_put(void *ctx, const char *body, const char *if_match, const api_client_t *who,
+                         char *etag, size_t etag_len, api_error_t *err)
+{
+    backend_t *b = ctx;
+    char why[256];
+    pthread_mutex_lock(&b->sp_mu);
+    char cur[64];
+    snprintf(cur, sizeof cur, "\"sp-%lu\"", b->sp_rev);
+    int rc = 0;
+    if (if_match && strcmp(if_match, "*") && strcmp(if_match, cur)) {
+        snprintf(why, sizeof why, "setpoints changed since %s (now %s): reload and retry", if_match, cur);
+        fill_err(err, 412, "precondition_failed", why);
+        rc = -1;
+        goto out;
+    }
+    setpoints_t sp = b->sp;
+    int prc = backend_parse_setpoints(body, &sp, why, sizeof why);
+    if (prc == 0)
+        prc = engine_check_setpoints(b->engine, &sp, why, sizeof why);
+    if (prc) {
+        fill_err(err, 400, "bad_request", why);
+        rc = -1;
+        goto out;
+    }
+    engine_cmd_t cmd = {.kind = ENGINE_CMD_SETPOINTS, .sp = sp};
+    if (engine_submit(b->engine, &cmd)) {
+        fill_err(err, 503, "busy", "the engine's command queue is full; retry");
+        rc = -1;
+        goto out;
+    }
+    audit_changes(b, &b->sp, &sp, who);
+    b->sp = sp;
+    b->sp_rev++;
+    snprintf(etag, etag_len, "\"sp-%lu\"", b->sp_rev);
+out:
+    pthread_mutex_unlock(&b->sp_mu);
+    return rc;
+}
+
+static int scenario_post(void *ctx, const char *body, const api_client_t *who, api_error_t *err)
+{
+    backend_t *b = ctx;
+    cJSON *root = cJSON_Parse(body ? body : "");
+    if (!root || !cJSON_IsObject(root)) {
+        cJSON_Delete(root);
+        fill_err(err, 400, "bad_request", "scenario: body must be a JSON object");
+        return -1;
+    }
+    const cJSON *action = cJSON_GetObjectItemCaseSensitive(root, "action");
+    const cJSON *load = cJSON_GetObjectItemCaseSensitive(root, "load");
+    for (const cJSON *it = root->child; it; it = it->next)
+        if (strcmp(it->string, "action") && strcmp(it->string, "load")) {
+            char m[128];
+            snprintf(m, sizeof m, "scenario.%s: unknown field", it->string);
+            fill_err(err, 400, "bad_request", m);
+            cJSON_Delete(root);
+            return -1;
+        }
+    if (action && (!cJSON_IsString(action) || strcmp(action->valuestring, "startup"))) {
+        fill_err(err, 400, "bad_request", "scenario.action: must be \"startup\"");
+        cJSON_Delete(root);
+        return -1;
+    }
+    if (!action && !load) {
+        fill_err(err, 400, "bad_request", "scenario: give \"action\": \"startup\" and/or \"load\"");
+        cJSON_Delete(root);
+        return -1;
+    }
+    int rc = 0;
+    if (load) { /* a load change is a setpoint change: same validation and audit */
+        cJSON *w = cJSON_CreateObject();
+        cJSON_AddItemToObject(w, "load", cJSON_Duplicate(load, 1));
+        char *txt = cJSON_PrintUnformatted(w);
+        cJSON_Delete(w);
+        char etag[64];
+        rc = setpoints_put(ctx, txt, NULL, who, etag, sizeof etag, err);
+        free(txt);
+    }
+    if (rc == 0 && action) {
+        engine_cmd_t cmd = {.kind = ENGINE_CMD_STARTUP};
+        if (engine_submit(b->engine, &cmd)) {
+            fill_err(err, 503, "busy", "the engine's command queue is full; retry");
+            rc = -1;
+        } else {
+            writer_audit(b->writer, wall_unix(), who->address, who->token_id, "scenario",
+                         "\"running\"", "\"startup\"");
+        }
+    }
+    cJSON_Delete(root);
+    return rc;
+}
+
+static char *channels_json(void *ctx)
+{
+    (void)ctx;
+    cJSON *arr = cJSON_CreateArray();
+    for (int i = 0; i < FRAME_N_CHANNELS; i++) {
+        cJSON *c = cJSON_CreateObject();
+        cJSON_AddStringToObject(c, "name", frame_channel_names[i]);
+        cJSON_AddStringToObject(c, "unit", frame_channel_units[i]);
+        cJSON_AddNumberToObject(c, "rate_hz", 1000);
+        cJSON_AddItemToArray(arr, c);
+    }
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddItemToObject(o, "channels", arr);
+    return print(o);
+}
+
+static const char *tier_name(store_tier_t t)
+{
+    return t == STORE_TIER_RAW ? "raw" : (t == STORE_TIER_1S ? "1s" : "1m");
+}
+
+static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
+{
+    backend_t *b = ctx;
+    char why[256];
+    store_reader_t *r = store_reader_open(b->db_path, why, sizeof why);
+    if (!r) {
+        fill_err(err, 503, "unavailable", why);
+        return NULL;
+    }
+    store_bucket_t *bk = calloc((size_t)q->points * (size_t)q->n_channels, sizeof *bk);
+    store_tier_t tier = STORE_TIER_RAW;
+    char *out = NULL;
+    if (!bk) {
+        fill_err(err, 500, "internal", "out of memory");
+        goto done;
+    }
+    for (int c = 0; c < q->n_channels; c++) {
+        int rc = store_history(r, q->channels[c], q->from, q->to, q->points,
+                               bk + (size_t)c * q->points, &tier, why, sizeof why);
+        if (rc) {
+            fill_err(err, rc == TD_EINVAL ? 400 : 500, rc == TD_EINVAL ? "bad_request" : "internal", why);
+            goto done;
+        }
+    }
+    if (q->csv) {
+        size_t cap = 64 + (size_t)q->points * (size_t)(24 + 80 * q->n_channels), len = 0;
+        out = malloc(cap);
+        if (!out)
+            goto done;
+        len += (size_t)snprintf(out + len, cap - len, "t");
+        for (int c = 0; c < q->n_channels; c++)
+            len += (size_t)snprintf(out + len, cap - len, ",%s_count,%s_min,%s_max,%s_mean,%s_rms",
+                                    q->channels[c], q->channels[c], q->channels[c], q->channels[c],
+                                    q->channels[c]);
+        len += (size_t)snprintf(out + len, cap - len, "\n");
+        for (int i = 0; i < q->points && len < cap; i++) {
+            len += (size_t)snprintf(out + len, cap - len, "%.3f", bk[i].t);
+            for (int c = 0; c < q->n_channels; c++) {
+                const store_bucket_t *x = &bk[(size_t)c * q->points + i];
+                if (x->count)
+                    len += (size_t)snprintf(out + len, cap - len, ",%ld,%.6g,%.6g,%.6g,%.6g", x->count,
+                                            x->min, x->max, x->mean, x->rms);
+                else
+                    len += (size_t)snprintf(out + len, cap - len, ",0,,,,");
+            }
+            len += (size_t)snprintf(out + len, cap - len, "\n");
+        }
+    } else {
+        cJSON *o = cJSON_CreateObject();
+        cJSON_AddNumberToObject(o, "from", q->from);
+        cJSON_AddNumberToObject(o, "to", q->to);
+        cJSON_AddNumberToObject(o, "points", q->points);
+        cJSON_AddStringToObject(o, "tier", tier_name(tier));
+        cJSON *ts = cJSON_AddArrayToObject(o, "t");
+        for (int i = 0; i < q->points; i++)
+            cJSON_AddItemToArray(ts, cJSON_CreateNumber(bk[i].t));
+        cJSON *chs = cJSON_AddObjectToObject(o, "channels");
+        for (int c = 0; c < q->n_channels; c++) {
+            cJSON *co = cJSON_AddObjectToObject(chs, q->channels[c]);
+            const char *names[5] = {"count", "min", "max", "mean", "rms"};
+            cJSON *arrs[5];
+            for (int k = 0; k < 5; k++)
+                arrs[k] = cJSON_AddArrayToObject(co, names[k]);
+            for (int i = 0; i < q->points; i++) {
+                const store_bucket_t *x = &bk[(size_t)c * q->points + i];
+                cJSON_AddItemToArray(arrs[0], cJSON_CreateNumber((double)x->count));
+                double v[4] = {x->min, x->max, x->mean, x->rms};
+                for (int k = 0; k < 4; k++)
+                    cJSON_AddItemToArray(arrs[k + 1], x->count ? cJSON_CreateNumber(v[k]) : cJSON_CreateNull());
+            }
+        }
+        out = print(o);
+    }
+done:
+    free(bk);
+    store_reader_close(r);
+    return out;
+}
+
+static char *rows_json(backend_t *b, long after, int limit, bool audit)
+{
+    char why[256];
+    store_reader_t *r = store_reader_open(b->db_path, why, sizeof why);
+    if (!r)
+        return NULL;
+    char *arr = audit ? store_audit_json(r, after, limit) : store_events_json(r, after, limit);
+    store_reader_close(r);
+    if (!arr)
+        return NULL;
+    size_t n = strlen(arr) + 32;
+    char *out = malloc(n);
+    if (out)
+        snprintf(out, n, "{\"%s\":%s}", audit ? "audit" : "events", arr);
+    free(arr);
+    return out;
+}
+
+static char *events_json(void *ctx, long after_id, int limit) { return rows_json(ctx, after_id, limit, false); }
+static char *audit_json(void *ctx, long after_id, int limit) { return rows_json(ctx, after_id, limit, true); }
+
+static char *eigen_json(void *ctx)
+{
+    backend_t *b = ctx;
+    return b->eigen ? strdup(b->eigen) : NULL;
+}
+
+static char *metrics_text(void *ctx)
+{
+    backend_t *b = ctx;
+    engine_snapshot_t s;
+    engine_snapshot(b->engine, &s);
+    writer_stats_t ws;
+    writer_stats(b->writer, &ws);
+    size_t cap = 8192, len = 0;
+    char *o = malloc(cap);
+    if (!o)
+        return NULL;
+#define M(...) len += (size_t)snprintf(o + len, len < cap ? cap - len : 0, __VA_ARGS__)
+    M("# HELP torsiond_shaft_torque_pp_ratio Peak-to-peak shaft torque over the last second, per M_n.\n"
+      "# TYPE torsiond_shaft_torque_pp_ratio gauge\n"
+      "torsiond_shaft_torque_pp_ratio{shaft=\"input\"} %.6g\ntorsiond_shaft_torque_pp_ratio{shaft=\"output\"} %.6g\n",
+      s.pp_in, s.pp_out);
+    M("# HELP torsiond_shaft_torque_rms_ratio RMS shaft torque over the last second, per M_n.\n"
+      "# TYPE torsiond_shaft_torque_rms_ratio gauge\n"
+      "torsiond_shaft_torque_rms_ratio{shaft=\"input\"} %.6g\ntorsiond_shaft_torque_rms_ratio{shaft=\"output\"} %.6g\n",
+      s.rms_in, s.rms_out);
+    M("# HELP torsiond_speed_rpm Rotational speed.\n# TYPE torsiond_speed_rpm gauge\n"
+      "torsiond_speed_rpm{part=\"motor\"} %.6g\ntorsiond_speed_rpm{part=\"tool\"} %.6g\n",
+      s.frame.v[FRAME_CH_motor_speed_rpm], s.frame.v[FRAME_CH_tool_speed_rpm]);
+    M("# HELP torsiond_damping_nspm Per-actuator MR damping, N s/m.\n# TYPE torsiond_damping_nspm gauge\n"
+      "torsiond_damping_nspm{value=\"actual\"} %.6g\ntorsiond_damping_nspm{value=\"command\"} %.6g\n",
+      s.frame.v[FRAME_CH_damping_Nspm], s.ctl.command_Nspm);
+    M("# HELP torsiond_engine_jitter_seconds Lateness of the engine's wake-ups.\n"
+      "# TYPE torsiond_engine_jitter_seconds gauge\n"
+      "torsiond_engine_jitter_seconds{quantile=\"0.5\"} %.9g\ntorsiond_engine_jitter_seconds{quantile=\"0.99\"} %.9g\n"
+      "torsiond_engine_jitter_seconds{quantile=\"1\"} %.9g\n",
+      1e-6 * s.timing.jitter_p50_us, 1e-6 * s.timing.jitter_p99_us, 1e-6 * s.timing.jitter_max_us);
+    M("# HELP torsiond_engine_periods_total Control periods run.\n# TYPE torsiond_engine_periods_total counter\n"
+      "torsiond_engine_periods_total %lu\n", s.timing.periods);
+    M("# HELP torsiond_engine_overruns_total Periods whose work overran the period.\n"
+      "# TYPE torsiond_engine_overruns_total counter\ntorsiond_engine_overruns_total %lu\n", s.timing.overruns);
+    M("# HELP torsiond_frames_dropped_total Frames dropped because the storage ring was full.\n"
+      "# TYPE torsiond_frames_dropped_total counter\ntorsiond_frames_dropped_total %lu\n", s.dropped);
+    M("# HELP torsiond_storage_samples_total Frames written to storage.\n"
+      "# TYPE torsiond_storage_samples_total counter\ntorsiond_storage_samples_total %lu\n", ws.samples);
+    M("# HELP torsiond_storage_commits_total Storage commits.\n"
+      "# TYPE torsiond_storage_commits_total counter\ntorsiond_storage_commits_total %lu\n", ws.commits);
+    M("# HELP torsiond_storage_errors_total Storage write errors.\n"
+      "# TYPE torsiond_storage_errors_total counter\ntorsiond_storage_errors_total %lu\n", ws.errors);
+    M("# HELP torsiond_storage_lag_frames Frames waiting for the writer.\n"
+      "# TYPE torsiond_storage_lag_frames gauge\ntorsiond_storage_lag_frames %lu\n", ws.lag);
+    M("# HELP torsiond_storage_file_bytes Database file size.\n"
+      "# TYPE torsiond_storage_file_bytes gauge\ntorsiond_storage_file_bytes %lld\n", ws.file_bytes);
+    M("# HELP torsiond_controller_fallback 1 while the controller runs on its safe fallback.\n"
+      "# TYPE torsiond_controller_fallback gauge\ntorsiond_controller_fallback %d\n", s.ctl.fallback ? 1 : 0);
+#undef M
+    if (len >= cap) {
+        free(o);
+        return NULL;
+    }
+    return o;
+}
+
+static bool ready(void *ctx)
+{
+    backend_t *b = ctx;
+    engine_snapshot_t s;
+    engine_snapshot(b->engine, &s);
+    return s.running && atomic_load(&b->listening);
+}
+
+void backend_bind(backend_t *b, api_backend_t *be)
+{
+    memset(be, 0, sizeof *be);
+    be->ctx = b;
+    be->status_json = status_json;
+    be->setpoints_json = setpoints_json;
+    be->setpoints_put = setpoints_put;
+    be->scenario_post = scenario_post;
+    be->channels_json = channels_json;
+    be->history = history;
+    be->events_json = events_json;
+    be->audit_json = audit_json;
+    be->eigen_json = eigen_json;
+    be->metrics_text = metrics_text;
+    be->ready = ready;
+}
+
+/* The running plant's natural modes (hybrid model, both supports). */
+static char *make_eigen(const plant_t *p)
+{
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddStringToObject(o, "model", "hybrid");
+    cJSON_AddStringToObject(o, "plant", p->name);
+    cJSON_AddNumberToObject(o, "reduced_inertia_kgm2", plant_reduced_inertia(p));
+    const char *names[2] = {"rigid", "elastic"};
+    for (int hs = 0; hs < 2; hs++) {
+        hybrid_t *h = hybrid_create(p, hs ? CHAIN_HOUSING_ELASTIC : CHAIN_HOUSING_RIGID, NULL);
+        modes_t m;
+        if (!h || hybrid_eigen(h, 200.0, &m)) {
+            hybrid_destroy(h);
+            cJSON_Delete(o);
+            return NULL;
+        }
+        cJSON *arr = cJSON_AddArrayToObject(o, names[hs]);
+        for (int k = 0; k < m.n_modes; k++) {
+            cJSON *md = cJSON_CreateObject();
+            cJSON_AddNumberToObject(md, "frequency_hz", m.freq_hz[k]);
+            cJSON_AddNumberToObject(md, "housing_displacement", m.housing[k * PLANT_MAX_GEARS]);
+            cJSON_AddItemToArray(arr, md);
+        }
+        modes_free(&m);
+        hybrid_destroy(h);
+    }
+    return print(o);
+}
+
+int backend_init(backend_t *b, const setpoints_t *initial)
+{
+    pthread_mutex_init(&b->sp_mu, NULL);
+    b->sp = *initial;
+    b->sp_rev = 1;
+    atomic_init(&b->listening, false);
+    b->eigen = make_eigen(engine_plant(b->engine));
+    return b->eigen ? 0 : TD_ENOMEM;
+}
+
+void backend_free(backend_t *b)
+{
+    free(b->eigen);
+    b->eigen = NULL;
+    pthread_mutex_destroy(&b->sp_mu);
+}

@@ -1,0 +1,41 @@
+/* The daemon's side of the HTTP API (api/api.h): status, setpoints with
+ * ETag, scenarios, history, events, audit, eigen, metrics, readiness, built
+ * from the engine's snapshots, the writer's queues and read-only store
+ * connections. */
+#ifndef TORSION_BACKEND_H
+#define TORSION_BACKEND_H
+
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdbool.h>
+
+#include "api/api.h"
+#include "daemon/engine.h"
+#include "daemon/writer.h"
+
+typedef struct {
+    engine_t *engine;
+    writer_t *writer;
+    api_t *api;               /* set once listening (for its stats) */
+    char db_path[256];
+    bool crashed;             /* the previous run did not shut down cleanly */
+    double Mn;                /* rated torque for the normalised figures, N m */
+    pthread_mutex_t sp_mu;    /* serialises setpoint changes (ETag check + submit) */
+    setpoints_t sp;           /* the last accepted set */
+    unsigned long sp_rev;     /* its revision (the ETag) */
+    char *eigen;              /* the running plant's modes as JSON, computed once */
+    _Atomic bool listening;
+} backend_t;
+
+/* Fills *be with the callbacks over b (which must outlive the server). */
+void backend_bind(backend_t *b, api_backend_t *be);
+
+/* Initialises the fields that need work (eigen JSON, mutex). 0 or negative. */
+int backend_init(backend_t *b, const setpoints_t *initial);
+void backend_free(backend_t *b);
+
+/* Parses a setpoints JSON object over *sp (partial update); 0, or a negative
+ * code with "setpoints.FIELD: reason" in why. Exposed for tests. */
+int backend_parse_setpoints(const char *json, setpoints_t *sp, char *why, size_t why_len);
+
+#endif

@@ -1,0 +1,226 @@
+/* torsiond: runs the drive-train model with its MR damping controller in
+ * real time, stores the time series in SQLite, serves REST/JSON and the
+ * dashboard. Lifecycle: configuration, engine, storage writer, HTTP server,
+ * signals (SIGTERM/SIGINT: clean shutdown), sd_notify. */
+#include <errno.h>
+#include <signal.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/un.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "api/api.h"
+#include "daemon/backend.h"
+#include "daemon/config.h"
+#include "daemon/engine.h"
+#include "daemon/log.h"
+#include "daemon/writer.h"
+#include "model/err.h"
+#include "storage/store.h"
+
+/* sd_notify(3) without libsystemd: one datagram to $NOTIFY_SOCKET. */
+static void notify(const char *msg)
+{
+    const char *path = getenv("NOTIFY_SOCKET");
+    if (!path || !*path || (path[0] != '/' && path[0] != '@'))
+        return;
+    int fd = socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+    if (fd < 0)
+        return;
+    struct sockaddr_un sa = {.sun_family = AF_UNIX};
+    size_t n = strlen(path);
+    if (n < sizeof sa.sun_path) {
+        memcpy(sa.sun_path, path, n);
+        if (sa.sun_path[0] == '@')
+            sa.sun_path[0] = '\0'; /* abstract socket */
+        (void)sendto(fd, msg, strlen(msg), 0, (struct sockaddr *)&sa,
+                     (socklen_t)(offsetof(struct sockaddr_un, sun_path) + n));
+    }
+    close(fd);
+}
+
+static double mono(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+/* Creates the database's directory if it is missing (one level). */
+static void ensure_dir(const char *db)
+{
+    char dir[256];
+    snprintf(dir, sizeof dir, "%s", db);
+    char *slash = strrchr(dir, '/');
+    if (!slash || slash == dir)
+        return;
+    *slash = '\0';
+    if (mkdir(dir, 0750) != 0 && errno != EEXIST)
+        log_msg(LOG_WARNING, "torsiond", "cannot create %s: %s", dir, strerror(errno));
+}
+
+int main(int argc, char **argv)
+{
+    config_t cfg;
+    config_default(&cfg);
+    char why[512];
+    const char *cfg_path = NULL;
+    bool check = false, help = false;
+    /* flags are applied twice: first to find --config, then over the file */
+    config_t scratch = cfg;
+    if (config_args(&scratch, argc, argv, &cfg_path, &check, &help, why, sizeof why)) {
+        fprintf(stderr, "torsiond: %s\n", why);
+        return 2;
+    }
+    if (help) {
+        fputs(config_usage, stdout);
+        return 0;
+    }
+    if (cfg_path && config_load(&cfg, cfg_path, why, sizeof why)) {
+        fprintf(stderr, "torsiond: %s\n", why);
+        return 2;
+    }
+    if (config_args(&cfg, argc, argv, &cfg_path, &check, &help, why, sizeof why) ||
+        config_check(&cfg, why, sizeof why)) {
+        fprintf(stderr, "torsiond: %s\n", why);
+        return 2;
+    }
+    log_set_level(cfg.log_level);
+    plant_t plant;
+    plant_error_t perr = {{0}};
+    int prc = cfg.plant[0] ? plant_load(cfg.plant, &plant, &perr) : plant_reference(&plant);
+    if (prc) {
+        fprintf(stderr, "torsiond: plant %s: %s\n", cfg.plant[0] ? cfg.plant : "(built-in)",
+                perr.message[0] ? perr.message : td_strerror(prc));
+        return 2;
+    }
+    if (!plant.has_motor || plant.n_gears < 1) {
+        fprintf(stderr, "torsiond: plant: needs a \"motor\" and a gear stage\n");
+        return 2;
+    }
+    engine_config_t ec = {.plant = &plant, .period_s = 1e-3, .ring_frames = 1 << 18};
+    sim_config_default(&ec.sim);
+    ec.sim.model = strcmp(cfg.model, "fem") ? SIM_HYBRID : SIM_FEM;
+    ctl_mode_t mode = CTL_SEMI_ACTIVE;
+    ctl_mode_parse(cfg.damping, &mode);
+    ec.initial = (setpoints_t){.mode = mode, .damping_Nspm = cfg.damping_Nspm, .epsilon = cfg.epsilon,
+                               .c_base_Nspm = 1125.0, .smoothing_s = 5e-3, .k = 1.0, .a = 1.0,
+                               .load_kind = LOAD_SQUARE, .seed = 1, .speed_factor = cfg.speed};
+    /* signals: handled by sigwait in this thread only */
+    sigset_t sigs;
+    sigemptyset(&sigs);
+    sigaddset(&sigs, SIGTERM);
+    sigaddset(&sigs, SIGINT);
+    pthread_sigmask(SIG_BLOCK, &sigs, NULL);
+    signal(SIGPIPE, SIG_IGN);
+
+    engine_t *eng = engine_create(&ec, why, sizeof why);
+    if (!eng) {
+        fprintf(stderr, "torsiond: %s\n", why);
+        return 2;
+    }
+    if (check) {
+        printf("torsiond: configuration ok (plant \"%s\", db %s, %s:%d)\n", plant.name, cfg.db,
+               cfg.bind, cfg.port);
+        engine_destroy(eng);
+        return 0;
+    }
+    ensure_dir(cfg.db);
+    store_config_t sc = {.path = cfg.db, .n_channels = FRAME_N_CHANNELS, .channels = frame_channel_names,
+                         .units = frame_channel_units, .rate_hz = 1000.0,
+                         .retention_raw_s = cfg.retention_raw_s, .retention_1s_s = cfg.retention_1s_s,
+                         .retention_1m_s = cfg.retention_1m_s};
+    bool crashed = false;
+    store_t *st = store_open(&sc, &crashed, why, sizeof why);
+    if (!st) {
+        log_msg(LOG_ERR, "storage", "%s", why);
+        engine_destroy(eng);
+        return 1;
+    }
+    if (crashed)
+        log_msg(LOG_WARNING, "storage", "the previous run did not shut down cleanly (%s)", cfg.db);
+    writer_t *wr = writer_start(st, eng);
+    backend_t be = {.engine = eng, .writer = wr, .crashed = crashed, .Mn = ec.sim.load.Mn};
+    snprintf(be.db_path, sizeof be.db_path, "%s", cfg.db);
+    if (!wr || backend_init(&be, &ec.initial)) {
+        log_msg(LOG_ERR, "torsiond", "cannot start the storage writer");
+        writer_stop(wr);
+        store_close(st, false);
+        engine_destroy(eng);
+        return 1;
+    }
+    if (crashed)
+        writer_event(wr, (double)time(NULL), "crash", "the previous run did not shut down cleanly");
+    if (engine_start(eng)) {
+        log_msg(LOG_ERR, "engine", "cannot start the engine thread");
+        return 1;
+    }
+    api_config_t ac;
+    api_config_default(&ac);
+    ac.bind = cfg.bind;
+    ac.port = cfg.port;
+    ac.token_file = cfg.token_file[0] ? cfg.token_file : NULL;
+    ac.static_dir = cfg.static_dir[0] ? cfg.static_dir : NULL;
+    ac.protect_reads = cfg.protect_reads;
+    api_backend_t ab;
+    backend_bind(&be, &ab);
+    api_t *api = api_start(&ac, &ab, why, sizeof why);
+    int status = 0;
+    if (!api) {
+        log_msg(LOG_ERR, "api", "%s", why);
+        status = 1;
+        goto out_shutdown;
+    }
+    be.api = api;
+    atomic_store(&be.listening, true);
+    log_msg(LOG_NOTICE, "api", "listening on http://%s:%d/ (dashboard), API under /api/v1", cfg.bind,
+            api_port(api));
+    /* READY once the first period has run and the listener is up */
+    for (int i = 0; i < 500; i++) {
+        engine_snapshot_t s;
+        engine_snapshot(eng, &s);
+        if (s.running)
+            break;
+        struct timespec ts = {0, 2000000};
+        nanosleep(&ts, NULL);
+    }
+    notify("READY=1");
+    for (;;) {
+        struct timespec wait = {1, 0};
+        int sig = sigtimedwait(&sigs, NULL, &wait);
+        if (sig == SIGTERM || sig == SIGINT) {
+            log_msg(LOG_NOTICE, "torsiond", "%s: shutting down", sig == SIGTERM ? "SIGTERM" : "SIGINT");
+            break;
+        }
+        /* watchdog: engine advancing, writer committing, listener up */
+        engine_snapshot_t s;
+        engine_snapshot(eng, &s);
+        writer_stats_t ws;
+        writer_stats(wr, &ws);
+        static unsigned long last_periods;
+        bool advancing = s.timing.periods > last_periods;
+        bool healthy = advancing && mono() - ws.last_ok_mono < 5.0;
+        last_periods = s.timing.periods;
+        if (healthy)
+            notify("WATCHDOG=1");
+        else
+            LOG_RATELIMITED(LOG_WARNING, "torsiond", "unhealthy: engine %s, last commit %.1f s ago",
+                            advancing ? "running" : "stalled",
+                            mono() - ws.last_ok_mono);
+    }
+out_shutdown:
+    notify("STOPPING=1");
+    api_stop(api);
+    engine_stop(eng);
+    writer_stop(wr);
+    store_close(st, status == 0);
+    backend_free(&be);
+    engine_destroy(eng);
+    log_msg(LOG_NOTICE, "torsiond", "stopped%s", status == 0 ? " cleanly" : "");
+    return status;
+}
