@@ -83,10 +83,15 @@ check:
 bench: $(BENCHES)
 	@set -e; for b in $(BENCHES); do echo "== $$b"; $$b; done
 
+# builds and starts torsiond on the reference drive (semi-active control,
+# ./var/torsiond.db, port 8080); the dashboard URL is logged at start
 run:
 	@scripts/deps.sh build
 	@$(MAKE) --no-print-directory all
-	$(BUILD)/torsion eigen
+	@if [ -x scripts/web.sh ]; then scripts/web.sh; fi
+	@mkdir -p var
+	@echo "torsiond: dashboard at http://127.0.0.1:8080/ (Ctrl-C stops)"
+	$(BUILD)/torsiond --db var/torsiond.db --port 8080 --damping semi-active $$([ -f $(BUILD)/web/index.html ] && echo --static-dir $(BUILD)/web)
 
 # the whole validation table against the paper (make check runs its fast rows
 # through tests/cli/test_control.sh); exits non-zero while any row fails

@@ -1,0 +1,131 @@
+#!/bin/sh
+# Integration tests: start the real torsiond on a free port with a temporary
+# database and drive it over HTTP with curl (every route, the bad-input
+# matrix, audit, history, graceful shutdown, kill -9 and restart).
+set -u
+. "$(dirname "$0")/lib.sh"
+D=${TORSIOND:-build/torsiond}
+db="$tmp/t.db"
+printf 'ops %s rw\nviewer %s ro\n' "rw-secret-token-0123" "ro-secret-token-0123" >"$tmp/tokens"
+RW="Authorization: Bearer rw-secret-token-0123"
+RO="Authorization: Bearer ro-secret-token-0123"
+
+start() { # start [extra flags...]: sets $pid and $base
+    "$D" --port 0 --db "$db" --token-file "$tmp/tokens" --speed 4 "$@" 2>"$tmp/log" &
+    pid=$!
+    port=""
+    for _ in $(seq 100); do
+        port=$(sed -n 's|.*listening on http://127.0.0.1:\([0-9]*\)/.*|\1|p' "$tmp/log" | head -1)
+        [ -n "$port" ] && break
+        sleep 0.05
+    done
+    base="http://127.0.0.1:$port"
+    for _ in $(seq 100); do
+        [ "$(curl -s -o /dev/null -w '%{http_code}' "$base/readyz")" = 200 ] && return 0
+        sleep 0.05
+    done
+    bad "daemon did not become ready: $(tail -5 "$tmp/log")"
+    return 1
+}
+
+# req EXPECTED_STATUS METHOD PATH [curl args...]: body in $tmp/body
+req() {
+    want=$1 m=$2 p=$3; shift 3
+    got=$(curl -s -o "$tmp/body" -D "$tmp/hdr" -w '%{http_code}' -X "$m" "$base$p" "$@")
+    if [ "$got" = "$want" ]; then ok; else bad "$m $p -> $got, want $want: $(head -c 300 "$tmp/body")"; fi
+}
+body_has() { grep -qF -- "$1" "$tmp/body" && ok || bad "body lacks '$1': $(head -c 300 "$tmp/body")"; }
+json() { python3 -c "import json,sys; d=json.load(open('$tmp/body')); $1" && ok || bad "json check failed: $1 on $(head -c 300 "$tmp/body")"; }
+
+start || { finish; exit 1; }
+
+# reads
+req 200 GET /livez
+req 200 GET /api/v1/status
+json "assert d['source']=='simulation' and 'motor_speed_rpm' in d['channels'] and d['engine']['periods']>0"
+req 200 GET /api/v1/channels
+json "assert len(d['channels'])>=11 and all({'name','unit','rate_hz'}<=set(c) for c in d['channels'])"
+req 200 GET /api/v1/model/eigen
+json "assert abs(d['elastic'][4]['frequency_hz']-92.248)<0.01"
+req 200 GET /api/v1/setpoints
+etag=$(sed -n 's/^[Ee][Tt]ag: *\(.*\)\r$/\1/p' "$tmp/hdr")
+[ -n "$etag" ] && ok || bad "no ETag on GET /api/v1/setpoints"
+req 200 GET /metrics
+body_has "torsiond_engine_periods_total"
+body_has "torsiond_storage_samples_total"
+
+# errors on every route
+req 404 GET /api/v1/nope
+json "assert d['error']['code'] and d['error']['message']"
+req 405 DELETE /api/v1/status
+json "assert 'error' in d"
+
+# writes: auth matrix, validation, ETag
+req 401 PUT /api/v1/setpoints -d '{"damping_mode":"off"}'
+req 403 PUT /api/v1/setpoints -H "$RO" -d '{"damping_mode":"off"}'
+req 400 PUT /api/v1/setpoints -H "$RW" -d '{"epsilon": -1}'
+body_has "setpoints.epsilon"
+req 400 PUT /api/v1/setpoints -H "$RW" -d '{"epsilonn": 1}'
+body_has "setpoints.epsilonn: unknown field"
+req 400 PUT /api/v1/setpoints -H "$RW" -d '{"damping_Nspm": "lots"}'
+body_has "setpoints.damping_Nspm: must be a number"
+req 400 PUT /api/v1/setpoints -H "$RW" -d '{not json'
+req 200 PUT /api/v1/setpoints -H "$RW" -H "If-Match: $etag" -d '{"damping_mode":"constant","damping_Nspm":777}'
+req 412 PUT /api/v1/setpoints -H "$RW" -H "If-Match: $etag" -d '{"damping_Nspm":778}'
+sleep 0.3
+req 200 GET /api/v1/status
+json "assert d['damping']['mode']=='constant' and abs(d['damping']['command_Nspm']-777)<1e-6, d['damping']"
+req 202 POST /api/v1/scenario -H "$RW" -d '{"load": {"k": 0.425}}'
+req 400 POST /api/v1/scenario -H "$RW" -d '{"action": "explode"}'
+req 202 POST /api/v1/scenario -H "$RW" -d '{"action": "startup"}'
+sleep 1.2
+req 200 GET "/api/v1/audit"
+json "a=d['audit']; assert any(r['field']=='damping_Nspm' and r['new']=='777' and r['token']=='ops' for r in a), a"
+req 200 GET "/api/v1/events"
+json "assert any(e['kind']=='startup' for e in d['events'])"
+
+# history: the damping channel shows the change; bad requests
+now=$(date +%s)
+req 200 GET "/api/v1/history?channels=damping_cmd_Nspm,motor_speed_rpm&from=$((now-30))&to=$((now+60))&points=50"
+json "c=d['channels']['damping_cmd_Nspm']['max']; assert any(v is not None and abs(v-777)<1e-3 for v in c), c"
+req 200 GET "/api/v1/history?channels=motor_speed_rpm&from=$((now-30))&to=$((now+60))&points=10&format=csv"
+head -1 "$tmp/body" | grep -q '^t,motor_speed_rpm_count' && ok || bad "history csv header: $(head -1 "$tmp/body")"
+req 400 GET "/api/v1/history?channels=nope&from=$((now-30))&to=$now"
+req 400 GET "/api/v1/history?channels=motor_speed_rpm&from=$now&to=$((now-30))"
+req 400 GET "/api/v1/history?channels=motor_speed_rpm&from=$((now-30))&to=$now&points=0"
+req 400 GET "/api/v1/history?from=$((now-30))&to=$now"
+
+# graceful shutdown: exit 0 within 2 s, clean marker, integrity ok
+t0=$(date +%s%N)
+kill -TERM "$pid"; wait "$pid"; st=$?
+ms=$(( ($(date +%s%N) - t0) / 1000000 ))
+[ "$st" -eq 0 ] && ok || bad "SIGTERM exit status $st"
+[ "$ms" -lt 2000 ] && ok || bad "shutdown took $ms ms"
+[ "$(sqlite3 "$db" 'PRAGMA integrity_check;')" = ok ] && ok || bad "integrity_check after clean stop"
+
+# restart after a clean stop: no crash reported; then kill -9
+start || { finish; exit 1; }
+req 200 GET /api/v1/status
+json "assert d['crashed_last_run'] is False"
+sleep 1
+before=$(sqlite3 "$db" "SELECT COALESCE(SUM(n),0) FROM raw WHERE channel=(SELECT id FROM channels WHERE name='motor_speed_rpm');")
+kill -9 "$pid"; wait "$pid" 2>/dev/null
+[ "$(sqlite3 "$db" 'PRAGMA integrity_check;')" = ok ] && ok || bad "integrity_check after kill -9"
+after=$(sqlite3 "$db" "SELECT COALESCE(SUM(n),0) FROM raw WHERE channel=(SELECT id FROM channels WHERE name='motor_speed_rpm');")
+[ "$after" -ge "$before" ] && [ "$before" -gt 0 ] && ok || bad "samples before kill: $before, after: $after"
+start || { finish; exit 1; }
+req 200 GET /api/v1/status
+json "assert d['crashed_last_run'] is True"
+grep -q "did not shut down cleanly" "$tmp/log" && ok || bad "crash not logged"
+kill -TERM "$pid"; wait "$pid"
+
+# configuration errors exit 2 with a message
+"$D" --port 99999 >/dev/null 2>"$tmp/e"; [ $? -eq 2 ] && grep -q "port: must be in" "$tmp/e" && ok || bad "--port 99999"
+"$D" --speed abc >/dev/null 2>"$tmp/e"; [ $? -eq 2 ] && grep -q "expected a number" "$tmp/e" && ok || bad "--speed abc"
+"$D" --frobnicate >/dev/null 2>"$tmp/e"; [ $? -eq 2 ] && ok || bad "unknown flag"
+"$D" --check-config --db "$tmp/x.db" >/dev/null 2>&1 && ok || bad "--check-config"
+"$D" --help | grep -q "usage: torsiond" && ok || bad "--help"
+printf 'port = 80x\n' >"$tmp/bad.conf"
+"$D" --config "$tmp/bad.conf" >/dev/null 2>"$tmp/e"; [ $? -eq 2 ] && grep -q "bad.conf:1: port" "$tmp/e" && ok || bad "bad config file: $(cat "$tmp/e")"
+
+finish
