@@ -463,11 +463,15 @@ static char *metrics_text(void *ctx)
     M("# HELP torsiond_damping_nspm Per-actuator MR damping, N s/m.\n# TYPE torsiond_damping_nspm gauge\n"
       "torsiond_damping_nspm{value=\"actual\"} %.6g\ntorsiond_damping_nspm{value=\"command\"} %.6g\n",
       s.frame.v[FRAME_CH_damping_Nspm], s.ctl.command_Nspm);
-    M("# HELP torsiond_engine_jitter_seconds Lateness of the engine's wake-ups.\n"
-      "# TYPE torsiond_engine_jitter_seconds gauge\n"
-      "torsiond_engine_jitter_seconds{quantile=\"0.5\"} %.9g\ntorsiond_engine_jitter_seconds{quantile=\"0.99\"} %.9g\n"
-      "torsiond_engine_jitter_seconds{quantile=\"1\"} %.9g\n",
-      1e-6 * s.timing.jitter_p50_us, 1e-6 * s.timing.jitter_p99_us, 1e-6 * s.timing.jitter_max_us);
+    M("# HELP torsiond_engine_jitter_p50_seconds Median lateness of the engine's wake-ups.\n"
+      "# TYPE torsiond_engine_jitter_p50_seconds gauge\ntorsiond_engine_jitter_p50_seconds %.9g\n",
+      1e-6 * s.timing.jitter_p50_us);
+    M("# HELP torsiond_engine_jitter_p99_seconds 99th percentile lateness of the engine's wake-ups.\n"
+      "# TYPE torsiond_engine_jitter_p99_seconds gauge\ntorsiond_engine_jitter_p99_seconds %.9g\n",
+      1e-6 * s.timing.jitter_p99_us);
+    M("# HELP torsiond_engine_jitter_max_seconds Largest lateness of the engine's wake-ups.\n"
+      "# TYPE torsiond_engine_jitter_max_seconds gauge\ntorsiond_engine_jitter_max_seconds %.9g\n",
+      1e-6 * s.timing.jitter_max_us);
     M("# HELP torsiond_engine_periods_total Control periods run.\n# TYPE torsiond_engine_periods_total counter\n"
       "torsiond_engine_periods_total %lu\n", s.timing.periods);
     M("# HELP torsiond_engine_overruns_total Periods whose work overran the period.\n"

@@ -53,6 +53,9 @@ etag=$(sed -n 's/^[Ee][Tt]ag: *\(.*\)\r$/\1/p' "$tmp/hdr")
 req 200 GET /metrics
 body_has "torsiond_engine_periods_total"
 body_has "torsiond_storage_samples_total"
+if command -v promtool >/dev/null 2>&1; then
+    promtool check metrics <"$tmp/body" >"$tmp/pt" 2>&1 && ok || bad "promtool check metrics: $(cat "$tmp/pt")"
+fi
 
 # errors on every route
 req 404 GET /api/v1/nope

@@ -1,0 +1,658 @@
+openapi: 3.0.3
+info:
+  title: torsiond HTTP API
+  version: "1"
+  description: |
+    Real-time drive-train simulation of a coal-pulverizer drive with MR damping:
+    status, setpoints, history, events, audit, model modes, a 10 Hz event stream,
+    Prometheus metrics and probes. Prose reference: docs/api.md.
+
+    Every error, on every route (unknown paths and wrong methods included), is
+    `{"error": {"code": "...", "message": "..."}}` with the matching HTTP status.
+    Every response carries `X-Content-Type-Options: nosniff`; the API, metrics,
+    probes and errors carry `Cache-Control: no-store`.
+
+    Writes (PUT, POST) need `Authorization: Bearer <token>` with an `rw` token.
+    Reads are open unless the daemon runs with `protect_reads`, in which case the
+    routes marked with the bearer scheme need a `ro` or `rw` token too.
+  license:
+    name: see the repository
+servers:
+  - url: http://127.0.0.1:8080
+    description: default listener
+tags:
+  - name: drive
+  - name: data
+  - name: operations
+  - name: dashboard
+
+paths:
+  /api/v1/status:
+    get:
+      tags: [drive]
+      summary: The drive now
+      operationId: getStatus
+      security: [{}, {bearerAuth: []}]
+      responses:
+        "200":
+          description: the daemon's status document
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Status"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+
+  /api/v1/setpoints:
+    get:
+      tags: [drive]
+      summary: The setpoints in force
+      operationId: getSetpoints
+      security: [{}, {bearerAuth: []}]
+      parameters:
+        - name: If-None-Match
+          in: header
+          required: false
+          description: an ETag (or `*`); when it is current the answer is 304
+          schema: {type: string}
+      responses:
+        "200":
+          description: the setpoints
+          headers:
+            ETag: {$ref: "#/components/headers/ETag"}
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Setpoints"}
+        "304":
+          description: not modified since the ETag given in If-None-Match
+          headers:
+            ETag: {$ref: "#/components/headers/ETag"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+    put:
+      tags: [drive]
+      summary: Change setpoints (partial update, audited)
+      description: |
+        Fields not given keep their values. Out-of-range or unknown fields are a
+        400 whose message names the field (`setpoints.epsilon: must be in [0, 10]`).
+        With If-Match the update happens only if the setpoints are still those of
+        that ETag (else 412).
+      operationId: putSetpoints
+      security: [{bearerAuth: []}]
+      parameters:
+        - name: If-Match
+          in: header
+          required: false
+          description: the ETag read with GET (passed to the daemon as is)
+          schema: {type: string, example: '"sp-3"'}
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: "#/components/schemas/SetpointsPatch"}
+            example: {damping_mode: constant, damping_Nspm: 1125}
+      responses:
+        "200":
+          description: the setpoints now in force
+          headers:
+            ETag: {$ref: "#/components/headers/ETag"}
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Setpoints"}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Forbidden"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "412": {$ref: "#/components/responses/PreconditionFailed"}
+        "413": {$ref: "#/components/responses/PayloadTooLarge"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/scenario:
+    post:
+      tags: [drive]
+      summary: Restart a start-up or change the load (audited)
+      operationId: postScenario
+      security: [{bearerAuth: []}]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: "#/components/schemas/Scenario"}
+            examples:
+              startup: {value: {action: startup}}
+              resonant: {value: {load: {k: 0.425, a: 1, kind: square}}}
+      responses:
+        "200":
+          description: already in force
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Ok"}
+        "202":
+          description: queued for the engine
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Ok"}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Forbidden"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "413": {$ref: "#/components/responses/PayloadTooLarge"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/history:
+    get:
+      tags: [data]
+      summary: Bucketed history of channels
+      description: |
+        For each of `points` buckets between `from` and `to`: count, min, max,
+        mean and RMS, from the storage tier that fits the range. Unknown query
+        parameters, or one given twice, are a 400 naming the parameter.
+      operationId: getHistory
+      security: [{}, {bearerAuth: []}]
+      parameters:
+        - name: channels
+          in: query
+          required: true
+          description: 1 to 32 comma-separated channel names (`[A-Za-z0-9_.-]`, at most 63 characters, none twice)
+          style: form
+          explode: false
+          schema:
+            type: array
+            minItems: 1
+            maxItems: 32
+            uniqueItems: true
+            items: {type: string, pattern: '^[A-Za-z0-9_.-]{1,63}$'}
+          example: [shaft_in_torque_Nm, shaft_out_torque_Nm]
+        - name: from
+          in: query
+          required: true
+          description: start, Unix seconds (decimal; must be less than `to`)
+          schema: {type: number, example: 1765718400}
+        - name: to
+          in: query
+          required: true
+          description: end, Unix seconds (decimal)
+          schema: {type: number, example: 1765719000}
+        - name: points
+          in: query
+          required: false
+          schema: {type: integer, minimum: 1, maximum: 10000, default: 1000}
+        - name: format
+          in: query
+          required: false
+          schema: {type: string, enum: [json, csv], default: json}
+      responses:
+        "200":
+          description: the buckets
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/History"}
+            text/csv:
+              schema:
+                type: string
+                description: "header `t,<ch>_count,<ch>_min,<ch>_max,<ch>_mean,<ch>_rms,...`, then one line per bucket (empty fields for empty buckets)"
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "404": {$ref: "#/components/responses/NotFound"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/channels:
+    get:
+      tags: [data]
+      summary: Channel names, units and rates
+      operationId: getChannels
+      security: [{}, {bearerAuth: []}]
+      responses:
+        "200":
+          description: the channels
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Channels"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+
+  /api/v1/events:
+    get:
+      tags: [data]
+      summary: Events (start-ups, mode changes, controller fallbacks, alarms)
+      operationId: getEvents
+      security: [{}, {bearerAuth: []}]
+      parameters:
+        - {$ref: "#/components/parameters/after"}
+        - {$ref: "#/components/parameters/limit"}
+      responses:
+        "200":
+          description: a page of events, oldest first
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  events:
+                    type: array
+                    items: {type: object, additionalProperties: true}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+
+  /api/v1/audit:
+    get:
+      tags: [data]
+      summary: Accepted setpoint changes
+      operationId: getAudit
+      security: [{}, {bearerAuth: []}]
+      parameters:
+        - {$ref: "#/components/parameters/after"}
+        - {$ref: "#/components/parameters/limit"}
+      responses:
+        "200":
+          description: a page of audit rows (time, client address, token name, field, old and new value), oldest first
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  audit:
+                    type: array
+                    items: {type: object, additionalProperties: true}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+
+  /api/v1/model/eigen:
+    get:
+      tags: [drive]
+      summary: Natural modes of the running plant (below 200 Hz)
+      operationId: getEigen
+      security: [{}, {bearerAuth: []}]
+      responses:
+        "200":
+          description: modes with a rigid and an elastic housing support
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Eigen"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+
+  /api/v1/stream:
+    get:
+      tags: [drive]
+      summary: Server-sent events, the status at 10 Hz
+      description: |
+        `retry: 1000`, then an `event: status` at once and every 100 ms whose
+        `data:` lines carry the status document; a `: heartbeat <unix time>`
+        comment every second. Slow readers skip to the latest event. Streams end
+        when the server stops.
+      operationId: getStream
+      security: [{}, {bearerAuth: []}]
+      responses:
+        "200":
+          description: an endless event stream
+          content:
+            text/event-stream:
+              schema: {type: string}
+              example: "event: status\ndata: {\"source\":\"simulation\",\"mode\":\"running\"}\n\n"
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /metrics:
+    get:
+      tags: [operations]
+      summary: Prometheus metrics (text format 0.0.4)
+      description: |
+        The daemon's metrics, then the server's own:
+        `torsiond_http_requests_total{code}` (counter),
+        `torsiond_http_streams_open` (gauge),
+        `torsiond_http_request_duration_seconds` (histogram).
+      operationId: getMetrics
+      security: [{}, {bearerAuth: []}]
+      responses:
+        "200":
+          description: text exposition
+          content:
+            text/plain:
+              schema: {type: string}
+              example: "# HELP torsiond_http_requests_total HTTP responses sent, by status code.\n# TYPE torsiond_http_requests_total counter\ntorsiond_http_requests_total{code=\"200\"} 1027\n"
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+
+  /livez:
+    get:
+      tags: [operations]
+      summary: Liveness probe (always open)
+      operationId: getLivez
+      security: []
+      responses:
+        "200":
+          description: the process answers
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  status: {type: string, enum: [ok]}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+
+  /readyz:
+    get:
+      tags: [operations]
+      summary: Readiness probe (always open)
+      operationId: getReadyz
+      security: []
+      responses:
+        "200":
+          description: the engine runs and the listener is up
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  status: {type: string, enum: [ready]}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /:
+    get:
+      tags: [dashboard]
+      summary: The dashboard (index.html of static_dir)
+      operationId: getIndex
+      security: []
+      responses:
+        "200":
+          description: the page
+          content:
+            text/html:
+              schema: {type: string}
+        "404": {$ref: "#/components/responses/NotFound"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+
+  /{file}:
+    get:
+      tags: [dashboard]
+      summary: A static file of the dashboard
+      description: |
+        Files in static_dir or a folder below it, with extensions .html .js .mjs
+        .css .svg .png .json .map .ico .txt .woff2 (others: 404). A `..` segment is
+        a 400; names starting with `.` and links leading out of static_dir are 404;
+        a folder without its trailing slash redirects (301) to it with the slash,
+        which serves its index.html. The path may contain slashes.
+      operationId: getStatic
+      security: []
+      parameters:
+        - name: file
+          in: path
+          required: true
+          schema: {type: string, example: app.js}
+      responses:
+        "200":
+          description: the file, with the type of its extension
+          content:
+            "*/*":
+              schema: {type: string, format: binary}
+        "301":
+          description: a folder; Location names it with a trailing slash
+          headers:
+            Location: {schema: {type: string}}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "404": {$ref: "#/components/responses/NotFound"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+
+components:
+  securitySchemes:
+    bearerAuth:
+      type: http
+      scheme: bearer
+      description: |
+        A token from the daemon's token file (`NAME TOKEN rw|ro` lines). `rw`
+        tokens may write; `ro` tokens only read (403 on a write). Missing, malformed
+        or unknown tokens get 401 with `WWW-Authenticate: Bearer realm="torsiond"`.
+
+  headers:
+    ETag:
+      description: version of the setpoints (a quoted string)
+      schema: {type: string, example: '"sp-3"'}
+    Allow:
+      description: the methods the path accepts
+      schema: {type: string, example: "GET, HEAD, PUT, OPTIONS"}
+    WWW-Authenticate:
+      schema: {type: string, example: 'Bearer realm="torsiond", error="invalid_token"'}
+
+  parameters:
+    after:
+      name: after
+      in: query
+      required: false
+      description: return rows with an id greater than this
+      schema: {type: integer, format: int64, minimum: 0, default: 0}
+    limit:
+      name: limit
+      in: query
+      required: false
+      schema: {type: integer, minimum: 1, maximum: 1000, default: 100}
+
+  responses:
+    BadRequest:
+      description: a bad parameter or field, named in the message
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+          example: {error: {code: bad_request, message: "points: must be an integer in [1, 10000]"}}
+    Unauthorized:
+      description: no token, not a Bearer token, or an unknown token
+      headers:
+        WWW-Authenticate: {$ref: "#/components/headers/WWW-Authenticate"}
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+          example: {error: {code: unauthorized, message: "missing 'Authorization: Bearer <token>'"}}
+    Forbidden:
+      description: a read-only token on a write
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+          example: {error: {code: forbidden, message: "token 'dashboard' is read-only"}}
+    NotFound:
+      description: no such route, file or channel
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+          example: {error: {code: not_found, message: "/api/v1/nope: no such route"}}
+    MethodNotAllowed:
+      description: the path exists, not for this method
+      headers:
+        Allow: {$ref: "#/components/headers/Allow"}
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+          example: {error: {code: method_not_allowed, message: "POST not allowed here; allowed: GET, HEAD, OPTIONS"}}
+    PreconditionFailed:
+      description: the If-Match ETag is no longer current; nothing changed
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+          example: {error: {code: precondition_failed, message: "setpoints changed since \"sp-2\" (now \"sp-3\"): reload and retry"}}
+    PayloadTooLarge:
+      description: the body exceeds max_body (65536 bytes by default)
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+          example: {error: {code: payload_too_large, message: "body larger than 65536 bytes"}}
+    Internal:
+      description: the daemon failed to build the document
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+          example: {error: {code: internal, message: "status: internal error in the daemon"}}
+    Unavailable:
+      description: not ready, the store cannot be read, the engine's queue is full, or the server is stopping
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+          example: {error: {code: not_ready, message: "the daemon is not ready"}}
+
+  schemas:
+    Error:
+      type: object
+      required: [error]
+      properties:
+        error:
+          type: object
+          required: [code, message]
+          properties:
+            code:
+              type: string
+              description: stable, for programs
+              example: bad_request
+            message:
+              type: string
+              description: for people; names the parameter or field
+              example: "setpoints.epsilon: must be in [0, 10]"
+
+    Ok:
+      type: object
+      required: [ok]
+      properties:
+        ok: {type: boolean, enum: [true]}
+
+    Load:
+      type: object
+      additionalProperties: false
+      properties:
+        k: {type: number, description: "frequency parameter of the retarding torque (1 non-resonant, 0.425 resonant)"}
+        a: {type: number, description: step amplitude ratio}
+        kind: {type: string, enum: [square, stochastic]}
+        seed: {type: integer, minimum: 0, description: seed of the stochastic load}
+
+    SetpointsPatch:
+      type: object
+      additionalProperties: false
+      description: any subset of the setpoints; the daemon checks the ranges and names the field it refuses
+      properties:
+        damping_mode: {type: string, enum: ['off', constant, semi-active]}
+        damping_Nspm: {type: number, description: "per-actuator damping in constant mode, N s/m"}
+        epsilon: {type: number, description: gain of the semi-active law}
+        c_base_Nspm: {type: number, description: "base damping of the semi-active law, N s/m"}
+        smoothing_s: {type: number, description: "smoothing time of the semi-active law, s"}
+        load: {$ref: "#/components/schemas/Load"}
+        speed_factor: {type: number, description: "1 = real time"}
+
+    Setpoints:
+      allOf:
+        - {$ref: "#/components/schemas/SetpointsPatch"}
+      example:
+        damping_mode: semi-active
+        damping_Nspm: 1125
+        epsilon: 3.947
+        c_base_Nspm: 1125
+        smoothing_s: 0.01
+        load: {k: 0.425, a: 1, kind: square, seed: 1}
+        speed_factor: 1
+
+    Scenario:
+      type: object
+      additionalProperties: false
+      minProperties: 1
+      properties:
+        action: {type: string, enum: [startup]}
+        load: {$ref: "#/components/schemas/Load"}
+
+    Status:
+      type: object
+      additionalProperties: true
+      description: the daemon's status; the fields below are those of torsiond's backend
+      properties:
+        source: {type: string, enum: [simulation, rig]}
+        mode: {type: string, example: running}
+        time: {type: number, description: Unix seconds of the latest frame}
+        uptime_s: {type: number}
+        plant_time_s: {type: number, description: s since the current start-up}
+        crashed_last_run: {type: boolean}
+        channels:
+          type: object
+          description: latest value of every channel, by name
+          additionalProperties: {type: number}
+        shaft_torque_1s:
+          type: object
+          properties:
+            input_pp_per_Mn: {type: number}
+            input_rms_per_Mn: {type: number}
+            output_pp_per_Mn: {type: number}
+            output_rms_per_Mn: {type: number}
+        damping:
+          type: object
+          properties:
+            mode: {type: string}
+            command_Nspm: {type: number}
+            actual_Nspm: {type: number}
+        controller:
+          type: object
+          properties:
+            fallback: {type: boolean}
+            reason: {type: string}
+            fallbacks: {type: number}
+        engine: {type: object, additionalProperties: true}
+        storage: {type: object, additionalProperties: true}
+        alarms:
+          type: array
+          items: {type: string}
+
+    Channels:
+      type: object
+      properties:
+        channels:
+          type: array
+          items:
+            type: object
+            properties:
+              name: {type: string, example: motor_speed_rpm}
+              unit: {type: string, example: rpm}
+              rate_hz: {type: number, example: 1000}
+
+    Buckets:
+      type: object
+      description: one array element per bucket; null where a bucket is empty
+      properties:
+        count: {type: array, items: {type: integer}}
+        min: {type: array, items: {type: number, nullable: true}}
+        max: {type: array, items: {type: number, nullable: true}}
+        mean: {type: array, items: {type: number, nullable: true}}
+        rms: {type: array, items: {type: number, nullable: true}}
+
+    History:
+      type: object
+      properties:
+        from: {type: number}
+        to: {type: number}
+        points: {type: integer}
+        tier: {type: string, enum: [raw, 1s, 1m]}
+        t:
+          type: array
+          description: bucket times, Unix seconds
+          items: {type: number}
+        channels:
+          type: object
+          additionalProperties: {$ref: "#/components/schemas/Buckets"}
+
+    Mode:
+      type: object
+      properties:
+        frequency_hz: {type: number}
+        housing_displacement: {type: number}
+
+    Eigen:
+      type: object
+      properties:
+        model: {type: string, example: hybrid}
+        plant: {type: string}
+        reduced_inertia_kgm2: {type: number}
+        rigid: {type: array, items: {$ref: "#/components/schemas/Mode"}}
+        elastic: {type: array, items: {$ref: "#/components/schemas/Mode"}}
