@@ -50,6 +50,7 @@ struct engine {
     unsigned lat_hist[HIST_US + 1], cmp_hist[HIST_US + 1];
     double lat_max, cmp_max;
     unsigned long periods, overruns, overruns_reported;
+    int overrun_quiet;       /* seconds since the last overrun event */
     engine_timing_t timing;
     struct timespec t_start;
     /* thread */
@@ -368,10 +369,11 @@ static void *engine_main(void *arg)
             e->timing.compute_max_us = e->cmp_max;
             e->timing.periods = e->periods;
             e->timing.overruns = e->overruns;
-            if (e->overruns > e->overruns_reported) {
+            if (e->overruns > e->overruns_reported && ++e->overrun_quiet >= 60) { /* once a minute */
+                e->overrun_quiet = 0;
                 char msg[64];
                 snprintf(msg, sizeof msg, "%lu", e->overruns - e->overruns_reported);
-                queue_event(e, "overrun", "%s period overrun(s) in the last second", msg);
+                queue_event(e, "overrun", "%s period overrun(s) since the last report", msg);
                 e->overruns_reported = e->overruns;
             }
         }

@@ -1,0 +1,1063 @@
+// torsiond operator dashboard: live status from the server-sent event stream,
+// uPlot charts of the last 30 s and of history, setpoints (ETag/If-Match and a
+// Bearer token), the start-up scenario and the event log. Plain ES module, no
+// framework; talks only to the daemon's own origin (CSP: connect-src 'self').
+
+const API = '/api/v1';
+const LIVE_WINDOW_S = 30;
+const STALE_MS = 3000;          // no status for this long while "open": reconnect
+const BACKOFF_MIN_MS = 1000;
+const BACKOFF_MAX_MS = 30000;
+const EVENTS_SHOWN = 20;
+const EVENTS_PAGE = 1000;       // the API's largest page
+const EVENTS_POLL_MS = 5000;
+const TOKEN_KEY = 'torsiond.token';
+
+// Colour thresholds of the 1-s shaft torque figures, in multiples of M_n:
+// [amber from, red from]. The engine alarms at |T_in| > 3 M_n and
+// |T_out| > 10 M_n; the output shaft carries about kappa = 4.25 times the
+// input's torque, so the output limits are the input's scaled by kappa.
+// At nominal load RMS is about 1 (input) and 4.25 (output).
+const LIMITS = {
+  in: { pp: [2, 4], rms: [1.5, 2.5] },
+  out: { pp: [8.5, 17], rms: [6.4, 10.6] },
+};
+
+const $ = (id) => document.getElementById(id);
+
+// ---------------------------------------------------------------- formatting
+
+const nfCache = new Map();
+function fmt(v, digits = 0) {
+  if (typeof v !== 'number' || !Number.isFinite(v)) return '—';
+  let nf = nfCache.get(digits);
+  if (!nf) {
+    nf = new Intl.NumberFormat('en-US', { minimumFractionDigits: digits, maximumFractionDigits: digits });
+    nfCache.set(digits, nf);
+  }
+  return nf.format(v);
+}
+
+function fmtDuration(s) {
+  if (typeof s !== 'number' || !Number.isFinite(s)) return '—';
+  if (s < 60) return `${s.toFixed(1)} s`;
+  const t = Math.floor(s);
+  const d = Math.floor(t / 86400);
+  const h = Math.floor((t % 86400) / 3600);
+  const m = Math.floor((t % 3600) / 60);
+  const sec = t % 60;
+  const hms = `${String(h).padStart(2, '0')}:${String(m).padStart(2, '0')}:${String(sec).padStart(2, '0')}`;
+  return d > 0 ? `${d} d ${hms}` : hms;
+}
+
+function fmtBytes(b) {
+  if (typeof b !== 'number' || !Number.isFinite(b)) return '—';
+  const units = ['B', 'KiB', 'MiB', 'GiB', 'TiB'];
+  let i = 0;
+  while (b >= 1024 && i < units.length - 1) { b /= 1024; i++; }
+  return `${fmt(b, i === 0 ? 0 : 1)} ${units[i]}`;
+}
+
+function fmtClock(unix) {
+  if (typeof unix !== 'number' || !Number.isFinite(unix)) return '—';
+  return new Date(unix * 1000).toLocaleString(undefined, {
+    month: 'short', day: 'numeric', hour: '2-digit', minute: '2-digit', second: '2-digit', hour12: false,
+  });
+}
+
+function setText(el, text) {
+  if (el && el.textContent !== text) el.textContent = text;
+}
+
+function setLevel(el, level) {
+  if (el && el.dataset.level !== level) el.dataset.level = level;
+}
+
+function levelOf(v, [warn, bad]) {
+  if (typeof v !== 'number' || !Number.isFinite(v)) return 'none';
+  return v >= bad ? 'bad' : v >= warn ? 'warn' : 'ok';
+}
+
+const LEVEL_RANK = { none: 0, ok: 1, warn: 2, bad: 3 };
+const worst = (...ls) => ls.reduce((a, b) => (LEVEL_RANK[b] > LEVEL_RANK[a] ? b : a), 'none');
+const LEVEL_TEXT = { none: '—', ok: 'normal', warn: 'elevated', bad: 'high' };
+
+// ------------------------------------------------------------------ HTTP
+
+class ApiError extends Error {
+  constructor(status, code, message) {
+    super(message);
+    this.status = status;
+    this.code = code;
+  }
+}
+
+// Reads are open unless the daemon runs with protect_reads; a 401 on a read
+// says it does, and reads then carry the token typed for setpoints.
+const auth = { readsProtected: false };
+
+function readHeaders() {
+  const t = token();
+  return auth.readsProtected && t ? { Authorization: `Bearer ${t}` } : {};
+}
+
+// fetch with the daemon's JSON error shape turned into ApiError.
+async function request(path, opts = {}) {
+  const isRead = !opts.method || opts.method === 'GET';
+  try {
+    return await request1(path, isRead ? { ...opts, headers: { ...readHeaders(), ...opts.headers } } : opts);
+  } catch (e) {
+    if (!(isRead && e.status === 401 && !auth.readsProtected)) throw e;
+    readsNeedToken();
+    if (!token()) throw e;
+    return request1(path, { ...opts, headers: { ...readHeaders(), ...opts.headers } });
+  }
+}
+
+async function request1(path, { method = 'GET', headers = {}, body, timeoutMs = 10000 } = {}) {
+  const ctl = new AbortController();
+  const timer = setTimeout(() => ctl.abort(), timeoutMs);
+  let res;
+  try {
+    res = await fetch(path, { method, headers, body, cache: 'no-store', signal: ctl.signal });
+  } catch (e) {
+    throw new ApiError(0, 'network', e.name === 'AbortError' ? 'torsiond did not answer in time' : 'cannot reach torsiond');
+  } finally {
+    clearTimeout(timer);
+  }
+  const text = await res.text();
+  let json = null;
+  if (text) {
+    try { json = JSON.parse(text); } catch { /* not JSON */ }
+  }
+  if (!res.ok) {
+    const e = json && json.error;
+    throw new ApiError(res.status, e && e.code ? String(e.code) : 'http_' + res.status,
+      e && e.message ? String(e.message) : `${res.status} ${res.statusText || 'error'}`);
+  }
+  return { json, res };
+}
+
+// ------------------------------------------------------------------ charts
+
+const css = getComputedStyle(document.documentElement);
+const C = {
+  text: css.getPropertyValue('--text').trim() || '#e6edf3',
+  muted: css.getPropertyValue('--muted').trim() || '#9da7b3',
+  grid: 'rgba(157, 167, 179, 0.14)',
+  in: '#6cb6ff',
+  out: '#f0883e',
+  motor: '#d2a8ff',
+  tool: '#56d364',
+  mean: '#6cb6ff',
+  band: 'rgba(108, 182, 255, 0.22)',
+  edge: 'rgba(108, 182, 255, 0.55)',
+};
+
+const pad2 = (n) => String(n).padStart(2, '0');
+
+// Clock labels for time axes: HH:MM:SS below a minute's tick spacing, else
+// HH:MM, with the date on ticks at midnight (one line; uPlot's default
+// two-line labels collide in narrow charts).
+function timeValues(u, splits, axisIdx, space, incr) {
+  return splits.map((v) => {
+    const d = new Date(v * 1000);
+    const hm = `${pad2(d.getHours())}:${pad2(d.getMinutes())}`;
+    if (incr < 60) return `${hm}:${pad2(d.getSeconds())}`;
+    if (d.getHours() === 0 && d.getMinutes() === 0) return d.toLocaleDateString(undefined, { month: 'short', day: 'numeric' });
+    return hm;
+  });
+}
+
+const AXIS_FONT = '12px system-ui, "DejaVu Sans", sans-serif';
+
+// Width of a y axis from its longest tick label (uPlot's fixed default cuts
+// "-1,000,000" into the axis label).
+function axisSize(u, values, axisIdx, cycleNum) {
+  const ax = u.axes[axisIdx];
+  if (cycleNum > 1) return ax._size;
+  let size = ax.ticks.size + ax.gap + 4;
+  const longest = (values || []).reduce((a, v) => (String(v).length > a.length ? String(v) : a), '');
+  if (longest) {
+    u.ctx.font = ax.font[0];
+    size += u.ctx.measureText(longest).width / devicePixelRatio;
+  }
+  return Math.ceil(size);
+}
+
+function axis(extra = {}) {
+  const isY = extra.scale !== undefined || extra.label !== undefined;
+  return {
+    stroke: C.muted,
+    ...(isY ? { size: axisSize } : {}),
+    grid: { stroke: C.grid, width: 1 },
+    ticks: { stroke: C.grid, width: 1 },
+    font: AXIS_FONT,
+    labelFont: AXIS_FONT,
+    ...extra,
+  };
+}
+
+const valueFmt = (digits, unit) => (u, v) => (v == null ? '—' : `${fmt(v, digits)} ${unit}`);
+
+function chartHeight(el) {
+  return window.innerWidth < 640 ? 180 : el.id === 'chart-history' ? 280 : 220;
+}
+
+function makeChart(el, opts, data) {
+  const u = new globalThis.uPlot({ width: Math.max(200, el.clientWidth), height: chartHeight(el), ...opts }, data, el);
+  new ResizeObserver(() => {
+    const w = Math.max(200, el.clientWidth);
+    if (w !== u.width || chartHeight(el) !== u.height) u.setSize({ width: w, height: chartHeight(el) });
+  }).observe(el);
+  return u;
+}
+
+// Live charts: a 30-s window of the stream's samples, fixed to end at the
+// newest sample so the traces scroll.
+const live = { t: [], in: [], out: [], motor: [], tool: [], dirty: false, charts: [] };
+
+function liveRange(u, min, max) {
+  const end = live.t.length ? live.t[live.t.length - 1] : (Number.isFinite(max) ? max : Date.now() / 1000);
+  return [end - LIVE_WINDOW_S, end];
+}
+
+function initLiveCharts() {
+  const common = {
+    cursor: { drag: { x: false, y: false } },
+    legend: { live: true },
+  };
+  // one N m axis: the output shaft carries about kappa times the input's
+  // torque, so the traces sit apart instead of on top of each other
+  const torque = makeChart($('chart-torque'), {
+    ...common,
+    scales: { x: { time: true, range: liveRange } },
+    series: [
+      { value: (u, v) => (v == null ? '—' : fmtClock(v)) },
+      { label: 'shaft in', stroke: C.in, width: 1.5, value: valueFmt(0, 'N m') },
+      { label: 'shaft out', stroke: C.out, width: 1.5, value: valueFmt(0, 'N m') },
+    ],
+    axes: [axis({ values: timeValues, space: 80 }), axis({ label: 'N m' })],
+  }, [[], [], []]);
+  const speed = makeChart($('chart-speed'), {
+    ...common,
+    scales: { x: { time: true, range: liveRange }, motor: {}, tool: {} },
+    series: [
+      { value: (u, v) => (v == null ? '—' : fmtClock(v)) },
+      { label: 'motor', scale: 'motor', stroke: C.motor, width: 1.5, value: valueFmt(1, 'rpm') },
+      { label: 'tool', scale: 'tool', stroke: C.tool, width: 1.5, value: valueFmt(1, 'rpm') },
+    ],
+    axes: [
+      axis({ values: timeValues, space: 80 }),
+      axis({ scale: 'motor', stroke: C.motor, label: 'motor, rpm' }),
+      axis({ scale: 'tool', side: 1, stroke: C.tool, label: 'tool, rpm', grid: { show: false } }),
+    ],
+  }, [[], [], []]);
+  live.charts = [
+    { u: torque, keys: ['in', 'out'] },
+    { u: speed, keys: ['motor', 'tool'] },
+  ];
+}
+
+function livePush(s) {
+  const t = s.time;
+  const ch = s.channels || {};
+  if (typeof t !== 'number' || !Number.isFinite(t)) return;
+  const last = live.t.length ? live.t[live.t.length - 1] : -Infinity;
+  if (t <= last) {
+    if (last - t > 5) clearLive(); // time went back (daemon restarted): start over
+    else return;
+  } else if (live.t.length && t - last > 1) {
+    // a gap in the stream: a null point breaks the traces instead of joining them
+    live.t.push(last + 0.05);
+    for (const k of ['in', 'out', 'motor', 'tool']) live[k].push(null);
+  }
+  const num = (v) => (typeof v === 'number' && Number.isFinite(v) ? v : null);
+  live.t.push(t);
+  live.in.push(num(ch.shaft_in_torque_Nm));
+  live.out.push(num(ch.shaft_out_torque_Nm));
+  live.motor.push(num(ch.motor_speed_rpm));
+  live.tool.push(num(ch.tool_speed_rpm));
+  let drop = 0;
+  while (drop < live.t.length && live.t[drop] < t - LIVE_WINDOW_S - 1) drop++;
+  if (drop) for (const k of ['t', 'in', 'out', 'motor', 'tool']) live[k].splice(0, drop);
+  live.dirty = true;
+}
+
+function clearLive() {
+  for (const k of ['t', 'in', 'out', 'motor', 'tool']) live[k].length = 0;
+  live.dirty = true;
+}
+
+function drawLive() {
+  if (!live.dirty) return;
+  live.dirty = false;
+  for (const { u, keys } of live.charts) u.setData([live.t, live[keys[0]], live[keys[1]]]);
+}
+
+// ------------------------------------------------------------------ status
+
+const el = {};
+for (const id of [
+  'drive-mode', 'source', 'plant-time', 'uptime', 'conn', 'conn-banner', 'conn-detail', 'crash-banner',
+  'motor-rpm', 'motor-torque', 'stator-current', 'tool-rpm', 'load-torque',
+  'tile-in', 'in-pp', 'in-rms', 'in-level', 'in-hint', 'tile-out', 'out-pp', 'out-rms', 'out-level', 'out-hint',
+  'damp-mode', 'damp-cmd', 'damp-act', 'ctl-state', 'ctl-reason', 'ctl-fallbacks', 'alarms', 'alarm-count',
+  'jit-p50', 'jit-p99', 'jit-max', 'cmp-p50', 'cmp-max', 'overruns', 'periods', 'dropped', 'speed', 'startups',
+  'st-samples', 'st-commits', 'st-commit-ms', 'st-lag', 'st-errors', 'st-bytes',
+]) el[id] = $(id);
+
+let latest = null;          // the newest status object
+let pendingStatus = null;   // rendered on the next animation frame
+let lastAlarms = '';
+let lastEventTriggers = '';
+
+function renderTorqueTile(prefix, sh, which) {
+  const pp = sh[`${which}_pp_per_Mn`];
+  const rms = sh[`${which}_rms_per_Mn`];
+  const lim = LIMITS[prefix];
+  const lp = levelOf(pp, lim.pp);
+  const lr = levelOf(rms, lim.rms);
+  const l = worst(lp, lr);
+  setText(el[`${prefix}-pp`], fmt(pp, 2));
+  setText(el[`${prefix}-rms`], fmt(rms, 2));
+  setLevel(el[`${prefix}-pp`], lp);
+  setLevel(el[`${prefix}-rms`], lr);
+  setLevel(el[`tile-${prefix}`], l);
+  setLevel(el[`${prefix}-level`], l);
+  setText(el[`${prefix}-level`], LEVEL_TEXT[l]);
+}
+
+function renderStatus(s) {
+  const running = s.mode === 'running';
+  setText(el['drive-mode'], s.mode || '—');
+  setLevel(el['drive-mode'], running ? 'ok' : s.mode ? 'warn' : 'none');
+  setText(el.source, s.source || '—');
+  setText(el['plant-time'], fmtDuration(s.plant_time_s));
+  setText(el.uptime, fmtDuration(s.uptime_s));
+  el['crash-banner'].hidden = !s.crashed_last_run;
+
+  const ch = s.channels || {};
+  setText(el['motor-rpm'], fmt(ch.motor_speed_rpm, 0));
+  setText(el['tool-rpm'], fmt(ch.tool_speed_rpm, 1));
+  setText(el['motor-torque'], fmt(ch.motor_torque_Nm, 0));
+  setText(el['stator-current'], fmt(ch.stator_current_A, 1));
+  setText(el['load-torque'], fmt(ch.load_torque_Nm, 0));
+
+  const sh = s.shaft_torque_1s || {};
+  renderTorqueTile('in', sh, 'input');
+  renderTorqueTile('out', sh, 'output');
+
+  const d = s.damping || {};
+  setText(el['damp-mode'], d.mode || '—');
+  setText(el['damp-cmd'], fmt(d.command_Nspm, 0));
+  setText(el['damp-act'], fmt(d.actual_Nspm, 0));
+
+  const c = s.controller || {};
+  const fb = c.fallback === true;
+  setText(el['ctl-state'], c.fallback == null ? '—' : fb ? 'fallback' : 'normal');
+  setLevel(el['ctl-state'], c.fallback == null ? 'none' : fb ? 'bad' : 'ok');
+  setText(el['ctl-reason'], c.reason ? c.reason : fb ? '(none given)' : '—');
+  setText(el['ctl-fallbacks'], fmt(c.fallbacks, 0));
+
+  const alarms = Array.isArray(s.alarms) ? s.alarms.map(String) : [];
+  const key = JSON.stringify(alarms);
+  if (key !== lastAlarms) {
+    lastAlarms = key;
+    const items = alarms.map((a) => {
+      const li = document.createElement('li');
+      li.textContent = a;
+      return li;
+    });
+    if (!items.length) {
+      const li = document.createElement('li');
+      li.className = 'none';
+      li.textContent = 'No active alarms';
+      items.push(li);
+    }
+    el.alarms.replaceChildren(...items);
+    setText(el['alarm-count'], alarms.length ? String(alarms.length) : '');
+    setLevel(el['alarm-count'], alarms.length ? 'bad' : 'none');
+  }
+
+  const e = s.engine || {};
+  setText(el['jit-p50'], fmt(e.jitter_p50_us, 1));
+  setText(el['jit-p99'], fmt(e.jitter_p99_us, 1));
+  setText(el['jit-max'], fmt(e.jitter_max_us, 1));
+  setText(el['cmp-p50'], fmt(e.compute_p50_us, 1));
+  setText(el['cmp-max'], fmt(e.compute_max_us, 1));
+  setText(el.overruns, fmt(e.overruns, 0));
+  setLevel(el.overruns, e.overruns > 0 ? 'warn' : 'none');
+  setText(el.periods, fmt(e.periods, 0));
+  setText(el.dropped, fmt(e.frames_dropped, 0));
+  setLevel(el.dropped, e.frames_dropped > 0 ? 'bad' : 'none');
+  setText(el.speed, fmt(e.speed_factor, e.speed_factor >= 10 ? 0 : 2));
+  setText(el.startups, fmt(e.startups, 0));
+
+  const st = s.storage || {};
+  setText(el['st-samples'], fmt(st.samples, 0));
+  setText(el['st-commits'], fmt(st.commits, 0));
+  setText(el['st-commit-ms'], fmt(st.last_commit_ms, 1));
+  setText(el['st-lag'], fmt(st.lag_frames, 0));
+  setLevel(el['st-lag'], st.lag_frames > 1000 ? 'warn' : 'none');
+  setText(el['st-errors'], fmt(st.errors, 0));
+  setLevel(el['st-errors'], st.errors > 0 ? 'bad' : 'none');
+  setText(el['st-bytes'], fmtBytes(st.file_bytes));
+
+  // things that write an event: refresh the event list at once
+  const trig = [e.startups, c.fallbacks, d.mode, fb, e.overruns > 0].join('|');
+  if (trig !== lastEventTriggers) {
+    if (lastEventTriggers) setTimeout(pollEvents, 400); // the writer commits within 250 ms
+    lastEventTriggers = trig;
+  }
+}
+
+function onStatus(s) {
+  if (!s || typeof s !== 'object') return;
+  latest = s;
+  livePush(s);
+  pendingStatus = s;
+}
+
+function frame() {
+  if (pendingStatus) {
+    renderStatus(pendingStatus);
+    pendingStatus = null;
+  }
+  drawLive();
+  requestAnimationFrame(frame);
+}
+
+// --------------------------------------------------------------- the stream
+
+const stream = {
+  es: null, abort: null, attempt: 0, retryTimer: 0, countdownTimer: 0, retryAt: 0, lastMsg: 0, state: '',
+};
+
+function setConn(state, detail) {
+  stream.state = state;
+  const labels = { connecting: 'connecting…', live: 'live', stale: 'stalled', down: 'disconnected' };
+  setText(el.conn, labels[state] || state);
+  setLevel(el.conn, state === 'live' ? 'ok' : state === 'connecting' ? 'warn' : 'bad');
+  const down = state === 'down' || state === 'stale';
+  el['conn-banner'].hidden = !down;
+  document.body.classList.toggle('stale', down);
+  if (detail) setText(el['conn-detail'], detail);
+}
+
+function onStreamData(data) {
+  let s;
+  try { s = JSON.parse(data); } catch { return; }
+  stream.lastMsg = performance.now();
+  if (stream.state !== 'live') {
+    stream.attempt = 0;
+    setConn('live');
+    pollEvents();
+  }
+  onStatus(s);
+}
+
+function closeStream() {
+  if (stream.es) { stream.es.close(); stream.es = null; }
+  if (stream.abort) { stream.abort.abort(); stream.abort = null; }
+}
+
+// The stream read with fetch(), for daemons that protect reads: EventSource
+// cannot send an Authorization header. Parses text/event-stream by hand.
+async function fetchStream() {
+  const abort = new AbortController();
+  stream.abort = abort;
+  stream.lastMsg = performance.now();
+  const t = token();
+  if (!t) {
+    scheduleReconnect('this daemon protects reads: type a token (ro is enough) under Setpoints › Bearer token');
+    return;
+  }
+  try {
+    const res = await fetch(`${API}/stream`, {
+      headers: { Accept: 'text/event-stream', Authorization: `Bearer ${t}` }, cache: 'no-store', signal: abort.signal,
+    });
+    if (!res.ok || !res.body) throw new ApiError(res.status, 'http', res.status === 401 || res.status === 403
+      ? `the token was refused (${res.status})` : `the stream answered ${res.status}`);
+    const reader = res.body.pipeThrough(new TextDecoderStream()).getReader();
+    let buf = '';
+    let event = '';
+    let data = [];
+    for (;;) {
+      const { value, done } = await reader.read();
+      if (done) break;
+      buf += value;
+      let nl;
+      while ((nl = buf.indexOf('\n')) >= 0) {
+        const line = buf.slice(0, nl).replace(/\r$/, '');
+        buf = buf.slice(nl + 1);
+        if (line === '') {
+          if (data.length && (event === '' || event === 'status')) onStreamData(data.join('\n'));
+          event = '';
+          data = [];
+        } else if (line.startsWith(':')) {
+          // comment (heartbeat)
+        } else {
+          const c = line.indexOf(':');
+          const field = c < 0 ? line : line.slice(0, c);
+          const val = c < 0 ? '' : line.slice(c + 1).replace(/^ /, '');
+          if (field === 'event') event = val;
+          else if (field === 'data') data.push(val);
+        }
+      }
+    }
+    if (stream.abort === abort) scheduleReconnect('the stream closed');
+  } catch (e) {
+    if (stream.abort === abort) scheduleReconnect(e instanceof ApiError ? e.message : 'the stream closed');
+  }
+}
+
+function connect() {
+  clearTimeout(stream.retryTimer);
+  clearInterval(stream.countdownTimer);
+  closeStream();
+  if (stream.state === 'down' || stream.state === 'stale') {
+    clearInterval(stream.countdownTimer);
+    setText(el['conn-detail'], 'the values below are not live. Reconnecting…');
+  } else {
+    setConn('connecting');
+  }
+  if (auth.readsProtected) {
+    fetchStream();
+    return;
+  }
+  const es = new EventSource(`${API}/stream`);
+  stream.es = es;
+  const handler = (ev) => onStreamData(ev.data);
+  es.addEventListener('status', handler);
+  es.onmessage = handler; // a stream without "event:" lines
+  es.onopen = () => { stream.lastMsg = performance.now(); };
+  // EventSource retries by itself at a fixed rate; we close it and back off.
+  // It cannot tell a 401 from a dead daemon: a read of the status can.
+  es.onerror = () => {
+    if (stream.es !== es) return;
+    scheduleReconnect('the stream closed');
+    request1(`${API}/status`, { timeoutMs: 3000 }).catch((e) => {
+      if (e.status === 401 && !auth.readsProtected) {
+        readsNeedToken();
+        stream.attempt = 0;
+        connect();
+      }
+    });
+  };
+}
+
+// Called on the first 401 to a read: from now on reads carry the token.
+function readsNeedToken() {
+  if (auth.readsProtected) return;
+  auth.readsProtected = true;
+  const forget = $('token-forget');
+  setText($('hint-token'), '');
+  $('hint-token').append('this daemon protects reads: the token (ro is enough) is also used to read · kept in this tab only (sessionStorage) · ',
+    forget);
+}
+
+function scheduleReconnect(why) {
+  closeStream();
+  clearTimeout(stream.retryTimer);
+  clearInterval(stream.countdownTimer);
+  const base = Math.min(BACKOFF_MAX_MS, BACKOFF_MIN_MS * 2 ** stream.attempt);
+  const delay = Math.round(base * (0.8 + 0.4 * Math.random()));
+  stream.attempt++;
+  stream.retryAt = performance.now() + delay;
+  const tick = () => {
+    const left = Math.max(0, Math.ceil((stream.retryAt - performance.now()) / 1000));
+    setConn(stream.state === 'stale' ? 'stale' : 'down',
+      `${why}; the values below are not live. Retrying in ${left} s (attempt ${stream.attempt}).`);
+  };
+  if (stream.state !== 'stale') stream.state = 'down';
+  tick();
+  stream.countdownTimer = setInterval(tick, 1000);
+  stream.retryTimer = setTimeout(connect, delay);
+}
+
+function watchdog() {
+  if (stream.state === 'live' && performance.now() - stream.lastMsg > STALE_MS) {
+    stream.state = 'stale';
+    scheduleReconnect(`no data for ${STALE_MS / 1000} s`);
+  }
+}
+
+// ----------------------------------------------------------------- history
+
+const hist = { range: 600, chart: null, seq: 0, channels: null };
+
+async function loadChannels() {
+  try {
+    const { json } = await request(`${API}/channels`);
+    const list = json && Array.isArray(json.channels) ? json.channels : [];
+    if (!list.length) return;
+    hist.channels = new Map(list.map((c) => [String(c.name), String(c.unit || '')]));
+    const sel = $('hist-channel');
+    const keep = sel.value;
+    sel.replaceChildren(...list.map((c) => {
+      const o = document.createElement('option');
+      o.value = String(c.name);
+      o.textContent = c.unit ? `${c.name} (${c.unit})` : String(c.name);
+      return o;
+    }));
+    sel.value = hist.channels.has(keep) ? keep : list[0].name;
+  } catch { /* keep the built-in list */ }
+}
+
+function unitOf(name) {
+  if (hist.channels && hist.channels.has(name)) return hist.channels.get(name);
+  const m = /_(rpm|Nm|Nspm|rad|A)$/.exec(name);
+  return m ? { rpm: 'rpm', Nm: 'N m', Nspm: 'N s/m', rad: 'rad', A: 'A' }[m[1]] : '';
+}
+
+function historyQuery(channel, format) {
+  const box = $('chart-history');
+  const to = latest && Number.isFinite(latest.time) ? latest.time : Date.now() / 1000;
+  const from = to - hist.range;
+  const points = Math.max(60, Math.min(2000, Math.round(box.clientWidth || 800)));
+  const q = new URLSearchParams({
+    channels: channel, from: from.toFixed(3), to: to.toFixed(3), points: String(points),
+  });
+  if (format) q.set('format', format);
+  return `${API}/history?${q}`;
+}
+
+function drawHistory(json, channel) {
+  const t = Array.isArray(json.t) ? json.t : [];
+  const c = (json.channels && json.channels[channel]) || {};
+  const arr = (a) => (Array.isArray(a) ? a.map((v) => (typeof v === 'number' && Number.isFinite(v) ? v : null)) : t.map(() => null));
+  const data = [t, arr(c.max), arr(c.min), arr(c.mean)];
+  const unit = unitOf(channel);
+  const digits = /rpm|rad/.test(channel) ? 2 : 0;
+  if (hist.chart) hist.chart.destroy();
+  const box = $('chart-history');
+  box.replaceChildren();
+  hist.chart = makeChart(box, {
+    cursor: { drag: { x: true, y: false } },
+    scales: { x: { time: true, range: [json.from ?? t[0], json.to ?? t[t.length - 1]] } },
+    series: [
+      { value: (u, v) => (v == null ? '—' : fmtClock(v)) },
+      { label: 'max', stroke: C.edge, width: 1, value: valueFmt(digits, unit) },
+      { label: 'min', stroke: C.edge, width: 1, value: valueFmt(digits, unit) },
+      { label: 'mean', stroke: C.mean, width: 2, value: valueFmt(digits, unit) },
+    ],
+    bands: [{ series: [1, 2], fill: C.band }],
+    axes: [axis({ values: timeValues, space: 80 }), axis({ label: unit || channel })],
+  }, data);
+  box.setAttribute('aria-label', `History of ${channel} over the last ${rangeName(hist.range)}: minimum to maximum band and mean`);
+}
+
+function rangeName(s) {
+  return s >= 86400 ? '24 h' : s >= 3600 ? '1 h' : `${s / 60} min`;
+}
+
+async function loadHistory() {
+  const seq = ++hist.seq; // the newest request wins
+  const channel = $('hist-channel').value;
+  const status = $('hist-status');
+  setText(status, `loading ${channel}, last ${rangeName(hist.range)}…`);
+  $('hist-csv').href = historyQuery(channel, 'csv');
+  const t0 = performance.now();
+  try {
+    const { json } = await request(historyQuery(channel));
+    if (seq !== hist.seq) return;
+    if (!json || !Array.isArray(json.t)) throw new ApiError(0, 'bad_response', 'unexpected history response');
+    drawHistory(json, channel);
+    const n = json.t.length;
+    const width = n > 0 ? (json.to - json.from) / n : 0;
+    const filled = ((json.channels[channel] || {}).count || []).filter((x) => x > 0).length;
+    setText(status, `${channel}: ${n} buckets of ${width >= 1 ? fmt(width, 1) + ' s' : fmt(width * 1000, 0) + ' ms'}` +
+      ` from the ${json.tier || '?'} tier, ${filled} with data · ${fmt(performance.now() - t0, 0)} ms` +
+      ` · loaded ${new Date().toLocaleTimeString(undefined, { hour12: false })} (drag to zoom, double-click to reset)`);
+  } catch (e) {
+    if (seq === hist.seq) setText(status, `history: ${e.message}`);
+  }
+}
+
+function initHistory() {
+  for (const b of document.querySelectorAll('.seg button[data-range]')) {
+    b.addEventListener('click', () => {
+      hist.range = Number(b.dataset.range);
+      for (const o of document.querySelectorAll('.seg button[data-range]')) o.setAttribute('aria-pressed', String(o === b));
+      loadHistory();
+    });
+  }
+  $('hist-channel').addEventListener('change', loadHistory);
+  $('hist-reload').addEventListener('click', loadHistory);
+}
+
+// --------------------------------------------------------------- setpoints
+
+// key: path in the setpoints JSON (and in the server's error messages after
+// "setpoints."); id: the form control.
+const SP_FIELDS = [
+  { key: 'damping_mode', kind: 'string' },
+  { key: 'damping_Nspm', kind: 'number' },
+  { key: 'epsilon', kind: 'number' },
+  { key: 'c_base_Nspm', kind: 'number' },
+  { key: 'smoothing_s', kind: 'number' },
+  { key: 'load.k', kind: 'number' },
+  { key: 'load.a', kind: 'number' },
+  { key: 'load.kind', kind: 'string' },
+  { key: 'speed_factor', kind: 'number' },
+].map((f) => ({ ...f, id: 'sp-' + f.key.replace('.', '-'), err: 'err-' + f.key.replace('.', '-') }));
+
+const sp = { current: null, etag: null, busy: false };
+
+const getPath = (o, path) => path.split('.').reduce((x, k) => (x == null ? undefined : x[k]), o);
+
+function setPath(o, path, v) {
+  const ks = path.split('.');
+  let x = o;
+  for (const k of ks.slice(0, -1)) x = x[k] ??= {};
+  x[ks[ks.length - 1]] = v;
+}
+
+function showFieldError(errId, inputId, msg) {
+  const p = $(errId);
+  const input = inputId ? $(inputId) : null;
+  if (!p) return false;
+  p.textContent = msg || '';
+  p.hidden = !msg;
+  if (input) {
+    if (msg) input.setAttribute('aria-invalid', 'true');
+    else input.removeAttribute('aria-invalid');
+  }
+  return true;
+}
+
+function clearErrors() {
+  for (const f of SP_FIELDS) showFieldError(f.err, f.id, '');
+  showFieldError('err-token', 'token', '');
+  formStatus('sp-status', '', 'none');
+}
+
+function formStatus(id, msg, level, action) {
+  const p = $(id);
+  p.replaceChildren(document.createTextNode(msg));
+  p.dataset.level = level;
+  if (action) {
+    const b = document.createElement('button');
+    b.type = 'button';
+    b.textContent = action.label;
+    b.className = 'linklike';
+    b.addEventListener('click', action.run);
+    p.append(' ', b);
+  }
+}
+
+function fillForm(values) {
+  for (const f of SP_FIELDS) {
+    const v = getPath(values, f.key);
+    $(f.id).value = v == null ? '' : String(v);
+  }
+  markChanged();
+}
+
+function readField(f) {
+  const raw = $(f.id).value.trim();
+  if (f.kind === 'string') return { ok: true, value: raw };
+  if (raw === '') return { ok: false, msg: 'enter a number' };
+  const v = Number(raw);
+  return Number.isFinite(v) ? { ok: true, value: v } : { ok: false, msg: 'must be a number' };
+}
+
+function changedFields() {
+  if (!sp.current) return [];
+  return SP_FIELDS.filter((f) => {
+    const r = readField(f);
+    return !r.ok || r.value !== getPath(sp.current, f.key);
+  });
+}
+
+function markChanged() {
+  const changed = new Set(changedFields().map((f) => f.key));
+  for (const f of SP_FIELDS) $(f.id).closest('.field').classList.toggle('changed', changed.has(f.key));
+  $('sp-apply').textContent = changed.size ? `Apply ${changed.size} change${changed.size > 1 ? 's' : ''}` : 'Apply changes';
+}
+
+async function loadSetpoints(note) {
+  try {
+    const { json, res } = await request(`${API}/setpoints`);
+    sp.current = json;
+    sp.etag = res.headers.get('ETag');
+    setText($('sp-etag'), sp.etag ? sp.etag.replace(/"/g, '') : '(no ETag)');
+    fillForm(json);
+    if (note) formStatus('sp-status', note, 'ok');
+  } catch (e) {
+    formStatus('sp-status', `could not load setpoints: ${e.message}`, 'bad', { label: 'retry', run: () => loadSetpoints() });
+  }
+}
+
+function token() {
+  return $('token').value.trim();
+}
+
+// Puts a server error next to the field its message names
+// ("setpoints.load.k: must be in [0.001, 100], got 0"), or next to the token
+// for 401/403; returns whether it found a place.
+function placeError(e, prefix) {
+  const m = new RegExp(`^${prefix}\\.([A-Za-z0-9_.]+)\\s*:`).exec(e.message);
+  if (m) {
+    const f = SP_FIELDS.find((x) => x.key === m[1]);
+    if (f) {
+      showFieldError(f.err, f.id, e.message);
+      return f.id;
+    }
+  }
+  if (e.status === 401 || e.status === 403) {
+    showFieldError('err-token', 'token', e.status === 401
+      ? `${e.message} (401: missing or unknown token)`
+      : `${e.message} (403: this token may only read)`);
+    return 'token';
+  }
+  return null;
+}
+
+function needToken() {
+  if (token()) return false;
+  showFieldError('err-token', 'token', 'enter a token to change the drive');
+  $('token').focus();
+  return true;
+}
+
+async function applySetpoints(ev) {
+  ev.preventDefault();
+  if (sp.busy) return;
+  clearErrors();
+  if (!sp.current || !sp.etag) {
+    formStatus('sp-status', 'load the current setpoints first', 'bad', { label: 'reload', run: () => loadSetpoints() });
+    return;
+  }
+  const changed = changedFields();
+  let firstBad = null;
+  const body = {};
+  for (const f of changed) {
+    const r = readField(f);
+    if (!r.ok) {
+      showFieldError(f.err, f.id, `setpoints.${f.key}: ${r.msg}`);
+      firstBad ??= f.id;
+    } else {
+      setPath(body, f.key, r.value);
+    }
+  }
+  if (firstBad) { $(firstBad).focus(); return; }
+  if (!changed.length) { formStatus('sp-status', 'nothing changed', 'none'); return; }
+  if (needToken()) return;
+  sp.busy = true;
+  $('sp-apply').disabled = true;
+  formStatus('sp-status', 'applying…', 'none');
+  try {
+    const { json, res } = await request(`${API}/setpoints`, {
+      method: 'PUT',
+      headers: { 'Content-Type': 'application/json', 'If-Match': sp.etag, Authorization: `Bearer ${token()}` },
+      body: JSON.stringify(body),
+    });
+    const names = changed.map((f) => f.key).join(', ');
+    const etag = res.headers.get('ETag');
+    const note = `applied: ${names}${etag ? ` (now ${etag.replace(/"/g, '')})` : ''}`;
+    if (etag && json && typeof json === 'object' && 'damping_mode' in json) {
+      // the answer is the state now in force, with its ETag
+      sp.current = json;
+      sp.etag = etag;
+      setText($('sp-etag'), etag.replace(/"/g, ''));
+      fillForm(json);
+      formStatus('sp-status', note, 'ok');
+    } else {
+      await loadSetpoints(note);
+    }
+    setTimeout(pollEvents, 400);
+  } catch (e) {
+    const where = placeError(e, 'setpoints');
+    if (e.status === 412) {
+      formStatus('sp-status', `${e.message} (412: someone else changed them)`, 'bad',
+        { label: 'reload current values', run: () => { clearErrors(); loadSetpoints('reloaded; your edits were replaced'); } });
+    } else {
+      formStatus('sp-status', where ? `not applied (${e.status || e.code})` : `not applied: ${e.message}`, 'bad');
+      if (where) $(where).focus();
+    }
+  } finally {
+    sp.busy = false;
+    $('sp-apply').disabled = false;
+  }
+}
+
+async function startup() {
+  showFieldError('err-token', 'token', '');
+  formStatus('scenario-status', '', 'none');
+  if (needToken()) return;
+  if (!window.confirm('Restart the drive from standstill now?')) return;
+  const b = $('scenario-startup');
+  b.disabled = true;
+  try {
+    await request(`${API}/scenario`, {
+      method: 'POST',
+      headers: { 'Content-Type': 'application/json', Authorization: `Bearer ${token()}` },
+      body: JSON.stringify({ action: 'startup' }),
+    });
+    formStatus('scenario-status', 'start-up requested', 'ok');
+    clearLive();
+    setTimeout(pollEvents, 400); // the writer commits the event within 250 ms
+  } catch (e) {
+    placeError(e, 'scenario');
+    formStatus('scenario-status', `refused: ${e.message}`, 'bad');
+  } finally {
+    b.disabled = false;
+  }
+}
+
+// With protected reads a newly typed token may unlock everything: retry soon
+// (debounced while typing).
+let tokenTimer = 0;
+function tokenChangedForReads() {
+  clearTimeout(tokenTimer);
+  tokenTimer = setTimeout(() => {
+    if (stream.state !== 'live') { stream.attempt = 0; connect(); }
+    if (!sp.current) loadSetpoints();
+    pollEvents();
+    if (!hist.chart) loadHistory();
+  }, 800);
+}
+
+function initSetpoints() {
+  const t = $('token');
+  try { t.value = sessionStorage.getItem(TOKEN_KEY) || ''; } catch { /* storage disabled */ }
+  t.addEventListener('input', () => {
+    try {
+      if (t.value) sessionStorage.setItem(TOKEN_KEY, t.value);
+      else sessionStorage.removeItem(TOKEN_KEY);
+    } catch { /* storage disabled */ }
+    showFieldError('err-token', 'token', '');
+    if (auth.readsProtected) tokenChangedForReads();
+  });
+  $('token-forget').addEventListener('click', () => {
+    t.value = '';
+    try { sessionStorage.removeItem(TOKEN_KEY); } catch { /* storage disabled */ }
+    t.focus();
+  });
+  const form = $('sp-form');
+  form.addEventListener('submit', applySetpoints);
+  form.addEventListener('input', (ev) => {
+    markChanged();
+    const f = SP_FIELDS.find((x) => x.id === ev.target.id);
+    if (f) showFieldError(f.err, f.id, '');
+  });
+  form.addEventListener('change', markChanged);
+  $('sp-reload').addEventListener('click', () => { clearErrors(); loadSetpoints('reloaded'); });
+  $('sp-revert').addEventListener('click', () => { clearErrors(); if (sp.current) fillForm(sp.current); });
+  $('scenario-startup').addEventListener('click', startup);
+}
+
+// ------------------------------------------------------------------ events
+
+const evs = { byId: new Map(), after: 0, incremental: true, busy: false };
+
+async function pollEvents() {
+  if (evs.busy) return;
+  evs.busy = true;
+  const status = $('events-status');
+  try {
+    // Events come oldest first after an id; page forward until caught up.
+    for (let page = 0; page < 50; page++) {
+      const url = evs.incremental ? `${API}/events?after=${evs.after}&limit=${EVENTS_PAGE}` : `${API}/events`;
+      let json;
+      try {
+        ({ json } = await request(url));
+      } catch (e) {
+        if (e.status === 400 && evs.incremental) { evs.incremental = false; continue; }
+        throw e;
+      }
+      const list = json && Array.isArray(json.events) ? json.events : [];
+      for (const ev of list) {
+        const id = Number(ev.id);
+        if (Number.isFinite(id)) {
+          evs.byId.set(id, ev);
+          if (id > evs.after) evs.after = id;
+        }
+      }
+      if (!evs.incremental || list.length < EVENTS_PAGE) break;
+    }
+    const ids = [...evs.byId.keys()].sort((a, b) => b - a);
+    for (const id of ids.slice(EVENTS_SHOWN)) evs.byId.delete(id);
+    renderEvents(ids.slice(0, EVENTS_SHOWN).map((id) => evs.byId.get(id)));
+    setText(status, `updated ${new Date().toLocaleTimeString(undefined, { hour12: false })}`);
+  } catch (e) {
+    setText(status, e.message);
+  } finally {
+    evs.busy = false;
+  }
+}
+
+const EVENT_LEVEL = { fallback: 'bad', error: 'bad', overrun: 'warn', alarm: 'bad', recovered: 'ok', startup: 'none', mode: 'none', load: 'none' };
+let lastEventsKey = '';
+
+function renderEvents(list) {
+  const key = list.map((e) => e.id).join(',');
+  if (key === lastEventsKey) return;
+  lastEventsKey = key;
+  const ol = $('events');
+  if (!list.length) {
+    const li = document.createElement('li');
+    li.className = 'none';
+    li.textContent = 'No events yet';
+    ol.replaceChildren(li);
+    return;
+  }
+  ol.replaceChildren(...list.map((e) => {
+    const li = document.createElement('li');
+    const time = document.createElement('time');
+    const t = Number(e.t);
+    if (Number.isFinite(t)) time.dateTime = new Date(t * 1000).toISOString();
+    time.textContent = fmtClock(t);
+    const kind = document.createElement('span');
+    kind.className = 'badge kind';
+    kind.textContent = String(e.kind ?? '');
+    kind.dataset.level = EVENT_LEVEL[e.kind] || 'none';
+    const msg = document.createElement('span');
+    msg.className = 'msg';
+    msg.textContent = String(e.message ?? '');
+    li.append(time, kind, msg);
+    return li;
+  }));
+}
+
+// -------------------------------------------------------------------- start
+
+function hints() {
+  setText(el['in-hint'], `amber ≥ ${LIMITS.in.pp[0]}, red ≥ ${LIMITS.in.pp[1]} (p-p)`);
+  setText(el['out-hint'], `amber ≥ ${LIMITS.out.pp[0]}, red ≥ ${LIMITS.out.pp[1]} (p-p)`);
+}
+
+async function main() {
+  if (!globalThis.uPlot) {
+    const p = document.createElement('p');
+    p.className = 'banner';
+    p.dataset.level = 'bad';
+    p.textContent = 'uPlot.iife.min.js did not load: the charts are off (build the dashboard with scripts/web.sh).';
+    document.body.prepend(p);
+  }
+  hints();
+  if (globalThis.uPlot) initLiveCharts();
+  initHistory();
+  initSetpoints();
+  $('reconnect').addEventListener('click', () => { stream.attempt = 0; connect(); });
+  requestAnimationFrame(frame);
+
+  // a first picture before the stream's first event
+  request(`${API}/status`).then(({ json }) => { if (!latest) onStatus(json); }).catch(() => {});
+  connect();
+  setInterval(watchdog, 1000);
+  loadSetpoints();
+  pollEvents();
+  setInterval(() => { if (!document.hidden) pollEvents(); }, EVENTS_POLL_MS);
+  await loadChannels();
+  if (globalThis.uPlot) {
+    // history needs the daemon's clock (status.time); wait briefly for it
+    const t0 = performance.now();
+    while (!latest && performance.now() - t0 < 2000) await new Promise((r) => setTimeout(r, 100));
+    loadHistory();
+  }
+}
+
+main();
