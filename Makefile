@@ -80,8 +80,9 @@ check:
 	@$(MAKE) --no-print-directory all $(TESTS) $(ASAN_TESTS)
 	@$(MAKE) --no-print-directory unit asan-unit cli-test
 
-bench: $(BENCHES)
+bench: $(BENCHES) $(BUILD)/torsiond
 	@set -e; for b in $(BENCHES); do echo "== $$b"; $$b; done
+	sh bench/daemon.sh $(BUILD)/torsiond
 
 # builds and starts torsiond on the reference drive (semi-active control,
 # ./var/torsiond.db, port 8080); the dashboard URL is logged at start

@@ -1264,6 +1264,11 @@ static enum MHD_Result req_append(req_t *r, const char *data, size_t n)
     return MHD_YES;
 }
 
+/* Marks a read whose first call has been seen: a response queued in the
+ * first call makes MHD close the connection (it cannot know yet that no
+ * body follows), so reads answer in the second call and keep it alive. */
+static char read_pending;
+
 static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const char *url,
                                   const char *method, const char *version, const char *upload_data,
                                   size_t *upload_data_size, void **con_cls)
@@ -1271,6 +1276,18 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const 
     (void)version;
     api_t *a = cls;
     req_t *w = *con_cls;
+    bool second = *con_cls == (void *)&read_pending;
+    if (second && *upload_data_size) { /* a body on a read: discarded */
+        *upload_data_size = 0;
+        return MHD_YES;
+    }
+    if (second) {
+        *con_cls = NULL;
+        w = NULL;
+    } else if (!w && (!strcmp(method, "GET") || !strcmp(method, "HEAD"))) {
+        *con_cls = &read_pending;
+        return MHD_YES;
+    }
     if (w) {
         /* a write's body, then its final call */
         if (*upload_data_size) {
@@ -1340,7 +1357,8 @@ static void on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
     (void)cls;
     (void)conn;
     (void)toe;
-    req_free(*con_cls);
+    if (*con_cls != (void *)&read_pending)
+        req_free(*con_cls);
     *con_cls = NULL;
 }
 

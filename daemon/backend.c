@@ -136,9 +136,33 @@ static void fill_err(api_error_t *err, int status, const char *code, const char 
 
 /* ---- callbacks ---- */
 
+static char *build_status(backend_t *b);
+
+/* The status document, rebuilt at most every 5 ms: the API may be asked for
+ * it tens of thousands of times a second, the engine changes it once a
+ * period. */
 static char *status_json(void *ctx)
 {
     backend_t *b = ctx;
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    double now = ts.tv_sec + 1e-9 * ts.tv_nsec;
+    pthread_mutex_lock(&b->status_mu);
+    if (!b->status_cache || now - b->status_at > 5e-3) {
+        char *fresh = build_status(b);
+        if (fresh) {
+            free(b->status_cache);
+            b->status_cache = fresh;
+            b->status_at = now;
+        }
+    }
+    char *out = b->status_cache ? strdup(b->status_cache) : NULL;
+    pthread_mutex_unlock(&b->status_mu);
+    return out;
+}
+
+static char *build_status(backend_t *b)
+{
     engine_snapshot_t s;
     engine_snapshot(b->engine, &s);
     writer_stats_t ws;
@@ -168,6 +192,7 @@ static char *status_json(void *ctx)
     cJSON_AddNumberToObject(c, "fallbacks", (double)s.ctl.fallbacks);
     cJSON *e = cJSON_AddObjectToObject(o, "engine");
     cJSON_AddNumberToObject(e, "speed_factor", s.sp.speed_factor);
+    cJSON_AddBoolToObject(e, "realtime_priority", s.realtime);
     cJSON_AddNumberToObject(e, "jitter_p50_us", s.timing.jitter_p50_us);
     cJSON_AddNumberToObject(e, "jitter_p99_us", s.timing.jitter_p99_us);
     cJSON_AddNumberToObject(e, "jitter_max_us", s.timing.jitter_max_us);
@@ -555,6 +580,8 @@ static char *make_eigen(const plant_t *p)
 int backend_init(backend_t *b, const setpoints_t *initial)
 {
     pthread_mutex_init(&b->sp_mu, NULL);
+    pthread_mutex_init(&b->status_mu, NULL);
+    b->status_cache = NULL;
     b->sp = *initial;
     b->sp_rev = 1;
     atomic_init(&b->listening, false);
@@ -566,5 +593,8 @@ void backend_free(backend_t *b)
 {
     free(b->eigen);
     b->eigen = NULL;
+    free(b->status_cache);
+    b->status_cache = NULL;
     pthread_mutex_destroy(&b->sp_mu);
+    pthread_mutex_destroy(&b->status_mu);
 }

@@ -24,6 +24,9 @@ typedef struct {
     setpoints_t sp;           /* the last accepted set */
     unsigned long sp_rev;     /* its revision (the ETag) */
     char *eigen;              /* the running plant's modes as JSON, computed once */
+    pthread_mutex_t status_mu;
+    char *status_cache;       /* the last status document and when it was built */
+    double status_at;
     _Atomic bool listening;
 } backend_t;
 

@@ -4,6 +4,7 @@
 #include <errno.h>
 #include <math.h>
 #include <pthread.h>
+#include <sched.h>
 #include <stdatomic.h>
 #include <stdio.h>
 #include <string.h>
@@ -56,6 +57,7 @@ struct engine {
     /* thread */
     pthread_t thread;
     _Atomic bool stop;
+    bool realtime;           /* the thread runs SCHED_FIFO */
     bool started;
     /* latest slot */
     pthread_mutex_t latest_mu;
@@ -249,6 +251,7 @@ static void publish(engine_t *e, const frame_t *f)
     s->dropped = atomic_load(&e->ring.dropped);
     s->startups = e->startups;
     s->running = true;
+    s->realtime = e->realtime;
     s->n_alarms = 0;
     const double Mn = e->cfg.sim.load.Mn;
     if (fabs(f->v[FRAME_CH_shaft_out_torque_Nm]) > 10 * Mn)
@@ -326,6 +329,9 @@ static int control_period(engine_t *e)
 static void *engine_main(void *arg)
 {
     engine_t *e = arg;
+    /* real-time priority when allowed (root or CAP_SYS_NICE); else best effort */
+    struct sched_param prio = {.sched_priority = 20};
+    e->realtime = pthread_setschedparam(pthread_self(), SCHED_FIFO, &prio) == 0;
     const double period = e->cfg.period_s;
     struct timespec next;
     clock_gettime(CLOCK_MONOTONIC, &next);

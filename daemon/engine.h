@@ -59,6 +59,7 @@ typedef struct {
     unsigned long frames, dropped;
     unsigned long startups;
     bool running;           /* the first step has been taken */
+    bool realtime;          /* the engine thread got SCHED_FIFO */
     int n_alarms;
     char alarms[ENGINE_MAX_ALARMS][64];
 } engine_snapshot_t;
