@@ -366,7 +366,7 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
         return NULL;
     }
     store_bucket_t *bk = calloc((size_t)q->points * (size_t)q->n_channels, sizeof *bk);
-    store_tier_t tier = STORE_TIER_RAW;
+    store_tier_t tier = STORE_TIER_RAW, coarsest = STORE_TIER_RAW;
     char *out = NULL;
     if (!bk) {
         fill_err(err, 500, "internal", "out of memory");
@@ -375,6 +375,8 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
     for (int c = 0; c < q->n_channels; c++) {
         int rc = store_history(r, q->channels[c], q->from, q->to, q->points,
                                bk + (size_t)c * q->points, &tier, why, sizeof why);
+        if (tier > coarsest)
+            coarsest = tier; /* channels may be answered from different tiers */
         if (rc) {
             fill_err(err, rc == TD_EINVAL ? 400 : 500, rc == TD_EINVAL ? "bad_request" : "internal", why);
             goto done;
@@ -408,7 +410,7 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
         cJSON_AddNumberToObject(o, "from", q->from);
         cJSON_AddNumberToObject(o, "to", q->to);
         cJSON_AddNumberToObject(o, "points", q->points);
-        cJSON_AddStringToObject(o, "tier", tier_name(tier));
+        cJSON_AddStringToObject(o, "tier", tier_name(coarsest));
         cJSON *ts = cJSON_AddArrayToObject(o, "t");
         for (int i = 0; i < q->points; i++)
             cJSON_AddItemToArray(ts, cJSON_CreateNumber(bk[i].t));

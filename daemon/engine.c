@@ -415,6 +415,8 @@ engine_t *engine_create(const engine_config_t *cfg, char *why, size_t why_len)
     ctl_meas_t m0 = {.t = -cfg->period_s};
     e->c_cmd = ctl_update(e->ctl, &m0); /* the fluid starts at the first command */
     e->epoch = wall_unix();
+    if (e->epoch <= cfg->epoch_min) /* time must not go back across restarts at speed > 1 */
+        e->epoch = cfg->epoch_min + 1e-3;
     if (restart(e, why, why_len))
         goto out_destroy;
     queue_event(e, "startup", "%s", "start-up from standstill (daemon start)");

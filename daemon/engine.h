@@ -36,6 +36,7 @@ typedef struct {
     setpoints_t initial;
     double period_s;        /* control period (1e-3) */
     size_t ring_frames;     /* capacity of the frame ring */
+    double epoch_min;       /* frames are stamped after this Unix time (the store's newest) */
 } engine_config_t;
 
 /* Engine timing (wall clock), published once a second. */

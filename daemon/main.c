@@ -119,15 +119,15 @@ int main(int argc, char **argv)
     pthread_sigmask(SIG_BLOCK, &sigs, NULL);
     signal(SIGPIPE, SIG_IGN);
 
-    engine_t *eng = engine_create(&ec, why, sizeof why);
-    if (!eng) {
-        fprintf(stderr, "torsiond: %s\n", why);
-        return 2;
-    }
     if (check) {
+        engine_t *probe = engine_create(&ec, why, sizeof why);
+        if (!probe) {
+            fprintf(stderr, "torsiond: %s\n", why);
+            return 2;
+        }
+        engine_destroy(probe);
         printf("torsiond: configuration ok (plant \"%s\", db %s, %s:%d)\n", plant.name, cfg.db,
                cfg.bind, cfg.port);
-        engine_destroy(eng);
         return 0;
     }
     ensure_dir(cfg.db);
@@ -139,11 +139,17 @@ int main(int argc, char **argv)
     store_t *st = store_open(&sc, &crashed, why, sizeof why);
     if (!st) {
         log_msg(LOG_ERR, "storage", "%s", why);
-        engine_destroy(eng);
         return 1;
     }
     if (crashed)
         log_msg(LOG_WARNING, "storage", "the previous run did not shut down cleanly (%s)", cfg.db);
+    ec.epoch_min = store_last_t(st);
+    engine_t *eng = engine_create(&ec, why, sizeof why);
+    if (!eng) {
+        fprintf(stderr, "torsiond: %s\n", why);
+        store_close(st, !crashed); /* keep a crash visible to the next start */
+        return 2;
+    }
     writer_t *wr = writer_start(st, eng);
     backend_t be = {.engine = eng, .writer = wr, .crashed = crashed, .Mn = ec.sim.load.Mn};
     snprintf(be.db_path, sizeof be.db_path, "%s", cfg.db);

@@ -60,6 +60,10 @@ int store_audit(store_t *s, double t, const char *client, const char *token_id,
                 const char *field, const char *old_value, const char *new_value);
 int store_event(store_t *s, double t, const char *kind, const char *message);
 
+/* Time of the newest sample, appended or already in the file at open
+ * (0 for an empty store): the next append must be later. */
+double store_last_t(const store_t *s);
+
 /* Writes the pending chunk and, if clean, the clean-shutdown marker; closes.
  * NULL is accepted. */
 void store_close(store_t *s, bool clean);
@@ -88,8 +92,9 @@ typedef struct {
 typedef enum { STORE_TIER_RAW = 0, STORE_TIER_1S = 1, STORE_TIER_1M = 2 } store_tier_t;
 
 /* History of channel `channel` over [from, to) in `points` equal buckets
- * (points >= 1, capped at 10000), from the finest tier whose resolution is at
- * least the bucket width (raw when the range is short enough). Fills
+ * (points in [1, 10000], else TD_EINVAL), from raw when the bucket width is
+ * under 1 s, the 1 s tier under 60 s, else the 1 min tier (a coarser tier
+ * answers where retention has cut a finer one). Fills
  * out[points]; *tier says which tier answered. Returns 0, TD_EINVAL (unknown
  * channel, bad range) with why, or another negative code. */
 int store_history(store_reader_t *r, const char *channel, double from, double to, int points,

@@ -119,6 +119,10 @@ after=$(sqlite3 "$db" "SELECT COALESCE(SUM(n),0) FROM raw WHERE channel=(SELECT 
 start || { finish; exit 1; }
 req 200 GET /api/v1/status
 json "assert d['crashed_last_run'] is True"
+sleep 1
+req 200 GET /api/v1/status
+# at speed 4 the stored time ran ahead of the clock: the restart continues after it
+json "assert d['storage']['errors']==0 and d['storage']['samples']>1000, d['storage']"
 grep -q "did not shut down cleanly" "$tmp/log" && ok || bad "crash not logged"
 kill -TERM "$pid"; wait "$pid"
 

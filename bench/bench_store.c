@@ -1,0 +1,356 @@
+/* Benchmark of the time-series store (storage/store.h): sustained samples/s
+ * the writer absorbs, bytes per sample on disk for realistic signals, and the
+ * time of a 1000-point history query over 24 h of 1 kHz data. Prints the
+ * issue's targets beside the figures; never fails on them. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <sqlite3.h>
+
+#include "storage/store.h"
+
+#define NCH       11
+#define RATE      1000.0
+#define SIM_S     60
+#define COMMIT_N  250 /* samples per commit: 250 ms at 1 kHz */
+#define RUNS      3
+#define T_START   1700000000.0
+#define HIST_RUNS 21
+
+static const char *const names[NCH] = {
+    "motor_speed_rpm",    "tool_speed_rpm",      "motor_torque_Nm",   "load_torque_Nm",
+    "shaft_in_torque_Nm", "shaft_out_torque_Nm", "housing_angle_rad", "housing_torque_Nm",
+    "damping_Nspm",       "damping_cmd_Nspm",    "stator_current_A"};
+static const char *const units[NCH] = {"rpm", "rpm", "N m",   "N m",   "N m", "N m",
+                                       "rad", "N m", "N s/m", "N s/m", "A"};
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static int cmp(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+static double median(const double *x, int n)
+{
+    double s[64]; /* n <= 64 */
+    memcpy(s, x, sizeof *x * (size_t)n);
+    qsort(s, (size_t)n, sizeof *s, cmp);
+    return s[n / 2];
+}
+
+/* Noise-free drive-train signals: the running drive's modes (4.88, 51.42,
+ * 92.25 Hz) and the 100 Hz torque ripple of the 50 Hz supply on each
+ * channel's level; the shaft torques swing through zero as at resonance. */
+static void signal_harmonic(double t, double *v)
+{
+    const double w1 = 2 * M_PI * 4.883, w2 = 2 * M_PI * 51.42, w3 = 2 * M_PI * 92.248;
+    const double ws = 2 * M_PI * 50.0;
+    v[0] = 1465 + 3.0 * sin(w1 * t) + 0.2 * sin(w2 * t);
+    v[1] = 344.7 + 1.1 * sin(w1 * t + 0.4) + 0.05 * sin(w2 * t);
+    v[2] = 143 + 60 * sin(w1 * t) + 8 * sin(2 * ws * t) + 3 * sin(w2 * t);
+    v[3] = 143 * (1 + 0.5 * sin(w1 * 0.5 * t));
+    v[4] = 143 + 420 * sin(w1 * t) + 35 * sin(w2 * t + 1) + 6 * sin(w3 * t);
+    v[5] = 608 + 1700 * sin(w1 * t + 0.2) + 90 * sin(w2 * t) + 10 * sin(w3 * t);
+    v[6] = 0.02 + 0.006 * sin(w1 * t) + 4e-4 * sin(w3 * t);
+    v[7] = 158 + 47 * sin(w1 * t) + 3 * sin(w3 * t);
+    v[8] = 1125;
+    v[9] = 1125 + 400 * sin(w1 * t);
+    v[10] = 38.8 + 2 * sin(w1 * t) + 0.3 * sin(2 * ws * t); /* RMS current */
+}
+
+/* Channel 4 (shaft_in_torque_Nm) of signal_harmonic alone. */
+static void signal_harmonic_one(double t, double *v)
+{
+    const double w1 = 2 * M_PI * 4.883, w2 = 2 * M_PI * 51.42, w3 = 2 * M_PI * 92.248;
+    *v = 143 + 420 * sin(w1 * t) + 35 * sin(w2 * t + 1) + 6 * sin(w3 * t);
+}
+
+static unsigned long long rng = 88172645463325252ull;
+static double uniform(void)
+{
+    rng ^= rng << 13;
+    rng ^= rng >> 7;
+    rng ^= rng << 17;
+    return ((rng >> 11) + 0.5) * (1.0 / 9007199254740992.0);
+}
+static double gauss(void)
+{
+    return sqrt(-2 * log(uniform())) * cos(2 * M_PI * uniform());
+}
+
+/* Random walks on the same levels, step sigma = 1e-4 of the level (1e-4 rad
+ * for the angle). */
+static const double walk_level[NCH] = {1465, 344.7, 143, 143, 143, 608, 1, 158, 1125, 1125, 38.8};
+static void signal_walk(double *state, double *v)
+{
+    for (int c = 0; c < NCH; c++) {
+        state[c] += 1e-4 * walk_level[c] * gauss();
+        v[c] = state[c];
+    }
+}
+
+static store_t *open_store(const char *path, int nch, int first)
+{
+    store_config_t cfg = {.path = path,
+                          .n_channels = nch,
+                          .channels = names + first,
+                          .units = units + first,
+                          .rate_hz = RATE,
+                          .retention_raw_s = 86400,
+                          .retention_1s_s = 30 * 86400.0,
+                          .retention_1m_s = 730 * 86400.0};
+    char why[256];
+    bool crashed;
+    store_t *s = store_open(&cfg, &crashed, why, sizeof why);
+    if (!s)
+        fprintf(stderr, "bench_store: %s\n", why);
+    return s;
+}
+
+static void temp_path(char *buf, size_t len, const char *tag)
+{
+    snprintf(buf, len, "/tmp/bench_store_%s_%ld.db", tag, (long)getpid());
+}
+
+static void remove_db(const char *path)
+{
+    char p[300];
+    unlink(path);
+    snprintf(p, sizeof p, "%s-wal", path);
+    unlink(p);
+    snprintf(p, sizeof p, "%s-shm", path);
+    unlink(p);
+}
+
+static long long file_size(const char *path)
+{
+    struct stat st;
+    return stat(path, &st) ? -1 : (long long)st.st_size;
+}
+
+/* Writes n frames of v[n][NCH] at 1 kHz, committing every COMMIT_N; returns
+ * the wall time of the appends and commits, or -1. */
+static double write_frames(store_t *s, const double *v, long n, double t_start)
+{
+    double t0 = now();
+    for (long i = 0; i < n; i++) {
+        if (store_append(s, t_start + i / RATE, v + i * NCH))
+            return -1;
+        if ((i + 1) % COMMIT_N == 0 && store_commit(s))
+            return -1;
+    }
+    if (store_commit(s))
+        return -1;
+    return now() - t0;
+}
+
+/* The single value of sql (?1 bound to c when c >= 0) over the file, per sample. */
+static double per_sample(const char *path, const char *sql, int c, double samples)
+{
+    sqlite3 *db;
+    double b = -1;
+    if (sqlite3_open_v2(path, &db, SQLITE_OPEN_READONLY, NULL) == SQLITE_OK) {
+        sqlite3_stmt *st;
+        if (sqlite3_prepare_v2(db, sql, -1, &st, NULL) == SQLITE_OK) {
+            if (c >= 0)
+                sqlite3_bind_int(st, 1, c);
+            if (sqlite3_step(st) == SQLITE_ROW)
+                b = sqlite3_column_double(st, 0) / samples;
+            sqlite3_finalize(st);
+        }
+    }
+    sqlite3_close(db);
+    return b;
+}
+
+static const char *const SQL_BLOBS = "SELECT sum(length(data)) FROM raw";
+static const char *const SQL_BLOBS_CH = "SELECT sum(length(data)) FROM raw WHERE channel = ?1";
+/* pages of the time-series tables: the file without its fixed schema pages */
+static const char *const SQL_TIERS =
+    "SELECT sum(pgsize) FROM dbstat WHERE name IN ('raw', 'rollup_1s', 'rollup_1m')";
+
+static void print_size(const char *what, const char *path, double samples)
+{
+    long long bytes = file_size(path);
+    printf("  %-17s %5.2f B/sample (file %lld B); raw and rollup pages %.2f; packed chunks %.2f\n",
+           what, (double)bytes / samples, bytes, per_sample(path, SQL_TIERS, -1, samples),
+           per_sample(path, SQL_BLOBS, -1, samples));
+}
+
+static int bench_throughput(void)
+{
+    const long n = (long)(SIM_S * RATE);
+    double *v = malloc(sizeof *v * NCH * (size_t)n);
+    if (!v)
+        return 1;
+    for (long i = 0; i < n; i++)
+        signal_harmonic(i / RATE, v + i * NCH);
+    char path[256];
+    temp_path(path, sizeof path, "rate");
+    double wall[RUNS], total[RUNS];
+    for (int r = 0; r < RUNS; r++) {
+        remove_db(path);
+        store_t *s = open_store(path, NCH, 0);
+        if (!s)
+            return 1;
+        double t0 = now();
+        wall[r] = write_frames(s, v, n, T_START);
+        store_close(s, true); /* the last checkpoint: every WAL frame reaches the file */
+        total[r] = now() - t0;
+        if (wall[r] < 0) {
+            fprintf(stderr, "bench_store: write failed\n");
+            return 1;
+        }
+    }
+    double samples = (double)n * NCH, w_med = median(wall, RUNS), t_med = median(total, RUNS);
+    printf("writer: %d channels x %.0f Hz x %d s simulated, commit every %d ms simulated\n", NCH,
+           RATE, SIM_S, COMMIT_N);
+    printf("  sustained %6.2f M samples/s incl. the final checkpoint at close (median of %d: "
+           "%.1f / %.1f / %.1f ms; target >= 10 M/s)\n",
+           samples / t_med / 1e6, RUNS, 1e3 * total[0], 1e3 * total[1], 1e3 * total[2]);
+    printf("            %6.2f M samples/s appends and commits only (median %.1f ms)\n",
+           samples / w_med / 1e6, 1e3 * w_med);
+    printf("  = %.0f x real time for the daemon's %d channels at %.0f Hz\n", SIM_S / t_med, NCH,
+           RATE);
+    printf("bytes per sample on disk (file after clean close / samples; target <= 4, stretch "
+           "<= 2):\n");
+    print_size("harmonic signals", path, samples);
+    for (int c = 0; c < NCH; c++)
+        printf("    %-20s %5.2f B/sample (packed chunk)\n", names[c],
+               per_sample(path, SQL_BLOBS_CH, c, (double)n));
+    remove_db(path);
+
+    double state[NCH];
+    memcpy(state, walk_level, sizeof state);
+    for (long i = 0; i < n; i++)
+        signal_walk(state, v + i * NCH);
+    temp_path(path, sizeof path, "walk");
+    remove_db(path);
+    store_t *s = open_store(path, NCH, 0);
+    if (!s || write_frames(s, v, n, T_START) < 0)
+        return 1;
+    store_close(s, true);
+    /* entropy of a Gaussian step in float32 ulps: log2(sigma/ulp * sqrt(2 pi e)) bits */
+    double h = 0;
+    for (int c = 0; c < NCH; c++) {
+        int e;
+        frexp(walk_level[c], &e);
+        double ulp = ldexp(1.0, e - 24);
+        h += log2(1e-4 * walk_level[c] / ulp * sqrt(2 * M_PI * M_E)) / 8;
+    }
+    print_size("random walks", path, samples);
+    printf("    (entropy of the walks' float32 steps: %.2f B/sample, the floor for any lossless "
+           "code)\n",
+           h / NCH);
+    remove_db(path);
+    free(v);
+    return 0;
+}
+
+static const char *tier_name(store_tier_t t)
+{
+    return t == STORE_TIER_RAW ? "raw" : t == STORE_TIER_1S ? "1 s" : "1 min";
+}
+
+/* Median time of a history query of channel 4 on an open reader; *open_s the
+ * median time of store_reader_open + the query + store_reader_close. */
+static double time_history(const char *path, double from, double to, int points, store_tier_t *tier,
+                           double *open_s)
+{
+    char why[256];
+    store_bucket_t *b = malloc(sizeof *b * (size_t)points);
+    double t[HIST_RUNS], t_open[HIST_RUNS];
+    store_reader_t *r = store_reader_open(path, why, sizeof why);
+    for (int i = 0; r && b && i < HIST_RUNS; i++) {
+        double t0 = now();
+        if (store_history(r, names[4], from, to, points, b, tier, why, sizeof why))
+            break;
+        t[i] = now() - t0;
+        store_reader_t *r2 = store_reader_open(path, why, sizeof why);
+        if (!r2 || store_history(r2, names[4], from, to, points, b, tier, why, sizeof why))
+            break;
+        store_reader_close(r2);
+        t_open[i] = now() - t0 - t[i];
+        if (i == HIST_RUNS - 1) {
+            free(b);
+            store_reader_close(r);
+            *open_s = median(t_open, HIST_RUNS);
+            return median(t, HIST_RUNS);
+        }
+    }
+    fprintf(stderr, "bench_store: %s\n", why);
+    free(b);
+    store_reader_close(r);
+    return -1;
+}
+
+static int bench_history(void)
+{
+    char path[256];
+    temp_path(path, sizeof path, "day");
+    remove_db(path);
+    store_t *s = open_store(path, 1, 4);
+    if (!s)
+        return 1;
+    double w0 = now(), hours = 24;
+    long i = 0;
+    for (int h = 0; h < 24; h++) {
+        for (long k = 0; k < 3600 * (long)RATE; k++, i++) {
+            double t = i / RATE, v;
+            signal_harmonic_one(t, &v);
+            if (store_append(s, T_START + t, &v) || ((i + 1) % COMMIT_N == 0 && store_commit(s))) {
+                fprintf(stderr, "bench_store: write failed\n");
+                return 1;
+            }
+        }
+        if (h == 0 && 24 * (now() - w0) > 60) {
+            printf("history: 24 h would take %.0f s to generate; using 2 h instead\n",
+                   24 * (now() - w0));
+            hours = 2;
+        }
+        if (h + 1 >= hours)
+            break;
+    }
+    store_commit(s);
+    double gen = now() - w0;
+    store_close(s, true);
+    double span = hours * 3600;
+    printf("history: %.0f h of 1 kHz data of one channel (%s) generated in %.1f s "
+           "(%.2f M samples/s incl. the signal), medians of %d queries:\n",
+           hours, names[4], gen, span * RATE / gen / 1e6, HIST_RUNS);
+    print_size("that file", path, span * RATE);
+    static const double spans[3] = {0, 3600, 600}; /* 0: everything */
+    for (int k = 0; k < 3; k++) {
+        double from = k ? T_START + span / 2 : T_START, to = from + (k ? spans[k] : span);
+        store_tier_t tier = STORE_TIER_RAW;
+        double with_open, t = time_history(path, from, to, 1000, &tier, &with_open);
+        if (t < 0)
+            return 1;
+        printf("  1000 points over %5.0f s: %7.3f ms from the %-5s tier (%.3f ms with a new "
+               "reader)%s\n",
+               to - from, 1e3 * t, tier_name(tier), 1e3 * with_open, k ? "" : "; target < 20 ms");
+    }
+    remove_db(path);
+    return 0;
+}
+
+/* bench_store [write|history]: one part only (for profiling). */
+int main(int argc, char **argv)
+{
+    const char *only = argc > 1 ? argv[1] : "";
+    if (strcmp(only, "history") && bench_throughput())
+        return 1;
+    return strcmp(only, "write") ? bench_history() : 0;
+}
