@@ -5,21 +5,9 @@
 #include <stdlib.h>
 #include <time.h>
 
+#include "bench/bench.h"
 #include "model/fem.h"
 #include "model/hybrid.h"
-
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
-static int cmp(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
 
 #define RUNS 31
 

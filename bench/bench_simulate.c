@@ -11,25 +11,13 @@
 #include <string.h>
 #include <time.h>
 
+#include "bench/bench.h"
 #include "model/fem.h"
 #include "model/sim.h"
 
 #define RUNS       5
 #define DURATION   3.0 /* simulated s */
 #define FRAME_RATE 1e3 /* Hz */
-
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
-static int cmp(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
 
 /* Sink for the frames so the compiler keeps sim_frame. */
 static volatile double sink;

@@ -12,6 +12,7 @@
 
 #include <sqlite3.h>
 
+#include "bench/bench.h"
 #include "storage/store.h"
 
 #define NCH       11
@@ -28,19 +29,6 @@ static const char *const names[NCH] = {
     "damping_Nspm",       "damping_cmd_Nspm",    "stator_current_A"};
 static const char *const units[NCH] = {"rpm", "rpm", "N m",   "N m",   "N m", "N m",
                                        "rad", "N m", "N s/m", "N s/m", "A"};
-
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
-static int cmp(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
 
 static double median(const double *x, int n)
 {
