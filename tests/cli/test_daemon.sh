@@ -37,7 +37,18 @@ req() {
 body_has() { grep -qF -- "$1" "$tmp/body" && ok || bad "body lacks '$1': $(head -c 300 "$tmp/body")"; }
 json() { python3 -c "import json,sys; d=json.load(open('$tmp/body')); $1" && ok || bad "json check failed: $1 on $(head -c 300 "$tmp/body")"; }
 
-start || { finish; exit 1; }
+start --static-dir web || { finish; exit 1; }
+
+# the dashboard's files are served with their types
+req 200 GET /
+body_has "<html"
+grep -qi '^content-type: text/html' "$tmp/hdr" && ok || bad "/ content type"
+req 200 GET /app.js
+grep -qi '^content-type: .*javascript' "$tmp/hdr" && ok || bad "/app.js content type"
+req 400 GET "/../Makefile" --path-as-is
+if command -v node >/dev/null 2>&1; then
+    node --check web/app.js && ok || bad "web/app.js does not parse"
+fi
 
 # reads
 req 200 GET /livez
