@@ -800,40 +800,35 @@ static void bind_text_or_null(sqlite3_stmt *st, int i, const char *v)
         sqlite3_bind_null(st, i);
 }
 
-int store_audit(store_t *s, double t, const char *client, const char *token_id, const char *field,
-                const char *old_value, const char *new_value)
+/* One row of a log table: time, then n text columns (NULL-safe); the
+ * column `required` must not be NULL. */
+static int insert_row(store_t *s, int which, double t, int n, const char *const *texts, int required)
 {
-    if (!s || !field || !isfinite(t))
+    if (!s || !texts[required] || !isfinite(t))
         return TD_EINVAL;
     int rc = ensure_txn(s);
     if (rc != SQLITE_OK)
         return write_failed(s, rc);
-    sqlite3_stmt *st = s->st[W_AUDIT];
+    sqlite3_stmt *st = s->st[which];
     sqlite3_bind_double(st, 1, t);
-    bind_text_or_null(st, 2, client);
-    bind_text_or_null(st, 3, token_id);
-    bind_text_or_null(st, 4, field);
-    bind_text_or_null(st, 5, old_value);
-    bind_text_or_null(st, 6, new_value);
+    for (int i = 0; i < n; i++)
+        bind_text_or_null(st, i + 2, texts[i]);
     rc = step_done(st);
     sqlite3_clear_bindings(st);
     return rc == SQLITE_OK ? 0 : write_failed(s, rc);
 }
 
+int store_audit(store_t *s, double t, const char *client, const char *token_id, const char *field,
+                const char *old_value, const char *new_value)
+{
+    const char *texts[5] = {client, token_id, field, old_value, new_value};
+    return insert_row(s, W_AUDIT, t, 5, texts, 2);
+}
+
 int store_event(store_t *s, double t, const char *kind, const char *message)
 {
-    if (!s || !kind || !isfinite(t))
-        return TD_EINVAL;
-    int rc = ensure_txn(s);
-    if (rc != SQLITE_OK)
-        return write_failed(s, rc);
-    sqlite3_stmt *st = s->st[W_EVENT];
-    sqlite3_bind_double(st, 1, t);
-    bind_text_or_null(st, 2, kind);
-    bind_text_or_null(st, 3, message);
-    rc = step_done(st);
-    sqlite3_clear_bindings(st);
-    return rc == SQLITE_OK ? 0 : write_failed(s, rc);
+    const char *texts[2] = {kind, message};
+    return insert_row(s, W_EVENT, t, 2, texts, 0);
 }
 
 void store_stats(const store_t *s, store_stats_t *st)
