@@ -405,31 +405,42 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
             }
             len += (size_t)snprintf(out + len, cap - len, "\n");
         }
-    } else {
-        cJSON *o = cJSON_CreateObject();
-        cJSON_AddNumberToObject(o, "from", q->from);
-        cJSON_AddNumberToObject(o, "to", q->to);
-        cJSON_AddNumberToObject(o, "points", q->points);
-        cJSON_AddStringToObject(o, "tier", tier_name(coarsest));
-        cJSON *ts = cJSON_AddArrayToObject(o, "t");
+    } else { /* written directly: cJSON costs more than the query for long responses */
+        size_t cap = 256 + (size_t)q->points * (size_t)(24 + 5 * 16 * q->n_channels), len = 0;
+        out = malloc(cap);
+        if (!out)
+            goto done;
+#define W(...) len += (size_t)snprintf(out + len, len < cap ? cap - len : 0, __VA_ARGS__)
+        W("{\"from\":%.17g,\"to\":%.17g,\"points\":%d,\"tier\":\"%s\",\"t\":[", q->from, q->to,
+          q->points, tier_name(coarsest));
         for (int i = 0; i < q->points; i++)
-            cJSON_AddItemToArray(ts, cJSON_CreateNumber(bk[i].t));
-        cJSON *chs = cJSON_AddObjectToObject(o, "channels");
+            W("%s%.3f", i ? "," : "", bk[i].t);
+        W("],\"channels\":{");
         for (int c = 0; c < q->n_channels; c++) {
-            cJSON *co = cJSON_AddObjectToObject(chs, q->channels[c]);
-            const char *names[5] = {"count", "min", "max", "mean", "rms"};
-            cJSON *arrs[5];
-            for (int k = 0; k < 5; k++)
-                arrs[k] = cJSON_AddArrayToObject(co, names[k]);
-            for (int i = 0; i < q->points; i++) {
-                const store_bucket_t *x = &bk[(size_t)c * q->points + i];
-                cJSON_AddItemToArray(arrs[0], cJSON_CreateNumber((double)x->count));
-                double v[4] = {x->min, x->max, x->mean, x->rms};
-                for (int k = 0; k < 4; k++)
-                    cJSON_AddItemToArray(arrs[k + 1], x->count ? cJSON_CreateNumber(v[k]) : cJSON_CreateNull());
+            const store_bucket_t *x = bk + (size_t)c * q->points;
+            W("%s\"%s\":{\"count\":[", c ? "," : "", q->channels[c]);
+            for (int i = 0; i < q->points; i++)
+                W("%s%ld", i ? "," : "", x[i].count);
+            const char *names[4] = {"min", "max", "mean", "rms"};
+            for (int k = 0; k < 4; k++) {
+                W("],\"%s\":[", names[k]);
+                for (int i = 0; i < q->points; i++) {
+                    double v = k == 0 ? x[i].min : k == 1 ? x[i].max : k == 2 ? x[i].mean : x[i].rms;
+                    if (x[i].count && isfinite(v))
+                        W("%s%.7g", i ? "," : "", v);
+                    else
+                        W("%snull", i ? "," : "");
+                }
             }
+            W("]}");
         }
-        out = print(o);
+        W("}}");
+#undef W
+        if (len >= cap) {
+            free(out);
+            out = NULL;
+            fill_err(err, 500, "internal", "history: response buffer too small");
+        }
     }
 done:
     free(bk);
