@@ -26,7 +26,10 @@ static char *print(cJSON *o)
     return s;
 }
 
-static const char *load_kind_name(load_kind_t k) { return k == LOAD_STOCHASTIC ? "stochastic" : "square"; }
+static const char *load_kind_name(load_kind_t k)
+{
+    return k == LOAD_STOCHASTIC ? "stochastic" : "square";
+}
 
 static cJSON *setpoints_obj(const setpoints_t *sp)
 {
@@ -253,7 +256,8 @@ static int setpoints_put(void *ctx, const char *body, const char *if_match, cons
     snprintf(cur, sizeof cur, "\"sp-%lu\"", b->sp_rev);
     int rc = 0;
     if (if_match && strcmp(if_match, "*") && strcmp(if_match, cur)) {
-        snprintf(why, sizeof why, "setpoints changed since %s (now %s): reload and retry", if_match, cur);
+        snprintf(why, sizeof why, "setpoints changed since %s (now %s): reload and retry", if_match,
+                 cur);
         fill_err(err, 412, "precondition_failed", why);
         rc = -1;
         goto out;
@@ -378,7 +382,8 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
         if (tier > coarsest)
             coarsest = tier; /* channels may be answered from different tiers */
         if (rc) {
-            fill_err(err, rc == TD_EINVAL ? 400 : 500, rc == TD_EINVAL ? "bad_request" : "internal", why);
+            fill_err(err, rc == TD_EINVAL ? 400 : 500, rc == TD_EINVAL ? "bad_request" : "internal",
+                     why);
             goto done;
         }
     }
@@ -398,8 +403,8 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
             for (int c = 0; c < q->n_channels; c++) {
                 const store_bucket_t *x = &bk[(size_t)c * q->points + i];
                 if (x->count)
-                    len += (size_t)snprintf(out + len, cap - len, ",%ld,%.6g,%.6g,%.6g,%.6g", x->count,
-                                            x->min, x->max, x->mean, x->rms);
+                    len += (size_t)snprintf(out + len, cap - len, ",%ld,%.6g,%.6g,%.6g,%.6g",
+                                            x->count, x->min, x->max, x->mean, x->rms);
                 else
                     len += (size_t)snprintf(out + len, cap - len, ",0,,,,");
             }
@@ -425,7 +430,10 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
             for (int k = 0; k < 4; k++) {
                 W("],\"%s\":[", names[k]);
                 for (int i = 0; i < q->points; i++) {
-                    double v = k == 0 ? x[i].min : k == 1 ? x[i].max : k == 2 ? x[i].mean : x[i].rms;
+                    double v = k == 0   ? x[i].min
+                               : k == 1 ? x[i].max
+                               : k == 2 ? x[i].mean
+                                        : x[i].rms;
                     if (x[i].count && isfinite(v))
                         W("%s%.7g", i ? "," : "", v);
                     else
@@ -466,8 +474,14 @@ static char *rows_json(backend_t *b, long after, int limit, bool audit)
     return out;
 }
 
-static char *events_json(void *ctx, long after_id, int limit) { return rows_json(ctx, after_id, limit, false); }
-static char *audit_json(void *ctx, long after_id, int limit) { return rows_json(ctx, after_id, limit, true); }
+static char *events_json(void *ctx, long after_id, int limit)
+{
+    return rows_json(ctx, after_id, limit, false);
+}
+static char *audit_json(void *ctx, long after_id, int limit)
+{
+    return rows_json(ctx, after_id, limit, true);
+}
 
 static char *eigen_json(void *ctx)
 {
@@ -487,47 +501,63 @@ static char *metrics_text(void *ctx)
     if (!o)
         return NULL;
 #define M(...) len += (size_t)snprintf(o + len, len < cap ? cap - len : 0, __VA_ARGS__)
-    M("# HELP torsiond_shaft_torque_pp_ratio Peak-to-peak shaft torque over the last second, per M_n.\n"
+    M("# HELP torsiond_shaft_torque_pp_ratio Peak-to-peak shaft torque over the last second, per "
+      "M_n.\n"
       "# TYPE torsiond_shaft_torque_pp_ratio gauge\n"
-      "torsiond_shaft_torque_pp_ratio{shaft=\"input\"} %.6g\ntorsiond_shaft_torque_pp_ratio{shaft=\"output\"} %.6g\n",
+      "torsiond_shaft_torque_pp_ratio{shaft=\"input\"} "
+      "%.6g\ntorsiond_shaft_torque_pp_ratio{shaft=\"output\"} %.6g\n",
       s.pp_in, s.pp_out);
     M("# HELP torsiond_shaft_torque_rms_ratio RMS shaft torque over the last second, per M_n.\n"
       "# TYPE torsiond_shaft_torque_rms_ratio gauge\n"
-      "torsiond_shaft_torque_rms_ratio{shaft=\"input\"} %.6g\ntorsiond_shaft_torque_rms_ratio{shaft=\"output\"} %.6g\n",
+      "torsiond_shaft_torque_rms_ratio{shaft=\"input\"} "
+      "%.6g\ntorsiond_shaft_torque_rms_ratio{shaft=\"output\"} %.6g\n",
       s.rms_in, s.rms_out);
     M("# HELP torsiond_speed_rpm Rotational speed.\n# TYPE torsiond_speed_rpm gauge\n"
       "torsiond_speed_rpm{part=\"motor\"} %.6g\ntorsiond_speed_rpm{part=\"tool\"} %.6g\n",
       s.frame.v[FRAME_CH_motor_speed_rpm], s.frame.v[FRAME_CH_tool_speed_rpm]);
-    M("# HELP torsiond_damping_nspm Per-actuator MR damping, N s/m.\n# TYPE torsiond_damping_nspm gauge\n"
-      "torsiond_damping_nspm{value=\"actual\"} %.6g\ntorsiond_damping_nspm{value=\"command\"} %.6g\n",
+    M("# HELP torsiond_damping_nspm Per-actuator MR damping, N s/m.\n# TYPE torsiond_damping_nspm "
+      "gauge\n"
+      "torsiond_damping_nspm{value=\"actual\"} %.6g\ntorsiond_damping_nspm{value=\"command\"} "
+      "%.6g\n",
       s.frame.v[FRAME_CH_damping_Nspm], s.ctl.command_Nspm);
     M("# HELP torsiond_engine_jitter_p50_seconds Median lateness of the engine's wake-ups.\n"
       "# TYPE torsiond_engine_jitter_p50_seconds gauge\ntorsiond_engine_jitter_p50_seconds %.9g\n",
       1e-6 * s.timing.jitter_p50_us);
-    M("# HELP torsiond_engine_jitter_p99_seconds 99th percentile lateness of the engine's wake-ups.\n"
+    M("# HELP torsiond_engine_jitter_p99_seconds 99th percentile lateness of the engine's "
+      "wake-ups.\n"
       "# TYPE torsiond_engine_jitter_p99_seconds gauge\ntorsiond_engine_jitter_p99_seconds %.9g\n",
       1e-6 * s.timing.jitter_p99_us);
     M("# HELP torsiond_engine_jitter_max_seconds Largest lateness of the engine's wake-ups.\n"
       "# TYPE torsiond_engine_jitter_max_seconds gauge\ntorsiond_engine_jitter_max_seconds %.9g\n",
       1e-6 * s.timing.jitter_max_us);
-    M("# HELP torsiond_engine_periods_total Control periods run.\n# TYPE torsiond_engine_periods_total counter\n"
-      "torsiond_engine_periods_total %lu\n", s.timing.periods);
+    M("# HELP torsiond_engine_periods_total Control periods run.\n# TYPE "
+      "torsiond_engine_periods_total counter\n"
+      "torsiond_engine_periods_total %lu\n",
+      s.timing.periods);
     M("# HELP torsiond_engine_overruns_total Periods whose work overran the period.\n"
-      "# TYPE torsiond_engine_overruns_total counter\ntorsiond_engine_overruns_total %lu\n", s.timing.overruns);
+      "# TYPE torsiond_engine_overruns_total counter\ntorsiond_engine_overruns_total %lu\n",
+      s.timing.overruns);
     M("# HELP torsiond_frames_dropped_total Frames dropped because the storage ring was full.\n"
-      "# TYPE torsiond_frames_dropped_total counter\ntorsiond_frames_dropped_total %lu\n", s.dropped);
+      "# TYPE torsiond_frames_dropped_total counter\ntorsiond_frames_dropped_total %lu\n",
+      s.dropped);
     M("# HELP torsiond_storage_samples_total Frames written to storage.\n"
-      "# TYPE torsiond_storage_samples_total counter\ntorsiond_storage_samples_total %lu\n", ws.samples);
+      "# TYPE torsiond_storage_samples_total counter\ntorsiond_storage_samples_total %lu\n",
+      ws.samples);
     M("# HELP torsiond_storage_commits_total Storage commits.\n"
-      "# TYPE torsiond_storage_commits_total counter\ntorsiond_storage_commits_total %lu\n", ws.commits);
+      "# TYPE torsiond_storage_commits_total counter\ntorsiond_storage_commits_total %lu\n",
+      ws.commits);
     M("# HELP torsiond_storage_errors_total Storage write errors.\n"
-      "# TYPE torsiond_storage_errors_total counter\ntorsiond_storage_errors_total %lu\n", ws.errors);
+      "# TYPE torsiond_storage_errors_total counter\ntorsiond_storage_errors_total %lu\n",
+      ws.errors);
     M("# HELP torsiond_storage_lag_frames Frames waiting for the writer.\n"
-      "# TYPE torsiond_storage_lag_frames gauge\ntorsiond_storage_lag_frames %lu\n", ws.lag);
+      "# TYPE torsiond_storage_lag_frames gauge\ntorsiond_storage_lag_frames %lu\n",
+      ws.lag);
     M("# HELP torsiond_storage_file_bytes Database file size.\n"
-      "# TYPE torsiond_storage_file_bytes gauge\ntorsiond_storage_file_bytes %lld\n", ws.file_bytes);
+      "# TYPE torsiond_storage_file_bytes gauge\ntorsiond_storage_file_bytes %lld\n",
+      ws.file_bytes);
     M("# HELP torsiond_controller_fallback 1 while the controller runs on its safe fallback.\n"
-      "# TYPE torsiond_controller_fallback gauge\ntorsiond_controller_fallback %d\n", s.ctl.fallback ? 1 : 0);
+      "# TYPE torsiond_controller_fallback gauge\ntorsiond_controller_fallback %d\n",
+      s.ctl.fallback ? 1 : 0);
 #undef M
     if (len >= cap) {
         free(o);

@@ -16,16 +16,16 @@
 typedef struct {
     engine_t *engine;
     writer_t *writer;
-    api_t *api;               /* set once listening (for its stats) */
+    api_t *api; /* set once listening (for its stats) */
     char db_path[256];
-    bool crashed;             /* the previous run did not shut down cleanly */
-    double Mn;                /* rated torque for the normalised figures, N m */
-    pthread_mutex_t sp_mu;    /* serialises setpoint changes (ETag check + submit) */
-    setpoints_t sp;           /* the last accepted set */
-    unsigned long sp_rev;     /* its revision (the ETag) */
-    char *eigen;              /* the running plant's modes as JSON, computed once */
+    bool crashed;          /* the previous run did not shut down cleanly */
+    double Mn;             /* rated torque for the normalised figures, N m */
+    pthread_mutex_t sp_mu; /* serialises setpoint changes (ETag check + submit) */
+    setpoints_t sp;        /* the last accepted set */
+    unsigned long sp_rev;  /* its revision (the ETag) */
+    char *eigen;           /* the running plant's modes as JSON, computed once */
     pthread_mutex_t status_mu;
-    char *status_cache;       /* the last status document and when it was built */
+    char *status_cache; /* the last status document and when it was built */
     double status_at;
     _Atomic bool listening;
 } backend_t;

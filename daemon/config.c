@@ -153,9 +153,15 @@ int config_args(config_t *c, int argc, char **argv, const char **config_path, bo
 {
     static const struct {
         const char *flag, *key;
-    } map[] = {{"--bind", "bind"},   {"--port", "port"},        {"--db", "db"},
-               {"--token-file", "token_file"}, {"--plant", "plant"}, {"--speed", "speed"},
-               {"--static-dir", "static_dir"}, {"--model", "model"}, {"--damping", "damping"}};
+    } map[] = {{"--bind", "bind"},
+               {"--port", "port"},
+               {"--db", "db"},
+               {"--token-file", "token_file"},
+               {"--plant", "plant"},
+               {"--speed", "speed"},
+               {"--static-dir", "static_dir"},
+               {"--model", "model"},
+               {"--damping", "damping"}};
     *config_path = NULL;
     *check = *help = false;
     for (int i = 1; i < argc; i++) {
@@ -210,8 +216,10 @@ int config_check(const config_t *c, char *why, size_t why_len)
         td_why(why, why_len, "model: expected hybrid or fem, got '%s'", c->model);
         return 2;
     }
-    if (strcmp(c->damping, "off") && strcmp(c->damping, "constant") && strcmp(c->damping, "semi-active")) {
-        td_why(why, why_len, "damping: expected off, constant or semi-active, got '%s'", c->damping);
+    if (strcmp(c->damping, "off") && strcmp(c->damping, "constant") &&
+        strcmp(c->damping, "semi-active")) {
+        td_why(why, why_len, "damping: expected off, constant or semi-active, got '%s'",
+               c->damping);
         return 2;
     }
     if (!c->db[0]) {

@@ -23,7 +23,7 @@ typedef struct {
     double epsilon;           /* initial semi-active epsilon */
     bool protect_reads;
     double retention_raw_s, retention_1s_s, retention_1m_s;
-    int log_level;            /* syslog priority number, 6 = info */
+    int log_level; /* syslog priority number, 6 = info */
 } config_t;
 
 void config_default(config_t *c);

@@ -24,9 +24,9 @@ const char *const frame_channel_units[FRAME_N_CHANNELS] = {
 #undef XX
 };
 
-#define CMD_MAX 16
+#define CMD_MAX   16
 #define EVENT_MAX 64
-#define HIST_US 4000 /* lateness / compute histogram: 1 us buckets up to 4 ms */
+#define HIST_US   4000 /* lateness / compute histogram: 1 us buckets up to 4 ms */
 
 struct engine {
     plant_t plant;
@@ -36,10 +36,10 @@ struct engine {
     setpoints_t sp;
     uint64_t sp_version;
     double c_cmd;
-    double epoch;            /* Unix time of plant time 0 (daemon start) */
-    double plant_clock;      /* plant seconds since the daemon started */
-    double run_start;        /* plant_clock at the current start-up */
-    double step_acc;         /* fractional control periods owed */
+    double epoch;       /* Unix time of plant time 0 (daemon start) */
+    double plant_clock; /* plant seconds since the daemon started */
+    double run_start;   /* plant_clock at the current start-up */
+    double step_acc;    /* fractional control periods owed */
     unsigned long startups;
     bool was_fallback;
     /* 1 s windows of the shaft torques */
@@ -51,13 +51,13 @@ struct engine {
     unsigned lat_hist[HIST_US + 1], cmp_hist[HIST_US + 1];
     double lat_max, cmp_max;
     unsigned long periods, overruns, overruns_reported;
-    int overrun_quiet;       /* seconds since the last overrun event */
+    int overrun_quiet; /* seconds since the last overrun event */
     engine_timing_t timing;
     struct timespec t_start;
     /* thread */
     pthread_t thread;
     _Atomic bool stop;
-    bool realtime;           /* the thread runs SCHED_FIFO */
+    bool realtime; /* the thread runs SCHED_FIFO */
     bool started;
     /* latest slot */
     pthread_mutex_t latest_mu;
@@ -82,7 +82,10 @@ static double wall_unix(void)
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
-static double mono_s(const struct timespec *ts) { return ts->tv_sec + 1e-9 * ts->tv_nsec; }
+static double mono_s(const struct timespec *ts)
+{
+    return ts->tv_sec + 1e-9 * ts->tv_nsec;
+}
 
 int engine_check_setpoints(const engine_t *e, const setpoints_t *sp, char *why, size_t why_len)
 {
@@ -205,8 +208,9 @@ static void apply_commands(engine_t *e)
             l.kind = sp->load_kind;
             l.seed = sp->seed;
             if (sim_set_load(e->sim, &l) == 0)
-                queue_event(e, "load", "%s", sp->load_kind == LOAD_SQUARE ? "load changed (square)"
-                                                                           : "load changed (stochastic)");
+                queue_event(e, "load", "%s",
+                            sp->load_kind == LOAD_SQUARE ? "load changed (square)"
+                                                         : "load changed (stochastic)");
         }
     }
 }
@@ -375,7 +379,8 @@ static void *engine_main(void *arg)
             e->timing.compute_max_us = e->cmp_max;
             e->timing.periods = e->periods;
             e->timing.overruns = e->overruns;
-            if (e->overruns > e->overruns_reported && ++e->overrun_quiet >= 60) { /* once a minute */
+            if (e->overruns > e->overruns_reported &&
+                ++e->overrun_quiet >= 60) { /* once a minute */
                 e->overrun_quiet = 0;
                 char msg[64];
                 snprintf(msg, sizeof msg, "%lu", e->overruns - e->overruns_reported);
@@ -482,7 +487,10 @@ int engine_submit(engine_t *e, const engine_cmd_t *c)
     return rc;
 }
 
-ring_t *engine_ring(engine_t *e) { return &e->ring; }
+ring_t *engine_ring(engine_t *e)
+{
+    return &e->ring;
+}
 
 bool engine_pop_event(engine_t *e, engine_event_t *ev)
 {
@@ -497,4 +505,7 @@ bool engine_pop_event(engine_t *e, engine_event_t *ev)
     return ok;
 }
 
-const plant_t *engine_plant(const engine_t *e) { return &e->plant; }
+const plant_t *engine_plant(const engine_t *e)
+{
+    return &e->plant;
+}

@@ -19,31 +19,31 @@
 
 /* What an operator may change (PUT /api/v1/setpoints). */
 typedef struct {
-    ctl_mode_t mode;        /* damping_mode */
-    double damping_Nspm;    /* constant mode's c */
-    double epsilon;         /* semi-active */
-    double c_base_Nspm;     /* semi-active constant part */
-    double smoothing_s;     /* semi-active smoothing */
-    double k, a;            /* load (eq. 8) */
+    ctl_mode_t mode;     /* damping_mode */
+    double damping_Nspm; /* constant mode's c */
+    double epsilon;      /* semi-active */
+    double c_base_Nspm;  /* semi-active constant part */
+    double smoothing_s;  /* semi-active smoothing */
+    double k, a;         /* load (eq. 8) */
     load_kind_t load_kind;
     uint64_t seed;
-    double speed_factor;    /* plant seconds per wall second */
+    double speed_factor; /* plant seconds per wall second */
 } setpoints_t;
 
 typedef struct {
-    const plant_t *plant;   /* copied */
-    sim_config_t sim;       /* model, housing, dt */
+    const plant_t *plant; /* copied */
+    sim_config_t sim;     /* model, housing, dt */
     setpoints_t initial;
-    double period_s;        /* control period (1e-3) */
-    size_t ring_frames;     /* capacity of the frame ring */
-    double epoch_min;       /* frames are stamped after this Unix time (the store's newest) */
+    double period_s;    /* control period (1e-3) */
+    size_t ring_frames; /* capacity of the frame ring */
+    double epoch_min;   /* frames are stamped after this Unix time (the store's newest) */
 } engine_config_t;
 
 /* Engine timing (wall clock), published once a second. */
 typedef struct {
     double jitter_p50_us, jitter_p99_us, jitter_max_us; /* lateness of the wake-ups */
-    double compute_p50_us, compute_max_us;             /* work per period */
-    unsigned long periods, overruns;                   /* overrun: work exceeded the period */
+    double compute_p50_us, compute_max_us;              /* work per period */
+    unsigned long periods, overruns;                    /* overrun: work exceeded the period */
 } engine_timing_t;
 
 #define ENGINE_MAX_ALARMS 4
@@ -53,14 +53,14 @@ typedef struct {
     frame_t frame;
     ctl_status_t ctl;
     setpoints_t sp;
-    uint64_t sp_version;    /* increments with every applied setpoint change */
-    double uptime_s;        /* wall time since start */
+    uint64_t sp_version;                   /* increments with every applied setpoint change */
+    double uptime_s;                       /* wall time since start */
     double pp_in, rms_in, pp_out, rms_out; /* last complete plant second, / M_n */
     engine_timing_t timing;
     unsigned long frames, dropped;
     unsigned long startups;
-    bool running;           /* the first step has been taken */
-    bool realtime;          /* the engine thread got SCHED_FIFO */
+    bool running;  /* the first step has been taken */
+    bool realtime; /* the engine thread got SCHED_FIFO */
     int n_alarms;
     char alarms[ENGINE_MAX_ALARMS][64];
 } engine_snapshot_t;
@@ -69,12 +69,12 @@ typedef enum { ENGINE_CMD_SETPOINTS = 0, ENGINE_CMD_STARTUP = 1 } engine_cmd_kin
 
 typedef struct {
     engine_cmd_kind_t kind;
-    setpoints_t sp;         /* ENGINE_CMD_SETPOINTS: the complete new set */
+    setpoints_t sp; /* ENGINE_CMD_SETPOINTS: the complete new set */
 } engine_cmd_t;
 
 typedef struct {
-    double t;               /* Unix s */
-    char kind[24];          /* "startup", "mode", "fallback", "recovered", "alarm", "overrun" */
+    double t;      /* Unix s */
+    char kind[24]; /* "startup", "mode", "fallback", "recovered", "alarm", "overrun" */
     char message[160];
 } engine_event_t;
 

@@ -21,7 +21,7 @@ enum {
 #define XX(name, unit) FRAME_CH_##name,
     FRAME_CHANNELS(XX)
 #undef XX
-    FRAME_N_CHANNELS
+        FRAME_N_CHANNELS
 };
 
 typedef struct {

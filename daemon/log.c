@@ -9,8 +9,14 @@
 static int g_level = LOG_INFO;
 static pthread_mutex_t g_mu = PTHREAD_MUTEX_INITIALIZER;
 
-void log_set_level(int level) { g_level = level; }
-bool log_enabled(int level) { return level <= g_level; }
+void log_set_level(int level)
+{
+    g_level = level;
+}
+bool log_enabled(int level)
+{
+    return level <= g_level;
+}
 
 static void vlog(int level, const char *module, const char *fmt, va_list ap)
 {

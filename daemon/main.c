@@ -108,9 +108,16 @@ int main(int argc, char **argv)
     ec.sim.model = strcmp(cfg.model, "fem") ? SIM_HYBRID : SIM_FEM;
     ctl_mode_t mode = CTL_SEMI_ACTIVE;
     ctl_mode_parse(cfg.damping, &mode);
-    ec.initial = (setpoints_t){.mode = mode, .damping_Nspm = cfg.damping_Nspm, .epsilon = cfg.epsilon,
-                               .c_base_Nspm = 1125.0, .smoothing_s = 5e-3, .k = 1.0, .a = 1.0,
-                               .load_kind = LOAD_SQUARE, .seed = 1, .speed_factor = cfg.speed};
+    ec.initial = (setpoints_t){.mode = mode,
+                               .damping_Nspm = cfg.damping_Nspm,
+                               .epsilon = cfg.epsilon,
+                               .c_base_Nspm = 1125.0,
+                               .smoothing_s = 5e-3,
+                               .k = 1.0,
+                               .a = 1.0,
+                               .load_kind = LOAD_SQUARE,
+                               .seed = 1,
+                               .speed_factor = cfg.speed};
     /* signals: handled by sigwait in this thread only */
     sigset_t sigs;
     sigemptyset(&sigs);
@@ -131,9 +138,13 @@ int main(int argc, char **argv)
         return 0;
     }
     ensure_dir(cfg.db);
-    store_config_t sc = {.path = cfg.db, .n_channels = FRAME_N_CHANNELS, .channels = frame_channel_names,
-                         .units = frame_channel_units, .rate_hz = 1000.0,
-                         .retention_raw_s = cfg.retention_raw_s, .retention_1s_s = cfg.retention_1s_s,
+    store_config_t sc = {.path = cfg.db,
+                         .n_channels = FRAME_N_CHANNELS,
+                         .channels = frame_channel_names,
+                         .units = frame_channel_units,
+                         .rate_hz = 1000.0,
+                         .retention_raw_s = cfg.retention_raw_s,
+                         .retention_1s_s = cfg.retention_1s_s,
                          .retention_1m_s = cfg.retention_1m_s};
     bool crashed = false;
     store_t *st = store_open(&sc, &crashed, why, sizeof why);
@@ -184,8 +195,8 @@ int main(int argc, char **argv)
     }
     be.api = api;
     atomic_store(&be.listening, true);
-    log_msg(LOG_NOTICE, "api", "listening on http://%s:%d/ (dashboard), API under /api/v1", cfg.bind,
-            api_port(api));
+    log_msg(LOG_NOTICE, "api", "listening on http://%s:%d/ (dashboard), API under /api/v1",
+            cfg.bind, api_port(api));
     /* READY once the first period has run and the listener is up */
     for (int i = 0; i < 500; i++) {
         engine_snapshot_t s;
@@ -200,7 +211,8 @@ int main(int argc, char **argv)
         struct timespec wait = {1, 0};
         int sig = sigtimedwait(&sigs, NULL, &wait);
         if (sig == SIGTERM || sig == SIGINT) {
-            log_msg(LOG_NOTICE, "torsiond", "%s: shutting down", sig == SIGTERM ? "SIGTERM" : "SIGINT");
+            log_msg(LOG_NOTICE, "torsiond", "%s: shutting down",
+                    sig == SIGTERM ? "SIGTERM" : "SIGINT");
             break;
         }
         /* watchdog: engine advancing, writer committing, listener up */
@@ -216,8 +228,7 @@ int main(int argc, char **argv)
             notify("WATCHDOG=1");
         else
             LOG_RATELIMITED(LOG_WARNING, "torsiond", "unhealthy: engine %s, last commit %.1f s ago",
-                            advancing ? "running" : "stalled",
-                            mono() - ws.last_ok_mono);
+                            advancing ? "running" : "stalled", mono() - ws.last_ok_mono);
     }
 out_shutdown:
     notify("STOPPING=1");

@@ -13,9 +13,9 @@
 
 typedef struct {
     frame_t *buf;
-    size_t cap;                 /* a power of two */
-    _Atomic size_t head;        /* next slot to write (producer) */
-    _Atomic size_t tail;        /* next slot to read (consumer) */
+    size_t cap;          /* a power of two */
+    _Atomic size_t head; /* next slot to write (producer) */
+    _Atomic size_t tail; /* next slot to read (consumer) */
     _Atomic unsigned long dropped;
 } ring_t;
 

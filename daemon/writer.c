@@ -15,7 +15,7 @@
 typedef struct {
     double t;
     char client[64], token[48], field[48], old_v[128], new_v[128];
-    bool is_event;          /* event: field = kind, new_v = message */
+    bool is_event; /* event: field = kind, new_v = message */
 } record_t;
 
 struct writer {
@@ -23,7 +23,7 @@ struct writer {
     engine_t *e;
     pthread_t thread;
     _Atomic bool stop;
-    pthread_mutex_t mu;     /* records and stats */
+    pthread_mutex_t mu; /* records and stats */
     record_t recs[AUDIT_MAX];
     int n_recs;
     writer_stats_t stats;
@@ -150,8 +150,8 @@ static void push(writer_t *w, const record_t *r)
     pthread_mutex_unlock(&w->mu);
 }
 
-void writer_audit(writer_t *w, double t, const char *client, const char *token,
-                  const char *field, const char *old_value, const char *new_value)
+void writer_audit(writer_t *w, double t, const char *client, const char *token, const char *field,
+                  const char *old_value, const char *new_value)
 {
     record_t r = {.t = t};
     snprintf(r.client, sizeof r.client, "%s", client ? client : "");

@@ -14,10 +14,10 @@ typedef struct writer writer_t;
 
 typedef struct {
     unsigned long samples, commits, errors, audits, events;
-    double last_commit_s;   /* duration of the last commit */
-    unsigned long lag;      /* frames waiting in the ring */
+    double last_commit_s; /* duration of the last commit */
+    unsigned long lag;    /* frames waiting in the ring */
     long long file_bytes;
-    double last_ok_mono;    /* monotonic time of the last successful commit */
+    double last_ok_mono; /* monotonic time of the last successful commit */
 } writer_stats_t;
 
 /* Starts the thread on an open store (borrowed: closed by the caller after
@@ -25,8 +25,8 @@ typedef struct {
 writer_t *writer_start(store_t *st, engine_t *e);
 
 /* Queues an audit record / an event (copied; never blocks for long). */
-void writer_audit(writer_t *w, double t, const char *client, const char *token,
-                  const char *field, const char *old_value, const char *new_value);
+void writer_audit(writer_t *w, double t, const char *client, const char *token, const char *field,
+                  const char *old_value, const char *new_value);
 void writer_event(writer_t *w, double t, const char *kind, const char *message);
 
 /* Drains everything queued, commits, stops the thread. NULL accepted. */
