@@ -22,7 +22,7 @@ TESTS    := $(TEST_SRC:tests/unit/%.c=$(BUILD)/tests/%)
 ASAN_TESTS := $(TEST_SRC:tests/unit/%.c=$(BUILD)/asan/tests/%)
 BENCHES  := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
 
-.PHONY: all check unit asan-unit cli-test bench deps format clean run calibrate validate docs
+.PHONY: all check unit asan-unit cli-test web-test bench deps format clean run calibrate validate docs
 all: $(BUILD)/torsion $(if $(wildcard daemon/main.c),$(BUILD)/torsiond)
 
 deps:
@@ -74,11 +74,14 @@ asan-unit: $(ASAN_TESTS)
 	  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 $$t; done
 cli-test: $(BUILD)/torsion
 	@set -e; for t in tests/cli/test_*.sh; do echo "== $$t"; TORSION=$(BUILD)/torsion sh $$t; done
+# the dashboard in Debian's Chromium, driven by playwright-core (tests/web)
+web-test: $(BUILD)/torsiond
+	@echo "== tests/web/test_dashboard.sh"; TORSIOND=$(BUILD)/torsiond sh tests/web/test_dashboard.sh
 
 check:
 	@scripts/deps.sh check
 	@$(MAKE) --no-print-directory all $(TESTS) $(ASAN_TESTS)
-	@$(MAKE) --no-print-directory unit asan-unit cli-test
+	@$(MAKE) --no-print-directory unit asan-unit cli-test web-test
 
 bench: $(BENCHES) $(BUILD)/torsiond
 	@set -e; for b in $(BENCHES); do echo "== $$b"; $$b; done
@@ -109,7 +112,7 @@ calibrate: $(BUILD)/torsion
 	$(BUILD)/torsion calibrate --plant plants/pulverizer.json --write plants/pulverizer.json
 
 format:
-	clang-format -i $(LIB_SRC) $(CLI_SRC) $(TEST_SRC) $(BENCH_SRC) model/*.h $(wildcard control/*.h)
+	clang-format -i $(LIB_SRC) $(CLI_SRC) $(TEST_SRC) $(BENCH_SRC) $(wildcard model/*.h control/*.h storage/*.h api/*.h daemon/*.h)
 
 clean:
 	rm -rf $(BUILD)

@@ -201,13 +201,22 @@ static char *build_status(backend_t *b)
     cJSON_AddNumberToObject(e, "jitter_max_us", s.timing.jitter_max_us);
     cJSON_AddNumberToObject(e, "compute_p50_us", s.timing.compute_p50_us);
     cJSON_AddNumberToObject(e, "compute_max_us", s.timing.compute_max_us);
+    cJSON_AddNumberToObject(e, "window_s", s.timing.window_s);
+    cJSON_AddNumberToObject(e, "window_overruns", (double)s.timing.window_overruns);
+    cJSON_AddNumberToObject(e, "jitter_max_since_start_us", s.timing.jitter_max_total_us);
     cJSON_AddNumberToObject(e, "periods", (double)s.timing.periods);
     cJSON_AddNumberToObject(e, "overruns", (double)s.timing.overruns);
+    cJSON_AddNumberToObject(e, "spin_us", s.timing.spin_us);
+    if (s.timing.pinned)
+        cJSON_AddNumberToObject(e, "cpu", s.timing.cpu);
+    else
+        cJSON_AddNullToObject(e, "cpu");
     cJSON_AddNumberToObject(e, "frames", (double)s.frames);
     cJSON_AddNumberToObject(e, "frames_dropped", (double)s.dropped);
     cJSON_AddNumberToObject(e, "startups", (double)s.startups);
     cJSON *st = cJSON_AddObjectToObject(o, "storage");
-    cJSON_AddNumberToObject(st, "samples", (double)ws.samples);
+    cJSON_AddNumberToObject(st, "frames", (double)ws.frames);
+    cJSON_AddNumberToObject(st, "samples", (double)ws.frames * FRAME_N_CHANNELS);
     cJSON_AddNumberToObject(st, "commits", (double)ws.commits);
     cJSON_AddNumberToObject(st, "errors", (double)ws.errors);
     cJSON_AddNumberToObject(st, "lag_frames", (double)ws.lag);
@@ -520,14 +529,16 @@ static char *metrics_text(void *ctx)
       "torsiond_damping_nspm{value=\"actual\"} %.6g\ntorsiond_damping_nspm{value=\"command\"} "
       "%.6g\n",
       s.frame.v[FRAME_CH_damping_Nspm], s.ctl.command_Nspm);
-    M("# HELP torsiond_engine_jitter_p50_seconds Median lateness of the engine's wake-ups.\n"
+    M("# HELP torsiond_engine_jitter_p50_seconds Median lateness of the engine's wake-ups (last "
+      "10-20 s).\n"
       "# TYPE torsiond_engine_jitter_p50_seconds gauge\ntorsiond_engine_jitter_p50_seconds %.9g\n",
       1e-6 * s.timing.jitter_p50_us);
-    M("# HELP torsiond_engine_jitter_p99_seconds 99th percentile lateness of the engine's "
-      "wake-ups.\n"
+    M("# HELP torsiond_engine_jitter_p99_seconds 99th percentile lateness of the engine's wake-ups "
+      "(last 10-20 s).\n"
       "# TYPE torsiond_engine_jitter_p99_seconds gauge\ntorsiond_engine_jitter_p99_seconds %.9g\n",
       1e-6 * s.timing.jitter_p99_us);
-    M("# HELP torsiond_engine_jitter_max_seconds Largest lateness of the engine's wake-ups.\n"
+    M("# HELP torsiond_engine_jitter_max_seconds Largest lateness of the engine's wake-ups (last "
+      "10-20 s).\n"
       "# TYPE torsiond_engine_jitter_max_seconds gauge\ntorsiond_engine_jitter_max_seconds %.9g\n",
       1e-6 * s.timing.jitter_max_us);
     M("# HELP torsiond_engine_periods_total Control periods run.\n# TYPE "
@@ -540,9 +551,10 @@ static char *metrics_text(void *ctx)
     M("# HELP torsiond_frames_dropped_total Frames dropped because the storage ring was full.\n"
       "# TYPE torsiond_frames_dropped_total counter\ntorsiond_frames_dropped_total %lu\n",
       s.dropped);
-    M("# HELP torsiond_storage_samples_total Frames written to storage.\n"
-      "# TYPE torsiond_storage_samples_total counter\ntorsiond_storage_samples_total %lu\n",
-      ws.samples);
+    M("# HELP torsiond_storage_frames_total Frames (one value of every channel) written to "
+      "storage.\n"
+      "# TYPE torsiond_storage_frames_total counter\ntorsiond_storage_frames_total %lu\n",
+      ws.frames);
     M("# HELP torsiond_storage_commits_total Storage commits.\n"
       "# TYPE torsiond_storage_commits_total counter\ntorsiond_storage_commits_total %lu\n",
       ws.commits);

@@ -12,7 +12,8 @@
 const char config_usage[] =
     "usage: torsiond [--config FILE] [--bind ADDR] [--port N] [--db FILE] [--token-file FILE]\n"
     "                [--plant FILE] [--speed X] [--static-dir DIR] [--model hybrid|fem]\n"
-    "                [--damping off|constant|semi-active] [--check-config] [--help]\n"
+    "                [--damping off|constant|semi-active] [--spin-us N] [--engine-cpu N]\n"
+    "                [--check-config] [--help]\n"
     "  Runs the drive-train model and its MR damping controller in real time, stores the\n"
     "  time series in SQLite and serves REST/JSON (docs/api.md) and the dashboard.\n"
     "  --port 0 picks a free port and logs it. Flags override the config file\n"
@@ -33,6 +34,8 @@ void config_default(config_t *c)
     c->retention_1s_s = 30 * 86400.0;
     c->retention_1m_s = 2 * 365 * 86400.0;
     c->log_level = 6;
+    c->spin_us = SPIN_US_DEFAULT;
+    c->engine_cpu = -1;
 }
 
 static char *trim(char *s)
@@ -87,7 +90,8 @@ static int set(config_t *c, const char *key, const char *v, char *why, size_t wl
                 {"epsilon", &c->epsilon},
                 {"retention_raw_s", &c->retention_raw_s},
                 {"retention_1s_s", &c->retention_1s_s},
-                {"retention_1m_s", &c->retention_1m_s}};
+                {"retention_1m_s", &c->retention_1m_s},
+                {"spin_us", &c->spin_us}};
     for (size_t i = 0; i < sizeof nums / sizeof nums[0]; i++)
         if (!strcmp(key, nums[i].key)) {
             if (num(v, nums[i].dst)) {
@@ -97,12 +101,14 @@ static int set(config_t *c, const char *key, const char *v, char *why, size_t wl
             return 0;
         }
     double d;
-    if (!strcmp(key, "port") || !strcmp(key, "log_level")) {
-        if (num(v, &d) || floor(d) != d) {
+    if (!strcmp(key, "port") || !strcmp(key, "log_level") || !strcmp(key, "engine_cpu")) {
+        if (num(v, &d) || floor(d) != d || fabs(d) > 1e6) {
             td_why(why, wl, "%s: expected a whole number, got '%s'", key, v);
             return -1;
         }
-        *(!strcmp(key, "port") ? &c->port : &c->log_level) = (int)d;
+        *(!strcmp(key, "port")        ? &c->port
+          : !strcmp(key, "log_level") ? &c->log_level
+                                      : &c->engine_cpu) = (int)d;
         return 0;
     }
     if (!strcmp(key, "protect_reads")) {
@@ -161,7 +167,9 @@ int config_args(config_t *c, int argc, char **argv, const char **config_path, bo
                {"--speed", "speed"},
                {"--static-dir", "static_dir"},
                {"--model", "model"},
-               {"--damping", "damping"}};
+               {"--damping", "damping"},
+               {"--spin-us", "spin_us"},
+               {"--engine-cpu", "engine_cpu"}};
     *config_path = NULL;
     *check = *help = false;
     for (int i = 1; i < argc; i++) {
@@ -228,6 +236,16 @@ int config_check(const config_t *c, char *why, size_t why_len)
     }
     if (!(c->retention_raw_s > 0 && c->retention_1s_s > 0 && c->retention_1m_s > 0)) {
         td_why(why, why_len, "retention_*: must be > 0");
+        return 2;
+    }
+    if (!(c->spin_us >= 0 && c->spin_us <= 500)) {
+        td_why(why, why_len, "spin_us: must be in [0, 500], got %g", c->spin_us);
+        return 2;
+    }
+    if (c->engine_cpu < -1 || c->engine_cpu > 1023) {
+        td_why(why, why_len,
+               "engine_cpu: must be -1 (no pinning) or a CPU number in [0, 1023], got %d",
+               c->engine_cpu);
         return 2;
     }
     if (c->log_level < 0 || c->log_level > 7) {

@@ -7,7 +7,8 @@
 #include <stdbool.h>
 #include <stddef.h>
 
-#define CFG_STR 256
+#define CFG_STR         256
+#define SPIN_US_DEFAULT 100.0
 
 typedef struct {
     char bind[64];            /* 127.0.0.1 */
@@ -23,7 +24,9 @@ typedef struct {
     double epsilon;           /* initial semi-active epsilon */
     bool protect_reads;
     double retention_raw_s, retention_1s_s, retention_1m_s;
-    int log_level; /* syslog priority number, 6 = info */
+    int log_level;  /* syslog priority number, 6 = info */
+    double spin_us; /* engine wakes this early and spins to the deadline */
+    int engine_cpu; /* pin the engine thread to this CPU; -1 = no pinning */
 } config_t;
 
 void config_default(config_t *c);

@@ -1,4 +1,5 @@
 /* Real-time engine: paced simulation + controller loop (daemon/engine.h). */
+#define _GNU_SOURCE /* pthread_setaffinity_np, CPU_SET */
 #include "daemon/engine.h"
 
 #include <errno.h>
@@ -28,6 +29,13 @@ const char *const frame_channel_units[FRAME_N_CHANNELS] = {
 #define EVENT_MAX 64
 #define HIST_US   4000 /* lateness / compute histogram: 1 us buckets up to 4 ms */
 
+/* Lateness and compute time of the periods of one timing window. */
+typedef struct {
+    unsigned lat[HIST_US + 1], cmp[HIST_US + 1]; /* 1 us buckets */
+    double lat_max, cmp_max;
+    unsigned long n, overruns;
+} timing_window_t;
+
 struct engine {
     plant_t plant;
     engine_config_t cfg;
@@ -48,8 +56,10 @@ struct engine {
     double win_t0;
     double pp[2], rms[2];
     /* timing */
-    unsigned lat_hist[HIST_US + 1], cmp_hist[HIST_US + 1];
-    double lat_max, cmp_max;
+    timing_window_t win[2]; /* [cur]: this window, [cur ^ 1]: the one before */
+    int cur;
+    double win_start; /* monotonic s at the start of win[cur] */
+    double lat_max_total;
     unsigned long periods, overruns, overruns_reported;
     int overrun_quiet; /* seconds since the last overrun event */
     engine_timing_t timing;
@@ -221,15 +231,53 @@ static void hist_add(unsigned *h, double us)
     h[b]++;
 }
 
-static double hist_pct(const unsigned *h, unsigned long n, double q)
+/* The q-quantile of the union of histograms a and b (n entries in all). */
+static double hist_pct(const unsigned *a, const unsigned *b, unsigned long n, double q)
 {
     unsigned long want = (unsigned long)ceil(q * (double)n), acc = 0;
-    for (int b = 0; b <= HIST_US; b++) {
-        acc += h[b];
+    for (int k = 0; k <= HIST_US; k++) {
+        acc += a[k] + b[k];
         if (acc >= want && acc > 0)
-            return b;
+            return k;
     }
     return HIST_US;
+}
+
+/* Accounts one period to the current window; rolls the windows over every
+ * window_s and publishes the figures once a second. */
+static void account(engine_t *e, double late_us, double cmp_us, bool overrun, double now,
+                    double *last_stats)
+{
+    const double window = e->cfg.window_s > 0 ? e->cfg.window_s : ENGINE_WINDOW_S;
+    if (now - e->win_start >= window) {
+        e->cur ^= 1;
+        memset(&e->win[e->cur], 0, sizeof e->win[e->cur]);
+        e->win_start = now;
+    }
+    timing_window_t *w = &e->win[e->cur];
+    hist_add(w->lat, late_us);
+    hist_add(w->cmp, cmp_us);
+    w->lat_max = fmax(w->lat_max, late_us);
+    w->cmp_max = fmax(w->cmp_max, cmp_us);
+    w->n++;
+    w->overruns += overrun;
+    e->lat_max_total = fmax(e->lat_max_total, late_us);
+    if (now - *last_stats < 1.0)
+        return;
+    *last_stats = now;
+    const timing_window_t *p = &e->win[e->cur ^ 1];
+    unsigned long n = w->n + p->n;
+    engine_timing_t *t = &e->timing;
+    t->jitter_p50_us = hist_pct(w->lat, p->lat, n, 0.5);
+    t->jitter_p99_us = hist_pct(w->lat, p->lat, n, 0.99);
+    t->jitter_max_us = fmax(w->lat_max, p->lat_max);
+    t->compute_p50_us = hist_pct(w->cmp, p->cmp, n, 0.5);
+    t->compute_max_us = fmax(w->cmp_max, p->cmp_max);
+    t->window_s = now - e->win_start + (p->n ? window : 0);
+    t->jitter_max_total_us = e->lat_max_total;
+    t->window_overruns = w->overruns + p->overruns;
+    t->periods = e->periods;
+    t->overruns = e->overruns;
 }
 
 static void publish(engine_t *e, const frame_t *f)
@@ -330,23 +378,62 @@ static int control_period(engine_t *e)
     return 0;
 }
 
+static inline void cpu_relax(void)
+{
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#endif
+}
+
+static bool before(const struct timespec *a, const struct timespec *b)
+{
+    return a->tv_sec < b->tv_sec || (a->tv_sec == b->tv_sec && a->tv_nsec < b->tv_nsec);
+}
+
+/* Waits until the absolute time `at`: sleeps until spin_ns before it, then
+ * spins. The early wake-up absorbs the kernel's wake-up latency (a vCPU's exit
+ * from idle, a non-preemptible kernel section of another task on this CPU). */
+static void wait_until(const struct timespec *at, long spin_ns)
+{
+    struct timespec wake = *at;
+    wake.tv_nsec -= spin_ns;
+    while (wake.tv_nsec < 0) {
+        wake.tv_nsec += 1000000000L;
+        wake.tv_sec--;
+    }
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &wake, NULL) == EINTR)
+        ;
+    struct timespec t;
+    while (spin_ns > 0 && clock_gettime(CLOCK_MONOTONIC, &t) == 0 && before(&t, at))
+        cpu_relax();
+}
+
 static void *engine_main(void *arg)
 {
     engine_t *e = arg;
     /* real-time priority when allowed (root or CAP_SYS_NICE); else best effort */
     struct sched_param prio = {.sched_priority = 20};
     e->realtime = pthread_setschedparam(pthread_self(), SCHED_FIFO, &prio) == 0;
+    if (e->cfg.pin) {
+        cpu_set_t set;
+        CPU_ZERO(&set);
+        CPU_SET(e->cfg.cpu, &set);
+        e->timing.pinned = pthread_setaffinity_np(pthread_self(), sizeof set, &set) == 0;
+        e->timing.cpu = e->cfg.cpu;
+    }
+    e->timing.spin_us = 1e6 * e->cfg.spin_s;
+    const long spin_ns = lround(e->cfg.spin_s * 1e9);
     const double period = e->cfg.period_s;
     struct timespec next;
     clock_gettime(CLOCK_MONOTONIC, &next);
     e->t_start = next;
-    double last_stats = mono_s(&next);
+    e->win_start = mono_s(&next);
+    double last_stats = e->win_start - 0.9; /* the first figures after 0.1 s */
     while (!atomic_load(&e->stop)) {
         long ns = next.tv_nsec + (long)lround(period * 1e9);
         next.tv_sec += ns / 1000000000L;
         next.tv_nsec = ns % 1000000000L;
-        while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, NULL) == EINTR)
-            ;
+        wait_until(&next, spin_ns);
         struct timespec woke, done;
         clock_gettime(CLOCK_MONOTONIC, &woke);
         double late_us = (mono_s(&woke) - mono_s(&next)) * 1e6;
@@ -361,24 +448,15 @@ static void *engine_main(void *arg)
         clock_gettime(CLOCK_MONOTONIC, &done);
         double cmp_us = (mono_s(&done) - mono_s(&woke)) * 1e6;
         e->periods++;
-        hist_add(e->lat_hist, late_us);
-        hist_add(e->cmp_hist, cmp_us);
-        e->lat_max = fmax(e->lat_max, late_us);
-        e->cmp_max = fmax(e->cmp_max, cmp_us);
-        if (late_us + cmp_us > period * 1e6) {
+        bool overrun = late_us + cmp_us > period * 1e6;
+        if (overrun) {
             e->overruns++;
             if (mono_s(&done) - mono_s(&next) > 10 * period) /* far behind: resynchronise */
                 next = done;
         }
-        if (mono_s(&done) - last_stats >= 1.0) {
-            last_stats = mono_s(&done);
-            e->timing.jitter_p50_us = hist_pct(e->lat_hist, e->periods, 0.5);
-            e->timing.jitter_p99_us = hist_pct(e->lat_hist, e->periods, 0.99);
-            e->timing.jitter_max_us = e->lat_max;
-            e->timing.compute_p50_us = hist_pct(e->cmp_hist, e->periods, 0.5);
-            e->timing.compute_max_us = e->cmp_max;
-            e->timing.periods = e->periods;
-            e->timing.overruns = e->overruns;
+        double prev_stats = last_stats;
+        account(e, late_us, cmp_us, overrun, mono_s(&done), &last_stats);
+        if (last_stats != prev_stats) {
             if (e->overruns > e->overruns_reported &&
                 ++e->overrun_quiet >= 60) { /* once a minute */
                 e->overrun_quiet = 0;

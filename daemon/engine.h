@@ -34,16 +34,31 @@ typedef struct {
     const plant_t *plant; /* copied */
     sim_config_t sim;     /* model, housing, dt */
     setpoints_t initial;
-    double period_s;    /* control period (1e-3) */
+    double period_s; /* control period (1e-3) */
+    double spin_s;   /* wake this early and spin to the deadline (0: sleep only) */
+    bool pin;        /* pin the engine thread to CPU cpu */
+    int cpu;
+    double window_s;    /* timing window (0: ENGINE_WINDOW_S) */
     size_t ring_frames; /* capacity of the frame ring */
     double epoch_min;   /* frames are stamped after this Unix time (the store's newest) */
 } engine_config_t;
 
-/* Engine timing (wall clock), published once a second. */
+#define ENGINE_WINDOW_S 10.0 /* default timing window: the figures cover the last 10-20 s */
+
+/* Engine timing (wall clock), published once a second. The percentiles and
+ * maxima cover a recent window (the previous and the current 10 s), so a
+ * bad minute shows and then clears; periods and overruns count since start.
+ * (ENGINE_WINDOW_S stands for engine_config_t.window_s when that is set.) */
 typedef struct {
     double jitter_p50_us, jitter_p99_us, jitter_max_us; /* lateness of the wake-ups */
     double compute_p50_us, compute_max_us;              /* work per period */
+    double window_s;                                    /* wall time the figures cover */
+    double jitter_max_total_us;                         /* since start */
     unsigned long periods, overruns;                    /* overrun: work exceeded the period */
+    unsigned long window_overruns;                      /* in the window */
+    bool pinned;                                        /* the thread is pinned to cpu */
+    int cpu;
+    double spin_us;
 } engine_timing_t;
 
 #define ENGINE_MAX_ALARMS 4

@@ -2,7 +2,9 @@
  * real time, stores the time series in SQLite, serves REST/JSON and the
  * dashboard. Lifecycle: configuration, engine, storage writer, HTTP server,
  * signals (SIGTERM/SIGINT: clean shutdown), sd_notify. */
+#define _GNU_SOURCE /* sched_getaffinity, CPU_SET */
 #include <errno.h>
+#include <sched.h>
 #include <signal.h>
 #include <stdatomic.h>
 #include <stdio.h>
@@ -22,6 +24,36 @@
 #include "daemon/writer.h"
 #include "model/err.h"
 #include "storage/store.h"
+
+/* With the engine pinned to cpu: 0 when this process may run there, else 2
+ * with a message. */
+static int check_cpu(int cpu)
+{
+    cpu_set_t set;
+    if (sched_getaffinity(0, sizeof set, &set) == 0 && cpu < CPU_SETSIZE && CPU_ISSET(cpu, &set))
+        return 0;
+    fprintf(stderr,
+            "torsiond: engine_cpu: CPU %d is not one this process may run on (%ld online)\n", cpu,
+            sysconf(_SC_NPROCESSORS_ONLN));
+    return 2;
+}
+
+/* The calling thread, and the threads it starts from now on (storage writer,
+ * HTTP), leave cpu to the engine when another CPU is allowed. */
+static void keep_off_cpu(int cpu)
+{
+    cpu_set_t set;
+    if (sched_getaffinity(0, sizeof set, &set))
+        return;
+    CPU_CLR(cpu, &set);
+    if (CPU_COUNT(&set) > 0 && sched_setaffinity(0, sizeof set, &set) == 0)
+        log_msg(LOG_INFO, "engine",
+                "pinned to CPU %d; the other threads run on the other %d CPU(s)", cpu,
+                CPU_COUNT(&set));
+    else
+        log_msg(LOG_INFO, "engine",
+                "pinned to CPU %d, the only CPU allowed; the other threads share it", cpu);
+}
 
 /* sd_notify(3) without libsystemd: one datagram to $NOTIFY_SOCKET. */
 static void notify(const char *msg)
@@ -103,7 +135,12 @@ int main(int argc, char **argv)
         fprintf(stderr, "torsiond: plant: needs a \"motor\" and a gear stage\n");
         return 2;
     }
-    engine_config_t ec = {.plant = &plant, .period_s = 1e-3, .ring_frames = 1 << 18};
+    engine_config_t ec = {.plant = &plant,
+                          .period_s = 1e-3,
+                          .spin_s = 1e-6 * cfg.spin_us,
+                          .pin = cfg.engine_cpu >= 0,
+                          .cpu = cfg.engine_cpu,
+                          .ring_frames = 1 << 18};
     sim_config_default(&ec.sim);
     ec.sim.model = strcmp(cfg.model, "fem") ? SIM_HYBRID : SIM_FEM;
     ctl_mode_t mode = CTL_SEMI_ACTIVE;
@@ -126,6 +163,8 @@ int main(int argc, char **argv)
     pthread_sigmask(SIG_BLOCK, &sigs, NULL);
     signal(SIGPIPE, SIG_IGN);
 
+    if (cfg.engine_cpu >= 0 && check_cpu(cfg.engine_cpu))
+        return 2;
     if (check) {
         engine_t *probe = engine_create(&ec, why, sizeof why);
         if (!probe) {
@@ -161,6 +200,8 @@ int main(int argc, char **argv)
         store_close(st, !crashed); /* keep a crash visible to the next start */
         return 2;
     }
+    if (cfg.engine_cpu >= 0)
+        keep_off_cpu(cfg.engine_cpu);
     writer_t *wr = writer_start(st, eng);
     backend_t be = {.engine = eng, .writer = wr, .crashed = crashed, .Mn = ec.sim.load.Mn};
     snprintf(be.db_path, sizeof be.db_path, "%s", cfg.db);

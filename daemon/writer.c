@@ -76,7 +76,7 @@ static void drain(writer_t *w, bool force_commit, double *last_commit)
     }
     write_records(w);
     double now = mono();
-    bool commit = force_commit || now - *last_commit >= 0.2;
+    bool commit = force_commit || now - *last_commit >= WRITER_COMMIT_S;
     double dur = 0;
     int rc = 0;
     if (commit) {
@@ -89,7 +89,7 @@ static void drain(writer_t *w, bool force_commit, double *last_commit)
     store_stats_t ss;
     store_stats(w->st, &ss);
     pthread_mutex_lock(&w->mu);
-    w->stats.samples += n;
+    w->stats.frames += n;
     w->stats.errors += errs + (rc != 0);
     if (commit && rc == 0) {
         w->stats.commits++;
@@ -107,7 +107,7 @@ static void *writer_main(void *arg)
     writer_t *w = arg;
     double last_commit = mono(), last_retention = mono();
     while (!atomic_load(&w->stop)) {
-        struct timespec ts = {0, 20 * 1000 * 1000}; /* 20 ms */
+        struct timespec ts = {0, (long)(WRITER_POLL_S * 1e9)};
         nanosleep(&ts, NULL);
         drain(w, false, &last_commit);
         if (mono() - last_retention >= 60.0) {

@@ -12,10 +12,13 @@
 
 typedef struct writer writer_t;
 
+#define WRITER_COMMIT_S 0.2  /* a commit when this much wall time has passed since the last */
+#define WRITER_POLL_S   0.02 /* the thread drains the ring this often */
+
 typedef struct {
-    unsigned long samples, commits, errors, audits, events;
-    double last_commit_s; /* duration of the last commit */
-    unsigned long lag;    /* frames waiting in the ring */
+    unsigned long frames, commits, errors, audits, events; /* frames: written to the store */
+    double last_commit_s;                                  /* duration of the last commit */
+    unsigned long lag;                                     /* frames waiting in the ring */
     long long file_bytes;
     double last_ok_mono; /* monotonic time of the last successful commit */
 } writer_stats_t;

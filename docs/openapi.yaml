@@ -599,8 +599,37 @@ components:
             fallback: {type: boolean}
             reason: {type: string}
             fallbacks: {type: number}
-        engine: {type: object, additionalProperties: true}
-        storage: {type: object, additionalProperties: true}
+        engine:
+          type: object
+          description: the real-time loop; percentiles and maxima over the last window_s seconds
+          properties:
+            speed_factor: {type: number}
+            realtime_priority: {type: boolean}
+            jitter_p50_us: {type: number}
+            jitter_p99_us: {type: number}
+            jitter_max_us: {type: number}
+            compute_p50_us: {type: number}
+            compute_max_us: {type: number}
+            window_s: {type: number}
+            window_overruns: {type: number}
+            jitter_max_since_start_us: {type: number}
+            periods: {type: number}
+            overruns: {type: number}
+            spin_us: {type: number}
+            cpu: {type: integer, nullable: true, description: the CPU the engine thread is pinned to}
+            frames: {type: number}
+            frames_dropped: {type: number}
+            startups: {type: number}
+        storage:
+          type: object
+          properties:
+            frames: {type: number, description: frames written (one value of every channel)}
+            samples: {type: number, description: frames times the number of channels}
+            commits: {type: number}
+            errors: {type: number}
+            lag_frames: {type: number}
+            last_commit_ms: {type: number}
+            file_bytes: {type: number}
         alarms:
           type: array
           items: {type: string}

@@ -23,3 +23,22 @@ finish() {
     echo "$pass passed, $fail failed"
     [ "$fail" -eq 0 ]
 }
+
+# After starting torsiond with --port 0 and stderr to LOG: waits for the
+# "listening on" line and for /readyz to answer 200. Sets $port and $base;
+# returns 1 (with the log's tail in $not_ready) when either takes over 5 s.
+wait_ready() {
+    port="" base="" not_ready=""
+    for _ in $(seq 100); do
+        port=$(sed -n 's|.*listening on http://127.0.0.1:\([0-9]*\)/.*|\1|p' "$1" | head -1)
+        [ -n "$port" ] && break
+        sleep 0.05
+    done
+    base="http://127.0.0.1:$port"
+    for _ in $(seq 100); do
+        [ -n "$port" ] && [ "$(curl -s -o /dev/null -w '%{http_code}' "$base/readyz")" = 200 ] && return 0
+        sleep 0.05
+    done
+    not_ready=$(tail -5 "$1")
+    return 1
+}

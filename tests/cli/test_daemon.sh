@@ -13,18 +13,8 @@ RO="Authorization: Bearer ro-secret-token-0123"
 start() { # start [extra flags...]: sets $pid and $base
     "$D" --port 0 --db "$db" --token-file "$tmp/tokens" --speed 4 "$@" 2>"$tmp/log" &
     pid=$!
-    port=""
-    for _ in $(seq 100); do
-        port=$(sed -n 's|.*listening on http://127.0.0.1:\([0-9]*\)/.*|\1|p' "$tmp/log" | head -1)
-        [ -n "$port" ] && break
-        sleep 0.05
-    done
-    base="http://127.0.0.1:$port"
-    for _ in $(seq 100); do
-        [ "$(curl -s -o /dev/null -w '%{http_code}' "$base/readyz")" = 200 ] && return 0
-        sleep 0.05
-    done
-    bad "daemon did not become ready: $(tail -5 "$tmp/log")"
+    wait_ready "$tmp/log" && return 0
+    bad "daemon did not become ready: $not_ready"
     return 1
 }
 
@@ -54,6 +44,7 @@ fi
 req 200 GET /livez
 req 200 GET /api/v1/status
 json "assert d['source']=='simulation' and 'motor_speed_rpm' in d['channels'] and d['engine']['periods']>0"
+json "e=d['engine']; assert e['spin_us']==100 and e['cpu'] is None and 0<e['window_s']<=20 and e['jitter_p50_us']<=e['jitter_p99_us']<=e['jitter_max_us']+1<=e['jitter_max_since_start_us']+1 and e['window_overruns']<=e['overruns'], e"
 req 200 GET /api/v1/channels
 json "assert len(d['channels'])>=11 and all({'name','unit','rate_hz'}<=set(c) for c in d['channels'])"
 req 200 GET /api/v1/model/eigen
@@ -63,7 +54,7 @@ etag=$(sed -n 's/^[Ee][Tt]ag: *\(.*\)\r$/\1/p' "$tmp/hdr")
 [ -n "$etag" ] && ok || bad "no ETag on GET /api/v1/setpoints"
 req 200 GET /metrics
 body_has "torsiond_engine_periods_total"
-body_has "torsiond_storage_samples_total"
+body_has "torsiond_storage_frames_total"
 if command -v promtool >/dev/null 2>&1; then
     promtool check metrics <"$tmp/body" >"$tmp/pt" 2>&1 && ok || bad "promtool check metrics: $(cat "$tmp/pt")"
 fi
@@ -133,7 +124,7 @@ json "assert d['crashed_last_run'] is True"
 sleep 1
 req 200 GET /api/v1/status
 # at speed 4 the stored time ran ahead of the clock: the restart continues after it
-json "assert d['storage']['errors']==0 and d['storage']['samples']>1000, d['storage']"
+json "s=d['storage']; assert s['errors']==0 and s['frames']>1000 and s['samples']==11*s['frames'], s"
 grep -q "did not shut down cleanly" "$tmp/log" && ok || bad "crash not logged"
 kill -TERM "$pid"; wait "$pid"
 
@@ -141,6 +132,9 @@ kill -TERM "$pid"; wait "$pid"
 "$D" --port 99999 >/dev/null 2>"$tmp/e"; [ $? -eq 2 ] && grep -q "port: must be in" "$tmp/e" && ok || bad "--port 99999"
 "$D" --speed abc >/dev/null 2>"$tmp/e"; [ $? -eq 2 ] && grep -q "expected a number" "$tmp/e" && ok || bad "--speed abc"
 "$D" --frobnicate >/dev/null 2>"$tmp/e"; [ $? -eq 2 ] && ok || bad "unknown flag"
+"$D" --spin-us 900 >/dev/null 2>"$tmp/e"; [ $? -eq 2 ] && grep -q "spin_us: must be in \[0, 500\], got 900" "$tmp/e" && ok || bad "--spin-us 900: $(cat "$tmp/e")"
+"$D" --engine-cpu 1023 --db "$tmp/x.db" >/dev/null 2>"$tmp/e"; [ $? -eq 2 ] && grep -q "engine_cpu: CPU 1023 is not one this process may run on" "$tmp/e" && ok || bad "--engine-cpu 1023: $(cat "$tmp/e")"
+"$D" --engine-cpu 0 --check-config --db "$tmp/x.db" >/dev/null 2>&1 && ok || bad "--engine-cpu 0 --check-config"
 "$D" --check-config --db "$tmp/x.db" >/dev/null 2>&1 && ok || bad "--check-config"
 "$D" --help | grep -q "usage: torsiond" && ok || bad "--help"
 printf 'port = 80x\n' >"$tmp/bad.conf"

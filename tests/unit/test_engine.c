@@ -1,6 +1,9 @@
 /* The real-time engine: pacing, frames to the ring and the latest slot,
- * setpoint and start-up commands between periods, events, validation. */
+ * setpoint and start-up commands between periods, events, validation,
+ * timing windows, spinning and pinning. */
+#define _GNU_SOURCE /* sched_getaffinity */
 #include <math.h>
+#include <sched.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -20,22 +23,37 @@ static void sleep_s(double s)
 
 static setpoints_t defaults(void)
 {
-    setpoints_t sp = {.mode = CTL_OFF, .damping_Nspm = 1125, .epsilon = 1, .c_base_Nspm = 1125,
-                      .smoothing_s = 5e-3, .k = 1, .a = 1, .load_kind = LOAD_SQUARE, .seed = 1,
+    setpoints_t sp = {.mode = CTL_OFF,
+                      .damping_Nspm = 1125,
+                      .epsilon = 1,
+                      .c_base_Nspm = 1125,
+                      .smoothing_s = 5e-3,
+                      .k = 1,
+                      .a = 1,
+                      .load_kind = LOAD_SQUARE,
+                      .seed = 1,
                       .speed_factor = 10};
     return sp;
 }
 
-static engine_t *make(plant_t *p)
+static engine_t *make_with(plant_t *p, engine_config_t c)
 {
     assert_int_equal(plant_reference(p), 0);
-    engine_config_t c = {.plant = p, .initial = defaults(), .period_s = 1e-3, .ring_frames = 1 << 16};
+    c.plant = p;
+    c.initial = defaults();
+    c.period_s = 1e-3;
+    c.ring_frames = 1 << 16;
     sim_config_default(&c.sim);
     char why[256] = "";
     engine_t *e = engine_create(&c, why, sizeof why);
     if (!e)
         fail_msg("engine_create: %s", why);
     return e;
+}
+
+static engine_t *make(plant_t *p)
+{
+    return make_with(p, (engine_config_t){0});
 }
 
 static void test_runs_paced(void **state)
@@ -102,6 +120,41 @@ static void test_commands(void **state)
     engine_destroy(e);
 }
 
+/* Timing: windows roll over (the figures cover one to two windows), the
+ * percentiles are ordered, spinning keeps the pacing, pinning is reported. */
+static void test_timing_window(void **state)
+{
+    (void)state;
+    cpu_set_t set;
+    assert_int_equal(sched_getaffinity(0, sizeof set, &set), 0);
+    int cpu = 0;
+    while (!CPU_ISSET(cpu, &set))
+        cpu++;
+    plant_t p;
+    engine_t *e = make_with(
+        &p, (engine_config_t){.spin_s = 100e-6, .pin = true, .cpu = cpu, .window_s = 0.4});
+    assert_int_equal(engine_start(e), 0);
+    sleep_s(2.3);
+    engine_snapshot_t s;
+    engine_snapshot(e, &s);
+    engine_stop(e);
+    const engine_timing_t *t = &s.timing;
+    /* published at about 1 s and 2 s; windows of 0.4 s: 0.4 to 0.8 s covered */
+    assert_true(t->window_s >= 0.4 - 1e-9 && t->window_s <= 0.8 + 0.01);
+    assert_true(t->jitter_p50_us <= t->jitter_p99_us);
+    assert_true(t->jitter_p99_us <= t->jitter_max_us + 1);
+    assert_true(t->jitter_max_us <= t->jitter_max_total_us);
+    assert_true(t->compute_p50_us <= t->compute_max_us + 1);
+    assert_true(t->window_overruns <= t->overruns);
+    assert_true(t->periods >= 1000 && t->periods <= 2400);
+    assert_true(fabs(t->spin_us - 100) < 1e-9);
+    assert_true(t->pinned);
+    assert_int_equal(t->cpu, cpu);
+    /* spinning does not change the pacing: speed 10, about 2.3 s of wall time */
+    assert_true(s.frame.plant_t > 10 && s.frame.plant_t < 24);
+    engine_destroy(e);
+}
+
 static void test_check_setpoints(void **state)
 {
     (void)state;
@@ -128,6 +181,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_runs_paced),
         cmocka_unit_test(test_commands),
+        cmocka_unit_test(test_timing_window),
         cmocka_unit_test(test_check_setpoints),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
