@@ -13,12 +13,14 @@
 #include <sqlite3.h>
 
 #include "bench/bench.h"
+#include "daemon/writer.h"
 #include "storage/store.h"
 
 #define NCH       11
 #define RATE      1000.0
-#define SIM_S     60
-#define COMMIT_N  250 /* samples per commit: 250 ms at 1 kHz */
+#define SIM_S     60   /* the real-time cadence's stream and the size figures */
+#define LONG_S    3600 /* the writer cadence's stream: the SIM_S signal, repeated */
+#define COMMIT_N  250  /* samples per commit at the real-time cadence: 250 ms at 1 kHz */
 #define RUNS      3
 #define T_START   1700000000.0
 #define HIST_RUNS 21
@@ -128,20 +130,79 @@ static long long file_size(const char *path)
     return stat(path, &st) ? -1 : (long long)st.st_size;
 }
 
-/* Writes n frames of v[n][NCH] at 1 kHz, committing every COMMIT_N; returns
- * the wall time of the appends and commits, or -1. */
-static double write_frames(store_t *s, const double *v, long n, double t_start)
+/* Writes n frames of v[n][NCH] at 1 kHz and returns the wall time of the
+ * appends and commits, or -1. Commits every COMMIT_N frames (the real-time
+ * cadence: what the daemon's writer does when the engine runs at speed 1), or
+ * with wall_cadence as daemon/writer.c does: when WRITER_COMMIT_S of wall
+ * time has passed (checked every 1024 frames), which is how a writer that is
+ * behind catches up. n may exceed n_v: v repeats. *commits gets the number
+ * of commits. */
+static double write_frames(store_t *s, const double *v, long n_v, long n, double t_start,
+                           bool wall_cadence, long *commits)
 {
-    double t0 = now();
+    double t0 = now(), last = t0;
+    *commits = 0;
     for (long i = 0; i < n; i++) {
-        if (store_append(s, t_start + i / RATE, v + i * NCH))
+        if (store_append(s, t_start + i / RATE, v + (i % n_v) * NCH))
             return -1;
-        if ((i + 1) % COMMIT_N == 0 && store_commit(s))
-            return -1;
+        bool due = wall_cadence ? (i & 1023) == 1023 && now() - last >= WRITER_COMMIT_S
+                                : (i + 1) % COMMIT_N == 0;
+        if (due) {
+            if (store_commit(s))
+                return -1;
+            last = now();
+            ++*commits;
+        }
     }
     if (store_commit(s))
         return -1;
+    ++*commits;
     return now() - t0;
+}
+
+/* RUNS fresh stores of n frames each; prints the median rates and returns the
+ * path of the last file (kept for the size figures) in path. */
+static int throughput(const double *v, long n_v, long n, bool wall_cadence, char *path,
+                      size_t path_len)
+{
+    double wall[RUNS], total[RUNS];
+    long commits = 0;
+    temp_path(path, path_len, wall_cadence ? "wall" : "rate");
+    for (int r = 0; r < RUNS; r++) {
+        remove_db(path);
+        store_t *s = open_store(path, NCH, 0);
+        if (!s)
+            return 1;
+        double t0 = now();
+        wall[r] = write_frames(s, v, n_v, n, T_START, wall_cadence, &commits);
+        store_close(s, true); /* the last checkpoint: every WAL frame reaches the file */
+        total[r] = now() - t0;
+        if (wall[r] < 0) {
+            fprintf(stderr, "bench_store: write failed\n");
+            return 1;
+        }
+    }
+    double samples = (double)n * NCH, w_med = median(wall, RUNS), t_med = median(total, RUNS);
+    if (wall_cadence)
+        printf(
+            "  writer cadence (a commit per %.0f ms of wall time, as daemon/writer.c), %.0f s of "
+            "data, %ld commits:\n",
+            1e3 * WRITER_COMMIT_S, n / RATE, commits);
+    else
+        printf("  real-time cadence (a commit per %d frames = %.0f ms of data), %.0f s of data, "
+               "%ld commits:\n",
+               COMMIT_N, 1e3 * COMMIT_N / RATE, n / RATE, commits);
+    printf("    %6.2f M samples/s incl. the final checkpoint at close (median of %d: %.1f / %.1f / "
+           "%.1f ms)%s\n",
+           samples / t_med / 1e6, RUNS, 1e3 * total[0], 1e3 * total[1], 1e3 * total[2],
+           wall_cadence ? "; target >= 10 M/s" : "");
+    printf("    %6.2f M samples/s appends and commits only (median %.1f ms)\n",
+           samples / w_med / 1e6, 1e3 * w_med);
+    if (!wall_cadence)
+        printf(
+            "    %.0f us per %d ms of data: the writer is busy %.2f %% of the time at real time\n",
+            1e6 * t_med / commits, (int)(1e3 * COMMIT_N / RATE), 100 * t_med / (n / RATE));
+    return 0;
 }
 
 /* The single value of sql (?1 bound to c when c >= 0) over the file, per sample. */
@@ -185,33 +246,14 @@ static int bench_throughput(void)
         return 1;
     for (long i = 0; i < n; i++)
         signal_harmonic(i / RATE, v + i * NCH);
+    printf("writer: %d channels x %.0f Hz; fresh file per run, closed cleanly\n", NCH, RATE);
     char path[256];
-    temp_path(path, sizeof path, "rate");
-    double wall[RUNS], total[RUNS];
-    for (int r = 0; r < RUNS; r++) {
-        remove_db(path);
-        store_t *s = open_store(path, NCH, 0);
-        if (!s)
-            return 1;
-        double t0 = now();
-        wall[r] = write_frames(s, v, n, T_START);
-        store_close(s, true); /* the last checkpoint: every WAL frame reaches the file */
-        total[r] = now() - t0;
-        if (wall[r] < 0) {
-            fprintf(stderr, "bench_store: write failed\n");
-            return 1;
-        }
-    }
-    double samples = (double)n * NCH, w_med = median(wall, RUNS), t_med = median(total, RUNS);
-    printf("writer: %d channels x %.0f Hz x %d s simulated, commit every %d ms simulated\n", NCH,
-           RATE, SIM_S, COMMIT_N);
-    printf("  sustained %6.2f M samples/s incl. the final checkpoint at close (median of %d: "
-           "%.1f / %.1f / %.1f ms; target >= 10 M/s)\n",
-           samples / t_med / 1e6, RUNS, 1e3 * total[0], 1e3 * total[1], 1e3 * total[2]);
-    printf("            %6.2f M samples/s appends and commits only (median %.1f ms)\n",
-           samples / w_med / 1e6, 1e3 * w_med);
-    printf("  = %.0f x real time for the daemon's %d channels at %.0f Hz\n", SIM_S / t_med, NCH,
-           RATE);
+    if (throughput(v, n, (long)(LONG_S * RATE), true, path, sizeof path))
+        return 1;
+    remove_db(path);
+    if (throughput(v, n, n, false, path, sizeof path))
+        return 1;
+    double samples = (double)n * NCH;
     printf("bytes per sample on disk (file after clean close / samples; target <= 4, stretch "
            "<= 2):\n");
     print_size("harmonic signals", path, samples);
@@ -227,7 +269,8 @@ static int bench_throughput(void)
     temp_path(path, sizeof path, "walk");
     remove_db(path);
     store_t *s = open_store(path, NCH, 0);
-    if (!s || write_frames(s, v, n, T_START) < 0)
+    long commits;
+    if (!s || write_frames(s, v, n, n, T_START, false, &commits) < 0)
         return 1;
     store_close(s, true);
     /* entropy of a Gaussian step in float32 ulps: log2(sigma/ulp * sqrt(2 pi e)) bits */

@@ -1,8 +1,9 @@
 #!/bin/sh
 # Daemon benchmarks (figures, never pass/fail): HTTP throughput and latency of
 # GET /api/v1/status with wrk while the engine runs in real time, the
-# engine's jitter during that load, the RSS after an hour of simulated time,
-# and a 1000-point history query. Usage: bench/daemon.sh [build/torsiond]
+# engine's jitter during that load, the storage writer fed by the engine at
+# speed factor 1000, the RSS after an hour of simulated time, and a 1000-point
+# history query. Usage: bench/daemon.sh [build/torsiond]
 set -eu
 D=${1:-build/torsiond}
 command -v wrk >/dev/null || { echo "bench/daemon.sh: wrk is not installed (apt-get install wrk)"; exit 1; }
@@ -24,26 +25,40 @@ start() {
 field() { python3 -c "import json,sys; d=json.load(sys.stdin); print($1)"; }
 
 start --speed 1
+# the engine's timing figures cover the last 10-20 s: let the start-up window roll over first
+sleep 9.5
 echo "== HTTP: wrk -t2 -c32 -d10s $base/api/v1/status, engine at real time"
 curl -s "$base/api/v1/status" | field "d['engine']['overruns']" >"$tmp/ov0"
 wrk -t2 -c32 -d10s --latency "$base/api/v1/status" | grep -E "Requests/sec|Latency|99%|50%"
 curl -s "$base/api/v1/status" >"$tmp/st"
-echo "engine during the load: jitter p50 $(field "d['engine']['jitter_p50_us']" <"$tmp/st") us, p99 $(field "d['engine']['jitter_p99_us']" <"$tmp/st") us, max $(field "d['engine']['jitter_max_us']" <"$tmp/st") us; overruns $(cat "$tmp/ov0") -> $(field "d['engine']['overruns']" <"$tmp/st")"
+echo "engine during the load (last $(field "'%.1f' % d['engine']['window_s']" <"$tmp/st") s, spin $(field "d['engine']['spin_us']" <"$tmp/st") us, cpu $(field "d['engine']['cpu']" <"$tmp/st")): jitter p50 $(field "d['engine']['jitter_p50_us']" <"$tmp/st") us, p99 $(field "d['engine']['jitter_p99_us']" <"$tmp/st") us, max $(field "'%.0f' % d['engine']['jitter_max_us']" <"$tmp/st") us; overruns $(cat "$tmp/ov0") -> $(field "d['engine']['overruns']" <"$tmp/st")"
 echo "(targets: >= 20000 req/s, p99 < 5 ms, engine p99 jitter < 100 us, no overruns)"
 kill "$pid"; wait "$pid" 2>/dev/null || true
 rm -f "$tmp"/b.db*
 
-echo "== RSS after one hour of simulated time (speed factor 100, 36 s)"
-start --speed 100
-sleep 36
-curl -s "$base/api/v1/status" | field "'plant time %.0f s' % d['plant_time_s']"
-echo "RSS $(awk '/VmRSS/ {print $2, $3}' /proc/$pid/status) (target < 64 MB)"
-now=$(date +%s)
-from=$(curl -s "$base/api/v1/status" | field "int(d['time']) - 3600")
-to=$((from + 3600))
-echo "== history: 1000 points over the last simulated hour of one channel"
-for i in 1 2 3 4 5; do
-    curl -s -o /dev/null -w '%{time_total}\n' "$base/api/v1/history?channels=shaft_out_torque_Nm&from=$from&to=$to&points=1000"
-done | sort -n | sed -n 3p | awk '{printf "median of 5: %.1f ms (target < 20 ms over 24 h)\n", 1000 * $1}'
-echo "database $(du -h "$tmp/b.db" | cut -f1) for $(curl -s "$base/api/v1/status" | field "d['storage']['samples']") frames of 11 channels"
+echo "== storage writer fed by the engine at speed factor 1000, then 24 h of simulated time"
+start --speed 1000
+s0=$(curl -s "$base/api/v1/status" | field "d['storage']['samples']")
+lag=0
+for _ in 1 2 3 4 5 6 7 8 9 10; do
+    sleep 1
+    l=$(curl -s "$base/api/v1/status" | field "d['storage']['lag_frames']")
+    [ "$l" -gt "$lag" ] && lag=$l
+done
+curl -s "$base/api/v1/status" >"$tmp/st"
+echo "stored $(field "'%.2f' % ((d['storage']['samples'] - $s0) / 10e6)" <"$tmp/st") M samples/s for 10 s; ring lag at most $lag frames (of 262144) at 1-s looks; frames dropped $(field "d['engine']['frames_dropped']" <"$tmp/st"), storage errors $(field "d['storage']['errors']" <"$tmp/st")"
+echo "(the engine is the limit here: it saturates one core at about 1000 x real time; the writer's own capacity is bench_store's figure)"
+# on to 24 h of plant time (about 90 s at the engine's pace)
+while [ "$(curl -s "$base/api/v1/status" | field "int(d['plant_time_s'] >= 86400)")" = 0 ]; do sleep 2; done
+curl -s "$base/api/v1/status" >"$tmp/st"
+echo "== after $(field "'%.1f' % (d['plant_time_s'] / 3600)" <"$tmp/st") h of simulated time at 1 kHz"
+echo "RSS $(awk '/VmRSS/ {print $2, $3}' /proc/$pid/status) (target < 64 MB after an hour)"
+to=$(field "int(d['time'])" <"$tmp/st")
+for span in 86400 3600; do
+    from=$((to - span))
+    for i in 1 2 3 4 5; do
+        curl -s -o /dev/null -w '%{time_total}\n' "$base/api/v1/history?channels=shaft_out_torque_Nm&from=$from&to=$to&points=1000"
+    done | sort -n | sed -n 3p | awk -v s="$span" '{printf "history, 1000 points of one channel over the last %5d s through HTTP: median of 5 %.1f ms (target < 20 ms over 24 h)\n", s, 1000 * $1}'
+done
+echo "database $(du -h "$tmp/b.db" | cut -f1) for $(field "d['storage']['frames']" <"$tmp/st") frames of 11 channels"
 kill "$pid"; wait "$pid" 2>/dev/null || true

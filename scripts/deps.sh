@@ -1,13 +1,14 @@
 #!/bin/sh
 # Installs the Debian packages torsiond needs to build and test, if any is missing.
 # Usage: scripts/deps.sh [build|check|docs]   (check adds what the test suite needs,
-#        docs what scripts/figures.sh needs: gnuplot and python3)
+#        docs what scripts/figures.sh needs: gnuplot and python3; check installs
+#        Chromium, a font and Node.js for the dashboard test in tests/web)
 set -eu
 
 want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev"
 case "${1:-build}" in
   build) ;;
-  check) want="$want libcmocka-dev curl sqlite3" ;;
+  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation" ;;
   docs) ;;
   *) echo "deps.sh: unknown target '$1' (build|check|docs)" >&2; exit 2 ;;
 esac
@@ -22,6 +23,11 @@ done
 case "${1:-build}" in check|docs)
   if ! command -v python3 >/dev/null 2>&1; then missing="$missing python3"; fi ;;
 esac
+# the dashboard browser test (tests/web) runs node and npm; any on PATH will do
+# (NodeSource's nodejs provides npm and conflicts with Debian's npm package)
+if [ "${1:-build}" = check ] && { ! command -v node >/dev/null 2>&1 || ! command -v npm >/dev/null 2>&1; }; then
+  missing="$missing nodejs npm"
+fi
 # scripts/figures.sh plots with gnuplot; any gnuplot on PATH will do
 if [ "${1:-build}" = docs ] && ! command -v gnuplot >/dev/null 2>&1; then
   missing="$missing gnuplot-nox"

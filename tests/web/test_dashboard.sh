@@ -1,0 +1,104 @@
+#!/bin/sh
+# End-to-end browser test of the operator dashboard: starts the real torsiond
+# (free port, temporary database, a rw and a ro token, --speed 4, the
+# dashboard from build/web) and drives the page in Debian's Chromium with
+# playwright-core (tests/web/dashboard.mjs): load without errors, live status
+# from the stream, live charts, setpoints with good, read-only and unknown
+# tokens and an out-of-range value, history, the event log, and the
+# stalled/disconnected states when the daemon stops and dies.
+#
+# Needs node + npm (playwright-core is installed from tests/web/package-lock.json
+# with `npm ci` when missing) and Chromium (CHROMIUM, default /usr/bin/chromium,
+# Debian package chromium): a missing one is a failure, not a skip.
+# Environment: TORSIOND (default build/torsiond), CHROMIUM.
+set -u
+root=$(cd "$(dirname "$0")/../.." && pwd)
+cd "$root" || exit 1
+. tests/cli/lib.sh
+D=${TORSIOND:-build/torsiond}
+CHROMIUM=${CHROMIUM:-/usr/bin/chromium}
+web=build/web
+shot=build/web-test-failure.png
+pid=""
+
+cleanup() {
+    if [ -n "$pid" ]; then
+        kill -CONT "$pid" 2>/dev/null
+        kill -TERM "$pid" 2>/dev/null
+        wait "$pid" 2>/dev/null
+    fi
+    rm -rf "$tmp"
+}
+trap cleanup EXIT
+trap 'exit 1' INT TERM HUP
+rm -f "$shot"
+
+# ------------------------------------------------------------ prerequisites
+[ -x "$D" ] && ok || bad "$D is missing: run make first"
+if [ -x "$CHROMIUM" ]; then ok; else
+    bad "Chromium not found at $CHROMIUM: install the Debian package chromium (apt-get install chromium, or scripts/deps.sh check as root), or set CHROMIUM"
+fi
+# Chromium aborts on a page with text when there is no font at all
+# (the chromium package only recommends fonts-liberation)
+if [ -n "$(find /usr/share/fonts /usr/local/share/fonts -name '*.[ot]t[fc]' 2>/dev/null | head -1)" ]; then ok; else
+    bad "no fonts in /usr/share/fonts: Chromium aborts without one; install the Debian package fonts-liberation"
+fi
+if command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1; then ok; else
+    bad "node/npm missing: install the Debian packages nodejs npm (scripts/deps.sh check as root)"
+fi
+[ "$fail" -eq 0 ] || { finish; exit 1; }
+
+# the dashboard as served: (re)assembled when missing or different from web/
+stale=""
+for f in index.html app.js style.css uPlot.iife.min.js uPlot.min.css; do
+    [ -f "$web/$f" ] || stale=1
+done
+for f in index.html app.js style.css; do
+    cmp -s "web/$f" "$web/$f" || stale=1
+done
+if [ -n "$stale" ]; then
+    sh scripts/web.sh "$web" && ok || { bad "scripts/web.sh failed"; finish; exit 1; }
+fi
+
+# playwright-core, exactly the locked version
+want=$(node -p "require('./tests/web/package-lock.json').packages['node_modules/playwright-core'].version")
+have=$(node -p "require('./tests/web/node_modules/playwright-core/package.json').version" 2>/dev/null || true)
+if [ "$have" != "$want" ]; then
+    echo "test_dashboard: installing playwright-core $want (npm ci in tests/web)" >&2
+    (cd tests/web && npm ci --no-audit --no-fund >&2) && ok ||
+        { bad "npm ci failed in tests/web (is registry.npmjs.org reachable?)"; finish; exit 1; }
+fi
+
+# ------------------------------------------------------------ the daemon
+rw=$(head -c 18 /dev/urandom | base64 | tr '+/' '-_')
+ro=$(head -c 18 /dev/urandom | base64 | tr '+/' '-_')
+printf 'ops %s rw\nviewer %s ro\n' "$rw" "$ro" >"$tmp/tokens"
+chmod 600 "$tmp/tokens"
+"$D" --port 0 --db "$tmp/t.db" --token-file "$tmp/tokens" --speed 4 --static-dir "$web" 2>"$tmp/log" &
+pid=$!
+wait_ready "$tmp/log" && ok || { bad "torsiond did not become ready: $not_ready"; finish; exit 1; }
+
+# ------------------------------------------------------------ the browser
+to=""
+command -v timeout >/dev/null 2>&1 && to="timeout 90"
+( TORSIOND_PID=$pid CHROMIUM=$CHROMIUM SCREENSHOT=$root/$shot \
+    $to node tests/web/dashboard.mjs "$base" "$rw" "$ro" 2>&1; echo "$?" >"$tmp/rc" ) | tee "$tmp/out"
+rc=$(cat "$tmp/rc" 2>/dev/null || echo 1)
+# the script kills the daemon at the end (SIGKILL); reap it
+kill -CONT "$pid" 2>/dev/null
+kill -TERM "$pid" 2>/dev/null
+wait "$pid" 2>/dev/null
+pid=""
+
+n_ok=$(grep -c '^ok - ' "$tmp/out")
+n_fail=$(grep -c '^FAIL - ' "$tmp/out")
+pass=$((pass + n_ok))
+fail=$((fail + n_fail))
+grep -q '^# [0-9]* ok, [0-9]* failed' "$tmp/out" || bad "dashboard.mjs did not finish (exit $rc)"
+[ "$rc" -eq 0 ] || [ "$n_fail" -gt 0 ] || bad "dashboard.mjs exited $rc"
+if [ "$fail" -gt 0 ]; then
+    echo "-- torsiond log (last lines):"
+    tail -15 "$tmp/log"
+fi
+
+finish
