@@ -17,7 +17,7 @@
 
 #include "model/err.h"
 
-#define SCHEMA_VERSION  1
+#define SCHEMA_VERSION  2 /* 2: rollup_1s keyed channel first (1: time first) */
 #define BUSY_TIMEOUT_MS 2000
 #define JOURNAL_LIMIT   (16 * 1024 * 1024) /* WAL bytes kept after a checkpoint */
 #define VACUUM_PAGES    "1024"             /* pages freed per store_retention at most */
@@ -439,22 +439,23 @@ static const char *const writer_sql[W_N_STMT] = {
                "ON CONFLICT(key) DO UPDATE SET value = excluded.value",
     [W_DEL_RAW] = "DELETE FROM raw WHERE (t0, channel) IN (SELECT t0, channel FROM raw "
                   "WHERE t0 <= ?1 ORDER BY t0 LIMIT ?2)",
-    [W_DEL_1S] = "DELETE FROM rollup_1s WHERE (t, channel) IN (SELECT t, channel FROM rollup_1s "
-                 "WHERE t <= ?1 ORDER BY t LIMIT ?2)",
+    [W_DEL_1S] = "DELETE FROM rollup_1s WHERE channel = ?3 AND t IN (SELECT t FROM rollup_1s "
+                 "WHERE channel = ?3 AND t <= ?1 ORDER BY t LIMIT ?2)",
     [W_DEL_1M] = "DELETE FROM rollup_1m WHERE channel = ?3 AND t IN (SELECT t FROM rollup_1m "
                  "WHERE channel = ?3 AND t <= ?1 ORDER BY t LIMIT ?2)",
 };
 
-/* raw and rollup_1s are keyed time first, so each commit touches the few
- * pages at the end of their b-trees rather than one per channel;
- * rollup_1m (written once a minute) is keyed channel first for long reads. */
+/* raw is keyed time first, so each commit touches the few pages at the end
+ * of its b-tree rather than one per channel; the rollups are keyed channel
+ * first, so a one-channel read touches only that channel's rows (a 1 h read
+ * of rollup_1s: 3600 rows, not 11 x 3600). */
 static const char *const schema_sql =
     "CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT);"
     "CREATE TABLE channels(id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE, unit TEXT NOT NULL);"
     "CREATE TABLE raw(channel INTEGER NOT NULL, t0 INTEGER NOT NULL, n INTEGER NOT NULL,"
     " off REAL NOT NULL, data BLOB NOT NULL, PRIMARY KEY(t0, channel)) WITHOUT ROWID;"
     "CREATE TABLE rollup_1s(channel INTEGER NOT NULL, t INTEGER NOT NULL, count INTEGER NOT NULL,"
-    " min REAL, max REAL, sum REAL, sumsq REAL, PRIMARY KEY(t, channel)) WITHOUT ROWID;"
+    " min REAL, max REAL, sum REAL, sumsq REAL, PRIMARY KEY(channel, t)) WITHOUT ROWID;"
     "CREATE TABLE rollup_1m(channel INTEGER NOT NULL, t INTEGER NOT NULL, count INTEGER NOT NULL,"
     " min REAL, max REAL, sum REAL, sumsq REAL, PRIMARY KEY(channel, t)) WITHOUT ROWID;"
     "CREATE TABLE audit(id INTEGER PRIMARY KEY, t REAL NOT NULL, client TEXT, token TEXT,"
@@ -764,11 +765,11 @@ int store_retention(store_t *s, double now_unix, int max_rows)
         double last_start = now_unix - s->retention[k] - width[k];
         sqlite3_stmt *st = s->st[del[k]];
         int budget = max_rows;
-        for (int c = 0; c < (k == 2 ? s->nch : 1) && budget > 0; c++) {
-            int groups = k == 2 ? s->nch - c : 1; /* rollup_1m: a fair share per channel */
+        for (int c = 0; c < (k > 0 ? s->nch : 1) && budget > 0; c++) {
+            int groups = k > 0 ? s->nch - c : 1; /* rollups: a fair share per channel */
             sqlite3_bind_double(st, 1, last_start);
             sqlite3_bind_int(st, 2, (budget + groups - 1) / groups);
-            if (k == 2)
+            if (k > 0)
                 sqlite3_bind_int(st, 3, c);
             rc = step_done(st);
             if (rc != SQLITE_OK)
@@ -802,7 +803,8 @@ static void bind_text_or_null(sqlite3_stmt *st, int i, const char *v)
 
 /* One row of a log table: time, then n text columns (NULL-safe); the
  * column `required` must not be NULL. */
-static int insert_row(store_t *s, int which, double t, int n, const char *const *texts, int required)
+static int insert_row(store_t *s, int which, double t, int n, const char *const *texts,
+                      int required)
 {
     if (!s || !texts[required] || !isfinite(t))
         return TD_EINVAL;
@@ -972,7 +974,31 @@ static int fill_schema(store_t *s, const store_config_t *cfg, char *why, size_t 
     return rc == SQLITE_OK ? 0 : sql_fail(s->db, rc, "schema: meta", why, why_len);
 }
 
-/* An existing file: same schema version, rate and channel names in order. */
+/* Schema 1 to 2, inside store_open's transaction (all or nothing): rollup_1s
+ * rebuilt with its key channel first (the rows are kept as they are). */
+static int upgrade_v1(store_t *s, char *why, size_t why_len)
+{
+    static const char sql[] =
+        "CREATE TABLE rollup_1s_v2(channel INTEGER NOT NULL, t INTEGER NOT NULL,"
+        " count INTEGER NOT NULL, min REAL, max REAL, sum REAL, sumsq REAL,"
+        " PRIMARY KEY(channel, t)) WITHOUT ROWID;"
+        "INSERT INTO rollup_1s_v2 SELECT channel, t, count, min, max, sum, sumsq FROM rollup_1s;"
+        "DROP TABLE rollup_1s;"
+        "ALTER TABLE rollup_1s_v2 RENAME TO rollup_1s;"
+        "UPDATE meta SET value = '2' WHERE key = 'schema_version';";
+    char *msg = NULL;
+    int rc = sqlite3_exec(s->db, sql, NULL, NULL, &msg);
+    if (rc != SQLITE_OK) {
+        td_why(why, why_len, "schema_version: upgrading the file from 1 to 2: %s",
+               msg ? msg : sqlite3_errstr(rc));
+        sqlite3_free(msg);
+        return td_from_sqlite(rc) ? td_from_sqlite(rc) : TD_EIO;
+    }
+    return 0;
+}
+
+/* An existing file: a schema version this build reads (1 is upgraded), rate
+ * and channel names in order. */
 static int check_schema(store_t *s, const store_config_t *cfg, bool *crashed, char *why,
                         size_t why_len)
 {
@@ -980,9 +1006,11 @@ static int check_schema(store_t *s, const store_config_t *cfg, bool *crashed, ch
     int rc = meta_get(s->db, "schema_version", v, sizeof v);
     if (rc != SQLITE_OK)
         return sql_fail(s->db, rc, "meta", why, why_len);
-    if (atoi(v) != SCHEMA_VERSION) {
-        td_why(why, why_len, "schema_version: file %s has \"%s\", this build reads %d", cfg->path,
-               v, SCHEMA_VERSION);
+    if (atoi(v) == 1 && (rc = upgrade_v1(s, why, why_len)) != 0)
+        return rc;
+    else if (atoi(v) != 1 && atoi(v) != SCHEMA_VERSION) {
+        td_why(why, why_len, "schema_version: file %s has \"%s\", this build reads 1 and %d",
+               cfg->path, v, SCHEMA_VERSION);
         return TD_ENOTSUP;
     }
     rc = meta_get(s->db, "rate_hz", v, sizeof v);
@@ -1337,9 +1365,9 @@ store_reader_t *store_reader_open(const char *path, char *why, size_t why_len)
         sql_fail(r->db, rc, what, why, why_len);
         goto out_close;
     }
-    if (atoi(v) != SCHEMA_VERSION) {
-        td_why(why, why_len, "schema_version: file %s has \"%s\", this build reads %d", path, v,
-               SCHEMA_VERSION);
+    if (atoi(v) != 1 && atoi(v) != SCHEMA_VERSION) { /* the queries read both */
+        td_why(why, why_len, "schema_version: file %s has \"%s\", this build reads 1 and %d", path,
+               v, SCHEMA_VERSION);
         goto out_close;
     }
     rc = meta_get(r->db, "rate_hz", v, sizeof v);
@@ -1664,4 +1692,7 @@ char *store_audit_json(store_reader_t *r, long after_id, int max)
     return rows_json(r, R_AUDIT, after_id, max, names, 7);
 }
 
-double store_last_t(const store_t *s) { return s->last_t; }
+double store_last_t(const store_t *s)
+{
+    return s->last_t;
+}

@@ -256,7 +256,7 @@ static void test_create_reopen(void **state)
     sql_text(f->path, "SELECT value FROM meta WHERE key = 'channels'", v, sizeof v);
     assert_string_equal(v, "speed_rpm,torque_Nm,noise");
     sql_text(f->path, "SELECT value FROM meta WHERE key = 'schema_version'", v, sizeof v);
-    assert_string_equal(v, "1");
+    assert_string_equal(v, "2");
     sql_text(f->path, "SELECT value FROM meta WHERE key = 'rate_hz'", v, sizeof v);
     assert_string_equal(v, "1000");
     sql_text(f->path, "SELECT unit FROM channels WHERE name = 'torque_Nm'", v, sizeof v);
@@ -282,6 +282,60 @@ static void test_create_reopen(void **state)
     store_reader_close(r);
     store_close(NULL, true); /* accepted */
     store_reader_close(NULL);
+}
+
+/* A schema-1 file (rollup_1s keyed time first) is upgraded in place at open:
+ * same rows, key channel first, version 2; readers read it before and after. */
+static void test_upgrade_v1(void **state)
+{
+    fx_t *f = *state;
+    store_config_t cfg = config(f->path);
+    bool crashed;
+    store_t *s = open_ok(&cfg, &crashed);
+    write_range(s, 0, 5000, 250);
+    store_close(s, true);
+    long rows = sql_int(f->path, "SELECT count(*) FROM rollup_1s");
+    double sum = 0;
+    {
+        char v[64];
+        sql_text(f->path, "SELECT sum(sum) + sum(min) + sum(max) FROM rollup_1s", v, sizeof v);
+        sum = atof(v);
+    }
+    sql_exec(f->path,
+             "CREATE TABLE old(channel INTEGER NOT NULL, t INTEGER NOT NULL, count "
+             "INTEGER NOT NULL, min REAL, max REAL, sum REAL, sumsq REAL, PRIMARY KEY(t, "
+             "channel)) WITHOUT ROWID; INSERT INTO old SELECT * FROM rollup_1s; DROP TABLE "
+             "rollup_1s; ALTER TABLE old RENAME TO rollup_1s; UPDATE meta SET value = '1' "
+             "WHERE key = 'schema_version';");
+    store_reader_t *r = reader_ok(f->path); /* a reader reads schema 1 as it is */
+    store_bucket_t b[5];
+    store_tier_t tier;
+    char why[256];
+    assert_int_equal(store_history(r, names[1], T0, T0 + 5, 5, b, &tier, why, sizeof why), 0);
+    store_reader_close(r);
+    s = open_ok(&cfg, &crashed);
+    assert_false(crashed);
+    char v[256];
+    sql_text(f->path, "SELECT value FROM meta WHERE key = 'schema_version'", v, sizeof v);
+    assert_string_equal(v, "2");
+    sql_text(f->path, "SELECT sql FROM sqlite_master WHERE name = 'rollup_1s'", v, sizeof v);
+    assert_non_null(strstr(v, "PRIMARY KEY(channel, t)"));
+    assert_int_equal(sql_int(f->path, "SELECT count(*) FROM rollup_1s"), rows);
+    sql_text(f->path, "SELECT sum(sum) + sum(min) + sum(max) FROM rollup_1s", v, sizeof v);
+    assert_true(atof(v) == sum);
+    write_range(s, 5000, 6000, 250); /* and the upgraded file takes appends */
+    store_close(s, true);
+    r = reader_ok(f->path);
+    store_bucket_t b2[5];
+    assert_int_equal(store_history(r, names[1], T0, T0 + 5, 5, b2, &tier, why, sizeof why), 0);
+    for (int i = 0; i < 5; i++)
+        assert_bucket_eq(&b2[i], &b[i]);
+    store_reader_close(r);
+    /* an unknown version is refused, naming it */
+    sql_exec(f->path, "UPDATE meta SET value = '7' WHERE key = 'schema_version'");
+    assert_null(store_open(&cfg, &crashed, why, sizeof why));
+    assert_non_null(strstr(why, "schema_version: file"));
+    assert_non_null(strstr(why, "has \"7\""));
 }
 
 /* The child opens, writes 1.6 s, commits, writes more without committing
@@ -1054,6 +1108,7 @@ int main(void)
 #define T(fn) cmocka_unit_test_setup_teardown(fn, setup, teardown)
     const struct CMUnitTest tests[] = {
         T(test_create_reopen),
+        T(test_upgrade_v1),
         T(test_crash_detection),
         T(test_roundtrip_exact),
         T(test_gap_and_nan),
