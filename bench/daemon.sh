@@ -38,7 +38,7 @@ rm -f "$tmp"/b.db*
 
 echo "== storage writer fed by the engine at speed factor 1000, then 24 h of simulated time"
 start --speed 1000
-s0=$(curl -s "$base/api/v1/status" | field "d['storage']['samples']")
+curl -s "$base/api/v1/status" | field "'%d %.6f' % (d['storage']['samples'], d['uptime_s'])" >"$tmp/s0"
 lag=0
 for _ in 1 2 3 4 5 6 7 8 9 10; do
     sleep 1
@@ -46,7 +46,8 @@ for _ in 1 2 3 4 5 6 7 8 9 10; do
     [ "$l" -gt "$lag" ] && lag=$l
 done
 curl -s "$base/api/v1/status" >"$tmp/st"
-echo "stored $(field "'%.2f' % ((d['storage']['samples'] - $s0) / 10e6)" <"$tmp/st") M samples/s for 10 s; ring lag at most $lag frames (of 262144) at 1-s looks; frames dropped $(field "d['engine']['frames_dropped']" <"$tmp/st"), storage errors $(field "d['storage']['errors']" <"$tmp/st")"
+read -r s0 u0 <"$tmp/s0"
+echo "stored $(field "'%.2f M samples/s over %.1f s' % ((d['storage']['samples'] - $s0) / (d['uptime_s'] - $u0) / 1e6, d['uptime_s'] - $u0)" <"$tmp/st"); ring lag at most $lag frames (of 262144) at ten looks; frames dropped $(field "d['engine']['frames_dropped']" <"$tmp/st"), storage errors $(field "d['storage']['errors']" <"$tmp/st")"
 echo "(the engine is the limit here: it saturates one core at about 1000 x real time; the writer's own capacity is bench_store's figure)"
 # on to 24 h of plant time (about 90 s at the engine's pace)
 while [ "$(curl -s "$base/api/v1/status" | field "int(d['plant_time_s'] >= 86400)")" = 0 ]; do sleep 2; done
