@@ -19,13 +19,20 @@ typedef struct {
     _Atomic unsigned long dropped;
 } ring_t;
 
-/* cap is rounded up to a power of two; returns 0 or -1 (no memory). */
+/* cap is rounded up to a power of two; returns 0 or -1 (no memory). The
+ * buffer is written once here, so the producer (the engine thread) never
+ * takes a page fault on first touch: in a VM one can cost more than a period. */
 static inline int ring_init(ring_t *r, size_t cap)
 {
     size_t c = 1;
     while (c < cap)
         c <<= 1;
     r->buf = calloc(c, sizeof *r->buf);
+    /* volatile: a compiler may fold malloc + memset into calloc, whose pages
+     * are mapped lazily */
+    volatile unsigned char *p = (volatile unsigned char *)r->buf;
+    for (size_t i = 0; p && i < c * sizeof *r->buf; i += 4096)
+        p[i] = 0;
     r->cap = c;
     atomic_init(&r->head, 0);
     atomic_init(&r->tail, 0);
