@@ -213,6 +213,7 @@ static char *build_status(backend_t *b)
         cJSON_AddNullToObject(e, "cpu");
     cJSON_AddNumberToObject(e, "frames", (double)s.frames);
     cJSON_AddNumberToObject(e, "frames_dropped", (double)s.dropped);
+    cJSON_AddNumberToObject(e, "storage_held_s", s.held_s);
     cJSON_AddNumberToObject(e, "startups", (double)s.startups);
     cJSON *st = cJSON_AddObjectToObject(o, "storage");
     cJSON_AddNumberToObject(st, "frames", (double)ws.frames);

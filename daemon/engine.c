@@ -44,10 +44,12 @@ struct engine {
     setpoints_t sp;
     uint64_t sp_version;
     double c_cmd;
-    double epoch;       /* Unix time of plant time 0 (daemon start) */
-    double plant_clock; /* plant seconds since the daemon started */
-    double run_start;   /* plant_clock at the current start-up */
-    double step_acc;    /* fractional control periods owed */
+    double epoch;          /* Unix time of plant time 0 (daemon start) */
+    double plant_clock;    /* plant seconds since the daemon started */
+    double run_start;      /* plant_clock at the current start-up */
+    double step_acc;       /* fractional control periods owed */
+    _Atomic double held_s; /* plant time not run because the ring was nearly full (read
+                            * directly: no frame is published while it grows) */
     unsigned long startups;
     bool was_fallback;
     /* 1 s windows of the shaft torques */
@@ -441,6 +443,17 @@ static void *engine_main(void *arg)
         /* plant time owed this period */
         e->step_acc += e->sp.speed_factor;
         while (e->step_acc >= 1.0 - 1e-12) {
+            /* faster than real time the storage sets the pace: with the ring
+             * 3/4 full the plant waits rather than a frame being dropped */
+            if (e->sp.speed_factor > 1 && ring_used(&e->ring) > e->ring.cap - e->ring.cap / 4) {
+                double owed = floor(e->step_acc + 1e-12);
+                atomic_store_explicit(&e->held_s,
+                                      atomic_load_explicit(&e->held_s, memory_order_relaxed) +
+                                          owed * e->cfg.period_s,
+                                      memory_order_relaxed);
+                e->step_acc -= owed;
+                break;
+            }
             control_period(e);
             e->step_acc -= 1.0;
         }
@@ -547,6 +560,8 @@ void engine_snapshot(engine_t *e, engine_snapshot_t *s)
     pthread_mutex_lock(&e->latest_mu);
     *s = e->latest;
     pthread_mutex_unlock(&e->latest_mu);
+    s->held_s = atomic_load_explicit(&e->held_s, memory_order_relaxed);
+    s->dropped = atomic_load(&e->ring.dropped);
     if (!s->running) { /* before the first period */
         s->sp = e->sp;
         s->sp_version = e->sp_version;

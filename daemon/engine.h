@@ -73,6 +73,7 @@ typedef struct {
     double pp_in, rms_in, pp_out, rms_out; /* last complete plant second, / M_n */
     engine_timing_t timing;
     unsigned long frames, dropped;
+    double held_s; /* plant s not run at speed > 1 while the storage ring was 3/4 full */
     unsigned long startups;
     bool running;  /* the first step has been taken */
     bool realtime; /* the engine thread got SCHED_FIFO */

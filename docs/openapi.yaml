@@ -619,6 +619,7 @@ components:
             cpu: {type: integer, nullable: true, description: the CPU the engine thread is pinned to}
             frames: {type: number}
             frames_dropped: {type: number}
+            storage_held_s: {type: number, description: plant seconds held back at speed > 1 while the storage ring was 3/4 full}
             startups: {type: number}
         storage:
           type: object

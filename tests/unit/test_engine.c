@@ -42,7 +42,8 @@ static engine_t *make_with(plant_t *p, engine_config_t c)
     c.plant = p;
     c.initial = defaults();
     c.period_s = 1e-3;
-    c.ring_frames = 1 << 16;
+    if (!c.ring_frames)
+        c.ring_frames = 1 << 16;
     sim_config_default(&c.sim);
     char why[256] = "";
     engine_t *e = engine_create(&c, why, sizeof why);
@@ -155,6 +156,38 @@ static void test_timing_window(void **state)
     engine_destroy(e);
 }
 
+/* Faster than real time a full ring holds the plant back (no frame lost);
+ * at real time the engine never waits, and a full ring drops frames. */
+static void test_storage_backpressure(void **state)
+{
+    (void)state;
+    plant_t p;
+    engine_t *e = make_with(&p, (engine_config_t){.ring_frames = 1024}); /* speed 10, no reader */
+    assert_int_equal(engine_start(e), 0);
+    sleep_s(0.5);
+    engine_snapshot_t s;
+    engine_snapshot(e, &s);
+    engine_stop(e);
+    assert_int_equal(s.dropped, 0);
+    if (!(s.frames >= 768 && s.frames <= 1024))
+        fail_msg("frames %lu, held %g s", s.frames, s.held_s);
+    assert_true(s.held_s > 1.0); /* about 5 s of plant time owed, 0.77 s run */
+    engine_destroy(e);
+
+    engine_config_t c = {.ring_frames = 1024};
+    e = make_with(&p, c);
+    engine_cmd_t cmd = {.kind = ENGINE_CMD_SETPOINTS, .sp = defaults()};
+    cmd.sp.speed_factor = 1;
+    assert_int_equal(engine_start(e), 0);
+    assert_int_equal(engine_submit(e, &cmd), 0);
+    sleep_s(1.3);
+    engine_snapshot(e, &s);
+    engine_stop(e);
+    assert_true(s.dropped > 0);
+    assert_true(s.held_s < 1.0); /* only what speed 10 held before the command */
+    engine_destroy(e);
+}
+
 static void test_check_setpoints(void **state)
 {
     (void)state;
@@ -179,9 +212,8 @@ static void test_check_setpoints(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_runs_paced),
-        cmocka_unit_test(test_commands),
-        cmocka_unit_test(test_timing_window),
+        cmocka_unit_test(test_runs_paced),      cmocka_unit_test(test_commands),
+        cmocka_unit_test(test_timing_window),   cmocka_unit_test(test_storage_backpressure),
         cmocka_unit_test(test_check_setpoints),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
