@@ -2,8 +2,9 @@
 # Daemon benchmarks (figures, never pass/fail): HTTP throughput and latency of
 # GET /api/v1/status with wrk while the engine runs in real time, the
 # engine's jitter during that load, the storage writer fed by the engine at
-# speed factor 1000, the RSS after an hour of simulated time, and a 1000-point
-# history query. Usage: bench/daemon.sh [build/torsiond]
+# speed factor 1000 on to 24 h of simulated time, the RSS then, and 1000-point
+# history queries. Needs about 2 GB free in $TMPDIR (24 h of 1 kHz data) and
+# takes about 3 minutes. Usage: bench/daemon.sh [build/torsiond]
 set -eu
 D=${1:-build/torsiond}
 command -v wrk >/dev/null || { echo "bench/daemon.sh: wrk is not installed (apt-get install wrk)"; exit 1; }
@@ -47,7 +48,7 @@ for _ in 1 2 3 4 5 6 7 8 9 10; do
 done
 curl -s "$base/api/v1/status" >"$tmp/st"
 read -r s0 u0 <"$tmp/s0"
-echo "stored $(field "'%.2f M samples/s over %.1f s' % ((d['storage']['samples'] - $s0) / (d['uptime_s'] - $u0) / 1e6, d['uptime_s'] - $u0)" <"$tmp/st"); ring lag at most $lag frames (of 262144) at ten looks; frames dropped $(field "d['engine']['frames_dropped']" <"$tmp/st"), storage errors $(field "d['storage']['errors']" <"$tmp/st")"
+echo "stored $(field "'%.2f M samples/s over %.1f s' % ((d['storage']['samples'] - $s0) / (d['uptime_s'] - $u0) / 1e6, d['uptime_s'] - $u0)" <"$tmp/st"); ring lag at most $lag frames (of 262144) at ten looks; frames dropped $(field "d['engine']['frames_dropped']" <"$tmp/st"), plant time held back for storage $(field "'%.1f s' % d['engine']['storage_held_s']" <"$tmp/st"), storage errors $(field "d['storage']['errors']" <"$tmp/st")"
 echo "(the engine is the limit here: it saturates one core at about 1000 x real time; the writer's own capacity is bench_store's figure)"
 # on to 24 h of plant time (about 90 s at the engine's pace)
 while [ "$(curl -s "$base/api/v1/status" | field "int(d['plant_time_s'] >= 86400)")" = 0 ]; do sleep 2; done
@@ -61,5 +62,7 @@ for span in 86400 3600; do
         curl -s -o /dev/null -w '%{time_total}\n' "$base/api/v1/history?channels=shaft_out_torque_Nm&from=$from&to=$to&points=1000"
     done | sort -n | sed -n 3p | awk -v s="$span" '{printf "history, 1000 points of one channel over the last %5d s through HTTP: median of 5 %.1f ms (target < 20 ms over 24 h)\n", s, 1000 * $1}'
 done
-echo "database $(du -h "$tmp/b.db" | cut -f1) for $(field "d['storage']['frames']" <"$tmp/st") frames of 11 channels"
+curl -s "$base/api/v1/status" >"$tmp/st"
+bytes=$(stat -c %s "$tmp/b.db")
+echo "database $bytes B (WAL aside) for $(field "d['storage']['frames']" <"$tmp/st") frames of 11 channels: $(field "'%.2f' % ($bytes / d['storage']['samples'])" <"$tmp/st") B/sample (target <= 4, stretch <= 2)"
 kill "$pid"; wait "$pid" 2>/dev/null || true
