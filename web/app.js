@@ -663,8 +663,12 @@ async function loadHistory() {
     const { json } = await request(historyQuery(channel));
     if (seq !== hist.seq) return;
     if (!json || !Array.isArray(json.t)) throw new ApiError(0, 'bad_response', 'unexpected history response');
-    drawHistory(json, channel);
     const n = json.t.length;
+    if (!globalThis.uPlot) { // the banner says why; the numbers are still worth a line
+      setText(status, `${channel}: ${n} buckets loaded, not drawn (uPlot did not load)`);
+      return;
+    }
+    drawHistory(json, channel);
     const width = n > 0 ? (json.to - json.from) / n : 0;
     const filled = ((json.channels[channel] || {}).count || []).filter((x) => x > 0).length;
     setText(status, `${channel}: ${n} buckets of ${width >= 1 ? fmt(width, 1) + ' s' : fmt(width * 1000, 0) + ' ms'}` +
