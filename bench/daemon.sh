@@ -4,7 +4,7 @@
 # engine's jitter during that load, the storage writer fed by the engine at
 # speed factor 1000 on to 24 h of simulated time, the RSS then, and 1000-point
 # history queries. Needs about 2 GB free in $TMPDIR (24 h of 1 kHz data) and
-# takes about 3 minutes. Usage: bench/daemon.sh [build/torsiond]
+# takes about 3 minutes. Usage: [TORSIOND_FLAGS="--spin-us 0 ..."] bench/daemon.sh [build/torsiond]
 set -eu
 D=${1:-build/torsiond}
 command -v wrk >/dev/null || { echo "bench/daemon.sh: wrk is not installed (apt-get install wrk)"; exit 1; }
@@ -13,7 +13,8 @@ pid="" base=""
 trap '[ -n "$pid" ] && kill "$pid" 2>/dev/null; rm -rf "$tmp"' EXIT
 
 start() {
-    "$D" --port 0 --db "$tmp/b.db" "$@" 2>"$tmp/log" &
+    # shellcheck disable=SC2086
+    "$D" --port 0 --db "$tmp/b.db" ${TORSIOND_FLAGS:-} "$@" 2>"$tmp/log" &
     pid=$!
     for _ in $(seq 200); do
         port=$(sed -n 's|.*listening on http://127.0.0.1:\([0-9]*\)/.*|\1|p' "$tmp/log" | head -1)
