@@ -113,11 +113,18 @@ start || { finish; exit 1; }
 req 200 GET /api/v1/status
 json "assert d['crashed_last_run'] is False"
 sleep 1
-before=$(sqlite3 "$db" "SELECT COALESCE(SUM(n),0) FROM raw WHERE channel=(SELECT id FROM channels WHERE name='motor_speed_rpm');")
+# every committed chunk (second, channel) with its sample count and 1 s rollup, as a reader sees it
+snap() { sqlite3 "$db" "SELECT r.t0, r.channel, r.n, length(r.data), COALESCE(s.count, -1) FROM raw r LEFT JOIN rollup_1s s ON s.channel = r.channel AND s.t = r.t0 ORDER BY r.t0, r.channel;"; }
+snap >"$tmp/before"
 kill -9 "$pid"; wait "$pid" 2>/dev/null
 [ "$(sqlite3 "$db" 'PRAGMA integrity_check;')" = ok ] && ok || bad "integrity_check after kill -9"
-after=$(sqlite3 "$db" "SELECT COALESCE(SUM(n),0) FROM raw WHERE channel=(SELECT id FROM channels WHERE name='motor_speed_rpm');")
-[ "$after" -ge "$before" ] && [ "$before" -gt 0 ] && ok || bad "samples before kill: $before, after: $after"
+snap >"$tmp/after"
+# each chunk committed before the kill is still there, with at least its samples; complete
+# seconds (those with a rollup) unchanged
+awk -F'|' 'NR == FNR { n[$1 "|" $2] = $3; full[$1 "|" $2] = ($5 >= 0) ? $0 : ""; total++; next }
+     { k = $1 "|" $2; if (k in n) { seen++; if ($3 < n[k] || (full[k] != "" && full[k] != $0)) bad++ } }
+     END { exit !(seen == total && seen > 0 && !bad) }' "$tmp/before" "$tmp/after" && ok ||
+    bad "chunks before kill: $(wc -l <"$tmp/before"), after: $(wc -l <"$tmp/after")"
 start || { finish; exit 1; }
 req 200 GET /api/v1/status
 json "assert d['crashed_last_run'] is True"
