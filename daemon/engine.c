@@ -246,8 +246,8 @@ static double hist_pct(const unsigned *a, const unsigned *b, unsigned long n, do
 }
 
 /* Accounts one period to the current window; rolls the windows over every
- * window_s and publishes the figures once a second. */
-static void account(engine_t *e, double late_us, double cmp_us, bool overrun, double now,
+ * window_s and publishes the figures once a second (then returns true). */
+static bool account(engine_t *e, double late_us, double cmp_us, bool overrun, double now,
                     double *last_stats)
 {
     const double window = e->cfg.window_s > 0 ? e->cfg.window_s : ENGINE_WINDOW_S;
@@ -265,7 +265,7 @@ static void account(engine_t *e, double late_us, double cmp_us, bool overrun, do
     w->overruns += overrun;
     e->lat_max_total = fmax(e->lat_max_total, late_us);
     if (now - *last_stats < 1.0)
-        return;
+        return false;
     *last_stats = now;
     const timing_window_t *p = &e->win[e->cur ^ 1];
     unsigned long n = w->n + p->n;
@@ -280,6 +280,7 @@ static void account(engine_t *e, double late_us, double cmp_us, bool overrun, do
     t->window_overruns = w->overruns + p->overruns;
     t->periods = e->periods;
     t->overruns = e->overruns;
+    return true;
 }
 
 static void publish(engine_t *e, const frame_t *f)
@@ -302,7 +303,6 @@ static void publish(engine_t *e, const frame_t *f)
     s->timing.periods = e->periods;
     s->timing.overruns = e->overruns;
     s->frames = e->frames;
-    s->dropped = atomic_load(&e->ring.dropped);
     s->startups = e->startups;
     s->running = true;
     s->realtime = e->realtime;
@@ -467,9 +467,7 @@ static void *engine_main(void *arg)
             if (mono_s(&done) - mono_s(&next) > 10 * period) /* far behind: resynchronise */
                 next = done;
         }
-        double prev_stats = last_stats;
-        account(e, late_us, cmp_us, overrun, mono_s(&done), &last_stats);
-        if (last_stats != prev_stats) {
+        if (account(e, late_us, cmp_us, overrun, mono_s(&done), &last_stats)) {
             if (e->overruns > e->overruns_reported &&
                 ++e->overrun_quiet >= 60) { /* once a minute */
                 e->overrun_quiet = 0;
