@@ -304,6 +304,7 @@ for (const id of [
   'tile-in', 'in-pp', 'in-rms', 'in-level', 'in-hint', 'tile-out', 'out-pp', 'out-rms', 'out-level', 'out-hint',
   'damp-mode', 'damp-cmd', 'damp-act', 'ctl-state', 'ctl-reason', 'ctl-fallbacks', 'alarms', 'alarm-count',
   'jit-p50', 'jit-p99', 'jit-max', 'cmp-p50', 'cmp-max', 'overruns', 'periods', 'dropped', 'speed', 'startups',
+  'jit-window', 'win-overruns', 'held',
   'st-samples', 'st-commits', 'st-commit-ms', 'st-lag', 'st-errors', 'st-bytes',
 ]) el[id] = $(id);
 
@@ -386,8 +387,11 @@ function renderStatus(s) {
   setText(el['jit-max'], fmt(e.jitter_max_us, 1));
   setText(el['cmp-p50'], fmt(e.compute_p50_us, 1));
   setText(el['cmp-max'], fmt(e.compute_max_us, 1));
+  setText(el['jit-window'], fmt(e.window_s, 0));
+  setText(el['win-overruns'], fmt(e.window_overruns, 0));
+  setLevel(el['win-overruns'], e.window_overruns > 0 ? 'warn' : 'none'); // the totals only grow
   setText(el.overruns, fmt(e.overruns, 0));
-  setLevel(el.overruns, e.overruns > 0 ? 'warn' : 'none');
+  setText(el.held, fmt(e.storage_held_s, 1));
   setText(el.periods, fmt(e.periods, 0));
   setText(el.dropped, fmt(e.frames_dropped, 0));
   setLevel(el.dropped, e.frames_dropped > 0 ? 'bad' : 'none');

@@ -174,7 +174,7 @@ async function main() {
   check('plant time advances over 2 s', s1.plant !== s2.plant, `"${s1.plant}" -> "${s2.plant}"`);
   check('uptime advances over 2 s', DURATION.test(s2.uptime) && s1.uptime !== s2.uptime, `"${s1.uptime}" -> "${s2.uptime}"`);
   check('stored samples count grows', NUM.test(s2.samples) && s1.samples !== s2.samples, `"${s1.samples}" -> "${s2.samples}"`);
-  for (const id of ['motor-rpm', 'tool-rpm', 'motor-torque', 'in-pp', 'out-rms', 'jit-p50', 'periods']) {
+  for (const id of ['motor-rpm', 'tool-rpm', 'motor-torque', 'in-pp', 'out-rms', 'jit-p50', 'periods', 'jit-window', 'win-overruns', 'held']) {
     const v = await text('#' + id);
     check(`#${id} shows a number`, NUM.test(v), `"${v}"`);
   }
