@@ -30,10 +30,10 @@ start --speed 1
 # the engine's timing figures cover the last 10-20 s: let the start-up window roll over first
 sleep 9.5
 echo "== HTTP: wrk -t2 -c32 -d10s $base/api/v1/status, engine at real time"
-curl -s "$base/api/v1/status" | field "d['engine']['overruns']" >"$tmp/ov0"
+curl -s "$base/api/v1/status" | field "'%d %d' % (d['engine']['overruns'], d['engine']['overruns_late'])" >"$tmp/ov0"
 wrk -t2 -c32 -d10s --latency "$base/api/v1/status" | grep -E "Requests/sec|Latency|99%|50%"
 curl -s "$base/api/v1/status" >"$tmp/st"
-echo "engine during the load (last $(field "'%.1f' % d['engine']['window_s']" <"$tmp/st") s, spin $(field "d['engine']['spin_us']" <"$tmp/st") us, cpu $(field "d['engine']['cpu']" <"$tmp/st")): jitter p50 $(field "d['engine']['jitter_p50_us']" <"$tmp/st") us, p99 $(field "d['engine']['jitter_p99_us']" <"$tmp/st") us, max $(field "'%.0f' % d['engine']['jitter_max_us']" <"$tmp/st") us; overruns $(cat "$tmp/ov0") -> $(field "d['engine']['overruns']" <"$tmp/st")"
+echo "engine during the load (last $(field "'%.1f' % d['engine']['window_s']" <"$tmp/st") s, spin $(field "d['engine']['spin_us']" <"$tmp/st") us, cpu $(field "d['engine']['cpu']" <"$tmp/st")): jitter p50 $(field "d['engine']['jitter_p50_us']" <"$tmp/st") us, p99 $(field "d['engine']['jitter_p99_us']" <"$tmp/st") us, max $(field "'%.0f' % d['engine']['jitter_max_us']" <"$tmp/st") us; overruns $(cut -d' ' -f1 "$tmp/ov0") -> $(field "d['engine']['overruns']" <"$tmp/st"), of them with the wake-up alone a period late $(cut -d' ' -f2 "$tmp/ov0") -> $(field "d['engine']['overruns_late']" <"$tmp/st")"
 echo "(targets: >= 20000 req/s, p99 < 5 ms, engine p99 jitter < 100 us, no overruns)"
 kill "$pid"; wait "$pid" 2>/dev/null || true
 rm -f "$tmp"/b.db*

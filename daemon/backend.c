@@ -206,6 +206,7 @@ static char *build_status(backend_t *b)
     cJSON_AddNumberToObject(e, "jitter_max_since_start_us", s.timing.jitter_max_total_us);
     cJSON_AddNumberToObject(e, "periods", (double)s.timing.periods);
     cJSON_AddNumberToObject(e, "overruns", (double)s.timing.overruns);
+    cJSON_AddNumberToObject(e, "overruns_late", (double)s.timing.overruns_late);
     cJSON_AddNumberToObject(e, "spin_us", s.timing.spin_us);
     if (s.timing.pinned)
         cJSON_AddNumberToObject(e, "cpu", s.timing.cpu);
@@ -546,9 +547,13 @@ static char *metrics_text(void *ctx)
       "torsiond_engine_periods_total counter\n"
       "torsiond_engine_periods_total %lu\n",
       s.timing.periods);
-    M("# HELP torsiond_engine_overruns_total Periods whose work overran the period.\n"
-      "# TYPE torsiond_engine_overruns_total counter\ntorsiond_engine_overruns_total %lu\n",
-      s.timing.overruns);
+    M("# HELP torsiond_engine_overruns_total Periods whose lateness plus work exceeded the period, "
+      "by "
+      "cause (wakeup: the wake-up alone was a period late).\n"
+      "# TYPE torsiond_engine_overruns_total counter\n"
+      "torsiond_engine_overruns_total{cause=\"wakeup\"} %lu\n"
+      "torsiond_engine_overruns_total{cause=\"work\"} %lu\n",
+      s.timing.overruns_late, s.timing.overruns - s.timing.overruns_late);
     M("# HELP torsiond_frames_dropped_total Frames dropped because the storage ring was full.\n"
       "# TYPE torsiond_frames_dropped_total counter\ntorsiond_frames_dropped_total %lu\n",
       s.dropped);

@@ -62,7 +62,7 @@ struct engine {
     int cur;
     double win_start; /* monotonic s at the start of win[cur] */
     double lat_max_total;
-    unsigned long periods, overruns, overruns_reported;
+    unsigned long periods, overruns, overruns_late, overruns_reported;
     int overrun_quiet; /* seconds since the last overrun event */
     engine_timing_t timing;
     struct timespec t_start;
@@ -280,6 +280,7 @@ static bool account(engine_t *e, double late_us, double cmp_us, bool overrun, do
     t->window_overruns = w->overruns + p->overruns;
     t->periods = e->periods;
     t->overruns = e->overruns;
+    t->overruns_late = e->overruns_late;
     return true;
 }
 
@@ -464,6 +465,7 @@ static void *engine_main(void *arg)
         bool overrun = late_us + cmp_us > period * 1e6;
         if (overrun) {
             e->overruns++;
+            e->overruns_late += late_us > period * 1e6;
             if (mono_s(&done) - mono_s(&next) > 10 * period) /* far behind: resynchronise */
                 next = done;
         }

@@ -54,9 +54,10 @@ typedef struct {
     double compute_p50_us, compute_max_us;              /* work per period */
     double window_s;                                    /* wall time the figures cover */
     double jitter_max_total_us;                         /* since start */
-    unsigned long periods, overruns;                    /* overrun: work exceeded the period */
-    unsigned long window_overruns;                      /* in the window */
-    bool pinned;                                        /* the thread is pinned to cpu */
+    unsigned long periods, overruns;                    /* overrun: lateness + work > period */
+    unsigned long overruns_late;   /* of them, those where the wake-up alone was a period late */
+    unsigned long window_overruns; /* in the window */
+    bool pinned;                   /* the thread is pinned to cpu */
     int cpu;
     double spin_us;
 } engine_timing_t;

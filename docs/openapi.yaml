@@ -615,6 +615,7 @@ components:
             jitter_max_since_start_us: {type: number}
             periods: {type: number}
             overruns: {type: number}
+            overruns_late: {type: number, description: overruns where the wake-up alone was a period late}
             spin_us: {type: number}
             cpu: {type: integer, nullable: true, description: the CPU the engine thread is pinned to}
             frames: {type: number}
