@@ -974,6 +974,17 @@ static int fill_schema(store_t *s, const store_config_t *cfg, char *why, size_t 
     return rc == SQLITE_OK ? 0 : sql_fail(s->db, rc, "schema: meta", why, why_len);
 }
 
+/* Whether this build reads schema version v (1 and SCHEMA_VERSION); if not,
+ * why names the file and the version. */
+static bool version_readable(const char *path, const char *v, char *why, size_t why_len)
+{
+    if (atoi(v) == 1 || atoi(v) == SCHEMA_VERSION)
+        return true;
+    td_why(why, why_len, "schema_version: file %s has \"%s\", this build reads 1 and %d", path, v,
+           SCHEMA_VERSION);
+    return false;
+}
+
 /* Schema 1 to 2, inside store_open's transaction (all or nothing): rollup_1s
  * rebuilt with its key channel first (the rows are kept as they are). */
 static int upgrade_v1(store_t *s, char *why, size_t why_len)
@@ -1006,13 +1017,10 @@ static int check_schema(store_t *s, const store_config_t *cfg, bool *crashed, ch
     int rc = meta_get(s->db, "schema_version", v, sizeof v);
     if (rc != SQLITE_OK)
         return sql_fail(s->db, rc, "meta", why, why_len);
+    if (!version_readable(cfg->path, v, why, why_len))
+        return TD_ENOTSUP;
     if (atoi(v) == 1 && (rc = upgrade_v1(s, why, why_len)) != 0)
         return rc;
-    else if (atoi(v) != 1 && atoi(v) != SCHEMA_VERSION) {
-        td_why(why, why_len, "schema_version: file %s has \"%s\", this build reads 1 and %d",
-               cfg->path, v, SCHEMA_VERSION);
-        return TD_ENOTSUP;
-    }
     rc = meta_get(s->db, "rate_hz", v, sizeof v);
     if (rc != SQLITE_OK)
         return sql_fail(s->db, rc, "meta", why, why_len);
@@ -1365,11 +1373,8 @@ store_reader_t *store_reader_open(const char *path, char *why, size_t why_len)
         sql_fail(r->db, rc, what, why, why_len);
         goto out_close;
     }
-    if (atoi(v) != 1 && atoi(v) != SCHEMA_VERSION) { /* the queries read both */
-        td_why(why, why_len, "schema_version: file %s has \"%s\", this build reads 1 and %d", path,
-               v, SCHEMA_VERSION);
+    if (!version_readable(path, v, why, why_len)) /* the queries read 1 and 2 alike */
         goto out_close;
-    }
     rc = meta_get(r->db, "rate_hz", v, sizeof v);
     r->rate = strtod(v, NULL);
     if (rc != SQLITE_OK || !(r->rate > 0)) {
