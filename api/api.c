@@ -35,7 +35,8 @@
 #include <microhttpd.h>
 
 #include "api/auth.h"
-#include "model/err.h"
+#include "common/buf.h"
+#include "common/err.h"
 
 #define HISTORY_MAX_POINTS     10000
 #define HISTORY_DEFAULT_POINTS 1000
@@ -177,80 +178,6 @@ static double mono_now(void)
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
-typedef struct {
-    char *p;
-    size_t len, cap;
-    bool oom;
-} sbuf_t;
-
-static void sb_putn(sbuf_t *b, const char *s, size_t n)
-{
-    if (b->oom)
-        return;
-    if (b->len + n + 1 > b->cap) {
-        size_t nc = b->cap ? b->cap : 256;
-        while (nc < b->len + n + 1)
-            nc *= 2;
-        char *np = realloc(b->p, nc);
-        if (!np) {
-            b->oom = true;
-            return;
-        }
-        b->p = np;
-        b->cap = nc;
-    }
-    memcpy(b->p + b->len, s, n);
-    b->len += n;
-    b->p[b->len] = '\0';
-}
-
-static void sb_puts(sbuf_t *b, const char *s)
-{
-    sb_putn(b, s, strlen(s));
-}
-
-static void sb_printf(sbuf_t *b, const char *fmt, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 2, 3)))
-#endif
-    ;
-static void sb_printf(sbuf_t *b, const char *fmt, ...)
-{
-    char tmp[512];
-    va_list ap;
-    va_start(ap, fmt);
-    int n = vsnprintf(tmp, sizeof tmp, fmt, ap);
-    va_end(ap);
-    if (n < 0)
-        return;
-    if ((size_t)n < sizeof tmp) {
-        sb_putn(b, tmp, (size_t)n);
-        return;
-    }
-    char *big = malloc((size_t)n + 1);
-    if (!big) {
-        b->oom = true;
-        return;
-    }
-    va_start(ap, fmt);
-    vsnprintf(big, (size_t)n + 1, fmt, ap);
-    va_end(ap);
-    sb_putn(b, big, (size_t)n);
-    free(big);
-}
-
-/* Takes the text out of b (NULL when it ran out of memory). */
-static char *sb_take(sbuf_t *b)
-{
-    if (b->oom) {
-        free(b->p);
-        return NULL;
-    }
-    if (!b->p)
-        return strdup("");
-    return b->p;
 }
 
 /* Log through syslog priority prefixes (journald reads them), at most 10
@@ -836,50 +763,50 @@ static enum MHD_Result h_readyz(req_t *r)
                          CACHE_NO_STORE);
 }
 
-static void metrics_http(api_t *a, sbuf_t *b)
+static void metrics_http(api_t *a, buf_t *b)
 {
-    sb_puts(b, "# HELP torsiond_http_requests_total HTTP responses sent, by status code.\n"
+    buf_puts(b, "# HELP torsiond_http_requests_total HTTP responses sent, by status code.\n"
                "# TYPE torsiond_http_requests_total counter\n");
     for (unsigned c = 100; c < 600; c++) {
         unsigned long n = atomic_load(&a->by_code[c]);
         if (n)
-            sb_printf(b, "torsiond_http_requests_total{code=\"%u\"} %lu\n", c, n);
+            buf_printf(b, "torsiond_http_requests_total{code=\"%u\"} %lu\n", c, n);
     }
-    sb_puts(b, "# HELP torsiond_http_streams_open Server-sent event streams open.\n"
+    buf_puts(b, "# HELP torsiond_http_streams_open Server-sent event streams open.\n"
                "# TYPE torsiond_http_streams_open gauge\n");
-    sb_printf(b, "torsiond_http_streams_open %lu\n", atomic_load(&a->streams_open));
-    sb_puts(b, "# HELP torsiond_http_request_duration_seconds Time from request headers to "
+    buf_printf(b, "torsiond_http_streams_open %lu\n", atomic_load(&a->streams_open));
+    buf_puts(b, "# HELP torsiond_http_request_duration_seconds Time from request headers to "
                "response, streams excluded.\n"
                "# TYPE torsiond_http_request_duration_seconds histogram\n");
     unsigned long cum = 0;
     for (int i = 0; i <= N_LAT; i++) {
         cum += atomic_load(&a->lat[i]);
         if (i < N_LAT)
-            sb_printf(b, "torsiond_http_request_duration_seconds_bucket{le=\"%g\"} %lu\n",
+            buf_printf(b, "torsiond_http_request_duration_seconds_bucket{le=\"%g\"} %lu\n",
                       lat_le[i], cum);
         else
-            sb_printf(b, "torsiond_http_request_duration_seconds_bucket{le=\"+Inf\"} %lu\n", cum);
+            buf_printf(b, "torsiond_http_request_duration_seconds_bucket{le=\"+Inf\"} %lu\n", cum);
     }
-    sb_printf(b, "torsiond_http_request_duration_seconds_sum %.6f\n",
+    buf_printf(b, "torsiond_http_request_duration_seconds_sum %.6f\n",
               1e-6 * (double)atomic_load(&a->lat_sum_us));
-    sb_printf(b, "torsiond_http_request_duration_seconds_count %lu\n", cum);
+    buf_printf(b, "torsiond_http_request_duration_seconds_count %lu\n", cum);
 }
 
 static enum MHD_Result h_metrics(req_t *r)
 {
     api_t *a = r->a;
-    sbuf_t b = {0};
+    buf_t b = BUF_INIT;
     if (a->be.metrics_text) {
         char *t = a->be.metrics_text(a->be.ctx);
         if (!t)
             return reply_error(r, 500, "metrics: internal error in the daemon");
-        sb_puts(&b, t);
-        if (b.len > 0 && b.p[b.len - 1] != '\n')
-            sb_puts(&b, "\n");
+        buf_puts(&b, t);
+        if (b.len > 0 && buf_str(&b)[b.len - 1] != '\n')
+            buf_puts(&b, "\n");
         free(t);
     }
     metrics_http(a, &b);
-    char *text = sb_take(&b);
+    char *text = buf_finish(&b, NULL);
     if (!text)
         return reply_error(r, 500, "metrics: out of memory");
     return send_response(r, 200, text_response(text, strlen(text)),
@@ -890,27 +817,27 @@ static enum MHD_Result h_metrics(req_t *r)
 
 /* "event: status" with the document split into data lines (SSE forbids
  * newlines in a data line), or a comment when the backend failed. */
-static void event_status(sbuf_t *b, const char *doc)
+static void event_status(buf_t *b, const char *doc)
 {
     if (!doc) {
-        sb_puts(b, ": status unavailable\n\n");
+        buf_puts(b, ": status unavailable\n\n");
         return;
     }
-    sb_puts(b, "event: status\n");
+    buf_puts(b, "event: status\n");
     const char *p = doc;
     for (;;) {
         const char *nl = strchr(p, '\n');
         size_t n = nl ? (size_t)(nl - p) : strlen(p);
         if (n > 0 && p[n - 1] == '\r')
             n--;
-        sb_puts(b, "data: ");
-        sb_putn(b, p, n);
-        sb_puts(b, "\n");
+        buf_puts(b, "data: ");
+        buf_append(b, p, n);
+        buf_puts(b, "\n");
         if (!nl || !nl[1])
             break;
         p = nl + 1;
     }
-    sb_puts(b, "\n");
+    buf_puts(b, "\n");
 }
 
 static bool stream_fill(stream_t *s, const char *text, size_t len)
@@ -995,17 +922,18 @@ static enum MHD_Result h_stream(req_t *r)
     s->a = a;
     s->conn = r->conn;
     /* the first event at once, the next ones from the ticker */
-    sbuf_t b = {0};
-    sb_puts(&b, "retry: 1000\n: torsiond status, 10 Hz\n\n");
+    buf_t b = BUF_INIT;
+    buf_puts(&b, "retry: 1000\n: torsiond status, 10 Hz\n\n");
     char *doc = a->be.status_json(a->be.ctx);
     event_status(&b, doc);
     free(doc);
-    s->buf = sb_take(&b);
+    size_t first_len = b.len;
+    s->buf = buf_finish(&b, NULL);
     if (!s->buf) {
         free(s);
         return reply_error(r, 500, "stream: out of memory");
     }
-    s->len = s->cap = b.len;
+    s->len = s->cap = first_len;
     struct MHD_Response *resp =
         MHD_create_response_from_callback(MHD_SIZE_UNKNOWN, 4096, stream_read, s, stream_free);
     if (!resp) {
@@ -1071,18 +999,19 @@ static void *ticker_main(void *arg)
         if (!a->streams)
             continue;
         pthread_mutex_unlock(&a->mu);
-        sbuf_t b = {0};
+        buf_t b = BUF_INIT;
         char *doc = a->be.status_json(a->be.ctx);
         event_status(&b, doc);
         free(doc);
         if (++tick % STREAM_HEARTBEAT_TICKS == 0)
-            sb_printf(&b, ": heartbeat %ld\n\n", (long)time(NULL));
-        char *ev = sb_take(&b);
+            buf_printf(&b, ": heartbeat %ld\n\n", (long)time(NULL));
+        size_t ev_len = b.len;
+        char *ev = buf_finish(&b, NULL);
         pthread_mutex_lock(&a->mu);
         if (ev) {
             free(a->event);
             a->event = ev;
-            a->event_len = b.len;
+            a->event_len = ev_len;
             a->event_gen++;
         }
         streams_resume(a);

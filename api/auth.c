@@ -11,7 +11,7 @@
 #include <strings.h>
 #include <sys/stat.h>
 
-#include "model/err.h"
+#include "common/err.h"
 
 typedef struct {
     char name[AUTH_NAME_MAX + 1];

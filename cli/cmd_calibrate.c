@@ -7,7 +7,7 @@
 #include "args.h"
 #include "cmds.h"
 #include "model/calibrate.h"
-#include "model/err.h"
+#include "common/err.h"
 
 static const char *calibrate_help =
     "usage: torsion calibrate [--plant FILE] [--f1 HZ] [--f2 HZ] [--f3 HZ] [--inertia KGM2]\n"

@@ -8,7 +8,7 @@
 
 #include "args.h"
 #include "cmds.h"
-#include "model/err.h"
+#include "common/err.h"
 #include "model/fem.h"
 #include "model/hybrid.h"
 #include "model/linear.h"

@@ -11,7 +11,7 @@
 #include "cmds.h"
 #include "control/optimize.h"
 #include "control/scenario.h"
-#include "model/err.h"
+#include "common/err.h"
 
 static const char *optimize_help =
     "usage: torsion optimize [--plant FILE] [--model hybrid|fem] [--scenario resonant|startup|both]\n"

@@ -11,7 +11,7 @@
 #include "args.h"
 #include "cmds.h"
 #include "control/scenario.h"
-#include "model/err.h"
+#include "common/err.h"
 
 static const char *sensitivity_help =
     "usage: torsion sensitivity [--plant FILE] [--model hybrid|fem] [--scenario resonant|startup|both]\n"

@@ -8,7 +8,7 @@
 
 #include "args.h"
 #include "cmds.h"
-#include "model/err.h"
+#include "common/err.h"
 #include "control/scenario.h"
 #include "model/sim.h"
 

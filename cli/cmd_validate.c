@@ -10,7 +10,7 @@
 #include "cmds.h"
 #include "control/optimize.h"
 #include "control/scenario.h"
-#include "model/err.h"
+#include "common/err.h"
 #include "model/hybrid.h"
 
 static const char *validate_help =

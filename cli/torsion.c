@@ -6,7 +6,7 @@
 #include <string.h>
 
 #include "cmds.h"
-#include "model/err.h"
+#include "common/err.h"
 
 static void usage(FILE *f)
 {

@@ -9,7 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "model/err.h"
+#include "common/err.h"
 
 #define CTL_PAPER_OPTIMUM_NSPM 1125.0 /* paper section 4: optimal constant c per actuator */
 #define CTL_EPS_MAX            100.0

@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#include "model/err.h"
+#include "common/err.h"
 
 #define SCAN_MAX 64
 

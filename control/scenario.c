@@ -5,7 +5,7 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "model/err.h"
+#include "common/err.h"
 
 void scenario_resonant(scenario_t *s)
 {

@@ -8,7 +8,8 @@
 #include <string.h>
 #include <time.h>
 
-#include "model/err.h"
+#include "common/buf.h"
+#include "common/err.h"
 #include "model/hybrid.h"
 #include "storage/store.h"
 
@@ -398,69 +399,64 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
             goto done;
         }
     }
+    buf_t o;
+    buf_init(&o, 0);
     if (q->csv) {
-        size_t cap = 64 + (size_t)q->points * (size_t)(24 + 80 * q->n_channels), len = 0;
-        out = malloc(cap);
-        if (!out)
-            goto done;
-        len += (size_t)snprintf(out + len, cap - len, "t");
+        buf_puts(&o, "t");
         for (int c = 0; c < q->n_channels; c++)
-            len += (size_t)snprintf(out + len, cap - len, ",%s_count,%s_min,%s_max,%s_mean,%s_rms",
-                                    q->channels[c], q->channels[c], q->channels[c], q->channels[c],
-                                    q->channels[c]);
-        len += (size_t)snprintf(out + len, cap - len, "\n");
-        for (int i = 0; i < q->points && len < cap; i++) {
-            len += (size_t)snprintf(out + len, cap - len, "%.3f", bk[i].t);
+            buf_printf(&o, ",%s_count,%s_min,%s_max,%s_mean,%s_rms", q->channels[c], q->channels[c],
+                       q->channels[c], q->channels[c], q->channels[c]);
+        buf_putc(&o, '\n');
+        for (int i = 0; i < q->points; i++) {
+            buf_printf(&o, "%.3f", bk[i].t);
             for (int c = 0; c < q->n_channels; c++) {
                 const store_bucket_t *x = &bk[(size_t)c * q->points + i];
                 if (x->count)
-                    len += (size_t)snprintf(out + len, cap - len, ",%ld,%.6g,%.6g,%.6g,%.6g",
-                                            x->count, x->min, x->max, x->mean, x->rms);
+                    buf_printf(&o, ",%ld,%.6g,%.6g,%.6g,%.6g", x->count, x->min, x->max, x->mean,
+                               x->rms);
                 else
-                    len += (size_t)snprintf(out + len, cap - len, ",0,,,,");
+                    buf_puts(&o, ",0,,,,");
             }
-            len += (size_t)snprintf(out + len, cap - len, "\n");
+            buf_putc(&o, '\n');
         }
     } else { /* written directly: cJSON costs more than the query for long responses */
-        size_t cap = 256 + (size_t)q->points * (size_t)(24 + 5 * 16 * q->n_channels), len = 0;
-        out = malloc(cap);
-        if (!out)
-            goto done;
-#define W(...) len += (size_t)snprintf(out + len, len < cap ? cap - len : 0, __VA_ARGS__)
-        W("{\"from\":%.17g,\"to\":%.17g,\"points\":%d,\"tier\":\"%s\",\"t\":[", q->from, q->to,
-          q->points, tier_name(coarsest));
+        buf_puts(&o, "{\"from\":");
+        buf_json_num(&o, q->from, 17);
+        buf_puts(&o, ",\"to\":");
+        buf_json_num(&o, q->to, 17);
+        buf_printf(&o, ",\"points\":%d,\"tier\":\"%s\",\"t\":[", q->points, tier_name(coarsest));
         for (int i = 0; i < q->points; i++)
-            W("%s%.3f", i ? "," : "", bk[i].t);
-        W("],\"channels\":{");
+            buf_printf(&o, "%s%.3f", i ? "," : "", bk[i].t);
+        buf_puts(&o, "],\"channels\":{");
         for (int c = 0; c < q->n_channels; c++) {
             const store_bucket_t *x = bk + (size_t)c * q->points;
-            W("%s\"%s\":{\"count\":[", c ? "," : "", q->channels[c]);
+            if (c)
+                buf_putc(&o, ',');
+            buf_json_str(&o, q->channels[c]);
+            buf_puts(&o, ":{\"count\":[");
             for (int i = 0; i < q->points; i++)
-                W("%s%ld", i ? "," : "", x[i].count);
+                buf_printf(&o, "%s%ld", i ? "," : "", x[i].count);
             const char *names[4] = {"min", "max", "mean", "rms"};
             for (int k = 0; k < 4; k++) {
-                W("],\"%s\":[", names[k]);
+                buf_printf(&o, "],\"%s\":[", names[k]);
                 for (int i = 0; i < q->points; i++) {
                     double v = k == 0   ? x[i].min
                                : k == 1 ? x[i].max
                                : k == 2 ? x[i].mean
                                         : x[i].rms;
-                    if (x[i].count && isfinite(v))
-                        W("%s%.7g", i ? "," : "", v);
-                    else
-                        W("%snull", i ? "," : "");
+                    if (i)
+                        buf_putc(&o, ',');
+                    buf_json_num(&o, x[i].count ? v : NAN, 7);
                 }
             }
-            W("]}");
+            buf_puts(&o, "]}");
         }
-        W("}}");
-#undef W
-        if (len >= cap) {
-            free(out);
-            out = NULL;
-            fill_err(err, 500, "internal", "history: response buffer too small");
-        }
+        buf_puts(&o, "}}");
     }
+    int berr = 0;
+    out = buf_finish(&o, &berr);
+    if (!out)
+        fill_err(err, 500, "internal", td_strerror(berr));
 done:
     free(bk);
     store_reader_close(r);
@@ -507,11 +503,9 @@ static char *metrics_text(void *ctx)
     engine_snapshot(b->engine, &s);
     writer_stats_t ws;
     writer_stats(b->writer, &ws);
-    size_t cap = 8192, len = 0;
-    char *o = malloc(cap);
-    if (!o)
-        return NULL;
-#define M(...) len += (size_t)snprintf(o + len, len < cap ? cap - len : 0, __VA_ARGS__)
+    buf_t o;
+    buf_init(&o, 0);
+#define M(...) buf_printf(&o, __VA_ARGS__)
     M("# HELP torsiond_shaft_torque_pp_ratio Peak-to-peak shaft torque over the last second, per "
       "M_n.\n"
       "# TYPE torsiond_shaft_torque_pp_ratio gauge\n"
@@ -577,11 +571,7 @@ static char *metrics_text(void *ctx)
       "# TYPE torsiond_controller_fallback gauge\ntorsiond_controller_fallback %d\n",
       s.ctl.fallback ? 1 : 0);
 #undef M
-    if (len >= cap) {
-        free(o);
-        return NULL;
-    }
-    return o;
+    return buf_finish(&o, NULL);
 }
 
 static bool ready(void *ctx)

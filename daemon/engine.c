@@ -12,7 +12,7 @@
 #include <time.h>
 
 #include "control/scenario.h"
-#include "model/err.h"
+#include "common/err.h"
 
 const char *const frame_channel_names[FRAME_N_CHANNELS] = {
 #define XX(name, unit) #name,

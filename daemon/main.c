@@ -20,9 +20,9 @@
 #include "daemon/backend.h"
 #include "daemon/config.h"
 #include "daemon/engine.h"
-#include "daemon/log.h"
+#include "common/log.h"
 #include "daemon/writer.h"
-#include "model/err.h"
+#include "common/err.h"
 #include "storage/store.h"
 
 /* With the engine pinned to cpu: 0 when this process may run there, else 2

@@ -8,7 +8,7 @@
 #include <string.h>
 #include <time.h>
 
-#include "daemon/log.h"
+#include "common/log.h"
 
 #define AUDIT_MAX 256
 

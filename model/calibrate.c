@@ -5,7 +5,7 @@
 #include <math.h>
 #include <string.h>
 
-#include "err.h"
+#include "common/err.h"
 #include "hybrid.h"
 
 /* Frequencies of modes 1..n (rigid-body mode skipped) of p, Hz. */

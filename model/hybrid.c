@@ -7,7 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "err.h"
+#include "common/err.h"
 
 #define GL_N 20 /* Gauss-Legendre points per member for the inner products */
 

@@ -8,7 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "err.h"
+#include "common/err.h"
 #include "motor.h"
 
 /* Motor flux derivatives in the frame turning at the supply frequency, where

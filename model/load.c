@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#include "err.h"
+#include "common/err.h"
 
 void load_default(load_t *l)
 {

@@ -5,7 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "err.h"
+#include "common/err.h"
 
 int modes_alloc(modes_t *m, const chain_t *c, int n)
 {

@@ -26,7 +26,7 @@
 #include <math.h>
 #include <stddef.h>
 
-#include "err.h"
+#include "common/err.h"
 
 static const double PI = 3.14159265358979323846;
 

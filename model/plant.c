@@ -13,7 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "err.h"
+#include "common/err.h"
 
 extern const char plant_reference_json[]; /* build/gen, from plants/pulverizer.json */
 

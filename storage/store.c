@@ -15,7 +15,8 @@
 #include <cjson/cJSON.h>
 #include <sqlite3.h>
 
-#include "model/err.h"
+#include "common/buf.h"
+#include "common/err.h"
 
 #define SCHEMA_VERSION  2 /* 2: rollup_1s keyed channel first (1: time first) */
 #define BUSY_TIMEOUT_MS 2000
@@ -946,17 +947,14 @@ static int fill_schema(store_t *s, const store_config_t *cfg, char *why, size_t 
     sqlite3_stmt *st = NULL;
     int rc = sqlite3_prepare_v2(s->db, "INSERT INTO channels(id, name, unit) VALUES(?1, ?2, ?3)",
                                 -1, &st, NULL);
-    char list[STORE_MAX_CHANNELS * STORE_NAME_MAX + 1];
-    size_t used = 0;
-    list[0] = 0;
+    buf_t list = BUF_INIT;
     for (int c = 0; rc == SQLITE_OK && c < cfg->n_channels; c++) {
         sqlite3_bind_int(st, 1, c);
         sqlite3_bind_text(st, 2, cfg->channels[c], -1, SQLITE_STATIC);
         sqlite3_bind_text(st, 3, cfg->units && cfg->units[c] ? cfg->units[c] : "", -1,
                           SQLITE_STATIC);
         rc = step_done(st);
-        used += (size_t)snprintf(list + used, sizeof list - used, "%s%s", c ? "," : "",
-                                 cfg->channels[c]);
+        buf_printf(&list, "%s%s", c ? "," : "", cfg->channels[c]);
     }
     sqlite3_finalize(st);
     if (rc != SQLITE_OK)
@@ -965,7 +963,8 @@ static int fill_schema(store_t *s, const store_config_t *cfg, char *why, size_t 
     snprintf(buf, sizeof buf, "%d", SCHEMA_VERSION);
     rc = meta_set(s, "schema_version", buf);
     if (rc == SQLITE_OK)
-        rc = meta_set(s, "channels", list);
+        rc = buf_error(&list) ? SQLITE_NOMEM : meta_set(s, "channels", buf_str(&list));
+    buf_reset(&list);
     snprintf(buf, sizeof buf, "%.17g", cfg->rate_hz);
     if (rc == SQLITE_OK)
         rc = meta_set(s, "rate_hz", buf);

@@ -23,7 +23,8 @@
 #include <cmocka.h>
 
 #include "api/api.h"
-#include "model/err.h"
+#include "common/buf.h"
+#include "common/err.h"
 
 #define RW_TOKEN "rw-token-0123456789abcdef"
 #define RO_TOKEN "ro-token-0123456789abcdef"
@@ -466,20 +467,18 @@ static int http(int port, const char *method, const char *path, const char *head
                 const char *body, resp_t *out)
 {
     size_t bl = body ? strlen(body) : 0;
-    size_t cap = strlen(path) + (headers ? strlen(headers) : 0) + bl + 256;
-    char *req = malloc(cap);
-    int n = snprintf(req, cap, "%s %s HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n", method,
-                     path);
+    buf_t req = BUF_INIT;
+    buf_printf(&req, "%s %s HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n", method, path);
     if (headers)
-        n += snprintf(req + n, cap - (size_t)n, "%s", headers);
+        buf_puts(&req, headers);
     if (body)
-        n += snprintf(req + n, cap - (size_t)n,
-                      "Content-Type: application/json\r\n"
-                      "Content-Length: %zu\r\n",
-                      bl);
-    n += snprintf(req + n, cap - (size_t)n, "\r\n%s", body ? body : "");
-    http_raw(port, req, (size_t)n, out);
-    free(req);
+        buf_printf(&req, "Content-Type: application/json\r\nContent-Length: %zu\r\n", bl);
+    buf_puts(&req, "\r\n");
+    if (body)
+        buf_puts(&req, body);
+    assert_int_equal(buf_error(&req), 0);
+    http_raw(port, buf_str(&req), req.len, out);
+    buf_reset(&req);
     return out->status;
 }
 
@@ -1010,14 +1009,14 @@ static void test_body_limit(void **state)
     assert_error(&r, 413, "payload_too_large", NULL);
     resp_free(&r);
     /* chunked, no length announced: counted as it comes */
-    char req[8192];
-    int n = snprintf(req, sizeof req,
-                     "PUT /api/v1/setpoints HTTP/1.1\r\nHost: x\r\nConnection: close\r\n" AUTH_RW
-                     "Transfer-Encoding: chunked\r\n\r\n");
+    buf_t req = BUF_INIT;
+    buf_puts(&req, "PUT /api/v1/setpoints HTTP/1.1\r\nHost: x\r\nConnection: close\r\n" AUTH_RW
+                   "Transfer-Encoding: chunked\r\n\r\n");
     for (int i = 0; i < 5; i++)
-        n += snprintf(req + n, sizeof req - (size_t)n, "200\r\n%.*s\r\n", 512, big + 1);
-    n += snprintf(req + n, sizeof req - (size_t)n, "0\r\n\r\n");
-    http_raw(port, req, (size_t)n, &r);
+        buf_printf(&req, "200\r\n%.*s\r\n", 512, big + 1);
+    buf_puts(&req, "0\r\n\r\n");
+    http_raw(port, buf_str(&req), req.len, &r);
+    buf_reset(&req);
     assert_error(&r, 413, "payload_too_large", NULL);
     resp_free(&r);
     assert_int_equal(snap()->put_calls, calls);

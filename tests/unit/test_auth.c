@@ -10,7 +10,7 @@
 #include <cmocka.h>
 
 #include "api/auth.h"
-#include "model/err.h"
+#include "common/err.h"
 
 #define RW_TOKEN "rw-token-0123456789abcdef"
 #define RO_TOKEN "ro-token-0123456789abcdef"

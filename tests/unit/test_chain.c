@@ -11,7 +11,7 @@
 
 #include "fixtures.h"
 #include "model/chain.h"
-#include "model/err.h"
+#include "common/err.h"
 #include "model/modes.h"
 
 /* shaft(2 pieces) | gear at 1 | coupling, with a body at the end */

@@ -12,7 +12,7 @@
 #include <cmocka.h>
 
 #include "control/ctl.h"
-#include "model/err.h"
+#include "common/err.h"
 #include "model/plant.h"
 
 /* A gear like the reference drive's, with c_min > 0 so that "c_min" and "0"

@@ -13,7 +13,7 @@
 #include <cmocka.h>
 
 #include "daemon/engine.h"
-#include "model/err.h"
+#include "common/err.h"
 
 static void sleep_s(double s)
 {

@@ -6,7 +6,7 @@
 
 #include <cmocka.h>
 
-#include "model/err.h"
+#include "common/err.h"
 
 static void test_names(void **state)
 {
@@ -18,12 +18,31 @@ static void test_names(void **state)
     assert_string_equal(td_err_name(12345), "EUNKNOWN");
     assert_string_equal(td_strerror(-12345), "unknown error");
     /* every code is negative and distinct */
-    const int codes[] = {TD_ENOMEM, TD_EINVAL, TD_EIO, TD_EPARSE, TD_ELAPACK, TD_ENOCONV, TD_ERANGE, TD_ENOTSUP};
+    const int codes[] = {
+#define XX(c, st, msg) TD_##c,
+        TD_ERRNO_MAP(XX)
+#undef XX
+    };
     for (size_t i = 0; i < sizeof codes / sizeof codes[0]; i++) {
         assert_true(codes[i] < 0);
         for (size_t j = 0; j < i; j++)
             assert_int_not_equal(codes[i], codes[j]);
     }
+}
+
+/* Each code maps to an HTTP status through the table, and only there. */
+static void test_http_status(void **state)
+{
+    (void)state;
+    assert_int_equal(td_http_status(0), 200);
+    assert_int_equal(td_http_status(TD_EINVAL), 400);
+    assert_int_equal(td_http_status(TD_EBUSY), 503);
+    assert_int_equal(td_http_status(TD_ECONFLICT), 409);
+    assert_int_equal(td_http_status(TD_ETOOBIG), 413);
+    assert_int_equal(td_http_status(-12345), 500);
+#define XX(c, st, msg) assert_true(st >= 400 && st <= 599);
+    TD_ERRNO_MAP(XX)
+#undef XX
 }
 
 static void test_why(void **state)
@@ -41,6 +60,7 @@ static void test_why(void **state)
 
 int main(void)
 {
-    const struct CMUnitTest tests[] = {cmocka_unit_test(test_names), cmocka_unit_test(test_why)};
+    const struct CMUnitTest tests[] = {cmocka_unit_test(test_names), cmocka_unit_test(test_http_status),
+                                       cmocka_unit_test(test_why)};
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -9,7 +9,7 @@
 #include <lapacke.h>
 
 #include "fixtures.h"
-#include "model/err.h"
+#include "common/err.h"
 #include "model/fem.h"
 #include "model/hybrid.h"
 

@@ -7,7 +7,7 @@
 
 #include <cmocka.h>
 
-#include "model/err.h"
+#include "common/err.h"
 #include "model/load.h"
 
 static const double ratio = 1.0 / 4.25;

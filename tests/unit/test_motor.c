@@ -12,7 +12,7 @@
 
 #include <cmocka.h>
 
-#include "model/err.h"
+#include "common/err.h"
 #include "model/motor.h"
 
 static const double PI = 3.14159265358979323846;

@@ -7,7 +7,7 @@
 #include <cmocka.h>
 
 #include "control/optimize.h"
-#include "model/err.h"
+#include "common/err.h"
 
 static double parabola(double x, void *arg, int *err)
 {

@@ -14,7 +14,7 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "model/err.h"
+#include "common/err.h"
 #include "model/plant.h"
 
 /* A frozen copy of an early reference drive: the loader's tests must not

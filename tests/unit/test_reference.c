@@ -10,7 +10,7 @@
 #include <cmocka.h>
 
 #include "model/calibrate.h"
-#include "model/err.h"
+#include "common/err.h"
 #include "model/fem.h"
 #include "model/hybrid.h"
 

@@ -9,7 +9,7 @@
 #include <cmocka.h>
 
 #include "control/scenario.h"
-#include "model/err.h"
+#include "common/err.h"
 
 static void test_constant_reaches_actuator(void **state)
 {

@@ -10,7 +10,7 @@
 
 #include <cmocka.h>
 
-#include "model/err.h"
+#include "common/err.h"
 #include "model/sim.h"
 
 static plant_t ref(void)

@@ -20,7 +20,7 @@
 #include <cjson/cJSON.h>
 #include <sqlite3.h>
 
-#include "model/err.h"
+#include "common/err.h"
 #include "storage/store.h"
 
 #define T0   1700000040.0 /* a whole minute */

@@ -1,5 +1,5 @@
 /* Priority-prefixed stderr logging with per-site rate limits. */
-#include "daemon/log.h"
+#include "common/log.h"
 
 #include <pthread.h>
 #include <stdarg.h>

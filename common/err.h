@@ -1,0 +1,53 @@
+/* Error codes shared by every module of torsiond. Actions return 0 or a
+ * negative td_err code; one X-macro table gives each code its name, the HTTP
+ * status the API answers it with, and its message (libuv's pattern). Only
+ * api/ reads the status column: lower layers return a code and a "why". */
+#ifndef TORSION_ERR_H
+#define TORSION_ERR_H
+
+#include <stddef.h>
+
+/* XX(code, HTTP status, message) */
+#define TD_ERRNO_MAP(XX)                                                                           \
+    XX(ENOMEM, 500, "out of memory")                                                               \
+    XX(EINVAL, 400, "invalid argument")                                                            \
+    XX(EIO, 500, "input/output error")                                                             \
+    XX(EPARSE, 400, "malformed input")                                                             \
+    XX(ELAPACK, 500, "linear algebra routine failed")                                              \
+    XX(ENOCONV, 500, "iteration did not converge")                                                 \
+    XX(ERANGE, 400, "value out of range")                                                          \
+    XX(ENOTSUP, 501, "not supported")                                                              \
+    XX(ETOOBIG, 413, "too large")                                                                  \
+    XX(EBUSY, 503, "busy, retry later")                                                            \
+    XX(ECONFLICT, 409, "conflicts with the current state")                                         \
+    XX(ESTALE, 412, "precondition failed")                                                         \
+    XX(ENOTFOUND, 404, "not found")                                                                \
+    XX(EUNAVAIL, 503, "unavailable")                                                               \
+    XX(EFULL, 507, "no space left on the device")                                                  \
+    XX(ECORRUPT, 500, "data corrupted")
+
+typedef enum {
+    TD_OK = 0,
+#define XX(code, status, msg) TD_##code,
+    TD_ERR_FIRST_ = -100,
+    TD_ERRNO_MAP(XX)
+#undef XX
+} td_err_t;
+
+/* Name ("EINVAL") and message of a code; "EUNKNOWN" / "unknown error" for
+ * unknown codes. */
+const char *td_err_name(int code);
+const char *td_strerror(int code);
+
+/* The HTTP status of a code (500 for unknown codes, 200 for 0). */
+int td_http_status(int code);
+
+/* Writes a printf-style reason into why[len] (nothing if why is NULL or len
+ * is 0): the "why" out-parameter of constructors that can refuse input. */
+void td_why(char *why, size_t len, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+
+#endif
