@@ -10,22 +10,22 @@
 #include <stddef.h>
 
 typedef struct {
-    int status;          /* HTTP status, e.g. 400 */
-    char code[32];       /* "bad_request", "not_found", "precondition_failed", ... */
-    char message[256];   /* names the field: "setpoints.epsilon: must be in [0, 10]" */
+    int status;        /* HTTP status, e.g. 400 */
+    char code[32];     /* "bad_request", "not_found", "precondition_failed", ... */
+    char message[256]; /* names the field: "setpoints.epsilon: must be in [0, 10]" */
 } api_error_t;
 
 typedef struct {
-    char address[64];    /* client IP as text */
-    char token_id[48];   /* name of the token used ("" if none) */
+    char address[64];  /* client IP as text */
+    char token_id[48]; /* name of the token used ("" if none) */
 } api_client_t;
 
 typedef struct {
-    const char *channels[32];  /* requested channel names */
+    const char *channels[32]; /* requested channel names */
     int n_channels;
-    double from, to;     /* Unix seconds */
-    int points;          /* buckets requested (<= 10000) */
-    bool csv;            /* format=csv */
+    double from, to; /* Unix seconds */
+    int points;      /* buckets requested (<= 10000) */
+    bool csv;        /* format=csv */
 } api_history_req_t;
 
 /* What the server asks of the daemon. Every char * returned is malloc'd and
@@ -39,8 +39,8 @@ typedef struct {
     /* partial update (the request body, a JSON object); if_match is the
      * If-Match header or NULL. On success returns 0 and the new ETag; else a
      * negative value with *err filled (400 bad field, 412 stale ETag, ...). */
-    int (*setpoints_put)(void *ctx, const char *body, const char *if_match,
-                         const api_client_t *who, char *etag, size_t etag_len, api_error_t *err);
+    int (*setpoints_put)(void *ctx, const char *body, const char *if_match, const api_client_t *who,
+                         char *etag, size_t etag_len, api_error_t *err);
     /* POST /api/v1/scenario: {"action": "startup"} or {"load": {...}} */
     int (*scenario_post)(void *ctx, const char *body, const api_client_t *who, api_error_t *err);
     char *(*channels_json)(void *ctx);
@@ -56,16 +56,16 @@ typedef struct {
 } api_backend_t;
 
 typedef struct {
-    const char *bind;          /* "127.0.0.1" */
-    int port;                  /* 8080; 0 = any free port (see api_port) */
-    const char *token_file;    /* lines "NAME TOKEN rw|ro"; NULL: writes refused (401) */
-    bool protect_reads;        /* reads need a token too */
-    const char *static_dir;    /* dashboard files served under / (NULL: none) */
-    int max_connections;       /* 256 */
-    int max_per_ip;            /* 64 */
-    int timeout_s;             /* 10 */
-    size_t max_body;           /* 65536 bytes: larger gets 413 */
-    int threads;               /* worker threads (2) */
+    const char *bind;       /* "127.0.0.1" */
+    int port;               /* 8080; 0 = any free port (see api_port) */
+    const char *token_file; /* lines "NAME TOKEN rw|ro"; NULL: writes refused (401) */
+    bool protect_reads;     /* reads need a token too */
+    const char *static_dir; /* dashboard files served under / (NULL: none) */
+    int max_connections;    /* 256 */
+    int max_per_ip;         /* 64 */
+    int timeout_s;          /* 10 */
+    size_t max_body;        /* 65536 bytes: larger gets 413 */
+    int threads;            /* worker threads (2) */
 } api_config_t;
 
 void api_config_default(api_config_t *c);

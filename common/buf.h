@@ -21,7 +21,10 @@ typedef struct {
     int err;      /* 0, TD_ENOMEM or TD_ETOOBIG: sticky */
 } buf_t;
 
-#define BUF_INIT {NULL, 0, 0, BUF_LIMIT_DEFAULT, 0}
+#define BUF_INIT                                                                                   \
+    {                                                                                              \
+        NULL, 0, 0, BUF_LIMIT_DEFAULT, 0                                                           \
+    }
 
 /* Starts an empty buffer whose text may grow to limit bytes (0: the
  * default limit). Allocates nothing. */
