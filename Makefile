@@ -45,9 +45,12 @@ $(BUILD)/asan/%.o: %.c
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS) $(SANFLAGS) -c $< -o $@
 
+# rebuilt from scratch: an archive keeps members whose source is gone
 $(BUILD)/libtorsion.a: $(LIB_OBJ)
+	@rm -f $@
 	$(AR) rcs $@ $^
 $(BUILD)/asan/libtorsion.a: $(ASAN_OBJ)
+	@rm -f $@
 	$(AR) rcs $@ $^
 
 $(BUILD)/torsion: $(CLI_SRC:%.c=$(BUILD)/obj/%.o) $(BUILD)/libtorsion.a

@@ -463,22 +463,60 @@ done:
     return out;
 }
 
+/* A JSON array being filled row by row. */
+typedef struct {
+    buf_t o;
+    int n;
+} rows_t;
+
+static int event_row(void *ctx, const store_event_t *e)
+{
+    rows_t *x = ctx;
+    buf_t *o = &x->o;
+    buf_printf(o, "%s{\"id\":%ld,\"t\":", x->n++ ? "," : "", e->id);
+    buf_json_num(o, e->t, 17);
+    buf_puts(o, ",\"kind\":");
+    buf_json_str(o, e->kind);
+    buf_puts(o, ",\"message\":");
+    buf_json_str(o, e->message);
+    buf_putc(o, '}');
+    return 0;
+}
+
+static int audit_row(void *ctx, const store_audit_t *a)
+{
+    rows_t *x = ctx;
+    buf_t *o = &x->o;
+    buf_printf(o, "%s{\"id\":%ld,\"t\":", x->n++ ? "," : "", a->id);
+    buf_json_num(o, a->t, 17);
+    const char *names[5] = {"client", "token", "field", "old", "new"};
+    const char *vals[5] = {a->client, a->token, a->field, a->old_value, a->new_value};
+    for (int k = 0; k < 5; k++) {
+        buf_printf(o, ",\"%s\":", names[k]);
+        buf_json_str(o, vals[k]);
+    }
+    buf_putc(o, '}');
+    return 0;
+}
+
+/* {"events": [...]} or {"audit": [...]}, oldest first after id `after`. */
 static char *rows_json(backend_t *b, long after, int limit, bool audit)
 {
     char why[256];
     store_reader_t *r = store_reader_open(b->db_path, why, sizeof why);
     if (!r)
         return NULL;
-    char *arr = audit ? store_audit_json(r, after, limit) : store_events_json(r, after, limit);
+    rows_t x = {BUF_INIT, 0};
+    buf_puts(&x.o, audit ? "{\"audit\":[" : "{\"events\":[");
+    int rc = audit ? store_audits(r, after, limit, audit_row, &x, why, sizeof why)
+                   : store_events(r, after, limit, event_row, &x, why, sizeof why);
     store_reader_close(r);
-    if (!arr)
+    buf_puts(&x.o, "]}");
+    if (rc < 0) {
+        buf_reset(&x.o);
         return NULL;
-    size_t n = strlen(arr) + 32;
-    char *out = malloc(n);
-    if (out)
-        snprintf(out, n, "{\"%s\":%s}", audit ? "audit" : "events", arr);
-    free(arr);
-    return out;
+    }
+    return buf_finish(&x.o, NULL);
 }
 
 static char *events_json(void *ctx, long after_id, int limit)

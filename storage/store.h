@@ -17,17 +17,17 @@
 #include <stdint.h>
 
 #define STORE_MAX_CHANNELS 32
-#define STORE_NAME_MAX 48
+#define STORE_NAME_MAX     48
 
 typedef struct {
-    const char *path;               /* database file (created if missing) */
+    const char *path; /* database file (created if missing) */
     int n_channels;
-    const char *const *channels;    /* names, e.g. "motor_speed_rpm" (copied) */
-    const char *const *units;       /* units, e.g. "rpm" (copied) */
-    double rate_hz;                 /* raw sample rate (1000) */
-    double retention_raw_s;         /* 86400 */
-    double retention_1s_s;          /* 30 days */
-    double retention_1m_s;          /* 2 years */
+    const char *const *channels; /* names, e.g. "motor_speed_rpm" (copied) */
+    const char *const *units;    /* units, e.g. "rpm" (copied) */
+    double rate_hz;              /* raw sample rate (1000) */
+    double retention_raw_s;      /* 86400 */
+    double retention_1s_s;       /* 30 days */
+    double retention_1m_s;       /* 2 years */
 } store_config_t;
 
 typedef struct store store_t;
@@ -56,8 +56,8 @@ int store_commit(store_t *s);
 int store_retention(store_t *s, double now_unix, int max_rows);
 
 /* Audit and events (committed with the next store_commit). */
-int store_audit(store_t *s, double t, const char *client, const char *token_id,
-                const char *field, const char *old_value, const char *new_value);
+int store_audit(store_t *s, double t, const char *client, const char *token_id, const char *field,
+                const char *old_value, const char *new_value);
 int store_event(store_t *s, double t, const char *kind, const char *message);
 
 /* Time of the newest sample, appended or already in the file at open
@@ -69,11 +69,11 @@ double store_last_t(const store_t *s);
 void store_close(store_t *s, bool clean);
 
 typedef struct {
-    long samples;          /* raw samples appended since open */
-    long chunks;           /* raw chunk rows written since open */
+    long samples; /* raw samples appended since open */
+    long chunks;  /* raw chunk rows written since open */
     long commits;
-    double last_commit_s;  /* duration of the last commit, s */
-    long long file_bytes;  /* database file size */
+    double last_commit_s; /* duration of the last commit, s */
+    long long file_bytes; /* database file size */
 } store_stats_t;
 void store_stats(const store_t *s, store_stats_t *st);
 
@@ -84,8 +84,8 @@ void store_reader_close(store_reader_t *r);
 
 /* One bucket of a history query. */
 typedef struct {
-    double t;              /* bucket start, Unix s */
-    long count;            /* samples in the bucket (0: no data) */
+    double t;   /* bucket start, Unix s */
+    long count; /* samples in the bucket (0: no data) */
     double min, max, mean, rms;
 } store_bucket_t;
 
@@ -102,13 +102,34 @@ int store_history(store_reader_t *r, const char *channel, double from, double to
 
 /* Raw samples of a channel in [from, to), at most max; returns how many were
  * written to t[] and v[], or a negative code. */
-long store_raw(store_reader_t *r, const char *channel, double from, double to, long max,
-               double *t, double *v, char *why, size_t why_len);
+long store_raw(store_reader_t *r, const char *channel, double from, double to, long max, double *t,
+               double *v, char *why, size_t why_len);
 
-/* Events or audit rows with id > after_id, oldest first, at most max, as a
- * malloc'd JSON array text (caller frees): events [{"id","t","kind","message"}],
- * audit [{"id","t","client","token","field","old","new"}]. NULL on error. */
-char *store_events_json(store_reader_t *r, long after_id, int max);
-char *store_audit_json(store_reader_t *r, long after_id, int max);
+/* A row of the events or the audit table, valid during the callback only;
+ * text fields may be NULL. */
+typedef struct {
+    long id;
+    double t; /* Unix s */
+    const char *kind, *message;
+} store_event_t;
+
+typedef struct {
+    long id;
+    double t; /* Unix s */
+    const char *client, *token, *field, *old_value, *new_value;
+} store_audit_t;
+
+/* Called for each row; a nonzero return stops the scan. */
+typedef int (*store_event_fn)(void *ctx, const store_event_t *row);
+typedef int (*store_audit_fn)(void *ctx, const store_audit_t *row);
+
+/* Events or audit rows with id > after_id, oldest first, at most max, each
+ * handed to fn. Returns the number of rows handed over, or a negative code
+ * with why (TD_EINVAL: NULL reader or max < 0). How rows are presented is
+ * the caller's business: storage knows no JSON. */
+int store_events(store_reader_t *r, long after_id, int max, store_event_fn fn, void *ctx, char *why,
+                 size_t why_len);
+int store_audits(store_reader_t *r, long after_id, int max, store_audit_fn fn, void *ctx, char *why,
+                 size_t why_len);
 
 #endif

@@ -789,7 +789,48 @@ static void test_too_dense(void **state)
 
 /* ---- audit and events ---- */
 
-static void test_audit_events_json(void **state)
+/* Rows handed over by store_events / store_audits, copied for the checks. */
+typedef struct {
+    int n;
+    long id[8];
+    double t[8];
+    char text[8][5][64];
+    bool null[8][5];
+} rows_t;
+
+static void keep(rows_t *x, long id, double t, const char *const *v, int nv)
+{
+    assert_true(x->n < 8);
+    x->id[x->n] = id;
+    x->t[x->n] = t;
+    for (int k = 0; k < nv; k++) {
+        x->null[x->n][k] = v[k] == NULL;
+        snprintf(x->text[x->n][k], sizeof x->text[0][0], "%s", v[k] ? v[k] : "");
+    }
+    x->n++;
+}
+
+static int keep_event(void *ctx, const store_event_t *e)
+{
+    const char *v[2] = {e->kind, e->message};
+    keep(ctx, e->id, e->t, v, 2);
+    return 0;
+}
+
+static int keep_audit(void *ctx, const store_audit_t *a)
+{
+    const char *v[5] = {a->client, a->token, a->field, a->old_value, a->new_value};
+    keep(ctx, a->id, a->t, v, 5);
+    return 0;
+}
+
+static int stop_at_first(void *ctx, const store_event_t *e)
+{
+    keep_event(ctx, e);
+    return 1;
+}
+
+static void test_audit_events(void **state)
 {
     fx_t *f = *state;
     store_config_t cfg = config(f->path);
@@ -803,48 +844,35 @@ static void test_audit_events_json(void **state)
     assert_int_equal(store_event(s, T0, NULL, "x"), TD_EINVAL);
     assert_int_equal(store_audit(s, T0, "c", "t", NULL, "a", "b"), TD_EINVAL);
     store_reader_t *r = reader_ok(f->path);
-    char *text = store_events_json(r, 0, 100);
-    assert_non_null(text);
-    assert_string_equal(text, "[]"); /* not committed yet */
-    free(text);
+    char why[128];
+    rows_t x = {0};
+    assert_int_equal(store_events(r, 0, 100, keep_event, &x, why, sizeof why),
+                     0); /* not committed */
     assert_int_equal(store_commit(s), 0);
-    text = store_events_json(r, 0, 100);
-    cJSON *a = cJSON_Parse(text);
-    free(text);
-    assert_non_null(a);
-    assert_int_equal(cJSON_GetArraySize(a), 3);
-    cJSON *e1 = cJSON_GetArrayItem(a, 1);
-    assert_int_equal(cJSON_GetObjectItem(e1, "id")->valuedouble, 2);
-    assert_true(cJSON_GetObjectItem(e1, "t")->valuedouble == T0 + 1.5);
-    assert_string_equal(cJSON_GetObjectItem(e1, "kind")->valuestring, "alarm");
-    assert_string_equal(cJSON_GetObjectItem(e1, "message")->valuestring,
-                        "torque \"high\" \\ 4.1 M_n, \xc2\xb5");
-    assert_true(cJSON_IsNull(cJSON_GetObjectItem(cJSON_GetArrayItem(a, 2), "message")));
-    cJSON_Delete(a);
-    text = store_events_json(r, 1, 1); /* paging: after id 1, one row */
-    a = cJSON_Parse(text);
-    free(text);
-    assert_int_equal(cJSON_GetArraySize(a), 1);
-    assert_int_equal(cJSON_GetObjectItem(cJSON_GetArrayItem(a, 0), "id")->valuedouble, 2);
-    cJSON_Delete(a);
-    text = store_audit_json(r, 0, 10);
-    a = cJSON_Parse(text);
-    free(text);
-    assert_int_equal(cJSON_GetArraySize(a), 2);
-    cJSON *x = cJSON_GetArrayItem(a, 0);
-    assert_true(cJSON_GetObjectItem(x, "t")->valuedouble == T0 + 3.125);
-    assert_string_equal(cJSON_GetObjectItem(x, "client")->valuestring, "127.0.0.1");
-    assert_string_equal(cJSON_GetObjectItem(x, "token")->valuestring, "ops");
-    assert_string_equal(cJSON_GetObjectItem(x, "field")->valuestring, "damping_mode");
-    assert_string_equal(cJSON_GetObjectItem(x, "old")->valuestring, "off");
-    assert_string_equal(cJSON_GetObjectItem(x, "new")->valuestring, "semi-active");
-    assert_true(cJSON_IsNull(cJSON_GetObjectItem(cJSON_GetArrayItem(a, 1), "old")));
-    cJSON_Delete(a);
-    text = store_audit_json(r, 2, 10);
-    assert_string_equal(text, "[]");
-    free(text);
-    assert_null(store_audit_json(r, 0, -1));
-    assert_null(store_events_json(NULL, 0, 10));
+    assert_int_equal(store_events(r, 0, 100, keep_event, &x, why, sizeof why), 3);
+    assert_int_equal(x.id[1], 2);
+    assert_true(x.t[1] == T0 + 1.5);
+    assert_string_equal(x.text[1][0], "alarm");
+    assert_string_equal(x.text[1][1], "torque \"high\" \\ 4.1 M_n, \xc2\xb5");
+    assert_true(x.null[2][1]);
+    memset(&x, 0, sizeof x);
+    assert_int_equal(store_events(r, 1, 1, keep_event, &x, why, sizeof why), 1); /* paging */
+    assert_int_equal(x.id[0], 2);
+    memset(&x, 0, sizeof x);
+    assert_int_equal(store_events(r, 0, 100, stop_at_first, &x, why, sizeof why), 1); /* stops */
+    assert_int_equal(x.n, 1);
+    memset(&x, 0, sizeof x);
+    assert_int_equal(store_audits(r, 0, 10, keep_audit, &x, why, sizeof why), 2);
+    assert_true(x.t[0] == T0 + 3.125);
+    assert_string_equal(x.text[0][0], "127.0.0.1");
+    assert_string_equal(x.text[0][1], "ops");
+    assert_string_equal(x.text[0][2], "damping_mode");
+    assert_string_equal(x.text[0][3], "off");
+    assert_string_equal(x.text[0][4], "semi-active");
+    assert_true(x.null[1][3]);
+    assert_int_equal(store_audits(r, 2, 10, keep_audit, &x, why, sizeof why), 0);
+    assert_int_equal(store_audits(r, 0, -1, keep_audit, &x, why, sizeof why), TD_EINVAL);
+    assert_int_equal(store_events(NULL, 0, 10, keep_event, &x, why, sizeof why), TD_EINVAL);
     store_reader_close(r);
     store_close(s, true);
 }
@@ -1119,7 +1147,7 @@ int main(void)
         T(test_file_bounded),
         T(test_vacuum_shrinks),
         T(test_too_dense),
-        T(test_audit_events_json),
+        T(test_audit_events),
         T(test_bad_inputs),
         T(test_reader_beside_writer),
         T(test_restart_same_second),

@@ -1,0 +1,122 @@
+/* What the files of storage/ share and nobody else sees: the writer's
+ * state, its prepared statements, and the SQLite helpers. Only storage/
+ * includes sqlite3.h; other layers see td_err codes. */
+#ifndef TORSION_STORAGE_INTERNAL_H
+#define TORSION_STORAGE_INTERNAL_H
+
+#include <math.h>
+#include <stdatomic.h>
+#include <stdbool.h>
+#include <stdint.h>
+
+#include <sqlite3.h>
+
+#include "storage/codec.h"
+#include "storage/store.h"
+
+#define SCHEMA_VERSION  2 /* 2: rollup_1s keyed channel first (1: time first) */
+#define BUSY_TIMEOUT_MS 2000
+#define JOURNAL_LIMIT   (16 * 1024 * 1024) /* WAL bytes kept after a checkpoint */
+#define VACUUM_PAGES    "1024"             /* pages freed per store_retention at most */
+#define POINTS_MAX      10000
+#define RATE_MAX_HZ     100000.0
+#define CHUNK_N_MAX     (1 << 22) /* sanity bound on a stored chunk's sample count */
+
+/* Count, min, max, sum and sum of squares of finite values. */
+typedef struct {
+    long count;
+    double min, max, sum, sumsq;
+} agg_t;
+
+#define AGG_EMPTY ((agg_t){0, INFINITY, -INFINITY, 0, 0})
+
+enum {
+    W_BEGIN,
+    W_COMMIT,
+    W_ROLLBACK,
+    W_FREELIST,
+    W_VACUUM,
+    W_PAGES,
+    W_FIRST_TABLE_STMT, /* the statements below need the tables */
+    W_CHUNK_INS = W_FIRST_TABLE_STMT,
+    W_CHUNK_UPD,
+    W_GET_CHUNK,
+    W_R1S,
+    W_R1M,
+    W_AUDIT,
+    W_EVENT,
+    W_META,
+    W_DEL_RAW,
+    W_DEL_1S,
+    W_DEL_1M,
+    W_N_STMT
+};
+
+struct store {
+    sqlite3 *db;
+    sqlite3_stmt *st[W_N_STMT];
+    int nch;
+    double rate;         /* Hz */
+    double retention[3]; /* raw, 1 s, 1 min; s; <= 0 keeps forever */
+    int cap;             /* slots per channel buffer: 2 s of samples */
+    float *buf;          /* nch * cap: the current second of every channel */
+    enc_t *enc;          /* nch encoders of the current second */
+    uint8_t *raw_buf;    /* codec_bound(cap): the CODEC_RAW form */
+    agg_t *acc;          /* nch: the current minute's finished seconds */
+    int64_t acc_minute;  /* that minute's start, or -1 (empty) */
+    bool in_txn;
+    /* the current chunk: second t0, slots at t0 + off + i / rate, same for all channels */
+    bool have_chunk;
+    int64_t t0;
+    double off;  /* s */
+    int n;       /* slots filled */
+    int written; /* slots in the file's raw rows (this transaction or committed) */
+    int base;    /* slots loaded from the file at a restart within the second */
+    bool row_exists;
+    /* the above as of the last commit, restored when a transaction is rolled back */
+    bool c_valid, c_row_exists;
+    int64_t c_t0, c_acc_minute;
+    int c_written;
+    agg_t *c_acc;
+    double last_t;   /* time of the newest sample, appended or in the file */
+    int64_t file_t0; /* second of the file's newest chunk at open, or -1 */
+    long long page_size;
+    /* statistics, readable from any thread */
+    _Atomic long samples, chunks, commits;
+    _Atomic double last_commit_s;
+    _Atomic long long file_bytes;
+};
+
+extern const char *const store_writer_sql[W_N_STMT];
+extern const char *const store_schema_sql;
+
+/* ---- shared helpers (shared.c) ---- */
+
+/* SQLite result code -> td_err code (0 for OK, ROW, DONE). */
+int store_td(int rc);
+/* Fills why with "what: <SQLite's message>"; returns the td_err code. */
+int sql_fail(sqlite3 *db, int rc, const char *what, char *why, size_t why_len);
+double store_wall_now(void);
+double store_mono_now(void);
+/* Start of the minute of t (t >= 0). */
+int64_t minute_of(int64_t t);
+/* Steps a statement that returns no rows and resets it; SQLite code. */
+int step_done(sqlite3_stmt *st);
+void finalize_all(sqlite3_stmt **sts, size_t n);
+/* A channel name: 1..STORE_NAME_MAX-1 of [A-Za-z0-9_.-]. */
+bool name_ok(const char *s);
+/* Reads one meta value into out[len] ("" if missing). SQLite code. */
+int meta_get(sqlite3 *db, const char *key, char *out, size_t len);
+agg_t agg_slice(const float *x, int from, int to);
+void agg_merge(agg_t *a, const agg_t *b);
+/* Whether this build reads schema version v; if not, why names the file. */
+bool version_readable(const char *path, const char *v, char *why, size_t why_len);
+
+/* ---- the writer (store_write.c), used by store_open ---- */
+
+int meta_set(store_t *s, const char *key, const char *value);
+int bind_rollup(sqlite3_stmt *st, int c, int64_t t, const agg_t *a);
+void update_file_bytes(store_t *s);
+void free_store(store_t *s);
+
+#endif
