@@ -21,8 +21,17 @@ ASAN_OBJ := $(LIB_SRC:%.c=$(BUILD)/asan/%.o) $(BUILD)/asan/gen/plant_reference_j
 TESTS    := $(TEST_SRC:tests/unit/%.c=$(BUILD)/tests/%)
 ASAN_TESTS := $(TEST_SRC:tests/unit/%.c=$(BUILD)/asan/tests/%)
 BENCHES  := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
+# fuzz targets (tests/fuzz/fuzz_NAME.c): replayed under ASan+UBSan by make check,
+# run under libFuzzer (clang) by make fuzz
+FUZZ_NAMES := $(patsubst tests/fuzz/fuzz_%.c,%,$(wildcard tests/fuzz/fuzz_*.c))
+FUZZ_REPLAY := $(FUZZ_NAMES:%=$(BUILD)/fuzz-replay/fuzz_%)
+CLANG   ?= clang
+FUZZ_SECONDS ?= 60
+FUZZ_CFLAGS := -O1 -g -std=c17 $(WARN) -D_XOPEN_SOURCE=700 -MMD -MP -I. -I$(BUILD)/gen \
+               -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+FUZZ_OBJ := $(LIB_SRC:%.c=$(BUILD)/fuzz/obj/%.o) $(BUILD)/fuzz/obj/gen/plant_reference_json.o
 
-.PHONY: all check unit asan-unit cli-test web-test bench deps format clean run calibrate validate docs
+.PHONY: all check unit asan-unit cli-test web-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
 all: $(BUILD)/torsion $(if $(wildcard daemon/main.c),$(BUILD)/torsiond)
 
 deps:
@@ -66,6 +75,22 @@ $(BUILD)/asan/tests/%: $(BUILD)/asan/tests/unit/%.o $(BUILD)/asan/libtorsion.a
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS) $(SANFLAGS) $^ -lcmocka $(LDLIBS) -o $@
 
+$(BUILD)/fuzz-replay/fuzz_%: $(BUILD)/asan/tests/fuzz/fuzz_%.o $(BUILD)/asan/tests/fuzz/replay.o $(BUILD)/asan/libtorsion.a
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $(SANFLAGS) $^ $(LDLIBS) -o $@
+
+$(BUILD)/fuzz/obj/gen/%.o: $(BUILD)/gen/%.c
+	@mkdir -p $(@D)
+	$(CLANG) $(FUZZ_CFLAGS) -c $< -o $@
+$(BUILD)/fuzz/obj/%.o: %.c
+	@mkdir -p $(@D)
+	$(CLANG) $(FUZZ_CFLAGS) -c $< -o $@
+$(BUILD)/fuzz/libtorsion.a: $(FUZZ_OBJ)
+	@rm -f $@
+	$(AR) rcs $@ $^
+$(BUILD)/fuzz/fuzz_%: $(BUILD)/fuzz/obj/tests/fuzz/fuzz_%.o $(BUILD)/fuzz/libtorsion.a
+	$(CLANG) $(FUZZ_CFLAGS) -fsanitize=fuzzer $^ $(LDLIBS) -o $@
+
 $(BUILD)/bench/%: $(BUILD)/obj/bench/%.o $(BUILD)/libtorsion.a
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS) $^ $(LDLIBS) -o $@
@@ -77,14 +102,32 @@ asan-unit: $(ASAN_TESTS)
 	  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 $$t; done
 cli-test: $(BUILD)/torsion
 	@set -e; for t in tests/cli/test_*.sh; do echo "== $$t"; TORSION=$(BUILD)/torsion sh $$t; done
+# every seed input and every crash reproducer found so far, through each fuzz
+# target under ASan+UBSan (seconds; no clang needed)
+fuzz-replay: $(FUZZ_REPLAY)
+	@set -e; for n in $(FUZZ_NAMES); do \
+	  $(BUILD)/fuzz-replay/fuzz_$$n tests/fuzz/corpus/$$n $$([ -d tests/fuzz/crashes/$$n ] && echo tests/fuzz/crashes/$$n); done
+# each fuzz target under libFuzzer for FUZZ_SECONDS (default 60); new inputs land in
+# build/fuzz/work/NAME, crashes in build/fuzz/crashes/NAME (copy a reproducer into
+# tests/fuzz/crashes/NAME/ once it is fixed); installs clang if missing
+fuzz:
+	@scripts/deps.sh fuzz
+	@$(MAKE) --no-print-directory $(FUZZ_NAMES:%=$(BUILD)/fuzz/fuzz_%)
+	@set -e; for n in $(FUZZ_NAMES); do mkdir -p $(BUILD)/fuzz/work/$$n $(BUILD)/fuzz/crashes/$$n; \
+	  echo "== fuzz_$$n for $(FUZZ_SECONDS) s"; \
+	  $(BUILD)/fuzz/fuzz_$$n -max_total_time=$(FUZZ_SECONDS) -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 \
+	    -artifact_prefix=$(BUILD)/fuzz/crashes/$$n/ $(BUILD)/fuzz/work/$$n tests/fuzz/corpus/$$n 2>$(BUILD)/fuzz/$$n.log || \
+	    { tail -40 $(BUILD)/fuzz/$$n.log; echo "fuzz_$$n: crash, reproducer in $(BUILD)/fuzz/crashes/$$n"; exit 1; }; \
+	  grep -E 'stat::number_of_executed_units|stat::new_units_added' $(BUILD)/fuzz/$$n.log; done
+
 # the dashboard in Debian's Chromium, driven by playwright-core (tests/web)
 web-test: $(BUILD)/torsiond
 	@echo "== tests/web/test_dashboard.sh"; TORSIOND=$(BUILD)/torsiond sh tests/web/test_dashboard.sh
 
 check:
 	@scripts/deps.sh check
-	@$(MAKE) --no-print-directory all $(TESTS) $(ASAN_TESTS)
-	@$(MAKE) --no-print-directory unit asan-unit cli-test web-test
+	@$(MAKE) --no-print-directory all $(TESTS) $(ASAN_TESTS) $(FUZZ_REPLAY)
+	@$(MAKE) --no-print-directory unit asan-unit fuzz-replay cli-test web-test
 
 bench: $(BENCHES) $(BUILD)/torsiond
 	@set -e; for b in $(BENCHES); do echo "== $$b"; $$b; done
@@ -115,7 +158,7 @@ calibrate: $(BUILD)/torsion
 	$(BUILD)/torsion calibrate --plant plants/pulverizer.json --write plants/pulverizer.json
 
 format:
-	clang-format -i $(LIB_SRC) $(CLI_SRC) $(TEST_SRC) $(BENCH_SRC) $(wildcard common/*.h model/*.h control/*.h storage/*.h api/*.h daemon/*.h)
+	clang-format -i $(LIB_SRC) $(CLI_SRC) $(TEST_SRC) $(BENCH_SRC) $(wildcard tests/fuzz/*.c) $(wildcard common/*.h model/*.h control/*.h storage/*.h api/*.h daemon/*.h)
 
 clean:
 	rm -rf $(BUILD)

@@ -1,8 +1,9 @@
 #!/bin/sh
 # Installs the Debian packages torsiond needs to build and test, if any is missing.
-# Usage: scripts/deps.sh [build|check|docs]   (check adds what the test suite needs,
-#        docs what scripts/figures.sh needs: gnuplot and python3; check installs
-#        Chromium, a font and Node.js for the dashboard test in tests/web)
+# Usage: scripts/deps.sh [build|check|docs|fuzz]   (check adds what the test suite
+#        needs, docs what scripts/figures.sh needs: gnuplot and python3; check installs
+#        Chromium, a font and Node.js for the dashboard test in tests/web; fuzz installs
+#        clang and its libFuzzer runtime for make fuzz)
 set -eu
 
 want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev"
@@ -10,7 +11,8 @@ case "${1:-build}" in
   build) ;;
   check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation" ;;
   docs) ;;
-  *) echo "deps.sh: unknown target '$1' (build|check|docs)" >&2; exit 2 ;;
+  fuzz) want="$want clang libclang-rt-14-dev" ;;
+  *) echo "deps.sh: unknown target '$1' (build|check|docs|fuzz)" >&2; exit 2 ;;
 esac
 
 missing=""
