@@ -31,11 +31,15 @@ FUZZ_CFLAGS := -O1 -g -std=c17 $(WARN) -D_XOPEN_SOURCE=700 -MMD -MP -I. -I$(BUIL
                -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
 FUZZ_OBJ := $(LIB_SRC:%.c=$(BUILD)/fuzz/obj/%.o) $(BUILD)/fuzz/obj/gen/plant_reference_json.o
 
-.PHONY: all check unit asan-unit cli-test web-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
+.PHONY: all check layers unit asan-unit cli-test web-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
 all: $(BUILD)/torsion $(if $(wildcard daemon/main.c),$(BUILD)/torsiond)
 
 deps:
 	@scripts/deps.sh build
+
+# each layer includes only what docs/architecture.md allows it
+layers:
+	@sh scripts/layers.sh
 
 $(GEN_SRC): plants/pulverizer.json scripts/embed.sh
 	@mkdir -p $(@D)
@@ -126,6 +130,7 @@ web-test: $(BUILD)/torsiond
 
 check:
 	@scripts/deps.sh check
+	@sh scripts/layers.sh
 	@$(MAKE) --no-print-directory all $(TESTS) $(ASAN_TESTS) $(FUZZ_REPLAY)
 	@$(MAKE) --no-print-directory unit asan-unit fuzz-replay cli-test web-test
 
