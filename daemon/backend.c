@@ -372,11 +372,42 @@ static const char *tier_name(store_tier_t t)
     return t == STORE_TIER_RAW ? "raw" : (t == STORE_TIER_1S ? "1s" : "1m");
 }
 
+/* This thread's reader (opened on first use, statements prepared once, closed
+ * when the thread ends): a history request no longer pays for an open. */
+static store_reader_t *thread_reader(backend_t *b, char *why, size_t why_len)
+{
+    store_reader_t *r = pthread_getspecific(b->reader_key);
+    if (r)
+        return r;
+    r = store_reader_open(b->db_path, why, why_len);
+    if (r && pthread_setspecific(b->reader_key, r) != 0) {
+        store_reader_close(r);
+        td_why(why, why_len, "reader: out of memory");
+        r = NULL;
+    }
+    return r;
+}
+
+/* After a failure that may be the connection's (not the request's): the next
+ * request opens a fresh reader. */
+static void drop_reader(backend_t *b, int rc)
+{
+    if (rc == TD_EINVAL || rc == 0)
+        return;
+    store_reader_close(pthread_getspecific(b->reader_key));
+    pthread_setspecific(b->reader_key, NULL);
+}
+
+static void reader_destructor(void *r)
+{
+    store_reader_close(r);
+}
+
 static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
 {
     backend_t *b = ctx;
     char why[256];
-    store_reader_t *r = store_reader_open(b->db_path, why, sizeof why);
+    store_reader_t *r = thread_reader(b, why, sizeof why);
     if (!r) {
         fill_err(err, 503, "unavailable", why);
         return NULL;
@@ -396,6 +427,7 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
         if (rc) {
             fill_err(err, rc == TD_EINVAL ? 400 : 500, rc == TD_EINVAL ? "bad_request" : "internal",
                      why);
+            drop_reader(b, rc);
             goto done;
         }
     }
@@ -459,7 +491,6 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
         fill_err(err, 500, "internal", td_strerror(berr));
 done:
     free(bk);
-    store_reader_close(r);
     return out;
 }
 
@@ -503,16 +534,16 @@ static int audit_row(void *ctx, const store_audit_t *a)
 static char *rows_json(backend_t *b, long after, int limit, bool audit)
 {
     char why[256];
-    store_reader_t *r = store_reader_open(b->db_path, why, sizeof why);
+    store_reader_t *r = thread_reader(b, why, sizeof why);
     if (!r)
         return NULL;
     rows_t x = {BUF_INIT, 0};
     buf_puts(&x.o, audit ? "{\"audit\":[" : "{\"events\":[");
     int rc = audit ? store_audits(r, after, limit, audit_row, &x, why, sizeof why)
                    : store_events(r, after, limit, event_row, &x, why, sizeof why);
-    store_reader_close(r);
     buf_puts(&x.o, "]}");
     if (rc < 0) {
+        drop_reader(b, rc);
         buf_reset(&x.o);
         return NULL;
     }
@@ -674,12 +705,17 @@ int backend_init(backend_t *b, const setpoints_t *initial)
     b->sp = *initial;
     b->sp_rev = 1;
     atomic_init(&b->listening, false);
+    if (pthread_key_create(&b->reader_key, reader_destructor) != 0)
+        return TD_ENOMEM;
     b->eigen = make_eigen(engine_plant(b->engine));
     return b->eigen ? 0 : TD_ENOMEM;
 }
 
 void backend_free(backend_t *b)
 {
+    /* the HTTP threads have ended (their readers went with them); this one's */
+    drop_reader(b, TD_EIO);
+    pthread_key_delete(b->reader_key);
     free(b->eigen);
     b->eigen = NULL;
     free(b->status_cache);

@@ -28,6 +28,7 @@ typedef struct {
     char *status_cache; /* the last status document and when it was built */
     double status_at;
     _Atomic bool listening;
+    pthread_key_t reader_key; /* each HTTP thread's store reader */
 } backend_t;
 
 /* Fills *be with the callbacks over b (which must outlive the server). */
