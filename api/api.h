@@ -56,9 +56,10 @@ typedef struct {
 } api_backend_t;
 
 typedef struct {
-    const char *bind;       /* "127.0.0.1" */
+    const char *bind;       /* "127.0.0.1" (a name is resolved, the first address used) */
     int port;               /* 8080; 0 = any free port (see api_port) */
-    const char *token_file; /* lines "NAME TOKEN rw|ro"; NULL: writes refused (401) */
+    const char *token_file; /* lines "NAME TOKEN rw|ro", mode 0600 or 0400 (auth.h);
+                               NULL: writes refused (401) */
     bool protect_reads;     /* reads need a token too */
     const char *static_dir; /* dashboard files served under / (NULL: none) */
     int max_connections;    /* 256 */
@@ -72,15 +73,35 @@ void api_config_default(api_config_t *c);
 
 typedef struct api api_t;
 
-/* Starts listening; NULL with why on failure (bad address, port in use,
- * unreadable or malformed token file: "tokens: line 3: expected NAME TOKEN rw|ro").
- * The backend is copied; its ctx must outlive the server. */
+/* A start in two steps, so that a daemon finds every refusal before it
+ * touches anything else (docs/operations.md, "Start"):
+ *
+ * api_open checks cfg, loads the token file (auth_load: also refused when
+ * group or others may read it), resolves static_dir and the bind address,
+ * and binds and listens on the port, so connections queue from then on. It
+ * starts no thread and calls no backend. Returns 0 with *out, or with why
+ * (one message, its own prefix: "tokens: /etc/torsiond/tokens: ...",
+ * "api: bind address no.such.host: Name or service not known", "api: cannot
+ * listen on 127.0.0.1:8080: Address already in use") TD_EINVAL (bad
+ * configuration or file), TD_EBUSY (port in use), TD_EUNAVAIL (the resolver
+ * cannot answer now), TD_ENOMEM or TD_EIO. *out is owned by the caller:
+ * api_serve it, or api_stop it. */
+int api_open(const api_config_t *cfg, api_t **out, char *why, size_t why_len);
+
+/* Starts serving an opened api: the stream thread and libmicrohttpd's
+ * workers on the socket api_open made. The backend is copied; its ctx must
+ * outlive the server. Returns 0, or TD_ENOMEM / TD_EIO / TD_EINVAL (served
+ * already) with why; a is then still the caller's to api_stop. */
+int api_serve(api_t *a, const api_backend_t *be, char *why, size_t why_len);
+
+/* api_open and api_serve in one; NULL with why on failure. */
 api_t *api_start(const api_config_t *cfg, const api_backend_t *be, char *why, size_t why_len);
 
-/* The port actually bound (useful with port 0). */
+/* The port actually bound (useful with port 0), from api_open on. */
 int api_port(const api_t *a);
 
-/* Stops accepting, ends streams, waits for handlers, frees. NULL accepted. */
+/* Stops accepting, ends streams, waits for handlers, closes the socket,
+ * frees. Accepts an api that was opened and never served, and NULL. */
 void api_stop(api_t *a);
 
 /* HTTP requests served so far by status class, for status and metrics. */

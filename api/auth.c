@@ -4,14 +4,18 @@
 #include "api/auth.h"
 
 #include <errno.h>
+#include <fcntl.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include "common/err.h"
+
+#define AUTH_LABEL_MAX 512 /* "tokens: PATH" before a line's message */
 
 typedef struct {
     char name[AUTH_NAME_MAX + 1];
@@ -86,34 +90,34 @@ static unsigned token_diff(const unsigned char *a, size_t alen, const unsigned c
     return d;
 }
 
-static int parse_line(const char *line, size_t len, int lineno, auth_entry_t *e, char *why,
-                      size_t why_len)
+static int parse_line(const char *label, const char *line, size_t len, int lineno, auth_entry_t *e,
+                      char *why, size_t why_len)
 {
     const char *f[3];
     size_t fl[3];
     int n = split_fields(line, len, f, fl, 3);
     if (n != 3) {
-        td_why(why, why_len, "tokens: line %d: expected NAME TOKEN rw|ro", lineno);
+        td_why(why, why_len, "%s: line %d: expected NAME TOKEN rw|ro", label, lineno);
         return TD_EPARSE;
     }
     if (fl[0] > AUTH_NAME_MAX) {
-        td_why(why, why_len, "tokens: line %d: NAME longer than %d characters", lineno,
+        td_why(why, why_len, "%s: line %d: NAME longer than %d characters", label, lineno,
                AUTH_NAME_MAX);
         return TD_EPARSE;
     }
     for (size_t i = 0; i < fl[0]; i++)
         if (!name_char(f[0][i])) {
-            td_why(why, why_len, "tokens: line %d: NAME may hold only [A-Za-z0-9_.@-]", lineno);
+            td_why(why, why_len, "%s: line %d: NAME may hold only [A-Za-z0-9_.@-]", label, lineno);
             return TD_EPARSE;
         }
     if (fl[1] < AUTH_TOKEN_MIN || fl[1] > AUTH_TOKEN_MAX) {
-        td_why(why, why_len, "tokens: line %d: TOKEN must have %d to %d characters", lineno,
+        td_why(why, why_len, "%s: line %d: TOKEN must have %d to %d characters", label, lineno,
                AUTH_TOKEN_MIN, AUTH_TOKEN_MAX);
         return TD_EPARSE;
     }
     for (size_t i = 0; i < fl[1]; i++)
         if (!token_char(f[1][i])) {
-            td_why(why, why_len, "tokens: line %d: TOKEN may hold only [A-Za-z0-9-._~+/=]", lineno);
+            td_why(why, why_len, "%s: line %d: TOKEN may hold only [A-Za-z0-9-._~+/=]", label, lineno);
             return TD_EPARSE;
         }
     if (fl[2] == 2 && memcmp(f[2], "rw", 2) == 0)
@@ -121,8 +125,7 @@ static int parse_line(const char *line, size_t len, int lineno, auth_entry_t *e,
     else if (fl[2] == 2 && memcmp(f[2], "ro", 2) == 0)
         e->role = AUTH_RO;
     else {
-        td_why(why, why_len, "tokens: line %d: expected NAME TOKEN rw|ro (role must be rw or ro)",
-               lineno);
+        td_why(why, why_len, "%s: line %d: expected NAME TOKEN rw|ro (role must be rw or ro)", label, lineno);
         return TD_EPARSE;
     }
     memcpy(e->name, f[0], fl[0]);
@@ -132,7 +135,9 @@ static int parse_line(const char *line, size_t len, int lineno, auth_entry_t *e,
     return 0;
 }
 
-auth_t *auth_parse(const char *text, size_t len, char *why, size_t why_len)
+/* auth_parse with label ("tokens", or "tokens: PATH") before each message */
+static auth_t *parse_text(const char *label, const char *text, size_t len, char *why,
+                          size_t why_len)
 {
     auth_t *a = calloc(1, sizeof *a);
     if (!a) {
@@ -150,7 +155,7 @@ auth_t *auth_parse(const char *text, size_t len, char *why, size_t why_len)
         if (ll > 0 && line[ll - 1] == '\r')
             ll--;
         if (memchr(line, '\0', ll)) {
-            td_why(why, why_len, "tokens: line %d: NUL byte", lineno);
+            td_why(why, why_len, "%s: line %d: NUL byte", label, lineno);
             goto out_destroy;
         }
         size_t i = 0;
@@ -159,7 +164,7 @@ auth_t *auth_parse(const char *text, size_t len, char *why, size_t why_len)
         if (i == ll || line[i] == '#')
             continue;
         if (a->n == AUTH_MAX_TOKENS) {
-            td_why(why, why_len, "tokens: line %d: more than %d tokens", lineno, AUTH_MAX_TOKENS);
+            td_why(why, why_len, "%s: line %d: more than %d tokens", label, lineno, AUTH_MAX_TOKENS);
             goto out_destroy;
         }
         if (a->n == cap) {
@@ -178,15 +183,15 @@ auth_t *auth_parse(const char *text, size_t len, char *why, size_t why_len)
             cap = nc;
         }
         auth_entry_t *e = &a->e[a->n];
-        if (parse_line(line, ll, lineno, e, why, why_len) < 0)
+        if (parse_line(label, line, ll, lineno, e, why, why_len) < 0)
             goto out_destroy;
         for (int k = 0; k < a->n; k++) {
             if (strcmp(a->e[k].name, e->name) == 0) {
-                td_why(why, why_len, "tokens: line %d: NAME '%s' used twice", lineno, e->name);
+                td_why(why, why_len, "%s: line %d: NAME '%s' used twice", label, lineno, e->name);
                 goto out_destroy;
             }
             if (token_diff(a->e[k].token, a->e[k].len, e->token, e->len) == 0) {
-                td_why(why, why_len, "tokens: line %d: same TOKEN as '%s'", lineno, a->e[k].name);
+                td_why(why, why_len, "%s: line %d: same TOKEN as '%s'", label, lineno, a->e[k].name);
                 goto out_destroy;
             }
         }
@@ -201,34 +206,74 @@ out_destroy:
     return NULL;
 }
 
+auth_t *auth_parse(const char *text, size_t len, char *why, size_t why_len)
+{
+    return parse_text("tokens", text, len, why, why_len);
+}
+
 auth_t *auth_load(const char *path, char *why, size_t why_len)
 {
-    FILE *f = fopen(path, "rb");
-    if (!f) {
+    /* O_NONBLOCK: opening a FIFO must not wait for a writer; fstat refuses it */
+    int fd = open(path, O_RDONLY | O_CLOEXEC | O_NOCTTY | O_NONBLOCK);
+    if (fd < 0) {
         td_why(why, why_len, "tokens: %s: %s", path, strerror(errno));
         return NULL;
     }
     auth_t *a = NULL;
-    char *buf = malloc(AUTH_FILE_MAX + 1);
-    if (!buf) {
+    char *buf = NULL;
+    size_t n = 0;
+    struct stat st;
+    if (fstat(fd, &st) != 0) {
+        td_why(why, why_len, "tokens: %s: %s", path, strerror(errno));
+        goto out_close;
+    }
+    if (!S_ISREG(st.st_mode)) {
+        td_why(why, why_len, "tokens: %s: not a regular file", path);
+        goto out_close;
+    }
+    /* as ssh with a private key: secrets others can read are not secrets */
+    if (st.st_mode & 077) {
+        td_why(why, why_len,
+               "tokens: %s: permissions %04o are too open (group or others may read or "
+               "change it); run: chmod 600 %s",
+               path, (unsigned)(st.st_mode & 07777), path);
+        goto out_close;
+    }
+    if (st.st_uid != geteuid() && st.st_uid != 0) {
+        td_why(why, why_len,
+               "tokens: %s: owned by uid %u, neither this process's user (uid %u) nor root; "
+               "run: chown %u %s",
+               path, (unsigned)st.st_uid, (unsigned)geteuid(), (unsigned)geteuid(), path);
+        goto out_close;
+    }
+    if (!(buf = malloc(AUTH_FILE_MAX + 1))) {
         td_why(why, why_len, "tokens: out of memory");
         goto out_close;
     }
-    size_t n = fread(buf, 1, AUTH_FILE_MAX + 1, f);
-    if (ferror(f)) {
-        td_why(why, why_len, "tokens: %s: read error", path);
-        goto out_free_buf;
+    while (n < AUTH_FILE_MAX + 1) {
+        ssize_t r = read(fd, buf + n, AUTH_FILE_MAX + 1 - n);
+        if (r < 0 && errno == EINTR)
+            continue;
+        if (r < 0) {
+            td_why(why, why_len, "tokens: %s: %s", path, strerror(errno));
+            goto out_free_buf;
+        }
+        if (r == 0)
+            break;
+        n += (size_t)r;
     }
     if (n > AUTH_FILE_MAX) {
         td_why(why, why_len, "tokens: %s: larger than %d bytes", path, AUTH_FILE_MAX);
         goto out_free_buf;
     }
-    a = auth_parse(buf, n, why, why_len);
+    char label[AUTH_LABEL_MAX];
+    snprintf(label, sizeof label, "tokens: %s", path);
+    a = parse_text(label, buf, n, why, why_len);
 out_free_buf:
-    wipe(buf, n < AUTH_FILE_MAX + 1 ? n : AUTH_FILE_MAX + 1);
+    wipe(buf, n);
     free(buf);
 out_close:
-    fclose(f);
+    close(fd);
     return a;
 }
 

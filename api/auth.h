@@ -30,8 +30,14 @@ typedef struct auth auth_t;
  * out of memory. The text is copied. */
 auth_t *auth_parse(const char *text, size_t len, char *why, size_t why_len);
 
-/* Reads and parses a token file; NULL with why when it cannot be read
- * ("tokens: /etc/torsiond/tokens: No such file or directory") or is bad. */
+/* Reads and parses a token file. It must be a regular file owned by this
+ * process's user (or root) that neither group nor others may read, write or
+ * execute (mode 0600 or 0400): like ssh with a private key, a looser mode is
+ * refused, naming the fix ("tokens: /etc/torsiond/tokens: permissions 0644
+ * are too open (...); run: chmod 600 /etc/torsiond/tokens"). NULL with why
+ * when it cannot be read ("tokens: /etc/torsiond/tokens: No such file or
+ * directory"), is refused, or is bad (auth_parse's messages with the path:
+ * "tokens: /etc/torsiond/tokens: line 3: expected NAME TOKEN rw|ro"). */
 auth_t *auth_load(const char *path, char *why, size_t why_len);
 
 /* Wipes the tokens and frees; NULL accepted. */

@@ -36,7 +36,9 @@ struct api {
     bool protect_reads;
     size_t max_body;
     char *static_root; /* realpath of static_dir, NULL: no static files */
-    int port;
+    int port;          /* bound */
+    int listen_fd;     /* from api_open to api_serve (then MHD's); -1: none */
+    unsigned threads, max_connections, max_per_ip, timeout_s; /* for api_serve */
 
     atomic_ulong by_code[600]; /* responses by HTTP status */
     atomic_ulong lat[N_LAT + 1];
@@ -145,6 +147,16 @@ enum MHD_Result h_readyz(req_t *r);
 enum MHD_Result h_metrics(req_t *r);
 enum MHD_Result h_stream(req_t *r);
 enum MHD_Result h_static(req_t *r);
+
+/* ---- the listening socket (listen.c) ---- */
+
+/* Resolves host, binds a TCP socket to it and port (0: any free port) and
+ * listens. Returns 0 with the socket (non-blocking, close-on-exec) in *fd and
+ * the bound port in *bound_port, or with why ("api: cannot listen on
+ * 127.0.0.1:8080: Address already in use"): TD_EBUSY (port in use),
+ * TD_EUNAVAIL (the resolver cannot answer now), TD_EINVAL (unknown host,
+ * address not of this host, port not allowed), TD_ENOMEM, TD_EIO. */
+int api_listen(const char *host, int port, int *fd, int *bound_port, char *why, size_t why_len);
 
 /* ---- server-sent events (sse.c) ---- */
 

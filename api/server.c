@@ -9,6 +9,7 @@
 
 #include <arpa/inet.h>
 #include <errno.h>
+#include <fcntl.h>
 #include <limits.h>
 #include <netdb.h>
 #include <netinet/in.h>
@@ -346,22 +347,27 @@ static void api_free(api_t *a)
     free(a);
 }
 
-api_t *api_start(const api_config_t *cfg, const api_backend_t *be, char *why, size_t why_len)
+int api_open(const api_config_t *cfg, api_t **out, char *why, size_t why_len)
 {
-    if (!cfg || !be) {
-        td_why(why, why_len, "api: no configuration or backend");
-        return NULL;
+    *out = NULL;
+    if (!cfg) {
+        td_why(why, why_len, "api: no configuration");
+        return TD_EINVAL;
     }
     if (check_config(cfg, why, why_len) < 0)
-        return NULL;
+        return TD_EINVAL;
     api_t *a = calloc(1, sizeof *a);
     if (!a) {
         td_why(why, why_len, "api: out of memory");
-        return NULL;
+        return TD_ENOMEM;
     }
-    a->be = *be;
+    a->listen_fd = -1;
     a->protect_reads = cfg->protect_reads;
     a->max_body = cfg->max_body;
+    a->threads = (unsigned)cfg->threads;
+    a->max_connections = (unsigned)cfg->max_connections;
+    a->max_per_ip = (unsigned)cfg->max_per_ip;
+    a->timeout_s = (unsigned)cfg->timeout_s;
     for (int i = 0; i < 600; i++)
         atomic_init(&a->by_code[i], 0);
     for (int i = 0; i <= N_LAT; i++)
@@ -376,6 +382,7 @@ api_t *api_start(const api_config_t *cfg, const api_backend_t *be, char *why, si
     pthread_cond_init(&a->cond, &ca);
     pthread_condattr_destroy(&ca);
 
+    int rc = TD_EINVAL;
     if (cfg->token_file && !(a->auth = auth_load(cfg->token_file, why, why_len)))
         goto out_free;
     if (cfg->static_dir) {
@@ -391,71 +398,79 @@ api_t *api_start(const api_config_t *cfg, const api_backend_t *be, char *why, si
         }
         if (!(a->static_root = strdup(strcmp(real, "/") == 0 ? "" : real))) {
             td_why(why, why_len, "api: out of memory");
+            rc = TD_ENOMEM;
             goto out_free;
         }
     }
-
-    const char *host = cfg->bind ? cfg->bind : "127.0.0.1";
-    struct addrinfo hints, *ai = NULL;
-    memset(&hints, 0, sizeof hints);
-    hints.ai_family = AF_UNSPEC;
-    hints.ai_socktype = SOCK_STREAM;
-    hints.ai_flags = AI_PASSIVE;
-    char port_s[8];
-    snprintf(port_s, sizeof port_s, "%d", cfg->port);
-    int gai = getaddrinfo(host, port_s, &hints, &ai);
-    if (gai != 0 || !ai) {
-        td_why(why, why_len, "api: bind address %s: %s", host, gai_strerror(gai));
+    rc = api_listen(cfg->bind ? cfg->bind : "127.0.0.1", cfg->port, &a->listen_fd, &a->port, why,
+                    why_len);
+    if (rc < 0)
         goto out_free;
-    }
-    struct sockaddr_storage ss;
-    memset(&ss, 0, sizeof ss);
-    memcpy(&ss, ai->ai_addr, ai->ai_addrlen < sizeof ss ? ai->ai_addrlen : sizeof ss);
-    freeaddrinfo(ai);
-
-    unsigned flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_AUTO | MHD_ALLOW_SUSPEND_RESUME |
-                     MHD_USE_ERROR_LOG;
-    if (ss.ss_family == AF_INET6) {
-        const struct sockaddr_in6 *in6 = (const void *)&ss;
-        flags |= IN6_IS_ADDR_UNSPECIFIED(&in6->sin6_addr) ? MHD_USE_DUAL_STACK : MHD_USE_IPv6;
-    }
-
-    if (pthread_create(&a->ticker, NULL, sse_ticker_main, a) != 0) {
-        td_why(why, why_len, "api: cannot start the stream thread");
-        goto out_free;
-    }
-    a->ticker_started = true;
-
-    /* one thread: MHD's own polling thread; more: a pool of them */
-    a->d = MHD_start_daemon(
-        flags, (uint16_t)cfg->port, NULL, NULL, on_request, a, MHD_OPTION_EXTERNAL_LOGGER,
-        on_mhd_log, a, MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&ss, MHD_OPTION_THREAD_POOL_SIZE,
-        (unsigned)(cfg->threads > 1 ? cfg->threads : 0), MHD_OPTION_CONNECTION_LIMIT,
-        (unsigned)cfg->max_connections, MHD_OPTION_PER_IP_CONNECTION_LIMIT,
-        (unsigned)cfg->max_per_ip, MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)cfg->timeout_s,
-        MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)CONN_MEMORY_LIMIT,
-        MHD_OPTION_LISTEN_BACKLOG_SIZE, 128u, MHD_OPTION_NOTIFY_COMPLETED, on_completed, a,
-        MHD_OPTION_END);
-    if (!a->d) {
-        int e = errno;
-        td_why(why, why_len, "api: cannot listen on %s%s%s:%d: %s",
-               ss.ss_family == AF_INET6 ? "[" : "", host, ss.ss_family == AF_INET6 ? "]" : "",
-               cfg->port, a->start_msg[0] ? a->start_msg : strerror(e));
-        goto out_stop_ticker;
-    }
-    atomic_store(&a->starting, false);
-    const union MHD_DaemonInfo *di = MHD_get_daemon_info(a->d, MHD_DAEMON_INFO_BIND_PORT);
-    a->port = di ? di->port : cfg->port;
     if (a->auth && auth_count(a->auth) == 0)
         log_msg(LOG_WARNING, "api", "token file %s has no tokens: writes are refused",
                 cfg->token_file);
-    return a;
+    *out = a;
+    return 0;
 
-out_stop_ticker:
-    sse_ticker_stop(a);
 out_free:
     api_free(a);
-    return NULL;
+    return rc;
+}
+
+int api_serve(api_t *a, const api_backend_t *be, char *why, size_t why_len)
+{
+    if (!a || !be || a->listen_fd < 0) {
+        td_why(why, why_len, "api: %s", !a || !be ? "no server or backend" : "served already");
+        return TD_EINVAL;
+    }
+    a->be = *be;
+    if (pthread_create(&a->ticker, NULL, sse_ticker_main, a) != 0) {
+        td_why(why, why_len, "api: cannot start the stream thread");
+        return TD_ENOMEM;
+    }
+    a->ticker_started = true;
+
+    /* the socket is api_open's: MHD takes it as it is (IPv4 or IPv6), makes
+     * it its own, and closes it at MHD_stop_daemon. One thread: MHD's own
+     * polling thread; more: a pool of them. */
+    unsigned flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_AUTO | MHD_ALLOW_SUSPEND_RESUME |
+                     MHD_USE_ERROR_LOG;
+    a->d = MHD_start_daemon(
+        flags, 0, NULL, NULL, on_request, a, MHD_OPTION_EXTERNAL_LOGGER, on_mhd_log, a,
+        MHD_OPTION_LISTEN_SOCKET, (MHD_socket)a->listen_fd, MHD_OPTION_THREAD_POOL_SIZE,
+        a->threads > 1 ? a->threads : 0u, MHD_OPTION_CONNECTION_LIMIT, a->max_connections,
+        MHD_OPTION_PER_IP_CONNECTION_LIMIT, a->max_per_ip, MHD_OPTION_CONNECTION_TIMEOUT,
+        a->timeout_s, MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)CONN_MEMORY_LIMIT,
+        MHD_OPTION_NOTIFY_COMPLETED, on_completed, a, MHD_OPTION_END);
+    if (!a->d) {
+        int e = errno;
+        td_why(why, why_len, "api: cannot serve on port %d: %s", a->port,
+               a->start_msg[0] ? a->start_msg : strerror(e));
+        /* MHD closes the socket on some of its failure paths: keep it only if open */
+        if (fcntl(a->listen_fd, F_GETFD) < 0)
+            a->listen_fd = -1;
+        sse_ticker_stop(a);
+        return TD_EIO;
+    }
+    a->listen_fd = -1; /* MHD's now */
+    atomic_store(&a->starting, false);
+    return 0;
+}
+
+api_t *api_start(const api_config_t *cfg, const api_backend_t *be, char *why, size_t why_len)
+{
+    api_t *a;
+    if (!be) {
+        td_why(why, why_len, "api: no configuration or backend");
+        return NULL;
+    }
+    if (api_open(cfg, &a, why, why_len) < 0)
+        return NULL;
+    if (api_serve(a, be, why, why_len) < 0) {
+        api_stop(a);
+        return NULL;
+    }
+    return a;
 }
 
 int api_port(const api_t *a)
@@ -470,7 +485,10 @@ void api_stop(api_t *a)
     /* no stream parks itself once stopping is set, and every parked one is
      * resumed, so MHD_stop_daemon finds no suspended connection */
     sse_ticker_stop(a);
-    MHD_stop_daemon(a->d);
+    if (a->d)
+        MHD_stop_daemon(a->d);
+    if (a->listen_fd >= 0)
+        close(a->listen_fd);
     api_free(a);
 }
 

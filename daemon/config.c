@@ -1,12 +1,19 @@
-/* Configuration file and flags of torsiond. */
+/* Configuration file and flags of torsiond: one table of keys (name, flag,
+ * kind, field), a strict line parser over text in memory, and a bounded
+ * reader of the file. */
 #include "daemon/config.h"
 
 #include <errno.h>
+#include <fcntl.h>
+#include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
+#include "common/buf.h"
 #include "common/err.h"
 
 const char config_usage[] =
@@ -17,7 +24,8 @@ const char config_usage[] =
     "  Runs the drive-train model and its MR damping controller in real time, stores the\n"
     "  time series in SQLite and serves REST/JSON (docs/api.md) and the dashboard.\n"
     "  --port 0 picks a free port and logs it. Flags override the config file\n"
-    "  (docs/operations.md, example: systemd/torsiond.conf).\n";
+    "  (docs/operations.md, example: systemd/torsiond.conf). --check-config runs every\n"
+    "  check of a start (files, address, port, database path) and exits 0 if it would pass.\n";
 
 void config_default(config_t *c)
 {
@@ -38,138 +46,274 @@ void config_default(config_t *c)
     c->engine_cpu = -1;
 }
 
+typedef enum { K_STR, K_NUM, K_INT, K_BOOL } kind_t;
+
+#define FIELD(f) offsetof(config_t, f), sizeof(((config_t *)0)->f)
+
+/* every key once: its flag (NULL: file only), kind and field */
+static const struct key {
+    const char *name, *flag;
+    kind_t kind;
+    size_t off, size;
+} keys[] = {
+    {"bind", "--bind", K_STR, FIELD(bind)},
+    {"port", "--port", K_INT, FIELD(port)},
+    {"db", "--db", K_STR, FIELD(db)},
+    {"token_file", "--token-file", K_STR, FIELD(token_file)},
+    {"plant", "--plant", K_STR, FIELD(plant)},
+    {"static_dir", "--static-dir", K_STR, FIELD(static_dir)},
+    {"speed", "--speed", K_NUM, FIELD(speed)},
+    {"model", "--model", K_STR, FIELD(model)},
+    {"damping", "--damping", K_STR, FIELD(damping)},
+    {"damping_Nspm", NULL, K_NUM, FIELD(damping_Nspm)},
+    {"epsilon", NULL, K_NUM, FIELD(epsilon)},
+    {"protect_reads", NULL, K_BOOL, FIELD(protect_reads)},
+    {"retention_raw_s", NULL, K_NUM, FIELD(retention_raw_s)},
+    {"retention_1s_s", NULL, K_NUM, FIELD(retention_1s_s)},
+    {"retention_1m_s", NULL, K_NUM, FIELD(retention_1m_s)},
+    {"log_level", NULL, K_INT, FIELD(log_level)},
+    {"spin_us", "--spin-us", K_NUM, FIELD(spin_us)},
+    {"engine_cpu", "--engine-cpu", K_INT, FIELD(engine_cpu)},
+};
+#define N_KEYS (sizeof keys / sizeof keys[0])
+
+static const struct key *key_named(const char *name)
+{
+    for (size_t i = 0; i < N_KEYS; i++)
+        if (!strcmp(name, keys[i].name))
+            return &keys[i];
+    return NULL;
+}
+
+static const char digits[] = "0123456789";
+
+/* [-]digits, within int */
+static bool parse_whole(const char *v, int *out)
+{
+    const char *p = v + (*v == '-');
+    size_t n = strspn(p, digits);
+    if (n == 0 || p[n])
+        return false;
+    errno = 0;
+    long l = strtol(v, NULL, 10);
+    if (errno || l < INT_MIN || l > INT_MAX)
+        return false;
+    *out = (int)l;
+    return true;
+}
+
+/* [+-](digits[.[digits]] | .digits)[(e|E)[+-]digits], finite */
+static bool parse_decimal(const char *v, double *out)
+{
+    const char *p = v + (*v == '-' || *v == '+');
+    size_t ip = strspn(p, digits), fp = 0;
+    p += ip;
+    if (*p == '.') {
+        fp = strspn(++p, digits);
+        p += fp;
+    }
+    if (ip + fp == 0)
+        return false;
+    if (*p == 'e' || *p == 'E') {
+        p++;
+        p += *p == '+' || *p == '-';
+        size_t ep = strspn(p, digits);
+        if (ep == 0)
+            return false;
+        p += ep;
+    }
+    if (*p)
+        return false;
+    errno = 0;
+    double d = strtod(v, NULL);
+    if (errno || !isfinite(d))
+        return false;
+    *out = d;
+    return true;
+}
+
+/* Sets k's field from text v; 0, or TD_EINVAL with why naming the key. */
+static int set(config_t *c, const struct key *k, const char *v, char *why, size_t wl)
+{
+    void *dst = (char *)c + k->off;
+    switch (k->kind) {
+    case K_STR:
+        if (strlen(v) >= k->size) {
+            td_why(why, wl, "%s: too long (at most %zu characters)", k->name, k->size - 1);
+            return TD_EINVAL;
+        }
+        memcpy(dst, v, strlen(v) + 1);
+        return 0;
+    case K_NUM:
+        if (!parse_decimal(v, dst)) {
+            td_why(why, wl, "%s: expected a number, got '%s'", k->name, v);
+            return TD_EINVAL;
+        }
+        return 0;
+    case K_INT:
+        if (!parse_whole(v, dst)) {
+            td_why(why, wl, "%s: expected a whole number in decimal digits, got '%s'", k->name, v);
+            return TD_EINVAL;
+        }
+        return 0;
+    case K_BOOL:
+        if (strcmp(v, "true") && strcmp(v, "false")) {
+            td_why(why, wl, "%s: expected true or false, got '%s'", k->name, v);
+            return TD_EINVAL;
+        }
+        *(bool *)dst = !strcmp(v, "true");
+        return 0;
+    }
+    return TD_EINVAL;
+}
+
+static bool is_blank(char ch)
+{
+    return ch == ' ' || ch == '\t';
+}
+
+/* Drops blanks at both ends of s in place. */
 static char *trim(char *s)
 {
-    while (*s == ' ' || *s == '\t')
+    while (is_blank(*s))
         s++;
     char *e = s + strlen(s);
-    while (e > s && (e[-1] == ' ' || e[-1] == '\t' || e[-1] == '\n' || e[-1] == '\r'))
+    while (e > s && is_blank(e[-1]))
         *--e = '\0';
     return s;
 }
 
-static int num(const char *v, double *out)
+/* Cuts s at its comment: a '#' first on the line or after a blank. */
+static void cut_comment(char *s)
 {
-    char *end;
-    errno = 0;
-    double d = strtod(v, &end);
-    if (end == v || *end || errno || !isfinite(d))
-        return -1;
-    *out = d;
-    return 0;
+    for (char *p = s; *p; p++)
+        if (*p == '#' && (p == s || is_blank(p[-1]))) {
+            *p = '\0';
+            return;
+        }
 }
 
-/* Sets key to value; 0, or -1 with why (unknown key or bad value). */
-static int set(config_t *c, const char *key, const char *v, char *why, size_t wl)
+int config_parse(config_t *c, const char *text, size_t len, const char *name, char *why,
+                 size_t why_len)
 {
-    struct {
-        const char *key;
-        char *dst;
-        size_t len;
-    } strs[] = {{"bind", c->bind, sizeof c->bind},
-                {"db", c->db, sizeof c->db},
-                {"token_file", c->token_file, sizeof c->token_file},
-                {"plant", c->plant, sizeof c->plant},
-                {"static_dir", c->static_dir, sizeof c->static_dir},
-                {"model", c->model, sizeof c->model},
-                {"damping", c->damping, sizeof c->damping}};
-    for (size_t i = 0; i < sizeof strs / sizeof strs[0]; i++)
-        if (!strcmp(key, strs[i].key)) {
-            if (strlen(v) >= strs[i].len) {
-                td_why(why, wl, "%s: too long", key);
-                return -1;
-            }
-            snprintf(strs[i].dst, strs[i].len, "%s", v);
-            return 0;
+    config_t next = *c;
+    int first_line[N_KEYS] = {0};
+    char line[CONFIG_LINE_MAX + 1], msg[CFG_STR + 128];
+    int lineno = 0;
+    size_t pos = 0;
+    while (pos < len) {
+        const char *s = text + pos;
+        const char *nl = memchr(s, '\n', len - pos);
+        size_t ll = nl ? (size_t)(nl - s) : len - pos;
+        pos += ll + (nl ? 1 : 0);
+        lineno++;
+        if (ll > 0 && s[ll - 1] == '\r')
+            ll--;
+        if (ll > CONFIG_LINE_MAX) {
+            td_why(why, why_len, "%s:%d: line longer than %d characters", name, lineno,
+                   CONFIG_LINE_MAX);
+            return TD_EPARSE;
         }
-    struct {
-        const char *key;
-        double *dst;
-    } nums[] = {{"speed", &c->speed},
-                {"damping_Nspm", &c->damping_Nspm},
-                {"epsilon", &c->epsilon},
-                {"retention_raw_s", &c->retention_raw_s},
-                {"retention_1s_s", &c->retention_1s_s},
-                {"retention_1m_s", &c->retention_1m_s},
-                {"spin_us", &c->spin_us}};
-    for (size_t i = 0; i < sizeof nums / sizeof nums[0]; i++)
-        if (!strcmp(key, nums[i].key)) {
-            if (num(v, nums[i].dst)) {
-                td_why(why, wl, "%s: expected a number, got '%s'", key, v);
-                return -1;
-            }
-            return 0;
+        if (memchr(s, '\0', ll)) {
+            td_why(why, why_len, "%s:%d: NUL byte", name, lineno);
+            return TD_EPARSE;
         }
-    double d;
-    if (!strcmp(key, "port") || !strcmp(key, "log_level") || !strcmp(key, "engine_cpu")) {
-        if (num(v, &d) || floor(d) != d || fabs(d) > 1e6) {
-            td_why(why, wl, "%s: expected a whole number, got '%s'", key, v);
-            return -1;
+        memcpy(line, s, ll);
+        line[ll] = '\0';
+        cut_comment(line);
+        char *l = trim(line);
+        if (!*l)
+            continue;
+        char *eq = strchr(l, '=');
+        if (!eq) {
+            td_why(why, why_len, "%s:%d: expected key = value", name, lineno);
+            return TD_EPARSE;
         }
-        *(!strcmp(key, "port")        ? &c->port
-          : !strcmp(key, "log_level") ? &c->log_level
-                                      : &c->engine_cpu) = (int)d;
-        return 0;
+        *eq = '\0';
+        const char *key = trim(l), *value = trim(eq + 1);
+        if (!*key) {
+            td_why(why, why_len, "%s:%d: expected key = value, got no key", name, lineno);
+            return TD_EPARSE;
+        }
+        const struct key *k = key_named(key);
+        if (!k) {
+            td_why(why, why_len, "%s:%d: unknown key '%.64s'", name, lineno, key);
+            return TD_EPARSE;
+        }
+        size_t i = (size_t)(k - keys);
+        if (first_line[i]) {
+            td_why(why, why_len, "%s:%d: key '%s' given twice (first at line %d)", name, lineno,
+                   k->name, first_line[i]);
+            return TD_EPARSE;
+        }
+        first_line[i] = lineno;
+        int rc = set(&next, k, value, msg, sizeof msg);
+        if (rc) {
+            td_why(why, why_len, "%s:%d: %s", name, lineno, msg);
+            return rc;
+        }
     }
-    if (!strcmp(key, "protect_reads")) {
-        if (strcmp(v, "true") && strcmp(v, "false")) {
-            td_why(why, wl, "protect_reads: expected true or false, got '%s'", v);
-            return -1;
-        }
-        c->protect_reads = !strcmp(v, "true");
-        return 0;
-    }
-    td_why(why, wl, "unknown key '%s'", key);
-    return -1;
+    *c = next;
+    return 0;
 }
 
 int config_load(config_t *c, const char *path, char *why, size_t why_len)
 {
-    FILE *f = fopen(path, "r");
-    if (!f) {
+    /* O_NONBLOCK: opening a FIFO must not wait for a writer; fstat refuses it */
+    int fd = open(path, O_RDONLY | O_CLOEXEC | O_NOCTTY | O_NONBLOCK);
+    if (fd < 0) {
         td_why(why, why_len, "%s: cannot read: %s", path, strerror(errno));
-        return 2;
+        return TD_EIO;
     }
-    char line[1024], msg[256];
-    int n = 0, rc = 0;
-    while (fgets(line, sizeof line, f)) {
-        n++;
-        char *s = trim(line);
-        if (!*s || *s == '#')
+    int rc = 0;
+    buf_t text;
+    buf_init(&text, CONFIG_FILE_MAX);
+    struct stat st;
+    if (fstat(fd, &st)) {
+        td_why(why, why_len, "%s: cannot read: %s", path, strerror(errno));
+        rc = TD_EIO;
+        goto out_close;
+    }
+    if (!S_ISREG(st.st_mode)) {
+        td_why(why, why_len, "%s: %s", path,
+               S_ISDIR(st.st_mode) ? "is a directory, expected a configuration file"
+                                   : "not a regular file");
+        rc = TD_EIO;
+        goto out_close;
+    }
+    /* bounded whatever st_size says (files in /proc report 0, a file may grow) */
+    char chunk[4096];
+    for (;;) {
+        ssize_t r = read(fd, chunk, sizeof chunk);
+        if (r < 0 && errno == EINTR)
             continue;
-        char *eq = strchr(s, '=');
-        if (!eq) {
-            td_why(why, why_len, "%s:%d: expected key = value", path, n);
-            rc = 2;
-            break;
+        if (r < 0) {
+            td_why(why, why_len, "%s: cannot read: %s", path, strerror(errno));
+            rc = TD_EIO;
+            goto out_free_text;
         }
-        *eq = '\0';
-        if (set(c, trim(s), trim(eq + 1), msg, sizeof msg)) {
-            td_why(why, why_len, "%s:%d: %s", path, n, msg);
-            rc = 2;
+        if (r == 0)
             break;
+        buf_append(&text, chunk, (size_t)r);
+        if ((rc = buf_error(&text)) != 0) {
+            if (rc == TD_ETOOBIG)
+                td_why(why, why_len, "%s: larger than %d bytes", path, CONFIG_FILE_MAX);
+            else
+                td_why(why, why_len, "%s: out of memory", path);
+            goto out_free_text;
         }
     }
-    fclose(f);
+    rc = config_parse(c, buf_str(&text), text.len, path, why, why_len);
+out_free_text:
+    buf_reset(&text);
+out_close:
+    close(fd);
     return rc;
 }
 
 int config_args(config_t *c, int argc, char **argv, const char **config_path, bool *check,
                 bool *help, char *why, size_t why_len)
 {
-    static const struct {
-        const char *flag, *key;
-    } map[] = {{"--bind", "bind"},
-               {"--port", "port"},
-               {"--db", "db"},
-               {"--token-file", "token_file"},
-               {"--plant", "plant"},
-               {"--speed", "speed"},
-               {"--static-dir", "static_dir"},
-               {"--model", "model"},
-               {"--damping", "damping"},
-               {"--spin-us", "spin_us"},
-               {"--engine-cpu", "engine_cpu"}};
     *config_path = NULL;
     *check = *help = false;
     for (int i = 1; i < argc; i++) {
@@ -185,26 +329,27 @@ int config_args(config_t *c, int argc, char **argv, const char **config_path, bo
         if (!strcmp(a, "--config")) {
             if (i + 1 >= argc) {
                 td_why(why, why_len, "--config needs a value");
-                return 2;
+                return TD_EINVAL;
             }
             *config_path = argv[++i];
             continue;
         }
-        size_t k = 0;
-        while (k < sizeof map / sizeof map[0] && strcmp(a, map[k].flag))
-            k++;
-        if (k == sizeof map / sizeof map[0]) {
+        const struct key *k = NULL;
+        for (size_t j = 0; j < N_KEYS && !k; j++)
+            if (keys[j].flag && !strcmp(a, keys[j].flag))
+                k = &keys[j];
+        if (!k) {
             td_why(why, why_len, "unknown option '%s' (see torsiond --help)", a);
-            return 2;
+            return TD_EINVAL;
         }
         if (i + 1 >= argc) {
             td_why(why, why_len, "%s needs a value", a);
-            return 2;
+            return TD_EINVAL;
         }
-        char msg[256];
-        if (set(c, map[k].key, argv[++i], msg, sizeof msg)) {
+        char msg[CFG_STR + 128];
+        if (set(c, k, argv[++i], msg, sizeof msg)) {
             td_why(why, why_len, "%s: %s", a, msg);
-            return 2;
+            return TD_EINVAL;
         }
     }
     return 0;
@@ -212,45 +357,29 @@ int config_args(config_t *c, int argc, char **argv, const char **config_path, bo
 
 int config_check(const config_t *c, char *why, size_t why_len)
 {
-    if (c->port < 0 || c->port > 65535) {
+    if (c->port < 0 || c->port > 65535)
         td_why(why, why_len, "port: must be in [0, 65535], got %d", c->port);
-        return 2;
-    }
-    if (!(c->speed >= 0.01 && c->speed <= 1000)) {
+    else if (!(c->speed >= 0.01 && c->speed <= 1000))
         td_why(why, why_len, "speed: must be in [0.01, 1000], got %g", c->speed);
-        return 2;
-    }
-    if (strcmp(c->model, "hybrid") && strcmp(c->model, "fem")) {
+    else if (strcmp(c->model, "hybrid") && strcmp(c->model, "fem"))
         td_why(why, why_len, "model: expected hybrid or fem, got '%s'", c->model);
-        return 2;
-    }
-    if (strcmp(c->damping, "off") && strcmp(c->damping, "constant") &&
-        strcmp(c->damping, "semi-active")) {
+    else if (strcmp(c->damping, "off") && strcmp(c->damping, "constant") &&
+             strcmp(c->damping, "semi-active"))
         td_why(why, why_len, "damping: expected off, constant or semi-active, got '%s'",
                c->damping);
-        return 2;
-    }
-    if (!c->db[0]) {
+    else if (!c->db[0])
         td_why(why, why_len, "db: required");
-        return 2;
-    }
-    if (!(c->retention_raw_s > 0 && c->retention_1s_s > 0 && c->retention_1m_s > 0)) {
+    else if (!(c->retention_raw_s > 0 && c->retention_1s_s > 0 && c->retention_1m_s > 0))
         td_why(why, why_len, "retention_*: must be > 0");
-        return 2;
-    }
-    if (!(c->spin_us >= 0 && c->spin_us <= 500)) {
+    else if (!(c->spin_us >= 0 && c->spin_us <= 500))
         td_why(why, why_len, "spin_us: must be in [0, 500], got %g", c->spin_us);
-        return 2;
-    }
-    if (c->engine_cpu < -1 || c->engine_cpu > 1023) {
+    else if (c->engine_cpu < -1 || c->engine_cpu > 1023)
         td_why(why, why_len,
                "engine_cpu: must be -1 (no pinning) or a CPU number in [0, 1023], got %d",
                c->engine_cpu);
-        return 2;
-    }
-    if (c->log_level < 0 || c->log_level > 7) {
+    else if (c->log_level < 0 || c->log_level > 7)
         td_why(why, why_len, "log_level: must be in [0, 7], got %d", c->log_level);
-        return 2;
-    }
-    return 0;
+    else
+        return 0;
+    return TD_EINVAL;
 }

@@ -1,6 +1,7 @@
-/* torsiond configuration: a file of "key = value" lines ('#' comments),
- * overridden by command-line flags. Every key is documented in
- * docs/operations.md and systemd/torsiond.conf. */
+/* torsiond configuration: a file of "key = value" lines, overridden by
+ * command-line flags. The syntax (comments, duplicates, numbers) and every
+ * key are documented in docs/operations.md; the example is
+ * systemd/torsiond.conf. Pure: no I/O but config_load's read of the file. */
 #ifndef TORSION_CONFIG_H
 #define TORSION_CONFIG_H
 
@@ -9,6 +10,8 @@
 
 #define CFG_STR         256
 #define SPIN_US_DEFAULT 100.0
+#define CONFIG_LINE_MAX 1023          /* characters of a line, without its newline */
+#define CONFIG_FILE_MAX (1024 * 1024) /* bytes of a configuration file */
 
 typedef struct {
     char bind[64];            /* 127.0.0.1 */
@@ -20,28 +23,51 @@ typedef struct {
     double speed;             /* speed factor (1 = real time) */
     char model[16];           /* hybrid | fem */
     char damping[16];         /* initial damping mode: off | constant | semi-active */
-    double damping_Nspm;      /* initial constant damping */
+    double damping_Nspm;      /* initial constant damping, N s/m */
     double epsilon;           /* initial semi-active epsilon */
     bool protect_reads;
-    double retention_raw_s, retention_1s_s, retention_1m_s;
+    double retention_raw_s, retention_1s_s, retention_1m_s; /* s */
     int log_level;  /* syslog priority number, 6 = info */
-    double spin_us; /* engine wakes this early and spins to the deadline */
+    double spin_us; /* engine wakes this early and spins to the deadline, us */
     int engine_cpu; /* pin the engine thread to this CPU; -1 = no pinning */
 } config_t;
 
 void config_default(config_t *c);
 
-/* Reads a config file into *c (keys not given keep their values). Returns 0,
- * or 2 with "FILE:LINE: reason" in why. */
+/* Parses a configuration file's text (len bytes, need not be
+ * NUL-terminated) over *c: keys not given keep their values. name is the
+ * file's name for messages. Syntax, one setting a line:
+ *   key = value      blanks around key and value are dropped
+ *   # comment        a line whose first non-blank character is '#'
+ *   key = value # c  a '#' after a blank (space or tab) starts a comment;
+ *                    a '#' inside a value ("a#b") is part of it
+ * A key may be given once per file. Whole numbers are decimal digits with an
+ * optional '-' ("0x50", "80x", "1e2" are refused); other numbers are decimal
+ * ("1125", "3.947", "1e-3"; no hex, inf or nan); booleans are true or false.
+ * Lines hold at most CONFIG_LINE_MAX characters and no NUL byte; "\r\n" line
+ * ends are accepted. Returns 0, or TD_EPARSE (syntax, unknown or repeated
+ * key) / TD_EINVAL (bad value) with "NAME:LINE: reason" in why, e.g.
+ * "torsiond.conf:4: key 'port' given twice (first at line 3)"; *c is then
+ * unchanged. */
+int config_parse(config_t *c, const char *text, size_t len, const char *name, char *why,
+                 size_t why_len);
+
+/* Reads a configuration file (a regular file of at most CONFIG_FILE_MAX
+ * bytes: a directory, a device or a FIFO is refused without reading it) and
+ * parses it with config_parse. Returns 0, TD_EIO ("PATH: cannot read: ...",
+ * "PATH: is a directory", "PATH: not a regular file"), TD_ETOOBIG, or
+ * config_parse's codes, with why. */
 int config_load(config_t *c, const char *path, char *why, size_t why_len);
 
-/* Applies command-line flags (argv[1..argc)). Sets *config_path when
- * --config is given (to be loaded first by the caller), *check for
- * --check-config, *help for --help. Returns 0 or 2 with why. */
+/* Applies command-line flags (argv[1..argc)); a flag given twice keeps its
+ * last value. Sets *config_path when --config is given (to be loaded first
+ * by the caller; it points into argv), *check for --check-config, *help for
+ * --help. Returns 0 or TD_EINVAL with why ("--port: port: expected ..."). */
 int config_args(config_t *c, int argc, char **argv, const char **config_path, bool *check,
                 bool *help, char *why, size_t why_len);
 
-/* Checks ranges and combinations; 0 or 2 with why naming the key. */
+/* Checks ranges and combinations; 0 or TD_EINVAL with why naming the key
+ * ("spin_us: must be in [0, 500], got 900"). */
 int config_check(const config_t *c, char *why, size_t why_len);
 
 /* The flags, for --help. */

@@ -1,7 +1,8 @@
 /* torsiond: runs the drive-train model with its MR damping controller in
  * real time, stores the time series in SQLite, serves REST/JSON and the
- * dashboard. Lifecycle: configuration, engine, storage writer, HTTP server,
- * signals (SIGTERM/SIGINT: clean shutdown), sd_notify. */
+ * dashboard. Lifecycle: configuration, every check a start can fail
+ * (preflight.h) before the database is opened, then storage, engine, storage
+ * writer, HTTP server, signals (SIGTERM/SIGINT: clean shutdown), sd_notify. */
 #define _GNU_SOURCE /* sched_getaffinity, CPU_SET */
 #include <errno.h>
 #include <sched.h>
@@ -20,23 +21,11 @@
 #include "daemon/backend.h"
 #include "daemon/config.h"
 #include "daemon/engine.h"
+#include "daemon/preflight.h"
 #include "common/log.h"
 #include "daemon/writer.h"
 #include "common/err.h"
 #include "storage/store.h"
-
-/* With the engine pinned to cpu: 0 when this process may run there, else 2
- * with a message. */
-static int check_cpu(int cpu)
-{
-    cpu_set_t set;
-    if (sched_getaffinity(0, sizeof set, &set) == 0 && cpu < CPU_SETSIZE && CPU_ISSET(cpu, &set))
-        return 0;
-    fprintf(stderr,
-            "torsiond: engine_cpu: CPU %d is not one this process may run on (%ld online)\n", cpu,
-            sysconf(_SC_NPROCESSORS_ONLN));
-    return 2;
-}
 
 /* The calling thread, and the threads it starts from now on (storage writer,
  * HTTP), leave cpu to the engine when another CPU is allowed. */
@@ -163,17 +152,16 @@ int main(int argc, char **argv)
     pthread_sigmask(SIG_BLOCK, &sigs, NULL);
     signal(SIGPIPE, SIG_IGN);
 
-    if (cfg.engine_cpu >= 0 && check_cpu(cfg.engine_cpu))
-        return 2;
+    api_t *api = NULL;
+    int rc = preflight_run(&cfg, &ec, &api, why, sizeof why);
+    if (rc < 0) {
+        fprintf(stderr, "torsiond: %s\n", why);
+        return preflight_exit_status(rc);
+    }
     if (check) {
-        engine_t *probe = engine_create(&ec, why, sizeof why);
-        if (!probe) {
-            fprintf(stderr, "torsiond: %s\n", why);
-            return 2;
-        }
-        engine_destroy(probe);
         printf("torsiond: configuration ok (plant \"%s\", db %s, %s:%d)\n", plant.name, cfg.db,
                cfg.bind, cfg.port);
+        api_stop(api);
         return 0;
     }
     ensure_dir(cfg.db);
@@ -189,55 +177,55 @@ int main(int argc, char **argv)
     store_t *st = store_open(&sc, &crashed, why, sizeof why);
     if (!st) {
         log_msg(LOG_ERR, "storage", "%s", why);
+        api_stop(api);
         return 1;
     }
     if (crashed)
         log_msg(LOG_WARNING, "storage", "the previous run did not shut down cleanly (%s)", cfg.db);
+    /* From here every way out stops what was started and closes the store
+     * with the clean marker once a crash of the previous run is on record (or
+     * there was none): a start that fails now is not a crash. Only the
+     * failures preflight cannot foresee are left (threads, memory). */
+    int status = 1;
+    bool on_record = !crashed, backend_ready = false;
+    writer_t *wr = NULL;
+    backend_t be = {.crashed = crashed, .Mn = ec.sim.load.Mn};
     ec.epoch_min = store_last_t(st);
     engine_t *eng = engine_create(&ec, why, sizeof why);
     if (!eng) {
-        fprintf(stderr, "torsiond: %s\n", why);
-        store_close(st, !crashed); /* keep a crash visible to the next start */
-        return 2;
+        log_msg(LOG_ERR, "engine", "%s", why);
+        goto out_close_store;
     }
     if (cfg.engine_cpu >= 0)
         keep_off_cpu(cfg.engine_cpu);
-    writer_t *wr = writer_start(st, eng);
-    backend_t be = {.engine = eng, .writer = wr, .crashed = crashed, .Mn = ec.sim.load.Mn};
+    wr = writer_start(st, eng);
+    be.engine = eng;
+    be.writer = wr;
     snprintf(be.db_path, sizeof be.db_path, "%s", cfg.db);
-    if (!wr || backend_init(&be, &ec.initial)) {
+    if (!wr || !(backend_ready = backend_init(&be, &ec.initial) == 0)) {
         log_msg(LOG_ERR, "torsiond", "cannot start the storage writer");
-        writer_stop(wr);
-        store_close(st, false);
-        engine_destroy(eng);
-        return 1;
+        goto out_stop_writer;
     }
-    if (crashed)
+    if (crashed) {
         writer_event(wr, (double)time(NULL), "crash", "the previous run did not shut down cleanly");
+        on_record = true;
+    }
     if (engine_start(eng)) {
         log_msg(LOG_ERR, "engine", "cannot start the engine thread");
-        return 1;
+        goto out_stop_writer;
     }
-    api_config_t ac;
-    api_config_default(&ac);
-    ac.bind = cfg.bind;
-    ac.port = cfg.port;
-    ac.token_file = cfg.token_file[0] ? cfg.token_file : NULL;
-    ac.static_dir = cfg.static_dir[0] ? cfg.static_dir : NULL;
-    ac.protect_reads = cfg.protect_reads;
     api_backend_t ab;
     backend_bind(&be, &ab);
-    api_t *api = api_start(&ac, &ab, why, sizeof why);
-    int status = 0;
-    if (!api) {
-        log_msg(LOG_ERR, "api", "%s", why);
-        status = 1;
+    if (api_serve(api, &ab, why, sizeof why) < 0) {
+        log_msg(LOG_ERR, "torsiond", "%s", why);
         goto out_shutdown;
     }
+    status = 0;
     be.api = api;
     atomic_store(&be.listening, true);
-    log_msg(LOG_NOTICE, "api", "listening on http://%s:%d/ (dashboard), API under /api/v1",
-            cfg.bind, api_port(api));
+    bool v6 = strchr(cfg.bind, ':') != NULL; /* a URL puts an IPv6 address in brackets */
+    log_msg(LOG_NOTICE, "api", "listening on http://%s%s%s:%d/ (dashboard), API under /api/v1",
+            v6 ? "[" : "", cfg.bind, v6 ? "]" : "", api_port(api));
     /* READY once the first period has run and the listener is up */
     for (int i = 0; i < 500; i++) {
         engine_snapshot_t s;
@@ -274,11 +262,16 @@ int main(int argc, char **argv)
 out_shutdown:
     notify("STOPPING=1");
     api_stop(api);
+    api = NULL;
     engine_stop(eng);
+out_stop_writer:
     writer_stop(wr);
-    store_close(st, status == 0);
-    backend_free(&be);
+    if (backend_ready)
+        backend_free(&be);
     engine_destroy(eng);
+out_close_store:
+    api_stop(api);
+    store_close(st, on_record);
     log_msg(LOG_NOTICE, "torsiond", "stopped%s", status == 0 ? " cleanly" : "");
     return status;
 }

@@ -586,15 +586,87 @@ static void test_bad_token_file(void **state)
     write_file(path, "# ok so far\n"
                      "alice " RW_TOKEN " rw\n"
                      "bob " RO_TOKEN "\n");
+    chmod(path, 0600);
     api_config_t c;
     base_cfg(&c);
     c.token_file = path;
-    char why[256] = "";
+    char why[256] = "", want[256];
     assert_null(api_start(&c, &fake_be, why, sizeof why));
-    assert_string_equal(why, "tokens: line 3: expected NAME TOKEN rw|ro");
+    snprintf(want, sizeof want, "tokens: %s: line 3: expected NAME TOKEN rw|ro", path);
+    assert_string_equal(why, want);
     c.token_file = "/nonexistent/tokens";
     assert_null(api_start(&c, &fake_be, why, sizeof why));
     assert_string_equal(why, "tokens: /nonexistent/tokens: No such file or directory");
+}
+
+/* api_open finds every refusal and holds the port, serving nothing until api_serve */
+static void test_open_then_serve(void **state)
+{
+    (void)state;
+    fake_reset();
+    api_config_t c;
+    base_cfg(&c);
+    char why[256] = "";
+    api_t *a = NULL;
+    assert_int_equal(api_open(&c, &a, why, sizeof why), 0);
+    assert_non_null(a);
+    int port = api_port(a);
+    assert_true(port > 0 && port < 65536);
+    /* bound and listening: a client's connection queues; the same port is refused, busy */
+    int early = tcp_connect(port);
+    api_t *b = (api_t *)&b; /* not NULL: a refusal must clear it */
+    c.port = port;
+    assert_int_equal(api_open(&c, &b, why, sizeof why), TD_EBUSY);
+    assert_null(b);
+    char want[96];
+    snprintf(want, sizeof want, "api: cannot listen on 127.0.0.1:%d: Address already in use",
+             port);
+    assert_string_equal(why, want);
+    /* refusals of api_open: each an invalid configuration, each with its message */
+    base_cfg(&c);
+    c.bind = "no.such.host.invalid";
+    assert_int_equal(api_open(&c, &b, why, sizeof why), TD_EINVAL);
+    assert_non_null(strstr(why, "api: bind address no.such.host.invalid: "));
+    base_cfg(&c);
+    c.bind = "192.0.2.1"; /* TEST-NET-1: not an address of this host */
+    assert_int_equal(api_open(&c, &b, why, sizeof why), TD_EINVAL);
+    assert_non_null(strstr(why, "(not an address of this host)"));
+    char loose[160];
+    snprintf(loose, sizeof loose, "%s/loose_tokens", g_dir);
+    write_file(loose, "alice " RW_TOKEN " rw\n");
+    chmod(loose, 0640);
+    base_cfg(&c);
+    c.token_file = loose;
+    assert_int_equal(api_open(&c, &b, why, sizeof why), TD_EINVAL);
+    assert_non_null(strstr(why, "permissions 0640 are too open"));
+    assert_null(b);
+    /* nothing is served before api_serve: the queued client gets no answer */
+    struct pollfd pf = {.fd = early, .events = POLLIN};
+    assert_int_equal(poll(&pf, 1, 100), 0);
+    assert_int_equal(api_serve(NULL, &fake_be, why, sizeof why), TD_EINVAL);
+    assert_int_equal(api_serve(a, &fake_be, why, sizeof why), 0);
+    assert_int_equal(api_serve(a, &fake_be, why, sizeof why), TD_EINVAL);
+    assert_string_equal(why, "api: served already");
+    assert_int_equal(api_port(a), port);
+    /* the connection queued before api_serve is served now */
+    const char *req = "GET /livez HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n";
+    send_all(early, req, strlen(req));
+    char got[64] = "";
+    assert_int_equal(poll(&pf, 1, 2000), 1);
+    assert_true(recv(early, got, sizeof got - 1, 0) > 12);
+    assert_memory_equal(got, "HTTP/1.1 200", 12);
+    close(early);
+    resp_t r;
+    assert_int_equal(GET(port, "/api/v1/status", &r), 200);
+    resp_free(&r);
+    api_stop(a);
+    /* opened, never served: api_stop closes the socket, so the port is free again */
+    base_cfg(&c);
+    c.port = port;
+    assert_int_equal(api_open(&c, &a, why, sizeof why), 0);
+    api_stop(a);
+    assert_int_equal(api_open(&c, &a, why, sizeof why), 0);
+    api_stop(a);
 }
 
 static void test_read_routes(void **state)
@@ -1470,6 +1542,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_defaults_and_port),
         cmocka_unit_test(test_bad_token_file),
+        cmocka_unit_test(test_open_then_serve),
         cmocka_unit_test(test_read_routes),
         cmocka_unit_test(test_not_found_and_methods),
         cmocka_unit_test(test_history),

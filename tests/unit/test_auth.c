@@ -5,6 +5,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cmocka.h>
@@ -108,22 +109,102 @@ static void test_parse_bad(void **state)
     assert_string_equal(why, "tokens: line 1: NUL byte");
 }
 
+/* a token file with text and mode; returns its path in path[len] */
+static void token_file(char *path, size_t len, const char *text, mode_t mode)
+{
+    snprintf(path, len, "/tmp/test_auth_XXXXXX");
+    int fd = mkstemp(path);
+    assert_true(fd >= 0);
+    assert_int_equal(write(fd, text, strlen(text)), (ssize_t)strlen(text));
+    close(fd);
+    assert_int_equal(chmod(path, mode), 0);
+}
+
 static void test_load(void **state)
 {
     (void)state;
-    char why[256] = "";
+    char why[512] = "";
     assert_null(auth_load("/nonexistent/tokens", why, sizeof why));
     assert_string_equal(why, "tokens: /nonexistent/tokens: No such file or directory");
-    char path[] = "/tmp/test_auth_XXXXXX";
-    int fd = mkstemp(path);
+    char path[64];
+    /* 0600 and 0400 are accepted */
+    static const mode_t good[] = {0600, 0400};
+    for (size_t i = 0; i < sizeof good / sizeof good[0]; i++) {
+        token_file(path, sizeof path, "alice " RW_TOKEN " rw\n", good[i]);
+        auth_t *a = auth_load(path, why, sizeof why);
+        assert_non_null(a);
+        assert_int_equal(auth_count(a), 1);
+        assert_int_equal(auth_lookup(a, RW_TOKEN, strlen(RW_TOKEN), NULL, 0), AUTH_RW);
+        auth_destroy(a);
+        unlink(path);
+    }
+    /* a parse error names the file */
+    token_file(path, sizeof path, "# c\nalice " RW_TOKEN "\n", 0600);
+    assert_null(auth_load(path, why, sizeof why));
+    char want[256];
+    snprintf(want, sizeof want, "tokens: %s: line 2: expected NAME TOKEN rw|ro", path);
+    assert_string_equal(why, want);
+    unlink(path);
+}
+
+/* like ssh with a private key: any bit for group or others refuses the file */
+static void test_load_mode(void **state)
+{
+    (void)state;
+    static const mode_t loose[] = {0644, 0640, 0604, 0660, 0602, 0610, 0601, 0666, 0444};
+    char why[512], path[64], want[256];
+    for (size_t i = 0; i < sizeof loose / sizeof loose[0]; i++) {
+        token_file(path, sizeof path, "alice " RW_TOKEN " rw\n", loose[i]);
+        why[0] = '\0';
+        assert_null(auth_load(path, why, sizeof why));
+        snprintf(want, sizeof want,
+                 "tokens: %s: permissions %04o are too open (group or others may read or change "
+                 "it); run: chmod 600 %s",
+                 path, (unsigned)loose[i], path);
+        if (strcmp(why, want))
+            print_error("mode %04o: got '%s'\n", (unsigned)loose[i], why);
+        assert_string_equal(why, want);
+        /* the fix the message names makes it load */
+        assert_int_equal(chmod(path, 0600), 0);
+        auth_t *a = auth_load(path, why, sizeof why);
+        assert_non_null(a);
+        auth_destroy(a);
+        unlink(path);
+    }
+    /* owned by another user (only root can make one) */
+    if (geteuid() == 0) {
+        token_file(path, sizeof path, "alice " RW_TOKEN " rw\n", 0600);
+        assert_int_equal(chown(path, 12345, 12345), 0);
+        assert_null(auth_load(path, why, sizeof why));
+        assert_non_null(strstr(why, "owned by uid 12345, neither this process's user"));
+        unlink(path);
+    }
+}
+
+/* a directory, a device, a FIFO: refused without reading (a FIFO would block) */
+static void test_load_not_regular(void **state)
+{
+    (void)state;
+    char why[512];
+    assert_null(auth_load("/tmp", why, sizeof why));
+    assert_string_equal(why, "tokens: /tmp: not a regular file");
+    assert_null(auth_load("/dev/zero", why, sizeof why));
+    assert_string_equal(why, "tokens: /dev/zero: not a regular file");
+    char fifo[] = "/tmp/test_auth_fifo_XXXXXX";
+    int fd = mkstemp(fifo);
     assert_true(fd >= 0);
-    const char *text = "alice " RW_TOKEN " rw\n";
-    assert_int_equal(write(fd, text, strlen(text)), (ssize_t)strlen(text));
     close(fd);
-    auth_t *a = auth_load(path, why, sizeof why);
-    assert_non_null(a);
-    assert_int_equal(auth_count(a), 1);
-    auth_destroy(a);
+    unlink(fifo);
+    assert_int_equal(mkfifo(fifo, 0600), 0);
+    assert_null(auth_load(fifo, why, sizeof why));
+    assert_non_null(strstr(why, ": not a regular file"));
+    unlink(fifo);
+    /* larger than AUTH_FILE_MAX: refused */
+    char path[64];
+    token_file(path, sizeof path, "", 0600);
+    assert_int_equal(truncate(path, AUTH_FILE_MAX + 1), 0);
+    assert_null(auth_load(path, why, sizeof why));
+    assert_non_null(strstr(why, "larger than 1048576 bytes"));
     unlink(path);
 }
 
@@ -152,6 +233,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_parse_good), cmocka_unit_test(test_lookup_near_misses),
         cmocka_unit_test(test_parse_bad),  cmocka_unit_test(test_load),
+        cmocka_unit_test(test_load_mode),  cmocka_unit_test(test_load_not_regular),
         cmocka_unit_test(test_bearer),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -1,0 +1,147 @@
+/* The checks a start of torsiond runs before it opens the database: engine
+ * CPU, engine configuration, API (token file, static files, address, port),
+ * database path. Shared by the start and --check-config. */
+#define _GNU_SOURCE /* sched_getaffinity, CPU_ISSET */
+#include "daemon/preflight.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <limits.h>
+#include <sched.h>
+#include <stdio.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "common/err.h"
+#include "common/log.h"
+
+int preflight_cpu(int cpu, char *why, size_t why_len)
+{
+    cpu_set_t set;
+    if (cpu >= 0 && sched_getaffinity(0, sizeof set, &set) == 0 && cpu < CPU_SETSIZE &&
+        CPU_ISSET(cpu, &set))
+        return 0;
+    td_why(why, why_len, "engine_cpu: CPU %d is not one this process may run on (%ld online)",
+           cpu, sysconf(_SC_NPROCESSORS_ONLN));
+    return TD_EINVAL;
+}
+
+/* The directory part of path ("." without a '/', "/" for "/x"); false when
+ * it does not fit. */
+static bool dir_of(const char *path, char *dir, size_t len)
+{
+    const char *slash = strrchr(path, '/');
+    if (!slash)
+        return (size_t)snprintf(dir, len, ".") < len;
+    size_t n = slash == path ? 1 : (size_t)(slash - path);
+    if (n >= len)
+        return false;
+    memcpy(dir, path, n);
+    dir[n] = '\0';
+    return true;
+}
+
+/* A directory this process may create files in: 0, or errno. */
+static int writable_dir(const char *dir)
+{
+    struct stat st;
+    if (stat(dir, &st) != 0)
+        return errno;
+    if (!S_ISDIR(st.st_mode))
+        return ENOTDIR;
+    return faccessat(AT_FDCWD, dir, W_OK | X_OK, AT_EACCESS) == 0 ? 0 : errno;
+}
+
+int preflight_db(const char *path, char *why, size_t why_len)
+{
+    char dir[PATH_MAX], parent[PATH_MAX];
+    if (!path || !*path || !dir_of(path, dir, sizeof dir)) {
+        td_why(why, why_len, "db: '%s': not a usable path", path ? path : "");
+        return TD_EINVAL;
+    }
+    struct stat st;
+    if (stat(dir, &st) != 0 && errno == ENOENT) {
+        /* the start creates one missing level (main.c) */
+        int e = dir_of(dir, parent, sizeof parent) ? writable_dir(parent) : ENAMETOOLONG;
+        if (e) {
+            td_why(why, why_len, "db: directory %s does not exist and cannot be created: %s: %s",
+                   dir, parent, strerror(e));
+            return TD_EINVAL;
+        }
+        return 0;
+    }
+    int e = writable_dir(dir);
+    if (e) {
+        td_why(why, why_len, "db: directory %s: %s%s", dir, strerror(e),
+               e == EACCES || e == EROFS ? " (SQLite writes the database and its -wal and -shm "
+                                           "files there)"
+                                         : "");
+        return TD_EINVAL;
+    }
+    static const char *const suffix[] = {"", "-wal", "-shm"};
+    for (size_t i = 0; i < sizeof suffix / sizeof suffix[0]; i++) {
+        char f[PATH_MAX + 8];
+        snprintf(f, sizeof f, "%s%s", path, suffix[i]);
+        if (stat(f, &st) != 0) {
+            if (errno == ENOENT)
+                continue;
+            td_why(why, why_len, "db: %s: %s", f, strerror(errno));
+            return TD_EINVAL;
+        }
+        if (!S_ISREG(st.st_mode)) {
+            td_why(why, why_len, "db: %s: not a regular file", f);
+            return TD_EINVAL;
+        }
+        /* opening changes nothing; it is the kernel's own answer */
+        int fd = open(f, O_RDWR | O_CLOEXEC | O_NOCTTY | O_NONBLOCK);
+        if (fd < 0) {
+            td_why(why, why_len, "db: %s: cannot be opened for reading and writing: %s", f,
+                   strerror(errno));
+            return TD_EINVAL;
+        }
+        close(fd);
+    }
+    return 0;
+}
+
+int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, char *why,
+                  size_t why_len)
+{
+    *api = NULL;
+    int rc;
+    if (cfg->engine_cpu >= 0 && (rc = preflight_cpu(cfg->engine_cpu, why, why_len)) < 0)
+        return rc;
+    engine_t *probe = engine_create(ec, why, why_len);
+    if (!probe)
+        return TD_EINVAL;
+    engine_destroy(probe);
+
+    api_config_t ac;
+    api_config_default(&ac);
+    ac.bind = cfg->bind;
+    ac.port = cfg->port;
+    ac.token_file = cfg->token_file[0] ? cfg->token_file : NULL;
+    ac.static_dir = cfg->static_dir[0] ? cfg->static_dir : NULL;
+    ac.protect_reads = cfg->protect_reads;
+    if ((rc = api_open(&ac, api, why, why_len)) < 0)
+        return rc;
+    if ((rc = preflight_db(cfg->db, why, why_len)) < 0) {
+        api_stop(*api);
+        *api = NULL;
+        return rc;
+    }
+    if (!ac.token_file)
+        log_msg(LOG_WARNING, "api", "no token_file: every write is refused (401)%s",
+                ac.protect_reads ? ", and with protect_reads every read but /livez, /readyz "
+                                   "and the dashboard's files"
+                                 : "");
+    return 0;
+}
+
+int preflight_exit_status(int rc)
+{
+    if (rc == 0)
+        return 0;
+    return rc == TD_EBUSY || rc == TD_EUNAVAIL || rc == TD_ENOMEM || rc == TD_EIO ? 1 : 2;
+}

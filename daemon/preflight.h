@@ -1,0 +1,46 @@
+/* What a start of torsiond can refuse, checked in one place before the
+ * database is opened, so that a refused start leaves no trace (no file, no
+ * "crashed" marker): the real start and --check-config run the same code.
+ * The order and the exit statuses are in docs/operations.md ("Start"). */
+#ifndef TORSION_PREFLIGHT_H
+#define TORSION_PREFLIGHT_H
+
+#include <stddef.h>
+
+#include "api/api.h"
+#include "daemon/config.h"
+#include "daemon/engine.h"
+
+/* 0 when this process may run on cpu, else TD_EINVAL with why
+ * ("engine_cpu: CPU 1023 is not one this process may run on (2 online)"). */
+int preflight_cpu(int cpu, char *why, size_t why_len);
+
+/* Whether this process can use path as its database, changing nothing: the
+ * directory exists, or is missing with a parent directory this process may
+ * write (the start creates it, one level); the directory may be written
+ * (SQLite keeps its -wal and -shm files beside the database); the file and
+ * its -wal and -shm, where they exist, are regular files that open for
+ * reading and writing. Permission bits are checked as the kernel does for
+ * this process: root passes them, but not a read-only file system or a path
+ * through a regular file. Returns 0, or TD_EINVAL with why ("db: ..."). */
+int preflight_db(const char *path, char *why, size_t why_len);
+
+/* Everything a start can refuse, in the start's order: the engine's CPU
+ * (preflight_cpu), the engine configuration (an engine is built from ec and
+ * freed), the API (api_open: token file, static_dir, bind address, the port
+ * bound and listening), the database path (preflight_db). Starts no thread
+ * and opens no database. On success *api is the opened API, listening but
+ * not served, owned by the caller (api_serve or api_stop it), and a warning
+ * is logged when no token file is configured. Returns 0, or the first
+ * refusal's code with why: one message with one prefix, e.g. "tokens:
+ * /etc/torsiond/tokens: No such file or directory". */
+int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, char *why,
+                  size_t why_len);
+
+/* The exit status of a start refused with rc: 1 (runtime failure) when a
+ * resource is busy or short now and a later start may pass (TD_EBUSY: port
+ * in use; TD_EUNAVAIL: the resolver cannot answer; TD_ENOMEM; TD_EIO), 2
+ * (bad configuration or input) for every other code; 0 for 0. */
+int preflight_exit_status(int rc);
+
+#endif
