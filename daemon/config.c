@@ -87,19 +87,19 @@ static const struct key *key_named(const char *name)
 
 static const char digits[] = "0123456789";
 
-/* [-]digits, within int */
-static bool parse_whole(const char *v, int *out)
+/* [-]digits: 0, -1 for other text, -2 beyond int */
+static int parse_whole(const char *v, int *out)
 {
     const char *p = v + (*v == '-');
     size_t n = strspn(p, digits);
     if (n == 0 || p[n])
-        return false;
+        return -1;
     errno = 0;
     long l = strtol(v, NULL, 10);
     if (errno || l < INT_MIN || l > INT_MAX)
-        return false;
+        return -2;
     *out = (int)l;
-    return true;
+    return 0;
 }
 
 /* [+-](digits[.[digits]] | .digits)[(e|E)[+-]digits], finite */
@@ -151,11 +151,16 @@ static int set(config_t *c, const struct key *k, const char *v, char *why, size_
         }
         return 0;
     case K_INT:
-        if (!parse_whole(v, dst)) {
+        switch (parse_whole(v, dst)) {
+        case 0:
+            return 0;
+        case -1:
             td_why(why, wl, "%s: expected a whole number in decimal digits, got '%s'", k->name, v);
             return TD_EINVAL;
+        default:
+            td_why(why, wl, "%s: %s is out of range", k->name, v);
+            return TD_ERANGE;
         }
-        return 0;
     case K_BOOL:
         if (strcmp(v, "true") && strcmp(v, "false")) {
             td_why(why, wl, "%s: expected true or false, got '%s'", k->name, v);

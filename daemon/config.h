@@ -46,7 +46,7 @@ void config_default(config_t *c);
  * ("1125", "3.947", "1e-3"; no hex, inf or nan); booleans are true or false.
  * Lines hold at most CONFIG_LINE_MAX characters and no NUL byte; "\r\n" line
  * ends are accepted. Returns 0, or TD_EPARSE (syntax, unknown or repeated
- * key) / TD_EINVAL (bad value) with "NAME:LINE: reason" in why, e.g.
+ * key) / TD_EINVAL / TD_ERANGE (bad value) with "NAME:LINE: reason" in why, e.g.
  * "torsiond.conf:4: key 'port' given twice (first at line 3)"; *c is then
  * unchanged. */
 int config_parse(config_t *c, const char *text, size_t len, const char *name, char *why,

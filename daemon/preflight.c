@@ -42,15 +42,34 @@ static bool dir_of(const char *path, char *dir, size_t len)
     return true;
 }
 
-/* A directory this process may create files in: 0, or errno. */
-static int writable_dir(const char *dir)
+/* Whether this process can create files in dir: 0, or TD_EINVAL with why
+ * (lead, then the reason). It creates and removes one, the kernel's own
+ * answer: permission bits are not (root passes them, yet cannot create
+ * files in /proc or on a read-only mount). */
+static int writable_dir(const char *dir, const char *lead, char *why, size_t why_len)
 {
     struct stat st;
-    if (stat(dir, &st) != 0)
-        return errno;
-    if (!S_ISDIR(st.st_mode))
-        return ENOTDIR;
-    return faccessat(AT_FDCWD, dir, W_OK | X_OK, AT_EACCESS) == 0 ? 0 : errno;
+    int e = stat(dir, &st) != 0 ? errno : !S_ISDIR(st.st_mode) ? ENOTDIR : 0;
+    if (e) {
+        td_why(why, why_len, "%sdirectory %s: %s", lead, dir, strerror(e));
+        return TD_EINVAL;
+    }
+    char probe[PATH_MAX];
+    int fd = -1;
+    if ((size_t)snprintf(probe, sizeof probe, "%s/.torsiond-probe-XXXXXX", dir) >= sizeof probe)
+        errno = ENAMETOOLONG;
+    else
+        fd = mkstemp(probe);
+    if (fd < 0) {
+        td_why(why, why_len,
+               "%sdirectory %s: cannot create files there (%s); SQLite needs the database "
+               "and its -wal and -shm files there",
+               lead, dir, strerror(errno));
+        return TD_EINVAL;
+    }
+    close(fd);
+    unlink(probe);
+    return 0;
 }
 
 int preflight_db(const char *path, char *why, size_t why_len)
@@ -63,22 +82,17 @@ int preflight_db(const char *path, char *why, size_t why_len)
     struct stat st;
     if (stat(dir, &st) != 0 && errno == ENOENT) {
         /* the start creates one missing level (main.c) */
-        int e = dir_of(dir, parent, sizeof parent) ? writable_dir(parent) : ENAMETOOLONG;
-        if (e) {
-            td_why(why, why_len, "db: directory %s does not exist and cannot be created: %s: %s",
-                   dir, parent, strerror(e));
+        char lead[PATH_MAX + 64];
+        snprintf(lead, sizeof lead, "db: directory %s does not exist and cannot be created: ",
+                 dir);
+        if (!dir_of(dir, parent, sizeof parent)) {
+            td_why(why, why_len, "%spath too long", lead);
             return TD_EINVAL;
         }
-        return 0;
+        return writable_dir(parent, lead, why, why_len);
     }
-    int e = writable_dir(dir);
-    if (e) {
-        td_why(why, why_len, "db: directory %s: %s%s", dir, strerror(e),
-               e == EACCES || e == EROFS ? " (SQLite writes the database and its -wal and -shm "
-                                           "files there)"
-                                         : "");
+    if (writable_dir(dir, "db: ", why, why_len))
         return TD_EINVAL;
-    }
     static const char *const suffix[] = {"", "-wal", "-shm"};
     for (size_t i = 0; i < sizeof suffix / sizeof suffix[0]; i++) {
         char f[PATH_MAX + 8];

@@ -15,14 +15,16 @@
  * ("engine_cpu: CPU 1023 is not one this process may run on (2 online)"). */
 int preflight_cpu(int cpu, char *why, size_t why_len);
 
-/* Whether this process can use path as its database, changing nothing: the
- * directory exists, or is missing with a parent directory this process may
- * write (the start creates it, one level); the directory may be written
+/* Whether this process can use path as its database: the directory exists,
+ * or is missing with a parent directory this process can create files in
+ * (the start creates it, one level); files can be created in the directory
  * (SQLite keeps its -wal and -shm files beside the database); the file and
  * its -wal and -shm, where they exist, are regular files that open for
- * reading and writing. Permission bits are checked as the kernel does for
- * this process: root passes them, but not a read-only file system or a path
- * through a regular file. Returns 0, or TD_EINVAL with why ("db: ..."). */
+ * reading and writing. "Can create" is asked of the kernel by creating and
+ * removing an empty probe file (".torsiond-probe-XXXXXX"), so it holds for
+ * root too, whom permission bits do not stop but /proc, a read-only mount or
+ * a path through a regular file do. Nothing else is created or changed; the
+ * database is not opened. Returns 0, or TD_EINVAL with why ("db: ..."). */
 int preflight_db(const char *path, char *why, size_t why_len);
 
 /* Everything a start can refuse, in the start's order: the engine's CPU

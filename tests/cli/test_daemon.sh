@@ -7,6 +7,7 @@ set -u
 D=${TORSIOND:-build/torsiond}
 db="$tmp/t.db"
 printf 'ops %s rw\nviewer %s ro\n' "rw-secret-token-0123" "ro-secret-token-0123" >"$tmp/tokens"
+chmod 600 "$tmp/tokens" # a token file others can read is refused
 RW="Authorization: Bearer rw-secret-token-0123"
 RO="Authorization: Bearer ro-secret-token-0123"
 
@@ -142,8 +143,8 @@ kill -TERM "$pid"; wait "$pid"
 "$D" --frobnicate >/dev/null 2>"$tmp/e"; [ $? -eq 2 ] && ok || bad "unknown flag"
 "$D" --spin-us 900 >/dev/null 2>"$tmp/e"; [ $? -eq 2 ] && grep -q "spin_us: must be in \[0, 500\], got 900" "$tmp/e" && ok || bad "--spin-us 900: $(cat "$tmp/e")"
 "$D" --engine-cpu 1023 --db "$tmp/x.db" >/dev/null 2>"$tmp/e"; [ $? -eq 2 ] && grep -q "engine_cpu: CPU 1023 is not one this process may run on" "$tmp/e" && ok || bad "--engine-cpu 1023: $(cat "$tmp/e")"
-"$D" --engine-cpu 0 --check-config --db "$tmp/x.db" >/dev/null 2>&1 && ok || bad "--engine-cpu 0 --check-config"
-"$D" --check-config --db "$tmp/x.db" >/dev/null 2>&1 && ok || bad "--check-config"
+"$D" --engine-cpu 0 --check-config --port 0 --db "$tmp/x.db" >/dev/null 2>&1 && ok || bad "--engine-cpu 0 --check-config"
+"$D" --check-config --port 0 --db "$tmp/x.db" >/dev/null 2>&1 && ok || bad "--check-config"
 "$D" --help | grep -q "usage: torsiond" && ok || bad "--help"
 printf 'port = 80x\n' >"$tmp/bad.conf"
 "$D" --config "$tmp/bad.conf" >/dev/null 2>"$tmp/e"; [ $? -eq 2 ] && grep -q "bad.conf:1: port" "$tmp/e" && ok || bad "bad config file: $(cat "$tmp/e")"

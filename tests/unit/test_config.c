@@ -1,0 +1,379 @@
+/* torsiond's configuration (daemon/config): the line syntax of config_parse
+ * (comments, duplicates, strict numbers, long lines), config_load's bounded
+ * read of regular files only, flags, and the range checks. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cmocka.h>
+
+#include "common/err.h"
+#include "daemon/config.h"
+
+static int parse(config_t *c, const char *text, char *why, size_t len)
+{
+    return config_parse(c, text, strlen(text), "t.conf", why, len);
+}
+
+static void test_defaults(void **state)
+{
+    (void)state;
+    config_t c;
+    config_default(&c);
+    assert_string_equal(c.bind, "127.0.0.1");
+    assert_int_equal(c.port, 8080);
+    assert_string_equal(c.db, "./var/torsiond.db");
+    assert_string_equal(c.token_file, "");
+    assert_string_equal(c.model, "hybrid");
+    assert_string_equal(c.damping, "semi-active");
+    assert_int_equal(c.engine_cpu, -1);
+    assert_true(c.spin_us == SPIN_US_DEFAULT);
+    char why[128];
+    assert_int_equal(config_check(&c, why, sizeof why), 0);
+}
+
+static void test_parse_syntax(void **state)
+{
+    (void)state;
+    config_t c;
+    config_default(&c);
+    char why[256] = "";
+    int rc = parse(&c,
+                   "# a comment line\n"
+                   "   # an indented one\n"
+                   "\n"
+                   " \t \n"
+                   "port = 9090   # inline comment after blanks\n"
+                   "bind=::1\n"
+                   "token_file = /etc/tok#1\t# '#' inside a value is kept\n"
+                   "static_dir = /srv/web\r\n"
+                   "engine_cpu = 1   # pin the engine to CPU 1, the other threads elsewhere\n"
+                   "protect_reads = true\n"
+                   "epsilon\t=\t2.5\n"
+                   "plant =\n" /* empty: the built-in drive */
+                   "speed = 1e1",   /* no final newline */
+                   why, sizeof why);
+    if (rc)
+        print_error("%s\n", why);
+    assert_int_equal(rc, 0);
+    assert_int_equal(c.port, 9090);
+    assert_string_equal(c.bind, "::1");
+    assert_string_equal(c.token_file, "/etc/tok#1");
+    assert_string_equal(c.static_dir, "/srv/web");
+    assert_int_equal(c.engine_cpu, 1);
+    assert_true(c.protect_reads);
+    assert_true(c.epsilon == 2.5);
+    assert_string_equal(c.plant, "");
+    assert_true(c.speed == 10.0);
+    /* keys not given keep their values */
+    assert_string_equal(c.db, "./var/torsiond.db");
+    assert_true(c.damping_Nspm == 1125.0);
+    /* an empty text changes nothing */
+    config_t d = c;
+    assert_int_equal(config_parse(&d, "", 0, "t.conf", why, sizeof why), 0);
+    assert_memory_equal(&d, &c, sizeof c);
+}
+
+static void test_parse_numbers(void **state)
+{
+    (void)state;
+    /* whole numbers: decimal digits with an optional '-' */
+    static const struct {
+        const char *text;
+        int port;
+    } good[] = {{"port = 0\n", 0}, {"port = 80\n", 80}, {"port = 0080\n", 80},
+                {"port = 65535\n", 65535}, {"port = -1\n", -1}};
+    for (size_t i = 0; i < sizeof good / sizeof good[0]; i++) {
+        config_t c;
+        config_default(&c);
+        char why[256] = "";
+        assert_int_equal(parse(&c, good[i].text, why, sizeof why), 0);
+        assert_int_equal(c.port, good[i].port);
+    }
+    static const char *const bad_whole[] = {"0x50", "80x", "1e2", "8.0", "+80", " ", "--1",
+                                            "0b101", "8 0", "inf", "-"};
+    for (size_t i = 0; i < sizeof bad_whole / sizeof bad_whole[0]; i++) {
+        config_t c, before;
+        config_default(&c);
+        before = c;
+        char text[64], why[256] = "", want[128];
+        snprintf(text, sizeof text, "# x\nport = %s\n", bad_whole[i]);
+        assert_int_equal(parse(&c, text, why, sizeof why), TD_EINVAL);
+        /* the value is trimmed: " " is the empty value */
+        char shown[32];
+        snprintf(shown, sizeof shown, "%s", strcmp(bad_whole[i], " ") ? bad_whole[i] : "");
+        snprintf(want, sizeof want,
+                 "t.conf:2: port: expected a whole number in decimal digits, got '%s'", shown);
+        if (strcmp(why, want))
+            print_error("'%s': got '%s'\n", bad_whole[i], why);
+        assert_string_equal(why, want);
+        assert_memory_equal(&c, &before, sizeof c); /* unchanged on failure */
+    }
+    /* beyond int: refused as out of range, not wrapped */
+    config_t big;
+    config_default(&big);
+    char bwhy[256] = "";
+    assert_int_equal(parse(&big, "port = 99999999999\n", bwhy, sizeof bwhy), TD_ERANGE);
+    assert_string_equal(bwhy, "t.conf:1: port: 99999999999 is out of range");
+    assert_int_equal(parse(&big, "engine_cpu = -2147483649\n", bwhy, sizeof bwhy), TD_ERANGE);
+    assert_int_equal(parse(&big, "engine_cpu = -2147483648\n", bwhy, sizeof bwhy), 0);
+    assert_int_equal(big.engine_cpu, -2147483647 - 1);
+    /* other numbers: decimal, finite */
+    static const struct {
+        const char *v;
+        double x;
+    } reals[] = {{"1125", 1125}, {"3.947", 3.947}, {".5", 0.5}, {"5.", 5},
+                 {"-2e-3", -2e-3}, {"+1E2", 100}, {"0", 0}};
+    for (size_t i = 0; i < sizeof reals / sizeof reals[0]; i++) {
+        config_t c;
+        config_default(&c);
+        char text[64], why[256] = "";
+        snprintf(text, sizeof text, "damping_Nspm = %s\n", reals[i].v);
+        assert_int_equal(parse(&c, text, why, sizeof why), 0);
+        assert_true(c.damping_Nspm == reals[i].x);
+    }
+    static const char *const bad_real[] = {"0x50", "0x1p3", "inf", "nan", "1e", "1e+", ".",
+                                           "1..2", "1,5", "1e999", "abc", "12abc"};
+    for (size_t i = 0; i < sizeof bad_real / sizeof bad_real[0]; i++) {
+        config_t c;
+        config_default(&c);
+        char text[64], why[256] = "", want[128];
+        snprintf(text, sizeof text, "speed = %s\n", bad_real[i]);
+        assert_int_equal(parse(&c, text, why, sizeof why), TD_EINVAL);
+        snprintf(want, sizeof want, "t.conf:1: speed: expected a number, got '%s'", bad_real[i]);
+        assert_string_equal(why, want);
+        assert_true(c.speed == 1.0);
+    }
+    config_t c;
+    config_default(&c);
+    char why[256];
+    assert_int_equal(parse(&c, "protect_reads = yes\n", why, sizeof why), TD_EINVAL);
+    assert_string_equal(why, "t.conf:1: protect_reads: expected true or false, got 'yes'");
+}
+
+static void test_parse_errors(void **state)
+{
+    (void)state;
+    static const struct {
+        const char *text;
+        int rc;
+        const char *why;
+    } cases[] = {
+        {"port = 80\n\nport = 81\n", TD_EPARSE, "t.conf:3: key 'port' given twice (first at line 1)"},
+        {"# c\nbind = a\nport = 1\nbind = b # again\n", TD_EPARSE,
+         "t.conf:4: key 'bind' given twice (first at line 2)"},
+        {"port 80\n", TD_EPARSE, "t.conf:1: expected key = value"},
+        {"= 80\n", TD_EPARSE, "t.conf:1: expected key = value, got no key"},
+        {"prot = 80\n", TD_EPARSE, "t.conf:1: unknown key 'prot'"},
+        {"Port = 80\n", TD_EPARSE, "t.conf:1: unknown key 'Port'"},
+        {"port# = 80\n", TD_EPARSE, "t.conf:1: unknown key 'port#'"},
+        {"port = 80x\n", TD_EINVAL, "t.conf:1: port: expected a whole number in decimal digits, got '80x'"},
+        /* a comment needs a blank before its '#': "80#c" is the value */
+        {"port = 80#c\n", TD_EINVAL, "t.conf:1: port: expected a whole number in decimal digits, got '80#c'"},
+        {"port = # all comment\n", TD_EINVAL, "t.conf:1: port: expected a whole number in decimal digits, got ''"},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        config_t c;
+        config_default(&c);
+        char why[256] = "";
+        int rc = parse(&c, cases[i].text, why, sizeof why);
+        if (rc != cases[i].rc || strcmp(why, cases[i].why))
+            print_error("case %zu: got %d '%s', want %d '%s'\n", i, rc, why, cases[i].rc,
+                        cases[i].why);
+        assert_int_equal(rc, cases[i].rc);
+        assert_string_equal(why, cases[i].why);
+        /* nothing of a refused text is applied, not even its good lines */
+        assert_int_equal(c.port, 8080);
+        assert_string_equal(c.bind, "127.0.0.1");
+    }
+    /* a string longer than its field */
+    config_t c;
+    config_default(&c);
+    char text[CFG_STR + 32], why[256] = "";
+    snprintf(text, sizeof text, "db = %0*d\n", CFG_STR, 7);
+    assert_int_equal(parse(&c, text, why, sizeof why), TD_EINVAL);
+    assert_string_equal(why, "t.conf:1: db: too long (at most 255 characters)");
+    /* a NUL byte inside a line */
+    const char nul[] = "port = 8\0" "0\n";
+    assert_int_equal(config_parse(&c, nul, sizeof nul - 1, "t.conf", why, sizeof why), TD_EPARSE);
+    assert_string_equal(why, "t.conf:1: NUL byte");
+}
+
+/* a line longer than CONFIG_LINE_MAX is refused, never split into two */
+static void test_parse_long_line(void **state)
+{
+    (void)state;
+    size_t n = CONFIG_LINE_MAX + 64;
+    char *text = malloc(n + 16);
+    assert_non_null(text);
+    /* a comment line of exactly CONFIG_LINE_MAX characters is fine ... */
+    memset(text, ' ', CONFIG_LINE_MAX);
+    text[0] = '#';
+    memcpy(text + CONFIG_LINE_MAX, "\nport = 1\n", 11);
+    config_t c;
+    config_default(&c);
+    char why[256] = "";
+    assert_int_equal(config_parse(&c, text, strlen(text), "t.conf", why, sizeof why), 0);
+    assert_int_equal(c.port, 1);
+    /* ... one character more is not, even where the tail would read as a setting */
+    config_default(&c);
+    memset(text, ' ', n);
+    text[0] = '#';
+    memcpy(text + CONFIG_LINE_MAX + 1 - 8, "port = 2", 8);
+    memcpy(text + CONFIG_LINE_MAX + 1, "\n", 2);
+    assert_int_equal(config_parse(&c, text, strlen(text), "t.conf", why, sizeof why), TD_EPARSE);
+    assert_string_equal(why, "t.conf:1: line longer than 1023 characters");
+    assert_int_equal(c.port, 8080);
+    free(text);
+}
+
+static char g_dir[64];
+
+static int group_setup(void **state)
+{
+    (void)state;
+    snprintf(g_dir, sizeof g_dir, "/tmp/test_config_XXXXXX");
+    return mkdtemp(g_dir) ? 0 : -1;
+}
+
+static int group_teardown(void **state)
+{
+    (void)state;
+    char cmd[128];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", g_dir);
+    return system(cmd) == 0 ? 0 : -1;
+}
+
+static void write_file(const char *path, const char *text)
+{
+    FILE *f = fopen(path, "w");
+    assert_non_null(f);
+    fputs(text, f);
+    fclose(f);
+}
+
+static void test_load(void **state)
+{
+    (void)state;
+    char path[128], why[512] = "";
+    snprintf(path, sizeof path, "%s/good.conf", g_dir);
+    write_file(path, "port = 1234 # c\nmodel = fem\n");
+    config_t c;
+    config_default(&c);
+    assert_int_equal(config_load(&c, path, why, sizeof why), 0);
+    assert_int_equal(c.port, 1234);
+    assert_string_equal(c.model, "fem");
+    /* messages carry the path and the line */
+    snprintf(path, sizeof path, "%s/bad.conf", g_dir);
+    write_file(path, "port = 80x\n");
+    assert_int_equal(config_load(&c, path, why, sizeof why), TD_EINVAL);
+    char want[256];
+    snprintf(want, sizeof want, "%s:1: port: expected a whole number in decimal digits, got '80x'",
+             path);
+    assert_string_equal(why, want);
+    /* missing, a directory, a device, a FIFO: refused, without waiting */
+    assert_int_equal(config_load(&c, "/nonexistent/t.conf", why, sizeof why), TD_EIO);
+    assert_string_equal(why, "/nonexistent/t.conf: cannot read: No such file or directory");
+    assert_int_equal(config_load(&c, g_dir, why, sizeof why), TD_EIO);
+    snprintf(want, sizeof want, "%s: is a directory, expected a configuration file", g_dir);
+    assert_string_equal(why, want);
+    assert_int_equal(config_load(&c, "/dev/zero", why, sizeof why), TD_EIO);
+    assert_string_equal(why, "/dev/zero: not a regular file");
+    snprintf(path, sizeof path, "%s/fifo", g_dir);
+    assert_int_equal(mkfifo(path, 0600), 0);
+    assert_int_equal(config_load(&c, path, why, sizeof why), TD_EIO);
+    assert_non_null(strstr(why, "fifo: not a regular file"));
+    /* at most CONFIG_FILE_MAX bytes: one more is refused before parsing */
+    snprintf(path, sizeof path, "%s/big.conf", g_dir);
+    write_file(path, "");
+    assert_int_equal(truncate(path, CONFIG_FILE_MAX + 1), 0);
+    assert_int_equal(config_load(&c, path, why, sizeof why), TD_ETOOBIG);
+    assert_non_null(strstr(why, "big.conf: larger than 1048576 bytes"));
+    /* exactly CONFIG_FILE_MAX bytes of comment lines is read and parsed */
+    FILE *f = fopen(path, "w");
+    assert_non_null(f);
+    for (size_t i = 0; i < CONFIG_FILE_MAX / 64; i++)
+        fprintf(f, "#%62d\n", (int)i);
+    fclose(f);
+    struct stat st;
+    assert_int_equal(stat(path, &st), 0);
+    assert_int_equal(st.st_size, CONFIG_FILE_MAX);
+    assert_int_equal(config_load(&c, path, why, sizeof why), 0);
+    assert_int_equal(c.port, 1234);
+}
+
+static void test_args(void **state)
+{
+    (void)state;
+    config_t c;
+    config_default(&c);
+    const char *cfg_path;
+    bool check, help;
+    char why[256] = "";
+    char *argv[] = {"torsiond", "--config", "/etc/t.conf", "--port", "0",
+                    "--check-config", "--engine-cpu", "-1", "--port", "81", NULL};
+    assert_int_equal(config_args(&c, 10, argv, &cfg_path, &check, &help, why, sizeof why), 0);
+    assert_string_equal(cfg_path, "/etc/t.conf");
+    assert_true(check);
+    assert_false(help);
+    assert_int_equal(c.port, 81); /* the last one */
+    char *bad[] = {"torsiond", "--port", "0x50", NULL};
+    assert_int_equal(config_args(&c, 3, bad, &cfg_path, &check, &help, why, sizeof why),
+                     TD_EINVAL);
+    assert_string_equal(why, "--port: port: expected a whole number in decimal digits, got '0x50'");
+    char *unknown[] = {"torsiond", "--epsilon", "1", NULL};
+    assert_int_equal(config_args(&c, 3, unknown, &cfg_path, &check, &help, why, sizeof why),
+                     TD_EINVAL);
+    assert_string_equal(why, "unknown option '--epsilon' (see torsiond --help)");
+    char *novalue[] = {"torsiond", "--db", NULL};
+    assert_int_equal(config_args(&c, 2, novalue, &cfg_path, &check, &help, why, sizeof why),
+                     TD_EINVAL);
+    assert_string_equal(why, "--db needs a value");
+    char *h[] = {"torsiond", "-h", NULL};
+    assert_int_equal(config_args(&c, 2, h, &cfg_path, &check, &help, why, sizeof why), 0);
+    assert_true(help);
+    assert_null(cfg_path);
+}
+
+static void test_check(void **state)
+{
+    (void)state;
+    static const struct {
+        const char *text, *why;
+    } cases[] = {
+        {"port = 65536", "port: must be in [0, 65535], got 65536"},
+        {"port = -1", "port: must be in [0, 65535], got -1"},
+        {"speed = 0.001", "speed: must be in [0.01, 1000], got 0.001"},
+        {"model = modal", "model: expected hybrid or fem, got 'modal'"},
+        {"damping = on", "damping: expected off, constant or semi-active, got 'on'"},
+        {"db =", "db: required"},
+        {"retention_1s_s = 0", "retention_*: must be > 0"},
+        {"spin_us = 900", "spin_us: must be in [0, 500], got 900"},
+        {"engine_cpu = 1024", "engine_cpu: must be -1 (no pinning) or a CPU number in [0, 1023], got 1024"},
+        {"log_level = 8", "log_level: must be in [0, 7], got 8"},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        config_t c;
+        config_default(&c);
+        char why[256] = "";
+        assert_int_equal(parse(&c, cases[i].text, why, sizeof why), 0);
+        assert_int_equal(config_check(&c, why, sizeof why), TD_EINVAL);
+        assert_string_equal(why, cases[i].why);
+    }
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_defaults),       cmocka_unit_test(test_parse_syntax),
+        cmocka_unit_test(test_parse_numbers),  cmocka_unit_test(test_parse_errors),
+        cmocka_unit_test(test_parse_long_line), cmocka_unit_test(test_load),
+        cmocka_unit_test(test_args),           cmocka_unit_test(test_check),
+    };
+    return cmocka_run_group_tests(tests, group_setup, group_teardown);
+}

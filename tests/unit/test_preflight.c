@@ -1,0 +1,275 @@
+/* What a start can refuse (daemon/preflight): the engine CPU, the database
+ * path (with a path under a regular file and a read-only bind, which stop
+ * root too), the whole run with the API opened or refused, and the exit
+ * statuses. */
+#define _GNU_SOURCE /* sched_getaffinity */
+#include <errno.h>
+#include <sched.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cmocka.h>
+
+#include "common/err.h"
+#include "daemon/preflight.h"
+
+static char g_dir[64];
+
+static int group_setup(void **state)
+{
+    (void)state;
+    snprintf(g_dir, sizeof g_dir, "/tmp/test_preflight_XXXXXX");
+    return mkdtemp(g_dir) ? 0 : -1;
+}
+
+static int group_teardown(void **state)
+{
+    (void)state;
+    char cmd[256];
+    snprintf(cmd, sizeof cmd, "chmod -R u+w '%s'; rm -rf '%s'", g_dir, g_dir);
+    return system(cmd) == 0 ? 0 : -1;
+}
+
+static void path_in(char *out, size_t len, const char *name)
+{
+    snprintf(out, len, "%s/%s", g_dir, name);
+}
+
+static void write_file(const char *path, const char *text, mode_t mode)
+{
+    FILE *f = fopen(path, "w");
+    assert_non_null(f);
+    fputs(text, f);
+    fclose(f);
+    assert_int_equal(chmod(path, mode), 0);
+}
+
+static void test_cpu(void **state)
+{
+    (void)state;
+    cpu_set_t set;
+    assert_int_equal(sched_getaffinity(0, sizeof set, &set), 0);
+    int allowed = -1;
+    for (int i = 0; i < CPU_SETSIZE && allowed < 0; i++)
+        if (CPU_ISSET(i, &set))
+            allowed = i;
+    char why[160] = "";
+    assert_int_equal(preflight_cpu(allowed, why, sizeof why), 0);
+    assert_int_equal(preflight_cpu(1023, why, sizeof why), TD_EINVAL);
+    assert_non_null(strstr(why, "engine_cpu: CPU 1023 is not one this process may run on ("));
+    assert_int_equal(preflight_cpu(-1, why, sizeof why), TD_EINVAL);
+}
+
+static void test_db(void **state)
+{
+    (void)state;
+    char p[256], q[256], why[512] = "", want[320];
+    /* a new file in an existing directory; in a missing directory whose parent exists */
+    path_in(p, sizeof p, "new.db");
+    assert_int_equal(preflight_db(p, why, sizeof why), 0);
+    path_in(p, sizeof p, "sub/new.db");
+    assert_int_equal(preflight_db(p, why, sizeof why), 0);
+    path_in(q, sizeof q, "sub");
+    struct stat st;
+    assert_int_equal(stat(q, &st), -1); /* checked, not created */
+    /* two missing levels: the start creates one, so refused */
+    path_in(p, sizeof p, "a/b/new.db");
+    assert_int_equal(preflight_db(p, why, sizeof why), TD_EINVAL);
+    snprintf(want, sizeof want,
+             "db: directory %s/a/b does not exist and cannot be created: directory %s/a: No such "
+             "file or directory",
+             g_dir, g_dir);
+    assert_string_equal(why, want);
+    /* an existing regular file, with its -wal */
+    path_in(p, sizeof p, "old.db");
+    write_file(p, "SQLite format 3", 0600);
+    path_in(q, sizeof q, "old.db-wal");
+    write_file(q, "", 0600);
+    assert_int_equal(preflight_db(p, why, sizeof why), 0);
+    /* a path through a regular file: refused for root too */
+    path_in(p, sizeof p, "old.db/x.db");
+    assert_int_equal(preflight_db(p, why, sizeof why), TD_EINVAL);
+    snprintf(want, sizeof want, "db: directory %s/old.db: Not a directory", g_dir);
+    assert_string_equal(why, want);
+    path_in(p, sizeof p, "old.db/sub/x.db");
+    assert_int_equal(preflight_db(p, why, sizeof why), TD_EINVAL);
+    assert_non_null(strstr(why, "Not a directory"));
+    /* the database a directory, its -shm a directory */
+    path_in(p, sizeof p, "dir.db");
+    assert_int_equal(mkdir(p, 0700), 0);
+    assert_int_equal(preflight_db(p, why, sizeof why), TD_EINVAL);
+    snprintf(want, sizeof want, "db: %s/dir.db: not a regular file", g_dir);
+    assert_string_equal(why, want);
+    path_in(q, sizeof q, "old.db-shm");
+    assert_int_equal(mkdir(q, 0700), 0);
+    path_in(p, sizeof p, "old.db");
+    assert_int_equal(preflight_db(p, why, sizeof why), TD_EINVAL);
+    snprintf(want, sizeof want, "db: %s/old.db-shm: not a regular file", g_dir);
+    assert_string_equal(why, want);
+    /* /proc is no place to create files in, for root neither, whom its mode
+     * bits do not stop */
+    assert_int_equal(preflight_db("/proc/torsiond.db", why, sizeof why), TD_EINVAL);
+    assert_non_null(strstr(why, "db: directory /proc: cannot create files there ("));
+    assert_int_equal(preflight_db("/proc/torsiond/x.db", why, sizeof why), TD_EINVAL);
+    assert_non_null(strstr(why, "db: directory /proc/torsiond does not exist and cannot be "
+                                "created: directory /proc: cannot create files there ("));
+    /* the probe file is gone again */
+    char cmd[128];
+    snprintf(cmd, sizeof cmd, "ls -A '%s' | grep -q torsiond-probe", g_dir);
+    assert_int_not_equal(system(cmd), 0);
+    /* a read-only directory stops everyone but root */
+    if (geteuid() != 0) {
+        path_in(q, sizeof q, "ro");
+        assert_int_equal(mkdir(q, 0500), 0);
+        path_in(p, sizeof p, "ro/x.db");
+        assert_int_equal(preflight_db(p, why, sizeof why), TD_EINVAL);
+        assert_non_null(strstr(why, "cannot create files there (Permission denied)"));
+    }
+    assert_int_equal(preflight_db("", why, sizeof why), TD_EINVAL);
+    assert_int_equal(preflight_db("relative.db", why, sizeof why), 0); /* in "." */
+}
+
+/* a config, an engine config on the reference drive, a token file */
+typedef struct {
+    config_t cfg;
+    plant_t plant;
+    engine_config_t ec;
+    char tokens[256];
+} fixture_t;
+
+static void fixture(fixture_t *f)
+{
+    memset(f, 0, sizeof *f);
+    config_default(&f->cfg);
+    f->cfg.port = 0;
+    path_in(f->cfg.db, sizeof f->cfg.db, "run.db");
+    path_in(f->tokens, sizeof f->tokens, "tokens");
+    write_file(f->tokens, "ops rw-token-0123456789abcdef rw\n", 0600);
+    snprintf(f->cfg.token_file, sizeof f->cfg.token_file, "%s", f->tokens);
+    assert_int_equal(plant_reference(&f->plant), 0);
+    f->ec = (engine_config_t){.plant = &f->plant, .period_s = 1e-3, .ring_frames = 1 << 10};
+    sim_config_default(&f->ec.sim);
+    f->ec.initial = (setpoints_t){.mode = CTL_SEMI_ACTIVE,
+                                  .damping_Nspm = 1125,
+                                  .epsilon = 3.947,
+                                  .c_base_Nspm = 1125,
+                                  .smoothing_s = 5e-3,
+                                  .k = 1,
+                                  .a = 1,
+                                  .load_kind = LOAD_SQUARE,
+                                  .seed = 1,
+                                  .speed_factor = 1};
+}
+
+static void test_run(void **state)
+{
+    (void)state;
+    fixture_t f;
+    fixture(&f);
+    char why[512] = "";
+    api_t *api = NULL;
+    int rc = preflight_run(&f.cfg, &f.ec, &api, why, sizeof why);
+    if (rc)
+        print_error("%s\n", why);
+    assert_int_equal(rc, 0);
+    assert_non_null(api);
+    int port = api_port(api);
+    assert_true(port > 0);
+    struct stat st;
+    assert_int_equal(stat(f.cfg.db, &st), -1); /* no database yet */
+    assert_int_equal(errno, ENOENT);
+
+    /* while that api holds the port: busy, a runtime failure */
+    fixture_t g;
+    fixture(&g);
+    g.cfg.port = port;
+    api_t *other = NULL;
+    assert_int_equal(preflight_run(&g.cfg, &g.ec, &other, why, sizeof why), TD_EBUSY);
+    assert_null(other);
+    assert_non_null(strstr(why, "Address already in use"));
+    assert_int_equal(preflight_exit_status(TD_EBUSY), 1);
+    api_stop(api);
+
+    /* each refusal with its one message; bad input exits 2 */
+    static const struct {
+        const char *what;
+        const char *want;
+    } cases[] = {
+        {"token_file missing", "tokens: /nonexistent/tokens: No such file or directory"},
+        {"token_file loose", "are too open"},
+        {"static_dir missing", "api: static_dir /nonexistent/www: No such file or directory"},
+        {"bind unresolvable", "api: bind address no.such.host.invalid: "},
+        {"db unusable", "db: directory /proc/self/status: Not a directory"},
+        {"engine setpoints", "setpoints.damping_Nspm: must be in"},
+        {"cpu", "engine_cpu: CPU 1023"},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        fixture(&g);
+        switch (i) {
+        case 0:
+            snprintf(g.cfg.token_file, sizeof g.cfg.token_file, "/nonexistent/tokens");
+            break;
+        case 1:
+            assert_int_equal(chmod(g.tokens, 0644), 0);
+            break;
+        case 2:
+            snprintf(g.cfg.static_dir, sizeof g.cfg.static_dir, "/nonexistent/www");
+            break;
+        case 3:
+            snprintf(g.cfg.bind, sizeof g.cfg.bind, "no.such.host.invalid");
+            break;
+        case 4:
+            snprintf(g.cfg.db, sizeof g.cfg.db, "/proc/self/status/x.db");
+            break;
+        case 5:
+            g.ec.initial.damping_Nspm = 1e12;
+            break;
+        case 6:
+            g.cfg.engine_cpu = 1023;
+            break;
+        }
+        other = (api_t *)&other; /* not NULL: a refusal must clear it */
+        why[0] = '\0';
+        rc = preflight_run(&g.cfg, &g.ec, &other, why, sizeof why);
+        if (rc != TD_EINVAL || !strstr(why, cases[i].want))
+            print_error("%s: got %d '%s', want '%s'\n", cases[i].what, rc, why, cases[i].want);
+        assert_int_equal(rc, TD_EINVAL);
+        assert_null(other);
+        assert_non_null(strstr(why, cases[i].want));
+        assert_int_equal(preflight_exit_status(rc), 2);
+    }
+    /* a refusal after the port was bound (the database path) closed it again */
+    fixture(&g);
+    g.cfg.port = port;
+    assert_int_equal(preflight_run(&g.cfg, &g.ec, &api, why, sizeof why), 0);
+    api_stop(api);
+}
+
+static void test_exit_status(void **state)
+{
+    (void)state;
+    assert_int_equal(preflight_exit_status(0), 0);
+    static const int one[] = {TD_EBUSY, TD_EUNAVAIL, TD_ENOMEM, TD_EIO};
+    for (size_t i = 0; i < sizeof one / sizeof one[0]; i++)
+        assert_int_equal(preflight_exit_status(one[i]), 1);
+    static const int two[] = {TD_EINVAL, TD_EPARSE, TD_ERANGE, TD_ETOOBIG, TD_ENOTFOUND};
+    for (size_t i = 0; i < sizeof two / sizeof two[0]; i++)
+        assert_int_equal(preflight_exit_status(two[i]), 2);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_cpu),
+        cmocka_unit_test(test_db),
+        cmocka_unit_test(test_run),
+        cmocka_unit_test(test_exit_status),
+    };
+    return cmocka_run_group_tests(tests, group_setup, group_teardown);
+}
