@@ -117,7 +117,8 @@ static int parse_line(const char *label, const char *line, size_t len, int linen
     }
     for (size_t i = 0; i < fl[1]; i++)
         if (!token_char(f[1][i])) {
-            td_why(why, why_len, "%s: line %d: TOKEN may hold only [A-Za-z0-9-._~+/=]", label, lineno);
+            td_why(why, why_len, "%s: line %d: TOKEN may hold only [A-Za-z0-9-._~+/=]", label,
+                   lineno);
             return TD_EPARSE;
         }
     if (fl[2] == 2 && memcmp(f[2], "rw", 2) == 0)
@@ -125,7 +126,8 @@ static int parse_line(const char *label, const char *line, size_t len, int linen
     else if (fl[2] == 2 && memcmp(f[2], "ro", 2) == 0)
         e->role = AUTH_RO;
     else {
-        td_why(why, why_len, "%s: line %d: expected NAME TOKEN rw|ro (role must be rw or ro)", label, lineno);
+        td_why(why, why_len, "%s: line %d: expected NAME TOKEN rw|ro (role must be rw or ro)",
+               label, lineno);
         return TD_EPARSE;
     }
     memcpy(e->name, f[0], fl[0]);
@@ -164,7 +166,8 @@ static auth_t *parse_text(const char *label, const char *text, size_t len, char 
         if (i == ll || line[i] == '#')
             continue;
         if (a->n == AUTH_MAX_TOKENS) {
-            td_why(why, why_len, "%s: line %d: more than %d tokens", label, lineno, AUTH_MAX_TOKENS);
+            td_why(why, why_len, "%s: line %d: more than %d tokens", label, lineno,
+                   AUTH_MAX_TOKENS);
             goto out_destroy;
         }
         if (a->n == cap) {
@@ -191,7 +194,8 @@ static auth_t *parse_text(const char *label, const char *text, size_t len, char 
                 goto out_destroy;
             }
             if (token_diff(a->e[k].token, a->e[k].len, e->token, e->len) == 0) {
-                td_why(why, why_len, "%s: line %d: same TOKEN as '%s'", label, lineno, a->e[k].name);
+                td_why(why, why_len, "%s: line %d: same TOKEN as '%s'", label, lineno,
+                       a->e[k].name);
                 goto out_destroy;
             }
         }

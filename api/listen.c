@@ -61,8 +61,8 @@ int api_listen(const char *host, int port, int *fd_out, int *port_out, char *why
         td_why(why, why_len, "api: cannot listen on %s%s%s:%d: %s%s", lb, host, rb, port,
                strerror(e),
                e == EACCES && port < 1024 ? " (ports below 1024 need CAP_NET_BIND_SERVICE)"
-               : e == EADDRNOTAVAIL      ? " (not an address of this host)"
-                                         : "");
+               : e == EADDRNOTAVAIL       ? " (not an address of this host)"
+                                          : "");
         rc = bind_error(e);
         goto out_close;
     }
@@ -74,8 +74,9 @@ int api_listen(const char *host, int port, int *fd_out, int *port_out, char *why
         rc = TD_EIO;
         goto out_close;
     }
-    *port_out = ntohs(ss.ss_family == AF_INET6 ? ((const struct sockaddr_in6 *)(void *)&ss)->sin6_port
-                                               : ((const struct sockaddr_in *)(void *)&ss)->sin_port);
+    *port_out =
+        ntohs(ss.ss_family == AF_INET6 ? ((const struct sockaddr_in6 *)(void *)&ss)->sin6_port
+                                       : ((const struct sockaddr_in *)(void *)&ss)->sin_port);
     *fd_out = fd;
     freeaddrinfo(ai);
     return 0;

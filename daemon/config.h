@@ -27,7 +27,7 @@ typedef struct {
     double epsilon;           /* initial semi-active epsilon */
     bool protect_reads;
     double retention_raw_s, retention_1s_s, retention_1m_s; /* s */
-    int log_level;  /* syslog priority number, 6 = info */
+    int log_level;                                          /* syslog priority number, 6 = info */
     double spin_us; /* engine wakes this early and spins to the deadline, us */
     int engine_cpu; /* pin the engine thread to this CPU; -1 = no pinning */
 } config_t;

@@ -22,8 +22,8 @@ int preflight_cpu(int cpu, char *why, size_t why_len)
     if (cpu >= 0 && sched_getaffinity(0, sizeof set, &set) == 0 && cpu < CPU_SETSIZE &&
         CPU_ISSET(cpu, &set))
         return 0;
-    td_why(why, why_len, "engine_cpu: CPU %d is not one this process may run on (%ld online)",
-           cpu, sysconf(_SC_NPROCESSORS_ONLN));
+    td_why(why, why_len, "engine_cpu: CPU %d is not one this process may run on (%ld online)", cpu,
+           sysconf(_SC_NPROCESSORS_ONLN));
     return TD_EINVAL;
 }
 
@@ -83,8 +83,7 @@ int preflight_db(const char *path, char *why, size_t why_len)
     if (stat(dir, &st) != 0 && errno == ENOENT) {
         /* the start creates one missing level (main.c) */
         char lead[PATH_MAX + 64];
-        snprintf(lead, sizeof lead, "db: directory %s does not exist and cannot be created: ",
-                 dir);
+        snprintf(lead, sizeof lead, "db: directory %s does not exist and cannot be created: ", dir);
         if (!dir_of(dir, parent, sizeof parent)) {
             td_why(why, why_len, "%spath too long", lead);
             return TD_EINVAL;

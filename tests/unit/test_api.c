@@ -619,8 +619,7 @@ static void test_open_then_serve(void **state)
     assert_int_equal(api_open(&c, &b, why, sizeof why), TD_EBUSY);
     assert_null(b);
     char want[96];
-    snprintf(want, sizeof want, "api: cannot listen on 127.0.0.1:%d: Address already in use",
-             port);
+    snprintf(want, sizeof want, "api: cannot listen on 127.0.0.1:%d: Address already in use", port);
     assert_string_equal(why, want);
     /* refusals of api_open: each an invalid configuration, each with its message */
     base_cfg(&c);

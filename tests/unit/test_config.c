@@ -55,8 +55,8 @@ static void test_parse_syntax(void **state)
                    "engine_cpu = 1   # pin the engine to CPU 1, the other threads elsewhere\n"
                    "protect_reads = true\n"
                    "epsilon\t=\t2.5\n"
-                   "plant =\n" /* empty: the built-in drive */
-                   "speed = 1e1",   /* no final newline */
+                   "plant =\n"    /* empty: the built-in drive */
+                   "speed = 1e1", /* no final newline */
                    why, sizeof why);
     if (rc)
         print_error("%s\n", why);
@@ -86,8 +86,11 @@ static void test_parse_numbers(void **state)
     static const struct {
         const char *text;
         int port;
-    } good[] = {{"port = 0\n", 0}, {"port = 80\n", 80}, {"port = 0080\n", 80},
-                {"port = 65535\n", 65535}, {"port = -1\n", -1}};
+    } good[] = {{"port = 0\n", 0},
+                {"port = 80\n", 80},
+                {"port = 0080\n", 80},
+                {"port = 65535\n", 65535},
+                {"port = -1\n", -1}};
     for (size_t i = 0; i < sizeof good / sizeof good[0]; i++) {
         config_t c;
         config_default(&c);
@@ -95,8 +98,8 @@ static void test_parse_numbers(void **state)
         assert_int_equal(parse(&c, good[i].text, why, sizeof why), 0);
         assert_int_equal(c.port, good[i].port);
     }
-    static const char *const bad_whole[] = {"0x50", "80x", "1e2", "8.0", "+80", " ", "--1",
-                                            "0b101", "8 0", "inf", "-"};
+    static const char *const bad_whole[] = {"0x50", "80x",   "1e2", "8.0", "+80", " ",
+                                            "--1",  "0b101", "8 0", "inf", "-"};
     for (size_t i = 0; i < sizeof bad_whole / sizeof bad_whole[0]; i++) {
         config_t c, before;
         config_default(&c);
@@ -127,8 +130,8 @@ static void test_parse_numbers(void **state)
     static const struct {
         const char *v;
         double x;
-    } reals[] = {{"1125", 1125}, {"3.947", 3.947}, {".5", 0.5}, {"5.", 5},
-                 {"-2e-3", -2e-3}, {"+1E2", 100}, {"0", 0}};
+    } reals[] = {{"1125", 1125},   {"3.947", 3.947}, {".5", 0.5}, {"5.", 5},
+                 {"-2e-3", -2e-3}, {"+1E2", 100},    {"0", 0}};
     for (size_t i = 0; i < sizeof reals / sizeof reals[0]; i++) {
         config_t c;
         config_default(&c);
@@ -137,8 +140,8 @@ static void test_parse_numbers(void **state)
         assert_int_equal(parse(&c, text, why, sizeof why), 0);
         assert_true(c.damping_Nspm == reals[i].x);
     }
-    static const char *const bad_real[] = {"0x50", "0x1p3", "inf", "nan", "1e", "1e+", ".",
-                                           "1..2", "1,5", "1e999", "abc", "12abc"};
+    static const char *const bad_real[] = {"0x50", "0x1p3", "inf", "nan",   "1e",  "1e+",
+                                           ".",    "1..2",  "1,5", "1e999", "abc", "12abc"};
     for (size_t i = 0; i < sizeof bad_real / sizeof bad_real[0]; i++) {
         config_t c;
         config_default(&c);
@@ -164,7 +167,8 @@ static void test_parse_errors(void **state)
         int rc;
         const char *why;
     } cases[] = {
-        {"port = 80\n\nport = 81\n", TD_EPARSE, "t.conf:3: key 'port' given twice (first at line 1)"},
+        {"port = 80\n\nport = 81\n", TD_EPARSE,
+         "t.conf:3: key 'port' given twice (first at line 1)"},
         {"# c\nbind = a\nport = 1\nbind = b # again\n", TD_EPARSE,
          "t.conf:4: key 'bind' given twice (first at line 2)"},
         {"port 80\n", TD_EPARSE, "t.conf:1: expected key = value"},
@@ -172,10 +176,13 @@ static void test_parse_errors(void **state)
         {"prot = 80\n", TD_EPARSE, "t.conf:1: unknown key 'prot'"},
         {"Port = 80\n", TD_EPARSE, "t.conf:1: unknown key 'Port'"},
         {"port# = 80\n", TD_EPARSE, "t.conf:1: unknown key 'port#'"},
-        {"port = 80x\n", TD_EINVAL, "t.conf:1: port: expected a whole number in decimal digits, got '80x'"},
+        {"port = 80x\n", TD_EINVAL,
+         "t.conf:1: port: expected a whole number in decimal digits, got '80x'"},
         /* a comment needs a blank before its '#': "80#c" is the value */
-        {"port = 80#c\n", TD_EINVAL, "t.conf:1: port: expected a whole number in decimal digits, got '80#c'"},
-        {"port = # all comment\n", TD_EINVAL, "t.conf:1: port: expected a whole number in decimal digits, got ''"},
+        {"port = 80#c\n", TD_EINVAL,
+         "t.conf:1: port: expected a whole number in decimal digits, got '80#c'"},
+        {"port = # all comment\n", TD_EINVAL,
+         "t.conf:1: port: expected a whole number in decimal digits, got ''"},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
         config_t c;
@@ -199,7 +206,8 @@ static void test_parse_errors(void **state)
     assert_int_equal(parse(&c, text, why, sizeof why), TD_EINVAL);
     assert_string_equal(why, "t.conf:1: db: too long (at most 255 characters)");
     /* a NUL byte inside a line */
-    const char nul[] = "port = 8\0" "0\n";
+    const char nul[] = "port = 8\0"
+                       "0\n";
     assert_int_equal(config_parse(&c, nul, sizeof nul - 1, "t.conf", why, sizeof why), TD_EPARSE);
     assert_string_equal(why, "t.conf:1: NUL byte");
 }
@@ -315,16 +323,15 @@ static void test_args(void **state)
     const char *cfg_path;
     bool check, help;
     char why[256] = "";
-    char *argv[] = {"torsiond", "--config", "/etc/t.conf", "--port", "0",
-                    "--check-config", "--engine-cpu", "-1", "--port", "81", NULL};
+    char *argv[] = {"torsiond",     "--config", "/etc/t.conf", "--port", "0", "--check-config",
+                    "--engine-cpu", "-1",       "--port",      "81",     NULL};
     assert_int_equal(config_args(&c, 10, argv, &cfg_path, &check, &help, why, sizeof why), 0);
     assert_string_equal(cfg_path, "/etc/t.conf");
     assert_true(check);
     assert_false(help);
     assert_int_equal(c.port, 81); /* the last one */
     char *bad[] = {"torsiond", "--port", "0x50", NULL};
-    assert_int_equal(config_args(&c, 3, bad, &cfg_path, &check, &help, why, sizeof why),
-                     TD_EINVAL);
+    assert_int_equal(config_args(&c, 3, bad, &cfg_path, &check, &help, why, sizeof why), TD_EINVAL);
     assert_string_equal(why, "--port: port: expected a whole number in decimal digits, got '0x50'");
     char *unknown[] = {"torsiond", "--epsilon", "1", NULL};
     assert_int_equal(config_args(&c, 3, unknown, &cfg_path, &check, &help, why, sizeof why),
@@ -354,7 +361,8 @@ static void test_check(void **state)
         {"db =", "db: required"},
         {"retention_1s_s = 0", "retention_*: must be > 0"},
         {"spin_us = 900", "spin_us: must be in [0, 500], got 900"},
-        {"engine_cpu = 1024", "engine_cpu: must be -1 (no pinning) or a CPU number in [0, 1023], got 1024"},
+        {"engine_cpu = 1024",
+         "engine_cpu: must be -1 (no pinning) or a CPU number in [0, 1023], got 1024"},
         {"log_level = 8", "log_level: must be in [0, 7], got 8"},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
@@ -370,10 +378,14 @@ static void test_check(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_defaults),       cmocka_unit_test(test_parse_syntax),
-        cmocka_unit_test(test_parse_numbers),  cmocka_unit_test(test_parse_errors),
-        cmocka_unit_test(test_parse_long_line), cmocka_unit_test(test_load),
-        cmocka_unit_test(test_args),           cmocka_unit_test(test_check),
+        cmocka_unit_test(test_defaults),
+        cmocka_unit_test(test_parse_syntax),
+        cmocka_unit_test(test_parse_numbers),
+        cmocka_unit_test(test_parse_errors),
+        cmocka_unit_test(test_parse_long_line),
+        cmocka_unit_test(test_load),
+        cmocka_unit_test(test_args),
+        cmocka_unit_test(test_check),
     };
     return cmocka_run_group_tests(tests, group_setup, group_teardown);
 }
