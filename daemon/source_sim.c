@@ -23,18 +23,16 @@
 
 typedef struct {
     source_t base;
-    plant_t plant;    /* the builder's copy */
-    sim_config_t cfg; /* load as last requested */
-    double period_s;  /* plant time per read */
-    long steps;       /* simulator steps per read */
-    sim_t *sim;       /* running: engine thread only */
-    double c_cmd;     /* last command, N s/m (engine thread) */
-    double run_t;     /* plant s since the current start-up */
-    bool diverged;    /* waiting for a start-up after a divergence */
-    bool swapped;     /* the next read reports restarted */
-    /* the load the builder uses: a sequence lock (the engine writes, the builder reads) */
-    _Atomic unsigned load_seq;
-    load_t load;
+    plant_t plant;           /* the builder's copy */
+    sim_config_t cfg;        /* the first run's; read by the builder, never written after create */
+    double period_s;         /* plant time per read */
+    long steps;              /* simulator steps per read */
+    sim_t *sim;              /* running: engine thread only */
+    double c_cmd;            /* last command, N s/m (engine thread) */
+    double run_t;            /* plant s since the current start-up */
+    bool diverged;           /* waiting for a start-up after a divergence */
+    bool swapped;            /* the next read reports restarted */
+    load_t load;             /* as last requested (engine thread); a new run gets it at the swap */
     _Atomic double c_latest; /* the command the builder starts a new fluid at */
     /* hand-over */
     _Atomic(sim_t *) ready;
@@ -57,24 +55,11 @@ static double mono(void)
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
-/* The builder's view of the requested load (retries while the engine writes). */
-static load_t load_snapshot(sim_source_t *s)
-{
-    load_t l;
-    unsigned a, b;
-    do {
-        a = atomic_load_explicit(&s->load_seq, memory_order_acquire);
-        l = s->load;
-        atomic_thread_fence(memory_order_acquire);
-        b = atomic_load_explicit(&s->load_seq, memory_order_relaxed);
-    } while (a != b || (a & 1));
-    return l;
-}
-
 static sim_t *build(sim_source_t *s, char *why, size_t why_len)
 {
+    /* built with the load of the first run: the engine gives it the current one at
+     * the swap (at standstill the retarding torque is 0 whatever its parameters) */
     sim_config_t sc = s->cfg;
-    sc.load = load_snapshot(s);
     plant_t p = s->plant;
     if (p.n_gears > 0)
         p.gears[0].damping = atomic_load(&s->c_latest);
@@ -176,11 +161,7 @@ static int sim_request(source_t *base, const source_req_t *r)
     if (r->kind == SOURCE_REQ_LOAD) {
         if (load_check(&r->load))
             return TD_EINVAL;
-        unsigned q = atomic_load_explicit(&s->load_seq, memory_order_relaxed);
-        atomic_store_explicit(&s->load_seq, q + 1, memory_order_relaxed);
-        atomic_thread_fence(memory_order_release);
         s->load = r->load;
-        atomic_store_explicit(&s->load_seq, q + 2, memory_order_release);
         /* sim_set_load copies a few numbers: cheap enough for the engine thread */
         return sim_set_load(s->sim, &r->load);
     }
@@ -249,7 +230,6 @@ source_t *source_sim_create(const plant_t *p, const sim_config_t *cfg, double pe
     s->steps = lround(period_s / cfg->dt);
     s->c_cmd = c_initial;
     atomic_init(&s->c_latest, c_initial);
-    atomic_init(&s->load_seq, 0);
     atomic_init(&s->ready, NULL);
     atomic_init(&s->retired, NULL);
     atomic_init(&s->want_build, false);
