@@ -45,7 +45,7 @@ int main(void)
         double t0 = now();
         fem_t *f = fem_create(&p, CHAIN_HOUSING_ELASTIC, 0, NULL);
         modes_t m;
-        if (!f || fem_eigen(f, 200, &m))
+        if (!f || fem_eigen(f, 200, &m, NULL, 0))
             return 1;
         rods = fem_n_rod_elements(f);
         modes_free(&m);

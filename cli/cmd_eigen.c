@@ -97,6 +97,8 @@ static void print_json(const char *model, const char *housing, const plant_t *p,
         cJSON_AddNumberToObject(md, "frequency_hz", m->freq_hz[k]);
         cJSON_AddNumberToObject(md, "housing_displacement", m->housing[k * PLANT_MAX_GEARS]);
         cJSON_AddNumberToObject(md, "modal_mass_kgm2", m->modal_mass[k]);
+        if (rods > 0)
+            cJSON_AddNumberToObject(md, "residual", m->residual[k]);
         cJSON_AddItemToArray(arr, md);
     }
     char *s = cJSON_Print(o);
@@ -238,11 +240,14 @@ int cmd_eigen(int argc, char **argv)
         return why ? 2 : 1;
     }
     modes_t m;
-    int rc = h ? hybrid_eigen(h, fmax, &m) : fem_eigen(f, fmax, &m);
+    char fwhy[320] = "";
+    int rc = h ? hybrid_eigen(h, fmax, &m) : fem_eigen(f, fmax, &m, fwhy, sizeof fwhy);
     int status = 0;
     if (rc) {
-        fprintf(stderr, "torsion eigen: %s\n", td_strerror(rc));
-        status = 1;
+        /* TD_ERANGE: the FEM checks refused the plant; a property of the input
+         * (rerunning cannot help, the hybrid model can), so exit 2 */
+        fprintf(stderr, "torsion eigen: %s\n", fwhy[0] ? fwhy : td_strerror(rc));
+        status = rc == TD_ERANGE ? 2 : 1;
         goto out;
     }
     if (args_get(opts, "json")) {

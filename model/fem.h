@@ -6,6 +6,8 @@
 #ifndef TORSION_FEM_H
 #define TORSION_FEM_H
 
+#include <stddef.h>
+
 #include "chain.h"
 #include "modes.h"
 
@@ -25,9 +27,25 @@ const double *fem_mass(const fem_t *f);      /* kg m^2 */
 const double *fem_stiffness(const fem_t *f); /* N m/rad */
 const double *fem_damping(const fem_t *f);   /* Voigt part only, N m s/rad */
 
-/* Natural modes with frequency <= fmax_hz (generalised symmetric eigenproblem
- * K u = w^2 M u, LAPACK dsygvd). Fills *out (caller frees with modes_free).
- * Returns 0, TD_ENOMEM or TD_ELAPACK. */
-int fem_eigen(const fem_t *f, double fmax_hz, modes_t *out);
+/* Acceptance limits of fem_eigen's checks. */
+#define FEM_RESIDUAL_MAX 1e-6 /* relative residual of every elastic pair */
+#define FEM_RIGID_MAX 1e-6    /* rigid-body eigenvalue / first elastic eigenvalue */
+
+/* Natural modes with frequency <= fmax_hz of K u = w^2 M u, the rigid-body
+ * mode first at exactly 0 Hz. Solved in strain coordinates (rotation of the
+ * motor end, twist of each member, housing angles), where K is exactly
+ * diagonal and the rigid-body mode exactly known, as the shifted and inverted
+ * pencil M x = mu (K + s M) x (LAPACK dsygvx), so that stiff or light shafts
+ * (huge mesh eigenvalues) do not swamp the low modes; w^2 is the Rayleigh
+ * quotient of each vector. Every pair is checked before it is returned: the
+ * lowest eigenvalue must be below FEM_RIGID_MAX of the next (the rigid-body
+ * mode; then its exact vector is returned) and every other pair's residual
+ * ||K x - w^2 M x|| / (||K x|| + w^2 ||M x||) below FEM_RESIDUAL_MAX (kept in
+ * out->residual). Fills *out (caller frees with modes_free).
+ * Returns 0; TD_ENOMEM; TD_ELAPACK (a LAPACK argument error, a bug);
+ * TD_ERANGE when a check fails: the plant is too badly conditioned for the
+ * FEM model at working precision (*out is then empty). On failure why (if
+ * not NULL) gets a sentence naming the problem. */
+int fem_eigen(const fem_t *f, double fmax_hz, modes_t *out, char *why, size_t why_len);
 
 #endif

@@ -18,7 +18,8 @@ int modes_alloc(modes_t *m, const chain_t *c, int n)
     m->modal_mass = calloc(nn, sizeof *m->modal_mass);
     m->housing = calloc(nn * PLANT_MAX_GEARS, sizeof *m->housing);
     m->u_full = calloc(nn * (size_t)c->n_full, sizeof *m->u_full);
-    if (!m->freq_hz || !m->modal_mass || !m->housing || !m->u_full) {
+    m->residual = calloc(nn, sizeof *m->residual);
+    if (!m->freq_hz || !m->modal_mass || !m->housing || !m->u_full || !m->residual) {
         modes_free(m);
         return TD_ENOMEM;
     }
@@ -33,6 +34,7 @@ void modes_free(modes_t *m)
     free(m->modal_mass);
     free(m->housing);
     free(m->u_full);
+    free(m->residual);
     memset(m, 0, sizeof *m);
 }
 

@@ -17,6 +17,9 @@ typedef struct {
     double *modal_mass;  /* [n_modes], generalised mass u^T M u, kg m^2 */
     double *housing;     /* [n_modes * PLANT_MAX_GEARS], housing modal displacement phi_R */
     double *u_full;      /* [n_modes * n_full], full nodal amplitudes, row per mode */
+    double *residual;    /* [n_modes], FEM only: ||K x - w^2 M x|| / (||K x|| + w^2 ||M x||) of
+                          * the pair as solved (fem.h); 0 for the exact rigid-body mode and for
+                          * every hybrid mode (roots of det C, not pairs of a matrix pencil) */
 } modes_t;
 
 /* Allocates room for n modes on chain c; returns 0 or TD_ENOMEM. */

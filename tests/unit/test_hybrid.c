@@ -31,7 +31,7 @@ static void test_uniform_shaft(void **state)
     assert_non_null(f);
     modes_t m, mf;
     assert_int_equal(hybrid_eigen(h, 5000, &m), 0);
-    assert_int_equal(fem_eigen(f, 5000, &mf), 0);
+    assert_int_equal(fem_eigen(f, 5000, &mf, NULL, 0), 0);
     double c = sqrt(80e9 / 7800);
     assert_int_equal(m.n_modes, 4); /* 0, 1601, 3203, 4804 Hz */
     assert_int_equal(mf.n_modes, 4);
@@ -88,7 +88,7 @@ static void test_two_disks(void **state)
     assert_true(rel(u[1] / u[0], -0.3 / 0.7) < 1e-10);
     fem_t *f = fem_create(&p, CHAIN_HOUSING_PLANT, 0, NULL);
     modes_t mf;
-    assert_int_equal(fem_eigen(f, 100, &mf), 0);
+    assert_int_equal(fem_eigen(f, 100, &mf, NULL, 0), 0);
     assert_int_equal(mf.n_modes, 2);
     assert_true(rel(mf.freq_hz[1], w / (2 * M_PI)) < 1e-12);
     modes_free(&mf);
@@ -122,7 +122,7 @@ static void test_reflected_inertia(void **state)
     assert_true(m.housing[0] == 0.0);
     fem_t *fe = fem_create(&p, CHAIN_HOUSING_RIGID, 0, NULL);
     modes_t mf;
-    assert_int_equal(fem_eigen(fe, 1000, &mf), 0);
+    assert_int_equal(fem_eigen(fe, 1000, &mf, NULL, 0), 0);
     assert_int_equal(mf.n_modes, 2);
     assert_true(rel(mf.freq_hz[1], f) < 1e-6);
     modes_free(&mf);
@@ -163,7 +163,7 @@ static void test_housing_mode(void **state)
     assert_non_null(f);
     modes_t mh, mf;
     assert_int_equal(hybrid_eigen(h, 1e4, &mh), 0);
-    assert_int_equal(fem_eigen(f, 1e4, &mf), 0);
+    assert_int_equal(fem_eigen(f, 1e4, &mf, NULL, 0), 0);
     assert_int_equal(mh.n_modes, 4);
     assert_int_equal(mf.n_modes, 4);
     for (int k = 1; k < 4; k++) {
@@ -209,7 +209,7 @@ static void test_count_and_fem_agreement(void **state)
     fem_t *f = fem_create(&p, CHAIN_HOUSING_PLANT, 0.005, NULL);
     modes_t mh, mf;
     assert_int_equal(hybrid_eigen(h, 3000, &mh), 0);
-    assert_int_equal(fem_eigen(f, 3000, &mf), 0);
+    assert_int_equal(fem_eigen(f, 3000, &mf, NULL, 0), 0);
     assert_int_equal(mh.n_modes, mf.n_modes);
     assert_true(mh.n_modes >= 6);
     for (int k = 1; k < mh.n_modes; k++)
@@ -237,7 +237,7 @@ static void test_two_stages(void **state)
     fem_t *f = fem_create(&p, CHAIN_HOUSING_PLANT, 0.005, NULL);
     modes_t mh, mf;
     assert_int_equal(hybrid_eigen(h, 1500, &mh), 0);
-    assert_int_equal(fem_eigen(f, 1500, &mf), 0);
+    assert_int_equal(fem_eigen(f, 1500, &mf, NULL, 0), 0);
     assert_int_equal(mh.n_modes, mf.n_modes);
     for (int k = 1; k < mh.n_modes; k++) {
         assert_true(rel(mf.freq_hz[k], mh.freq_hz[k]) < 1e-3);
@@ -302,7 +302,7 @@ static void test_fem_convergence(void **state)
     for (int r = 0; r < 3; r++) {
         fem_t *f = fem_create(&p, CHAIN_HOUSING_PLANT, 0.02 / (1 << r), NULL);
         modes_t mf;
-        assert_int_equal(fem_eigen(f, 3100, &mf), 0);
+        assert_int_equal(fem_eigen(f, 3100, &mf, NULL, 0), 0);
         assert_true(mf.n_modes > k);
         err[r] = (mf.freq_hz[k] - mh.freq_hz[k]) / mh.freq_hz[k];
         assert_true(err[r] > 0); /* consistent mass: from above */

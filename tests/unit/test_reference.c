@@ -111,7 +111,7 @@ static void test_fem_matches_hybrid(void **state)
         fem_t *f = fem_create(&p, hs[i], 0, NULL);
         assert_non_null(f);
         assert_true(abs(fem_n_rod_elements(f) - 215) <= 5);
-        assert_int_equal(fem_eigen(f, 200, &mf), 0);
+        assert_int_equal(fem_eigen(f, 200, &mf, NULL, 0), 0);
         assert_int_equal(mf.n_modes, mh.n_modes);
         for (int k = 1; k < mh.n_modes; k++) {
             assert_true(rel(mf.freq_hz[k], mh.freq_hz[k]) < 1e-3);
@@ -142,7 +142,7 @@ static void test_orthogonality(void **state)
 
     fem_t *f = fem_create(&p, CHAIN_HOUSING_ELASTIC, 0, NULL);
     const chain_t *ch = fem_chain(f);
-    assert_int_equal(fem_eigen(f, 200, &m), 0);
+    assert_int_equal(fem_eigen(f, 200, &m, NULL, 0), 0);
     int n = fem_n_dof(f);
     double *u = calloc((size_t)n * m.n_modes, sizeof *u);
     for (int k = 0; k < m.n_modes; k++)
