@@ -53,6 +53,36 @@ printf '{"elements": [' >"$tmp/trunc.json"
 expect 2 "malformed JSON" "$T" eigen --plant "$tmp/trunc.json"
 expect 2 "cannot read" "$T" eigen --plant "$tmp/missing.json"
 
+# FEM, elastic housing: the reference figures
+expect 0 "" "$T" eigen --model fem
+[ "$(awk '$1 ~ /^[0-9]+$/ { printf "%s ", $2 }' "$tmp/out")" = "0.000 4.506 41.026 50.637 92.248 " ] && ok || bad "fem elastic: $(cat "$tmp/out")"
+
+# badly conditioned plants (tests/cli/stiff_plants: the reference with G x 1e5,
+# density x 1e-6, or G x 1e5 and a 1e12 kg m^2 tool): the FEM gives the hybrid
+# model's frequencies to the printed digits, or refuses with exit 2 and why
+sp="$dir/stiff_plants"
+for f in stiff_shafts light_shafts; do
+    for h in rigid elastic; do
+        expect 0 "" "$T" eigen --plant "$sp/$f.json" --housing "$h"
+        awk '$1 ~ /^[0-9]+$/ { print $1, $2 }' "$tmp/out" >"$tmp/hy"
+        expect 0 "" "$T" eigen --plant "$sp/$f.json" --housing "$h" --model fem
+        awk '$1 ~ /^[0-9]+$/ { print $1, $2 }' "$tmp/out" >"$tmp/fe"
+        [ -s "$tmp/hy" ] && cmp -s "$tmp/hy" "$tmp/fe" && ok || bad "fem vs hybrid, $f, $h: $(paste "$tmp/hy" "$tmp/fe" | tr '\n' ' ')"
+        grep -qE '^ +0 +0\.000 ' "$tmp/out" && ok || bad "fem, $f, $h: rigid-body mode not at 0 Hz"
+    done
+done
+expect 0 "" "$T" eigen --plant "$sp/stiff_shafts.json" --model fem --json
+python3 - "$tmp/out" <<'PY' && ok || bad "fem --json: residual per mode"
+import json, sys
+m = json.load(open(sys.argv[1]))["modes"]
+assert len(m) == 5 and m[0]["frequency_hz"] == 0.0 and m[0]["residual"] == 0.0, m
+assert all(0 < x["residual"] < 1e-6 for x in m[1:]), m
+PY
+expect 2 "fem: eigenpairs inaccurate (strain coordinates: residual" "$T" eigen --plant "$sp/heavy_tool_stiff_shafts.json" --model fem
+grep -q "nodal coordinates: residual .*too badly conditioned for the FEM model; use the hybrid model" "$tmp/err" && ok || bad "fem refusal: $(cat "$tmp/err")"
+[ ! -s "$tmp/out" ] && ok || bad "fem refusal printed a table"
+expect 0 "" "$T" eigen --plant "$sp/heavy_tool_stiff_shafts.json"
+
 # bad options
 expect 2 "--model: expected hybrid or fem, got 'modal'" "$T" eigen --model modal
 expect 2 "--housing: expected rigid or elastic" "$T" eigen --housing floating
