@@ -10,6 +10,7 @@
 
 #include "common/buf.h"
 #include "common/err.h"
+#include "common/json.h"
 #include "model/hybrid.h"
 #include "storage/store.h"
 
@@ -59,15 +60,81 @@ static int want_number(const cJSON *it, const char *path, double *out, char *why
     return 0;
 }
 
-int backend_parse_setpoints(const char *json, setpoints_t *sp, char *why, size_t why_len)
+/* A request body through the strict parser (common/json.h): the tree of a
+ * JSON object, or NULL with "<name>...: what and where" in why and
+ * TD_EPARSE (TD_ENOMEM) in *rc. */
+static cJSON *parse_body(const char *json, const char *name, int *rc, char *why, size_t why_len)
 {
-    cJSON *root = cJSON_Parse(json ? json : "");
-    if (!root || !cJSON_IsObject(root)) {
+    size_t len = json ? strlen(json) : 0;
+    *rc = TD_EPARSE;
+    if (len == 0) {
+        td_why(why, why_len, "%s: body must be a JSON object, got an empty body", name);
+        return NULL;
+    }
+    char jw[256];
+    cJSON *root = json_parse_strict(json, len, jw, sizeof jw);
+    if (!root) {
+        if (strcmp(jw, "out of memory") == 0)
+            *rc = TD_ENOMEM;
+        json_why_prefix(why, why_len, name, jw);
+        return NULL;
+    }
+    if (!cJSON_IsObject(root)) {
         cJSON_Delete(root);
-        td_why(why, why_len, "setpoints: body must be a JSON object");
-        return TD_EPARSE;
+        td_why(why, why_len, "%s: body must be a JSON object", name);
+        return NULL;
+    }
+    *rc = 0;
+    return root;
+}
+
+/* The load object (k, a, kind, seed) over *sp; path names it in messages. */
+static int parse_load(const cJSON *it, const char *path, setpoints_t *sp, char *why, size_t why_len)
+{
+    if (!cJSON_IsObject(it)) {
+        td_why(why, why_len, "%s: must be an object", path);
+        return TD_EINVAL;
     }
     int rc = 0;
+    for (const cJSON *l = it->child; l && !rc; l = l->next) {
+        char lp[128];
+        snprintf(lp, sizeof lp, "%s.%s", path, l->string);
+        double seed;
+        if (!strcmp(l->string, "k"))
+            rc = want_number(l, lp, &sp->k, why, why_len);
+        else if (!strcmp(l->string, "a"))
+            rc = want_number(l, lp, &sp->a, why, why_len);
+        else if (!strcmp(l->string, "kind")) {
+            if (cJSON_IsString(l) && !strcmp(l->valuestring, "square"))
+                sp->load_kind = LOAD_SQUARE;
+            else if (cJSON_IsString(l) && !strcmp(l->valuestring, "stochastic"))
+                sp->load_kind = LOAD_STOCHASTIC;
+            else {
+                td_why(why, why_len, "%s: must be square or stochastic", lp);
+                rc = TD_EINVAL;
+            }
+        } else if (!strcmp(l->string, "seed")) {
+            rc = want_number(l, lp, &seed, why, why_len);
+            if (!rc && (seed < 0 || seed > 9007199254740992.0 || floor(seed) != seed)) {
+                td_why(why, why_len, "%s: must be a whole number >= 0", lp);
+                rc = TD_EINVAL;
+            }
+            if (!rc)
+                sp->seed = (uint64_t)seed;
+        } else {
+            td_why(why, why_len, "%s: unknown field", lp);
+            rc = TD_EINVAL;
+        }
+    }
+    return rc;
+}
+
+int backend_parse_setpoints(const char *json, setpoints_t *sp, char *why, size_t why_len)
+{
+    int rc;
+    cJSON *root = parse_body(json, "setpoints", &rc, why, why_len);
+    if (!root)
+        return rc;
     for (const cJSON *it = root->child; it && !rc; it = it->next) {
         const char *k = it->string;
         char path[96];
@@ -88,44 +155,48 @@ int backend_parse_setpoints(const char *json, setpoints_t *sp, char *why, size_t
         } else if (!strcmp(k, "speed_factor")) {
             rc = want_number(it, path, &sp->speed_factor, why, why_len);
         } else if (!strcmp(k, "load")) {
-            if (!cJSON_IsObject(it)) {
-                td_why(why, why_len, "%s: must be an object", path);
-                rc = TD_EINVAL;
-            }
-            for (const cJSON *l = it->child; l && !rc; l = l->next) {
-                char lp[128];
-                snprintf(lp, sizeof lp, "%s.%s", path, l->string);
-                double seed;
-                if (!strcmp(l->string, "k"))
-                    rc = want_number(l, lp, &sp->k, why, why_len);
-                else if (!strcmp(l->string, "a"))
-                    rc = want_number(l, lp, &sp->a, why, why_len);
-                else if (!strcmp(l->string, "kind")) {
-                    if (cJSON_IsString(l) && !strcmp(l->valuestring, "square"))
-                        sp->load_kind = LOAD_SQUARE;
-                    else if (cJSON_IsString(l) && !strcmp(l->valuestring, "stochastic"))
-                        sp->load_kind = LOAD_STOCHASTIC;
-                    else {
-                        td_why(why, why_len, "%s: must be square or stochastic", lp);
-                        rc = TD_EINVAL;
-                    }
-                } else if (!strcmp(l->string, "seed")) {
-                    rc = want_number(l, lp, &seed, why, why_len);
-                    if (!rc && (seed < 0 || seed > 9007199254740992.0 || floor(seed) != seed)) {
-                        td_why(why, why_len, "%s: must be a whole number >= 0", lp);
-                        rc = TD_EINVAL;
-                    }
-                    if (!rc)
-                        sp->seed = (uint64_t)seed;
-                } else {
-                    td_why(why, why_len, "%s: unknown field", lp);
-                    rc = TD_EINVAL;
-                }
-            }
+            rc = parse_load(it, path, sp, why, why_len);
         } else {
             td_why(why, why_len, "%s: unknown field", path);
             rc = TD_EINVAL;
         }
+    }
+    cJSON_Delete(root);
+    return rc;
+}
+
+int backend_parse_scenario(const char *json, setpoints_t *sp, bool *startup, bool *load, char *why,
+                           size_t why_len)
+{
+    *startup = *load = false;
+    int rc;
+    cJSON *root = parse_body(json, "scenario", &rc, why, why_len);
+    if (!root)
+        return rc;
+    const cJSON *action = NULL, *ld = NULL;
+    for (const cJSON *it = root->child; it && !rc; it = it->next) {
+        if (!strcmp(it->string, "action"))
+            action = it;
+        else if (!strcmp(it->string, "load"))
+            ld = it;
+        else {
+            td_why(why, why_len, "scenario.%s: unknown field", it->string);
+            rc = TD_EINVAL;
+        }
+    }
+    if (!rc && action && (!cJSON_IsString(action) || strcmp(action->valuestring, "startup"))) {
+        td_why(why, why_len, "scenario.action: must be \"startup\"");
+        rc = TD_EINVAL;
+    }
+    if (!rc && !action && !ld) {
+        td_why(why, why_len, "scenario: give \"action\": \"startup\" and/or \"load\"");
+        rc = TD_EINVAL;
+    }
+    if (!rc && ld)
+        rc = parse_load(ld, "scenario.load", sp, why, why_len);
+    if (!rc) {
+        *startup = action != NULL;
+        *load = ld != NULL;
     }
     cJSON_Delete(root);
     return rc;
@@ -258,10 +329,12 @@ static void audit_changes(backend_t *b, const setpoints_t *o, const setpoints_t 
     cJSON_Delete(c);
 }
 
-static int setpoints_put(void *ctx, const char *body, const char *if_match, const api_client_t *who,
-                         char *etag, size_t etag_len, api_error_t *err)
+typedef int (*sp_parser_t)(const char *body, setpoints_t *sp, char *why, size_t why_len);
+
+/* Parses body over the current setpoints, checks, submits and audits them. */
+static int setpoints_change(backend_t *b, const char *body, sp_parser_t parse, const char *if_match,
+                            const api_client_t *who, char *etag, size_t etag_len, api_error_t *err)
 {
-    backend_t *b = ctx;
     char why[256];
     pthread_mutex_lock(&b->sp_mu);
     char cur[64];
@@ -275,11 +348,12 @@ static int setpoints_put(void *ctx, const char *body, const char *if_match, cons
         goto out;
     }
     setpoints_t sp = b->sp;
-    int prc = backend_parse_setpoints(body, &sp, why, sizeof why);
+    int prc = parse(body, &sp, why, sizeof why);
     if (prc == 0)
         prc = engine_check_setpoints(b->engine, &sp, why, sizeof why);
     if (prc) {
-        fill_err(err, 400, "bad_request", why);
+        fill_err(err, prc == TD_ENOMEM ? 500 : 400, prc == TD_ENOMEM ? "internal" : "bad_request",
+                 why);
         rc = -1;
         goto out;
     }
@@ -298,46 +372,43 @@ out:
     return rc;
 }
 
+static int setpoints_put(void *ctx, const char *body, const char *if_match, const api_client_t *who,
+                         char *etag, size_t etag_len, api_error_t *err)
+{
+    return setpoints_change(ctx, body, backend_parse_setpoints, if_match, who, etag, etag_len, err);
+}
+
+/* The scenario's load over the setpoints (its action was checked before). */
+static int scenario_load(const char *body, setpoints_t *sp, char *why, size_t why_len)
+{
+    bool startup, load;
+    return backend_parse_scenario(body, sp, &startup, &load, why, why_len);
+}
+
 static int scenario_post(void *ctx, const char *body, const api_client_t *who, api_error_t *err)
 {
     backend_t *b = ctx;
-    cJSON *root = cJSON_Parse(body ? body : "");
-    if (!root || !cJSON_IsObject(root)) {
-        cJSON_Delete(root);
-        fill_err(err, 400, "bad_request", "scenario: body must be a JSON object");
-        return -1;
-    }
-    const cJSON *action = cJSON_GetObjectItemCaseSensitive(root, "action");
-    const cJSON *load = cJSON_GetObjectItemCaseSensitive(root, "load");
-    for (const cJSON *it = root->child; it; it = it->next)
-        if (strcmp(it->string, "action") && strcmp(it->string, "load")) {
-            char m[128];
-            snprintf(m, sizeof m, "scenario.%s: unknown field", it->string);
-            fill_err(err, 400, "bad_request", m);
-            cJSON_Delete(root);
-            return -1;
-        }
-    if (action && (!cJSON_IsString(action) || strcmp(action->valuestring, "startup"))) {
-        fill_err(err, 400, "bad_request", "scenario.action: must be \"startup\"");
-        cJSON_Delete(root);
-        return -1;
-    }
-    if (!action && !load) {
-        fill_err(err, 400, "bad_request", "scenario: give \"action\": \"startup\" and/or \"load\"");
-        cJSON_Delete(root);
+    char why[256];
+    bool startup, load;
+    setpoints_t probe;
+    memset(&probe, 0, sizeof probe);
+    int prc = backend_parse_scenario(body, &probe, &startup, &load, why, sizeof why);
+    if (prc) {
+        fill_err(err, prc == TD_ENOMEM ? 500 : 400, prc == TD_ENOMEM ? "internal" : "bad_request",
+                 why);
         return -1;
     }
     int rc = 0;
     if (load) { /* a load change is a setpoint change: same validation and audit */
-        cJSON *w = cJSON_CreateObject();
-        cJSON_AddItemToObject(w, "load", cJSON_Duplicate(load, 1));
-        char *txt = cJSON_PrintUnformatted(w);
-        cJSON_Delete(w);
         char etag[64];
-        rc = setpoints_put(ctx, txt, NULL, who, etag, sizeof etag, err);
-        free(txt);
+        rc = setpoints_change(b, body, scenario_load, NULL, who, etag, sizeof etag, err);
+        /* the range check names the setpoint; the client sent scenario.load */
+        if (rc && !strncmp(err->message, "setpoints.load", 14)) {
+            snprintf(why, sizeof why, "scenario.load%s", err->message + 14);
+            snprintf(err->message, sizeof err->message, "%s", why);
+        }
     }
-    if (rc == 0 && action) {
+    if (rc == 0 && startup) {
         engine_cmd_t cmd = {.kind = ENGINE_CMD_STARTUP};
         if (engine_submit(b->engine, &cmd)) {
             fill_err(err, 503, "busy", "the engine's command queue is full; retry");
@@ -347,7 +418,6 @@ static int scenario_post(void *ctx, const char *body, const api_client_t *who, a
                          "\"running\"", "\"startup\"");
         }
     }
-    cJSON_Delete(root);
     return rc;
 }
 

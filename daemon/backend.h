@@ -37,8 +37,26 @@ void backend_bind(backend_t *b, api_backend_t *be);
 int backend_init(backend_t *b, const setpoints_t *initial);
 void backend_free(backend_t *b);
 
-/* Parses a setpoints JSON object over *sp (partial update); 0, or a negative
- * code with "setpoints.FIELD: reason" in why. Exposed for tests. */
+/* Parses a setpoints JSON object (NUL-terminated text) over *sp: a partial
+ * update, fields not given keep their values. The text goes through
+ * json_parse_strict (common/json.h), so trailing data, duplicate keys, a
+ * BOM, NUL escapes and the like are refused. Returns 0; TD_EPARSE when the
+ * text is no strict JSON object ("setpoints: byte 16: trailing data ...",
+ * "setpoints.load.k: given twice"); TD_EINVAL for a bad field
+ * ("setpoints.epsilon: must be a number", "setpoints.colour: unknown
+ * field"); TD_ENOMEM. Ranges are the engine's to check
+ * (engine_check_setpoints). Pure: no locks, no I/O (fuzzable). */
 int backend_parse_setpoints(const char *json, setpoints_t *sp, char *why, size_t why_len);
+
+/* Parses a scenario body, {"action": "startup"} and/or {"load": {...}}:
+ * *startup says whether the action was given, *load whether a load was,
+ * and the load's fields (k, a, kind, seed) are applied over *sp as
+ * backend_parse_setpoints would. Strict JSON as above; messages name
+ * "scenario": "scenario.action: must be \"startup\"", "scenario.load.k:
+ * must be a number", "scenario.colour: unknown field". Returns 0,
+ * TD_EPARSE, TD_EINVAL or TD_ENOMEM; on failure *startup and *load are
+ * false (*sp may be partly updated). Pure (fuzzable). */
+int backend_parse_scenario(const char *json, setpoints_t *sp, bool *startup, bool *load, char *why,
+                           size_t why_len);
 
 #endif

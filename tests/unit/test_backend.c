@@ -1,0 +1,192 @@
+/* The daemon's body parsers (daemon/backend.h): setpoints and scenario
+ * bodies as partial updates, their field messages, and the strict JSON
+ * rules in front of them with the body's name in every message. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "common/err.h"
+#include "daemon/backend.h"
+
+static setpoints_t base(void)
+{
+    setpoints_t sp;
+    memset(&sp, 0, sizeof sp);
+    sp.mode = CTL_SEMI_ACTIVE;
+    sp.damping_Nspm = 1125;
+    sp.epsilon = 3.947;
+    sp.c_base_Nspm = 100;
+    sp.smoothing_s = 0.01;
+    sp.k = 1;
+    sp.a = 1;
+    sp.load_kind = LOAD_SQUARE;
+    sp.seed = 1;
+    sp.speed_factor = 1;
+    return sp;
+}
+
+static void test_setpoints_partial_update(void **state)
+{
+    (void)state;
+    char why[256] = "";
+    setpoints_t sp = base(), want = base();
+    assert_int_equal(backend_parse_setpoints("{}", &sp, why, sizeof why), 0);
+    assert_memory_equal(&sp, &want, sizeof sp);
+    assert_int_equal(backend_parse_setpoints(
+                         " {\"damping_mode\": \"constant\", \"damping_Nspm\": 777.5,\n"
+                         "  \"load\": {\"k\": 0.425, \"kind\": \"stochastic\", \"seed\": 42}} ",
+                         &sp, why, sizeof why),
+                     0);
+    want.mode = CTL_CONSTANT;
+    want.damping_Nspm = 777.5;
+    want.k = 0.425;
+    want.load_kind = LOAD_STOCHASTIC;
+    want.seed = 42;
+    assert_memory_equal(&sp, &want, sizeof sp);
+    assert_int_equal(backend_parse_setpoints("{\"epsilon\":2,\"c_base_Nspm\":50,\"smoothing_s\":0,"
+                                             "\"speed_factor\":4,\"load\":{\"a\":0.5}}",
+                                             &sp, why, sizeof why),
+                     0);
+    assert_true(sp.epsilon == 2 && sp.c_base_Nspm == 50 && sp.smoothing_s == 0 &&
+                sp.speed_factor == 4 && sp.a == 0.5 && sp.k == 0.425);
+}
+
+typedef struct {
+    const char *body;
+    int rc;
+    const char *why;
+} bad_t;
+
+static void check_bad(const bad_t *c, size_t n, bool scenario)
+{
+    for (size_t i = 0; i < n; i++) {
+        char why[256] = "";
+        setpoints_t sp = base(), before = base();
+        bool startup = true, load = true;
+        int rc = scenario ? backend_parse_scenario(c[i].body, &sp, &startup, &load, why, sizeof why)
+                          : backend_parse_setpoints(c[i].body, &sp, why, sizeof why);
+        if (rc != c[i].rc || strcmp(why, c[i].why) != 0)
+            print_error("'%s': %d '%s', want %d '%s'\n", c[i].body ? c[i].body : "(null)", rc, why,
+                        c[i].rc, c[i].why);
+        assert_int_equal(rc, c[i].rc);
+        assert_string_equal(why, c[i].why);
+        if (scenario)
+            assert_false(startup || load);
+        if (c[i].rc == TD_EPARSE) /* nothing applied from a body that is no JSON object */
+            assert_memory_equal(&sp, &before, sizeof sp);
+    }
+}
+
+static void test_setpoints_refused(void **state)
+{
+    (void)state;
+    static const bad_t bad[] = {
+        /* the messages the integration and browser tests rely on */
+        {"{\"epsilonn\": 1}", TD_EINVAL, "setpoints.epsilonn: unknown field"},
+        {"{\"damping_Nspm\": \"lots\"}", TD_EINVAL, "setpoints.damping_Nspm: must be a number"},
+        {"{\"damping_mode\": \"fast\"}", TD_EINVAL,
+         "setpoints.damping_mode: must be off, constant or semi-active"},
+        {"{\"load\": 1}", TD_EINVAL, "setpoints.load: must be an object"},
+        {"{\"load\": {\"kind\": \"sine\"}}", TD_EINVAL,
+         "setpoints.load.kind: must be square or stochastic"},
+        {"{\"load\": {\"seed\": 1.5}}", TD_EINVAL,
+         "setpoints.load.seed: must be a whole number >= 0"},
+        {"{\"load\": {\"seed\": -1}}", TD_EINVAL,
+         "setpoints.load.seed: must be a whole number >= 0"},
+        {"{\"load\": {\"z\": 1}}", TD_EINVAL, "setpoints.load.z: unknown field"},
+        {"[1]", TD_EPARSE, "setpoints: body must be a JSON object"},
+        {"\"off\"", TD_EPARSE, "setpoints: body must be a JSON object"},
+        {"", TD_EPARSE, "setpoints: body must be a JSON object, got an empty body"},
+        {NULL, TD_EPARSE, "setpoints: body must be a JSON object, got an empty body"},
+        {"{not json", TD_EPARSE, "setpoints: byte 1: expected a key (a string) or '}', got 'n'"},
+        /* strict JSON (the reliability issue's cases) */
+        {"{\"epsilon\":3.9} garbage", TD_EPARSE,
+         "setpoints: byte 16: trailing data after the JSON value, starting 'g'"},
+        {"{\"epsilon\":3.9}{\"epsilon\":50}", TD_EPARSE,
+         "setpoints: byte 15: trailing data after the JSON value, starting '{'"},
+        {"{\"damping_mode\":\"off\\u0000x\"}", TD_EPARSE,
+         "setpoints.damping_mode: byte 20: \\u0000 (NUL) inside a string is refused"},
+        {"{\"epsilon\":1,\"epsilon\":50}", TD_EPARSE, "setpoints.epsilon: given twice"},
+        {"{\"load\":{\"k\":0.4,\"k\":1}}", TD_EPARSE, "setpoints.load.k: given twice"},
+        {"\xEF\xBB\xBF{\"epsilon\":3.9}", TD_EPARSE,
+         "setpoints: byte 0: a byte order mark (U+FEFF) is not allowed before the value"},
+        {"{\"epsilon\":0003}", TD_EPARSE,
+         "setpoints.epsilon: byte 11: number '0003': leading zeros are not allowed"},
+        {"{\"epsilon\":1e999}", TD_EPARSE,
+         "setpoints.epsilon: byte 11: number '1e999': out of range for a double"},
+        {"{\"epsilon\":+3}", TD_EPARSE,
+         "setpoints.epsilon: byte 11: number '+3': a number cannot start with '+'"},
+    };
+    check_bad(bad, sizeof bad / sizeof bad[0], false);
+    /* a field error after good fields leaves the good ones applied: the
+     * caller works on a copy */
+    setpoints_t sp = base();
+    char why[128];
+    assert_int_equal(backend_parse_setpoints("{\"epsilon\":2,\"colour\":1}", &sp, why, sizeof why),
+                     TD_EINVAL);
+    assert_true(sp.epsilon == 2);
+}
+
+static void test_scenario(void **state)
+{
+    (void)state;
+    char why[256] = "";
+    setpoints_t sp = base(), want = base();
+    bool startup = false, load = true;
+    assert_int_equal(
+        backend_parse_scenario("{\"action\": \"startup\"}", &sp, &startup, &load, why, sizeof why),
+        0);
+    assert_true(startup);
+    assert_false(load);
+    assert_memory_equal(&sp, &want, sizeof sp);
+    assert_int_equal(backend_parse_scenario("{\"load\": {\"k\": 0.425, \"a\": 0.5}}", &sp, &startup,
+                                            &load, why, sizeof why),
+                     0);
+    assert_false(startup);
+    assert_true(load);
+    want.k = 0.425;
+    want.a = 0.5;
+    assert_memory_equal(&sp, &want, sizeof sp);
+    assert_int_equal(
+        backend_parse_scenario("{\"load\":{\"kind\":\"stochastic\"},\"action\":\"startup\"}", &sp,
+                               &startup, &load, why, sizeof why),
+        0);
+    assert_true(startup && load);
+    assert_int_equal(sp.load_kind, LOAD_STOCHASTIC);
+
+    static const bad_t bad[] = {
+        {"{\"action\": \"explode\"}", TD_EINVAL, "scenario.action: must be \"startup\""},
+        {"{\"action\": 1}", TD_EINVAL, "scenario.action: must be \"startup\""},
+        {"{}", TD_EINVAL, "scenario: give \"action\": \"startup\" and/or \"load\""},
+        {"{\"colour\": 1, \"action\": \"startup\"}", TD_EINVAL, "scenario.colour: unknown field"},
+        {"{\"load\": {\"k\": \"x\"}}", TD_EINVAL, "scenario.load.k: must be a number"},
+        {"{\"load\": []}", TD_EINVAL, "scenario.load: must be an object"},
+        {"{\"load\": {\"speed\": 2}}", TD_EINVAL, "scenario.load.speed: unknown field"},
+        {"[]", TD_EPARSE, "scenario: body must be a JSON object"},
+        {"", TD_EPARSE, "scenario: body must be a JSON object, got an empty body"},
+        {"{\"action\":\"startup\"} x", TD_EPARSE,
+         "scenario: byte 21: trailing data after the JSON value, starting 'x'"},
+        {"{\"action\":\"startup\",\"action\":\"startup\"}", TD_EPARSE,
+         "scenario.action: given twice"},
+        {"{\"load\":{\"k\":1,\"k\":2}}", TD_EPARSE, "scenario.load.k: given twice"},
+        {"{\"action\":\"start\\u0000up\"}", TD_EPARSE,
+         "scenario.action: byte 16: \\u0000 (NUL) inside a string is refused"},
+    };
+    check_bad(bad, sizeof bad / sizeof bad[0], true);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_setpoints_partial_update),
+        cmocka_unit_test(test_setpoints_refused),
+        cmocka_unit_test(test_scenario),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
