@@ -63,7 +63,12 @@ typedef struct {
     const char *static_dir; /* dashboard files served under / (NULL: none) */
     int max_connections;    /* 256 */
     int max_per_ip;         /* 64 */
-    int timeout_s;          /* 10 */
+    int timeout_s;          /* 10: an idle connection is closed after this many s, and an event
+                               stream whose client has not taken its data for as long */
+    int request_timeout_s;  /* 10: a request's headers and body must be complete within this
+                               many s of its connection's accept (timeout_s + this after the
+                               previous request on a kept-alive connection), whatever the
+                               client sends meanwhile */
     size_t max_body;        /* 65536 bytes: larger gets 413 */
     int threads;            /* worker threads (2) */
 } api_config_t;
@@ -87,6 +92,8 @@ void api_stop(api_t *a);
 typedef struct {
     unsigned long requests, by_class[6]; /* [2] = 2xx, [4] = 4xx, ... */
     unsigned long streams_open;
+    unsigned long deadline_closed; /* connections shut down past request_timeout_s */
+    unsigned long streams_stalled; /* streams closed: data not taken for timeout_s */
 } api_stats_t;
 void api_stats(const api_t *a, api_stats_t *st);
 

@@ -19,6 +19,7 @@
 #define STREAM_PERIOD_NS       100000000L /* 10 Hz */
 #define STREAM_HEARTBEAT_TICKS 10         /* a comment line every second */
 #define CONN_MEMORY_LIMIT      (64 * 1024)
+#define STREAM_SNDBUF          (16 * 1024) /* SO_SNDBUF of a stream (Linux doubles it) */
 #define ETAG_MAX               128
 #define REALM                  "Bearer realm=\"torsiond\""
 #define JSON_TYPE              "application/json"
@@ -28,6 +29,7 @@ extern const double api_lat_le[];
 #define N_LAT 12
 
 typedef struct stream stream_t;
+typedef struct conn_track conn_track_t;
 
 struct api {
     struct MHD_Daemon *d;
@@ -37,11 +39,15 @@ struct api {
     size_t max_body;
     char *static_root; /* realpath of static_dir, NULL: no static files */
     int port;
+    int timeout_s;         /* idle limit, and how long a stream's data may stay untaken */
+    int request_timeout_s; /* a request's headers and body must arrive within this */
 
     atomic_ulong by_code[600]; /* responses by HTTP status */
     atomic_ulong lat[N_LAT + 1];
     atomic_ullong lat_sum_us;
     atomic_ulong streams_open;
+    atomic_ulong deadline_closed; /* connections shut down by conns_sweep */
+    atomic_ulong streams_stalled; /* streams shut down because their data was not taken */
 
     atomic_bool starting; /* MHD log lines go to start_msg, not stderr */
     char start_msg[400];
@@ -55,6 +61,15 @@ struct api {
     char *event;       /* latest event text (status + heartbeat) */
     size_t event_len;
     unsigned long event_gen;
+
+    /* Every connection MHD has open (server.c), for the request deadline.
+     * A record is linked when MHD notifies the connection's start and
+     * unlinked when it notifies its close, which MHD does before it closes
+     * the socket: so a record's fd is always the connection's own and a
+     * shutdown() under conn_mu never reaches a reused descriptor. Never
+     * held together with mu. */
+    pthread_mutex_t conn_mu;
+    conn_track_t *conns;
 };
 
 enum { M_GET = 1, M_HEAD = 2, M_PUT = 4, M_POST = 8, M_OPTIONS = 16, M_OTHER = 32 };
@@ -89,6 +104,17 @@ static inline double api_mono_now(void)
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
+
+/* ---- connections (server.c) ---- */
+
+/* The request on conn has reached its handler or has been answered: its
+ * connection is off the deadline until the request completes. Any thread
+ * serving conn; idempotent. */
+void conn_reached(api_t *a, struct MHD_Connection *conn);
+/* Shuts down (shutdown(2), SHUT_RDWR) every connection whose request is
+ * still incomplete past its deadline, and counts them; MHD then sees the
+ * end of the socket and closes it. now: api_mono_now(). Ticker thread. */
+void conns_sweep(api_t *a, double now);
 
 /* ---- answering (reply.c) ---- */
 
@@ -148,8 +174,9 @@ enum MHD_Result h_static(req_t *r);
 
 /* ---- server-sent events (sse.c) ---- */
 
-/* The ticker thread: builds the status event at 10 Hz while a stream is
- * open and resumes the parked streams. */
+/* The ticker thread, at 10 Hz: sweeps the request deadlines (conns_sweep),
+ * closes the streams whose data has not been taken for timeout_s, builds
+ * the status event while a stream is open and resumes the parked streams. */
 void *sse_ticker_main(void *arg);
 /* Sets stopping, wakes the ticker and every parked stream, joins the ticker. */
 void sse_ticker_stop(api_t *a);

@@ -171,11 +171,14 @@ int query_history(const query_t *q, api_history_req_t *h, char **names, char *wh
         }
         h->points = (int)p;
     }
+    /* one bucket may be narrower: there is no neighbour to share its t */
     double most = floor((h->to - h->from) / HISTORY_MIN_BUCKET_S + 1e-9);
+    if (most < 1)
+        most = 1;
     if (h->points > most) {
         td_why(why, why_len,
-               "points: at most %.0f over %.6g s (a bucket is at least 1 ms wide), got %d",
-               most < 1 ? 1 : most, h->to - h->from, h->points);
+               "points: at most %.0f over %.6g s (a bucket is at least 1 ms wide), got %d", most,
+               h->to - h->from, h->points);
         return TD_EINVAL;
     }
     if ((v = query_get(q, "format"))) {

@@ -47,7 +47,8 @@ bool query_parse_number(const char *s, double *out);
 /* The history route's parameters (channels, from, to, points, format) into
  * *h. The channel names point into *names, a malloc'd copy the caller frees
  * (also on failure; NULL then is fine). Times must lie in 1970..2200 and a
- * bucket must be at least 1 ms wide. 0, TD_EINVAL with why, or TD_ENOMEM. */
+ * bucket must be at least 1 ms wide (a single one may be narrower). 0,
+ * TD_EINVAL with why, or TD_ENOMEM. */
 int query_history(const query_t *q, api_history_req_t *h, char **names, char *why, size_t why_len);
 
 /* The list routes' parameters: after (an id, default 0) and limit (default

@@ -68,6 +68,7 @@ enum MHD_Result send_response(req_t *r, unsigned status, struct MHD_Response *re
 {
     if (!resp)
         return MHD_NO;
+    conn_reached(r->a, r->conn); /* answered: no deadline for this request any more */
     if (ctype)
         MHD_add_response_header(resp, MHD_HTTP_HEADER_CONTENT_TYPE, ctype);
     MHD_add_response_header(resp, MHD_HTTP_HEADER_CACHE_CONTROL,

@@ -31,6 +31,15 @@ static void metrics_http(api_t *a, buf_t *b)
     buf_puts(b, "# HELP torsiond_http_streams_open Server-sent event streams open.\n"
                 "# TYPE torsiond_http_streams_open gauge\n");
     buf_printf(b, "torsiond_http_streams_open %lu\n", atomic_load(&a->streams_open));
+    buf_puts(b, "# HELP torsiond_http_streams_stalled_total Event streams closed because their "
+                "client took no data for timeout_s.\n"
+                "# TYPE torsiond_http_streams_stalled_total counter\n");
+    buf_printf(b, "torsiond_http_streams_stalled_total %lu\n", atomic_load(&a->streams_stalled));
+    buf_puts(b, "# HELP torsiond_http_deadline_closed_total Connections closed because their "
+                "request's headers and body were not complete by the deadline "
+                "(request_timeout_s).\n"
+                "# TYPE torsiond_http_deadline_closed_total counter\n");
+    buf_printf(b, "torsiond_http_deadline_closed_total %lu\n", atomic_load(&a->deadline_closed));
     buf_puts(b, "# HELP torsiond_http_request_duration_seconds Time from request headers to "
                 "response, streams excluded.\n"
                 "# TYPE torsiond_http_request_duration_seconds histogram\n");

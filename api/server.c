@@ -4,7 +4,9 @@
  *
  * Threads: MHD's worker pool (cfg->threads) runs every handler and so every
  * backend call but one: the SSE ticker thread (sse.c) calls status_json at
- * 10 Hz while a stream is open. */
+ * 10 Hz while a stream is open. The ticker also sweeps the request
+ * deadlines kept here (conn_track_t), since libmicrohttpd's own timeout
+ * is an idle one that every byte a client sends renews. */
 #include "api/internal.h"
 
 #include <arpa/inet.h>
@@ -71,10 +73,15 @@ bool query_read(req_t *r, query_t *q, const char *const *allowed, enum MHD_Resul
 }
 
 /* Decides whether the request may go on; fills r->who.token_id. Queues 401
- * or 403 and returns false when not. write: the request changes state. */
+ * or 403 and returns false when not. write: the request changes state.
+ * Reads of unguarded routes (probes, the dashboard's files) ignore any
+ * Authorization header: a probe must answer whatever credentials a proxy
+ * or a browser attaches. */
 static bool authorize(req_t *r, bool write, enum MHD_Result *ret)
 {
     api_t *a = r->a;
+    if (!write && !r->route->guarded)
+        return true;
     const char *h =
         MHD_lookup_connection_value(r->conn, MHD_HEADER_KIND, MHD_HTTP_HEADER_AUTHORIZATION);
     bool needed = write || (a->protect_reads && r->route->guarded);
@@ -129,6 +136,119 @@ static void client_address(struct MHD_Connection *conn, char *out, size_t len)
             inet_ntop(AF_INET, &in6->sin6_addr.s6_addr[12], out, (socklen_t)len);
         else
             inet_ntop(AF_INET6, &in6->sin6_addr, out, (socklen_t)len);
+    }
+}
+
+/* ---- request deadlines ---- */
+
+/* One open connection (the socket context MHD keeps for it). Guarded by
+ * a->conn_mu. */
+struct conn_track {
+    conn_track_t *prev, *next;
+    int fd;       /* the connection's socket: valid while the record is linked */
+    double since; /* monotonic s: accepted, or its previous request completed */
+    bool kept;    /* since marks the end of a previous request (keep-alive) */
+    bool reached; /* the current request has reached its handler */
+    bool shut;    /* shut down by conns_sweep */
+    char address[64];
+};
+
+static conn_track_t *track_of(struct MHD_Connection *conn)
+{
+    const union MHD_ConnectionInfo *ci =
+        MHD_get_connection_info(conn, MHD_CONNECTION_INFO_SOCKET_CONTEXT);
+    return ci ? ci->socket_context : NULL;
+}
+
+/* MHD_OPTION_NOTIFY_CONNECTION: links a record at the start, unlinks it at
+ * the close. libmicrohttpd 0.9.75 calls the close notification before it
+ * closes the socket, on every path that notified the start (daemon.c,
+ * MHD_cleanup_connections and the failure path of new_connection_process_). */
+static void on_connection(void *cls, struct MHD_Connection *conn, void **socket_context,
+                          enum MHD_ConnectionNotificationCode code)
+{
+    api_t *a = cls;
+    if (code == MHD_CONNECTION_NOTIFY_STARTED) {
+        const union MHD_ConnectionInfo *ci =
+            MHD_get_connection_info(conn, MHD_CONNECTION_INFO_CONNECTION_FD);
+        conn_track_t *t = ci ? calloc(1, sizeof *t) : NULL;
+        *socket_context = t;
+        if (!t) {
+            LOG_RATELIMITED(LOG_WARNING, "api", "out of memory: a connection has no deadline");
+            return;
+        }
+        t->fd = ci->connect_fd;
+        t->since = api_mono_now();
+        client_address(conn, t->address, sizeof t->address);
+        pthread_mutex_lock(&a->conn_mu);
+        t->next = a->conns;
+        if (a->conns)
+            a->conns->prev = t;
+        a->conns = t;
+        pthread_mutex_unlock(&a->conn_mu);
+        return;
+    }
+    conn_track_t *t = *socket_context;
+    if (!t)
+        return;
+    pthread_mutex_lock(&a->conn_mu);
+    if (t->prev)
+        t->prev->next = t->next;
+    else if (a->conns == t)
+        a->conns = t->next;
+    if (t->next)
+        t->next->prev = t->prev;
+    pthread_mutex_unlock(&a->conn_mu);
+    free(t);
+    *socket_context = NULL;
+}
+
+void conn_reached(api_t *a, struct MHD_Connection *conn)
+{
+    conn_track_t *t = track_of(conn);
+    if (!t)
+        return;
+    pthread_mutex_lock(&a->conn_mu);
+    t->reached = true;
+    pthread_mutex_unlock(&a->conn_mu);
+}
+
+/* The request on the connection completed: the next one's deadline runs
+ * from now, after an idle wait of up to timeout_s (MHD's to enforce). */
+static void conn_completed(api_t *a, struct MHD_Connection *conn)
+{
+    conn_track_t *t = track_of(conn);
+    if (!t)
+        return;
+    pthread_mutex_lock(&a->conn_mu);
+    t->reached = false;
+    t->kept = true;
+    t->since = api_mono_now();
+    pthread_mutex_unlock(&a->conn_mu);
+}
+
+void conns_sweep(api_t *a, double now)
+{
+    unsigned long n = 0;
+    char last[64] = "";
+    double first = a->request_timeout_s, kept = (double)a->timeout_s + a->request_timeout_s;
+    pthread_mutex_lock(&a->conn_mu);
+    for (conn_track_t *t = a->conns; t; t = t->next) {
+        if (t->reached || t->shut || now - t->since <= (t->kept ? kept : first))
+            continue;
+        /* ends both directions: MHD's next read sees the end and closes */
+        shutdown(t->fd, SHUT_RDWR);
+        t->shut = true;
+        n++;
+        snprintf(last, sizeof last, "%s", t->address);
+    }
+    pthread_mutex_unlock(&a->conn_mu);
+    if (n) {
+        atomic_fetch_add(&a->deadline_closed, n);
+        LOG_RATELIMITED(LOG_NOTICE, "api",
+                        "closed %lu connection(s) (last from %s) whose request was not complete "
+                        "within request_timeout_s = %d s",
+                        n, last, a->request_timeout_s);
     }
 }
 
@@ -235,11 +355,14 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const 
         }
         if (buf_error(&w->body) == TD_ETOOBIG)
             return reply_error(w, 413, "body larger than %zu bytes", a->max_body);
+        conn_reached(a, conn);
         if (w->body.len && memchr(buf_str(&w->body), '\0', w->body.len))
             return reply_error(w, 400, "body: contains a NUL byte");
         return w->route->write(w);
     }
 
+    if (second) /* a read, headers and any body complete */
+        conn_reached(a, conn);
     req_t r;
     memset(&r, 0, sizeof r);
     r.a = a;
@@ -293,9 +416,8 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const 
 static void on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
                          enum MHD_RequestTerminationCode toe)
 {
-    (void)cls;
-    (void)conn;
     (void)toe;
+    conn_completed(cls, conn);
     if (*con_cls != (void *)&read_pending)
         req_free(*con_cls);
     *con_cls = NULL;
@@ -312,6 +434,7 @@ void api_config_default(api_config_t *c)
     c->max_connections = 256;
     c->max_per_ip = 64;
     c->timeout_s = 10;
+    c->request_timeout_s = 10;
     c->max_body = 65536;
     c->threads = 2;
 }
@@ -327,8 +450,10 @@ static int check_config(const api_config_t *c, char *why, size_t len)
                c->max_connections);
     else if (c->max_per_ip < 0)
         td_why(why, len, "api: max_per_ip %d: must be >= 0 (0: no limit)", c->max_per_ip);
-    else if (c->timeout_s < 1)
-        td_why(why, len, "api: timeout_s %d: must be >= 1", c->timeout_s);
+    else if (c->timeout_s < 1 || c->timeout_s > 86400)
+        td_why(why, len, "api: timeout_s %d: must be in [1, 86400]", c->timeout_s);
+    else if (c->request_timeout_s < 1 || c->request_timeout_s > 86400)
+        td_why(why, len, "api: request_timeout_s %d: must be in [1, 86400]", c->request_timeout_s);
     else if (c->max_body > (size_t)1 << 30)
         td_why(why, len, "api: max_body %zu: must be at most 1 GiB", c->max_body);
     else
@@ -338,6 +463,12 @@ static int check_config(const api_config_t *c, char *why, size_t len)
 
 static void api_free(api_t *a)
 {
+    /* MHD has notified every close by now; nothing should be left */
+    for (conn_track_t *t = a->conns, *next; t; t = next) {
+        next = t->next;
+        free(t);
+    }
+    pthread_mutex_destroy(&a->conn_mu);
     auth_destroy(a->auth);
     free(a->static_root);
     free(a->event);
@@ -362,14 +493,19 @@ api_t *api_start(const api_config_t *cfg, const api_backend_t *be, char *why, si
     a->be = *be;
     a->protect_reads = cfg->protect_reads;
     a->max_body = cfg->max_body;
+    a->timeout_s = cfg->timeout_s;
+    a->request_timeout_s = cfg->request_timeout_s;
     for (int i = 0; i < 600; i++)
         atomic_init(&a->by_code[i], 0);
     for (int i = 0; i <= N_LAT; i++)
         atomic_init(&a->lat[i], 0);
     atomic_init(&a->lat_sum_us, 0);
     atomic_init(&a->streams_open, 0);
+    atomic_init(&a->deadline_closed, 0);
+    atomic_init(&a->streams_stalled, 0);
     atomic_init(&a->starting, true);
     pthread_mutex_init(&a->mu, NULL);
+    pthread_mutex_init(&a->conn_mu, NULL);
     pthread_condattr_t ca;
     pthread_condattr_init(&ca);
     pthread_condattr_setclock(&ca, CLOCK_MONOTONIC);
@@ -435,7 +571,7 @@ api_t *api_start(const api_config_t *cfg, const api_backend_t *be, char *why, si
         (unsigned)cfg->max_per_ip, MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)cfg->timeout_s,
         MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)CONN_MEMORY_LIMIT,
         MHD_OPTION_LISTEN_BACKLOG_SIZE, 128u, MHD_OPTION_NOTIFY_COMPLETED, on_completed, a,
-        MHD_OPTION_END);
+        MHD_OPTION_NOTIFY_CONNECTION, on_connection, a, MHD_OPTION_END);
     if (!a->d) {
         int e = errno;
         td_why(why, why_len, "api: cannot listen on %s%s%s:%d: %s",
@@ -485,4 +621,6 @@ void api_stats(const api_t *a, api_stats_t *st)
         st->requests += n;
     }
     st->streams_open = atomic_load(&a->streams_open);
+    st->deadline_closed = atomic_load(&a->deadline_closed);
+    st->streams_stalled = atomic_load(&a->streams_stalled);
 }

@@ -1,24 +1,45 @@
 /* Server-sent events: GET /api/v1/stream sends the status document at
  * 10 Hz. A ticker thread builds each event once while at least one stream is
  * open and resumes the streams, which are suspended MHD connections between
- * events (so a stream never holds a worker thread). */
+ * events (so a stream never holds a worker thread).
+ *
+ * A client that stops reading costs bounded memory and is closed: a stream
+ * holds at most one event in user space (a slow reader skips to the newest
+ * one), its socket's send buffer is STREAM_SNDBUF, and a stream whose data
+ * has not been taken for timeout_s is shut down by the ticker. */
 #include "api/internal.h"
 
 #include <errno.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/socket.h>
 #include <sys/types.h>
+
+#include "common/log.h"
 
 struct stream {
     api_t *a;
     struct MHD_Connection *conn;
     stream_t *prev, *next;
+    int fd;            /* the connection's socket (-1: unknown); valid while linked */
     bool suspended;    /* by stream_read, until the ticker resumes it */
+    bool shut;         /* shut down by the ticker: stalled */
     unsigned long gen; /* generation of the event in buf */
-    char *buf;         /* text being sent */
+    char *buf;         /* text being sent: one event at most */
     size_t len, off, cap;
+    /* monotonic ms when MHD last asked for data (so had sent all it had)
+     * or the ticker resumed the stream: a stream not parked whose data has
+     * not drained since timeout_s is stalled */
+    atomic_llong drained_ms;
 };
+
+static long long mono_ms(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (long long)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
+}
 
 /* "event: status" with the document split into data lines (SSE forbids
  * newlines in a data line), or a comment when the backend failed. */
@@ -65,11 +86,13 @@ static ssize_t stream_read(void *cls, uint64_t pos, char *buf, size_t max)
     (void)pos;
     stream_t *s = cls;
     api_t *a = s->a;
+    atomic_store(&s->drained_ms, mono_ms());
     if (s->off == s->len) {
         pthread_mutex_lock(&a->mu);
-        if (a->stopping) {
+        if (a->stopping || s->shut) {
+            bool shut = s->shut;
             pthread_mutex_unlock(&a->mu);
-            return MHD_CONTENT_READER_END_OF_STREAM;
+            return shut ? MHD_CONTENT_READER_END_WITH_ERROR : MHD_CONTENT_READER_END_OF_STREAM;
         }
         if (s->gen == a->event_gen || !a->event) {
             /* nothing new: park the connection until the ticker resumes it */
@@ -126,6 +149,21 @@ enum MHD_Result h_stream(req_t *r)
         return reply_error(r, 500, "stream: out of memory");
     s->a = a;
     s->conn = r->conn;
+    s->fd = -1;
+    atomic_init(&s->drained_ms, mono_ms());
+    const union MHD_ConnectionInfo *ci =
+        MHD_get_connection_info(r->conn, MHD_CONNECTION_INFO_CONNECTION_FD);
+    if (ci) {
+        /* a small send buffer instead of the kernel's autotuned megabytes:
+         * a client that stops reading stalls within a second or two */
+        int sz = STREAM_SNDBUF;
+        s->fd = ci->connect_fd;
+        if (setsockopt(s->fd, SOL_SOCKET, SO_SNDBUF, &sz, sizeof sz) != 0)
+            LOG_RATELIMITED(LOG_WARNING, "api", "stream: SO_SNDBUF: %s", strerror(errno));
+    }
+    /* the stall check below closes a stream after timeout_s; MHD's own
+     * idle timeout, which measures the same thing, only backs it up */
+    MHD_set_connection_option(r->conn, MHD_CONNECTION_OPTION_TIMEOUT, (unsigned)(2 * a->timeout_s));
     /* the first event at once, the next ones from the ticker */
     buf_t b = BUF_INIT;
     buf_puts(&b, "retry: 1000\n: torsiond status, 10 Hz\n\n");
@@ -176,11 +214,35 @@ static bool ts_before(const struct timespec *a, const struct timespec *b)
 /* Resumes every parked stream; a->mu held. */
 static void streams_resume(api_t *a)
 {
+    long long now = mono_ms();
     for (stream_t *s = a->streams; s; s = s->next)
         if (s->suspended) {
             s->suspended = false;
+            atomic_store(&s->drained_ms, now);
             MHD_resume_connection(s->conn);
         }
+}
+
+/* Shuts down the streams whose data has waited for the client for more
+ * than timeout_s; a->mu held. The socket is reset on close (SO_LINGER 0),
+ * so the kernel frees the unsent data at once instead of retrying it.
+ * Returns how many. */
+static unsigned long streams_close_stalled(api_t *a)
+{
+    long long now = mono_ms(), limit = 1000LL * a->timeout_s;
+    unsigned long n = 0;
+    for (stream_t *s = a->streams; s; s = s->next) {
+        if (s->suspended || s->shut || s->fd < 0 || now - atomic_load(&s->drained_ms) <= limit)
+            continue;
+        struct linger lg = {.l_onoff = 1, .l_linger = 0};
+        setsockopt(s->fd, SOL_SOCKET, SO_LINGER, &lg, sizeof lg);
+        shutdown(s->fd, SHUT_RDWR);
+        s->shut = true;
+        n++;
+    }
+    if (n)
+        atomic_fetch_add(&a->streams_stalled, n);
+    return n;
 }
 
 void *sse_ticker_main(void *arg)
@@ -200,7 +262,16 @@ void *sse_ticker_main(void *arg)
         struct timespec late = next;
         ts_add_ns(&late, STREAM_PERIOD_NS);
         if (ts_before(&late, &now))
-            next = now; /* fell behind (slow backend): skip, do not burst */
+            next = now;               /* fell behind (slow backend): skip, do not burst */
+        pthread_mutex_unlock(&a->mu); /* conn_mu is never taken under mu */
+        conns_sweep(a, api_mono_now());
+        pthread_mutex_lock(&a->mu);
+        if (a->stopping)
+            break;
+        if (streams_close_stalled(a))
+            LOG_RATELIMITED(LOG_NOTICE, "api",
+                            "closed stream(s) whose client took no data for timeout_s = %d s",
+                            a->timeout_s);
         if (!a->streams)
             continue;
         pthread_mutex_unlock(&a->mu);

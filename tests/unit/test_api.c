@@ -20,11 +20,16 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <dirent.h>
+#include <linux/sockios.h>
+#include <sys/ioctl.h>
+
 #include <cmocka.h>
 
 #include "api/api.h"
 #include "common/buf.h"
 #include "common/err.h"
+#include "common/json.h"
 
 #define RW_TOKEN "rw-token-0123456789abcdef"
 #define RO_TOKEN "ro-token-0123456789abcdef"
@@ -47,6 +52,8 @@ static struct fake {
     long after;
     int limit;
     bool ready, fail_status;
+    int status_pad;       /* bytes of padding in the status document */
+    int history_delay_ms; /* the history call takes this long */
     atomic_int status_calls;
 } F;
 
@@ -80,6 +87,8 @@ static void fake_reset(void)
     F.limit = -1;
     F.ready = true;
     F.fail_status = false;
+    F.status_pad = 0;
+    F.history_delay_ms = 0;
     pthread_mutex_unlock(&F.mu);
     atomic_store(&F.status_calls, 0);
 }
@@ -90,13 +99,21 @@ static char *fake_status(void *ctx)
     int n = atomic_fetch_add(&F.status_calls, 1) + 1;
     pthread_mutex_lock(&F.mu);
     bool fail = F.fail_status;
+    int pad = F.status_pad;
     pthread_mutex_unlock(&F.mu);
     if (fail)
         return NULL;
-    char buf[128];
     /* pretty-printed on purpose: the stream must split it into data lines */
-    snprintf(buf, sizeof buf, "{\n  \"source\": \"simulation\",\n  \"n\": %d\n}", n);
-    return strdup(buf);
+    buf_t b = BUF_INIT;
+    buf_printf(&b, "{\n  \"source\": \"simulation\",\n  \"n\": %d", n);
+    if (pad > 0) {
+        buf_puts(&b, ",\n  \"pad\": \"");
+        for (int i = 0; i < pad; i++)
+            buf_putc(&b, 'x');
+        buf_putc(&b, '"');
+    }
+    buf_puts(&b, "\n}");
+    return buf_finish(&b, NULL);
 }
 
 static char *fake_setpoints(void *ctx, char *etag, size_t len)
@@ -174,12 +191,17 @@ static char *fake_history(void *ctx, const api_history_req_t *q, api_error_t *er
     (void)ctx;
     pthread_mutex_lock(&F.mu);
     F.history_calls++;
+    int delay_ms = F.history_delay_ms;
     F.q = *q;
     for (int i = 0; i < q->n_channels; i++) {
         snprintf(F.q_names[i], sizeof F.q_names[i], "%s", q->channels[i]);
         F.q.channels[i] = F.q_names[i];
     }
     pthread_mutex_unlock(&F.mu);
+    if (delay_ms > 0) {
+        struct timespec ts = {delay_ms / 1000, (long)(delay_ms % 1000) * 1000000L};
+        nanosleep(&ts, NULL);
+    }
     for (int i = 0; i < q->n_channels; i++)
         if (strcmp(q->channels[i], "nope") == 0) {
             set_err(err, 404, "unknown_channel", "channels: 'nope' is not a channel");
@@ -546,6 +568,7 @@ static void test_defaults_and_port(void **state)
     assert_int_equal(c.max_connections, 256);
     assert_int_equal(c.max_per_ip, 64);
     assert_int_equal(c.timeout_s, 10);
+    assert_int_equal(c.request_timeout_s, 10);
     assert_int_equal(c.max_body, 65536);
     assert_int_equal(c.threads, 2);
     assert_null(c.token_file);
@@ -565,6 +588,14 @@ static void test_defaults_and_port(void **state)
     c.threads = 0;
     assert_null(api_start(&c, &fake_be, why, sizeof why));
     assert_non_null(strstr(why, "threads"));
+    base_cfg(&c);
+    c.request_timeout_s = 0;
+    assert_null(api_start(&c, &fake_be, why, sizeof why));
+    assert_string_equal(why, "api: request_timeout_s 0: must be in [1, 86400]");
+    base_cfg(&c);
+    c.timeout_s = 0;
+    assert_null(api_start(&c, &fake_be, why, sizeof why));
+    assert_string_equal(why, "api: timeout_s 0: must be in [1, 86400]");
     base_cfg(&c);
     c.bind = "not an address";
     assert_null(api_start(&c, &fake_be, why, sizeof why));
@@ -796,6 +827,20 @@ static void test_history(void **state)
         {"channels=a&from=1&to=2&format=xml", "format: must be json or csv"},
         {"channels=a&from=1&to=2&colour=red", "colour: unknown parameter"},
         {"channels=a&from=1&to=2&from=3", "from: given more than once"},
+        /* times outside 1970..2200, however large */
+        {"channels=a&from=-1.7e308&to=1.7e308",
+         "from: must be in [0, 7258118400] (Unix seconds, 1970 to 2200), got -1.7e+308"},
+        {"channels=a&from=1e300&to=2e300",
+         "from: must be in [0, 7258118400] (Unix seconds, 1970 to 2200), got 1e+300"},
+        {"channels=a&from=1&to=1e100",
+         "to: must be in [0, 7258118400] (Unix seconds, 1970 to 2200), got 1e+100"},
+        {"channels=a&from=-1&to=2", "from: must be in [0, 7258118400]"},
+        {"channels=a&from=1&to=7258118400.5", "to: must be in [0, 7258118400]"},
+        /* a bucket narrower than 1 ms */
+        {"channels=a&from=1&to=1.5&points=1000",
+         "points: at most 500 over 0.5 s (a bucket is at least 1 ms wide), got 1000"},
+        {"channels=a&from=1&to=1.0005",
+         "points: at most 1 over 0.0005 s (a bucket is at least 1 ms wide), got 1000"},
     };
     for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
         char path[256];
@@ -808,6 +853,20 @@ static void test_history(void **state)
     assert_error(&r, 400, "bad_request", "channels: at most 32 names");
     resp_free(&r);
     assert_int_equal(snap()->history_calls, calls); /* none reached the backend */
+    /* the edges themselves pass: 1 ms buckets, 1970 and 2200 */
+    static const char *const edges[] = {
+        "/api/v1/history?channels=a&from=1&to=1.5&points=500",
+        "/api/v1/history?channels=a&from=1&to=11&points=10000",
+        "/api/v1/history?channels=a&from=0&to=7258118400",
+        "/api/v1/history?channels=a&from=1&to=1.0005&points=1", /* one bucket may be narrower */
+    };
+    for (size_t i = 0; i < sizeof edges / sizeof edges[0]; i++) {
+        if (GET(port, edges[i], &r) != 200)
+            print_error("%s: %d %s\n", edges[i], r.status, r.body);
+        assert_int_equal(r.status, 200);
+        resp_free(&r);
+    }
+    assert_int_equal(snap()->history_calls, calls + 4);
     api_stop(a);
 }
 
@@ -911,6 +970,95 @@ static void test_protect_reads_and_no_tokens(void **state)
     assert_error(&r, 401, "unauthorized", "no tokens are configured");
     resp_free(&r);
     assert_int_equal(snap()->put_calls, 0);
+    api_stop(a);
+}
+
+/* Probes and the dashboard's files answer whatever Authorization header
+ * comes with them: wrong, malformed, another scheme, with protect_reads or
+ * without. Guarded routes still refuse a wrong token. */
+static void test_open_routes_ignore_credentials(void **state)
+{
+    (void)state;
+    static const char *const creds[] = {
+        "Authorization: Bearer wrong-token-0123456789\r\n",
+        "Authorization: Bearer\r\n",
+        "Authorization: Basic YWxpY2U6c2VjcmV0\r\n",
+        "Authorization: \r\n",
+        "Authorization: Bearer two tokens\r\n",
+        "Authorization: Bearer " RO_TOKEN "\r\n",
+    };
+    static const char *const open_paths[] = {"/livez", "/readyz", "/", "/app.js"};
+    for (int protect = 0; protect < 2; protect++) {
+        api_config_t c;
+        base_cfg(&c);
+        c.protect_reads = protect;
+        api_t *a = start(&c);
+        int port = api_port(a);
+        resp_t r;
+        for (size_t i = 0; i < sizeof creds / sizeof creds[0]; i++) {
+            for (size_t k = 0; k < sizeof open_paths / sizeof open_paths[0]; k++) {
+                if (http(port, "GET", open_paths[k], creds[i], NULL, &r) != 200)
+                    print_error("protect_reads %d, %s with '%s': %d %s\n", protect, open_paths[k],
+                                creds[i], r.status, r.body);
+                assert_int_equal(r.status, 200);
+                resp_free(&r);
+            }
+            assert_int_equal(http(port, "HEAD", "/livez", creds[i], NULL, &r), 200);
+            resp_free(&r);
+        }
+        /* a guarded read with a wrong token: refused, with or without protect_reads */
+        http(port, "GET", "/api/v1/status", creds[0], NULL, &r);
+        assert_error(&r, 401, "unauthorized", "unknown token");
+        resp_free(&r);
+        /* a write with a wrong token: refused */
+        http(port, "PUT", "/api/v1/setpoints", creds[0], "{}", &r);
+        assert_error(&r, 401, "unauthorized", "unknown token");
+        resp_free(&r);
+        assert_int_equal(snap()->put_calls, 0);
+        api_stop(a);
+    }
+}
+
+/* An error body is valid JSON in valid UTF-8 whatever bytes of the
+ * client's it quotes: keys and paths with invalid UTF-8 come back with
+ * U+FFFD in their place. */
+static void test_error_bodies_are_valid_utf8(void **state)
+{
+    (void)state;
+    api_t *a = start_default();
+    int port = api_port(a);
+    resp_t r;
+    static const struct {
+        const char *raw; /* request line target, as sent */
+        int status;
+        const char *what;
+    } cases[] = {
+        {"/api/v1/events?%FF%FE=1", 400, "\xEF\xBF\xBD\xEF\xBF\xBD: unknown parameter"},
+        {"/api/v1/events?%C3%28=1", 400, "\xEF\xBF\xBD(: unknown parameter"},
+        {"/api/v1/history?channels=a&from=1&to=2&k%ED%A0%80=1", 400, "k\xEF\xBF\xBD"},
+        {"/api/v1/%FF%FEnope", 404, "/api/v1/\xEF\xBF\xBD\xEF\xBF\xBDnope: no such route"},
+        {"/api/\xC3\x28x", 404, "/api/\xEF\xBF\xBD(x: no such route"}, /* raw bytes */
+        {"/api/v1/%22%5C%0A%01", 404, "/api/v1/\\\"\\\\\\n\\u0001: no such route"},
+        {"/%FF.html", 404, "/\xEF\xBF\xBD.html: not found"},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        char req[512];
+        snprintf(req, sizeof req, "GET %s HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n",
+                 cases[i].raw);
+        http_raw(port, req, strlen(req), &r);
+        assert_int_equal(r.status, cases[i].status);
+        assert_true(buf_utf8_valid(r.body, r.body_len));
+        char why[256] = "";
+        cJSON *doc = json_parse_strict(r.body, r.body_len, why, sizeof why);
+        if (!doc)
+            print_error("%s: body is not strict JSON (%s): %s\n", cases[i].raw, why, r.body);
+        assert_non_null(doc);
+        cJSON_Delete(doc);
+        if (!strstr(r.body, cases[i].what))
+            print_error("%s: body '%s' lacks '%s'\n", cases[i].raw, r.body, cases[i].what);
+        assert_non_null(strstr(r.body, cases[i].what));
+        resp_free(&r);
+    }
     api_stop(a);
 }
 
@@ -1350,6 +1498,308 @@ static int sse_wait(sse_t *s, int n, double deadline)
     return s->buf ? count(s->buf, "event: status\n") : 0;
 }
 
+/* ---- slow clients ------------------------------------------------------------------ */
+
+/* One GET /livez on a fresh connection: true when it is answered 200 within 1 s
+ * (false when the per-address limit closes it unanswered). */
+static bool livez_once(int port)
+{
+    int fd = tcp_connect(port);
+    const char *req = "GET /livez HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n";
+    send_all(fd, req, strlen(req));
+    char *buf = NULL;
+    size_t len = 0, cap = 0;
+    bool eof = false;
+    double end = now_s() + 1.0;
+    while (!eof && now_s() < end)
+        recv_some(fd, &buf, &len, &cap, end - now_s(), &eof);
+    close(fd);
+    bool ok = len > 0 && strncmp(buf, "HTTP/1.1 200", 12) == 0;
+    free(buf);
+    return ok;
+}
+
+/* true once the peer has closed fd (EOF or reset); never blocks */
+static bool peer_closed(int fd)
+{
+    char b[256];
+    for (;;) {
+        ssize_t k = recv(fd, b, sizeof b, MSG_DONTWAIT);
+        if (k == 0 || (k < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR))
+            return true;
+        if (k < 0)
+            return false;
+    }
+}
+
+static void sleep_s(double s)
+{
+    struct timespec ts = {(time_t)s, (long)((s - (double)(time_t)s) * 1e9)};
+    nanosleep(&ts, NULL);
+}
+
+/* Slowloris: connections that send a byte a second hold every slot of the
+ * address until the request deadline, however active they are (the idle
+ * timeout is far away); then /livez from the same address is answered. */
+static void test_request_deadline(void **state)
+{
+    (void)state;
+    enum { N_SLOW = 4 };
+    api_config_t c;
+    base_cfg(&c);
+    c.max_per_ip = N_SLOW;
+    c.timeout_s = 10; /* the idle timeout is not what closes them */
+    c.request_timeout_s = 2;
+    api_t *a = start(&c);
+    int port = api_port(a);
+    /* three drip their headers, one its body (headers complete, 40 bytes announced) */
+    int slow[N_SLOW];
+    double closed_at[N_SLOW];
+    for (int i = 0; i < N_SLOW; i++) {
+        slow[i] = tcp_connect(port);
+        closed_at[i] = -1;
+    }
+    double t0 = now_s();
+    for (int i = 0; i < N_SLOW - 1; i++)
+        send_all(slow[i], "G", 1);
+    const char *put = "PUT /api/v1/setpoints HTTP/1.1\r\nHost: x\r\n" AUTH_RW
+                      "Content-Type: application/json\r\nContent-Length: 40\r\n\r\n{";
+    send_all(slow[N_SLOW - 1], put, strlen(put));
+    const char *drip = "ET /livez HTTP/1.1\r\nHost: x\r\nX-Slow: aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa";
+    size_t dripped = 0;
+    double next_drip = t0 + 1.0, ok_at = -1;
+    int refused = 0;
+    while (now_s() < t0 + c.request_timeout_s + 3.0) {
+        double t = now_s();
+        if (t >= next_drip) {
+            for (int i = 0; i < N_SLOW; i++)
+                if (closed_at[i] < 0)
+                    send(slow[i], i < N_SLOW - 1 ? drip + dripped : " ", 1, MSG_NOSIGNAL);
+            dripped++;
+            next_drip += 1.0;
+        }
+        for (int i = 0; i < N_SLOW; i++)
+            if (closed_at[i] < 0 && peer_closed(slow[i]))
+                closed_at[i] = now_s() - t0;
+        bool all = true;
+        for (int i = 0; i < N_SLOW; i++)
+            all = all && closed_at[i] >= 0;
+        if (ok_at < 0) {
+            if (livez_once(port))
+                ok_at = now_s() - t0;
+            else
+                refused++;
+        }
+        if (all && ok_at >= 0)
+            break;
+        sleep_s(0.1);
+    }
+    for (int i = 0; i < N_SLOW; i++) {
+        if (closed_at[i] < c.request_timeout_s - 0.3 || closed_at[i] > c.request_timeout_s + 1.0)
+            print_error("slow connection %d closed at %.2f s (deadline %d s)\n", i, closed_at[i],
+                        c.request_timeout_s);
+        assert_true(closed_at[i] >= c.request_timeout_s - 0.3);
+        assert_true(closed_at[i] <= c.request_timeout_s + 1.0);
+        close(slow[i]);
+    }
+    /* /livez was refused while the slow ones held the address's slots, then answered */
+    if (ok_at < 0 || ok_at > c.request_timeout_s + 2.0 || refused == 0)
+        print_error("/livez answered at %.2f s after %d refusals\n", ok_at, refused);
+    print_message("deadline %d s: slow connections closed at %.2f-%.2f s; /livez refused %d "
+                  "times, then answered at %.2f s\n",
+                  c.request_timeout_s, closed_at[0], closed_at[N_SLOW - 1], refused, ok_at);
+    assert_true(refused > 0);
+    assert_true(ok_at > 0 && ok_at <= c.request_timeout_s + 2.0);
+    assert_int_equal(snap()->put_calls, 0);
+    api_stats_t st;
+    api_stats(a, &st);
+    assert_int_equal(st.deadline_closed, N_SLOW);
+    resp_t r;
+    assert_int_equal(GET(port, "/metrics", &r), 200);
+    assert_non_null(strstr(r.body, "# TYPE torsiond_http_deadline_closed_total counter\n"
+                                   "torsiond_http_deadline_closed_total 4\n"));
+    resp_free(&r);
+    api_stop(a);
+}
+
+/* What the deadline leaves alone: a handler slower than the deadline, a
+ * stream, and a kept-alive connection idle between requests. */
+static void test_request_deadline_spares(void **state)
+{
+    (void)state;
+    api_config_t c;
+    base_cfg(&c);
+    c.timeout_s = 3;
+    c.request_timeout_s = 1;
+    api_t *a = start(&c);
+    int port = api_port(a);
+    resp_t r;
+    pthread_mutex_lock(&F.mu);
+    F.history_delay_ms = 1500;
+    pthread_mutex_unlock(&F.mu);
+    double t0 = now_s();
+    assert_int_equal(GET(port, "/api/v1/history?channels=a&from=1&to=2", &r), 200);
+    assert_true(now_s() - t0 >= 1.4);
+    resp_free(&r);
+
+    /* a stream outlives the deadline */
+    int fd = tcp_connect(port);
+    const char *sreq = "GET /api/v1/stream HTTP/1.1\r\nHost: x\r\n\r\n";
+    send_all(fd, sreq, strlen(sreq));
+    /* a kept-alive connection: a request, 1.5 s idle, a second request */
+    int ka = tcp_connect(port);
+    const char *kreq = "GET /livez HTTP/1.1\r\nHost: x\r\n\r\n";
+    char *buf = NULL, *kbuf = NULL;
+    size_t len = 0, cap = 0, klen = 0, kcap = 0;
+    bool eof = false, keof = false;
+    send_all(ka, kreq, strlen(kreq));
+    double t1 = now_s();
+    while (!keof && now_s() < t1 + 1.0 && !(kbuf && strstr(kbuf, "{\"status\":\"ok\"}")))
+        recv_some(ka, &kbuf, &klen, &kcap, t1 + 1.0 - now_s(), &keof);
+    assert_non_null(strstr(kbuf, "HTTP/1.1 200"));
+    size_t got = 0;
+    while (!eof && now_s() < t1 + 2.5)
+        got += recv_some(fd, &buf, &len, &cap, t1 + 2.5 - now_s(), &eof);
+    assert_false(eof);
+    assert_true(count(buf, "event: status\n") >= 20); /* 2.5 s at 10 Hz, past the deadline */
+    send_all(ka, kreq, strlen(kreq));
+    double t2 = now_s();
+    while (!keof && now_s() < t2 + 1.0 && count(kbuf, "{\"status\":\"ok\"}") < 2)
+        recv_some(ka, &kbuf, &klen, &kcap, t2 + 1.0 - now_s(), &keof);
+    assert_int_equal(count(kbuf, "{\"status\":\"ok\"}"), 2);
+    api_stats_t st;
+    api_stats(a, &st);
+    assert_int_equal(st.deadline_closed, 0);
+    assert_int_equal(st.streams_open, 1);
+    close(ka);
+    close(fd);
+    free(buf);
+    free(kbuf);
+    api_stop(a);
+}
+
+/* Of this process's sockets accepted on port (the server's ends): how many
+ * there are, the largest send queue (bytes not yet acknowledged, SIOCOUTQ)
+ * and the largest SO_SNDBUF. */
+static int server_sockets(int port, int *max_outq, int *max_sndbuf)
+{
+    DIR *d = opendir("/proc/self/fd");
+    assert_non_null(d);
+    int n = 0;
+    *max_outq = *max_sndbuf = 0;
+    for (struct dirent *e; (e = readdir(d));) {
+        if (e->d_name[0] < '0' || e->d_name[0] > '9')
+            continue;
+        int fd = atoi(e->d_name);
+        struct sockaddr_in sa, pa;
+        socklen_t sl = sizeof sa, pl = sizeof pa;
+        if (fd == dirfd(d) || getsockname(fd, (struct sockaddr *)&sa, &sl) != 0 ||
+            sa.sin_family != AF_INET || ntohs(sa.sin_port) != port ||
+            getpeername(fd, (struct sockaddr *)&pa, &pl) != 0)
+            continue; /* not a socket, not ours, or the listener */
+        int q = 0, sb = 0;
+        socklen_t bl = sizeof sb;
+        if (ioctl(fd, SIOCOUTQ, &q) == 0 && q > *max_outq)
+            *max_outq = q;
+        if (getsockopt(fd, SOL_SOCKET, SO_SNDBUF, &sb, &bl) == 0 && sb > *max_sndbuf)
+            *max_sndbuf = sb;
+        n++;
+    }
+    closedir(d);
+    return n;
+}
+
+/* Streams whose clients never read: the server keeps at most a small
+ * socket buffer of data for each and closes them timeout_s after their
+ * data stopped draining; a stream read alongside is left alone. */
+static void test_stalled_streams(void **state)
+{
+    (void)state;
+    enum { N = 6 };
+    api_config_t c;
+    base_cfg(&c);
+    c.timeout_s = 1;
+    api_t *a = start(&c);
+    int port = api_port(a);
+    pthread_mutex_lock(&F.mu);
+    F.status_pad = 16000; /* 160 kB/s per stream: the buffers fill within a second */
+    pthread_mutex_unlock(&F.mu);
+    int fd[N];
+    const char *req = "GET /api/v1/stream HTTP/1.1\r\nHost: x\r\n\r\n";
+    for (int i = 0; i < N; i++) {
+        fd[i] = socket(AF_INET, SOCK_STREAM, 0);
+        assert_true(fd[i] >= 0);
+        int rb = 4096;
+        setsockopt(fd[i], SOL_SOCKET, SO_RCVBUF, &rb, sizeof rb);
+        struct sockaddr_in sa;
+        memset(&sa, 0, sizeof sa);
+        sa.sin_family = AF_INET;
+        sa.sin_port = htons((uint16_t)port);
+        sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+        assert_int_equal(connect(fd[i], (struct sockaddr *)&sa, sizeof sa), 0);
+        send_all(fd[i], req, strlen(req));
+    }
+    sse_t good;
+    sse_open(&good, port);
+    double t0 = now_s();
+    int max_q = 0, max_sb = 0;
+    unsigned long max_open = 0;
+    api_stats_t st;
+    do {
+        sse_wait(&good, 1 << 30, now_s() + 0.05); /* keeps reading the good one */
+        int q, sb;
+        server_sockets(port, &q, &sb);
+        max_q = q > max_q ? q : max_q;
+        max_sb = sb > max_sb ? sb : max_sb;
+        api_stats(a, &st);
+        max_open = st.streams_open > max_open ? st.streams_open : max_open;
+    } while (!(st.streams_stalled == N && st.streams_open == 1) &&
+             now_s() < t0 + c.timeout_s + 2.0);
+    double dt = now_s() - t0;
+    if (st.streams_stalled != N || st.streams_open != 1)
+        print_error("after %.2f s: %lu stalled, %lu open\n", dt, st.streams_stalled,
+                    st.streams_open);
+    print_message("%d stalled streams closed %.2f s after opening (timeout_s %d); server "
+                  "sockets: SO_SNDBUF %d, send queue at most %d bytes\n",
+                  N, dt, c.timeout_s, max_sb, max_q);
+    assert_int_equal(max_open, N + 1);
+    assert_int_equal(st.streams_stalled, N);
+    assert_int_equal(st.streams_open, 1);
+    assert_true(dt <= c.timeout_s + 2.0);
+    /* the kernel doubles SO_SNDBUF; nothing queued beyond it */
+    if (max_sb > 2 * 16384 || max_q > 2 * 16384)
+        print_error("server sockets: SO_SNDBUF up to %d, send queue up to %d bytes\n", max_sb,
+                    max_q);
+    assert_true(max_sb <= 2 * 16384);
+    assert_true(max_q <= 2 * 16384);
+    assert_true(max_q > 0); /* the measure saw the stalled queues */
+    /* the stalled clients find their streams ended */
+    for (int i = 0; i < N; i++) {
+        double end = now_s() + 2.0;
+        bool gone = false;
+        while (!gone && now_s() < end) {
+            gone = peer_closed(fd[i]);
+            if (!gone)
+                sleep_s(0.01);
+        }
+        assert_true(gone);
+        close(fd[i]);
+    }
+    /* the good one still flows */
+    int before = count(good.buf, "event: status\n");
+    assert_true(sse_wait(&good, before + 3, now_s() + 1.0) >= before + 3);
+    assert_false(good.eof);
+    resp_t r;
+    assert_int_equal(GET(port, "/metrics", &r), 200);
+    assert_non_null(strstr(r.body, "# TYPE torsiond_http_streams_stalled_total counter\n"
+                                   "torsiond_http_streams_stalled_total 6\n"));
+    assert_non_null(strstr(r.body, "torsiond_http_streams_open 1\n"));
+    resp_free(&r);
+    close(good.fd);
+    free(good.buf);
+    api_stop(a);
+}
+
 static void test_stream(void **state)
 {
     (void)state;
@@ -1475,12 +1925,17 @@ int main(void)
         cmocka_unit_test(test_history),
         cmocka_unit_test(test_auth_matrix),
         cmocka_unit_test(test_protect_reads_and_no_tokens),
+        cmocka_unit_test(test_open_routes_ignore_credentials),
+        cmocka_unit_test(test_error_bodies_are_valid_utf8),
         cmocka_unit_test(test_setpoints_put),
         cmocka_unit_test(test_body_limit),
         cmocka_unit_test(test_backend_failures),
         cmocka_unit_test(test_static_files),
         cmocka_unit_test(test_metrics_and_stats),
         cmocka_unit_test(test_connection_limits),
+        cmocka_unit_test(test_request_deadline),
+        cmocka_unit_test(test_request_deadline_spares),
+        cmocka_unit_test(test_stalled_streams),
         cmocka_unit_test(test_stream),
         cmocka_unit_test(test_stop_with_streams),
         cmocka_unit_test(test_stream_http10_and_head),
