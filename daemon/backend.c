@@ -402,11 +402,6 @@ static int scenario_post(void *ctx, const char *body, const api_client_t *who, a
     if (load) { /* a load change is a setpoint change: same validation and audit */
         char etag[64];
         rc = setpoints_change(b, body, scenario_load, NULL, who, etag, sizeof etag, err);
-        /* the range check names the setpoint; the client sent scenario.load */
-        if (rc && !strncmp(err->message, "setpoints.load", 14)) {
-            snprintf(why, sizeof why, "scenario.load%s", err->message + 14);
-            snprintf(err->message, sizeof err->message, "%s", why);
-        }
     }
     if (rc == 0 && startup) {
         engine_cmd_t cmd = {.kind = ENGINE_CMD_STARTUP};
