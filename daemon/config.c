@@ -43,6 +43,8 @@ void config_default(config_t *c)
     c->retention_1m_s = 2 * 365 * 86400.0;
     c->log_level = 6;
     c->spin_us = SPIN_US_DEFAULT;
+    c->http_timeout_s = 10;
+    c->http_request_timeout_s = 10;
     c->engine_cpu = -1;
 }
 
@@ -74,6 +76,8 @@ static const struct key {
     {"log_level", NULL, K_INT, FIELD(log_level)},
     {"spin_us", "--spin-us", K_NUM, FIELD(spin_us)},
     {"engine_cpu", "--engine-cpu", K_INT, FIELD(engine_cpu)},
+    {"http_timeout_s", NULL, K_INT, FIELD(http_timeout_s)},
+    {"http_request_timeout_s", NULL, K_INT, FIELD(http_request_timeout_s)},
 };
 #define N_KEYS (sizeof keys / sizeof keys[0])
 
@@ -384,6 +388,11 @@ int config_check(const config_t *c, char *why, size_t why_len)
                c->engine_cpu);
     else if (c->log_level < 0 || c->log_level > 7)
         td_why(why, why_len, "log_level: must be in [0, 7], got %d", c->log_level);
+    else if (c->http_timeout_s < 1 || c->http_timeout_s > 86400)
+        td_why(why, why_len, "http_timeout_s: must be in [1, 86400], got %d", c->http_timeout_s);
+    else if (c->http_request_timeout_s < 1 || c->http_request_timeout_s > 3600)
+        td_why(why, why_len, "http_request_timeout_s: must be in [1, 3600], got %d",
+               c->http_request_timeout_s);
     else
         return 0;
     return TD_EINVAL;

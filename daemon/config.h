@@ -30,6 +30,8 @@ typedef struct {
     int log_level;                                          /* syslog priority number, 6 = info */
     double spin_us; /* engine wakes this early and spins to the deadline, us */
     int engine_cpu; /* pin the engine thread to this CPU; -1 = no pinning */
+    int http_timeout_s;         /* idle limit of a connection (and of a stalled stream), s */
+    int http_request_timeout_s; /* a request's headers and body must arrive within, s */
 } config_t;
 
 void config_default(config_t *c);

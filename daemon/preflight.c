@@ -137,6 +137,8 @@ int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, c
     ac.token_file = cfg->token_file[0] ? cfg->token_file : NULL;
     ac.static_dir = cfg->static_dir[0] ? cfg->static_dir : NULL;
     ac.protect_reads = cfg->protect_reads;
+    ac.timeout_s = cfg->http_timeout_s;
+    ac.request_timeout_s = cfg->http_request_timeout_s;
     if ((rc = api_open(&ac, api, why, why_len)) < 0)
         return rc;
     if ((rc = preflight_db(cfg->db, why, why_len)) < 0) {
