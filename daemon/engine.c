@@ -103,19 +103,19 @@ int engine_check_setpoints(const engine_t *e, const setpoints_t *sp, char *why, 
 {
     const plant_gear_t *g = e->plant.n_gears > 0 ? &e->plant.gears[0] : NULL;
     double cmin = g ? g->c_min : 0, cmax = g ? g->c_max : 0;
-#define RANGE(field, lo, hi)                                                                       \
+#define RANGE(field, name, lo, hi)                                                                 \
     if (!(sp->field >= (lo) && sp->field <= (hi))) {                                               \
-        td_why(why, why_len, "setpoints.%s: must be in [%g, %g], got %g", #field, (double)(lo),    \
+        td_why(why, why_len, "setpoints.%s: must be in [%g, %g], got %g", name, (double)(lo),      \
                (double)(hi), (double)sp->field);                                                   \
         return TD_EINVAL;                                                                          \
     }
-    RANGE(damping_Nspm, cmin, cmax);
-    RANGE(c_base_Nspm, cmin, cmax);
-    RANGE(epsilon, 1e-3, 100);
-    RANGE(smoothing_s, 0, 1);
-    RANGE(k, 1e-3, 100);
-    RANGE(a, 0, 10);
-    RANGE(speed_factor, 0.01, 1000);
+    RANGE(damping_Nspm, "damping_Nspm", cmin, cmax);
+    RANGE(c_base_Nspm, "c_base_Nspm", cmin, cmax);
+    RANGE(epsilon, "epsilon", 1e-3, 100);
+    RANGE(smoothing_s, "smoothing_s", 0, 1);
+    RANGE(k, "load.k", 1e-3, 100);
+    RANGE(a, "load.a", 0, 10);
+    RANGE(speed_factor, "speed_factor", 0.01, 1000);
 #undef RANGE
     if (sp->mode != CTL_OFF && sp->mode != CTL_CONSTANT && sp->mode != CTL_SEMI_ACTIVE) {
         td_why(why, why_len, "setpoints.damping_mode: must be off, constant or semi-active");
