@@ -14,17 +14,6 @@
 #include "control/scenario.h"
 #include "common/err.h"
 
-const char *const frame_channel_names[FRAME_N_CHANNELS] = {
-#define XX(name, unit) #name,
-    FRAME_CHANNELS(XX)
-#undef XX
-};
-const char *const frame_channel_units[FRAME_N_CHANNELS] = {
-#define XX(name, unit) unit,
-    FRAME_CHANNELS(XX)
-#undef XX
-};
-
 #define CMD_MAX   16
 #define EVENT_MAX 64
 #define HIST_US   4000 /* lateness / compute histogram: 1 us buckets up to 4 ms */

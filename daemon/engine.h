@@ -13,7 +13,7 @@
 #include <stdint.h>
 
 #include "control/ctl.h"
-#include "daemon/frame.h"
+#include "common/frame.h"
 #include "daemon/ring.h"
 #include "model/sim.h"
 

@@ -9,7 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "daemon/frame.h"
+#include "common/frame.h"
 
 typedef struct {
     frame_t *buf;

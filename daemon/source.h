@@ -17,7 +17,7 @@
 #include <stdbool.h>
 #include <stddef.h>
 
-#include "daemon/frame.h"
+#include "common/frame.h"
 #include "model/load.h"
 
 /* The newest value of each measured channel at one read. */

@@ -30,7 +30,11 @@ typedef struct {
     double v[FRAME_N_CHANNELS]; /* channel values in FRAME_CHANNELS order */
 } frame_t;
 
+/* Name and unit of each channel, in FRAME_CHANNELS order (common/frame.c). */
 extern const char *const frame_channel_names[FRAME_N_CHANNELS];
 extern const char *const frame_channel_units[FRAME_N_CHANNELS];
+
+/* The index of the channel named name, or -1. */
+int frame_channel_index(const char *name);
 
 #endif
