@@ -16,11 +16,14 @@
 
 #define SCHEMA_VERSION  2 /* 2: rollup_1s keyed channel first (1: time first) */
 #define BUSY_TIMEOUT_MS 2000
-#define JOURNAL_LIMIT   (16 * 1024 * 1024) /* WAL bytes kept after a checkpoint */
+#define JOURNAL_LIMIT   (4 * 1024 * 1024) /* WAL bytes kept after a checkpoint */
+#define WAL_AUTOCHECKPOINT_BYTES (4 * 1024 * 1024) /* SQLite checkpoints (PASSIVE) past this */
 #define VACUUM_PAGES    "1024"             /* pages freed per store_retention at most */
 #define POINTS_MAX      10000
 #define RATE_MAX_HZ     100000.0
 #define CHUNK_N_MAX     (1 << 22) /* sanity bound on a stored chunk's sample count */
+#define CHECK_BUDGET_S  10.0      /* default time budget of the quick_check at open */
+#define CHECKPOINT_WAIT_MS 100    /* a TRUNCATE checkpoint waits this long for readers */
 
 /* Count, min, max, sum and sum of squares of finite values. */
 typedef struct {
@@ -46,6 +49,7 @@ enum {
     W_AUDIT,
     W_EVENT,
     W_META,
+    W_META_GET,
     W_DEL_RAW,
     W_DEL_1S,
     W_DEL_1M,
@@ -54,6 +58,10 @@ enum {
 
 struct store {
     sqlite3 *db;
+    char *path;  /* the database file (owned) */
+    int lock_fd; /* PATH.lock, held with flock(LOCK_EX) while open; -1 none */
+    char db_id[24];
+    char errmsg[256]; /* the last failed write: SQLite's message */
     sqlite3_stmt *st[W_N_STMT];
     int nch;
     double rate;         /* Hz */
@@ -76,13 +84,18 @@ struct store {
     /* the above as of the last commit, restored when a transaction is rolled back */
     bool c_valid, c_row_exists;
     int64_t c_t0, c_acc_minute;
-    int c_written;
+    int c_written, c_base;
     agg_t *c_acc;
+    int64_t open_t0;   /* second of the file's newest chunk at open, or -1 */
+    long long pending; /* samples appended since the last commit */
     double last_t;   /* time of the newest sample, appended or in the file */
     int64_t file_t0; /* second of the file's newest chunk at open, or -1 */
     long long page_size;
+    double check_s;  /* duration of the quick_check at open, s */
+    bool check_done; /* it ran to the end (false: budget exceeded or skipped) */
     /* statistics, readable from any thread */
     _Atomic long samples, chunks, commits;
+    _Atomic long long committed, lost;
     _Atomic double last_commit_s;
     _Atomic long long file_bytes;
 };
@@ -92,7 +105,8 @@ extern const char *const store_schema_sql;
 
 /* ---- shared helpers (shared.c) ---- */
 
-/* SQLite result code -> td_err code (0 for OK, ROW, DONE). */
+/* SQLite result code -> td_err code (0 for OK, ROW, DONE; SQLITE_FULL ->
+ * TD_EFULL, CORRUPT and NOTADB -> TD_ECORRUPT, BUSY and LOCKED -> TD_EBUSY). */
 int store_td(int rc);
 /* Fills why with "what: <SQLite's message>"; returns the td_err code. */
 int sql_fail(sqlite3 *db, int rc, const char *what, char *why, size_t why_len);
@@ -107,6 +121,8 @@ void finalize_all(sqlite3_stmt **sts, size_t n);
 bool name_ok(const char *s);
 /* Reads one meta value into out[len] ("" if missing). SQLite code. */
 int meta_get(sqlite3 *db, const char *key, char *out, size_t len);
+/* Fills why with the refusal of a damaged file, with what to do about it. */
+void corrupt_why(const char *path, const char *detail, char *why, size_t why_len);
 agg_t agg_slice(const float *x, int from, int to);
 void agg_merge(agg_t *a, const agg_t *b);
 /* Whether this build reads schema version v; if not, why names the file. */
@@ -118,5 +134,9 @@ int meta_set(store_t *s, const char *key, const char *value);
 int bind_rollup(sqlite3_stmt *st, int c, int64_t t, const agg_t *a);
 void update_file_bytes(store_t *s);
 void free_store(store_t *s);
+/* Loads the file's rows of second sec into the chunk buffer (the current
+ * chunk becomes sec, all of its stored slots written); false when it has
+ * no readable row (the buffer is then NaN). */
+bool load_chunk(store_t *s, int64_t sec);
 
 #endif

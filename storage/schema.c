@@ -2,12 +2,23 @@
  * upgraded from version 1), repair of what a crash leaves, pragmas. */
 #include "storage/internal.h"
 
+#include <errno.h>
+#include <fcntl.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/file.h>
+#include <sys/random.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
 
 #include "common/buf.h"
 #include "common/err.h"
+
+/* Cold reads of this VM's disk ran at 75 MB/s (docs/storage.md): a file up
+ * to check_budget_s times this gets the whole quick_check. */
+#define CHECK_RATE_BYTES_S (50.0 * 1024 * 1024)
 
 static int check_config(const store_config_t *cfg, char *why, size_t why_len)
 {
@@ -25,6 +36,10 @@ static int check_config(const store_config_t *cfg, char *why, size_t why_len)
     }
     if (!(cfg->rate_hz > 0 && cfg->rate_hz <= RATE_MAX_HZ)) {
         td_why(why, why_len, "rate_hz: must be in (0, %g]", RATE_MAX_HZ);
+        return TD_EINVAL;
+    }
+    if (isnan(cfg->check_budget_s)) {
+        td_why(why, why_len, "check_budget_s: not a number");
         return TD_EINVAL;
     }
     const double ret[3] = {cfg->retention_raw_s, cfg->retention_1s_s, cfg->retention_1m_s};
@@ -83,6 +98,145 @@ static int fill_schema(store_t *s, const store_config_t *cfg, char *why, size_t 
     if (rc == SQLITE_OK)
         rc = meta_set(s, "closed_at", "");
     return rc == SQLITE_OK ? 0 : sql_fail(s->db, rc, "schema: meta", why, why_len);
+}
+
+/* 16 hex digits from the kernel's random source (time and PID if it fails). */
+static void new_id(char out[24])
+{
+    uint64_t x = 0;
+    if (getrandom(&x, sizeof x, GRND_NONBLOCK) != (ssize_t)sizeof x)
+        x = (uint64_t)time(NULL) * 0x9e3779b97f4a7c15ull ^ (uint64_t)getpid() ^
+            (uint64_t)(store_mono_now() * 1e9);
+    snprintf(out, 24, "%016llx", (unsigned long long)x);
+}
+
+/* The file's id (meta db_id), drawn now if the file has none. SQLite code. */
+static int ensure_id(store_t *s)
+{
+    int rc = meta_get(s->db, "db_id", s->db_id, sizeof s->db_id);
+    if (rc != SQLITE_OK || s->db_id[0])
+        return rc;
+    new_id(s->db_id);
+    return meta_set(s, "db_id", s->db_id);
+}
+
+/* Takes PATH.lock: flock(LOCK_EX | LOCK_NB), then writes this process's PID
+ * into it for the one that will be refused. Nothing else is touched before;
+ * the file stays (removing it would race with the next writer). */
+static int take_lock(store_t *s, const char *path, char *why, size_t why_len)
+{
+    buf_t lp = BUF_INIT;
+    buf_printf(&lp, "%s.lock", path);
+    if (buf_error(&lp)) {
+        td_why(why, why_len, "store: out of memory");
+        return TD_ENOMEM;
+    }
+    const char *lock = buf_str(&lp);
+    int err = 0, fd = open(lock, O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (fd < 0) {
+        td_why(why, why_len, "open %s: cannot create the lock file %s: %s", path, lock,
+               strerror(errno));
+        err = TD_EIO;
+    } else if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
+        int e = errno;
+        char text[24] = "", pid[24] = "";
+        ssize_t n = pread(fd, text, sizeof text - 1, 0);
+        for (ssize_t i = 0, k = 0; i < n && text[i] >= '0' && text[i] <= '9'; i++)
+            pid[k++] = text[i];
+        close(fd);
+        if (e == EWOULDBLOCK) {
+            td_why(why, why_len,
+                   "database %s is in use by another process (pid %s holds %s): stop it, or use "
+                   "another database file",
+                   path, pid[0] ? pid : "unknown", lock);
+            err = TD_EBUSY;
+        } else {
+            td_why(why, why_len, "open %s: cannot lock %s: %s", path, lock, strerror(e));
+            err = TD_EIO;
+        }
+    } else {
+        char pid[24];
+        int n = snprintf(pid, sizeof pid, "%ld\n", (long)getpid());
+        if (ftruncate(fd, 0) != 0 || pwrite(fd, pid, (size_t)n, 0) != n) {
+            /* the lock holds without it: the PID only helps the message of a refused start */
+        }
+        s->lock_fd = fd;
+    }
+    buf_reset(&lp);
+    return err;
+}
+
+/* Collects the rows of a quick_check: the first problem and their number. */
+static int run_check(sqlite3 *db, const char *sql, buf_t *first, int *problems)
+{
+    sqlite3_stmt *st = NULL;
+    int rc = sqlite3_prepare_v2(db, sql, -1, &st, NULL);
+    if (rc != SQLITE_OK)
+        return rc;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+        const char *m = (const char *)sqlite3_column_text(st, 0);
+        /* a row may hold several lines, the first naming the schema ("*** in database main ***") */
+        for (const char *line = m; line && *line && strcmp(m, "ok");) {
+            size_t n = strcspn(line, "\n");
+            if (strncmp(line, "*** ", 4)) {
+                if (!*problems)
+                    buf_printf(first, "%.*s", (int)n, line);
+                ++*problems;
+            }
+            line += n + (line[n] == '\n');
+        }
+    }
+    sqlite3_finalize(st);
+    return rc == SQLITE_DONE ? SQLITE_OK : rc;
+}
+
+/* Checks an existing file before anything is written to it: the whole
+ * PRAGMA quick_check when the file is small enough to be read within
+ * budget_s at CHECK_RATE_BYTES_S, else the quick_check of the small tables
+ * (SQLite 3.40 cannot interrupt a check once it runs: the budget has to be
+ * kept by choosing what to check). 0 (s->check_done says whether all of the
+ * file was checked), TD_ECORRUPT with why, or another code. */
+static int check_file(store_t *s, const char *path, long long bytes, double budget_s, char *why,
+                      size_t why_len)
+{
+    double t0 = store_mono_now();
+    buf_t first = BUF_INIT;
+    int problems = 0, rc;
+    bool whole = (double)bytes <= budget_s * CHECK_RATE_BYTES_S;
+    if (whole)
+        rc = run_check(s->db, "PRAGMA quick_check(10)", &first, &problems);
+    else {
+        static const char *const small[] = {"meta", "channels", "events", "audit", "rollup_1m"};
+        rc = SQLITE_OK;
+        for (size_t i = 0; rc == SQLITE_OK && !problems && i < sizeof small / sizeof *small; i++) {
+            char sql[64];
+            snprintf(sql, sizeof sql, "PRAGMA quick_check(%s)", small[i]);
+            rc = run_check(s->db, sql, &first, &problems);
+            if (rc == SQLITE_ERROR) /* no such table: a file from elsewhere, found below */
+                rc = SQLITE_OK;
+        }
+    }
+    s->check_s = store_mono_now() - t0;
+    s->check_done = whole && rc == SQLITE_OK && !problems;
+    int err = 0;
+    if (problems) {
+        buf_t d = BUF_INIT;
+        buf_printf(&d, "quick_check: %s", buf_error(&first) ? "(no memory)" : buf_str(&first));
+        if (problems > 1)
+            buf_printf(&d, "; %s%d more", problems >= 10 ? "at least " : "", problems - 1);
+        corrupt_why(path, buf_error(&d) ? "quick_check failed" : buf_str(&d), why, why_len);
+        buf_reset(&d);
+        err = TD_ECORRUPT;
+    } else if (store_td(rc) == TD_ECORRUPT) {
+        corrupt_why(path, sqlite3_errmsg(s->db), why, why_len);
+        err = TD_ECORRUPT;
+    } else if (rc != SQLITE_OK) {
+        char what[320];
+        snprintf(what, sizeof what, "open %s: quick_check", path);
+        err = sql_fail(s->db, rc, what, why, why_len);
+    }
+    buf_reset(&first);
+    return err;
 }
 
 /* Schema 1 to 2, inside store_open's transaction (all or nothing): rollup_1s
@@ -298,6 +452,7 @@ store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t 
         td_why(why, why_len, "store: out of memory");
         return NULL;
     }
+    s->lock_fd = -1;
     s->nch = cfg->n_channels;
     s->rate = cfg->rate_hz;
     s->retention[0] = cfg->retention_raw_s;
@@ -305,12 +460,17 @@ store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t 
     s->retention[2] = cfg->retention_1m_s;
     s->cap = (int)ceil(2 * cfg->rate_hz) + 1;
     s->last_t = -INFINITY;
-    s->file_t0 = -1;
+    s->file_t0 = s->open_t0 = -1;
     s->acc_minute = s->c_acc_minute = -1;
-    if (!alloc_buffers(s)) {
+    if (!(s->path = strdup(cfg->path)) || !alloc_buffers(s)) {
         td_why(why, why_len, "store: out of memory");
         goto out_free;
     }
+    /* one writer per file: the lock comes before anything reads or writes the database */
+    if (take_lock(s, cfg->path, why, why_len))
+        goto out_free;
+    struct stat sb;
+    long long bytes = stat(cfg->path, &sb) == 0 ? (long long)sb.st_size : 0;
     char what[320];
     snprintf(what, sizeof what, "open %s", cfg->path);
     int rc = sqlite3_open_v2(
@@ -320,8 +480,11 @@ store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t 
         goto out_free;
     }
     sqlite3_busy_timeout(s->db, BUSY_TIMEOUT_MS);
+    double budget = cfg->check_budget_s == 0 ? CHECK_BUDGET_S : cfg->check_budget_s;
+    if (bytes > 0 && budget > 0 && check_file(s, cfg->path, bytes, budget, why, why_len))
+        goto out_free;
     /* page size and auto_vacuum take effect only before the first table (and before WAL);
-     * journal_mode is the first statement that touches the file */
+     * journal_mode is the first statement that writes the file */
     char sql[2][64];
     snprintf(sql[0], sizeof sql[0], "PRAGMA page_size = %d", page_size_for(cfg->rate_hz));
     snprintf(sql[1], sizeof sql[1], "PRAGMA journal_size_limit = %d", JOURNAL_LIMIT);
@@ -334,10 +497,20 @@ store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t 
     if (!err)
         err = pragma(s->db, sql[1], NULL, why, why_len);
     if (err) {
-        if (err != TD_ENOTSUP) /* name the file: these are the first statements that read it */
-            sql_fail(s->db, sqlite3_errcode(s->db), what, why, why_len);
+        int code = sqlite3_errcode(s->db);
+        if (store_td(code) == TD_ECORRUPT) /* an unchecked file that is not a database */
+            corrupt_why(cfg->path, sqlite3_errmsg(s->db), why, why_len);
+        else if (err != TD_ENOTSUP) /* name the file: these are the first statements that read it */
+            sql_fail(s->db, code, what, why, why_len);
         goto out_free;
     }
+    sqlite3_stmt *ps = NULL;
+    if (sqlite3_prepare_v2(s->db, "PRAGMA page_size", -1, &ps, NULL) == SQLITE_OK &&
+        sqlite3_step(ps) == SQLITE_ROW)
+        s->page_size = sqlite3_column_int64(ps, 0);
+    sqlite3_finalize(ps);
+    /* checkpoint by size: SQLite's own (PASSIVE, after a commit) once the WAL holds 4 MB */
+    sqlite3_wal_autocheckpoint(s->db, (int)(WAL_AUTOCHECKPOINT_BYTES / (s->page_size > 0 ? s->page_size : 4096)));
     for (int i = 0; i < W_FIRST_TABLE_STMT; i++) {
         rc = sqlite3_prepare_v2(s->db, store_writer_sql[i], -1, &s->st[i], NULL);
         if (rc != SQLITE_OK) {
@@ -382,9 +555,12 @@ store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t 
     if (exists ? check_schema(s, cfg, crashed, why, why_len) || repair(s, why, why_len)
                : fill_schema(s, cfg, why, why_len))
         goto out_rollback;
+    s->open_t0 = s->file_t0;
     char now[32];
     snprintf(now, sizeof now, "%.3f", store_wall_now());
-    rc = meta_set(s, "clean_shutdown", "0");
+    rc = ensure_id(s);
+    if (rc == SQLITE_OK)
+        rc = meta_set(s, "clean_shutdown", "0");
     if (rc == SQLITE_OK)
         rc = meta_set(s, "opened_at", now);
     if (rc == SQLITE_OK)
@@ -393,11 +569,6 @@ store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t 
         sql_fail(s->db, rc, what, why, why_len);
         goto out_rollback;
     }
-    sqlite3_stmt *ps = NULL;
-    if (sqlite3_prepare_v2(s->db, "PRAGMA page_size", -1, &ps, NULL) == SQLITE_OK &&
-        sqlite3_step(ps) == SQLITE_ROW)
-        s->page_size = sqlite3_column_int64(ps, 0);
-    sqlite3_finalize(ps);
     update_file_bytes(s);
     return s;
 

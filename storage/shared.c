@@ -17,8 +17,14 @@ int store_td(int rc)
         return 0;
     case SQLITE_NOMEM:
         return TD_ENOMEM;
+    case SQLITE_FULL:
+        return TD_EFULL;
     case SQLITE_CORRUPT:
     case SQLITE_NOTADB:
+        return TD_ECORRUPT;
+    case SQLITE_BUSY:
+    case SQLITE_LOCKED:
+        return TD_EBUSY;
     case SQLITE_FORMAT:
         return TD_EPARSE;
     case SQLITE_TOOBIG:
@@ -29,7 +35,7 @@ int store_td(int rc)
     case SQLITE_CONSTRAINT:
         return TD_EINVAL;
     default:
-        return TD_EIO; /* IOERR, FULL, CANTOPEN, READONLY, PERM, BUSY, LOCKED, ... */
+        return TD_EIO; /* IOERR, CANTOPEN, READONLY, PERM, ... */
     }
 }
 
@@ -109,6 +115,15 @@ int meta_get(sqlite3 *db, const char *key, char *out, size_t len)
         rc = SQLITE_OK;
     sqlite3_finalize(st);
     return rc;
+}
+
+void corrupt_why(const char *path, const char *detail, char *why, size_t why_len)
+{
+    td_why(why, why_len,
+           "database %s is damaged (%s); it is not opened for writing. Keep it for analysis and "
+           "start with another --db, or recover what is readable into a new file: "
+           "sqlite3 %s .recover | sqlite3 NEW.db (docs/storage.md, \"Damaged files\")",
+           path, detail, path);
 }
 
 agg_t agg_slice(const float *x, int from, int to)

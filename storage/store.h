@@ -2,13 +2,20 @@
  * one-second chunks per channel, rollup tiers (1 s, 1 min) with count, min,
  * max, sum and sum of squares (so RMS and peak-to-peak are exact), retention
  * per tier in bounded batches with incremental vacuum, an audit table of
- * setpoint changes, an events table, and a clean-shutdown marker.
- * Schema and guarantees: docs/storage.md.
+ * setpoint changes, an events table, values the daemon keeps across
+ * restarts, and a clean-shutdown marker. Schema and guarantees:
+ * docs/storage.md.
  *
- * Threads: a store_t opened with store_open() is used by ONE writer thread
- * (store_append, store_commit, store_retention, store_audit, store_event,
- * store_close). Queries go through store_reader_t handles (read-only
- * connections), one per thread; any number may run beside the writer. */
+ * One writer per file: store_open() takes an exclusive lock (flock on
+ * PATH.lock, holding the writer's PID) before it reads or writes the
+ * database, and checks the file (quick_check) before it writes to it.
+ *
+ * Threads: a store_t opened with store_open() is used by ONE thread at a
+ * time, the writer (store_append, store_commit, store_retention, store_audit,
+ * store_event, store_put_value, store_close, ...); store_stats may be called
+ * from any thread. Queries go through store_reader_t handles (read-only
+ * connections), one per thread; any number may run beside the writer, also
+ * in other processes (the sqlite3 shell). */
 #ifndef TORSION_STORE_H
 #define TORSION_STORE_H
 
@@ -28,6 +35,8 @@ typedef struct {
     double retention_raw_s;      /* 86400 */
     double retention_1s_s;       /* 30 days */
     double retention_1m_s;       /* 2 years */
+    double check_budget_s;       /* time allowed to the quick_check at open, s (0: 10 s;
+                                  * < 0: no check) */
 } store_config_t;
 
 typedef struct store store_t;
@@ -35,9 +44,16 @@ typedef struct store_reader store_reader_t;
 
 /* Opens (creating the schema when new) and reports whether the previous run
  * ended without the clean-shutdown marker (*crashed; a new file: false).
- * Marks the run as open (not clean) until store_close(..., true). The
- * channel list of an existing file must match (same names in order), else
- * NULL with why. Returns NULL with why on any error. */
+ * First takes the lock PATH.lock: when another process (or another store_t)
+ * holds it, returns NULL with why naming the holder's PID ("database X is
+ * in use by another process (pid N holds X.lock)"), having touched nothing.
+ * Then an existing file must pass PRAGMA quick_check within
+ * cfg->check_budget_s (a check that runs out of time lets the file open,
+ * see store_stats.check_done); a damaged file gives NULL with why naming the
+ * file, the first problem found and how to recover it. Marks the run as open
+ * (not clean) until store_close(..., true). The channel list of an existing
+ * file must match (same names in order), else NULL with why. Returns NULL
+ * with why on any error. */
 store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t why_len);
 
 /* Appends one sample (t: Unix seconds; values[n_channels]). Samples must
@@ -46,9 +62,28 @@ store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t 
  * commit. Returns 0 or a negative td_err code. */
 int store_append(store_t *s, double t, const double *values);
 
-/* Commits everything appended so far (the writer calls it at least every
- * 250 ms). Returns 0 or a negative code. */
+/* Commits everything appended and written so far (the writer calls it at
+ * least every 250 ms). Returns 0 or a negative code: TD_EFULL when the disk
+ * (or the file's page limit) is full, TD_EBUSY when another connection holds
+ * the write lock past the 2 s busy timeout, TD_EIO for other I/O errors.
+ *
+ * Any failed write (here, or in store_append, store_retention, store_audit,
+ * store_event, store_put_value) rolls the transaction back: every sample
+ * appended since the last successful commit is lost and counted
+ * (store_stats.lost), audit and event rows and values written since then
+ * are gone too, and the store is back at that commit; later calls may try
+ * again. store_errmsg() says what failed. */
 int store_commit(store_t *s);
+
+/* As store_commit, and the commit is on disk when it returns 0 (the WAL is
+ * fsync'ed; store_commit leaves that to the next checkpoint, so a power loss
+ * can take the last commits). TD_EIO when the sync fails: the transaction is
+ * then committed (readers see it) but may not survive a power loss. */
+int store_commit_durable(store_t *s);
+
+/* SQLite's message for the last failed write ("database or disk is full"),
+ * "" if none failed. Valid until the next call on s. */
+const char *store_errmsg(const store_t *s);
 
 /* Deletes at most max_rows rows older than each tier's retention (relative
  * to now_unix) and runs an incremental vacuum step. Returns the number of
@@ -60,20 +95,59 @@ int store_audit(store_t *s, double t, const char *client, const char *token_id, 
                 const char *old_value, const char *new_value);
 int store_event(store_t *s, double t, const char *kind, const char *message);
 
+/* Values the daemon keeps in the file across restarts (the meta table):
+ * store_put_value joins the open transaction (committed with the next
+ * store_commit); TD_EINVAL when !store_value_key_ok(key) or value is NULL.
+ * store_get_value copies a committed or pending value into out[len]:
+ * 0, TD_ENOTFOUND (no such key), TD_ETOOBIG (len too small). Keys are 1 to
+ * 47 characters of [A-Za-z0-9_.-] and not one of the store's own (
+ * schema_version, channels, rate_hz, clean_shutdown, opened_at, closed_at,
+ * db_id); those may be read, never written. */
+bool store_value_key_ok(const char *key);
+int store_put_value(store_t *s, const char *key, const char *value);
+int store_get_value(store_t *s, const char *key, char *out, size_t len);
+
+/* The file's identity: 16 hex digits drawn at random when it was created
+ * (or when a file from an older build was first opened). */
+const char *store_id(const store_t *s);
+
+/* Checkpoints the WAL into the database file: PASSIVE (truncate false: copies
+ * what no reader needs, never waits) or TRUNCATE (waits up to 100 ms for
+ * readers, then copies everything and empties the WAL file). Outside a
+ * transaction only (after store_commit). 0 when every frame was copied;
+ * TD_EBUSY when a reader or writer kept some (or a transaction is open);
+ * another negative code on failure (TD_EFULL: the database file could not
+ * grow). */
+int store_checkpoint(store_t *s, bool truncate);
+
+/* Size of the WAL file, bytes (0 when there is none). */
+long long store_wal_bytes(const store_t *s);
+
+/* Tests only: limits the file to max_pages pages (PRAGMA max_page_count),
+ * so that writes beyond fail as on a full disk (TD_EFULL); a larger value
+ * lets them succeed again. 0 or a negative code. */
+int store_set_max_pages(store_t *s, long long max_pages);
+
 /* Time of the newest sample, appended or already in the file at open
- * (0 for an empty store): the next append must be later. */
+ * (-INFINITY for an empty store): the next append must be later. The
+ * newest sample of the file at open is store_last_t before the first
+ * append. */
 double store_last_t(const store_t *s);
 
-/* Writes the pending chunk and, if clean, the clean-shutdown marker; closes.
- * NULL is accepted. */
+/* Writes the pending chunk and, if clean, the clean-shutdown marker; closes
+ * and releases the lock. NULL is accepted. */
 void store_close(store_t *s, bool clean);
 
 typedef struct {
-    long samples; /* raw samples appended since open */
-    long chunks;  /* raw chunk rows written since open */
+    long samples;        /* raw samples (channel values) appended since open */
+    long long committed; /* of them, committed (in the file) */
+    long long lost;      /* of them, rolled back by a failed write (never stored) */
+    long chunks;         /* raw chunk rows written since open */
     long commits;
     double last_commit_s; /* duration of the last commit, s */
     long long file_bytes; /* database file size */
+    double check_s;       /* duration of the quick_check at open, s */
+    bool check_done;      /* it ran to the end (false: out of time, skipped, or a new file) */
 } store_stats_t;
 void store_stats(const store_t *s, store_stats_t *st);
 
@@ -81,6 +155,16 @@ void store_stats(const store_t *s, store_stats_t *st);
 
 store_reader_t *store_reader_open(const char *path, char *why, size_t why_len);
 void store_reader_close(store_reader_t *r);
+
+/* What the reader met since it was opened: raw chunks it could not decode
+ * (skipped, see store_history) and rollup rows with impossible values
+ * (skipped too), and the last one of them ("chunk torque_Nm/1700000045:
+ * malformed"). */
+typedef struct {
+    long bad_chunks, bad_rows;
+    char last_bad[96];
+} store_reader_stats_t;
+void store_reader_stats(const store_reader_t *r, store_reader_stats_t *st);
 
 /* One bucket of a history query. */
 typedef struct {
@@ -95,13 +179,17 @@ typedef enum { STORE_TIER_RAW = 0, STORE_TIER_1S = 1, STORE_TIER_1M = 2 } store_
  * (points in [1, 10000], else TD_EINVAL), from raw when the bucket width is
  * under 1 s, the 1 s tier under 60 s, else the 1 min tier (a coarser tier
  * answers where retention has cut a finer one). Fills
- * out[points]; *tier says which tier answered. Returns 0, TD_EINVAL (unknown
- * channel, bad range) with why, or another negative code. */
+ * out[points]; *tier says which tier answered. A raw chunk that cannot be
+ * decoded, or a rollup row with impossible values, is skipped and counted
+ * (store_reader_stats): the buckets hold the rest. Returns 0, TD_EINVAL
+ * (unknown channel, bad range) with why, or another negative code
+ * (TD_ECORRUPT: SQLite found the file itself damaged). */
 int store_history(store_reader_t *r, const char *channel, double from, double to, int points,
                   store_bucket_t *out, store_tier_t *tier, char *why, size_t why_len);
 
 /* Raw samples of a channel in [from, to), at most max; returns how many were
- * written to t[] and v[], or a negative code. */
+ * written to t[] and v[], or a negative code. Chunks that cannot be decoded
+ * are skipped and counted, as in store_history. */
 long store_raw(store_reader_t *r, const char *channel, double from, double to, long max, double *t,
                double *v, char *why, size_t why_len);
 

@@ -34,7 +34,28 @@ struct store_reader {
     char names[STORE_MAX_CHANNELS][STORE_NAME_MAX];
     float *dec; /* decoded chunk */
     int dec_cap;
+    store_reader_stats_t stats; /* what was skipped */
 };
+
+void store_reader_stats(const store_reader_t *r, store_reader_stats_t *st)
+{
+    if (!st)
+        return;
+    memset(st, 0, sizeof *st);
+    if (r)
+        *st = r->stats;
+}
+
+/* Counts a skipped chunk or rollup row and remembers it. */
+static void skipped(store_reader_t *r, bool chunk, int ch, double t, const char *what)
+{
+    if (chunk)
+        r->stats.bad_chunks++;
+    else
+        r->stats.bad_rows++;
+    snprintf(r->stats.last_bad, sizeof r->stats.last_bad, "%s %s/%.0f: %s",
+             chunk ? "chunk" : "rollup row", r->names[ch], t, what);
+}
 
 void store_reader_close(store_reader_t *r)
 {
@@ -173,15 +194,17 @@ static int scan_raw(store_reader_t *r, int ch, double from, double to, sample_fn
         size_t len = (size_t)sqlite3_column_bytes(st, 3);
         if (n >= 1 && t0 + off + (n - 1) / r->rate < from)
             continue; /* ends before the range: not decoded */
-        if (n < 1 || n > CHUNK_N_MAX || !blob) {
-            err = TD_EPARSE;
-        } else if (!(err = ensure_dec(r, n)) && (err = codec_decode(blob, len, n, r->dec)) != 0) {
-            err = TD_EPARSE;
+        if (n < 1 || n > CHUNK_N_MAX || !blob || !isfinite(off)) {
+            skipped(r, true, ch, t0, "bad header");
+            continue;
         }
-        if (err) {
-            td_why(why, why_len, "raw: chunk %s/%.0f is %s", r->names[ch], t0,
-                   err == TD_ENOMEM ? "too large for memory" : "malformed");
+        if ((err = ensure_dec(r, n)) != 0) {
+            td_why(why, why_len, "raw: chunk %s/%.0f is too large for memory", r->names[ch], t0);
             break;
+        }
+        if (codec_decode(blob, len, n, r->dec) != 0) {
+            skipped(r, true, ch, t0, "malformed");
+            continue; /* the rest of the range is still answered */
         }
         for (int i = 0; i < n; i++) {
             double t = t0 + off + i / r->rate;
@@ -276,10 +299,17 @@ static int rollup_buckets(store_reader_t *r, sqlite3_stmt *st, int ch, bucket_ct
     sqlite3_bind_double(st, 2, b->from);
     sqlite3_bind_double(st, 3, to);
     int rc;
-    while ((rc = sqlite3_step(st)) == SQLITE_ROW)
-        bucket_add(b, (double)sqlite3_column_int64(st, 0), (long)sqlite3_column_int64(st, 1),
-                   sqlite3_column_double(st, 2), sqlite3_column_double(st, 3),
-                   sqlite3_column_double(st, 4), sqlite3_column_double(st, 5));
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+        double t = (double)sqlite3_column_int64(st, 0);
+        long long count = sqlite3_column_int64(st, 1);
+        double mn = sqlite3_column_double(st, 2), mx = sqlite3_column_double(st, 3);
+        double sum = sqlite3_column_double(st, 4), sumsq = sqlite3_column_double(st, 5);
+        if (count < 1 || !(mn <= mx) || !isfinite(sum) || !(sumsq >= 0)) {
+            skipped(r, false, ch, t, "impossible values");
+            continue;
+        }
+        bucket_add(b, t, (long)count, mn, mx, sum, sumsq);
+    }
     sqlite3_reset(st);
     return rc == SQLITE_DONE ? 0 : sql_fail(r->db, rc, "rollup", why, why_len);
 }

@@ -6,6 +6,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "common/err.h"
 
@@ -35,6 +37,7 @@ const char *const store_writer_sql[W_N_STMT] = {
     [W_EVENT] = "INSERT INTO events(t, kind, message) VALUES(?1, ?2, ?3)",
     [W_META] = "INSERT INTO meta(key, value) VALUES(?1, ?2) "
                "ON CONFLICT(key) DO UPDATE SET value = excluded.value",
+    [W_META_GET] = "SELECT value FROM meta WHERE key = ?1",
     [W_DEL_RAW] = "DELETE FROM raw WHERE (t0, channel) IN (SELECT t0, channel FROM raw "
                   "WHERE t0 <= ?1 ORDER BY t0 LIMIT ?2)",
     [W_DEL_1S] = "DELETE FROM rollup_1s WHERE channel = ?3 AND t IN (SELECT t FROM rollup_1s "
@@ -67,6 +70,12 @@ static inline void stat_add(_Atomic long *x, long d)
                           memory_order_relaxed);
 }
 
+static inline void stat_add_ll(_Atomic long long *x, long long d)
+{
+    atomic_store_explicit(x, atomic_load_explicit(x, memory_order_relaxed) + d,
+                          memory_order_relaxed);
+}
+
 static int ensure_txn(store_t *s)
 {
     if (s->in_txn)
@@ -77,23 +86,43 @@ static int ensure_txn(store_t *s)
     return rc;
 }
 
-/* After a failed write: rolls back everything since the last commit and
- * restores the bookkeeping to that commit (the current second stays in
- * memory and is written again). Returns the td_err code of rc. */
+static void reset_encoders(store_t *s)
+{
+    for (int c = 0; c < s->nch; c++)
+        s->enc[c].done = 0;
+}
+
+/* After a failed write: rolls back everything since the last commit, counts
+ * the samples appended since as lost, and puts the in-memory state back at
+ * that commit: the current chunk holds exactly the slots the file has (the
+ * chunk of the last commit is reloaded from the file when its buffer was
+ * reused), the minute accumulators are those of the commit. Returns the
+ * td_err code of rc. */
 static int write_failed(store_t *s, int rc)
 {
+    snprintf(s->errmsg, sizeof s->errmsg, "%s", sqlite3_errmsg(s->db));
     if (!sqlite3_get_autocommit(s->db))
         step_done(s->st[W_ROLLBACK]);
     s->in_txn = false;
-    if (s->c_valid && s->have_chunk && s->c_t0 == s->t0) {
-        s->written = s->c_written;
-        s->row_exists = s->c_row_exists;
-    } else {
-        s->written = s->base;
-        s->row_exists = s->base > 0;
-    }
+    stat_add_ll(&s->lost, s->pending);
+    s->pending = 0;
     memcpy(s->acc, s->c_acc, (size_t)s->nch * sizeof *s->acc);
     s->acc_minute = s->c_acc_minute;
+    reset_encoders(s);
+    if (s->c_valid) {
+        if (!(s->have_chunk && s->t0 == s->c_t0) && !load_chunk(s, s->c_t0))
+            s->have_chunk = false; /* unreadable now: the file keeps what it has */
+        if (s->have_chunk) {
+            s->n = s->written = s->c_written;
+            s->row_exists = s->c_row_exists;
+            s->base = s->c_base;
+        }
+    } else if (s->have_chunk && s->t0 == s->open_t0 && s->base > 0) {
+        s->n = s->written = s->base; /* the file's chunk as it was at open */
+        s->row_exists = true;
+    } else {
+        s->have_chunk = false; /* begun after open, never committed */
+    }
     int e = store_td(rc);
     return e ? e : TD_EIO;
 }
@@ -191,32 +220,19 @@ static int finish_second(store_t *s)
     return SQLITE_OK;
 }
 
-/* Starts the chunk of second sec at sample time t. When the file's newest
- * chunk is of that second (a restart within it), loads it so the row is
- * extended rather than replaced. */
-static void start_chunk(store_t *s, int64_t sec, double t)
+bool load_chunk(store_t *s, int64_t sec)
 {
-    s->have_chunk = true;
-    s->t0 = sec;
-    s->off = t - (double)sec;
-    s->n = s->written = s->base = 0;
-    s->row_exists = false;
-    for (int c = 0; c < s->nch; c++)
-        s->enc[c].done = 0;
-    if (sec != s->file_t0)
-        return;
-    s->file_t0 = -1; /* only once */
     sqlite3_stmt *st = s->st[W_GET_CHUNK];
     int n_max = 0;
-    double off = s->off;
+    double off = 0;
     bool found = false, bad = false;
     for (int c = 0; c < s->nch && !bad; c++) {
+        float *x = s->buf + (size_t)c * s->cap;
         sqlite3_bind_int(st, 1, c);
         sqlite3_bind_int64(st, 2, sec);
         if (sqlite3_step(st) == SQLITE_ROW) {
             int n = sqlite3_column_int(st, 0);
             const void *blob = sqlite3_column_blob(st, 2);
-            float *x = s->buf + (size_t)c * s->cap;
             bad = n < 1 || n >= s->cap || !blob ||
                   codec_decode(blob, (size_t)sqlite3_column_bytes(st, 2), n, x);
             if (!bad) {
@@ -229,15 +245,37 @@ static void start_chunk(store_t *s, int64_t sec, double t)
             }
         } else
             for (int i = 0; i < s->cap; i++)
-                s->buf[(size_t)c * s->cap + i] = codec_float_from_bits(CODEC_NAN_BITS);
+                x[i] = codec_float_from_bits(CODEC_NAN_BITS);
         sqlite3_reset(st);
     }
+    if (!found || bad)
+        return false;
+    s->have_chunk = true;
+    s->t0 = sec;
+    s->off = off;
+    s->n = s->written = n_max;
+    s->row_exists = true;
+    reset_encoders(s);
+    return true;
+}
+
+/* Starts the chunk of second sec at sample time t. When the file's newest
+ * chunk is of that second (a restart within it), loads it so the row is
+ * extended rather than replaced. */
+static void start_chunk(store_t *s, int64_t sec, double t)
+{
+    s->have_chunk = true;
+    s->t0 = sec;
+    s->off = t - (double)sec;
+    s->n = s->written = s->base = 0;
+    s->row_exists = false;
+    reset_encoders(s);
+    if (sec != s->file_t0)
+        return;
+    s->file_t0 = -1; /* only once */
     /* a chunk that cannot be read (corrupt, no memory) is replaced by the new samples */
-    if (found && !bad) {
-        s->off = off;
-        s->n = s->written = s->base = n_max;
-        s->row_exists = true;
-    }
+    if (load_chunk(s, sec))
+        s->base = s->n;
 }
 
 int store_append(store_t *s, double t, const double *values)
@@ -272,6 +310,7 @@ int store_append(store_t *s, double t, const double *values)
     }
     s->n = slot + 1;
     s->last_t = t;
+    s->pending += s->nch;
     stat_add(&s->samples, s->nch);
     return 0;
 }
@@ -303,12 +342,87 @@ int store_commit(store_t *s)
     s->c_t0 = s->t0;
     s->c_written = s->written;
     s->c_row_exists = s->row_exists;
+    s->c_base = s->base;
     memcpy(s->c_acc, s->acc, (size_t)s->nch * sizeof *s->acc);
     s->c_acc_minute = s->acc_minute;
+    stat_add_ll(&s->committed, s->pending);
+    s->pending = 0;
     update_file_bytes(s);
     stat_add(&s->commits, 1);
     atomic_store_explicit(&s->last_commit_s, store_mono_now() - t_start, memory_order_relaxed);
     return 0;
+}
+
+int store_commit_durable(store_t *s)
+{
+    int rc = store_commit(s);
+    if (rc)
+        return rc;
+    sqlite3_file *wal = NULL;
+    rc = sqlite3_file_control(s->db, "main", SQLITE_FCNTL_JOURNAL_POINTER, &wal);
+    if (rc == SQLITE_OK && wal && wal->pMethods)
+        rc = wal->pMethods->xSync(wal, SQLITE_SYNC_NORMAL);
+    else if (rc == SQLITE_OK)
+        rc = SQLITE_IOERR_FSYNC; /* no WAL open: cannot say it is on disk */
+    if (rc != SQLITE_OK) {
+        snprintf(s->errmsg, sizeof s->errmsg, "fsync of the WAL: %s", sqlite3_errstr(rc));
+        return TD_EIO;
+    }
+    return 0;
+}
+
+const char *store_errmsg(const store_t *s)
+{
+    return s ? s->errmsg : "";
+}
+
+int store_checkpoint(store_t *s, bool truncate)
+{
+    if (!s)
+        return TD_EINVAL;
+    if (s->in_txn)
+        return TD_EBUSY;
+    int log = -1, done = -1;
+    if (truncate)
+        sqlite3_busy_timeout(s->db, CHECKPOINT_WAIT_MS);
+    int rc = sqlite3_wal_checkpoint_v2(
+        s->db, NULL, truncate ? SQLITE_CHECKPOINT_TRUNCATE : SQLITE_CHECKPOINT_PASSIVE, &log, &done);
+    if (truncate)
+        sqlite3_busy_timeout(s->db, BUSY_TIMEOUT_MS);
+    update_file_bytes(s);
+    if (rc == SQLITE_BUSY || rc == SQLITE_LOCKED || (rc == SQLITE_OK && log != done))
+        return TD_EBUSY;
+    if (rc != SQLITE_OK) {
+        snprintf(s->errmsg, sizeof s->errmsg, "checkpoint: %s", sqlite3_errmsg(s->db));
+        int e = store_td(rc);
+        return e ? e : TD_EIO;
+    }
+    return 0;
+}
+
+long long store_wal_bytes(const store_t *s)
+{
+    if (!s || !s->path)
+        return 0;
+    size_t n = strlen(s->path) + 5;
+    char *p = malloc(n);
+    if (!p)
+        return 0;
+    snprintf(p, n, "%s-wal", s->path);
+    struct stat sb;
+    long long bytes = stat(p, &sb) == 0 ? (long long)sb.st_size : 0;
+    free(p);
+    return bytes;
+}
+
+int store_set_max_pages(store_t *s, long long max_pages)
+{
+    if (!s || max_pages < 1)
+        return TD_EINVAL;
+    char sql[64];
+    snprintf(sql, sizeof sql, "PRAGMA max_page_count = %lld", max_pages);
+    int rc = sqlite3_exec(s->db, sql, NULL, NULL, NULL);
+    return rc == SQLITE_OK ? 0 : sql_fail(s->db, rc, "max_page_count", s->errmsg, sizeof s->errmsg);
 }
 
 int store_retention(store_t *s, double now_unix, int max_rows)
@@ -396,6 +510,59 @@ int store_event(store_t *s, double t, const char *kind, const char *message)
     return insert_row(s, W_EVENT, t, 2, texts, 0);
 }
 
+/* The meta keys the store writes itself. */
+static const char *const own_keys[] = {"schema_version", "channels",  "rate_hz", "clean_shutdown",
+                                       "opened_at",      "closed_at", "db_id"};
+
+bool store_value_key_ok(const char *key)
+{
+    if (!name_ok(key))
+        return false;
+    for (size_t i = 0; i < sizeof own_keys / sizeof *own_keys; i++)
+        if (!strcmp(key, own_keys[i]))
+            return false;
+    return true;
+}
+
+int store_put_value(store_t *s, const char *key, const char *value)
+{
+    if (!s || !store_value_key_ok(key) || !value)
+        return TD_EINVAL;
+    int rc = ensure_txn(s);
+    if (rc == SQLITE_OK)
+        rc = meta_set(s, key, value);
+    return rc == SQLITE_OK ? 0 : write_failed(s, rc);
+}
+
+int store_get_value(store_t *s, const char *key, char *out, size_t len)
+{
+    if (!s || !key || !out || len == 0)
+        return TD_EINVAL;
+    sqlite3_stmt *st = s->st[W_META_GET];
+    sqlite3_bind_text(st, 1, key, -1, SQLITE_STATIC);
+    int rc = sqlite3_step(st), err = 0;
+    out[0] = '\0';
+    if (rc == SQLITE_ROW) {
+        const char *v = (const char *)sqlite3_column_text(st, 0);
+        size_t n = v ? strlen(v) : 0;
+        if (n >= len)
+            err = TD_ETOOBIG;
+        else if (v)
+            memcpy(out, v, n + 1);
+    } else if (rc == SQLITE_DONE)
+        err = TD_ENOTFOUND;
+    else
+        err = sql_fail(s->db, rc, "meta", s->errmsg, sizeof s->errmsg);
+    sqlite3_reset(st);
+    sqlite3_clear_bindings(st);
+    return err;
+}
+
+const char *store_id(const store_t *s)
+{
+    return s ? s->db_id : "";
+}
+
 void store_stats(const store_t *s, store_stats_t *st)
 {
     if (!st)
@@ -404,6 +571,10 @@ void store_stats(const store_t *s, store_stats_t *st)
     if (!s)
         return;
     st->samples = atomic_load_explicit(&s->samples, memory_order_relaxed);
+    st->committed = atomic_load_explicit(&s->committed, memory_order_relaxed);
+    st->lost = atomic_load_explicit(&s->lost, memory_order_relaxed);
+    st->check_s = s->check_s;
+    st->check_done = s->check_done;
     st->chunks = atomic_load_explicit(&s->chunks, memory_order_relaxed);
     st->commits = atomic_load_explicit(&s->commits, memory_order_relaxed);
     st->last_commit_s = atomic_load_explicit(&s->last_commit_s, memory_order_relaxed);
@@ -422,6 +593,9 @@ void free_store(store_t *s)
 {
     finalize_all(s->st, W_N_STMT);
     sqlite3_close(s->db); /* checkpoints and removes the WAL when it is the last connection */
+    if (s->lock_fd >= 0)
+        close(s->lock_fd); /* releases the lock, after the database is closed */
+    free(s->path);
     if (s->enc)
         for (int c = 0; c < s->nch; c++)
             free(s->enc[c].buf);
@@ -453,11 +627,13 @@ void store_close(store_t *s, bool clean)
             rc = step_done(s->st[W_COMMIT]);
         if (rc != SQLITE_OK && !sqlite3_get_autocommit(s->db))
             step_done(s->st[W_ROLLBACK]);
+        stat_add_ll(rc == SQLITE_OK ? &s->committed : &s->lost, s->pending);
+        s->pending = 0;
     }
     free_store(s);
 }
 
 double store_last_t(const store_t *s)
 {
-    return s->last_t;
+    return s ? s->last_t : -INFINITY;
 }

@@ -14,6 +14,7 @@
 #include <string.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <cmocka.h>
@@ -41,6 +42,8 @@ static void remove_db(const char *path)
     snprintf(p, sizeof p, "%s-wal", path);
     unlink(p);
     snprintf(p, sizeof p, "%s-shm", path);
+    unlink(p);
+    snprintf(p, sizeof p, "%s.lock", path);
     unlink(p);
 }
 
@@ -1052,11 +1055,14 @@ static void test_restart_same_second(void **state)
 /* ---- failures on purpose ---- */
 
 /* A full disk (RLIMIT_FSIZE): writes fail with an error code, nothing
- * crashes, and the file keeps everything committed before the failure. */
+ * crashes, and the file keeps exactly what was committed before the failure;
+ * the store counts what the rolled-back transaction took with it. */
 static void test_full_disk(void **state)
 {
     fx_t *f = *state;
     store_config_t cfg = config(f->path);
+    int out[2];
+    assert_int_equal(pipe(out), 0);
     fflush(NULL);
     pid_t pid = fork();
     assert_true(pid >= 0);
@@ -1069,46 +1075,383 @@ static void test_full_disk(void **state)
         struct rlimit rl = {600 * 1024, 600 * 1024};
         setrlimit(RLIMIT_FSIZE, &rl);
         double v[NCH];
-        long committed = 0;
+        long long rep[4] = {0, 0, 0, 0}; /* rc, samples committed (ours), store's committed, lost */
         int rc = 0;
-        for (long i = 0; i < 1000000 && rc == 0; i++) {
+        long i;
+        for (i = 0; i < 1000000 && rc == 0; i++) {
             for (int c = 0; c < NCH; c++)
                 v[c] = rnd_float(); /* incompressible: fills the disk fast */
             rc = store_append(s, T0 + i / RATE, v);
             if (rc == 0 && i % 250 == 249) {
                 rc = store_commit(s);
                 if (rc == 0)
-                    committed = i + 1;
+                    rep[1] = (i + 1) * NCH;
             }
         }
+        store_stats_t st;
+        store_stats(s, &st);
+        rep[0] = rc;
+        rep[2] = st.committed;
+        rep[3] = st.lost;
+        /* every appended sample is committed or lost, none in between */
+        if (st.committed + st.lost != st.samples || strlen(store_errmsg(s)) == 0)
+            rep[0] = 1;
         store_close(s, true); /* must not crash either */
-        if (rc != TD_EIO)
-            _exit(3);
-        /* report the committed samples through the exit code, in blocks of 250 */
-        _exit(committed / 250 > 240 ? 4 : 10 + (int)(committed / 250));
+        if (write(out[1], rep, sizeof rep) != (ssize_t)sizeof rep)
+            _exit(1);
+        _exit(0);
     }
+    close(out[1]);
+    long long rep[4];
+    assert_int_equal(read(out[0], rep, sizeof rep), (ssize_t)sizeof rep);
+    close(out[0]);
     int status;
     assert_int_equal(waitpid(pid, &status, 0), pid);
-    assert_true(WIFEXITED(status));
-    int code = WEXITSTATUS(status);
-    assert_true(code >= 11); /* failed with TD_EIO after at least one commit */
-    long committed = (long)(code - 10) * 250;
+    assert_true(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+    /* a partial write is SQLITE_FULL, a write refused whole EFBIG (SQLITE_IOERR_WRITE) */
+    assert_true(rep[0] == TD_EFULL || rep[0] == TD_EIO);
+    assert_true(rep[1] > 0);
+    assert_int_equal(rep[2], rep[1]);
+    assert_true(rep[3] > 0);
     char ok[16];
     sql_text(f->path, "PRAGMA integrity_check", ok, sizeof ok);
     assert_string_equal(ok, "ok");
-    bool crashed = false;
-    store_t *s = open_ok(&cfg, &crashed);
-    assert_true(crashed); /* the marker could not be written */
+    store_t *s = open_ok(&cfg, NULL);
     store_reader_t *r = reader_ok(f->path);
-    long n;
-    double *v = raw_all(r, names[0], T0, T0 + 1000, &n, NULL);
-    assert_true(n >= committed);
-    free(v);
+    for (int c = 0; c < NCH; c++) {
+        long n;
+        double *v = raw_all(r, names[c], T0, T0 + 1000, &n, NULL);
+        assert_int_equal(n, rep[1] / NCH); /* exactly what was committed */
+        free(v);
+    }
     store_reader_close(r);
     store_close(s, true);
 }
 
-/* A damaged chunk is reported, not decoded into garbage. */
+/* Every tier against the raw samples in the file: each 1 s row is the
+ * statistics of its second's samples, each 1 min row the sum of its 1 s rows,
+ * and the raw samples total want per channel. */
+static void assert_tiers_agree(const char *path, long want)
+{
+    char sql[256];
+    for (int c = 0; c < NCH; c++) {
+        snprintf(sql, sizeof sql, "SELECT count(*) FROM rollup_1s WHERE channel = %d", c);
+        assert_true(sql_int(path, sql) > 0);
+        snprintf(sql, sizeof sql,
+                 "SELECT count(*) FROM rollup_1m m WHERE channel = %d AND count != (SELECT "
+                 "sum(count) FROM rollup_1s s WHERE s.channel = m.channel AND s.t >= m.t AND "
+                 "s.t < m.t + 60)",
+                 c);
+        assert_int_equal(sql_int(path, sql), 0);
+        snprintf(sql, sizeof sql,
+                 "SELECT count(*) FROM rollup_1s s WHERE channel = %d AND NOT EXISTS (SELECT 1 "
+                 "FROM rollup_1m m WHERE m.channel = s.channel AND m.t = s.t - s.t %% 60)",
+                 c);
+        assert_int_equal(sql_int(path, sql), 0);
+    }
+    store_reader_t *r = reader_ok(path);
+    char why[256];
+    for (int c = 0; c < NCH; c++) {
+        long n;
+        double *v = raw_all(r, names[c], T0, T0 + 3600, &n, NULL);
+        assert_int_equal(n, want);
+        free(v);
+        snprintf(sql, sizeof sql, "SELECT min(t), max(t) FROM rollup_1s WHERE channel = %d", c);
+        long t_first = sql_int(path, sql);
+        snprintf(sql, sizeof sql, "SELECT max(t) FROM rollup_1s WHERE channel = %d", c);
+        long t_last = sql_int(path, sql);
+        for (long t = t_first; t <= t_last; t++) {
+            v = raw_all(r, names[c], (double)t, (double)t + 1, &n, NULL);
+            store_bucket_t want1 = stats_of(v, n), got;
+            free(v);
+            store_tier_t tier;
+            store_bucket_t two[2];
+            assert_int_equal(
+                store_history(r, names[c], (double)t, (double)t + 1, 2, two, &tier, why, sizeof why),
+                0);
+            got.count = two[0].count + two[1].count;
+            assert_int_equal(got.count, want1.count);
+            if (n) {
+                assert_int_equal(tier, STORE_TIER_RAW);
+                snprintf(sql, sizeof sql,
+                         "SELECT count FROM rollup_1s WHERE channel = %d AND t = %ld", c, t);
+                assert_int_equal(sql_int(path, sql), n); /* the 1 s row counts them all */
+            }
+        }
+    }
+    store_reader_close(r);
+}
+
+/* A full disk simulated with the file's page limit: the failing commit
+ * loses exactly what was appended since the last commit (counted), the file
+ * keeps exactly what was committed, and once there is room again the store
+ * continues by itself; every tier then agrees with the raw samples (the
+ * chunk committed half-way through its second is reloaded from the file and
+ * completed). */
+static void test_disk_full_recovers(void **state)
+{
+    fx_t *f = *state;
+    store_config_t cfg = config(f->path);
+    store_t *s = open_ok(&cfg, NULL);
+    write_range(s, 0, 5500, 0);
+    assert_int_equal(store_commit(s), 0); /* second 5 committed half-way */
+    char pages[32];
+    sql_text(f->path, "PRAGMA page_count", pages, sizeof pages);
+    assert_int_equal(store_set_max_pages(s, atoll(pages)), 0); /* no page more */
+    double v0[NCH];
+    long i;
+    int rc = 0;
+    for (i = 5500; i < 100000 && rc == 0; i++) {
+        for (int c = 0; c < NCH; c++)
+            v0[c] = value(c, i);
+        rc = store_append(s, T0 + i / RATE, v0);
+        if (rc == 0 && i % 5000 == 4999)
+            rc = store_commit(s);
+    }
+    assert_int_equal(rc, TD_EFULL);
+    long failed_at = i - 1;
+    assert_true(failed_at > 6000); /* at least one second was finished in the transaction */
+    assert_non_null(strstr(store_errmsg(s), "full"));
+    store_stats_t st;
+    store_stats(s, &st);
+    assert_int_equal(st.committed, 5500 * NCH);
+    assert_int_equal(st.samples, st.committed + st.lost);
+    store_reader_t *r = reader_ok(f->path);
+    long n;
+    double *v = raw_all(r, names[1], T0, T0 + 100, &n, NULL);
+    assert_int_equal(n, 5500);
+    free(v);
+    store_reader_close(r);
+    /* still full: the next writes fail too, and lose only what they appended */
+    long long lost = st.lost;
+    long appended = 0;
+    rc = 0;
+    for (i = failed_at + 1000; i < failed_at + 100000 && rc == 0; i++) {
+        for (int c = 0; c < NCH; c++)
+            v0[c] = value(c, i);
+        rc = store_append(s, T0 + i / RATE, v0);
+        appended += rc == 0;
+    }
+    if (rc == 0)
+        rc = store_commit(s);
+    assert_int_equal(rc, TD_EFULL);
+    store_stats(s, &st);
+    assert_int_equal(st.lost, lost + appended * NCH);
+    assert_int_equal(st.committed, 5500 * NCH);
+    long restart = i + 1000;
+    /* room again: appends continue after the gap */
+    assert_int_equal(store_set_max_pages(s, 1 << 30), 0);
+    restart = (restart / 1000 + 1) * 1000; /* on a whole second */
+    assert_true(restart + 5000 < 60000);   /* in the same minute */
+    write_range(s, restart, restart + 5000, 500);
+    assert_int_equal(store_commit(s), 0);
+    store_stats(s, &st);
+    assert_int_equal(st.committed, (5500 + 5000) * NCH);
+    store_close(s, true);
+    assert_int_equal(sql_int(f->path, "SELECT count FROM rollup_1s WHERE channel = 0 AND t = "
+                                      "1700000045"),
+                     500); /* the second of the last commit, completed from the file */
+    assert_int_equal(sql_int(f->path, "SELECT count FROM rollup_1m WHERE channel = 0"), 10500);
+    assert_tiers_agree(f->path, 10500);
+}
+
+/* A write that cannot begin (another connection holds the write lock past
+ * the busy timeout) rolls back to the last commit within the same second:
+ * the samples since are lost, the second continues after the gap. */
+static void test_busy_rolls_back(void **state)
+{
+    fx_t *f = *state;
+    store_config_t cfg = config(f->path);
+    store_t *s = open_ok(&cfg, NULL);
+    write_range(s, 0, 5500, 0);
+    assert_int_equal(store_commit(s), 0);
+    write_range(s, 5500, 5900, 0);
+    sqlite3 *other;
+    assert_int_equal(sqlite3_open(f->path, &other), SQLITE_OK);
+    assert_int_equal(sqlite3_exec(other, "BEGIN IMMEDIATE", NULL, NULL, NULL), SQLITE_OK);
+    assert_int_equal(store_commit(s), TD_EBUSY);
+    assert_int_equal(sqlite3_exec(other, "COMMIT", NULL, NULL, NULL), SQLITE_OK);
+    sqlite3_close(other);
+    store_stats_t st;
+    store_stats(s, &st);
+    assert_int_equal(st.lost, 400 * NCH);
+    write_range(s, 5950, 6500, 0);
+    store_close(s, true);
+    assert_int_equal(sql_int(f->path, "SELECT count FROM rollup_1s WHERE channel = 2 AND t = "
+                                      "1700000045"),
+                     550);
+    assert_tiers_agree(f->path, 5500 + 550);
+}
+
+/* One writer per file: a second store_open is refused with the holder's
+ * PID and changes nothing; readers still read; the lock goes with close. */
+static void test_lock(void **state)
+{
+    fx_t *f = *state;
+    store_config_t cfg = config(f->path);
+    store_t *s = open_ok(&cfg, NULL);
+    write_range(s, 0, 1500, 500);
+    char lock[96], text[32] = "", want[32], opened[64], opened2[64];
+    snprintf(lock, sizeof lock, "%s.lock", f->path);
+    FILE *fp = fopen(lock, "r");
+    assert_non_null(fp);
+    assert_non_null(fgets(text, sizeof text, fp));
+    fclose(fp);
+    snprintf(want, sizeof want, "%ld\n", (long)getpid());
+    assert_string_equal(text, want);
+    sql_text(f->path, "SELECT value FROM meta WHERE key = 'opened_at'", opened, sizeof opened);
+    char why[512] = "";
+    bool crashed = false;
+    assert_null(store_open(&cfg, &crashed, why, sizeof why));
+    snprintf(want, sizeof want, "(pid %ld holds ", (long)getpid());
+    assert_non_null(strstr(why, "is in use by another process"));
+    assert_non_null(strstr(why, want));
+    assert_non_null(strstr(why, lock));
+    sql_text(f->path, "SELECT value FROM meta WHERE key = 'opened_at'", opened2, sizeof opened2);
+    assert_string_equal(opened, opened2); /* the refused open wrote nothing */
+    store_reader_t *r = reader_ok(f->path);
+    long n;
+    double *v = raw_all(r, names[0], T0, T0 + 10, &n, NULL);
+    assert_int_equal(n, 1500);
+    free(v);
+    store_reader_close(r);
+    store_close(s, true);
+    s = open_ok(&cfg, &crashed); /* released */
+    assert_false(crashed);
+    store_close(s, true);
+    /* a lock file that cannot be created names the file */
+    cfg = config("/nonexistent-dir/x.db");
+    assert_null(store_open(&cfg, NULL, why, sizeof why));
+    assert_non_null(strstr(why, "open /nonexistent-dir/x.db: cannot create the lock file"));
+}
+
+static void copy_file(const char *from, const char *to)
+{
+    FILE *a = fopen(from, "rb"), *b = fopen(to, "wb");
+    assert_non_null(a);
+    assert_non_null(b);
+    char buf[65536];
+    size_t n;
+    while ((n = fread(buf, 1, sizeof buf, a)) > 0)
+        assert_int_equal(fwrite(buf, 1, n, b), n);
+    fclose(a);
+    fclose(b);
+}
+
+static long file_size(const char *path)
+{
+    FILE *fp = fopen(path, "rb");
+    assert_non_null(fp);
+    fseek(fp, 0, SEEK_END);
+    long n = ftell(fp);
+    fclose(fp);
+    return n;
+}
+
+/* Overwrites len bytes at off with random bytes (or zeros). */
+static void scribble(const char *path, long off, long len, bool zeros)
+{
+    FILE *fp = fopen(path, "r+b");
+    assert_non_null(fp);
+    assert_int_equal(fseek(fp, off, SEEK_SET), 0);
+    for (long i = 0; i < len; i++)
+        fputc(zeros ? 0 : (int)(rnd32() & 0xff), fp);
+    fclose(fp);
+}
+
+/* Damaged copies of a file: truncated, random bytes over pages (header,
+ * b-tree pages of each table), a zeroed page. store_open refuses each one
+ * that fails PRAGMA integrity_check, with the file's name and the way to
+ * recover; none opens "ready" on a damaged file. */
+static void test_corrupt_files(void **state)
+{
+    fx_t *f = *state;
+    write_150s(f->path);
+    long size = file_size(f->path), page = sql_int(f->path, "PRAGMA page_size");
+    char root[7][16] = {"meta", "channels", "raw", "rollup_1s", "rollup_1m", "audit", "events"};
+    long roots[7];
+    for (int i = 0; i < 7; i++) {
+        char sql[96];
+        snprintf(sql, sizeof sql, "SELECT rootpage FROM sqlite_master WHERE name = '%s'", root[i]);
+        roots[i] = sql_int(f->path, sql);
+        assert_true(roots[i] >= 1);
+    }
+    char copy[96];
+    snprintf(copy, sizeof copy, "%s.bad", f->path);
+    int refused = 0, total = 0;
+    for (int k = 0; k < 22; k++) {
+        remove_db(copy);
+        copy_file(f->path, copy);
+        if (k < 4) { /* truncated */
+            const long at[4] = {size / 2, size - page, page + 100, 100};
+            assert_int_equal(truncate(copy, at[k]), 0);
+        } else if (k == 4) {
+            scribble(copy, 0, 100, false); /* the header */
+        } else if (k < 11) { /* the b-tree header of each table's root page but meta's (page 1) */
+            scribble(copy, (roots[k - 4] - 1) * page, 12, false);
+        } else if (k < 18) { /* random bytes over random pages */
+            long p = 1 + (long)(rnd32() % (uint32_t)(size / page - 1));
+            scribble(copy, p * page + (long)(rnd32() % (uint32_t)(page - 600)), 512, false);
+        } else { /* a whole page zeroed */
+            long p = 1 + (long)(rnd32() % (uint32_t)(size / page - 1));
+            scribble(copy, p * page, page, true);
+        }
+        char ic[64] = "";
+        {
+            sqlite3 *db;
+            sqlite3_stmt *st;
+            assert_int_equal(sqlite3_open_v2(copy, &db, SQLITE_OPEN_READONLY, NULL), SQLITE_OK);
+            if (sqlite3_prepare_v2(db, "PRAGMA integrity_check", -1, &st, NULL) == SQLITE_OK) {
+                int rc = sqlite3_step(st);
+                snprintf(ic, sizeof ic, "%s",
+                         rc == SQLITE_ROW ? (const char *)sqlite3_column_text(st, 0) : "error");
+                sqlite3_finalize(st);
+            } else
+                snprintf(ic, sizeof ic, "error");
+            sqlite3_close(db);
+        }
+        store_config_t cfg = config(copy);
+        char why[768] = "";
+        store_t *s = store_open(&cfg, NULL, why, sizeof why);
+        total++;
+        if (s) {
+            if (strcmp(ic, "ok"))
+                fail_msg("copy %d: opened although integrity_check says \"%s\"", k, ic);
+            store_close(s, true);
+        } else {
+            refused++;
+            if (!strstr(why, "is damaged") || !strstr(why, copy) || !strstr(why, ".recover"))
+                fail_msg("copy %d: refused without the diagnosis: %s", k, why);
+        }
+    }
+    assert_true(refused >= total / 2); /* the damage above is rarely harmless */
+    /* a file too large for the budget gets the check of its small tables only */
+    remove_db(copy);
+    copy_file(f->path, copy);
+    store_config_t cfg = config(copy);
+    cfg.check_budget_s = 1e-9;
+    store_t *s = open_ok(&cfg, NULL);
+    store_stats_t st;
+    store_stats(s, &st);
+    assert_false(st.check_done);
+    store_close(s, true);
+    scribble(copy, (roots[6] - 1) * page, 200, false); /* the events table */
+    char why[768];
+    assert_null(store_open(&cfg, NULL, why, sizeof why));
+    assert_non_null(strstr(why, "is damaged"));
+    cfg.check_budget_s = -1; /* no check: it opens (and would fail later) */
+    s = store_open(&cfg, NULL, why, sizeof why);
+    store_close(s, false);
+    remove_db(copy);
+    cfg = config(f->path);
+    s = open_ok(&cfg, NULL);
+    store_stats(s, &st);
+    assert_true(st.check_done && st.check_s >= 0 && st.check_s < 5);
+    store_close(s, true);
+}
+
+/* A damaged chunk is skipped and counted, not decoded into garbage, and the
+ * rest of the range is answered; a rollup row with impossible values too. */
 static void test_corrupt_chunk(void **state)
 {
     fx_t *f = *state;
@@ -1117,17 +1460,157 @@ static void test_corrupt_chunk(void **state)
                       "WHERE channel = 0 AND t0 = 1700000045");
     sql_exec(f->path, "UPDATE raw SET data = x'07' || substr(data, 2) "
                       "WHERE channel = 1 AND t0 = 1700000046");
+    sql_exec(f->path, "UPDATE raw SET n = -1 WHERE channel = 0 AND t0 = 1700000047");
+    sql_exec(f->path, "UPDATE rollup_1s SET count = -5 WHERE channel = 2 AND t = 1700000050");
     store_reader_t *r = reader_ok(f->path);
+    store_reader_stats_t rs;
+    store_reader_stats(r, &rs);
+    assert_int_equal(rs.bad_chunks, 0);
     double t[10], v[10];
     char why[256];
-    assert_int_equal(store_raw(r, names[0], T0 + 5, T0 + 6, 10, t, v, why, sizeof why), TD_EPARSE);
-    assert_string_equal(why, "raw: chunk speed_rpm/1700000045 is malformed");
-    assert_int_equal(store_raw(r, names[1], T0 + 6, T0 + 7, 10, t, v, why, sizeof why), TD_EPARSE);
+    assert_int_equal(store_raw(r, names[0], T0 + 5, T0 + 6, 10, t, v, why, sizeof why), 0);
+    store_reader_stats(r, &rs);
+    assert_int_equal(rs.bad_chunks, 1);
+    assert_string_equal(rs.last_bad, "chunk speed_rpm/1700000045: malformed");
+    assert_int_equal(store_raw(r, names[1], T0 + 6, T0 + 7, 10, t, v, why, sizeof why), 0);
+    long n;
+    double *x = raw_all(r, names[0], T0 + 3, T0 + 9, &n, NULL);
+    assert_int_equal(n, 4000); /* six seconds but two bad chunks */
+    free(x);
+    store_reader_stats(r, &rs);
+    assert_int_equal(rs.bad_chunks, 4);
+    assert_string_equal(rs.last_bad, "chunk speed_rpm/1700000047: bad header");
     store_bucket_t b[100];
     store_tier_t tier;
-    assert_int_equal(store_history(r, names[0], T0, T0 + 10, 100, b, &tier, why, sizeof why),
-                     TD_EPARSE);
+    assert_int_equal(store_history(r, names[0], T0, T0 + 10, 100, b, &tier, why, sizeof why), 0);
+    assert_int_equal(tier, STORE_TIER_RAW);
+    long total = 0;
+    for (int i = 0; i < 100; i++)
+        total += b[i].count;
+    assert_int_equal(total, 8000);
+    assert_int_equal(b[55].count, 0);
+    assert_true(isnan(b[55].mean));
     assert_int_equal(store_raw(r, names[0], T0 + 6, T0 + 7, 10, t, v, why, sizeof why), 10);
+    assert_int_equal(store_history(r, names[2], T0, T0 + 60, 30, b, &tier, why, sizeof why), 0);
+    assert_int_equal(tier, STORE_TIER_1S);
+    assert_int_equal(b[5].count, 1000); /* seconds 50 and 51: one row skipped */
+    assert_int_equal(b[6].count, 2000);
+    store_reader_stats(r, &rs);
+    assert_int_equal(rs.bad_rows, 1);
+    assert_string_equal(rs.last_bad, "rollup row noise/1700000050: impossible values");
+    store_reader_close(r);
+    store_reader_stats(NULL, &rs);
+    assert_int_equal(rs.bad_chunks, 0);
+}
+
+/* Values the daemon keeps: written in the open transaction, read back by
+ * the writer before and after the commit and after a reopen; the store's own
+ * keys refused; sizes checked. The file's id is stable and its own. */
+static void test_values(void **state)
+{
+    fx_t *f = *state;
+    store_config_t cfg = config(f->path);
+    store_t *s = open_ok(&cfg, NULL);
+    char out[64], id[24];
+    assert_int_equal(strlen(store_id(s)), 16);
+    snprintf(id, sizeof id, "%s", store_id(s));
+    for (int i = 0; i < 16; i++)
+        assert_non_null(strchr("0123456789abcdef", id[i]));
+    assert_int_equal(store_get_value(s, "setpoints", out, sizeof out), TD_ENOTFOUND);
+    assert_int_equal(store_put_value(s, "setpoints", "{\"a\":1}"), 0);
+    assert_int_equal(store_get_value(s, "setpoints", out, sizeof out), 0); /* pending */
+    assert_string_equal(out, "{\"a\":1}");
+    assert_int_equal(store_put_value(s, "setpoints", "{\"a\":2}"), 0);
+    assert_int_equal(store_put_value(s, "setpoints_version", "7"), 0);
+    assert_int_equal(store_get_value(s, "setpoints", out, 7), TD_ETOOBIG);
+    assert_int_equal(store_get_value(s, "setpoints", out, 8), 0);
+    assert_string_equal(out, "{\"a\":2}");
+    assert_int_equal(store_put_value(s, "rate_hz", "5"), TD_EINVAL); /* the store's own */
+    assert_int_equal(store_put_value(s, "db_id", "x"), TD_EINVAL);
+    assert_int_equal(store_put_value(s, "a,b", "x"), TD_EINVAL);
+    assert_int_equal(store_put_value(s, "x", NULL), TD_EINVAL);
+    assert_int_equal(store_put_value(NULL, "x", "y"), TD_EINVAL);
+    assert_false(store_value_key_ok("clean_shutdown"));
+    assert_false(store_value_key_ok(""));
+    assert_true(store_value_key_ok("time_base"));
+    assert_int_equal(store_get_value(s, "rate_hz", out, sizeof out), 0); /* readable */
+    assert_string_equal(out, "1000");
+    assert_int_equal(store_commit_durable(s), 0);
+    char v[64];
+    sql_text(f->path, "SELECT value FROM meta WHERE key = 'setpoints_version'", v, sizeof v);
+    assert_string_equal(v, "7"); /* another connection sees the durable commit */
+    store_close(s, true);
+    s = open_ok(&cfg, NULL);
+    assert_string_equal(store_id(s), id);
+    assert_int_equal(store_get_value(s, "setpoints", out, sizeof out), 0);
+    assert_string_equal(out, "{\"a\":2}");
+    /* values written after the last commit go with a failed write */
+    char pages[32];
+    sql_text(f->path, "PRAGMA page_count", pages, sizeof pages);
+    assert_int_equal(store_set_max_pages(s, atoll(pages)), 0);
+    assert_int_equal(store_put_value(s, "setpoints", "{\"a\":3}"), 0);
+    double x[NCH] = {0};
+    int rc = 0;
+    for (long i = 0; i < 200000 && rc == 0; i++) {
+        for (int c = 0; c < NCH; c++)
+            x[c] = rnd_float();
+        rc = store_append(s, T0 + 1000 + i / RATE, x);
+    }
+    assert_int_equal(rc, TD_EFULL);
+    assert_int_equal(store_get_value(s, "setpoints", out, sizeof out), 0);
+    assert_string_equal(out, "{\"a\":2}");
+    assert_int_equal(store_set_max_pages(s, 1 << 30), 0);
+    store_close(s, true);
+    /* an older file without an id gets one at its first open */
+    sql_exec(f->path, "DELETE FROM meta WHERE key = 'db_id'");
+    s = open_ok(&cfg, NULL);
+    assert_int_equal(strlen(store_id(s)), 16);
+    assert_string_not_equal(store_id(s), id);
+    store_close(s, true);
+}
+
+/* Checkpoints by size: a reader holding an old snapshot keeps the WAL from
+ * being emptied (the checkpoint says so and does not wait long); once it is
+ * gone a TRUNCATE checkpoint empties the WAL file. */
+static void test_checkpoint(void **state)
+{
+    fx_t *f = *state;
+    store_config_t cfg = config(f->path);
+    store_t *s = open_ok(&cfg, NULL);
+    write_range(s, 0, 2000, 250);
+    sqlite3 *rd;
+    assert_int_equal(sqlite3_open_v2(f->path, &rd, SQLITE_OPEN_READONLY, NULL), SQLITE_OK);
+    assert_int_equal(sqlite3_exec(rd, "BEGIN; SELECT count(*) FROM raw;", NULL, NULL, NULL),
+                     SQLITE_OK);
+    write_range(s, 2000, 120000, 250);
+    long long wal = store_wal_bytes(s);
+    assert_true(wal > 8 * 1024 * 1024); /* past the autocheckpoint: the reader holds it */
+    assert_int_equal(store_checkpoint(s, false), TD_EBUSY);
+    double t0 = (double)clock() / CLOCKS_PER_SEC;
+    struct timespec a, b;
+    clock_gettime(CLOCK_MONOTONIC, &a);
+    assert_int_equal(store_checkpoint(s, true), TD_EBUSY);
+    clock_gettime(CLOCK_MONOTONIC, &b);
+    (void)t0;
+    assert_true((b.tv_sec - a.tv_sec) + 1e-9 * (b.tv_nsec - a.tv_nsec) < 1.0);
+    assert_true(store_wal_bytes(s) >= wal);
+    sqlite3_exec(rd, "COMMIT", NULL, NULL, NULL);
+    sqlite3_close(rd);
+    write_range(s, 120000, 120100, 0); /* a transaction is open: no checkpoint */
+    assert_int_equal(store_checkpoint(s, true), TD_EBUSY);
+    assert_int_equal(store_commit(s), 0);
+    assert_int_equal(store_checkpoint(s, true), 0);
+    assert_int_equal(store_wal_bytes(s), 0);
+    assert_int_equal(store_checkpoint(NULL, true), TD_EINVAL);
+    /* without a stuck reader the WAL stays near the autocheckpoint size */
+    write_range(s, 120100, 240000, 250);
+    assert_true(store_wal_bytes(s) < 8 * 1024 * 1024);
+    store_close(s, true);
+    store_reader_t *r = reader_ok(f->path);
+    long n;
+    double *v = raw_all(r, names[0], T0, T0 + 300, &n, NULL);
+    assert_int_equal(n, 240000);
+    free(v);
     store_reader_close(r);
 }
 
@@ -1152,7 +1635,13 @@ int main(void)
         T(test_reader_beside_writer),
         T(test_restart_same_second),
         T(test_full_disk),
+        T(test_disk_full_recovers),
+        T(test_busy_rolls_back),
+        T(test_lock),
+        T(test_corrupt_files),
         T(test_corrupt_chunk),
+        T(test_values),
+        T(test_checkpoint),
     };
 #undef T
     return cmocka_run_group_tests(tests, NULL, NULL);
