@@ -134,9 +134,10 @@ enum MHD_Result reply_backend_error(req_t *r, int rc, const api_error_t *err, co
     e.message[sizeof e.message - 1] = '\0';
     int st = (e.status >= 400 && e.status <= 599) ? e.status : td_http_status(rc);
     const char *code = e.code[0] ? e.code : code_of_status(st);
+    const char *retry = st == 503 ? "Retry-After" : NULL; /* busy or failing: try again soon */
     if (e.message[0])
-        return reply_error_h(r, st, code, NULL, NULL, "%s", e.message);
-    return reply_error_h(r, st, code, NULL, NULL, "%s: %s", what,
+        return reply_error_h(r, st, code, retry, "1", "%s", e.message);
+    return reply_error_h(r, st, code, retry, "1", "%s: %s", what,
                          rc < 0 ? td_strerror(rc) : "failed");
 }
 

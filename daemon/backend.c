@@ -10,6 +10,7 @@
 
 #include "common/buf.h"
 #include "common/err.h"
+#include "common/log.h"
 #include "model/hybrid.h"
 #include "storage/store.h"
 
@@ -25,28 +26,6 @@ static char *print(cJSON *o)
     char *s = cJSON_PrintUnformatted(o);
     cJSON_Delete(o);
     return s;
-}
-
-static const char *load_kind_name(load_kind_t k)
-{
-    return k == LOAD_STOCHASTIC ? "stochastic" : "square";
-}
-
-static cJSON *setpoints_obj(const setpoints_t *sp)
-{
-    cJSON *o = cJSON_CreateObject();
-    cJSON_AddStringToObject(o, "damping_mode", ctl_mode_name(sp->mode));
-    cJSON_AddNumberToObject(o, "damping_Nspm", sp->damping_Nspm);
-    cJSON_AddNumberToObject(o, "epsilon", sp->epsilon);
-    cJSON_AddNumberToObject(o, "c_base_Nspm", sp->c_base_Nspm);
-    cJSON_AddNumberToObject(o, "smoothing_s", sp->smoothing_s);
-    cJSON *l = cJSON_AddObjectToObject(o, "load");
-    cJSON_AddNumberToObject(l, "k", sp->k);
-    cJSON_AddNumberToObject(l, "a", sp->a);
-    cJSON_AddStringToObject(l, "kind", load_kind_name(sp->load_kind));
-    cJSON_AddNumberToObject(l, "seed", (double)sp->seed);
-    cJSON_AddNumberToObject(o, "speed_factor", sp->speed_factor);
-    return o;
 }
 
 static int want_number(const cJSON *it, const char *path, double *out, char *why, size_t wl)
@@ -218,16 +197,38 @@ static char *build_status(backend_t *b)
     cJSON_AddNumberToObject(e, "storage_held_s", s.held_s);
     cJSON_AddNumberToObject(e, "startups", (double)s.startups);
     cJSON *st = cJSON_AddObjectToObject(o, "storage");
+    cJSON_AddStringToObject(st, "state", writer_state_name(ws.state));
+    if (ws.state != WRITER_OK)
+        cJSON_AddNumberToObject(st, "since", ws.since);
+    else
+        cJSON_AddNullToObject(st, "since");
+    if (ws.last_error[0])
+        cJSON_AddStringToObject(st, "last_error", ws.last_error);
+    else
+        cJSON_AddNullToObject(st, "last_error");
     cJSON_AddNumberToObject(st, "frames", (double)ws.frames);
     cJSON_AddNumberToObject(st, "samples", (double)ws.frames * FRAME_N_CHANNELS);
+    cJSON_AddNumberToObject(st, "frames_lost", (double)ws.frames_lost);
+    cJSON_AddNumberToObject(st, "samples_lost", (double)ws.frames_lost * FRAME_N_CHANNELS);
+    cJSON_AddNumberToObject(st, "frames_pending", (double)ws.frames_pending);
+    cJSON_AddNumberToObject(st, "failures", (double)ws.failures);
     cJSON_AddNumberToObject(st, "commits", (double)ws.commits);
     cJSON_AddNumberToObject(st, "errors", (double)ws.errors);
+    cJSON_AddNumberToObject(st, "events_dropped", (double)ws.events_dropped);
+    cJSON_AddNumberToObject(st, "bad_chunks", (double)atomic_load(&b->bad_chunks));
     cJSON_AddNumberToObject(st, "lag_frames", (double)ws.lag);
     cJSON_AddNumberToObject(st, "last_commit_ms", 1e3 * ws.last_commit_s);
     cJSON_AddNumberToObject(st, "file_bytes", (double)ws.file_bytes);
+    cJSON_AddNumberToObject(st, "wal_bytes", (double)ws.wal_bytes);
+    cJSON_AddStringToObject(st, "time_base", b->ps.time_base == PERSIST_TIME_WALL ? "wall"
+                                                                                  : "simulated");
     cJSON *al = cJSON_AddArrayToObject(o, "alarms");
     for (int i = 0; i < s.n_alarms; i++)
         cJSON_AddItemToArray(al, cJSON_CreateString(s.alarms[i]));
+    if (ws.state != WRITER_OK) /* until the alarm subsystem exists: a string like the engine's */
+        cJSON_AddItemToArray(al, cJSON_CreateString(ws.state == WRITER_DISK_FULL
+                                                        ? "storage: disk full, frames are lost"
+                                                        : "storage: writes fail, frames are lost"));
     return print(o);
 }
 
@@ -235,29 +236,50 @@ static char *setpoints_json(void *ctx, char *etag, size_t etag_len)
 {
     backend_t *b = ctx;
     pthread_mutex_lock(&b->sp_mu);
-    cJSON *o = setpoints_obj(&b->sp);
-    snprintf(etag, etag_len, "\"sp-%lu\"", b->sp_rev);
+    char *doc = persist_setpoints_text(&b->sp);
+    persist_etag(&b->ps, b->sp_version, etag, etag_len);
     pthread_mutex_unlock(&b->sp_mu);
-    return print(o);
+    return doc;
 }
 
-/* Audits each changed field: field, old and new value as JSON text. */
-static void audit_changes(backend_t *b, const setpoints_t *o, const setpoints_t *n,
-                          const api_client_t *who)
+/* The answer to a change that storage did not record (nothing changed). */
+static void storage_refused(backend_t *b, int rc, api_error_t *err)
 {
-    cJSON *a = setpoints_obj(o), *c = setpoints_obj(n);
-    double t = wall_unix();
-    for (cJSON *x = a->child, *y = c->child; x && y; x = x->next, y = y->next) {
-        char *xs = cJSON_PrintUnformatted(x), *ys = cJSON_PrintUnformatted(y);
-        if (xs && ys && strcmp(xs, ys))
-            writer_audit(b->writer, t, who->address, who->token_id, x->string, xs, ys);
-        free(xs);
-        free(ys);
+    char m[256];
+    if (rc == TD_EBUSY) {
+        fill_err(err, 503, "busy",
+                 "storage: the write queue is full or the commit is slow; nothing changed, retry");
+        return;
     }
-    cJSON_Delete(a);
-    cJSON_Delete(c);
+    if (rc == TD_EUNAVAIL) {
+        fill_err(err, 503, "unavailable", "storage: the daemon is stopping; nothing changed");
+        return;
+    }
+    writer_stats_t ws;
+    writer_stats(b->writer, &ws);
+    snprintf(m, sizeof m, "%.190s; the change was not recorded, so it was not applied",
+             ws.last_error[0] ? ws.last_error : td_strerror(rc));
+    if (rc == TD_EFULL)
+        fill_err(err, 507, "insufficient_storage", m);
+    else
+        fill_err(err, 503, "storage_failed", m);
 }
 
+/* Hands a command to the engine, which drains its queue every period: only
+ * a stalled engine keeps it full for BACKEND_SUBMIT_S. 0 or TD_ERANGE. */
+static int submit(backend_t *b, const engine_cmd_t *cmd)
+{
+    int rc = engine_submit(b->engine, cmd);
+    for (int i = 0; rc && i < (int)(BACKEND_SUBMIT_S * 1000); i++) {
+        struct timespec ts = {0, 1000000};
+        nanosleep(&ts, NULL);
+        rc = engine_submit(b->engine, cmd);
+    }
+    return rc;
+}
+
+/* A change is validated, recorded in the file with its audit rows (durably:
+ * a 200 means both are on disk), then handed to the engine. */
 static int setpoints_put(void *ctx, const char *body, const char *if_match, const api_client_t *who,
                          char *etag, size_t etag_len, api_error_t *err)
 {
@@ -265,8 +287,9 @@ static int setpoints_put(void *ctx, const char *body, const char *if_match, cons
     char why[256];
     pthread_mutex_lock(&b->sp_mu);
     char cur[64];
-    snprintf(cur, sizeof cur, "\"sp-%lu\"", b->sp_rev);
+    persist_etag(&b->ps, b->sp_version, cur, sizeof cur);
     int rc = 0;
+    char *text = NULL;
     if (if_match && strcmp(if_match, "*") && strcmp(if_match, cur)) {
         snprintf(why, sizeof why, "setpoints changed since %s (now %s): reload and retry", if_match,
                  cur);
@@ -283,18 +306,55 @@ static int setpoints_put(void *ctx, const char *body, const char *if_match, cons
         rc = -1;
         goto out;
     }
-    engine_cmd_t cmd = {.kind = ENGINE_CMD_SETPOINTS, .sp = sp};
-    if (engine_submit(b->engine, &cmd)) {
-        fill_err(err, 503, "busy", "the engine's command queue is full; retry");
+    if (persist_check_speed(&b->ps, sp.speed_factor, why, sizeof why)) {
+        fill_err(err, 409, "conflict", why);
         rc = -1;
         goto out;
     }
-    audit_changes(b, &b->sp, &sp, who);
-    b->sp = sp;
-    b->sp_rev++;
-    snprintf(etag, etag_len, "\"sp-%lu\"", b->sp_rev);
+    persist_change_t ch[PERSIST_CHANGES];
+    int n = persist_diff(&b->sp, &sp, ch);
+    if (n <= 0) { /* nothing changes (or no memory to tell): nothing to record */
+        if (n < 0) {
+            fill_err(err, 500, "internal", "out of memory");
+            rc = -1;
+        } else
+            snprintf(etag, etag_len, "%s", cur);
+        goto out;
+    }
+    writer_audit_t rows[PERSIST_CHANGES];
+    for (int i = 0; i < n; i++)
+        rows[i] = (writer_audit_t){who->address, who->token_id[0] ? who->token_id : NULL,
+                                   ch[i].field, ch[i].old_v, ch[i].new_v};
+    char ver[32];
+    snprintf(ver, sizeof ver, "%llu", (unsigned long long)(b->sp_version + 1));
+    text = persist_setpoints_text(&sp);
+    if (!text) {
+        fill_err(err, 500, "internal", "out of memory");
+        rc = -1;
+        goto out;
+    }
+    writer_value_t vals[2] = {{"setpoints", text}, {"setpoints_version", ver}};
+    int wrc = writer_commit_sync(b->writer, wall_unix(), rows, n, vals, 2, BACKEND_SYNC_TIMEOUT_S);
+    if (wrc) {
+        storage_refused(b, wrc, err);
+        rc = -1;
+        goto out;
+    }
+    b->sp = sp; /* recorded: this is the set in force from now on, also after a restart */
+    b->sp_version++;
+    persist_etag(&b->ps, b->sp_version, etag, etag_len);
+    engine_cmd_t cmd = {.kind = ENGINE_CMD_SETPOINTS, .sp = sp};
+    if (submit(b, &cmd)) {
+        snprintf(why, sizeof why,
+                 "the change is recorded (now %s) but the engine did not take it within %g s; it "
+                 "takes effect at the next start",
+                 etag, BACKEND_SUBMIT_S);
+        fill_err(err, 503, "engine_stalled", why);
+        rc = -1;
+    }
 out:
     pthread_mutex_unlock(&b->sp_mu);
+    free(text);
     return rc;
 }
 
@@ -337,14 +397,19 @@ static int scenario_post(void *ctx, const char *body, const api_client_t *who, a
         rc = setpoints_put(ctx, txt, NULL, who, etag, sizeof etag, err);
         free(txt);
     }
-    if (rc == 0 && action) {
+    if (rc == 0 && action) { /* recorded first, as a setpoint change is */
+        writer_audit_t row = {who->address, who->token_id[0] ? who->token_id : NULL, "scenario",
+                              "\"running\"", "\"startup\""};
+        int wrc = writer_commit_sync(b->writer, wall_unix(), &row, 1, NULL, 0,
+                                     BACKEND_SYNC_TIMEOUT_S);
         engine_cmd_t cmd = {.kind = ENGINE_CMD_STARTUP};
-        if (engine_submit(b->engine, &cmd)) {
-            fill_err(err, 503, "busy", "the engine's command queue is full; retry");
+        if (wrc) {
+            storage_refused(b, wrc, err);
             rc = -1;
-        } else {
-            writer_audit(b->writer, wall_unix(), who->address, who->token_id, "scenario",
-                         "\"running\"", "\"startup\"");
+        } else if (submit(b, &cmd)) {
+            fill_err(err, 503, "engine_stalled",
+                     "the start-up is recorded but the engine did not take it within 1 s");
+            rc = -1;
         }
     }
     cJSON_Delete(root);
@@ -394,10 +459,19 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
         if (tier > coarsest)
             coarsest = tier; /* channels may be answered from different tiers */
         if (rc) {
-            fill_err(err, rc == TD_EINVAL ? 400 : 500, rc == TD_EINVAL ? "bad_request" : "internal",
+            fill_err(err, rc == TD_EINVAL ? 400 : 500,
+                     rc == TD_EINVAL ? "bad_request" : (rc == TD_ECORRUPT ? "corrupt" : "internal"),
                      why);
             goto done;
         }
+    }
+    store_reader_stats_t rs;
+    store_reader_stats(r, &rs);
+    if (rs.bad_chunks + rs.bad_rows > 0) { /* answered without them */
+        atomic_fetch_add(&b->bad_chunks, (unsigned long)(rs.bad_chunks + rs.bad_rows));
+        LOG_RATELIMITED(LOG_ERR, "storage",
+                        "history: skipped %ld damaged chunk(s) and %ld rollup row(s) (last: %s)",
+                        rs.bad_chunks, rs.bad_rows, rs.last_bad);
     }
     buf_t o;
     buf_init(&o, 0);
@@ -589,10 +663,30 @@ static char *metrics_text(void *ctx)
     M("# HELP torsiond_frames_dropped_total Frames dropped because the storage ring was full.\n"
       "# TYPE torsiond_frames_dropped_total counter\ntorsiond_frames_dropped_total %lu\n",
       s.dropped);
-    M("# HELP torsiond_storage_frames_total Frames (one value of every channel) written to "
+    M("# HELP torsiond_storage_frames_total Frames (one value of every channel) committed to "
       "storage.\n"
       "# TYPE torsiond_storage_frames_total counter\ntorsiond_storage_frames_total %lu\n",
       ws.frames);
+    M("# HELP torsiond_storage_frames_lost_total Frames taken from the engine and never stored "
+      "(storage failed, a transaction was rolled back, or the store refused them).\n"
+      "# TYPE torsiond_storage_frames_lost_total counter\ntorsiond_storage_frames_lost_total "
+      "%lu\n",
+      ws.frames_lost);
+    M("# HELP torsiond_storage_state 1 for the storage writer's current state.\n"
+      "# TYPE torsiond_storage_state gauge\n"
+      "torsiond_storage_state{state=\"ok\"} %d\ntorsiond_storage_state{state=\"disk_full\"} %d\n"
+      "torsiond_storage_state{state=\"error\"} %d\n",
+      ws.state == WRITER_OK, ws.state == WRITER_DISK_FULL, ws.state == WRITER_FAILING);
+    M("# HELP torsiond_storage_failures_total Times storage started failing.\n"
+      "# TYPE torsiond_storage_failures_total counter\ntorsiond_storage_failures_total %lu\n",
+      ws.failures);
+    M("# HELP torsiond_storage_bad_chunks_total Damaged chunks and rollup rows skipped by "
+      "history queries.\n"
+      "# TYPE torsiond_storage_bad_chunks_total counter\ntorsiond_storage_bad_chunks_total %lu\n",
+      atomic_load(&b->bad_chunks));
+    M("# HELP torsiond_storage_wal_bytes Size of the database's WAL file.\n"
+      "# TYPE torsiond_storage_wal_bytes gauge\ntorsiond_storage_wal_bytes %lld\n",
+      ws.wal_bytes);
     M("# HELP torsiond_storage_commits_total Storage commits.\n"
       "# TYPE torsiond_storage_commits_total counter\ntorsiond_storage_commits_total %lu\n",
       ws.commits);
@@ -612,12 +706,15 @@ static char *metrics_text(void *ctx)
     return buf_finish(&o, NULL);
 }
 
+/* Ready: the engine runs, the listener is up, and storage writes. */
 static bool ready(void *ctx)
 {
     backend_t *b = ctx;
     engine_snapshot_t s;
     engine_snapshot(b->engine, &s);
-    return s.running && atomic_load(&b->listening);
+    writer_stats_t ws;
+    writer_stats(b->writer, &ws);
+    return s.running && atomic_load(&b->listening) && ws.state == WRITER_OK;
 }
 
 void backend_bind(backend_t *b, api_backend_t *be)
@@ -666,13 +763,15 @@ static char *make_eigen(const plant_t *p)
     return print(o);
 }
 
-int backend_init(backend_t *b, const setpoints_t *initial)
+int backend_init(backend_t *b, const persist_t *ps)
 {
     pthread_mutex_init(&b->sp_mu, NULL);
     pthread_mutex_init(&b->status_mu, NULL);
     b->status_cache = NULL;
-    b->sp = *initial;
-    b->sp_rev = 1;
+    b->ps = *ps;
+    b->sp = ps->sp;
+    b->sp_version = ps->version;
+    atomic_init(&b->bad_chunks, 0);
     atomic_init(&b->listening, false);
     b->eigen = make_eigen(engine_plant(b->engine));
     return b->eigen ? 0 : TD_ENOMEM;

@@ -27,6 +27,7 @@ const char *const frame_channel_units[FRAME_N_CHANNELS] = {
 
 #define CMD_MAX   16
 #define EVENT_MAX 64
+#define STAMP_LAG_S 0.05 /* at speed 1, stamps further behind the wall clock are moved to it */
 #define HIST_US   4000 /* lateness / compute histogram: 1 us buckets up to 4 ms */
 
 /* Lateness and compute time of the periods of one timing window. */
@@ -44,7 +45,8 @@ struct engine {
     setpoints_t sp;
     uint64_t sp_version;
     double c_cmd;
-    double epoch;          /* Unix time of plant time 0 (daemon start) */
+    double epoch;          /* Unix time of plant time 0 (daemon start); at speed <= 1 moved
+                            * forward when the stamps fall behind the wall clock */
     double plant_clock;    /* plant seconds since the daemon started */
     double run_start;      /* plant_clock at the current start-up */
     double step_acc;       /* fractional control periods owed */
@@ -381,6 +383,25 @@ static int control_period(engine_t *e)
     return 0;
 }
 
+/* At speed <= 1 frames carry the wall clock: when the engine resynchronised
+ * (it skipped the plant time it was behind) or, at speed 1, the stamps fell
+ * more than STAMP_LAG_S behind the wall clock (a forward step of the clock),
+ * the stamps jump to the wall clock; they never run ahead of it. At speed
+ * < 1 (slow motion) they lag between resynchronisations; at speed > 1 they
+ * run ahead by design. */
+static void follow_wall_clock(engine_t *e, bool resynced)
+{
+    if (e->sp.speed_factor > 1)
+        return;
+    double lag = wall_unix() - (e->epoch + e->plant_clock);
+    if (!(lag > (resynced ? 0 : STAMP_LAG_S)) || (!resynced && e->sp.speed_factor != 1))
+        return;
+    e->epoch += lag;
+    char msg[64];
+    snprintf(msg, sizeof msg, "%.3f", lag);
+    queue_event(e, "clock", "frames are stamped %s s later: back on the wall clock", msg);
+}
+
 static inline void cpu_relax(void)
 {
 #if defined(__x86_64__) || defined(__i386__)
@@ -466,10 +487,13 @@ static void *engine_main(void *arg)
         if (overrun) {
             e->overruns++;
             e->overruns_late += late_us > period * 1e6;
-            if (mono_s(&done) - mono_s(&next) > 10 * period) /* far behind: resynchronise */
+            if (mono_s(&done) - mono_s(&next) > 10 * period) { /* far behind: resynchronise */
                 next = done;
+                follow_wall_clock(e, true);
+            }
         }
         if (account(e, late_us, cmp_us, overrun, mono_s(&done), &last_stats)) {
+            follow_wall_clock(e, false);
             if (e->overruns > e->overruns_reported &&
                 ++e->overrun_quiet >= 60) { /* once a minute */
                 e->overrun_quiet = 0;
@@ -511,7 +535,8 @@ engine_t *engine_create(const engine_config_t *cfg, char *why, size_t why_len)
     ctl_meas_t m0 = {.t = -cfg->period_s};
     e->c_cmd = ctl_update(e->ctl, &m0); /* the fluid starts at the first command */
     e->epoch = wall_unix();
-    if (e->epoch <= cfg->epoch_min) /* time must not go back across restarts at speed > 1 */
+    if (e->epoch <= cfg->epoch_min) /* time must not go back across restarts (at speed <= 1
+                                     * the daemon refuses a file more than 1 s ahead) */
         e->epoch = cfg->epoch_min + 1e-3;
     if (restart(e, why, why_len))
         goto out_destroy;

@@ -40,7 +40,8 @@ typedef struct {
     int cpu;
     double window_s;    /* timing window (0: ENGINE_WINDOW_S) */
     size_t ring_frames; /* capacity of the frame ring */
-    double epoch_min;   /* frames are stamped after this Unix time (the store's newest) */
+    double epoch_min;   /* frames are stamped after this Unix time (the store's newest); at
+                         * speed <= 1 they carry the wall clock (daemon/persist.h) */
 } engine_config_t;
 
 #define ENGINE_WINDOW_S 10.0 /* default timing window: the figures cover the last 10-20 s */

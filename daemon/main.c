@@ -21,6 +21,7 @@
 #include "daemon/config.h"
 #include "daemon/engine.h"
 #include "common/log.h"
+#include "daemon/persist.h"
 #include "daemon/writer.h"
 #include "common/err.h"
 #include "storage/store.h"
@@ -80,6 +81,13 @@ static double mono(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static double wall_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_REALTIME, &ts);
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
@@ -193,19 +201,41 @@ int main(int argc, char **argv)
     }
     if (crashed)
         log_msg(LOG_WARNING, "storage", "the previous run did not shut down cleanly (%s)", cfg.db);
-    ec.epoch_min = store_last_t(st);
+    /* the setpoints in force and what this run may do with the file (docs/operations.md) */
+    persist_t ps;
+    if (persist_load(&ps, st, cfg.db, &ec.initial, wall_now(), why, sizeof why)) {
+        log_msg(LOG_ERR, "storage", "%s", why);
+        store_close(st, !crashed);
+        return 1;
+    }
+    ec.initial = ps.sp;
+    ec.epoch_min = ps.epoch_min;
     engine_t *eng = engine_create(&ec, why, sizeof why);
+    if (!eng && ps.restored) { /* a stored value this plant refuses */
+        persist_use_config(&ps, why);
+        ec.initial = ps.sp;
+        eng = engine_create(&ec, why, sizeof why);
+    }
     if (!eng) {
         fprintf(stderr, "torsiond: %s\n", why);
         store_close(st, !crashed); /* keep a crash visible to the next start */
         return 2;
     }
+    if (ps.note[0])
+        log_msg(LOG_WARNING, "torsiond", "%s", ps.note);
+    if (persist_save(&ps, st, why, sizeof why)) {
+        log_msg(LOG_ERR, "storage", "%s", why);
+        engine_destroy(eng);
+        store_close(st, !crashed);
+        return 1;
+    }
     if (cfg.engine_cpu >= 0)
         keep_off_cpu(cfg.engine_cpu);
-    writer_t *wr = writer_start(st, eng);
+    writer_config_t wc = {.db_path = cfg.db};
+    writer_t *wr = writer_start(st, eng, &wc);
     backend_t be = {.engine = eng, .writer = wr, .crashed = crashed, .Mn = ec.sim.load.Mn};
     snprintf(be.db_path, sizeof be.db_path, "%s", cfg.db);
-    if (!wr || backend_init(&be, &ec.initial)) {
+    if (!wr || backend_init(&be, &ps)) {
         log_msg(LOG_ERR, "torsiond", "cannot start the storage writer");
         writer_stop(wr);
         store_close(st, false);
@@ -256,20 +286,21 @@ int main(int argc, char **argv)
                     sig == SIGTERM ? "SIGTERM" : "SIGINT");
             break;
         }
-        /* watchdog: engine advancing, writer committing, listener up */
+        /* watchdog: engine advancing, writer running (also while storage fails), listener up */
         engine_snapshot_t s;
         engine_snapshot(eng, &s);
         writer_stats_t ws;
         writer_stats(wr, &ws);
         static unsigned long last_periods;
         bool advancing = s.timing.periods > last_periods;
-        bool healthy = advancing && mono() - ws.last_ok_mono < 5.0;
+        bool healthy = advancing && mono() - ws.alive_mono < 5.0;
         last_periods = s.timing.periods;
         if (healthy)
             notify("WATCHDOG=1");
         else
-            LOG_RATELIMITED(LOG_WARNING, "torsiond", "unhealthy: engine %s, last commit %.1f s ago",
-                            advancing ? "running" : "stalled", mono() - ws.last_ok_mono);
+            LOG_RATELIMITED(LOG_WARNING, "torsiond", "unhealthy: engine %s, storage writer %.1f s "
+                            "since its last pass", advancing ? "running" : "stalled",
+                            mono() - ws.alive_mono);
     }
 out_shutdown:
     notify("STOPPING=1");

@@ -1,32 +1,72 @@
-/* Storage writer thread (daemon/writer.h). */
+/* Storage writer thread (daemon/writer.h): frames, events, audit rows and
+ * values into the store, commits by cadence or on request, retention,
+ * WAL size, and what happens while the store fails. */
 #include "daemon/writer.h"
 
+#include <errno.h>
+#include <math.h>
 #include <pthread.h>
-#include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
+#include "common/err.h"
 #include "common/log.h"
 
-#define AUDIT_MAX 256
+#define DRAIN_CHECK  1024 /* frames appended between looks at the clock */
+#define DRAIN_MAX_S  0.05 /* a pass appends frames for at most this long, then commits if due */
+#define RETENTION_S  60.0
+#define CHECKPOINT_S 1.0 /* TRUNCATE checkpoints of a large WAL at most this often */
+
+typedef enum { REC_AUDIT, REC_EVENT, REC_VALUE } rec_kind_t;
+
+/* A synchronous request, on its caller's stack while it waits. */
+typedef struct {
+    int rc;
+    bool done;
+} sync_req_t;
 
 typedef struct {
+    rec_kind_t kind;
     double t;
-    char client[64], token[48], field[48], old_v[128], new_v[128];
-    bool is_event; /* event: field = kind, new_v = message */
+    /* audit: all; event: field = kind, new_v = message; value: field = key, new_v = value */
+    char client[64], token[48], field[48], old_v[WRITER_TEXT_MAX], new_v[WRITER_VALUE_MAX];
+    bool has_client, has_token, has_old, has_new;
+    sync_req_t *req; /* NULL: asynchronous */
+    bool in_txn;     /* claimed by the writer: written into the open transaction */
+    bool dead;       /* given up by its requester before it was claimed */
 } record_t;
 
 struct writer {
     store_t *st;
     engine_t *e;
+    writer_config_t cfg;
+    char path[256];
     pthread_t thread;
-    _Atomic bool stop;
-    pthread_mutex_t mu; /* records and stats */
-    record_t recs[AUDIT_MAX];
+    pthread_mutex_t mu; /* everything below the line, and the stats */
+    pthread_cond_t wake; /* the thread waits on it between passes */
+    pthread_cond_t done; /* synchronous requesters wait on it */
+    /* ---- */
+    bool stop;
+    int n_sync; /* synchronous requests queued, not yet done */
+    unsigned long n_dropped; /* frames never appended: taken while the store failed */
+    unsigned long n_refused; /* frames store_append refused (out of time order, too dense) */
+    record_t recs[WRITER_QUEUE_MAX];
     int n_recs;
     writer_stats_t stats;
+    /* ---- the thread's own */
+    record_t claimed[WRITER_QUEUE_MAX]; /* copies of the records written this pass */
+    int claimed_at[WRITER_QUEUE_MAX];   /* their places in recs */
+    bool sync_in_txn;                   /* the open transaction holds a synchronous request */
+    double last_commit, last_retention, last_retry, last_ckpt;
+    double first_pending_t, last_t; /* stamps: first frame since the last commit, last frame */
+    long long store_lost_ok;        /* the store's lost samples at the last good commit */
+    /* the current failure */
+    double gap_t0, gap_t1;        /* stamps of the first and last frame lost */
+    unsigned long gap_frames;     /* lost in it so far */
+    double fail_mono;             /* when it began */
+    bool wal_failure;             /* this failure is the WAL's size */
 };
 
 static double mono(void)
@@ -36,103 +76,495 @@ static double mono(void)
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
-static void write_records(writer_t *w)
+static double wall(void)
 {
-    record_t recs[AUDIT_MAX];
-    pthread_mutex_lock(&w->mu);
-    int n = w->n_recs;
-    memcpy(recs, w->recs, (size_t)n * sizeof recs[0]);
-    w->n_recs = 0;
-    pthread_mutex_unlock(&w->mu);
-    for (int i = 0; i < n; i++) {
-        int rc = recs[i].is_event ? store_event(w->st, recs[i].t, recs[i].field, recs[i].new_v)
-                                  : store_audit(w->st, recs[i].t, recs[i].client, recs[i].token,
-                                                recs[i].field, recs[i].old_v, recs[i].new_v);
-        pthread_mutex_lock(&w->mu);
-        if (rc)
-            w->stats.errors++;
-        else if (recs[i].is_event)
-            w->stats.events++;
-        else
-            w->stats.audits++;
-        pthread_mutex_unlock(&w->mu);
-    }
+    struct timespec ts;
+    clock_gettime(CLOCK_REALTIME, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
-/* One pass: frames, engine events, records, and a commit when due. */
-static void drain(writer_t *w, bool force_commit, double *last_commit)
+/* An absolute CLOCK_MONOTONIC time s seconds from now. */
+static struct timespec deadline_in(double s)
 {
-    frame_t f;
-    unsigned long n = 0, errs = 0;
-    while (ring_pop(engine_ring(w->e), &f)) {
-        if (store_append(w->st, f.t, f.v))
-            errs++;
-        n++;
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    double ns = ts.tv_nsec + s * 1e9;
+    ts.tv_sec += (time_t)(ns / 1e9);
+    ts.tv_nsec = (long)fmod(ns, 1e9);
+    return ts;
+}
+
+/* "2024-06-10T12:00:00.123Z" */
+static void iso_utc(double t, char *out, size_t len)
+{
+    time_t s = (time_t)floor(t);
+    struct tm tm;
+    if (!isfinite(t) || !gmtime_r(&s, &tm)) {
+        snprintf(out, len, "?");
+        return;
     }
-    engine_event_t ev;
-    while (engine_pop_event(w->e, &ev)) {
-        writer_event(w, ev.t, ev.kind, ev.message);
-        log_msg(LOG_NOTICE, "engine", "%s: %s", ev.kind, ev.message);
+    char b[32];
+    strftime(b, sizeof b, "%Y-%m-%dT%H:%M:%S", &tm);
+    snprintf(out, len, "%s.%03dZ", b, (int)floor((t - floor(t)) * 1000));
+}
+
+const char *writer_state_name(writer_state_t s)
+{
+    return s == WRITER_OK ? "ok" : (s == WRITER_DISK_FULL ? "disk_full" : "error");
+}
+
+static const char *condition(writer_state_t s)
+{
+    return s == WRITER_DISK_FULL ? "disk full" : "storage error";
+}
+
+/* Appends a record to the queue (under mu); false when full. */
+static bool enqueue(writer_t *w, const record_t *r)
+{
+    if (w->n_recs >= WRITER_QUEUE_MAX)
+        return false;
+    w->recs[w->n_recs++] = *r;
+    return true;
+}
+
+/* Drops the records that are dead or done (under mu). */
+static void compact(writer_t *w)
+{
+    int k = 0;
+    for (int i = 0; i < w->n_recs; i++)
+        if (!w->recs[i].dead)
+            w->recs[k++] = w->recs[i];
+    w->n_recs = k;
+}
+
+/* The transaction holding the claimed records was committed (rc 0) or
+ * rolled back (rc < 0): synchronous requests learn it and their records go;
+ * asynchronous records go when committed, else wait for the next try. */
+static void finish_txn(writer_t *w, int rc)
+{
+    pthread_mutex_lock(&w->mu);
+    bool woke = false;
+    for (int i = 0; i < w->n_recs; i++) {
+        record_t *r = &w->recs[i];
+        if (!r->in_txn || r->dead)
+            continue;
+        if (r->req) {
+            if (!r->req->done) {
+                r->req->done = true;
+                r->req->rc = rc;
+                w->n_sync--;
+                woke = true;
+            }
+            r->dead = true;
+            if (rc == 0)
+                w->stats.audits += r->kind == REC_AUDIT;
+        } else if (rc == 0) {
+            r->dead = true;
+            w->stats.events += r->kind == REC_EVENT;
+        } else
+            r->in_txn = false;
     }
-    write_records(w);
-    double now = mono();
-    bool commit = force_commit || now - *last_commit >= WRITER_COMMIT_S;
-    double dur = 0;
-    int rc = 0;
-    if (commit) {
-        rc = store_commit(w->st);
-        dur = mono() - now;
-        *last_commit = now;
-        if (rc)
-            LOG_RATELIMITED(LOG_ERR, "storage", "commit failed (%d)", rc);
+    compact(w);
+    pthread_mutex_unlock(&w->mu);
+    if (woke)
+        pthread_cond_broadcast(&w->done);
+    w->sync_in_txn = false;
+}
+
+/* Fails the synchronous requests not yet claimed (under mu; storage fails or
+ * the writer stops). */
+static bool fail_waiting(writer_t *w, int rc)
+{
+    bool woke = false;
+    for (int i = 0; i < w->n_recs; i++) {
+        record_t *r = &w->recs[i];
+        if (r->req && !r->in_txn && !r->dead) {
+            if (!r->req->done) {
+                r->req->done = true;
+                r->req->rc = rc;
+                w->n_sync--;
+                woke = true;
+            }
+            r->dead = true;
+        }
     }
+    compact(w);
+    return woke;
+}
+
+/* The error code a synchronous request gets while storage fails. */
+static int failing_code(const writer_t *w)
+{
+    return w->stats.state == WRITER_DISK_FULL ? TD_EFULL : TD_EIO;
+}
+
+static void queue_event(writer_t *w, double t, const char *kind, const char *message)
+{
+    record_t r = {.kind = REC_EVENT, .t = t, .has_new = true};
+    snprintf(r.field, sizeof r.field, "%s", kind);
+    snprintf(r.new_v, WRITER_TEXT_MAX, "%s", message);
+    pthread_mutex_lock(&w->mu);
+    bool ok = enqueue(w, &r);
+    w->stats.events_dropped += !ok;
+    pthread_mutex_unlock(&w->mu);
+    if (!ok)
+        LOG_RATELIMITED(LOG_WARNING, "storage", "event queue full: %s event dropped", kind);
+}
+
+/* The store failed with rc (its transaction rolled back, or the WAL is too
+ * large): from now on frames are dropped and counted until a write succeeds.
+ * t_fail: stamp of the frame that could not be stored (NAN if none). */
+static void enter_failure(writer_t *w, int rc, double t_fail, const char *detail)
+{
+    writer_state_t state = rc == TD_EFULL ? WRITER_DISK_FULL : WRITER_FAILING;
+    char err[sizeof w->stats.last_error];
+    snprintf(err, sizeof err, "%s: %.160s: %.120s", condition(state), w->path,
+             detail && detail[0] ? detail : td_strerror(rc));
     store_stats_t ss;
     store_stats(w->st, &ss);
+    unsigned long rolled = (unsigned long)((ss.lost - w->store_lost_ok) / FRAME_N_CHANNELS);
+    w->store_lost_ok = ss.lost;
+    w->gap_frames = rolled + (isnan(t_fail) ? 0 : 1);
+    w->gap_t0 = !isnan(w->first_pending_t) ? w->first_pending_t : t_fail;
+    w->gap_t1 = !isnan(t_fail) ? t_fail : w->last_t;
+    w->first_pending_t = NAN;
+    w->fail_mono = mono();
+    w->last_retry = w->fail_mono;
+    double since = wall();
     pthread_mutex_lock(&w->mu);
-    w->stats.frames += n;
-    w->stats.errors += errs + (rc != 0);
-    if (commit && rc == 0) {
-        w->stats.commits++;
-        w->stats.last_commit_s = dur;
-        w->stats.last_ok_mono = now;
+    w->stats.state = state;
+    w->stats.since = since;
+    snprintf(w->stats.last_error, sizeof w->stats.last_error, "%s", err);
+    w->stats.failures++;
+    w->stats.errors++;
+    w->n_dropped += isnan(t_fail) ? 0 : 1;
+    bool woke = fail_waiting(w, failing_code(w));
+    pthread_mutex_unlock(&w->mu);
+    if (woke)
+        pthread_cond_broadcast(&w->done);
+    finish_txn(w, rc);
+    static log_limit_t lim[2]; /* one per condition: a new one is always told */
+    log_limited(&lim[state == WRITER_DISK_FULL], LOG_ERR, "storage",
+                "%s; frames are dropped and counted until a write succeeds (tried every %g s)",
+                err, w->cfg.retry_s);
+    char msg[WRITER_TEXT_MAX];
+    snprintf(msg, sizeof msg, "%.190s; storing stopped, frames are dropped and counted", err);
+    queue_event(w, isnan(w->gap_t0) ? since : w->gap_t0, "storage_failed", msg);
+}
+
+/* Writes the unclaimed records into the open transaction (*written: how
+ * many). 0 or the store's code (then rolled back). */
+static int write_records(writer_t *w, int *written)
+{
+    pthread_mutex_lock(&w->mu);
+    compact(w);
+    int n = 0;
+    for (int i = 0; i < w->n_recs; i++) {
+        record_t *r = &w->recs[i];
+        if (r->in_txn)
+            continue;
+        r->in_txn = true;
+        w->sync_in_txn |= r->req != NULL;
+        w->claimed[n] = *r;
+        w->claimed_at[n++] = i;
     }
+    pthread_mutex_unlock(&w->mu);
+    for (int i = 0; i < n; i++) {
+        const record_t *r = &w->claimed[i];
+        int rc;
+        if (r->kind == REC_AUDIT)
+            rc = store_audit(w->st, r->t, r->has_client ? r->client : NULL,
+                             r->has_token ? r->token : NULL, r->field, r->has_old ? r->old_v : NULL,
+                             r->has_new ? r->new_v : NULL);
+        else if (r->kind == REC_EVENT)
+            rc = store_event(w->st, r->t, r->field, r->new_v);
+        else
+            rc = store_put_value(w->st, r->field, r->new_v);
+        if (rc)
+            return rc;
+    }
+    if (written)
+        *written = n;
+    return 0;
+}
+
+/* A commit that succeeded: the bookkeeping of the frames and records. */
+static void committed(writer_t *w, double dur)
+{
+    store_stats_t ss;
+    store_stats(w->st, &ss);
+    w->store_lost_ok = ss.lost;
+    w->first_pending_t = NAN;
+    finish_txn(w, 0);
+    pthread_mutex_lock(&w->mu);
+    w->stats.commits++;
+    w->stats.last_commit_s = dur;
+    w->stats.last_ok_mono = mono();
     w->stats.file_bytes = ss.file_bytes;
     pthread_mutex_unlock(&w->mu);
     if (dur > 0.1)
         LOG_RATELIMITED(LOG_WARNING, "storage", "commit took %.0f ms", 1e3 * dur);
 }
 
+/* After a good commit: a WAL past wal_checkpoint_bytes gets a TRUNCATE
+ * checkpoint (at most once a second); one that stays past wal_max_bytes
+ * stops the writes (a reader holding an old snapshot keeps it from being
+ * emptied), so that it cannot grow without bound. */
+static void bound_wal(writer_t *w, double now)
+{
+    long long wal = store_wal_bytes(w->st);
+    if (wal > w->cfg.wal_checkpoint_bytes && now - w->last_ckpt >= CHECKPOINT_S) {
+        w->last_ckpt = now;
+        int rc = store_checkpoint(w->st, true);
+        wal = store_wal_bytes(w->st);
+        if (rc)
+            LOG_RATELIMITED(LOG_WARNING, "storage",
+                            "checkpoint of the %.0f MB WAL did not complete (%s)",
+                            (double)wal / (1 << 20), rc == TD_EBUSY ? "a reader holds it"
+                                                                    : store_errmsg(w->st));
+    }
+    pthread_mutex_lock(&w->mu);
+    w->stats.wal_bytes = wal;
+    pthread_mutex_unlock(&w->mu);
+    if (wal > w->cfg.wal_max_bytes) {
+        char d[160];
+        snprintf(d, sizeof d,
+                 "the WAL is %.0f MB (limit %.0f MB) and cannot be checkpointed: a reader holds an "
+                 "old snapshot",
+                 (double)wal / (1 << 20), (double)w->cfg.wal_max_bytes / (1 << 20));
+        w->wal_failure = true;
+        enter_failure(w, TD_EBUSY, NAN, d);
+    }
+}
+
+/* Storage fails: frames are taken from the ring and counted as lost. */
+static void drop_frames(writer_t *w, bool all)
+{
+    frame_t f;
+    unsigned long n = 0;
+    while ((all || n < (1u << 20)) && ring_pop(engine_ring(w->e), &f)) {
+        if (isnan(w->gap_t0))
+            w->gap_t0 = f.t;
+        w->gap_t1 = f.t;
+        w->last_t = f.t;
+        n++;
+    }
+    w->gap_frames += n;
+    pthread_mutex_lock(&w->mu);
+    w->n_dropped += n;
+    pthread_mutex_unlock(&w->mu);
+}
+
+/* While storage fails: one try to write (the WAL checkpointed first when it
+ * is the cause, then the queued records, at least the storage_failed event,
+ * and a commit). On success the writer is back to normal and the gap is
+ * recorded. */
+static void try_recover(writer_t *w)
+{
+    int rc = 0;
+    if (w->wal_failure) {
+        rc = store_checkpoint(w->st, true);
+        if (store_wal_bytes(w->st) > w->cfg.wal_checkpoint_bytes)
+            rc = rc ? rc : TD_EBUSY;
+    }
+    int written = 0;
+    if (rc == 0)
+        rc = write_records(w, &written);
+    if (rc == 0 && written == 0) { /* a real write tells whether there is room again */
+        char now[32];
+        snprintf(now, sizeof now, "%.3f", wall());
+        rc = store_put_value(w->st, "storage_probe", now);
+    }
+    if (rc == 0)
+        rc = store_commit(w->st);
+    if (rc) {
+        finish_txn(w, rc);
+        store_stats_t ss;
+        store_stats(w->st, &ss);
+        w->store_lost_ok = ss.lost;
+        pthread_mutex_lock(&w->mu);
+        writer_state_t state = w->stats.state;
+        unsigned long lost = w->gap_frames;
+        pthread_mutex_unlock(&w->mu);
+        LOG_RATELIMITED(LOG_WARNING, "storage", "still %s (%s): %lu frames lost so far",
+                        condition(state), w->wal_failure ? "WAL" : store_errmsg(w->st), lost);
+        return;
+    }
+    committed(w, 0);
+    double now = mono();
+    pthread_mutex_lock(&w->mu);
+    writer_state_t was = w->stats.state;
+    w->stats.state = WRITER_OK;
+    w->stats.since = 0;
+    pthread_mutex_unlock(&w->mu);
+    w->wal_failure = false;
+    char a[40], b[40], msg[WRITER_TEXT_MAX];
+    iso_utc(w->gap_t0, a, sizeof a);
+    iso_utc(w->gap_t1, b, sizeof b);
+    if (w->gap_frames)
+        snprintf(msg, sizeof msg,
+                 "storage resumed after %.1f s of %s: %lu frames (%lu samples) lost, stamped "
+                 "%.3f (%s) to %.3f (%s)",
+                 now - w->fail_mono, condition(was), w->gap_frames,
+                 w->gap_frames * (unsigned long)FRAME_N_CHANNELS, w->gap_t0, a, w->gap_t1, b);
+    else
+        snprintf(msg, sizeof msg, "storage resumed after %.1f s of %s: no frame lost",
+                 now - w->fail_mono, condition(was));
+    static log_limit_t lim; /* a flapping disk is told once per 10 s; the events keep all */
+    log_limited(&lim, LOG_NOTICE, "storage", "%s", msg);
+    queue_event(w, w->gap_frames ? w->gap_t1 : wall(), "storage_resumed", msg);
+    w->last_commit = now;
+}
+
+/* Frames into the store, for at most DRAIN_MAX_S (all of them when final).
+ * 0, or the store's code after a failed write (then in the failure state). */
+static int append_frames(writer_t *w, bool final)
+{
+    frame_t f;
+    unsigned long n = 0, refused = 0;
+    double t_start = mono();
+    int rc = 0;
+    while (ring_pop(engine_ring(w->e), &f)) {
+        rc = store_append(w->st, f.t, f.v);
+        if (rc == TD_EINVAL || rc == TD_ERANGE) { /* out of time order, too dense: this frame */
+            refused++;
+            rc = 0;
+            continue;
+        }
+        if (rc) {
+            enter_failure(w, rc, f.t, store_errmsg(w->st));
+            break;
+        }
+        if (isnan(w->first_pending_t))
+            w->first_pending_t = f.t;
+        w->last_t = f.t;
+        if (++n % DRAIN_CHECK == 0 && !final && mono() - t_start > DRAIN_MAX_S)
+            break;
+    }
+    if (refused) {
+        pthread_mutex_lock(&w->mu);
+        w->n_refused += refused;
+        w->stats.errors += refused;
+        pthread_mutex_unlock(&w->mu);
+        LOG_RATELIMITED(LOG_ERR, "storage", "%lu frames refused by the store (out of time order)",
+                        refused);
+    }
+    return rc;
+}
+
+/* One pass: frames, engine events, records, a commit when due or asked for. */
+static void pass(writer_t *w, bool final)
+{
+    double now = mono();
+    engine_event_t ev;
+    while (engine_pop_event(w->e, &ev)) {
+        queue_event(w, ev.t, ev.kind, ev.message);
+        log_msg(LOG_NOTICE, "engine", "%s: %s", ev.kind, ev.message);
+    }
+    pthread_mutex_lock(&w->mu);
+    w->stats.alive_mono = now;
+    writer_state_t state = w->stats.state;
+    pthread_mutex_unlock(&w->mu);
+    if (state != WRITER_OK) {
+        drop_frames(w, final);
+        if (final || now - w->last_retry >= w->cfg.retry_s) {
+            w->last_retry = now;
+            try_recover(w);
+        }
+        return;
+    }
+    if (append_frames(w, final))
+        return;
+    int rc = write_records(w, NULL);
+    if (rc) {
+        enter_failure(w, rc, NAN, store_errmsg(w->st));
+        return;
+    }
+    now = mono();
+    if (!(final || w->sync_in_txn || now - w->last_commit >= w->cfg.commit_s))
+        return;
+    w->last_commit = now;
+    rc = w->sync_in_txn ? store_commit_durable(w->st) : store_commit(w->st);
+    if (rc) {
+        enter_failure(w, rc, NAN, store_errmsg(w->st));
+        return;
+    }
+    committed(w, mono() - now);
+    bound_wal(w, now);
+}
+
 static void *writer_main(void *arg)
 {
     writer_t *w = arg;
-    double last_commit = mono(), last_retention = mono();
-    while (!atomic_load(&w->stop)) {
-        struct timespec ts = {0, (long)(WRITER_POLL_S * 1e9)};
-        nanosleep(&ts, NULL);
-        drain(w, false, &last_commit);
-        if (mono() - last_retention >= 60.0) {
-            last_retention = mono();
-            struct timespec rt;
-            clock_gettime(CLOCK_REALTIME, &rt);
-            int del = store_retention(w->st, rt.tv_sec + 1e-9 * rt.tv_nsec, 10000);
-            if (del < 0)
-                LOG_RATELIMITED(LOG_ERR, "storage", "retention failed (%d)", del);
+    w->last_commit = w->last_retention = mono();
+    pthread_mutex_lock(&w->mu);
+    while (!w->stop) {
+        if (w->n_sync == 0) {
+            struct timespec until = deadline_in(WRITER_POLL_S);
+            pthread_cond_timedwait(&w->wake, &w->mu, &until);
         }
+        if (w->stop)
+            break;
+        pthread_mutex_unlock(&w->mu);
+        pass(w, false);
+        double now = mono();
+        if (now - w->last_retention >= RETENTION_S) {
+            w->last_retention = now;
+            pthread_mutex_lock(&w->mu);
+            bool ok = w->stats.state == WRITER_OK;
+            pthread_mutex_unlock(&w->mu);
+            int del = ok ? store_retention(w->st, wall(), 10000) : 0;
+            if (del < 0) /* rolled back with the frames since the last commit: a failure */
+                enter_failure(w, del, NAN, store_errmsg(w->st));
+        }
+        pthread_mutex_lock(&w->mu);
     }
-    drain(w, true, &last_commit);
+    pthread_mutex_unlock(&w->mu);
+    pass(w, true);
+    pthread_mutex_lock(&w->mu);
+    bool woke = fail_waiting(w, TD_EUNAVAIL);
+    pthread_mutex_unlock(&w->mu);
+    if (woke)
+        pthread_cond_broadcast(&w->done);
     return NULL;
 }
 
-writer_t *writer_start(store_t *st, engine_t *e)
+writer_t *writer_start(store_t *st, engine_t *e, const writer_config_t *cfg)
 {
     writer_t *w = calloc(1, sizeof *w);
     if (!w)
         return NULL;
     w->st = st;
     w->e = e;
-    w->stats.last_ok_mono = mono();
+    if (cfg)
+        w->cfg = *cfg;
+    if (!(w->cfg.commit_s > 0))
+        w->cfg.commit_s = WRITER_COMMIT_S;
+    if (!(w->cfg.retry_s > 0))
+        w->cfg.retry_s = WRITER_RETRY_S;
+    if (w->cfg.wal_checkpoint_bytes <= 0)
+        w->cfg.wal_checkpoint_bytes = WRITER_WAL_CHECKPOINT_BYTES;
+    if (w->cfg.wal_max_bytes <= 0)
+        w->cfg.wal_max_bytes = WRITER_WAL_MAX_BYTES;
+    snprintf(w->path, sizeof w->path, "%s",
+             cfg && cfg->db_path && cfg->db_path[0] ? cfg->db_path : "the database");
+    w->cfg.db_path = NULL;
+    w->first_pending_t = w->last_t = w->gap_t0 = w->gap_t1 = NAN;
+    store_stats_t ss;
+    store_stats(st, &ss);
+    w->store_lost_ok = ss.lost;
+    w->stats.last_ok_mono = w->stats.alive_mono = mono();
+    w->stats.file_bytes = ss.file_bytes;
+    pthread_condattr_t ca;
+    pthread_condattr_init(&ca);
+    pthread_condattr_setclock(&ca, CLOCK_MONOTONIC);
     pthread_mutex_init(&w->mu, NULL);
+    pthread_cond_init(&w->wake, &ca);
+    pthread_cond_init(&w->done, &ca);
+    pthread_condattr_destroy(&ca);
     if (pthread_create(&w->thread, NULL, writer_main, w) != 0) {
+        pthread_cond_destroy(&w->wake);
+        pthread_cond_destroy(&w->done);
         pthread_mutex_destroy(&w->mu);
         free(w);
         return NULL;
@@ -140,50 +572,139 @@ writer_t *writer_start(store_t *st, engine_t *e)
     return w;
 }
 
-static void push(writer_t *w, const record_t *r)
+/* Copies text into a record field: false when it does not fit. */
+static bool put_text(char *dst, size_t cap, const char *src, bool *has)
 {
-    pthread_mutex_lock(&w->mu);
-    if (w->n_recs < AUDIT_MAX)
-        w->recs[w->n_recs++] = *r;
-    else
-        w->stats.errors++;
-    pthread_mutex_unlock(&w->mu);
+    if (has)
+        *has = src != NULL;
+    if (!src) {
+        dst[0] = '\0';
+        return true;
+    }
+    size_t n = strlen(src);
+    if (n >= cap)
+        return false;
+    memcpy(dst, src, n + 1);
+    return true;
 }
 
-void writer_audit(writer_t *w, double t, const char *client, const char *token, const char *field,
-                  const char *old_value, const char *new_value)
+int writer_commit_sync(writer_t *w, double t, const writer_audit_t *rows, int n_rows,
+                       const writer_value_t *values, int n_values, double timeout_s)
 {
-    record_t r = {.t = t};
-    snprintf(r.client, sizeof r.client, "%s", client ? client : "");
-    snprintf(r.token, sizeof r.token, "%s", token ? token : "");
-    snprintf(r.field, sizeof r.field, "%s", field);
-    snprintf(r.old_v, sizeof r.old_v, "%s", old_value);
-    snprintf(r.new_v, sizeof r.new_v, "%s", new_value);
-    push(w, &r);
+    if (!w || n_rows < 0 || n_values < 0 || (n_rows && !rows) || (n_values && !values) ||
+        n_rows + n_values == 0 || !isfinite(t))
+        return TD_EINVAL;
+    if (n_rows + n_values > WRITER_QUEUE_MAX)
+        return TD_EBUSY;
+    sync_req_t req = {0, false};
+    record_t *recs = calloc((size_t)(n_rows + n_values), sizeof *recs);
+    if (!recs)
+        return TD_ENOMEM;
+    int rc = 0;
+    for (int i = 0; i < n_rows && !rc; i++) {
+        record_t *r = &recs[i];
+        const writer_audit_t *a = &rows[i];
+        *r = (record_t){.kind = REC_AUDIT, .t = t, .req = &req};
+        if (!a->field)
+            rc = TD_EINVAL;
+        else if (!put_text(r->client, sizeof r->client, a->client, &r->has_client) ||
+                 !put_text(r->token, sizeof r->token, a->token, &r->has_token) ||
+                 !put_text(r->field, sizeof r->field, a->field, NULL) ||
+                 !put_text(r->old_v, sizeof r->old_v, a->old_value, &r->has_old) ||
+                 !put_text(r->new_v, WRITER_TEXT_MAX, a->new_value, &r->has_new))
+            rc = TD_ETOOBIG;
+    }
+    for (int i = 0; i < n_values && !rc; i++) {
+        record_t *r = &recs[n_rows + i];
+        *r = (record_t){.kind = REC_VALUE, .t = t, .req = &req, .has_new = true};
+        if (!store_value_key_ok(values[i].key) || !values[i].value)
+            rc = TD_EINVAL;
+        else if (!put_text(r->field, sizeof r->field, values[i].key, NULL) ||
+                 !put_text(r->new_v, sizeof r->new_v, values[i].value, NULL))
+            rc = TD_ETOOBIG;
+    }
+    if (rc) {
+        free(recs);
+        return rc;
+    }
+    int n = n_rows + n_values;
+    pthread_mutex_lock(&w->mu);
+    if (w->stop)
+        rc = TD_EUNAVAIL;
+    else if (w->stats.state != WRITER_OK)
+        rc = failing_code(w);
+    else if (w->n_recs + n > WRITER_QUEUE_MAX)
+        rc = TD_EBUSY;
+    if (rc) {
+        pthread_mutex_unlock(&w->mu);
+        free(recs);
+        return rc;
+    }
+    for (int i = 0; i < n; i++)
+        enqueue(w, &recs[i]);
+    free(recs);
+    w->n_sync++;
+    pthread_cond_signal(&w->wake);
+    struct timespec until = deadline_in(timeout_s > 0 ? timeout_s : 0);
+    while (!req.done) {
+        if (pthread_cond_timedwait(&w->done, &w->mu, &until) != ETIMEDOUT || req.done)
+            continue;
+        bool started = false;
+        for (int i = 0; i < w->n_recs; i++)
+            started |= w->recs[i].req == &req && w->recs[i].in_txn;
+        if (started) { /* its commit is under way: it ends in bounded time */
+            until = deadline_in(3600);
+            continue;
+        }
+        for (int i = 0; i < w->n_recs; i++)
+            if (w->recs[i].req == &req)
+                w->recs[i].dead = true;
+        req.done = true;
+        req.rc = TD_EBUSY;
+        w->n_sync--;
+    }
+    pthread_mutex_unlock(&w->mu);
+    return req.rc;
 }
 
 void writer_event(writer_t *w, double t, const char *kind, const char *message)
 {
-    record_t r = {.t = t, .is_event = true};
-    snprintf(r.field, sizeof r.field, "%s", kind);
-    snprintf(r.new_v, sizeof r.new_v, "%s", message);
-    push(w, &r);
+    if (!w || !kind)
+        return;
+    queue_event(w, t, kind, message ? message : "");
 }
 
 void writer_stop(writer_t *w)
 {
     if (!w)
         return;
-    atomic_store(&w->stop, true);
+    pthread_mutex_lock(&w->mu);
+    w->stop = true;
+    pthread_cond_signal(&w->wake);
+    pthread_mutex_unlock(&w->mu);
     pthread_join(w->thread, NULL);
+    writer_stats_t s;
+    writer_stats(w, &s);
+    log_msg(LOG_NOTICE, "storage",
+            "%lu frames stored, %lu lost (%lu dropped while storage failed, in %lu episode(s); "
+            "%lu refused)",
+            s.frames, s.frames_lost, w->n_dropped, s.failures, w->n_refused);
+    pthread_cond_destroy(&w->wake);
+    pthread_cond_destroy(&w->done);
     pthread_mutex_destroy(&w->mu);
     free(w);
 }
 
 void writer_stats(writer_t *w, writer_stats_t *st)
 {
+    store_stats_t ss;
+    store_stats(w->st, &ss);
     pthread_mutex_lock(&w->mu);
     *st = w->stats;
+    st->frames_lost = (unsigned long)(ss.lost / FRAME_N_CHANNELS) + w->n_dropped + w->n_refused;
     pthread_mutex_unlock(&w->mu);
+    st->frames = (unsigned long)(ss.committed / FRAME_N_CHANNELS);
+    long long pending = ss.samples - ss.committed - ss.lost;
+    st->frames_pending = pending > 0 ? (unsigned long)(pending / FRAME_N_CHANNELS) : 0;
     st->lag = ring_used(engine_ring(w->e));
 }
