@@ -67,6 +67,7 @@ struct writer {
     unsigned long gap_frames;     /* lost in it so far */
     double fail_mono;             /* when it began */
     bool wal_failure;             /* this failure is the WAL's size */
+    unsigned long n_popped;       /* frames taken from the ring */
 };
 
 static double mono(void)
@@ -349,6 +350,7 @@ static void drop_frames(writer_t *w, bool all)
         w->last_t = f.t;
         n++;
     }
+    w->n_popped += n;
     w->gap_frames += n;
     pthread_mutex_lock(&w->mu);
     w->n_dropped += n;
@@ -425,6 +427,7 @@ static int append_frames(writer_t *w, bool final)
     double t_start = mono();
     int rc = 0;
     while (ring_pop(engine_ring(w->e), &f)) {
+        w->n_popped++;
         rc = store_append(w->st, f.t, f.v);
         if (rc == TD_EINVAL || rc == TD_ERANGE) { /* out of time order, too dense: this frame */
             refused++;
@@ -686,9 +689,9 @@ void writer_stop(writer_t *w)
     writer_stats_t s;
     writer_stats(w, &s);
     log_msg(LOG_NOTICE, "storage",
-            "%lu frames stored, %lu lost (%lu dropped while storage failed, in %lu episode(s); "
-            "%lu refused)",
-            s.frames, s.frames_lost, w->n_dropped, s.failures, w->n_refused);
+            "%lu frames taken from the engine: %lu stored, %lu lost (%lu dropped while storage "
+            "failed, in %lu episode(s); %lu refused)",
+            w->n_popped, s.frames, s.frames_lost, w->n_dropped, s.failures, w->n_refused);
     pthread_cond_destroy(&w->wake);
     pthread_cond_destroy(&w->done);
     pthread_mutex_destroy(&w->mu);

@@ -221,7 +221,7 @@ static int check_file(store_t *s, const char *path, long long bytes, double budg
     int err = 0;
     if (problems) {
         buf_t d = BUF_INIT;
-        buf_printf(&d, "quick_check: %s", buf_error(&first) ? "(no memory)" : buf_str(&first));
+        buf_printf(&d, "quick_check: %.100s", buf_error(&first) ? "(no memory)" : buf_str(&first));
         if (problems > 1)
             buf_printf(&d, "; %s%d more", problems >= 10 ? "at least " : "", problems - 1);
         corrupt_why(path, buf_error(&d) ? "quick_check failed" : buf_str(&d), why, why_len);

@@ -121,8 +121,9 @@ void corrupt_why(const char *path, const char *detail, char *why, size_t why_len
 {
     td_why(why, why_len,
            "database %s is damaged (%s); it is not opened for writing. Keep it for analysis and "
-           "start with another --db, or recover what is readable into a new file: "
-           "sqlite3 %s .recover | sqlite3 NEW.db (docs/storage.md, \"Damaged files\")",
+           "start with another --db, or on what can be read of it: sqlite3 %s .dump | sed "
+           "'s/^ROLLBACK; -- due to errors$/COMMIT;/' | sqlite3 NEW.db (docs/storage.md, "
+           "\"Damaged files\")",
            path, detail, path);
 }
 

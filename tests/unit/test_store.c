@@ -1420,7 +1420,7 @@ static void test_corrupt_files(void **state)
             store_close(s, true);
         } else {
             refused++;
-            if (!strstr(why, "is damaged") || !strstr(why, copy) || !strstr(why, ".recover"))
+            if (!strstr(why, "is damaged") || !strstr(why, copy) || !strstr(why, " .dump | "))
                 fail_msg("copy %d: refused without the diagnosis: %s", k, why);
         }
     }
