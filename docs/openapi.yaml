@@ -77,7 +77,9 @@ paths:
         Fields not given keep their values. Out-of-range or unknown fields are a
         400 whose message names the field (`setpoints.epsilon: must be in [0, 10]`).
         With If-Match the update happens only if the setpoints are still those of
-        that ETag (else 412).
+        that ETag (else 412). A 200 means the change and its audit rows are on disk;
+        when storage cannot record it, it is not applied (507 disk full, 503 with
+        Retry-After otherwise).
       operationId: putSetpoints
       security: [{bearerAuth: []}]
       parameters:
@@ -85,7 +87,7 @@ paths:
           in: header
           required: false
           description: the ETag read with GET (passed to the daemon as is)
-          schema: {type: string, example: '"sp-3"'}
+          schema: {type: string, example: '"sp-42a51364-3"'}
       requestBody:
         required: true
         content:
@@ -104,9 +106,11 @@ paths:
         "401": {$ref: "#/components/responses/Unauthorized"}
         "403": {$ref: "#/components/responses/Forbidden"}
         "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "409": {$ref: "#/components/responses/Conflict"}
         "412": {$ref: "#/components/responses/PreconditionFailed"}
         "413": {$ref: "#/components/responses/PayloadTooLarge"}
         "503": {$ref: "#/components/responses/Unavailable"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
 
   /api/v1/scenario:
     post:
@@ -137,8 +141,10 @@ paths:
         "401": {$ref: "#/components/responses/Unauthorized"}
         "403": {$ref: "#/components/responses/Forbidden"}
         "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "409": {$ref: "#/components/responses/Conflict"}
         "413": {$ref: "#/components/responses/PayloadTooLarge"}
         "503": {$ref: "#/components/responses/Unavailable"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
 
   /api/v1/history:
     get:
@@ -419,7 +425,7 @@ components:
   headers:
     ETag:
       description: version of the setpoints (a quoted string)
-      schema: {type: string, example: '"sp-3"'}
+      schema: {type: string, example: '"sp-42a51364-3"'}
     Allow:
       description: the methods the path accepts
       schema: {type: string, example: "GET, HEAD, PUT, OPTIONS"}
@@ -479,7 +485,7 @@ components:
       content:
         application/json:
           schema: {$ref: "#/components/schemas/Error"}
-          example: {error: {code: precondition_failed, message: "setpoints changed since \"sp-2\" (now \"sp-3\"): reload and retry"}}
+          example: {error: {code: precondition_failed, message: "setpoints changed since \"sp-42a51364-2\" (now \"sp-42a51364-3\"): reload and retry"}}
     PayloadTooLarge:
       description: the body exceeds max_body (65536 bytes by default)
       content:
@@ -492,8 +498,20 @@ components:
         application/json:
           schema: {$ref: "#/components/schemas/Error"}
           example: {error: {code: internal, message: "status: internal error in the daemon"}}
+    Conflict:
+      description: the database cannot take the change (a speed_factor across 1 from its time base); nothing changed
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+          example: {error: {code: conflict, message: "setpoints.speed_factor: this database holds wall-clock time (real-time runs), got 4; ..."}}
+    InsufficientStorage:
+      description: the disk is full, so the change was not recorded and not applied
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+          example: {error: {code: insufficient_storage, message: "disk full: /var/lib/torsiond/torsiond.db: database or disk is full; the change was not recorded, so it was not applied"}}
     Unavailable:
-      description: not ready, the store cannot be read, the engine's queue is full, or the server is stopping
+      description: not ready, the store cannot be read, storage fails or its queue is full (the change was not applied), the engine did not take a recorded change, or the server is stopping; the daemon's 503s carry Retry-After
       content:
         application/json:
           schema: {$ref: "#/components/schemas/Error"}

@@ -86,6 +86,20 @@ oks=$(cat "$tmp"/par.* | grep -c '^200$')
 after=$(sq "$db" "SELECT count(*) FROM audit")
 [ "$oks" -ge 1 ] && [ $((after - before)) -eq "$oks" ] && ok || bad "$oks concurrent PUTs answered 200, $((after - before)) audit rows"
 
+# a stored value this plant refuses: the configuration's set, said and audited, a new version
+cp "$db" "$tmp/limits.db"
+sq "$tmp/limits.db" "UPDATE meta SET value = replace(value, '\"damping_Nspm\":1125', '\"damping_Nspm\":99999') WHERE key = 'setpoints'"
+v0=$(sq "$tmp/limits.db" "SELECT value FROM meta WHERE key = 'setpoints_version'")
+start "$tmp/limits.db" || { finish; exit 1; }
+grep -q "stored setpoints do not fit this plant (setpoints.damping_Nspm: must be in \[0, 5000\], got 99999)" "$tmp/log" && ok ||
+    bad "no warning for a stored value out of range: $(head -3 "$tmp/log")"
+req 200 GET /api/v1/setpoints
+json "assert d['damping_Nspm']==1125 and d['epsilon']==3.947, d"
+[ "$(sq "$tmp/limits.db" "SELECT count(*) FROM audit WHERE client = 'torsiond' AND field = 'damping_Nspm' AND old = '99999'")" -eq 1 ] &&
+    [ "$(sq "$tmp/limits.db" "SELECT value FROM meta WHERE key = 'setpoints_version'")" -eq $((v0 + 1)) ] && ok ||
+    bad "the start's change was not recorded"
+stop
+
 # ---- one writer per database ---------------------------------------------------------------------
 start "$db" || { finish; exit 1; }
 opened=$(sq "$db" "SELECT value FROM meta WHERE key = 'opened_at'")
