@@ -132,8 +132,9 @@ static int decide_time(persist_t *p, store_t *st, const char *db_path, double sp
     if (speed <= 1 && p->time_base == PERSIST_TIME_SIMULATED) {
         char lead[160] = "";
         if (ahead)
-            snprintf(lead, sizeof lead, "; its newest sample (%s) is %.0f s ahead of the wall clock",
-                     newest, p->newest - now);
+            snprintf(lead, sizeof lead,
+                     "; its newest sample (%s) is %.0f s ahead of the wall clock", newest,
+                     p->newest - now);
         td_why(why, why_len,
                "database %s holds simulated time (it was written faster than real time)%s. At "
                "speed %g frames are stamped with the wall clock: give a real-time run a database "

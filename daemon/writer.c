@@ -44,12 +44,12 @@ struct writer {
     writer_config_t cfg;
     char path[256];
     pthread_t thread;
-    pthread_mutex_t mu; /* everything below the line, and the stats */
+    pthread_mutex_t mu;  /* everything below the line, and the stats */
     pthread_cond_t wake; /* the thread waits on it between passes */
     pthread_cond_t done; /* synchronous requesters wait on it */
     /* ---- */
     bool stop;
-    int n_sync; /* synchronous requests queued, not yet done */
+    int n_sync;              /* synchronous requests queued, not yet done */
     unsigned long n_dropped; /* frames never appended: taken while the store failed */
     unsigned long n_refused; /* frames store_append refused (out of time order, too dense) */
     record_t recs[WRITER_QUEUE_MAX];
@@ -63,11 +63,11 @@ struct writer {
     double first_pending_t, last_t; /* stamps: first frame since the last commit, last frame */
     long long store_lost_ok;        /* the store's lost samples at the last good commit */
     /* the current failure */
-    double gap_t0, gap_t1;        /* stamps of the first and last frame lost */
-    unsigned long gap_frames;     /* lost in it so far */
-    double fail_mono;             /* when it began */
-    bool wal_failure;             /* this failure is the WAL's size */
-    unsigned long n_popped;       /* frames taken from the ring */
+    double gap_t0, gap_t1;    /* stamps of the first and last frame lost */
+    unsigned long gap_frames; /* lost in it so far */
+    double fail_mono;         /* when it began */
+    bool wal_failure;         /* this failure is the WAL's size */
+    unsigned long n_popped;   /* frames taken from the ring */
 };
 
 static double mono(void)
@@ -246,8 +246,8 @@ static void enter_failure(writer_t *w, int rc, double t_fail, const char *detail
     finish_txn(w, rc);
     static log_limit_t lim[2]; /* one per condition: a new one is always told */
     log_limited(&lim[state == WRITER_DISK_FULL], LOG_ERR, "storage",
-                "%s; frames are dropped and counted until a write succeeds (tried every %g s)",
-                err, w->cfg.retry_s);
+                "%s; frames are dropped and counted until a write succeeds (tried every %g s)", err,
+                w->cfg.retry_s);
     char msg[WRITER_TEXT_MAX];
     snprintf(msg, sizeof msg, "%.190s; storing stopped, frames are dropped and counted", err);
     queue_event(w, isnan(w->gap_t0) ? since : w->gap_t0, "storage_failed", msg);
@@ -321,8 +321,8 @@ static void bound_wal(writer_t *w, double now)
         if (rc)
             LOG_RATELIMITED(LOG_WARNING, "storage",
                             "checkpoint of the %.0f MB WAL did not complete (%s)",
-                            (double)wal / (1 << 20), rc == TD_EBUSY ? "a reader holds it"
-                                                                    : store_errmsg(w->st));
+                            (double)wal / (1 << 20),
+                            rc == TD_EBUSY ? "a reader holds it" : store_errmsg(w->st));
     }
     pthread_mutex_lock(&w->mu);
     w->stats.wal_bytes = wal;

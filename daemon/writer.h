@@ -25,11 +25,12 @@ typedef struct writer writer_t;
 #define WRITER_COMMIT_S 0.2  /* a commit when this much wall time has passed since the last */
 #define WRITER_POLL_S   0.02 /* the thread drains the ring this often */
 #define WRITER_RETRY_S  1.0  /* while the store fails, a write is tried this often */
-#define WRITER_WAL_CHECKPOINT_BYTES (64LL << 20) /* past this, a TRUNCATE checkpoint (once a second) */
-#define WRITER_WAL_MAX_BYTES        (256LL << 20) /* past this, writes stop until one succeeds */
-#define WRITER_QUEUE_MAX 256  /* audit rows, events and values waiting for a commit */
-#define WRITER_TEXT_MAX  256  /* bytes of an audit row's old or new value, an event's message */
-#define WRITER_VALUE_MAX 1024 /* bytes of a value (writer_value_t) */
+#define WRITER_WAL_CHECKPOINT_BYTES                                                                \
+    (64LL << 20)                           /* past this, a TRUNCATE checkpoint (once a second) */
+#define WRITER_WAL_MAX_BYTES (256LL << 20) /* past this, writes stop until one succeeds */
+#define WRITER_QUEUE_MAX     256           /* audit rows, events and values waiting for a commit */
+#define WRITER_TEXT_MAX      256  /* bytes of an audit row's old or new value, an event's message */
+#define WRITER_VALUE_MAX     1024 /* bytes of a value (writer_value_t) */
 
 typedef struct {
     double commit_s;                /* 0: WRITER_COMMIT_S */
@@ -57,7 +58,7 @@ typedef struct {
     unsigned long lag;            /* frames waiting in the ring */
     long long file_bytes, wal_bytes;
     double last_ok_mono; /* monotonic time of the last successful commit */
-    double alive_mono;   /* monotonic time of the thread's last pass (it runs while storage fails) */
+    double alive_mono; /* monotonic time of the thread's last pass (it runs while storage fails) */
     writer_state_t state;
     double since;         /* Unix s when the current failure began; 0 while ok */
     char last_error[320]; /* what failed last ("disk full: ...: database or disk is full"), "" if

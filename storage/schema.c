@@ -510,7 +510,8 @@ store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t 
         s->page_size = sqlite3_column_int64(ps, 0);
     sqlite3_finalize(ps);
     /* checkpoint by size: SQLite's own (PASSIVE, after a commit) once the WAL holds 4 MB */
-    sqlite3_wal_autocheckpoint(s->db, (int)(WAL_AUTOCHECKPOINT_BYTES / (s->page_size > 0 ? s->page_size : 4096)));
+    long long page = s->page_size > 0 ? s->page_size : 4096;
+    sqlite3_wal_autocheckpoint(s->db, (int)(WAL_AUTOCHECKPOINT_BYTES / page));
     for (int i = 0; i < W_FIRST_TABLE_STMT; i++) {
         rc = sqlite3_prepare_v2(s->db, store_writer_sql[i], -1, &s->st[i], NULL);
         if (rc != SQLITE_OK) {

@@ -385,8 +385,8 @@ int store_checkpoint(store_t *s, bool truncate)
     int log = -1, done = -1;
     if (truncate)
         sqlite3_busy_timeout(s->db, CHECKPOINT_WAIT_MS);
-    int rc = sqlite3_wal_checkpoint_v2(
-        s->db, NULL, truncate ? SQLITE_CHECKPOINT_TRUNCATE : SQLITE_CHECKPOINT_PASSIVE, &log, &done);
+    int mode = truncate ? SQLITE_CHECKPOINT_TRUNCATE : SQLITE_CHECKPOINT_PASSIVE;
+    int rc = sqlite3_wal_checkpoint_v2(s->db, NULL, mode, &log, &done);
     if (truncate)
         sqlite3_busy_timeout(s->db, BUSY_TIMEOUT_MS);
     update_file_bytes(s);

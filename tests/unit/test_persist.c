@@ -326,7 +326,7 @@ int main(void)
 {
 #define T(fn) cmocka_unit_test_setup_teardown(fn, setup, teardown)
     const struct CMUnitTest tests[] = {
-        T(test_new_file),   T(test_restore),       T(test_time_base),
+        T(test_new_file),    T(test_restore),       T(test_time_base),
         T(test_check_speed), T(test_diff_and_text),
     };
 #undef T

@@ -1166,9 +1166,9 @@ static void assert_tiers_agree(const char *path, long want)
             free(v);
             store_tier_t tier;
             store_bucket_t two[2];
-            assert_int_equal(
-                store_history(r, names[c], (double)t, (double)t + 1, 2, two, &tier, why, sizeof why),
-                0);
+            double a = (double)t;
+            assert_int_equal(store_history(r, names[c], a, a + 1, 2, two, &tier, why, sizeof why),
+                             0);
             got.count = two[0].count + two[1].count;
             assert_int_equal(got.count, want1.count);
             if (n) {

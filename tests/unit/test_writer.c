@@ -322,8 +322,8 @@ static void test_queue_full_and_lock(void **state)
     assert_int_equal(kept + (long)s.events_dropped, WRITER_QUEUE_MAX);
     assert_int_equal(sql_int(f->path, "SELECT count(*) FROM events WHERE kind = 'storage_failed'"),
                      1);
-    assert_int_equal(
-        sql_int(f->path, "SELECT count(*) FROM events WHERE kind = 'storage_resumed'"), 1);
+    assert_int_equal(sql_int(f->path, "SELECT count(*) FROM events WHERE kind = 'storage_resumed'"),
+                     1);
     assert_int_equal(sql_int(f->path, "SELECT count(*) FROM audit"), 1);
 }
 
@@ -345,7 +345,7 @@ static void test_disk_full(void **state)
                                       "(SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < 200) "
                                       "INSERT INTO filler SELECT randomblob(8000) FROM n;",
                                       NULL, NULL, NULL),
-                      SQLITE_OK);
+                         SQLITE_OK);
         sqlite3_close(db);
     }
     char pages[32];
@@ -403,9 +403,8 @@ static void test_disk_full(void **state)
     double g0 = 0, g1 = 0;
     const char *p = strstr(msg, ": ");
     assert_non_null(p);
-    assert_int_equal(sscanf(p, ": %lu frames (%lu samples) lost, stamped %lf", &lost,
-                            &lost_samples, &g0),
-                     3);
+    assert_int_equal(
+        sscanf(p, ": %lu frames (%lu samples) lost, stamped %lf", &lost, &lost_samples, &g0), 3);
     p = strstr(msg, ") to ");
     assert_non_null(p);
     assert_int_equal(sscanf(p, ") to %lf", &g1), 1);
