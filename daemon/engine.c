@@ -453,6 +453,10 @@ static void *engine_main(void *arg)
     e->t_start = next;
     e->win_start = mono_s(&next);
     double last_stats = e->win_start - 0.9; /* the first figures after 0.1 s */
+    if (e->sp.speed_factor <= 1) { /* the thread starts a little after engine_create */
+        double lag = wall_unix() - (e->epoch + e->plant_clock);
+        e->epoch += lag > 0 ? lag : 0;
+    }
     while (!atomic_load(&e->stop)) {
         long ns = next.tv_nsec + (long)lround(period * 1e9);
         next.tv_sec += ns / 1000000000L;
