@@ -122,6 +122,8 @@ static void remove_db(const char *path)
     unlink(p);
     snprintf(p, sizeof p, "%s-shm", path);
     unlink(p);
+    snprintf(p, sizeof p, "%s.lock", path); /* the writer's lock file (storage/store.h) */
+    unlink(p);
 }
 
 static long long file_size(const char *path)

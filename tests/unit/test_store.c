@@ -1439,8 +1439,9 @@ static void test_corrupt_files(void **state)
     char why[768];
     assert_null(store_open(&cfg, NULL, why, sizeof why));
     assert_non_null(strstr(why, "is damaged"));
-    cfg.check_budget_s = -1; /* no check: it opens (and would fail later) */
+    cfg.check_budget_s = -1; /* no check: it opens (the damage is found when events are read) */
     s = store_open(&cfg, NULL, why, sizeof why);
+    assert_non_null(s);
     store_close(s, false);
     remove_db(copy);
     cfg = config(f->path);
