@@ -67,6 +67,8 @@ struct writer {
     unsigned long gap_frames; /* lost in it so far */
     double fail_mono;         /* when it began */
     bool wal_failure;         /* this failure is the WAL's size */
+    bool probation;           /* a probe write succeeded: frames are stored again, and the
+                               * failure is over when they commit */
     unsigned long n_popped;   /* frames taken from the ring */
 };
 
@@ -225,25 +227,38 @@ static void enter_failure(writer_t *w, int rc, double t_fail, const char *detail
     store_stats(w->st, &ss);
     unsigned long rolled = (unsigned long)((ss.lost - w->store_lost_ok) / FRAME_N_CHANNELS);
     w->store_lost_ok = ss.lost;
-    w->gap_frames = rolled + (isnan(t_fail) ? 0 : 1);
-    w->gap_t0 = !isnan(w->first_pending_t) ? w->first_pending_t : t_fail;
+    bool again = w->probation; /* the failure was not over: the same episode goes on */
+    w->probation = false;
+    if (!again) {
+        w->gap_frames = 0;
+        w->gap_t0 = !isnan(w->first_pending_t) ? w->first_pending_t : t_fail;
+        w->fail_mono = mono();
+    } else if (isnan(w->gap_t0))
+        w->gap_t0 = !isnan(w->first_pending_t) ? w->first_pending_t : t_fail;
+    w->gap_frames += rolled + (isnan(t_fail) ? 0 : 1);
     w->gap_t1 = !isnan(t_fail) ? t_fail : w->last_t;
     w->first_pending_t = NAN;
-    w->fail_mono = mono();
-    w->last_retry = w->fail_mono;
+    w->last_retry = mono();
     double since = wall();
     pthread_mutex_lock(&w->mu);
-    w->stats.state = state;
-    w->stats.since = since;
+    if (!again) {
+        w->stats.state = state;
+        w->stats.since = since;
+        w->stats.failures++;
+    }
     snprintf(w->stats.last_error, sizeof w->stats.last_error, "%s", err);
-    w->stats.failures++;
     w->stats.errors++;
     w->n_dropped += isnan(t_fail) ? 0 : 1;
     bool woke = fail_waiting(w, failing_code(w));
     pthread_mutex_unlock(&w->mu);
     if (woke)
         pthread_cond_broadcast(&w->done);
-    finish_txn(w, rc);
+    finish_txn(w, failing_code(w)); /* the requests in the lost transaction learn why */
+    if (again) {
+        LOG_RATELIMITED(LOG_WARNING, "storage", "still %s (%s): %lu frames lost so far",
+                        condition(state), detail ? detail : "", w->gap_frames);
+        return;
+    }
     static log_limit_t lim[2]; /* one per condition: a new one is always told */
     log_limited(&lim[state == WRITER_DISK_FULL], LOG_ERR, "storage",
                 "%s; frames are dropped and counted until a write succeeds (tried every %g s)", err,
@@ -359,8 +374,10 @@ static void drop_frames(writer_t *w, bool all)
 
 /* While storage fails: one try to write (the WAL checkpointed first when it
  * is the cause, then the queued records, at least the storage_failed event,
- * and a commit). On success the writer is back to normal and the gap is
- * recorded. */
+ * and a commit). A small write may succeed where frames still cannot (a disk
+ * with a few blocks free): on success the writer stores frames again on
+ * probation, and the failure ends (end_failure) only when they commit; if
+ * they do not, the same failure goes on. */
 static void try_recover(writer_t *w)
 {
     int rc = 0;
@@ -393,7 +410,16 @@ static void try_recover(writer_t *w)
         return;
     }
     committed(w, 0);
+    w->probation = true; /* frames are appended again; the next commit tells */
+    w->last_commit = mono() - w->cfg.commit_s;
+}
+
+/* The frames appended since the probe are committed: the failure is over,
+ * and its gap is recorded. */
+static void end_failure(writer_t *w)
+{
     double now = mono();
+    w->probation = false;
     pthread_mutex_lock(&w->mu);
     writer_state_t was = w->stats.state;
     w->stats.state = WRITER_OK;
@@ -415,7 +441,6 @@ static void try_recover(writer_t *w)
     static log_limit_t lim; /* a flapping disk is told once per 10 s; the events keep all */
     log_limited(&lim, LOG_NOTICE, "storage", "%s", msg);
     queue_event(w, w->gap_frames ? w->gap_t1 : wall(), "storage_resumed", msg);
-    w->last_commit = now;
 }
 
 /* Frames into the store, for at most DRAIN_MAX_S (all of them when final).
@@ -468,13 +493,14 @@ static void pass(writer_t *w, bool final)
     w->stats.alive_mono = now;
     writer_state_t state = w->stats.state;
     pthread_mutex_unlock(&w->mu);
-    if (state != WRITER_OK) {
+    if (state != WRITER_OK && !w->probation) {
         drop_frames(w, final);
         if (final || now - w->last_retry >= w->cfg.retry_s) {
             w->last_retry = now;
             try_recover(w);
         }
-        return;
+        if (!(final && w->probation))
+            return;
     }
     if (append_frames(w, final))
         return;
@@ -484,7 +510,7 @@ static void pass(writer_t *w, bool final)
         return;
     }
     now = mono();
-    if (!(final || w->sync_in_txn || now - w->last_commit >= w->cfg.commit_s))
+    if (!(final || w->sync_in_txn || w->probation || now - w->last_commit >= w->cfg.commit_s))
         return;
     w->last_commit = now;
     rc = w->sync_in_txn ? store_commit_durable(w->st) : store_commit(w->st);
@@ -493,6 +519,8 @@ static void pass(writer_t *w, bool final)
         return;
     }
     committed(w, mono() - now);
+    if (w->probation)
+        end_failure(w);
     bound_wal(w, now);
 }
 

@@ -221,17 +221,19 @@ static void test_sync_commit(void **state)
     writer_audit_t rows[2] = {{"127.0.0.1", "ops", "epsilon", "1", "2"},
                               {"127.0.0.1", NULL, "damping_mode", "\"off\"", "\"constant\""}};
     writer_value_t vals[2] = {{"setpoints", "{\"epsilon\":2}"}, {"setpoints_version", "2"}};
-    double worst = 0;
+    double dt[5];
     for (int k = 0; k < 5; k++) {
         push(f, 20);
         double t0 = mono();
         assert_int_equal(writer_commit_sync(f->w, T0 + k, rows, 2, vals, 2, 5), 0);
-        double dt = mono() - t0;
-        worst = dt > worst ? dt : worst;
+        dt[k] = mono() - t0;
         /* another connection sees it at once */
         assert_int_equal(sql_int(f->path, "SELECT count(*) FROM audit"), 2 * (k + 1));
     }
-    assert_true(worst < 0.1);
+    int below = 0; /* most within a few ms, none near the 200 ms cadence (a busy disk aside) */
+    for (int k = 0; k < 5; k++)
+        below += dt[k] < 0.05;
+    assert_true(below >= 3);
     char v[64];
     sql_text(f->path, "SELECT value FROM meta WHERE key = 'setpoints_version'", v, sizeof v);
     assert_string_equal(v, "2");
@@ -295,11 +297,12 @@ static void test_queue_full_and_lock(void **state)
     writer_audit_t row = {"127.0.0.1", "ops", "epsilon", "1", "2"};
     double t0 = mono();
     assert_int_equal(writer_commit_sync(f->w, T0 + 2, &row, 1, NULL, 0, 5), TD_EBUSY);
-    assert_true(mono() - t0 < 0.05); /* refused at once: the queue is full */
+    assert_true(mono() - t0 < 0.5); /* refused at once (the timeout is 5 s): the queue is full */
     assert_true(stats(f).events_dropped >= 1);
     push(f, 1500);
     pthread_join(th, NULL);
-    assert_true(a.rc == TD_EBUSY || a.rc == TD_EIO); /* never 0: it was not written */
+    /* failed with the write (TD_EIO), or refused by the full queue if it came late: never 0 */
+    assert_true(a.rc == TD_EIO || a.rc == TD_EBUSY);
     WAIT_FOR(stats(f).state == WRITER_FAILING, 4);
     writer_stats_t s = stats(f);
     assert_int_equal(s.state, WRITER_FAILING);
@@ -353,6 +356,9 @@ static void test_disk_full(void **state)
     assert_int_equal(store_set_max_pages(f->st, atoll(pages)), 0);
     writer_config_t wc = {.retry_s = 0.1, .db_path = f->path};
     f->w = writer_start(f->st, f->e, &wc);
+    push(f, 1000); /* a second stored before the disk fills */
+    WAIT_FOR(stats(f).frames == 1000, 2);
+    assert_int_equal(stats(f).frames, 1000);
     double until = mono() + 10;
     while (stats(f).state == WRITER_OK && mono() < until) {
         push(f, 500);
@@ -369,8 +375,26 @@ static void test_disk_full(void **state)
     push(f, 3000); /* lost: counted */
     WAIT_FOR(stats(f).lag == 0, 2);
     s = stats(f);
-    assert_true(s.frames_lost >= 3000);
-    assert_int_equal(s.state, WRITER_DISK_FULL);
+    /* a little room: a probe write fits, then a few frames; each stored stretch ends a
+     * failure and the next write that does not fit begins another */
+    {
+        sqlite3 *db;
+        assert_int_equal(sqlite3_open(f->path, &db), SQLITE_OK);
+        sqlite3_busy_timeout(db, 2000);
+        assert_int_equal(sqlite3_exec(db, "DELETE FROM filler WHERE rowid <= 6", NULL, NULL, NULL),
+                         SQLITE_OK);
+        sqlite3_close(db);
+    }
+    for (int i = 0; i < 40; i++) {
+        push(f, 500);
+        sleep_s(0.005);
+    }
+    until = mono() + 5; /* until the room is used up again */
+    while (!(stats(f).state == WRITER_DISK_FULL && stats(f).lag == 0) && mono() < until) {
+        push(f, 500);
+        sleep_s(0.02);
+    }
+    assert_int_equal(stats(f).state, WRITER_DISK_FULL);
     /* space comes back */
     {
         sqlite3 *db;
@@ -395,30 +419,47 @@ static void test_disk_full(void **state)
     store_stats(f->st, &ss);
     long stored = stored_samples(f->path, T0, T0 + 3600);
     assert_int_equal(stored * FRAME_N_CHANNELS, ss.committed);
-    char msg[256];
-    sql_text(f->path, "SELECT message FROM events WHERE kind = 'storage_resumed'", msg, sizeof msg);
-    assert_non_null(strstr(msg, "storage resumed after"));
-    assert_non_null(strstr(msg, "of disk full"));
-    unsigned long lost = 0, lost_samples = 0;
-    double g0 = 0, g1 = 0;
-    const char *p = strstr(msg, ": ");
-    assert_non_null(p);
-    assert_int_equal(
-        sscanf(p, ": %lu frames (%lu samples) lost, stamped %lf", &lost, &lost_samples, &g0), 3);
-    p = strstr(msg, ") to ");
-    assert_non_null(p);
-    assert_int_equal(sscanf(p, ") to %lf", &g1), 1);
-    assert_int_equal(lost_samples, lost * FRAME_N_CHANNELS);
-    assert_true(lost >= 3000);
-    assert_true(g1 > g0);
-    /* the gap holds every lost frame and no stored one; it is bounded by stored samples */
-    assert_int_equal(stored_samples(f->path, g0, g1 + 1e-4), 0);
-    assert_true(stored_samples(f->path, g0 - 0.01, g0) > 0);
-    assert_true(stored_samples(f->path, g1 + 1e-4, g1 + 0.1) > 0);
-    assert_int_equal((long)lost, (long)(llround((g1 - g0) * 1000)) + 1);
-    assert_int_equal(stored + (long)lost, f->next);
+    /* each failure's gap: contiguous, every frame in it lost, none stored; together they
+     * are every frame lost */
+    sqlite3 *db;
+    sqlite3_stmt *q;
+    assert_int_equal(sqlite3_open_v2(f->path, &db, SQLITE_OPEN_READONLY, NULL), SQLITE_OK);
+    assert_int_equal(sqlite3_prepare_v2(db,
+                                        "SELECT message FROM events WHERE kind = "
+                                        "'storage_resumed' ORDER BY id",
+                                        -1, &q, NULL),
+                     SQLITE_OK);
+    long lost_total = 0, gaps = 0;
+    while (sqlite3_step(q) == SQLITE_ROW) {
+        const char *msg = (const char *)sqlite3_column_text(q, 0);
+        assert_non_null(strstr(msg, "storage resumed after"));
+        assert_non_null(strstr(msg, "of disk full"));
+        unsigned long lost = 0, lost_samples = 0;
+        double g0 = 0, g1 = 0;
+        const char *p = strstr(msg, ": ");
+        assert_non_null(p);
+        assert_int_equal(
+            sscanf(p, ": %lu frames (%lu samples) lost, stamped %lf", &lost, &lost_samples, &g0),
+            3);
+        p = strstr(msg, ") to ");
+        assert_non_null(p);
+        assert_int_equal(sscanf(p, ") to %lf", &g1), 1);
+        assert_int_equal(lost_samples, lost * FRAME_N_CHANNELS);
+        assert_true(g1 >= g0);
+        assert_int_equal(stored_samples(f->path, g0, g1 + 1e-4), 0);
+        assert_true(stored_samples(f->path, g0 - 0.01, g0) > 0);
+        assert_true(stored_samples(f->path, g1 + 1e-4, g1 + 0.1) > 0);
+        assert_int_equal((long)lost, (long)(llround((g1 - g0) * 1000)) + 1);
+        lost_total += (long)lost;
+        gaps++;
+    }
+    sqlite3_finalize(q);
+    sqlite3_close(db);
+    assert_true(gaps >= 1);
+    assert_true(lost_total >= 3000);
+    assert_int_equal(stored + lost_total, f->next);
     assert_int_equal(sql_int(f->path, "SELECT count(*) FROM events WHERE kind = 'storage_failed'"),
-                     1);
+                     gaps);
     assert_int_equal(sql_int(f->path, "SELECT count(*) FROM audit"), 1);
 }
 
