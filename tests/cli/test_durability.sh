@@ -152,9 +152,13 @@ start "$db" || { finish; exit 1; }
 eps=$(curl -s "$base/api/v1/setpoints" | python3 -c "import json,sys; print(json.load(sys.stdin)['epsilon'])")
 sleep 0.5
 python3 -c "
-import sqlite3, time
+import os, sqlite3, time
 c = sqlite3.connect('$db', isolation_level=None)
-c.execute('BEGIN IMMEDIATE'); time.sleep(4); c.execute('COMMIT')" &
+c.execute('BEGIN IMMEDIATE')
+for _ in range(400):  # until the test lets go, 20 s at most
+    if os.path.exists('$tmp/unlock'): break
+    time.sleep(0.05)
+c.execute('COMMIT')" &
 locker=$!
 until_ok 40 '[ "$(ready_code)" = 503 ]' && ok || bad "/readyz stays 200 while storage fails"
 status
@@ -163,6 +167,7 @@ json "assert any(a.startswith('storage:') for a in d['alarms']), d['alarms']"
 req 503 PUT /api/v1/setpoints -H "$RW" -d '{"epsilon": 3}'
 grep -qi '^retry-after: 1' "$tmp/hdr" && ok || bad "503 without Retry-After: $(cat "$tmp/hdr")"
 json "assert d['error']['code']=='storage_failed' and 'not applied' in d['error']['message'], d"
+touch "$tmp/unlock"
 wait "$locker"
 until_ok 40 '[ "$(ready_code)" = 200 ]' && ok || bad "/readyz not back after the lock went"
 resumed() { curl -s "$base/api/v1/events?limit=1000" >"$tmp/body"; grep -q '"kind":"storage_resumed"' "$tmp/body"; }
