@@ -23,6 +23,7 @@
 #include "daemon/engine.h"
 #include "daemon/preflight.h"
 #include "common/log.h"
+#include "daemon/persist.h"
 #include "daemon/writer.h"
 #include "common/err.h"
 #include "storage/store.h"
@@ -69,6 +70,13 @@ static double mono(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static double wall_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_REALTIME, &ts);
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
@@ -185,24 +193,45 @@ int main(int argc, char **argv)
     /* From here every way out stops what was started and closes the store
      * with the clean marker once a crash of the previous run is on record (or
      * there was none): a start that fails now is not a crash. Only the
-     * failures preflight cannot foresee are left (threads, memory). */
+     * failures preflight cannot foresee are left (threads, memory), and the
+     * file's own verdict on this run (persist_load). */
     int status = 1;
     bool on_record = !crashed, backend_ready = false;
     writer_t *wr = NULL;
+    engine_t *eng = NULL;
     backend_t be = {.crashed = crashed, .Mn = ec.sim.load.Mn};
-    ec.epoch_min = store_last_t(st);
-    engine_t *eng = engine_create(&ec, why, sizeof why);
+    /* the setpoints in force and what this run may do with the file (docs/operations.md) */
+    persist_t ps;
+    if (persist_load(&ps, st, cfg.db, &ec.initial, wall_now(), why, sizeof why)) {
+        log_msg(LOG_ERR, "storage", "%s", why);
+        goto out_close_store;
+    }
+    ec.initial = ps.sp;
+    ec.epoch_min = ps.epoch_min;
+    eng = engine_create(&ec, why, sizeof why);
+    if (!eng && ps.restored) { /* a stored value this plant refuses */
+        persist_use_config(&ps, why);
+        ec.initial = ps.sp;
+        eng = engine_create(&ec, why, sizeof why);
+    }
     if (!eng) {
         log_msg(LOG_ERR, "engine", "%s", why);
         goto out_close_store;
     }
+    if (ps.note[0])
+        log_msg(LOG_WARNING, "torsiond", "%s", ps.note);
+    if (persist_save(&ps, st, why, sizeof why)) {
+        log_msg(LOG_ERR, "storage", "%s", why);
+        goto out_stop_writer;
+    }
     if (cfg.engine_cpu >= 0)
         keep_off_cpu(cfg.engine_cpu);
-    wr = writer_start(st, eng);
+    writer_config_t wc = {.db_path = cfg.db};
+    wr = writer_start(st, eng, &wc);
     be.engine = eng;
     be.writer = wr;
     snprintf(be.db_path, sizeof be.db_path, "%s", cfg.db);
-    if (!wr || !(backend_ready = backend_init(&be, &ec.initial) == 0)) {
+    if (!wr || !(backend_ready = backend_init(&be, &ps) == 0)) {
         log_msg(LOG_ERR, "torsiond", "cannot start the storage writer");
         goto out_stop_writer;
     }
@@ -244,20 +273,21 @@ int main(int argc, char **argv)
                     sig == SIGTERM ? "SIGTERM" : "SIGINT");
             break;
         }
-        /* watchdog: engine advancing, writer committing, listener up */
+        /* watchdog: engine advancing, writer running (also while storage fails), listener up */
         engine_snapshot_t s;
         engine_snapshot(eng, &s);
         writer_stats_t ws;
         writer_stats(wr, &ws);
         static unsigned long last_periods;
         bool advancing = s.timing.periods > last_periods;
-        bool healthy = advancing && mono() - ws.last_ok_mono < 5.0;
+        bool healthy = advancing && mono() - ws.alive_mono < 5.0;
         last_periods = s.timing.periods;
         if (healthy)
             notify("WATCHDOG=1");
         else
-            LOG_RATELIMITED(LOG_WARNING, "torsiond", "unhealthy: engine %s, last commit %.1f s ago",
-                            advancing ? "running" : "stalled", mono() - ws.last_ok_mono);
+            LOG_RATELIMITED(LOG_WARNING, "torsiond", "unhealthy: engine %s, storage writer %.1f s "
+                            "since its last pass", advancing ? "running" : "stalled",
+                            mono() - ws.alive_mono);
     }
 out_shutdown:
     notify("STOPPING=1");
