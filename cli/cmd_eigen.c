@@ -137,11 +137,12 @@ static int operating(const arg_opt_t *opts, const plant_t *p, const char *model,
     cfg.model = model[0] == 'h' ? SIM_HYBRID : SIM_FEM;
     cfg.housing = hs;
     static lin_result_t r; /* about 20 kB: not on the stack */
-    char why[256] = "";
+    char why[640] = "";
     int rc = lin_operating_modes(p, &cfg, c, fmax, &r, why, sizeof why);
     if (rc) {
         fprintf(stderr, "torsion eigen: %s\n", why);
-        return rc == TD_EINVAL ? 2 : 1;
+        /* TD_ERANGE: the checks refused the answer; a property of the input */
+        return rc == TD_EINVAL || rc == TD_ERANGE ? 2 : 1;
     }
     if (args_get(opts, "json")) {
         cJSON *o = cJSON_CreateObject();
@@ -153,6 +154,7 @@ static int operating(const arg_opt_t *opts, const plant_t *p, const char *model,
         cJSON_AddNumberToObject(o, "slip", r.slip);
         cJSON_AddNumberToObject(o, "torque_Nm", r.torque_Nm);
         cJSON_AddNumberToObject(o, "states", r.n_states);
+        cJSON_AddNumberToObject(o, "basis_hz", r.basis_fmax_hz);
         cJSON *arr = cJSON_AddArrayToObject(o, "modes");
         for (int k = 0; k < r.n_modes; k++) {
             cJSON *md = cJSON_CreateObject();
@@ -161,6 +163,9 @@ static int operating(const arg_opt_t *opts, const plant_t *p, const char *model,
             cJSON_AddNumberToObject(md, "real_per_s", r.modes[k].re);
             cJSON_AddNumberToObject(md, "housing_participation", r.modes[k].housing);
             cJSON_AddNumberToObject(md, "electrical_share", r.modes[k].electrical);
+            cJSON_AddNumberToObject(md, "residual", r.modes[k].residual);
+            cJSON_AddNumberToObject(md, "error_bound", r.modes[k].error);
+            cJSON_AddNumberToObject(md, "truncation", r.modes[k].truncation);
             cJSON_AddItemToArray(arr, md);
         }
         char *js = cJSON_Print(o);
