@@ -247,11 +247,12 @@ int cmd_eigen(int argc, char **argv)
     }
     modes_t m;
     char fwhy[320] = "";
-    int rc = h ? hybrid_eigen(h, fmax, &m) : fem_eigen(f, fmax, &m, fwhy, sizeof fwhy);
+    int rc = h ? hybrid_eigen_why(h, fmax, &m, fwhy, sizeof fwhy)
+               : fem_eigen(f, fmax, &m, fwhy, sizeof fwhy);
     int status = 0;
     if (rc) {
-        /* TD_ERANGE: the FEM checks refused the plant; a property of the input
-         * (rerunning cannot help, the hybrid model can), so exit 2 */
+        /* TD_ERANGE: the model's checks refused the plant; a property of the
+         * input (rerunning cannot help, the other model may), so exit 2 */
         fprintf(stderr, "torsion eigen: %s\n", fwhy[0] ? fwhy : td_strerror(rc));
         status = rc == TD_ERANGE ? 2 : 1;
         goto out;

@@ -2,6 +2,7 @@
  * conditions (1a), (1b), (2a)-(2c); Wittrick-Williams root bracketing. */
 #include "hybrid.h"
 
+#include <float.h>
 #include <lapacke.h>
 #include <math.h>
 #include <stdlib.h>
@@ -317,19 +318,70 @@ static void normalise(const hybrid_t *h, modes_t *m, int k)
         modes_scale(m, k, (ref < 0 ? -1.0 : 1.0) / amax);
 }
 
+/* Rounding of C(omega): its entries carry the members' static stiffness
+ * k_m = G J_E / l (or the coupling's k) and are rounded to about eps k_m, as
+ * if every member's stiffness were off by that much. To first order that moves
+ * the omega^2 of a mode u (modal mass M) by up to
+ *   eps [sum_m k_m (|u_a| + |u_b|)^2 + sum K0 phi^2] / M,
+ * returned here relative to w2 (w2 > 0). A very stiff shaft (or a mode very
+ * close to 0 Hz) makes it large: the root search then finds rounding, not the
+ * mode. */
+static double rounding_figure(const chain_t *ch, const double *u, double mass, double w2)
+{
+    double sum = 0.0;
+    for (int e = 0; e < ch->n_members; e++) {
+        const chain_member_t *mb = &ch->members[e];
+        double k = mb->spring ? mb->k : mb->gj / mb->len, a = fabs(u[mb->a]) + fabs(u[mb->b]);
+        sum += k * a * a;
+    }
+    for (int i = 0; i < ch->n_full; i++)
+        sum += ch->nodes[i].stiffness * u[i] * u[i];
+    return DBL_EPSILON * sum / (mass * w2);
+}
+
 int hybrid_eigen(hybrid_t *h, double fmax_hz, modes_t *out)
+{
+    return hybrid_eigen_why(h, fmax_hz, out, NULL, 0);
+}
+
+int hybrid_eigen_why(hybrid_t *h, double fmax_hz, modes_t *out, char *why, size_t why_len)
 {
     const chain_t *ch = h->chain;
     double wmax = 2.0 * M_PI * fmax_hz;
     memset(out, 0, sizeof *out);
-    int total = hybrid_count_below(h, wmax * (1.0 + 1e-12));
-    if (total < 0)
-        return total;
     double *ured = calloc((size_t)h->n, sizeof *ured);
-    if (!ured)
-        return TD_ENOMEM;
-    int rc = modes_alloc(out, ch, total);
-    if (rc)
+    double *u0 = calloc((size_t)ch->n_full, sizeof *u0);
+    int rc = TD_ENOMEM;
+    if (!ured || !u0)
+        goto out_free;
+    /* the count below wmax is only as good as the rounding of C allows: the
+     * rigid-body shape's figure at wmax says whether rounding rivals the
+     * inertia forces there (then spurious roots appear anywhere below) */
+    rigid_mode(ch, ured);
+    chain_expand(ch, ured, u0);
+    double j0 = 0.0;
+    for (int i = 0; i < ch->n_full; i++)
+        j0 += ch->nodes[i].inertia * u0[i] * u0[i];
+    for (int e = 0; e < ch->n_members; e++)
+        if (!ch->members[e].spring)
+            j0 += ch->members[e].rhoj * ch->members[e].len * u0[ch->members[e].a] *
+                  u0[ch->members[e].a];
+    double rho0 = rounding_figure(ch, u0, j0, wmax * wmax);
+    if (!(rho0 <= HYBRID_COUNT_ROUNDING_MAX)) {
+        td_why(why, why_len,
+               "hybrid: modes below %g Hz not resolved at working precision: rounding of the "
+               "shafts' stiffness is %.1e of the inertia forces there (limit %.0e); the shafts are "
+               "too stiff for the hybrid model, use the FEM model",
+               fmax_hz, rho0, HYBRID_COUNT_ROUNDING_MAX);
+        rc = TD_ERANGE;
+        goto out_free;
+    }
+    int total = hybrid_count_below(h, wmax * (1.0 + 1e-12));
+    if (total < 0) {
+        rc = total;
+        goto out_free;
+    }
+    if ((rc = modes_alloc(out, ch, total)))
         goto out_free;
     for (int k = 0; k < total; k++) {
         double omega = 0.0;
@@ -354,6 +406,7 @@ int hybrid_eigen(hybrid_t *h, double fmax_hz, modes_t *out)
                     hi = mid;
             }
             if (it >= 200) {
+                td_why(why, why_len, "hybrid: the root search for mode %d did not converge", k);
                 rc = TD_ENOCONV;
                 goto out_free;
             }
@@ -370,10 +423,24 @@ int hybrid_eigen(hybrid_t *h, double fmax_hz, modes_t *out)
         out->modal_mass[k] = 1.0;
         normalise(h, out, k);
         out->modal_mass[k] = inner(h, out, k, k, INNER_MASS);
+        double rho = k == 0 ? 0.0
+                            : rounding_figure(ch, out->u_full + (size_t)k * ch->n_full,
+                                              out->modal_mass[k], omega * omega);
+        if (!(rho <= HYBRID_ROUNDING_MAX)) {
+            td_why(why, why_len,
+                   "hybrid: mode %d at %.3g Hz not resolved at working precision: rounding of the "
+                   "shafts' stiffness may move its omega^2 by %.1e (relative, limit %.0e); the "
+                   "shafts are too stiff (or the mode too close to 0 Hz) for the hybrid model, "
+                   "use the FEM model",
+                   k, out->freq_hz[k], rho, HYBRID_ROUNDING_MAX);
+            rc = TD_ERANGE;
+            goto out_free;
+        }
     }
     rc = 0;
 out_free:
     free(ured);
+    free(u0);
     if (rc)
         modes_free(out);
     return rc;

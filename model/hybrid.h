@@ -13,6 +13,8 @@
 #ifndef TORSION_HYBRID_H
 #define TORSION_HYBRID_H
 
+#include <stddef.h>
+
 #include "chain.h"
 #include "modes.h"
 
@@ -37,12 +39,29 @@ int hybrid_count_below(hybrid_t *h, double omega);
 /* log10 |det C(omega)| and its sign in *sign (for plots and tests). */
 double hybrid_log_det(hybrid_t *h, double omega, int *sign);
 
+/* Acceptance limits of hybrid_eigen. C(omega) carries the members' static
+ * stiffness k_m in its entries, and their rounding (about eps k_m) moves a
+ * mode's omega^2 by up to eps [sum_m k_m (|u_a| + |u_b|)^2 + K0 phi^2] / M
+ * (first order; u normalised, M its modal mass). Relative to omega_k^2 that
+ * figure must stay below HYBRID_ROUNDING_MAX for every elastic mode, and for
+ * the rigid-body shape at 2 pi fmax_hz below HYBRID_COUNT_ROUNDING_MAX (else
+ * the count itself is rounding). The figure overestimates the measured shift
+ * about 30 to 100 times (docs/model.md, section 4). */
+#define HYBRID_ROUNDING_MAX 1e-3
+#define HYBRID_COUNT_ROUNDING_MAX 0.1
+
 /* All modes with frequency <= fmax_hz, the rigid-body mode first (exact:
  * every shaft section at its gear ratio, housings still). Amplitudes at the
  * junction nodes from the null space of C(omega_k); modal masses by 20-point
  * Gauss-Legendre per member (round-off accurate for beta l < pi).
- * Returns 0, TD_ENOMEM, TD_ELAPACK or TD_ENOCONV. Caller frees *out. */
+ * Returns 0, TD_ENOMEM, TD_ELAPACK, TD_ENOCONV, or TD_ERANGE when a limit
+ * above is exceeded: the shafts are too stiff for the hybrid model at working
+ * precision, or a mode is too close to 0 Hz (*out is then empty).
+ * Caller frees *out. */
 int hybrid_eigen(hybrid_t *h, double fmax_hz, modes_t *out);
+/* The same, with a sentence naming the failing mode and figure in why (if
+ * not NULL) on failure. */
+int hybrid_eigen_why(hybrid_t *h, double fmax_hz, modes_t *out, char *why, size_t why_len);
 
 /* Mode k's rotation and slope d theta/dx at local coordinate s (m) of
  * member `member` (one per plant element). */

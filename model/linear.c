@@ -14,6 +14,7 @@
 
 #include "common/err.h"
 #include "fem.h"
+#include "hybrid.h"
 #include "motor.h"
 
 /* Motor flux derivatives in the frame turning at the supply frequency, where
@@ -407,11 +408,31 @@ static int mech_build(const plant_t *q, const sim_config_t *cfg, double fbasis_h
     sim_config_t sc = *cfg;
     sc.motor_on = true;
     sc.mode_fmax = fbasis_hz;
-    sim_t *s = sim_create(q, &sc, why, why_len);
-    if (!s)
+    if (sc.model == SIM_HYBRID) { /* the hybrid model's checks, with their reason */
+        const char *w = NULL;
+        hybrid_t *h = hybrid_create(q, sc.housing, &w);
+        if (!h) {
+            td_why(why, why_len, "%s", w ? w : "out of memory");
+            return w ? TD_EINVAL : TD_ENOMEM;
+        }
+        modes_t md;
+        char hw[320] = "";
+        int rc = hybrid_eigen_why(h, fbasis_hz, &md, hw, sizeof hw);
+        hybrid_destroy(h);
+        modes_free(&md);
+        if (rc) {
+            td_why(why, why_len, "linearisation: the hybrid modes up to %g Hz are refused: %s",
+                   fbasis_hz, hw[0] ? hw : td_strerror(rc));
+            return rc;
+        }
+    }
+    char sw[256] = "";
+    sim_t *s = sim_create(q, &sc, sw, sizeof sw);
+    if (!s) { /* the loads and output rows come from the simulated model */
+        td_why(why, why_len, "linearisation: the simulated %s model cannot be built: %s",
+               sc.model == SIM_FEM ? "FEM" : "hybrid", sw);
         return TD_EINVAL;
-    if (why && why_len)
-        why[0] = '\0'; /* sim_create leaves its default reason there */
+    }
     sim_system_t sys;
     sim_system(s, &sys);
     int rc = sc.model == SIM_FEM ? mech_from_fem(q, &sc, &sys, c_load, fbasis_hz, mc, why, why_len)

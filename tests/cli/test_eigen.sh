@@ -83,6 +83,59 @@ grep -q "nodal coordinates: residual .*too badly conditioned for the FEM model; 
 [ ! -s "$tmp/out" ] && ok || bad "fem refusal printed a table"
 expect 0 "" "$T" eigen --plant "$sp/heavy_tool_stiff_shafts.json"
 
+# --operating nominal on badly conditioned plants: the FEM linearisation used
+# to print an empty table with exit 0 (its 444-state matrix had ||A|| = 8e17);
+# now both models print the same coupled modes, or refuse with exit 2 and why
+for f in stiff_shafts light_shafts; do
+    for h in rigid elastic; do
+        expect 0 "" "$T" eigen --operating nominal --plant "$sp/$f.json" --housing "$h" --damping-c 1125
+        awk '$1 ~ /^[0-9]+$/ { print $1, $2, $3, $4 }' "$tmp/out" >"$tmp/hy"
+        expect 0 "" "$T" eigen --operating nominal --plant "$sp/$f.json" --housing "$h" --damping-c 1125 --model fem
+        awk '$1 ~ /^[0-9]+$/ { print $1, $2, $3, $4 }' "$tmp/out" >"$tmp/fe"
+        [ "$(wc -l <"$tmp/fe")" -ge 6 ] && cmp -s "$tmp/hy" "$tmp/fe" && ok || bad "operating fem vs hybrid, $f, $h: $(paste "$tmp/hy" "$tmp/fe" | tr '\n' ' ')"
+    done
+done
+expect 0 "" "$T" eigen --operating nominal --plant "$sp/stiff_shafts.json" --model fem --json
+python3 - "$tmp/out" <<'PY' && ok || bad "operating fem --json: checked figures per mode"
+import json, sys
+o = json.load(open(sys.argv[1]))
+m = o["modes"]
+assert o["states"] == 14 and o["basis_hz"] == 10000, o
+assert [round(x["frequency_hz"], 3) for x in m] == [0.0, 2.136, 15.842, 41.204, 48.756, 50.761, 92.281], m
+assert all(x["residual"] < 1e-10 and x["error_bound"] < 1e-10 and x["truncation"] == 0 for x in m), m
+PY
+expect 2 "linearisation: the FEM modes up to 10000 Hz are refused: fem: eigenpairs inaccurate" "$T" eigen --operating nominal --plant "$sp/heavy_tool_stiff_shafts.json" --model fem
+[ ! -s "$tmp/out" ] && ok || bad "operating fem refusal printed a table"
+expect 2 "linearisation: real eigenvalue -6.4" "$T" eigen --operating nominal --plant "$sp/heavy_tool_stiff_shafts.json"
+grep -q "inaccurate at working precision: relative residual .*too badly conditioned for the linearisation" "$tmp/err" && ok || bad "operating hybrid refusal: $(cat "$tmp/err")"
+# the reference drive: FEM and hybrid agree to the printed digits
+expect 0 "" "$T" eigen --operating nominal --damping-c 1125
+sed 1d "$tmp/out" >"$tmp/hy"
+expect 0 "" "$T" eigen --operating nominal --damping-c 1125 --model fem
+sed 1d "$tmp/out" | cmp -s "$tmp/hy" - && ok || bad "operating reference fem vs hybrid"
+grep -qE '^ +3 +2\.148 +0\.2175 ' "$tmp/out" && ok || bad "operating reference mode 3: $(cat "$tmp/out")"
+
+# hybrid model on shafts too stiff for its root search: refused, the FEM solves
+# them (G x 1e10: the hybrid model printed 4.508 Hz for 4.520 before)
+python3 - "$tmp/g10.json" <<'PY'
+import json, sys
+p = json.load(open("plants/pulverizer.json"))
+for e in p["elements"]:
+    if e["type"] == "shaft":
+        e["G"] *= 1e10
+json.dump(p, open(sys.argv[1], "w"))
+PY
+expect 2 "hybrid: mode 1 at 4.51 Hz not resolved at working precision" "$T" eigen --plant "$tmp/g10.json"
+grep -q "too stiff (or the mode too close to 0 Hz) for the hybrid model, use the FEM model" "$tmp/err" && ok || bad "hybrid refusal: $(cat "$tmp/err")"
+expect 0 "" "$T" eigen --plant "$tmp/g10.json" --model fem
+[ "$(awk '$1 ~ /^[0-9]+$/ { printf "%s ", $2 }' "$tmp/out")" = "0.000 4.520 41.110 50.707 92.286 " ] && ok || bad "fem G x 1e10: $(cat "$tmp/out")"
+# G x 1e15: the root search used to end in "iteration did not converge", and
+# G x 1e30 printed the rigid-body mode alone
+sed 's/"G":\t80770000000,/"G":\t8.077e25,/' plants/pulverizer.json >"$tmp/g15.json"
+expect 2 "hybrid: modes below 200 Hz not resolved at working precision: rounding of the shafts' stiffness is" "$T" eigen --plant "$tmp/g15.json" --housing rigid
+expect 0 "" "$T" eigen --plant "$tmp/g15.json" --housing rigid --model fem
+[ "$(awk '$1 ~ /^[0-9]+$/ { printf "%s ", $2 }' "$tmp/out")" = "0.000 4.901 42.088 51.503 " ] && ok || bad "fem G x 1e15: $(cat "$tmp/out")"
+
 # bad options
 expect 2 "--model: expected hybrid or fem, got 'modal'" "$T" eigen --model modal
 expect 2 "--housing: expected rigid or elastic" "$T" eigen --housing floating

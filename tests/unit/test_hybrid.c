@@ -4,6 +4,7 @@
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include <cmocka.h>
 #include <lapacke.h>
@@ -315,6 +316,79 @@ static void test_fem_convergence(void **state)
     hybrid_destroy(h);
 }
 
+/* Rounding of C(omega) on very stiff shafts (and for modes very close to
+ * 0 Hz): hybrid_eigen refuses instead of returning rounding. Before the
+ * check, shafts of G x 1e10 gave f1 = 4.508 Hz for 4.520, G x 1e12 6.366 Hz,
+ * G x 1e15 "did not converge", G x 1e30 the rigid-body mode alone, and a
+ * housing support of 1e-9 N m/rad 7.25e-6 Hz for 4.117e-6. Where the check
+ * accepts, the modes agree with the FEM's (strain coordinates, reliable
+ * there) to 1e-4. */
+static void test_rounding_refusals(void **state)
+{
+    (void)state;
+    int refused = 0, accepted = 0;
+    for (double g = 1e5; g <= 1.01e9; g *= 10)
+        for (int hs = 0; hs < 2; hs++) {
+            plant_t p;
+            assert_int_equal(plant_reference(&p), 0);
+            for (int e = 0; e < p.n_elements; e++)
+                if (p.elements[e].kind == PLANT_SHAFT)
+                    p.elements[e].G *= g;
+            hybrid_t *h = hybrid_create(&p, (chain_housing_t)hs, NULL);
+            fem_t *f = fem_create(&p, (chain_housing_t)hs, 0, NULL);
+            modes_t mh, mf;
+            char why[320] = "";
+            int rc = hybrid_eigen_why(h, 200, &mh, why, sizeof why);
+            assert_int_equal(hybrid_eigen(h, 200, &mf), rc);
+            if (rc == 0)
+                modes_free(&mf);
+            assert_int_equal(fem_eigen(f, 200, &mf, NULL, 0), 0);
+            if (rc == 0) {
+                accepted++;
+                assert_int_equal(mh.n_modes, mf.n_modes);
+                for (int k = 1; k < mh.n_modes; k++)
+                    assert_true(rel(mh.freq_hz[k], mf.freq_hz[k]) < 1e-4);
+                modes_free(&mh);
+            } else {
+                refused++;
+                assert_int_equal(rc, TD_ERANGE);
+                assert_non_null(strstr(why, "hybrid: mode 1 at "));
+                assert_non_null(strstr(why, "not resolved at working precision"));
+                assert_int_equal(mh.n_modes, 0);
+                assert_null(mh.freq_hz);
+            }
+            modes_free(&mf);
+            fem_destroy(f);
+            hybrid_destroy(h);
+        }
+    assert_true(accepted >= 6 && refused >= 3);
+
+    /* the count itself is rounding: refused before the root search */
+    plant_t p;
+    assert_int_equal(plant_reference(&p), 0);
+    for (int e = 0; e < p.n_elements; e++)
+        if (p.elements[e].kind == PLANT_SHAFT)
+            p.elements[e].G *= 1e30;
+    hybrid_t *h = hybrid_create(&p, CHAIN_HOUSING_ELASTIC, NULL);
+    modes_t m;
+    char why[320] = "";
+    assert_int_equal(hybrid_eigen_why(h, 200, &m, why, sizeof why), TD_ERANGE);
+    assert_non_null(strstr(why, "hybrid: modes below 200 Hz not resolved at working precision"));
+    char small[10];
+    assert_int_equal(hybrid_eigen_why(h, 200, &m, small, sizeof small), TD_ERANGE);
+    assert_true(strlen(small) < sizeof small);
+    hybrid_destroy(h);
+
+    /* a near-rigid mode at 4.1e-6 Hz beside the rigid-body one */
+    assert_int_equal(plant_reference(&p), 0);
+    p.gears[0].K0 = 1e-9;
+    h = hybrid_create(&p, CHAIN_HOUSING_ELASTIC, NULL);
+    assert_int_equal(hybrid_eigen_why(h, 200, &m, why, sizeof why), TD_ERANGE);
+    assert_non_null(strstr(why, "mode 1 at "));
+    assert_non_null(strstr(why, "too close to 0 Hz"));
+    hybrid_destroy(h);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -327,6 +401,7 @@ int main(void)
         cmocka_unit_test(test_two_stages),
         cmocka_unit_test(test_orthogonality),
         cmocka_unit_test(test_fem_convergence),
+        cmocka_unit_test(test_rounding_refusals),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
