@@ -17,8 +17,9 @@ static const char *eigen_help =
     "usage: torsion eigen [--plant FILE] [--model hybrid|fem] [--housing rigid|elastic]\n"
     "                     [--fmax HZ] [--mesh M] [--json] [--shapes FILE.csv]\n"
     "  --plant FILE     plant file (default: the built-in reference drive)\n"
-    "  --model          hybrid (default; roots of det C(omega) = 0) or fem (checks\n"
-    "                   every mode; refuses, exit 2, a plant too badly conditioned)\n"
+    "  --model          hybrid (default; roots of det C(omega) = 0) or fem; both\n"
+    "                   check every mode and refuse, exit 2, a plant too badly\n"
+    "                   conditioned for them\n"
     "  --housing        gear housing support (default: elastic)\n"
     "  --fmax HZ        highest frequency reported (default 200)\n"
     "  --mesh M         FEM element length in m (default: the plant's mesh_size)\n"
@@ -27,7 +28,8 @@ static const char *eigen_help =
     "  --operating nominal   linearise the full electromechanical model (motor\n"
     "                   fluxes, load, housing damping) at the nominal operating point\n"
     "                   and print the coupled modes with damping ratio and housing\n"
-    "                   participation\n"
+    "                   participation (on the model's modes up to 10 kHz; every mode\n"
+    "                   checked, exit 2 when one cannot be trusted)\n"
     "  --damping-c C    with --operating: per-actuator damping, N s/m (default c_min)\n";
 
 /* Writes one CSV row: x, kind, then each mode's value. */
@@ -111,7 +113,7 @@ static void print_json(const char *model, const char *housing, const plant_t *p,
 
 /* --operating nominal: the linearised electromechanical modes. */
 static int operating(const arg_opt_t *opts, const plant_t *p, const char *model,
-                     const char *housing, chain_housing_t hs, double fmax)
+                     const char *housing, chain_housing_t hs, double fmax, double mesh)
 {
     if (strcmp(args_get(opts, "operating"), "nominal") != 0) {
         fprintf(stderr, "torsion eigen: --operating: expected nominal, got '%s'\n",
@@ -136,6 +138,7 @@ static int operating(const arg_opt_t *opts, const plant_t *p, const char *model,
     sim_config_default(&cfg);
     cfg.model = model[0] == 'h' ? SIM_HYBRID : SIM_FEM;
     cfg.housing = hs;
+    cfg.mesh_size = mesh;
     static lin_result_t r; /* about 20 kB: not on the stack */
     char why[640] = "";
     int rc = lin_operating_modes(p, &cfg, c, fmax, &r, why, sizeof why);
@@ -224,7 +227,7 @@ int cmd_eigen(int argc, char **argv)
     if (cli_load_plant("eigen", args_get(opts, "plant"), &p))
         return 2;
     if (args_get(opts, "operating"))
-        return operating(opts, &p, model, housing, hs, fmax);
+        return operating(opts, &p, model, housing, hs, fmax, mesh);
     if (args_get(opts, "damping-c")) {
         fprintf(stderr, "torsion eigen: --damping-c needs --operating nominal\n");
         return 2;

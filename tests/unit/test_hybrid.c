@@ -321,8 +321,9 @@ static void test_fem_convergence(void **state)
  * check, shafts of G x 1e10 gave f1 = 4.508 Hz for 4.520, G x 1e12 6.366 Hz,
  * G x 1e15 "did not converge", G x 1e30 the rigid-body mode alone, and a
  * housing support of 1e-9 N m/rad 7.25e-6 Hz for 4.117e-6. Where the check
- * accepts, the modes agree with the FEM's (strain coordinates, reliable
- * there) to 1e-4. */
+ * accepts (G x 1e5, 1e6, and 1e7 with a rigid housing), the modes agree with
+ * the FEM's (strain coordinates, reliable there) to 2e-5; the largest
+ * difference measured is 7.1e-6. */
 static void test_rounding_refusals(void **state)
 {
     (void)state;
@@ -347,7 +348,7 @@ static void test_rounding_refusals(void **state)
                 accepted++;
                 assert_int_equal(mh.n_modes, mf.n_modes);
                 for (int k = 1; k < mh.n_modes; k++)
-                    assert_true(rel(mh.freq_hz[k], mf.freq_hz[k]) < 1e-4);
+                    assert_true(rel(mh.freq_hz[k], mf.freq_hz[k]) < 2e-5);
                 modes_free(&mh);
             } else {
                 refused++;
@@ -361,7 +362,8 @@ static void test_rounding_refusals(void **state)
             fem_destroy(f);
             hybrid_destroy(h);
         }
-    assert_true(accepted >= 6 && refused >= 3);
+    assert_int_equal(accepted, 5);
+    assert_int_equal(refused, 5);
 
     /* the count itself is rounding: refused before the root search */
     plant_t p;
