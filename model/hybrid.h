@@ -47,7 +47,7 @@ double hybrid_log_det(hybrid_t *h, double omega, int *sign);
  * the rigid-body shape at 2 pi fmax_hz below HYBRID_COUNT_ROUNDING_MAX (else
  * the count itself is rounding). The figure overestimates the measured shift
  * 3 to 35 times (docs/model.md, section 4). */
-#define HYBRID_ROUNDING_MAX 1e-4
+#define HYBRID_ROUNDING_MAX       1e-4
 #define HYBRID_COUNT_ROUNDING_MAX 0.1
 
 /* All modes with frequency <= fmax_hz, the rigid-body mode first (exact:

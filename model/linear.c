@@ -140,8 +140,7 @@ static void red_of_full(const chain_t *ch, const double *u_full, double *u_red)
  * Phi^T C Phi: with stiff shafts C's entries are huge and that product would
  * cancel them in rounding. */
 static int mech_from_fem(const plant_t *q, const sim_config_t *sc, const sim_system_t *sys,
-                         double c_load, double fbasis_hz, lin_mech_t *mc, char *why,
-                         size_t why_len)
+                         double c_load, double fbasis_hz, lin_mech_t *mc, char *why, size_t why_len)
 {
     const char *w = NULL;
     fem_t *f = fem_create(q, sc->housing, sc->mesh_size, &w);
@@ -159,9 +158,17 @@ static int mech_from_fem(const plant_t *q, const sim_config_t *sc, const sim_sys
                fw[0] ? fw : td_strerror(rc));
         goto out_fem;
     }
+    rc = TD_ERANGE;
+    if (md.n_modes > LIN_BASIS_MAX_MODES) {
+        td_why(why, why_len,
+               "linearisation: the FEM has %d modes up to the basis frequency %g Hz, more than %d: "
+               "lower fmax",
+               md.n_modes, fbasis_hz, LIN_BASIS_MAX_MODES);
+        goto out_modes;
+    }
     rc = TD_ELAPACK;
     if (nr != sys->n || md.n_modes < 1 || md.freq_hz[0] != 0.0) {
-        td_why(why, why_len, "fem: the modal basis does not match the simulated system");
+        td_why(why, why_len, "linearisation: the FEM's modes do not match the simulated system");
         goto out_modes;
     }
     const int n = md.n_modes;
@@ -298,11 +305,20 @@ static int state_eigen(const lin_mech_t *mc, int n, const lin_motor_t *mo, lin_w
     }
     memcpy(wk->a, A, (size_t)N * N * sizeof *A);
     lapack_int ilo, ihi;
-    return LAPACKE_dgeevx(LAPACK_ROW_MAJOR, 'B', 'V', 'V', 'E', N, wk->a, N, wk->wr, wk->wi,
-                          wk->vl, N, wk->vr, N, &ilo, &ihi, wk->scale, &wk->abnrm, wk->rconde,
+    return LAPACKE_dgeevx(LAPACK_ROW_MAJOR, 'B', 'V', 'V', 'E', N, wk->a, N, wk->wr, wk->wi, wk->vl,
+                          N, wk->vr, N, &ilo, &ihi, wk->scale, &wk->abnrm, wk->rconde,
                           wk->rcondv) == 0
                ? 0
                : TD_ELAPACK;
+}
+
+/* "mode at F Hz (lambda = ...)" or "real eigenvalue ..." into buf, for reasons. */
+static void mode_name(char *buf, size_t len, double re, double im)
+{
+    if (im > 0)
+        td_why(buf, len, "mode at %.3f Hz (lambda = %.4g %+.4gi 1/s)", im / (2.0 * M_PI), re, im);
+    else
+        td_why(buf, len, "real eigenvalue %.4g 1/s", re);
 }
 
 /* Relative residual ||A v - lambda v|| / (|lambda| ||v||) of eigenpair k of
@@ -355,10 +371,7 @@ static int report_modes(const lin_mech_t *mc, int n, const lin_motor_t *mo, cons
         double err = eps * wk->abnrm / wk->rconde[k] / lam;
         if (!(res <= LIN_RESIDUAL_MAX) || !(err <= LIN_ERROR_MAX)) {
             char what[96];
-            if (im > 0)
-                td_why(what, sizeof what, "mode at %.3f Hz (lambda = %.4g %+.4gi 1/s)", f, re, im);
-            else
-                td_why(what, sizeof what, "real eigenvalue %.4g 1/s", re);
+            mode_name(what, sizeof what, re, im);
             td_why(why, why_len,
                    "linearisation: %s inaccurate at working precision: relative residual %.1e, "
                    "error bound %.1e (limits %.0e, %.0e; eps ||A|| = %.1e 1/s): the plant is too "
@@ -415,6 +428,15 @@ static int mech_build(const plant_t *q, const sim_config_t *cfg, double fbasis_h
             td_why(why, why_len, "%s", w ? w : "out of memory");
             return w ? TD_EINVAL : TD_ENOMEM;
         }
+        int cnt = hybrid_count_below(h, 2.0 * M_PI * fbasis_hz);
+        if (cnt > LIN_BASIS_MAX_MODES) {
+            td_why(why, why_len,
+                   "linearisation: the hybrid model has %d modes up to the basis frequency %g Hz, "
+                   "more than %d: lower fmax",
+                   cnt, fbasis_hz, LIN_BASIS_MAX_MODES);
+            hybrid_destroy(h);
+            return TD_ERANGE;
+        }
         modes_t md;
         char hw[320] = "";
         int rc = hybrid_eigen_why(h, fbasis_hz, &md, hw, sizeof hw);
@@ -439,7 +461,7 @@ static int mech_build(const plant_t *q, const sim_config_t *cfg, double fbasis_h
                                  : mech_from_hybrid(&sys, c_load, mc);
     sim_destroy(s);
     if (rc == 0 && mc->k[0] != 0.0) {
-        td_why(why, why_len, "mode 0 of the mechanical basis is not the rigid-body mode");
+        td_why(why, why_len, "linearisation: mode 0 of the basis is not the rigid-body mode");
         mech_free(mc);
         rc = TD_ELAPACK;
     }
@@ -529,11 +551,12 @@ int lin_operating_modes(const plant_t *p, const sim_config_t *cfg, double c, dou
             best = fmin(best, hypot(wk.wr[j] - md->re, wk.wi[j] - md->im));
         md->truncation = best / hypot(md->re, md->im);
         if (!(md->truncation <= LIN_TRUNCATION_MAX)) {
+            char what[96];
+            mode_name(what, sizeof what, md->re, md->im);
             td_why(why, why_len,
-                   "linearisation: mode at %.3f Hz (lambda = %.4g %+.4gi 1/s) not converged in "
-                   "the modal basis: it moves by %.1e (relative) between the modes up to %g Hz "
-                   "and those up to %g Hz (limit %.0e)",
-                   md->freq_hz, md->re, md->im, md->truncation, 0.5 * fb, fb, LIN_TRUNCATION_MAX);
+                   "linearisation: %s not converged in the modal basis: it moves by %.1e "
+                   "(relative) between the modes up to %g Hz and those up to %g Hz (limit %.0e)",
+                   what, md->truncation, 0.5 * fb, fb, LIN_TRUNCATION_MAX);
             rc = TD_ERANGE;
             goto out_work;
         }

@@ -23,15 +23,16 @@
  * reported eigenvalue must agree within LIN_TRUNCATION_MAX (relative) with
  * the nearest one that the modes up to f_b / 2 give: an estimate of the
  * truncation, blind to modes above f_b. */
-#define LIN_BASIS_FACTOR 50.0
-#define LIN_BASIS_MIN_HZ 10000.0
-#define LIN_TRUNCATION_MAX 1e-4
+#define LIN_BASIS_FACTOR    50.0
+#define LIN_BASIS_MIN_HZ    10000.0
+#define LIN_TRUNCATION_MAX  1e-4
+#define LIN_BASIS_MAX_MODES 400 /* bounds the cost: a larger basis is refused */
 /* Acceptance limits of every reported eigenpair (lambda, v) of the state
  * matrix A: its relative residual ||A v - lambda v|| / (|lambda| ||v||) (a
  * backward error), and LAPACK's error bound eps ||A_bal|| / rcond(lambda)
  * relative to |lambda| (a forward error: dgeevx on the balanced A_bal). */
 #define LIN_RESIDUAL_MAX 1e-6
-#define LIN_ERROR_MAX 1e-4
+#define LIN_ERROR_MAX    1e-4
 
 typedef struct {
     double freq_hz;       /* damped frequency |Im lambda| / (2 pi); 0 for a real eigenvalue */
@@ -49,15 +50,15 @@ typedef struct {
 } lin_mode_t;
 
 typedef struct {
-    double slip;               /* operating slip */
-    double speed_rpm;          /* motor speed */
-    double torque_Nm;          /* electromagnetic torque = load reduced to the motor */
-    double load_damping;       /* c_L at the tool, N m s/rad */
-    int n_states;              /* 2 n_basis + 4 (the rigid-body angle included) */
-    int n_basis;               /* mechanical modes in the basis, the rigid-body mode included */
-    double basis_fmax_hz;      /* their upper frequency f_b, Hz */
-    double a_norm;             /* 1-norm of the balanced state matrix, 1/s */
-    int n_modes;               /* reported: one per complex pair or real eigenvalue */
+    double slip;          /* operating slip */
+    double speed_rpm;     /* motor speed */
+    double torque_Nm;     /* electromagnetic torque = load reduced to the motor */
+    double load_damping;  /* c_L at the tool, N m s/rad */
+    int n_states;         /* 2 n_basis + 4 (the rigid-body angle included) */
+    int n_basis;          /* mechanical modes in the basis, the rigid-body mode included */
+    double basis_fmax_hz; /* their upper frequency f_b, Hz */
+    double a_norm;        /* 1-norm of the balanced state matrix, 1/s */
+    int n_modes;          /* reported: one per complex pair or real eigenvalue */
     lin_mode_t modes[LIN_MAX_MODES];
 } lin_result_t;
 
@@ -70,11 +71,11 @@ typedef struct {
  * eigenproblem and of the list. Every reported pair is checked (the limits
  * above). Returns 0; TD_EINVAL (no motor, fmax_hz <= 0, a bad configuration;
  * why says which); TD_ENOMEM; TD_ELAPACK; TD_ERANGE when the answer would be
- * wrong: the FEM modal basis failed its checks, a reported pair failed the
- * residual or error limit, a reported eigenvalue is not converged in the
- * basis, or no mode was found below fmax_hz although the mechanics has modes
- * there. On failure out->n_modes is 0 and why (if not NULL) gets a sentence
- * naming the mode and the figure. */
+ * wrong: the modal basis failed its model's checks or has more than
+ * LIN_BASIS_MAX_MODES modes, a reported pair failed the residual or error
+ * limit, a reported eigenvalue is not converged in the basis, or no mode was
+ * found below fmax_hz although the mechanics has modes there. On failure out->n_modes is 0 and why
+ * (if not NULL) gets a sentence naming the mode and the figure. */
 int lin_operating_modes(const plant_t *p, const sim_config_t *cfg, double c, double fmax_hz,
                         lin_result_t *out, char *why, size_t why_len);
 

@@ -194,6 +194,12 @@ static void test_truncation_estimate(void **state)
     assert_int_equal(lin_rc(&p, SIM_HYBRID, CHAIN_HOUSING_ELASTIC, 500.0, 1000.0, &r1), TD_ERANGE);
     assert_non_null(strstr(why, "not converged in the modal basis"));
     assert_int_equal(r1.n_modes, 0);
+    /* to 5 kHz it would need 518 hybrid modes (250 kHz): refused before the
+     * cost; the FEM has only 220, all of them */
+    assert_int_equal(lin_rc(&p, SIM_HYBRID, CHAIN_HOUSING_ELASTIC, 500.0, 5000.0, &r1), TD_ERANGE);
+    assert_non_null(strstr(why,
+                           "the hybrid model has 518 modes up to the basis frequency 250000 Hz, "
+                           "more than 400"));
 }
 
 /* Refusals, TD_ERANGE with a reason and no modes: a 1e12 kg m^2 tool on
@@ -294,14 +300,10 @@ static void test_bad_input(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_operating_point),
-        cmocka_unit_test(test_fem_matches_hybrid),
-        cmocka_unit_test(test_stiff_and_light),
-        cmocka_unit_test(test_truncation_estimate),
-        cmocka_unit_test(test_refusals),
-        cmocka_unit_test(test_rigid_and_coupling),
-        cmocka_unit_test(test_damping_optimum),
-        cmocka_unit_test(test_bad_input),
+        cmocka_unit_test(test_operating_point), cmocka_unit_test(test_fem_matches_hybrid),
+        cmocka_unit_test(test_stiff_and_light), cmocka_unit_test(test_truncation_estimate),
+        cmocka_unit_test(test_refusals),        cmocka_unit_test(test_rigid_and_coupling),
+        cmocka_unit_test(test_damping_optimum), cmocka_unit_test(test_bad_input),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
