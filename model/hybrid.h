@@ -46,7 +46,7 @@ double hybrid_log_det(hybrid_t *h, double omega, int *sign);
  * figure must stay below HYBRID_ROUNDING_MAX for every elastic mode, and for
  * the rigid-body shape at 2 pi fmax_hz below HYBRID_COUNT_ROUNDING_MAX (else
  * the count itself is rounding). The figure overestimates the measured shift
- * 3 to 35 times (docs/model.md, section 4). */
+ * 3 to 36 times (docs/model.md, section 4). */
 #define HYBRID_ROUNDING_MAX       1e-4
 #define HYBRID_COUNT_ROUNDING_MAX 0.1
 
