@@ -11,6 +11,7 @@ set -u
 D=${TORSIOND:-build/torsiond}
 db="$tmp/t.db"
 printf 'ops %s rw\n' "rw-secret-token-0123" >"$tmp/tokens"
+chmod 600 "$tmp/tokens"
 RW="Authorization: Bearer rw-secret-token-0123"
 pid="" mnt=""
 cleanup() {
