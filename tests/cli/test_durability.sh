@@ -104,7 +104,7 @@ stop
 # ---- one writer per database ---------------------------------------------------------------------
 start "$db" || { finish; exit 1; }
 opened=$(sq "$db" "SELECT value FROM meta WHERE key = 'opened_at'")
-"$D" --port 0 --db "$db" >/dev/null 2>"$tmp/second"; st=$?
+"$D" --port 0 --db "$db" --token-file "$tmp/tokens" >/dev/null 2>"$tmp/second"; st=$?
 [ "$st" -eq 1 ] && ok || bad "second daemon on the same file: exit $st"
 [ "$(wc -l <"$tmp/second")" -eq 1 ] && grep -q "in use by another process (pid $pid holds $db.lock)" "$tmp/second" && ok ||
     bad "second daemon's message: $(cat "$tmp/second")"
