@@ -9,6 +9,9 @@ CFLAGS  ?= -O2 -g
 CFLAGS  += -std=c17 $(WARN) -D_XOPEN_SOURCE=700 -MMD -MP -I. -I$(BUILD)/gen
 LDLIBS  := -llapacke -llapack -lblas -lcjson -lsqlite3 -lmicrohttpd -lpthread -lm
 SANFLAGS := -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
+TSANFLAGS := -O1 -g -fsanitize=thread
+# the tests of the modules that share state between threads, also run under ThreadSanitizer
+TSAN_TESTS := $(addprefix $(BUILD)/tsan/tests/,test_engine test_source test_writer test_monitor)
 
 LIB_SRC  := $(wildcard common/*.c model/*.c control/*.c storage/*.c api/*.c ingest/*.c monitor/*.c) $(filter-out daemon/main.c,$(wildcard daemon/*.c))
 GEN_SRC  := $(BUILD)/gen/plant_reference_json.c
@@ -17,6 +20,7 @@ TEST_SRC := $(wildcard tests/unit/test_*.c)
 BENCH_SRC := $(wildcard bench/*.c)
 
 LIB_OBJ  := $(LIB_SRC:%.c=$(BUILD)/obj/%.o) $(BUILD)/obj/gen/plant_reference_json.o
+TSAN_OBJ := $(LIB_SRC:%.c=$(BUILD)/tsan/%.o) $(BUILD)/tsan/gen/plant_reference_json.o
 ASAN_OBJ := $(LIB_SRC:%.c=$(BUILD)/asan/%.o) $(BUILD)/asan/gen/plant_reference_json.o
 TESTS    := $(TEST_SRC:tests/unit/%.c=$(BUILD)/tests/%)
 ASAN_TESTS := $(TEST_SRC:tests/unit/%.c=$(BUILD)/asan/tests/%)
@@ -31,7 +35,7 @@ FUZZ_CFLAGS := -O1 -g -std=c17 $(WARN) -D_XOPEN_SOURCE=700 -MMD -MP -I. -I$(BUIL
                -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
 FUZZ_OBJ := $(LIB_SRC:%.c=$(BUILD)/fuzz/obj/%.o) $(BUILD)/fuzz/obj/gen/plant_reference_json.o
 
-.PHONY: all check layers unit asan-unit cli-test web-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
+.PHONY: all check layers unit asan-unit tsan-unit cli-test web-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
 all: $(BUILD)/torsion $(if $(wildcard daemon/main.c),$(BUILD)/torsiond)
 
 deps:
@@ -59,6 +63,19 @@ $(BUILD)/asan/%.o: %.c
 	$(CC) $(CFLAGS) $(SANFLAGS) -c $< -o $@
 
 # rebuilt from scratch: an archive keeps members whose source is gone
+$(BUILD)/tsan/gen/%.o: $(BUILD)/gen/%.c
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $(TSANFLAGS) -c $< -o $@
+$(BUILD)/tsan/%.o: %.c
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $(TSANFLAGS) -c $< -o $@
+$(BUILD)/tsan/libtorsion.a: $(TSAN_OBJ)
+	@rm -f $@
+	$(AR) rcs $@ $^
+$(BUILD)/tsan/tests/%: $(BUILD)/tsan/tests/unit/%.o $(BUILD)/tsan/libtorsion.a
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $(TSANFLAGS) $^ -lcmocka $(LDLIBS) -o $@
+
 $(BUILD)/libtorsion.a: $(LIB_OBJ)
 	@rm -f $@
 	$(AR) rcs $@ $^
@@ -101,6 +118,8 @@ $(BUILD)/bench/%: $(BUILD)/obj/bench/%.o $(BUILD)/libtorsion.a
 
 unit: $(TESTS)
 	@set -e; for t in $(TESTS); do echo "== $$t"; $$t; done
+tsan-unit: $(TSAN_TESTS)
+	@set -e; for t in $(TSAN_TESTS); do echo "== $$t (tsan)"; TSAN_OPTIONS=halt_on_error=1 $$t; done
 asan-unit: $(ASAN_TESTS)
 	@set -e; for t in $(ASAN_TESTS); do echo "== $$t (asan+ubsan)"; \
 	  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 $$t; done
@@ -131,8 +150,8 @@ web-test: $(BUILD)/torsiond
 check:
 	@scripts/deps.sh check
 	@sh scripts/layers.sh
-	@$(MAKE) --no-print-directory all $(TESTS) $(ASAN_TESTS) $(FUZZ_REPLAY)
-	@$(MAKE) --no-print-directory unit asan-unit fuzz-replay cli-test web-test
+	@$(MAKE) --no-print-directory all $(TESTS) $(ASAN_TESTS) $(TSAN_TESTS) $(FUZZ_REPLAY)
+	@$(MAKE) --no-print-directory unit asan-unit tsan-unit fuzz-replay cli-test web-test
 
 bench: $(BENCHES) $(BUILD)/torsiond
 	@set -e; for b in $(BENCHES); do echo "== $$b"; $$b; done

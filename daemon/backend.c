@@ -222,7 +222,9 @@ static char *build_status(backend_t *b)
     writer_stats_t ws;
     writer_stats(b->writer, &ws);
     cJSON *o = cJSON_CreateObject();
-    cJSON_AddStringToObject(o, "source", "simulation");
+    monitor_snapshot_t ms;
+    monitor_snapshot(b->monitor, &ms);
+    cJSON_AddStringToObject(o, "source", s.source_name ? s.source_name : "simulation");
     cJSON_AddStringToObject(o, "mode", s.running ? "running" : "starting");
     cJSON_AddNumberToObject(o, "time", s.frame.t);
     cJSON_AddNumberToObject(o, "uptime_s", s.uptime_s);
@@ -232,10 +234,10 @@ static char *build_status(backend_t *b)
     for (int i = 0; i < FRAME_N_CHANNELS; i++)
         cJSON_AddNumberToObject(ch, frame_channel_names[i], s.frame.v[i]);
     cJSON *sh = cJSON_AddObjectToObject(o, "shaft_torque_1s");
-    cJSON_AddNumberToObject(sh, "input_pp_per_Mn", s.pp_in);
-    cJSON_AddNumberToObject(sh, "input_rms_per_Mn", s.rms_in);
-    cJSON_AddNumberToObject(sh, "output_pp_per_Mn", s.pp_out);
-    cJSON_AddNumberToObject(sh, "output_rms_per_Mn", s.rms_out);
+    cJSON_AddNumberToObject(sh, "input_pp_per_Mn", ms.pp_in);
+    cJSON_AddNumberToObject(sh, "input_rms_per_Mn", ms.rms_in);
+    cJSON_AddNumberToObject(sh, "output_pp_per_Mn", ms.pp_out);
+    cJSON_AddNumberToObject(sh, "output_rms_per_Mn", ms.rms_out);
     cJSON *d = cJSON_AddObjectToObject(o, "damping");
     cJSON_AddStringToObject(d, "mode", ctl_mode_name(s.sp.mode));
     cJSON_AddNumberToObject(d, "command_Nspm", s.ctl.command_Nspm);
@@ -267,6 +269,10 @@ static char *build_status(backend_t *b)
     cJSON_AddNumberToObject(e, "frames_dropped", (double)s.dropped);
     cJSON_AddNumberToObject(e, "storage_held_s", s.held_s);
     cJSON_AddNumberToObject(e, "startups", (double)s.startups);
+    cJSON_AddBoolToObject(e, "startup_building", s.source.building);
+    cJSON_AddNumberToObject(e, "last_build_ms", s.source.last_build_ms);
+    cJSON_AddNumberToObject(e, "divergences", (double)s.source.divergences);
+    cJSON_AddNumberToObject(e, "monitor_frames_dropped", (double)s.monitor_dropped);
     cJSON *st = cJSON_AddObjectToObject(o, "storage");
     cJSON_AddStringToObject(st, "state", writer_state_name(ws.state));
     if (ws.state != WRITER_OK)
@@ -291,11 +297,13 @@ static char *build_status(backend_t *b)
     cJSON_AddNumberToObject(st, "last_commit_ms", 1e3 * ws.last_commit_s);
     cJSON_AddNumberToObject(st, "file_bytes", (double)ws.file_bytes);
     cJSON_AddNumberToObject(st, "wal_bytes", (double)ws.wal_bytes);
-    cJSON_AddStringToObject(st, "time_base", b->ps.time_base == PERSIST_TIME_WALL ? "wall"
-                                                                                  : "simulated");
+    cJSON_AddStringToObject(st, "time_base",
+                            b->ps.time_base == PERSIST_TIME_WALL ? "wall" : "simulated");
     cJSON *al = cJSON_AddArrayToObject(o, "alarms");
-    for (int i = 0; i < s.n_alarms; i++)
-        cJSON_AddItemToArray(al, cJSON_CreateString(s.alarms[i]));
+    for (int i = 0; i < ms.n_alarms; i++)
+        cJSON_AddItemToArray(al, cJSON_CreateString(ms.alarms[i]));
+    if (s.ctl.fallback)
+        cJSON_AddItemToArray(al, cJSON_CreateString("controller in fallback"));
     if (ws.state != WRITER_OK) /* until the alarm subsystem exists: a string like the engine's */
         cJSON_AddItemToArray(al, cJSON_CreateString(ws.state == WRITER_DISK_FULL
                                                         ? "storage: disk full, frames are lost"
@@ -466,8 +474,8 @@ static int scenario_post(void *ctx, const char *body, const api_client_t *who, a
     if (rc == 0 && startup) { /* recorded first, as a setpoint change is */
         writer_audit_t row = {who->address, who->token_id[0] ? who->token_id : NULL, "scenario",
                               "\"running\"", "\"startup\""};
-        int wrc = writer_commit_sync(b->writer, wall_unix(), &row, 1, NULL, 0,
-                                     BACKEND_SYNC_TIMEOUT_S);
+        int wrc =
+            writer_commit_sync(b->writer, wall_unix(), &row, 1, NULL, 0, BACKEND_SYNC_TIMEOUT_S);
         engine_cmd_t cmd = {.kind = ENGINE_CMD_STARTUP};
         if (wrc) {
             storage_refused(b, wrc, err);
@@ -711,20 +719,25 @@ static char *metrics_text(void *ctx)
     engine_snapshot(b->engine, &s);
     writer_stats_t ws;
     writer_stats(b->writer, &ws);
+    monitor_snapshot_t ms;
+    monitor_snapshot(b->monitor, &ms);
     buf_t o;
     buf_init(&o, 0);
 #define M(...) buf_printf(&o, __VA_ARGS__)
+    M("# HELP torsiond_source_info The source of the measurements (simulation or rig).\n"
+      "# TYPE torsiond_source_info gauge\ntorsiond_source_info{source=\"%s\"} 1\n",
+      s.source_name ? s.source_name : "simulation");
     M("# HELP torsiond_shaft_torque_pp_ratio Peak-to-peak shaft torque over the last second, per "
       "M_n.\n"
       "# TYPE torsiond_shaft_torque_pp_ratio gauge\n"
       "torsiond_shaft_torque_pp_ratio{shaft=\"input\"} "
       "%.6g\ntorsiond_shaft_torque_pp_ratio{shaft=\"output\"} %.6g\n",
-      s.pp_in, s.pp_out);
+      ms.pp_in, ms.pp_out);
     M("# HELP torsiond_shaft_torque_rms_ratio RMS shaft torque over the last second, per M_n.\n"
       "# TYPE torsiond_shaft_torque_rms_ratio gauge\n"
       "torsiond_shaft_torque_rms_ratio{shaft=\"input\"} "
       "%.6g\ntorsiond_shaft_torque_rms_ratio{shaft=\"output\"} %.6g\n",
-      s.rms_in, s.rms_out);
+      ms.rms_in, ms.rms_out);
     M("# HELP torsiond_speed_rpm Rotational speed.\n# TYPE torsiond_speed_rpm gauge\n"
       "torsiond_speed_rpm{part=\"motor\"} %.6g\ntorsiond_speed_rpm{part=\"tool\"} %.6g\n",
       s.frame.v[FRAME_CH_motor_speed_rpm], s.frame.v[FRAME_CH_tool_speed_rpm]);

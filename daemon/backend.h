@@ -13,6 +13,7 @@
 #include "daemon/engine.h"
 #include "daemon/persist.h"
 #include "daemon/writer.h"
+#include "monitor/monitor.h"
 
 #define BACKEND_SYNC_TIMEOUT_S 5.0 /* a change waits this long for storage to take it */
 #define BACKEND_SUBMIT_S       1.0 /* and this long for the engine to take it, once recorded */
@@ -20,6 +21,7 @@
 typedef struct {
     engine_t *engine;
     writer_t *writer;
+    monitor_t *monitor; /* the figures derived from the frames (borrowed) */
     api_t *api; /* set once listening (for its stats) */
     char db_path[256];
     bool crashed;          /* the previous run did not shut down cleanly */

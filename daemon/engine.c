@@ -1,4 +1,8 @@
-/* Real-time engine: paced simulation + controller loop (daemon/engine.h). */
+/* Real-time engine: paced source + controller loop (daemon/engine.h). The
+ * engine steps nothing itself: the source (daemon/source.h) advances the
+ * simulated plant or brings the rig's newest samples, the controller turns
+ * them into the damping command, and the frame goes to the storage and
+ * monitor rings. */
 #define _GNU_SOURCE /* pthread_setaffinity_np, CPU_SET */
 #include "daemon/engine.h"
 
@@ -11,13 +15,12 @@
 #include <string.h>
 #include <time.h>
 
-#include "control/scenario.h"
 #include "common/err.h"
 
-#define CMD_MAX   16
-#define EVENT_MAX 64
+#define CMD_MAX     16
+#define EVENT_MAX   64
 #define STAMP_LAG_S 0.05 /* at speed 1, stamps further behind the wall clock are moved to it */
-#define HIST_US   4000 /* lateness / compute histogram: 1 us buckets up to 4 ms */
+#define HIST_US     4000 /* lateness / compute histogram: 1 us buckets up to 4 ms */
 
 /* Lateness and compute time of the periods of one timing window. */
 typedef struct {
@@ -29,7 +32,7 @@ typedef struct {
 struct engine {
     plant_t plant;
     engine_config_t cfg;
-    sim_t *sim;
+    source_t *src;
     ctl_t *ctl;
     setpoints_t sp;
     uint64_t sp_version;
@@ -37,17 +40,13 @@ struct engine {
     double epoch;          /* Unix time of plant time 0 (daemon start); at speed <= 1 moved
                             * forward when the stamps fall behind the wall clock */
     double plant_clock;    /* plant seconds since the daemon started */
-    double run_start;      /* plant_clock at the current start-up */
     double step_acc;       /* fractional control periods owed */
     _Atomic double held_s; /* plant time not run because the ring was nearly full (read
                             * directly: no frame is published while it grows) */
     unsigned long startups;
     bool was_fallback;
-    /* 1 s windows of the shaft torques */
-    double win_lo[2], win_hi[2], win_sq[2];
-    long win_n;
-    double win_t0;
-    double pp[2], rms[2];
+    bool startup_pending;       /* an operator start-up the source could not take yet */
+    const char *startup_reason; /* of the start-up being prepared */
     /* timing */
     timing_window_t win[2]; /* [cur]: this window, [cur ^ 1]: the one before */
     int cur;
@@ -74,7 +73,8 @@ struct engine {
     int ev_head, ev_n;
     engine_event_t pending_ev[8];
     int n_pending_ev;
-    ring_t ring;
+    ring_t ring;     /* to the storage writer */
+    ring_t mon_ring; /* to the monitor (a full one drops: the monitor is not a record) */
     unsigned long frames;
 };
 
@@ -130,27 +130,6 @@ static void ctl_config_from(const engine_t *e, const setpoints_t *sp, ctl_config
     c->period_s = e->cfg.period_s;
 }
 
-/* A new simulation from standstill with the current load (a start-up). */
-static int restart(engine_t *e, char *why, size_t why_len)
-{
-    sim_config_t sc = e->cfg.sim;
-    sc.load.k = e->sp.k;
-    sc.load.a = e->sp.a;
-    sc.load.kind = e->sp.load_kind;
-    sc.load.seed = e->sp.seed;
-    plant_t p = e->plant;
-    if (p.n_gears > 0)
-        p.gears[0].damping = e->c_cmd;
-    sim_t *s = sim_create(&p, &sc, why, why_len);
-    if (!s)
-        return TD_EINVAL;
-    sim_destroy(e->sim);
-    e->sim = s;
-    e->run_start = e->plant_clock;
-    e->startups++;
-    return 0;
-}
-
 static void queue_event(engine_t *e, const char *kind, const char *fmt, const char *arg)
 {
     if (e->n_pending_ev >= (int)(sizeof e->pending_ev / sizeof e->pending_ev[0]))
@@ -177,8 +156,23 @@ static void flush_events(engine_t *e)
     pthread_mutex_unlock(&e->ev_mu);
 }
 
+/* Asks the source for a start-up; one it cannot take yet (one is being
+ * prepared) stays pending and is asked again next period. */
+static void request_startup(engine_t *e)
+{
+    source_req_t r = {.kind = SOURCE_REQ_STARTUP};
+    int rc = e->src->ops->request(e->src, &r);
+    e->startup_pending = rc == TD_EBUSY;
+    if (rc == 0)
+        e->startup_reason = "start-up from standstill (operator)";
+    else if (rc != TD_EBUSY)
+        queue_event(e, "error", "%s", "start-up refused by the source");
+}
+
 static void apply_commands(engine_t *e)
 {
+    if (e->startup_pending)
+        request_startup(e);
     engine_cmd_t cmds[CMD_MAX];
     int n = 0;
     if (pthread_mutex_trylock(&e->cmd_mu) != 0)
@@ -190,8 +184,7 @@ static void apply_commands(engine_t *e)
     for (int i = 0; i < n; i++) {
         char why[200];
         if (cmds[i].kind == ENGINE_CMD_STARTUP) {
-            if (restart(e, why, sizeof why) == 0)
-                queue_event(e, "startup", "%s", "start-up from standstill (operator)");
+            request_startup(e);
             continue;
         }
         setpoints_t old = e->sp, *sp = &cmds[i].sp;
@@ -205,12 +198,12 @@ static void apply_commands(engine_t *e)
             queue_event(e, "mode", "damping mode %s", ctl_mode_name(sp->mode));
         if (old.k != sp->k || old.a != sp->a || old.load_kind != sp->load_kind ||
             old.seed != sp->seed) {
-            load_t l = e->cfg.sim.load;
-            l.k = sp->k;
-            l.a = sp->a;
-            l.kind = sp->load_kind;
-            l.seed = sp->seed;
-            if (sim_set_load(e->sim, &l) == 0)
+            source_req_t r = {.kind = SOURCE_REQ_LOAD, .load = e->cfg.sim.load};
+            r.load.k = sp->k;
+            r.load.a = sp->a;
+            r.load.kind = sp->load_kind;
+            r.load.seed = sp->seed;
+            if (e->src->ops->request(e->src, &r) == 0)
                 queue_event(e, "load", "%s",
                             sp->load_kind == LOAD_SQUARE ? "load changed (square)"
                                                          : "load changed (stochastic)");
@@ -287,10 +280,6 @@ static void publish(engine_t *e, const frame_t *f)
     struct timespec now;
     clock_gettime(CLOCK_MONOTONIC, &now);
     s->uptime_s = mono_s(&now) - mono_s(&e->t_start);
-    s->pp_in = e->pp[0];
-    s->pp_out = e->pp[1];
-    s->rms_in = e->rms[0];
-    s->rms_out = e->rms[1];
     s->timing = e->timing; /* percentiles: refreshed once a second */
     s->timing.periods = e->periods;
     s->timing.overruns = e->overruns;
@@ -298,37 +287,41 @@ static void publish(engine_t *e, const frame_t *f)
     s->startups = e->startups;
     s->running = true;
     s->realtime = e->realtime;
-    s->n_alarms = 0;
-    const double Mn = e->cfg.sim.load.Mn;
-    if (fabs(f->v[FRAME_CH_shaft_out_torque_Nm]) > 10 * Mn)
-        snprintf(s->alarms[s->n_alarms++], sizeof s->alarms[0], "output shaft torque above 10 M_n");
-    if (fabs(f->v[FRAME_CH_shaft_in_torque_Nm]) > 3 * Mn)
-        snprintf(s->alarms[s->n_alarms++], sizeof s->alarms[0], "input shaft torque above 3 M_n");
-    if (s->ctl.fallback)
-        snprintf(s->alarms[s->n_alarms++], sizeof s->alarms[0], "controller in fallback");
     pthread_mutex_unlock(&e->latest_mu);
 }
 
-/* One control period of plant time: two (or dt-dependent) simulation steps,
- * the controller on the measurements, a frame. */
-static int control_period(engine_t *e)
+/* One control period of plant time: the source's newest measurements, the
+ * controller on them, the command back to the source, a frame. */
+static void control_period(engine_t *e)
 {
-    const double dt = e->cfg.sim.dt;
-    long steps = lround(e->cfg.period_s / dt);
-    for (long i = 0; i < steps; i++) {
-        if (sim_step(e->sim, e->c_cmd) != 0) {
-            char why[200];
-            queue_event(e, "error", "%s", "simulation diverged: restarting");
-            return restart(e, why, sizeof why);
-        }
+    source_meas_t m;
+    int rc = e->src->ops->read(e->src, &m);
+    e->plant_clock += e->cfg.period_s;
+    if (rc == TD_ERANGE) {
+        queue_event(e, "error", "%s", "simulation diverged: restarting");
+        e->startup_reason = "start-up from standstill (after a divergence)";
     }
-    e->plant_clock += steps * dt;
-    sim_frame_t f;
-    sim_frame(e->sim, &f);
-    ctl_meas_t m;
-    scenario_meas(&f, &m);
-    m.t = e->plant_clock;
-    e->c_cmd = ctl_update(e->ctl, &m);
+    if (rc)
+        return; /* nothing to read this period (a start-up being prepared) */
+    if (m.restarted) {
+        e->startups++;
+        queue_event(e, "startup", "%s", e->startup_reason);
+    }
+    /* the controller sees what a rig measures; its time is that of the newest
+     * housing sample, so a stale one stops advancing */
+    ctl_meas_t cm = {
+        .t = e->plant_clock - m.age_s[FRAME_CH_housing_torque_Nm],
+        .housing_torque_Nm = m.v[FRAME_CH_housing_torque_Nm],
+        .housing_angle_rad = m.v[FRAME_CH_housing_angle_rad],
+        .housing_rate_rads = m.housing_rate_rads,
+        .motor_speed_rpm = m.v[FRAME_CH_motor_speed_rpm],
+        .tool_speed_rpm = m.v[FRAME_CH_tool_speed_rpm],
+        .shaft_in_torque_Nm = m.v[FRAME_CH_shaft_in_torque_Nm],
+        .shaft_out_torque_Nm = m.v[FRAME_CH_shaft_out_torque_Nm],
+        .damping_Nspm = m.v[FRAME_CH_damping_Nspm],
+    };
+    e->c_cmd = ctl_update(e->ctl, &cm);
+    e->src->ops->command(e->src, e->c_cmd);
     ctl_status_t st;
     ctl_status(e->ctl, &st);
     if (st.fallback != e->was_fallback) {
@@ -336,40 +329,14 @@ static int control_period(engine_t *e)
                     st.fallback ? st.reason : "measurements good again");
         e->was_fallback = st.fallback;
     }
-    frame_t fr = {.t = e->epoch + e->plant_clock, .plant_t = e->plant_clock - e->run_start};
-    fr.v[FRAME_CH_motor_speed_rpm] = f.motor_speed_rpm;
-    fr.v[FRAME_CH_tool_speed_rpm] = f.tool_speed_rpm;
-    fr.v[FRAME_CH_motor_torque_Nm] = f.motor_torque_Nm;
-    fr.v[FRAME_CH_load_torque_Nm] = f.load_torque_Nm;
-    fr.v[FRAME_CH_shaft_in_torque_Nm] = f.shaft_in_torque_Nm;
-    fr.v[FRAME_CH_shaft_out_torque_Nm] = f.shaft_out_torque_Nm;
-    fr.v[FRAME_CH_housing_angle_rad] = f.housing_angle_rad;
-    fr.v[FRAME_CH_housing_torque_Nm] = f.housing_torque_Nm;
-    fr.v[FRAME_CH_damping_Nspm] = f.damping_Nspm;
+    frame_t fr = {.t = e->epoch + e->plant_clock, .plant_t = m.plant_t};
+    memcpy(fr.v, m.v, sizeof fr.v);
     fr.v[FRAME_CH_damping_cmd_Nspm] = e->c_cmd;
-    fr.v[FRAME_CH_stator_current_A] = f.stator_current_A;
     ring_push(&e->ring, &fr);
+    if (e->mon_ring.cap)
+        ring_push(&e->mon_ring, &fr);
     e->frames++;
-    /* 1 s windows of the shaft torques, normalised by M_n */
-    const double Mn = e->cfg.sim.load.Mn;
-    double tq[2] = {f.shaft_in_torque_Nm / Mn, f.shaft_out_torque_Nm / Mn};
-    if (e->win_n == 0)
-        e->win_t0 = e->plant_clock;
-    for (int k = 0; k < 2; k++) {
-        e->win_lo[k] = e->win_n ? fmin(e->win_lo[k], tq[k]) : tq[k];
-        e->win_hi[k] = e->win_n ? fmax(e->win_hi[k], tq[k]) : tq[k];
-        e->win_sq[k] = (e->win_n ? e->win_sq[k] : 0) + tq[k] * tq[k];
-    }
-    e->win_n++;
-    if (e->plant_clock - e->win_t0 >= 1.0 - 1e-9) {
-        for (int k = 0; k < 2; k++) {
-            e->pp[k] = e->win_hi[k] - e->win_lo[k];
-            e->rms[k] = sqrt(e->win_sq[k] / e->win_n);
-        }
-        e->win_n = 0;
-    }
     publish(e, &fr);
-    return 0;
 }
 
 /* At speed <= 1 frames carry the wall clock: when the engine resynchronised
@@ -442,7 +409,7 @@ static void *engine_main(void *arg)
     e->t_start = next;
     e->win_start = mono_s(&next);
     double last_stats = e->win_start - 0.9; /* the first figures after 0.1 s */
-    if (e->sp.speed_factor <= 1) { /* the thread starts a little after engine_create */
+    if (e->sp.speed_factor <= 1) {          /* the thread starts a little after engine_create */
         double lag = wall_unix() - (e->epoch + e->plant_clock);
         e->epoch += lag > 0 ? lag : 0;
     }
@@ -518,9 +485,17 @@ engine_t *engine_create(const engine_config_t *cfg, char *why, size_t why_len)
     pthread_mutex_init(&e->latest_mu, NULL);
     pthread_mutex_init(&e->cmd_mu, NULL);
     pthread_mutex_init(&e->ev_mu, NULL);
-    if (engine_check_setpoints(e, &e->sp, why, why_len) ||
-        ring_init(&e->ring, cfg->ring_frames ? cfg->ring_frames : 1 << 16))
+    e->src = cfg->source; /* ours from here, also on failure */
+    e->cfg.source = NULL;
+    e->latest.sp = e->sp; /* what a snapshot shows until the first period */
+    e->startup_reason = "start-up from standstill (daemon start)";
+    if (engine_check_setpoints(e, &e->sp, why, why_len))
         goto out_destroy;
+    if (ring_init(&e->ring, cfg->ring_frames ? cfg->ring_frames : 1 << 16) ||
+        (cfg->monitor_frames && ring_init(&e->mon_ring, cfg->monitor_frames))) {
+        td_why(why, why_len, "engine: out of memory for the frame rings");
+        goto out_destroy;
+    }
     ctl_config_t cc;
     ctl_config_from(e, &e->sp, &cc);
     if (!(e->ctl = ctl_create(&cc, why, why_len)))
@@ -531,9 +506,17 @@ engine_t *engine_create(const engine_config_t *cfg, char *why, size_t why_len)
     if (e->epoch <= cfg->epoch_min) /* time must not go back across restarts (at speed <= 1
                                      * the daemon refuses a file more than 1 s ahead) */
         e->epoch = cfg->epoch_min + 1e-3;
-    if (restart(e, why, why_len))
-        goto out_destroy;
-    queue_event(e, "startup", "%s", "start-up from standstill (daemon start)");
+    if (!e->src) { /* the simulated plant, its fluid at the first command */
+        sim_config_t sc = cfg->sim;
+        sc.load.k = e->sp.k;
+        sc.load.a = e->sp.a;
+        sc.load.kind = e->sp.load_kind;
+        sc.load.seed = e->sp.seed;
+        e->src = source_sim_create(&e->plant, &sc, cfg->period_s, e->c_cmd, why, why_len);
+        if (!e->src)
+            goto out_destroy;
+    }
+    e->src->ops->command(e->src, e->c_cmd);
     return e;
 out_destroy:
     engine_destroy(e);
@@ -564,9 +547,10 @@ void engine_destroy(engine_t *e)
     if (!e)
         return;
     engine_stop(e);
-    sim_destroy(e->sim);
+    source_destroy(e->src);
     ctl_destroy(e->ctl);
     ring_free(&e->ring);
+    ring_free(&e->mon_ring);
     pthread_mutex_destroy(&e->latest_mu);
     pthread_mutex_destroy(&e->cmd_mu);
     pthread_mutex_destroy(&e->ev_mu);
@@ -580,16 +564,15 @@ void engine_snapshot(engine_t *e, engine_snapshot_t *s)
     pthread_mutex_unlock(&e->latest_mu);
     s->held_s = atomic_load_explicit(&e->held_s, memory_order_relaxed);
     s->dropped = atomic_load(&e->ring.dropped);
-    if (!s->running) { /* before the first period */
-        s->sp = e->sp;
-        s->sp_version = e->sp_version;
-    }
+    s->monitor_dropped = e->mon_ring.cap ? atomic_load(&e->mon_ring.dropped) : 0;
+    e->src->ops->stats(e->src, &s->source);
+    s->source_name = e->src->ops->name;
 }
 
 int engine_submit(engine_t *e, const engine_cmd_t *c)
 {
     pthread_mutex_lock(&e->cmd_mu);
-    int rc = TD_ERANGE;
+    int rc = TD_EBUSY;
     if (e->n_cmds < CMD_MAX) {
         e->cmds[e->n_cmds++] = *c;
         rc = 0;
@@ -601,6 +584,11 @@ int engine_submit(engine_t *e, const engine_cmd_t *c)
 ring_t *engine_ring(engine_t *e)
 {
     return &e->ring;
+}
+
+ring_t *engine_monitor_ring(engine_t *e)
+{
+    return e->mon_ring.cap ? &e->mon_ring : NULL;
 }
 
 bool engine_pop_event(engine_t *e, engine_event_t *ev)

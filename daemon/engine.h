@@ -1,10 +1,13 @@
-/* The real-time engine of torsiond: one thread owns the plant simulation and
- * the controller and steps them paced to CLOCK_MONOTONIC with absolute
- * sleeps, one control period at a time. It never blocks: frames go to a
- * lock-free ring (read by the storage writer), the latest state to a slot
- * the API copies, setpoint changes arrive through a queue drained between
- * periods, and events leave through a queue the writer drains (both taken
- * with trylock, so a busy reader only delays them by a period). */
+/* The real-time engine of torsiond: one thread owns the source of the
+ * measurements (daemon/source.h: the simulated plant or the rig) and the
+ * controller and runs them paced to CLOCK_MONOTONIC with absolute sleeps,
+ * one control period at a time. It never blocks, allocates or does I/O in a
+ * period: frames go to two lock-free rings (the storage writer's and the
+ * monitor's), the latest state to a slot the API copies, setpoint changes
+ * arrive through a queue drained between periods, and events leave through
+ * a queue the writer drains (both taken with trylock, so a busy reader only
+ * delays them by a period). A start-up is prepared by the source off this
+ * thread and swapped in at a later period. */
 #ifndef TORSION_ENGINE_H
 #define TORSION_ENGINE_H
 
@@ -15,6 +18,7 @@
 #include "control/ctl.h"
 #include "common/frame.h"
 #include "daemon/ring.h"
+#include "daemon/source.h"
 #include "model/sim.h"
 
 /* What an operator may change (PUT /api/v1/setpoints). */
@@ -38,10 +42,14 @@ typedef struct {
     double spin_s;   /* wake this early and spin to the deadline (0: sleep only) */
     bool pin;        /* pin the engine thread to CPU cpu */
     int cpu;
-    double window_s;    /* timing window (0: ENGINE_WINDOW_S) */
-    size_t ring_frames; /* capacity of the frame ring */
-    double epoch_min;   /* frames are stamped after this Unix time (the store's newest); at
-                         * speed <= 1 they carry the wall clock (daemon/persist.h) */
+    double window_s;       /* timing window (0: ENGINE_WINDOW_S) */
+    size_t ring_frames;    /* capacity of the storage writer's frame ring */
+    size_t monitor_frames; /* capacity of the monitor's frame ring (0: no monitor ring) */
+    source_t *source;      /* the measurements' source, owned by the engine from
+                            * engine_create on (also when it fails); NULL: the simulated
+                            * plant built from plant and sim */
+    double epoch_min;      /* frames are stamped after this Unix time (the store's newest); at
+                            * speed <= 1 they carry the wall clock (daemon/persist.h) */
 } engine_config_t;
 
 #define ENGINE_WINDOW_S 10.0 /* default timing window: the figures cover the last 10-20 s */
@@ -63,24 +71,22 @@ typedef struct {
     double spin_us;
 } engine_timing_t;
 
-#define ENGINE_MAX_ALARMS 4
-
 /* A consistent copy of the engine's latest state. */
 typedef struct {
     frame_t frame;
     ctl_status_t ctl;
     setpoints_t sp;
-    uint64_t sp_version;                   /* increments with every applied setpoint change */
-    double uptime_s;                       /* wall time since start */
-    double pp_in, rms_in, pp_out, rms_out; /* last complete plant second, / M_n */
+    uint64_t sp_version; /* increments with every applied setpoint change */
+    double uptime_s;     /* wall time since start */
     engine_timing_t timing;
     unsigned long frames, dropped;
+    unsigned long monitor_dropped; /* frames the monitor's ring had no room for */
+    const char *source_name;       /* "simulation", "rig" */
+    source_stats_t source;
     double held_s; /* plant s not run at speed > 1 while the storage ring was 3/4 full */
     unsigned long startups;
     bool running;  /* the first step has been taken */
     bool realtime; /* the engine thread got SCHED_FIFO */
-    int n_alarms;
-    char alarms[ENGINE_MAX_ALARMS][64];
 } engine_snapshot_t;
 
 typedef enum { ENGINE_CMD_SETPOINTS = 0, ENGINE_CMD_STARTUP = 1 } engine_cmd_kind_t;
@@ -109,11 +115,13 @@ void engine_destroy(engine_t *e);
 /* Copies the latest state (brief lock, never waits on the engine's work). */
 void engine_snapshot(engine_t *e, engine_snapshot_t *s);
 
-/* Queues a command for the next period. 0, or TD_ERANGE if the queue is full. */
+/* Queues a command for the next period. 0, or TD_EBUSY if the queue is full. */
 int engine_submit(engine_t *e, const engine_cmd_t *c);
 
-/* The frame ring (consumer side belongs to the storage writer). */
+/* The frame rings (their consumer sides belong to the storage writer and to
+ * the monitor thread; NULL when the engine has no monitor ring). */
 ring_t *engine_ring(engine_t *e);
+ring_t *engine_monitor_ring(engine_t *e);
 
 /* Pops one pending event; false if none. For the storage writer. */
 bool engine_pop_event(engine_t *e, engine_event_t *ev);

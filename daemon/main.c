@@ -24,6 +24,7 @@
 #include "daemon/preflight.h"
 #include "common/log.h"
 #include "daemon/persist.h"
+#include "daemon/watch.h"
 #include "daemon/writer.h"
 #include "common/err.h"
 #include "storage/store.h"
@@ -137,7 +138,8 @@ int main(int argc, char **argv)
                           .spin_s = 1e-6 * cfg.spin_us,
                           .pin = cfg.engine_cpu >= 0,
                           .cpu = cfg.engine_cpu,
-                          .ring_frames = 1 << 18};
+                          .ring_frames = 1 << 18,
+                          .monitor_frames = 1 << 15};
     sim_config_default(&ec.sim);
     ec.sim.model = strcmp(cfg.model, "fem") ? SIM_HYBRID : SIM_FEM;
     ctl_mode_t mode = CTL_SEMI_ACTIVE;
@@ -199,6 +201,8 @@ int main(int argc, char **argv)
     bool on_record = !crashed, backend_ready = false;
     writer_t *wr = NULL;
     engine_t *eng = NULL;
+    monitor_t *mon = NULL;
+    watch_t *watch = NULL;
     backend_t be = {.crashed = crashed, .Mn = ec.sim.load.Mn};
     /* the setpoints in force and what this run may do with the file (docs/operations.md) */
     persist_t ps;
@@ -228,8 +232,15 @@ int main(int argc, char **argv)
         keep_off_cpu(cfg.engine_cpu);
     writer_config_t wc = {.db_path = cfg.db};
     wr = writer_start(st, eng, &wc);
+    monitor_config_t mc = {.Mn = ec.sim.load.Mn, .window_s = 1.0};
+    if (!(mon = monitor_create(&mc, why, sizeof why)) ||
+        !(watch = watch_start(mon, engine_monitor_ring(eng)))) {
+        log_msg(LOG_ERR, "torsiond", "cannot start the monitor: %s", mon ? "no thread" : why);
+        goto out_stop_writer;
+    }
     be.engine = eng;
     be.writer = wr;
+    be.monitor = mon;
     snprintf(be.db_path, sizeof be.db_path, "%s", cfg.db);
     if (!wr || !(backend_ready = backend_init(&be, &ps) == 0)) {
         log_msg(LOG_ERR, "torsiond", "cannot start the storage writer");
@@ -295,9 +306,11 @@ out_shutdown:
     api = NULL;
     engine_stop(eng);
 out_stop_writer:
+    watch_stop(watch);
     writer_stop(wr);
     if (backend_ready)
         backend_free(&be);
+    monitor_destroy(mon);
     engine_destroy(eng);
 out_close_store:
     api_stop(api);

@@ -45,7 +45,8 @@ void monitor_destroy(monitor_t *m)
     free(m);
 }
 
-void monitor_feed(monitor_t *m, const frame_t *f)
+/* One frame into the windows and, when one closes, its figures into *s. */
+static void feed_one(monitor_t *m, const frame_t *f, monitor_snapshot_t *s)
 {
     const double Mn = m->cfg.Mn;
     if (f->plant_t < m->last_plant_t) { /* a new start-up */
@@ -54,30 +55,42 @@ void monitor_feed(monitor_t *m, const frame_t *f)
     }
     m->last_plant_t = f->plant_t;
     double tin = f->v[FRAME_CH_shaft_in_torque_Nm], tout = f->v[FRAME_CH_shaft_out_torque_Nm];
-    win_stats_t done[2];
-    bool closed[2] = {win_add(&m->win[0], f->t, tin / Mn, &done[0]),
-                      win_add(&m->win[1], f->t, tout / Mn, &done[1])};
-    pthread_mutex_lock(&m->mu);
-    monitor_snapshot_t *s = &m->snap;
+    win_stats_t done;
+    if (win_add(&m->win[0], f->t, tin / Mn, &done)) {
+        s->pp_in = done.pp;
+        s->rms_in = done.rms;
+        s->window_t0 = done.t0;
+        s->window_t1 = done.t1;
+    }
+    if (win_add(&m->win[1], f->t, tout / Mn, &done)) {
+        s->pp_out = done.pp;
+        s->rms_out = done.rms;
+    }
     s->t = f->t;
     s->frames++;
-    if (closed[0]) {
-        s->pp_in = done[0].pp;
-        s->rms_in = done[0].rms;
-        s->window_t0 = done[0].t0;
-        s->window_t1 = done[0].t1;
-    }
-    if (closed[1]) {
-        s->pp_out = done[1].pp;
-        s->rms_out = done[1].rms;
-    }
+}
+
+void monitor_feed(monitor_t *m, const frame_t *f, size_t n)
+{
+    if (n == 0)
+        return;
+    monitor_snapshot_t s;
+    pthread_mutex_lock(&m->mu);
+    s = m->snap;
+    pthread_mutex_unlock(&m->mu);
+    for (size_t i = 0; i < n; i++)
+        feed_one(m, &f[i], &s);
     /* torque alarms on the newest sample (the alarm issue replaces these with
      * configured definitions, deadbands and delays) */
-    s->n_alarms = 0;
+    const double Mn = m->cfg.Mn, tin = f[n - 1].v[FRAME_CH_shaft_in_torque_Nm],
+                 tout = f[n - 1].v[FRAME_CH_shaft_out_torque_Nm];
+    s.n_alarms = 0;
     if (fabs(tout) > 10 * Mn)
-        snprintf(s->alarms[s->n_alarms++], MONITOR_ALARM_LEN, "output shaft torque above 10 M_n");
+        snprintf(s.alarms[s.n_alarms++], MONITOR_ALARM_LEN, "output shaft torque above 10 M_n");
     if (fabs(tin) > 3 * Mn)
-        snprintf(s->alarms[s->n_alarms++], MONITOR_ALARM_LEN, "input shaft torque above 3 M_n");
+        snprintf(s.alarms[s.n_alarms++], MONITOR_ALARM_LEN, "input shaft torque above 3 M_n");
+    pthread_mutex_lock(&m->mu);
+    m->snap = s;
     pthread_mutex_unlock(&m->mu);
 }
 

@@ -38,9 +38,10 @@ typedef struct monitor monitor_t;
 monitor_t *monitor_create(const monitor_config_t *cfg, char *why, size_t why_len);
 void monitor_destroy(monitor_t *m); /* NULL accepted */
 
-/* Feeds one frame (not retained). Frames come in time order; one whose
- * plant_t went back (a new start-up) starts new windows. */
-void monitor_feed(monitor_t *m, const frame_t *f);
+/* Feeds n frames (not retained) and publishes the figures once. Frames come
+ * in time order; one whose plant_t went back (a new start-up) starts new
+ * windows. */
+void monitor_feed(monitor_t *m, const frame_t *f, size_t n);
 
 /* A consistent copy of the latest figures. */
 void monitor_snapshot(monitor_t *m, monitor_snapshot_t *out);

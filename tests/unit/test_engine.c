@@ -121,6 +121,35 @@ static void test_commands(void **state)
     engine_destroy(e);
 }
 
+/* Snapshots taken while commands are applied, from the very start (before
+ * the first period is published): every snapshot is a consistent set, and
+ * the version never goes back. Run under ThreadSanitizer this is the case
+ * that found engine_snapshot reading the setpoints without the lock. */
+static void test_snapshot_while_commands(void **state)
+{
+    (void)state;
+    plant_t p;
+    engine_t *e = make(&p);
+    assert_int_equal(engine_start(e), 0);
+    uint64_t last = 0;
+    for (int i = 0; i < 200; i++) {
+        engine_cmd_t c = {.kind = ENGINE_CMD_SETPOINTS, .sp = defaults()};
+        c.sp.mode = CTL_CONSTANT;
+        c.sp.damping_Nspm = 500 + i; /* the version and the value move together */
+        (void)engine_submit(e, &c);
+        engine_snapshot_t s;
+        engine_snapshot(e, &s);
+        assert_true(s.sp_version >= last);
+        last = s.sp_version;
+        if (s.sp_version > 0)
+            assert_true(s.sp.mode == CTL_CONSTANT && s.sp.damping_Nspm >= 500);
+        if (i % 20 == 0)
+            sleep_s(0.002);
+    }
+    engine_stop(e);
+    engine_destroy(e);
+}
+
 /* Timing: windows roll over (the figures cover one to two windows), the
  * percentiles are ordered, spinning keeps the pacing, pinning is reported. */
 static void test_timing_window(void **state)
@@ -214,7 +243,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_runs_paced),      cmocka_unit_test(test_commands),
         cmocka_unit_test(test_timing_window),   cmocka_unit_test(test_storage_backpressure),
-        cmocka_unit_test(test_check_setpoints),
+        cmocka_unit_test(test_check_setpoints), cmocka_unit_test(test_snapshot_while_commands),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

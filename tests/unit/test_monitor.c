@@ -1,6 +1,7 @@
 /* Windows (monitor/window.h) against closed forms, and the monitor
  * (monitor/monitor.h) fed frames of a known torque signal. */
 #include <math.h>
+#include <pthread.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -70,7 +71,7 @@ static void test_monitor_figures(void **state)
     for (int i = 0; i <= 2000; i++) {
         double x = 143 + 286 * sin(2 * M_PI * 5 * i * 1e-3);
         frame_t f = frame(1e9 + i * 1e-3, i * 1e-3, x, 4.25 * x);
-        monitor_feed(m, &f);
+        monitor_feed(m, &f, 1);
     }
     monitor_snapshot(m, &s);
     assert_int_equal(s.frames, 2001);
@@ -81,7 +82,7 @@ static void test_monitor_figures(void **state)
     /* the newest sample: input 143 (1 M_n), output 4.25 M_n: no alarm */
     assert_int_equal(s.n_alarms, 0);
     frame_t hot = frame(1e9 + 2.001, 2.001, 500, 1500);
-    monitor_feed(m, &hot);
+    monitor_feed(m, &hot, 1);
     monitor_snapshot(m, &s);
     assert_int_equal(s.n_alarms, 2);
     assert_string_equal(s.alarms[0], "output shaft torque above 10 M_n");
@@ -89,16 +90,53 @@ static void test_monitor_figures(void **state)
     /* a new start-up (plant time back to 0) starts new windows: the old window's
      * figures stay until a new one completes */
     frame_t again = frame(1e9 + 2.002, 0.001, 143, 143 * 4.25);
-    monitor_feed(m, &again);
+    monitor_feed(m, &again, 1);
     monitor_snapshot(m, &s);
     assert_true(fabs(s.pp_in - 4.0) < 1e-9);
     monitor_destroy(m);
     monitor_destroy(NULL);
 }
 
+static void *feeder(void *arg)
+{
+    monitor_t *m = arg;
+    frame_t batch[100];
+    for (int k = 0; k < 50; k++) {
+        for (int i = 0; i < 100; i++)
+            batch[i] = frame(1e9 + (k * 100 + i) * 1e-3, (k * 100 + i) * 1e-3, 143, 143 * 4.25);
+        monitor_feed(m, batch, 100);
+    }
+    return NULL;
+}
+
+/* A thread feeds while another takes snapshots (ThreadSanitizer runs this
+ * in make check): every snapshot is one the feeder published. */
+static void test_monitor_threads(void **state)
+{
+    (void)state;
+    monitor_config_t c = {.Mn = 143, .window_s = 1};
+    monitor_t *m = monitor_create(&c, NULL, 0);
+    pthread_t th;
+    assert_int_equal(pthread_create(&th, NULL, feeder, m), 0);
+    unsigned long last = 0;
+    for (int i = 0; i < 2000; i++) {
+        monitor_snapshot_t s;
+        monitor_snapshot(m, &s);
+        assert_true(s.frames % 100 == 0 && s.frames >= last);
+        last = s.frames;
+    }
+    pthread_join(th, NULL);
+    monitor_snapshot_t s;
+    monitor_snapshot(m, &s);
+    assert_int_equal(s.frames, 5000);
+    assert_true(fabs(s.pp_in) < 1e-12); /* a constant torque */
+    monitor_destroy(m);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {cmocka_unit_test(test_window_sine),
-                                       cmocka_unit_test(test_monitor_figures)};
+                                       cmocka_unit_test(test_monitor_figures),
+                                       cmocka_unit_test(test_monitor_threads)};
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
