@@ -9,10 +9,11 @@
 #include <stdbool.h>
 #include <stddef.h>
 
+/* A backend's refusal: a td_err code (common/err.h), which the API alone
+ * turns into the HTTP status and the JSON error code, and why. */
 typedef struct {
-    int status;        /* HTTP status, e.g. 400 */
-    char code[32];     /* "bad_request", "not_found", "precondition_failed", ... */
-    char message[256]; /* names the field: "setpoints.epsilon: must be in [0, 10]" */
+    int rc;            /* TD_EINVAL, TD_ESTALE, TD_EBUSY, ...; 0: the call's return value says */
+    char message[256]; /* names the field: "setpoints.epsilon: must be in [0.001, 100]" */
 } api_error_t;
 
 typedef struct {
@@ -38,7 +39,8 @@ typedef struct {
     char *(*setpoints_json)(void *ctx, char *etag, size_t etag_len);
     /* partial update (the request body, a JSON object); if_match is the
      * If-Match header or NULL. On success returns 0 and the new ETag; else a
-     * negative value with *err filled (400 bad field, 412 stale ETag, ...). */
+     * negative td_err code with *err filled (TD_EINVAL a bad field, TD_ESTALE a
+     * stale ETag, TD_EBUSY, ...). */
     int (*setpoints_put)(void *ctx, const char *body, const char *if_match, const api_client_t *who,
                          char *etag, size_t etag_len, api_error_t *err);
     /* POST /api/v1/scenario: {"action": "startup"} or {"load": {...}} */

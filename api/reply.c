@@ -127,19 +127,19 @@ enum MHD_Result reply_error_h(req_t *r, int status, const char *code, const char
     return send_response(r, (unsigned)status, resp, "application/json", CACHE_NO_STORE);
 }
 
-/* The backend's verdict on a failed call. */
+/* The backend's verdict on a failed call: its td_err code picks the status
+ * and the JSON code (common/err.h's table, the one place that maps them). */
 enum MHD_Result reply_backend_error(req_t *r, int rc, const api_error_t *err, const char *what)
 {
     api_error_t e = *err;
-    e.code[sizeof e.code - 1] = '\0';
     e.message[sizeof e.message - 1] = '\0';
-    int st = (e.status >= 400 && e.status <= 599) ? e.status : td_http_status(rc);
-    const char *code = e.code[0] ? e.code : code_of_status(st);
+    int code = e.rc < 0 ? e.rc : rc;
+    int st = td_http_status(code);
     const char *retry = st == 503 ? "Retry-After" : NULL; /* busy or failing: try again soon */
     if (e.message[0])
-        return reply_error_h(r, st, code, retry, "1", "%s", e.message);
-    return reply_error_h(r, st, code, retry, "1", "%s: %s", what,
-                         rc < 0 ? td_strerror(rc) : "failed");
+        return reply_error_h(r, st, td_http_code(code), retry, "1", "%s", e.message);
+    return reply_error_h(r, st, td_http_code(code), retry, "1", "%s: %s", what,
+                         code < 0 ? td_strerror(code) : "failed");
 }
 
 /* A backend document: JSON or any text (malloc'd, owned from here). */

@@ -31,9 +31,9 @@ enum MHD_Result h_history(req_t *r)
     char *doc = a->be.history(a->be.ctx, &h, &err);
     free(names);
     if (!doc) {
-        if (err.status == 0 && !err.code[0] && !err.message[0])
+        if (err.rc == 0 && !err.message[0])
             return reply_error(r, 500, "history: internal error in the daemon");
-        return reply_backend_error(r, TD_EINVAL, &err, "history");
+        return reply_backend_error(r, TD_EIO, &err, "history");
     }
     return reply_doc(r, 200, doc, h.csv ? "text/csv; charset=utf-8" : JSON_TYPE, "history");
 }

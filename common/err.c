@@ -9,7 +9,7 @@ const char *td_err_name(int code)
     switch (code) {
     case TD_OK:
         return "OK";
-#define XX(c, st, msg)                                                                             \
+#define XX(c, st, name, msg)                                                                       \
     case TD_##c:                                                                                   \
         return #c;
         TD_ERRNO_MAP(XX)
@@ -24,7 +24,7 @@ const char *td_strerror(int code)
     switch (code) {
     case TD_OK:
         return "success";
-#define XX(c, st, msg)                                                                             \
+#define XX(c, st, name, msg)                                                                       \
     case TD_##c:                                                                                   \
         return msg;
         TD_ERRNO_MAP(XX)
@@ -39,13 +39,28 @@ int td_http_status(int code)
     switch (code) {
     case TD_OK:
         return 200;
-#define XX(c, st, msg)                                                                             \
+#define XX(c, st, name, msg)                                                                       \
     case TD_##c:                                                                                   \
         return st;
         TD_ERRNO_MAP(XX)
 #undef XX
     default:
         return 500;
+    }
+}
+
+const char *td_http_code(int code)
+{
+    switch (code) {
+    case TD_OK:
+        return "ok";
+#define XX(c, st, name, msg)                                                                       \
+    case TD_##c:                                                                                   \
+        return name;
+        TD_ERRNO_MAP(XX)
+#undef XX
+    default:
+        return "internal";
     }
 }
 

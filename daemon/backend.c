@@ -181,11 +181,12 @@ int backend_parse_scenario(const char *json, setpoints_t *sp, bool *startup, boo
     return rc;
 }
 
-static void fill_err(api_error_t *err, int status, const char *code, const char *msg)
+/* Fills the refusal and returns its code (the API maps it to HTTP). */
+static int fill_err(api_error_t *err, int rc, const char *msg)
 {
-    err->status = status;
-    snprintf(err->code, sizeof err->code, "%s", code);
+    err->rc = rc;
     snprintf(err->message, sizeof err->message, "%s", msg);
+    return rc;
 }
 
 /* ---- callbacks ---- */
@@ -322,26 +323,22 @@ static char *setpoints_json(void *ctx, char *etag, size_t etag_len)
 }
 
 /* The answer to a change that storage did not record (nothing changed). */
-static void storage_refused(backend_t *b, int rc, api_error_t *err)
+static int storage_refused(backend_t *b, int rc, api_error_t *err)
 {
     char m[256];
     if (rc == TD_EBUSY) {
-        fill_err(err, 503, "busy",
-                 "storage: the write queue is full or the commit is slow; nothing changed, retry");
-        return;
+        return fill_err(
+            err, TD_EBUSY,
+            "storage: the write queue is full or the commit is slow; nothing changed, retry");
     }
     if (rc == TD_EUNAVAIL) {
-        fill_err(err, 503, "unavailable", "storage: the daemon is stopping; nothing changed");
-        return;
+        return fill_err(err, TD_EUNAVAIL, "storage: the daemon is stopping; nothing changed");
     }
     writer_stats_t ws;
     writer_stats(b->writer, &ws);
     snprintf(m, sizeof m, "%.190s; the change was not recorded, so it was not applied",
              ws.last_error[0] ? ws.last_error : td_strerror(rc));
-    if (rc == TD_EFULL)
-        fill_err(err, 507, "insufficient_storage", m);
-    else
-        fill_err(err, 503, "storage_failed", m);
+    return fill_err(err, rc == TD_EFULL ? TD_EFULL : TD_ESTORAGE, m);
 }
 
 /* Hands a command to the engine, which drains its queue every period: only
@@ -374,8 +371,7 @@ static int setpoints_change(backend_t *b, const char *body, sp_parser_t parse, c
     if (if_match && strcmp(if_match, "*") && strcmp(if_match, cur)) {
         snprintf(why, sizeof why, "setpoints changed since %s (now %s): reload and retry", if_match,
                  cur);
-        fill_err(err, 412, "precondition_failed", why);
-        rc = -1;
+        rc = fill_err(err, TD_ESTALE, why);
         goto out;
     }
     setpoints_t sp = b->sp;
@@ -383,22 +379,18 @@ static int setpoints_change(backend_t *b, const char *body, sp_parser_t parse, c
     if (prc == 0)
         prc = engine_check_setpoints(b->engine, &sp, why, sizeof why);
     if (prc) {
-        fill_err(err, prc == TD_ENOMEM ? 500 : 400, prc == TD_ENOMEM ? "internal" : "bad_request",
-                 why);
-        rc = -1;
+        rc = fill_err(err, prc, why);
         goto out;
     }
     if (persist_check_speed(&b->ps, sp.speed_factor, why, sizeof why)) {
-        fill_err(err, 409, "conflict", why);
-        rc = -1;
+        rc = fill_err(err, TD_ECONFLICT, why);
         goto out;
     }
     persist_change_t ch[PERSIST_CHANGES];
     int n = persist_diff(&b->sp, &sp, ch);
     if (n <= 0) { /* nothing changes (or no memory to tell): nothing to record */
         if (n < 0) {
-            fill_err(err, 500, "internal", "out of memory");
-            rc = -1;
+            rc = fill_err(err, TD_ENOMEM, "out of memory");
         } else
             snprintf(etag, etag_len, "%s", cur);
         goto out;
@@ -411,15 +403,13 @@ static int setpoints_change(backend_t *b, const char *body, sp_parser_t parse, c
     snprintf(ver, sizeof ver, "%llu", (unsigned long long)(b->sp_version + 1));
     text = persist_setpoints_text(&sp);
     if (!text) {
-        fill_err(err, 500, "internal", "out of memory");
-        rc = -1;
+        rc = fill_err(err, TD_ENOMEM, "out of memory");
         goto out;
     }
     writer_value_t vals[2] = {{"setpoints", text}, {"setpoints_version", ver}};
     int wrc = writer_commit_sync(b->writer, wall_unix(), rows, n, vals, 2, BACKEND_SYNC_TIMEOUT_S);
     if (wrc) {
-        storage_refused(b, wrc, err);
-        rc = -1;
+        rc = storage_refused(b, wrc, err);
         goto out;
     }
     b->sp = sp; /* recorded: this is the set in force from now on, also after a restart */
@@ -431,8 +421,7 @@ static int setpoints_change(backend_t *b, const char *body, sp_parser_t parse, c
                  "the change is recorded (now %s) but the engine did not take it within %g s; it "
                  "takes effect at the next start",
                  etag, BACKEND_SUBMIT_S);
-        fill_err(err, 503, "engine_stalled", why);
-        rc = -1;
+        rc = fill_err(err, TD_ESTALLED, why);
     }
 out:
     pthread_mutex_unlock(&b->sp_mu);
@@ -462,9 +451,7 @@ static int scenario_post(void *ctx, const char *body, const api_client_t *who, a
     memset(&probe, 0, sizeof probe);
     int prc = backend_parse_scenario(body, &probe, &startup, &load, why, sizeof why);
     if (prc) {
-        fill_err(err, prc == TD_ENOMEM ? 500 : 400, prc == TD_ENOMEM ? "internal" : "bad_request",
-                 why);
-        return -1;
+        return fill_err(err, prc, why);
     }
     int rc = 0;
     if (load) { /* a load change is a setpoint change: same validation and audit */
@@ -478,12 +465,10 @@ static int scenario_post(void *ctx, const char *body, const api_client_t *who, a
             writer_commit_sync(b->writer, wall_unix(), &row, 1, NULL, 0, BACKEND_SYNC_TIMEOUT_S);
         engine_cmd_t cmd = {.kind = ENGINE_CMD_STARTUP};
         if (wrc) {
-            storage_refused(b, wrc, err);
-            rc = -1;
+            rc = storage_refused(b, wrc, err);
         } else if (submit(b, &cmd)) {
-            fill_err(err, 503, "engine_stalled",
-                     "the start-up is recorded but the engine did not take it within 1 s");
-            rc = -1;
+            rc = fill_err(err, TD_ESTALLED,
+                          "the start-up is recorded but the engine did not take it within 1 s");
         }
     }
     return rc;
@@ -547,14 +532,14 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
     char why[256];
     store_reader_t *r = thread_reader(b, why, sizeof why);
     if (!r) {
-        fill_err(err, 503, "unavailable", why);
+        fill_err(err, TD_EUNAVAIL, why);
         return NULL;
     }
     store_bucket_t *bk = calloc((size_t)q->points * (size_t)q->n_channels, sizeof *bk);
     store_tier_t tier = STORE_TIER_RAW, coarsest = STORE_TIER_RAW;
     char *out = NULL;
     if (!bk) {
-        fill_err(err, 500, "internal", "out of memory");
+        fill_err(err, TD_ENOMEM, "out of memory");
         goto done;
     }
     for (int c = 0; c < q->n_channels; c++) {
@@ -563,9 +548,7 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
         if (tier > coarsest)
             coarsest = tier; /* channels may be answered from different tiers */
         if (rc) {
-            fill_err(err, rc == TD_EINVAL ? 400 : 500,
-                     rc == TD_EINVAL ? "bad_request" : (rc == TD_ECORRUPT ? "corrupt" : "internal"),
-                     why);
+            fill_err(err, rc, why);
             drop_reader(b, rc);
             goto done;
         }
@@ -635,7 +618,7 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
     int berr = 0;
     out = buf_finish(&o, &berr);
     if (!out)
-        fill_err(err, 500, "internal", td_strerror(berr));
+        fill_err(err, berr, td_strerror(berr));
 done:
     free(bk);
     return out;

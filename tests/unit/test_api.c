@@ -128,11 +128,11 @@ static char *fake_setpoints(void *ctx, char *etag, size_t len)
     return strdup(buf);
 }
 
-static void set_err(api_error_t *e, int status, const char *code, const char *msg)
+static int set_err(api_error_t *e, int rc, const char *msg)
 {
-    e->status = status;
-    snprintf(e->code, sizeof e->code, "%s", code);
+    e->rc = rc;
     snprintf(e->message, sizeof e->message, "%s", msg);
+    return rc;
 }
 
 static int fake_put(void *ctx, const char *body, const char *if_match, const api_client_t *who,
@@ -149,11 +149,9 @@ static int fake_put(void *ctx, const char *body, const char *if_match, const api
     snprintf(cur, sizeof cur, "\"v%d\"", F.version);
     int rc = 0;
     if (if_match && strcmp(if_match, cur) != 0) {
-        set_err(err, 412, "precondition_failed", "setpoints: ETag is stale");
-        rc = TD_EINVAL;
+        rc = set_err(err, TD_ESTALE, "setpoints: ETag is stale");
     } else if (strstr(body, "\"epsilon\": 99")) {
-        set_err(err, 400, "bad_request", "setpoints.epsilon: must be in [0, 10]");
-        rc = TD_ERANGE;
+        rc = set_err(err, TD_ERANGE, "setpoints.epsilon: must be in [0, 10]");
     } else {
         F.version++;
         snprintf(etag, etag_len, "\"v%d\"", F.version);
@@ -172,11 +170,10 @@ static int fake_scenario(void *ctx, const char *body, const api_client_t *who, a
     int rc = F.scenario_rc;
     pthread_mutex_unlock(&F.mu);
     if (strstr(body, "bogus")) {
-        set_err(err, 400, "bad_request", "scenario.action: must be startup");
-        return TD_EINVAL;
+        return set_err(err, TD_EINVAL, "scenario.action: must be startup");
     }
     if (strstr(body, "silent"))
-        return TD_EPARSE; /* no status, code or message: mapped from the td_err code */
+        return TD_EPARSE; /* no message: the td_err code's own */
     return rc;
 }
 
@@ -204,7 +201,7 @@ static char *fake_history(void *ctx, const api_history_req_t *q, api_error_t *er
     }
     for (int i = 0; i < q->n_channels; i++)
         if (strcmp(q->channels[i], "nope") == 0) {
-            set_err(err, 404, "unknown_channel", "channels: 'nope' is not a channel");
+            set_err(err, TD_ENOTFOUND, "channels: 'nope' is not a channel");
             return NULL;
         }
     if (q->csv)
@@ -861,7 +858,7 @@ static void test_history(void **state)
     resp_free(&r);
     /* the backend's own verdict (an unknown channel) passes through */
     GET(port, "/api/v1/history?channels=a,nope&from=1&to=2", &r);
-    assert_error(&r, 404, "unknown_channel", "channels: 'nope' is not a channel");
+    assert_error(&r, 404, "not_found", "channels: 'nope' is not a channel");
     resp_free(&r);
 
     /* 32 names pass, 33 do not */

@@ -19,7 +19,7 @@ static void test_names(void **state)
     assert_string_equal(td_strerror(-12345), "unknown error");
     /* every code is negative and distinct */
     const int codes[] = {
-#define XX(c, st, msg) TD_##c,
+#define XX(c, st, name, msg) TD_##c,
         TD_ERRNO_MAP(XX)
 #undef XX
     };
@@ -40,7 +40,10 @@ static void test_http_status(void **state)
     assert_int_equal(td_http_status(TD_ECONFLICT), 409);
     assert_int_equal(td_http_status(TD_ETOOBIG), 413);
     assert_int_equal(td_http_status(-12345), 500);
-#define XX(c, st, msg) assert_true(st >= 400 && st <= 599);
+    assert_string_equal(td_http_code(TD_ESTALE), "precondition_failed");
+    assert_string_equal(td_http_code(TD_EFULL), "insufficient_storage");
+    assert_string_equal(td_http_code(-12345), "internal");
+#define XX(c, st, name, msg) assert_true(st >= 400 && st <= 599 && name[0]);
     TD_ERRNO_MAP(XX)
 #undef XX
 }
