@@ -639,7 +639,11 @@ components:
             frames: {type: number}
             frames_dropped: {type: number}
             storage_held_s: {type: number, description: plant seconds held back at speed > 1 while the storage ring was 3/4 full}
-            startups: {type: number}
+            startups: {type: number, description: start-ups swapped in since start, the first included}
+            startup_building: {type: boolean, description: a start-up is being built off the engine thread}
+            last_build_ms: {type: number, description: build time of the last start-up's simulation}
+            divergences: {type: number, description: simulations that diverged and were restarted}
+            monitor_frames_dropped: {type: number, description: frames the monitor ring had no room for}
         storage:
           type: object
           properties:
