@@ -155,6 +155,7 @@ check:
 
 bench: $(BENCHES) $(BUILD)/torsiond
 	@set -e; for b in $(BENCHES); do echo "== $$b"; $$b; done
+	sh bench/startup.sh $(BUILD)/torsiond
 	sh bench/daemon.sh $(BUILD)/torsiond
 
 # builds and starts torsiond on the reference drive (semi-active control,

@@ -56,13 +56,7 @@ while [ "$(curl -s "$base/api/v1/status" | field "int(d['plant_time_s'] >= 86400
 curl -s "$base/api/v1/status" >"$tmp/st"
 echo "== after $(field "'%.1f' % (d['plant_time_s'] / 3600)" <"$tmp/st") h of simulated time at 1 kHz"
 echo "RSS $(awk '/VmRSS/ {print $2, $3}' /proc/$pid/status) (target < 64 MB after an hour)"
-to=$(field "int(d['time'])" <"$tmp/st")
-for span in 86400 3600; do
-    from=$((to - span))
-    for i in 1 2 3 4 5; do
-        curl -s -o /dev/null -w '%{time_total}\n' "$base/api/v1/history?channels=shaft_out_torque_Nm&from=$from&to=$to&points=1000"
-    done | sort -n | sed -n 3p | awk -v s="$span" '{printf "history, 1000 points of one channel over the last %5d s through HTTP: median of 5 %.1f ms (target < 20 ms over 24 h)\n", s, 1000 * $1}'
-done
+python3 bench/history.py "$port" 101
 curl -s "$base/api/v1/status" >"$tmp/st"
 bytes=$(stat -c %s "$tmp/b.db")
 echo "database $bytes B (WAL aside) for $(field "d['storage']['frames']" <"$tmp/st") frames of 11 channels: $(field "'%.2f' % ($bytes / d['storage']['samples'])" <"$tmp/st") B/sample (target <= 4, stretch <= 2)"
