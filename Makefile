@@ -10,7 +10,7 @@ CFLAGS  += -std=c17 $(WARN) -D_XOPEN_SOURCE=700 -MMD -MP -I. -I$(BUILD)/gen
 LDLIBS  := -llapacke -llapack -lblas -lcjson -lsqlite3 -lmicrohttpd -lpthread -lm
 SANFLAGS := -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
 
-LIB_SRC  := $(wildcard common/*.c model/*.c control/*.c storage/*.c api/*.c) $(filter-out daemon/main.c,$(wildcard daemon/*.c))
+LIB_SRC  := $(wildcard common/*.c model/*.c control/*.c storage/*.c api/*.c ingest/*.c) $(filter-out daemon/main.c,$(wildcard daemon/*.c))
 GEN_SRC  := $(BUILD)/gen/plant_reference_json.c
 CLI_SRC  := $(wildcard cli/*.c)
 TEST_SRC := $(wildcard tests/unit/test_*.c)
@@ -163,7 +163,7 @@ calibrate: $(BUILD)/torsion
 	$(BUILD)/torsion calibrate --plant plants/pulverizer.json --write plants/pulverizer.json
 
 format:
-	clang-format -i $(LIB_SRC) $(CLI_SRC) $(TEST_SRC) $(BENCH_SRC) $(wildcard tests/fuzz/*.c) $(wildcard common/*.h model/*.h control/*.h storage/*.h api/*.h daemon/*.h)
+	clang-format -i $(LIB_SRC) $(CLI_SRC) $(TEST_SRC) $(BENCH_SRC) $(wildcard tests/fuzz/*.c) $(wildcard common/*.h model/*.h control/*.h storage/*.h api/*.h ingest/*.h daemon/*.h)
 
 clean:
 	rm -rf $(BUILD)
