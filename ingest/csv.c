@@ -183,6 +183,9 @@ static int read_row(csv_t *C, const char *p, const char *e, uint32_t line)
             int rc = ingest_number(cell.s, cell.n, &t);
             if (rc == TD_EINVAL)
                 return fail(C, TD_EINVAL, line, "t: %.*s is not a finite number", tl, cell.s);
+            if (rc == TD_ERANGE)
+                return fail(C, TD_EINVAL, line, "t: %.*s is beyond the range of a double", tl,
+                            cell.s);
             if (rc)
                 return fail(C, TD_EPARSE, line, "t: '%.*s' is not a number (Unix s)", tl,
                             cell.s);

@@ -343,7 +343,7 @@ static void test_unknown_fields(void **state)
     assert_int_equal(r.n_unknown, INGEST_UNKNOWN_LIST);
     assert_true(r.unknown_more);
     for (int i = 0; i < INGEST_UNKNOWN_LIST; i++) {
-        char want[8];
+        char want[16];
         snprintf(want, sizeof want, "u%02d", i);
         assert_string_equal(r.unknown_names[i], want);
     }
