@@ -24,7 +24,8 @@
     XX(ENOTFOUND, 404, "not found")                                                                \
     XX(EUNAVAIL, 503, "unavailable")                                                               \
     XX(EFULL, 507, "no space left on the device")                                                  \
-    XX(ECORRUPT, 500, "data corrupted")
+    XX(ECORRUPT, 500, "data corrupted")                                                            \
+    XX(EMEDIA, 415, "unsupported media type")
 
 typedef enum {
     TD_OK = 0,

@@ -76,7 +76,7 @@ int ingest_format_of(const char *content_type, ingest_format_t *fmt, char *why, 
                "Content-Type '%.64s': expected text/plain (line protocol), text/csv or "
                "application/json",
                s);
-        return TD_ENOTSUP;
+        return TD_EMEDIA;
     }
     /* parameters: only a charset matters, and it must be UTF-8 (ASCII is a part of it) */
     while (semi) {
@@ -98,7 +98,7 @@ int ingest_format_of(const char *content_type, ingest_format_t *fmt, char *why, 
         if (word_is(k, kn, "charset") && !word_is(v, vn, "utf-8") && !word_is(v, vn, "utf8") &&
             !word_is(v, vn, "us-ascii")) {
             td_why(why, why_len, "Content-Type '%.64s': charset must be utf-8", s);
-            return TD_ENOTSUP;
+            return TD_EMEDIA;
         }
     }
     return 0;

@@ -159,8 +159,11 @@ int ingest_json(const chanmap_t *map, const char *text, size_t len, const ingest
 /* The format of a Content-Type header value (media type case-insensitive,
  * parameters after ';' ignored but for a charset, which must be utf-8 or
  * us-ascii): text/plain -> INGEST_LP (what Telegraf and InfluxDB clients
- * send), text/csv -> INGEST_CSV, application/json -> INGEST_JSON. 0, or
- * TD_ENOTSUP with why naming the type and the ones accepted. */
+ * send; also application/x-www-form-urlencoded, what curl --data-binary
+ * sends unless told, and no Content-Type at all, as InfluxDB reads any
+ * body as line protocol), text/csv -> INGEST_CSV, application/json ->
+ * INGEST_JSON. 0, or TD_EMEDIA (HTTP 415) with why naming the type and the
+ * ones accepted. */
 int ingest_format_of(const char *content_type, ingest_format_t *fmt, char *why, size_t why_len);
 
 /* The precision of a ?precision= value: ns (or n), us (or u), ms, s. 0, or

@@ -185,6 +185,8 @@ static int read_columnar(js_t *J, const cJSON *root)
         return fail(J, TD_EINVAL, ".channels: expected an object {\"<name>\": [values], ...}, got %s",
                     type_name(chans));
     int n = cJSON_GetArraySize(chans);
+    if (n > UINT16_MAX)
+        return fail(J, TD_EINVAL, ".channels: more than %d channels", UINT16_MAX);
     J->keys = calloc(n > 0 ? (size_t)n : 1, sizeof *J->keys);
     if (!J->keys)
         return fail(J, TD_ENOMEM, "out of memory");

@@ -124,12 +124,13 @@ static void test_names(void **state)
         assert_int_equal(ingest_format_of(ok[i].ct, &f, why, sizeof why), 0);
         assert_int_equal(f, ok[i].f);
     }
-    assert_int_equal(ingest_format_of("application/xml", &f, why, sizeof why), TD_ENOTSUP);
+    assert_int_equal(ingest_format_of("application/xml", &f, why, sizeof why), TD_EMEDIA);
     assert_string_equal(why, "Content-Type 'application/xml': expected text/plain (line protocol), "
                              "text/csv or application/json");
-    assert_int_equal(ingest_format_of("text/csv; charset=latin1", &f, why, sizeof why), TD_ENOTSUP);
+    assert_int_equal(ingest_format_of("text/csv; charset=latin1", &f, why, sizeof why), TD_EMEDIA);
     assert_string_equal(why, "Content-Type 'text/csv; charset=latin1': charset must be utf-8");
-    assert_int_equal(ingest_format_of("application/jsonx", &f, why, sizeof why), TD_ENOTSUP);
+    assert_int_equal(ingest_format_of("application/jsonx", &f, why, sizeof why), TD_EMEDIA);
+    assert_int_equal(td_http_status(TD_EMEDIA), 415);
     static const struct {
         const char *s;
         ingest_precision_t p;
