@@ -15,32 +15,31 @@
 #include "ingest/chanmap.h"
 #include "ingest/ingest.h"
 
-#define LINES   10000
-#define NF      6
-#define RUNS    21
-#define RATE    1000.0          /* Hz */
-#define T0      1734000000.0    /* Unix s of the first sample */
-#define T0_NS   1734000000000000000LL
+#define LINES 10000
+#define NF    6
+#define RUNS  21
+#define RATE  1000.0       /* Hz */
+#define T0    1734000000.0 /* Unix s of the first sample */
+#define T0_NS 1734000000000000000LL
 
-static const char *const ours[] = {
-    "motor_speed_rpm",    "tool_speed_rpm",      "motor_torque_Nm",   "load_torque_Nm",
-    "shaft_in_torque_Nm", "shaft_out_torque_Nm", "housing_angle_rad", "housing_torque_Nm",
-    "damping_Nspm",       "damping_cmd_Nspm",    "stator_current_A",  "housing_rate_rads"};
+static const char *const ours[] = {"motor_speed_rpm",   "tool_speed_rpm",     "motor_torque_Nm",
+                                   "load_torque_Nm",    "shaft_in_torque_Nm", "shaft_out_torque_Nm",
+                                   "housing_angle_rad", "housing_torque_Nm",  "damping_Nspm",
+                                   "damping_cmd_Nspm",  "stator_current_A",   "housing_rate_rads"};
 #define N_OURS ((int)(sizeof ours / sizeof ours[0]))
 
 /* the six channels of a batch, and the names a rig with its own map sends */
 static const char *const names[NF] = {"shaft_in_torque_Nm", "shaft_out_torque_Nm",
                                       "housing_torque_Nm",  "housing_angle_rad",
                                       "motor_speed_rpm",    "tool_speed_rpm"};
-static const char *const rig_names[NF] = {"T_in_kNm", "T_out_kNm", "T_housing_kNm",
-                                          "phi_R_mrad", "n_motor", "n_tool"};
-static const char *const rig_specs[NF] = {
-    "shaft_in_torque_Nm scale=1000 min=-20000 max=20000",
-    "shaft_out_torque_Nm scale=1000 min=-80000 max=80000",
-    "housing_torque_Nm scale=1000 min=-20000 max=20000",
-    "housing_angle_rad scale=0.001",
-    "motor_speed_rpm min=-3000 max=3000",
-    "tool_speed_rpm"};
+static const char *const rig_names[NF] = {"T_in_kNm",   "T_out_kNm", "T_housing_kNm",
+                                          "phi_R_mrad", "n_motor",   "n_tool"};
+static const char *const rig_specs[NF] = {"shaft_in_torque_Nm scale=1000 min=-20000 max=20000",
+                                          "shaft_out_torque_Nm scale=1000 min=-80000 max=80000",
+                                          "housing_torque_Nm scale=1000 min=-20000 max=20000",
+                                          "housing_angle_rad scale=0.001",
+                                          "motor_speed_rpm min=-3000 max=3000",
+                                          "tool_speed_rpm"};
 
 /* drive-train-like values at sample i: the running modes on each level */
 static double value(int ch, int i)
@@ -145,15 +144,16 @@ int main(int argc, char **argv)
         }
     ingest_opts_t o;
     ingest_opts_default(&o, T0 + 5);
-    static const double unit[NF] = {1, 1, 1, 1, 1, 1}, rig_unit[NF] = {1000, 1000, 1000, 0.001, 1, 1};
+    static const double unit[NF] = {1, 1, 1, 1, 1, 1},
+                        rig_unit[NF] = {1000, 1000, 1000, 0.001, 1, 1};
     buf_t lp = BUF_INIT, lp_rig = BUF_INIT, csv = BUF_INIT, jc = BUF_INIT, jl = BUF_INIT;
     make_lp(&lp, names, unit);
     make_lp(&lp_rig, rig_names, rig_unit);
     make_csv(&csv);
     make_json_columnar(&jc);
     make_json_list(&jl);
-    printf("ingest parsers: batches of %d lines x %d fields, median of %d runs, one core\n",
-           LINES, NF, RUNS);
+    printf("ingest parsers: batches of %d lines x %d fields, median of %d runs, one core\n", LINES,
+           NF, RUNS);
     run("line protocol, our names", INGEST_LP, map, &lp, &o);
     run("line protocol, rig names, scaled", INGEST_LP, map, &lp_rig, &o);
     run("CSV", INGEST_CSV, map, &csv, &o);

@@ -109,7 +109,7 @@ int ingest_precision_of(const char *s, ingest_precision_t *p, char *why, size_t 
     static const struct {
         const char *name;
         ingest_precision_t p;
-    } names[] = {{"ns", INGEST_NS}, {"n", INGEST_NS}, {"us", INGEST_US},
+    } names[] = {{"ns", INGEST_NS}, {"n", INGEST_NS},  {"us", INGEST_US},
                  {"u", INGEST_US},  {"ms", INGEST_MS}, {"s", INGEST_S}};
     for (size_t i = 0; s && i < sizeof names / sizeof names[0]; i++)
         if (!strcmp(s, names[i].name)) {
@@ -249,8 +249,8 @@ int ictx_begin(ictx_t *c, const chanmap_t *map, const ingest_opts_t *o, ingest_b
 {
     if (why && why_len)
         why[0] = '\0';
-    *c = (ictx_t){.map = map, .o = o, .out = out, .rep = rep ? rep : local, .why = why,
-                  .why_len = why_len};
+    *c = (ictx_t){
+        .map = map, .o = o, .out = out, .rep = rep ? rep : local, .why = why, .why_len = why_len};
     memset(c->rep, 0, sizeof *c->rep);
     c->rep->t_min = c->rep->t_max = NAN;
     if (!map || !o || !out) {
@@ -291,8 +291,8 @@ int ictx_too_many(ictx_t *c, uint32_t where, int col)
     ingest_sample_t s = {.where = where, .col = (uint16_t)col};
     if (c->where)
         c->where(c, &s, at, sizeof at);
-    td_why(c->why, c->why_len, "the batch has more than %zu samples (the limit), at %s",
-           c->limit, at);
+    td_why(c->why, c->why_len, "the batch has more than %zu samples (the limit), at %s", c->limit,
+           at);
     return TD_ETOOBIG;
 }
 

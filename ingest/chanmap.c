@@ -135,14 +135,14 @@ chanmap_t *chanmap_create(const char *const *ours, int n_ours, char *why, size_t
     for (int i = 0; i < n_ours; i++) {
         if (!ours[i] || !name_ok(ours[i], strlen(ours[i]), false)) {
             td_why(why, why_len,
-                   "ours[%d]: a channel name is 1 to %d bytes of printable UTF-8 without blanks",
-                   i, CHANMAP_NAME_MAX);
+                   "ours[%d]: a channel name is 1 to %d bytes of printable UTF-8 without blanks", i,
+                   CHANMAP_NAME_MAX);
             return NULL;
         }
         for (int j = 0; j < i; j++)
             if (!strcmp(ours[i], ours[j])) {
-                td_why(why, why_len, "ours[%d]: '%s' given twice (first at ours[%d])", i,
-                       ours[i], j);
+                td_why(why, why_len, "ours[%d]: '%s' given twice (first at ours[%d])", i, ours[i],
+                       j);
                 return NULL;
             }
     }
@@ -182,8 +182,8 @@ static int option_number(const char *rig, const char *opt, const char *text, siz
                          char *why, size_t why_len)
 {
     if (ingest_number(text, n, v) != 0) {
-        td_why(why, why_len, "%s%s: %s: expected a decimal number, got '%.*s'",
-               CHANMAP_KEY_PREFIX, rig, opt, (int)(n > 40 ? 40 : n), text);
+        td_why(why, why_len, "%s%s: %s: expected a decimal number, got '%.*s'", CHANMAP_KEY_PREFIX,
+               rig, opt, (int)(n > 40 ? 40 : n), text);
         return TD_EINVAL;
     }
     return 0;
@@ -266,8 +266,10 @@ int chanmap_add(chanmap_t *m, const char *rig, const char *spec, char *why, size
             return rc;
     }
     if (ntok == 0) {
-        td_why(why, why_len, "%s%s: expected <our channel> [scale=] [offset=] [min=] [max=] or "
-               "ignore, got nothing", CHANMAP_KEY_PREFIX, rig);
+        td_why(why, why_len,
+               "%s%s: expected <our channel> [scale=] [offset=] [min=] [max=] or "
+               "ignore, got nothing",
+               CHANMAP_KEY_PREFIX, rig);
         return TD_EINVAL;
     }
     if (e.scale == 0) {
@@ -275,14 +277,14 @@ int chanmap_add(chanmap_t *m, const char *rig, const char *spec, char *why, size
         return TD_EINVAL;
     }
     if (given[2] && given[3] && !(e.min < e.max)) {
-        td_why(why, why_len, "%s%s: min (%.17g) must be below max (%.17g)", CHANMAP_KEY_PREFIX,
-               rig, e.min, e.max);
+        td_why(why, why_len, "%s%s: min (%.17g) must be below max (%.17g)", CHANMAP_KEY_PREFIX, rig,
+               e.min, e.max);
         return TD_EINVAL;
     }
     for (int k = 2; k < 4; k++)
         if (given[k] && fabs(*field[k]) > CHANMAP_VALUE_MAX) {
-            td_why(why, why_len, "%s%s: %s: must be within +-%.9g (a float32)",
-                   CHANMAP_KEY_PREFIX, rig, opts[k], CHANMAP_VALUE_MAX);
+            td_why(why, why_len, "%s%s: %s: must be within +-%.9g (a float32)", CHANMAP_KEY_PREFIX,
+                   rig, opts[k], CHANMAP_VALUE_MAX);
             return TD_EINVAL;
         }
     uint64_t h = ingest_hash(rig, rl);
@@ -310,14 +312,20 @@ const chanmap_entry_t *chanmap_find(const chanmap_t *m, const char *name, size_t
     return i < 0 ? NULL : &m->e[i].pub;
 }
 
-int chanmap_count(const chanmap_t *m) { return m ? m->n : 0; }
+int chanmap_count(const chanmap_t *m)
+{
+    return m ? m->n : 0;
+}
 
 const chanmap_entry_t *chanmap_get(const chanmap_t *m, int i)
 {
     return m && i >= 0 && i < m->n ? &m->e[i].pub : NULL;
 }
 
-int chanmap_n_ours(const chanmap_t *m) { return m ? m->n_ours : 0; }
+int chanmap_n_ours(const chanmap_t *m)
+{
+    return m ? m->n_ours : 0;
+}
 
 const char *chanmap_our_name(const chanmap_t *m, int ch)
 {

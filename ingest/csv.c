@@ -35,7 +35,7 @@ typedef struct {
 } cell_t;
 
 __attribute__((format(printf, 4, 5))) static int fail(csv_t *C, int rc, uint32_t line,
-                                                       const char *fmt, ...)
+                                                      const char *fmt, ...)
 {
     char msg[384];
     va_list ap;
@@ -55,7 +55,10 @@ static void where_line(const ictx_t *c, const ingest_sample_t *s, char *out, siz
         snprintf(out, n, "line %u", s->where);
 }
 
-static inline bool blank(char c) { return c == ' ' || c == '\t'; }
+static inline bool blank(char c)
+{
+    return c == ' ' || c == '\t';
+}
 
 /* Reads the cell at p (p <= e) into *cell; returns the position after it
  * (at ',' or e), or NULL when a quoted cell is not closed or is followed by
@@ -128,15 +131,18 @@ static int read_header(csv_t *C, const char *p, const char *e, uint32_t line)
         cell_t cell;
         const char *q = read_cell(p, e, &cell);
         if (!q)
-            return fail(C, TD_EPARSE, line, "column %d: a quoted name must end with '\"' before ',' or the end of the line", k + 1);
+            return fail(
+                C, TD_EPARSE, line,
+                "column %d: a quoted name must end with '\"' before ',' or the end of the line",
+                k + 1);
         col_t *col = &C->col[k];
         col->len = cell_text(&cell, col->name);
         col->too_long = col->len > CHANMAP_NAME_MAX;
         C->ncol = k + 1;
         if (k == 0) {
             if (strcmp(col->name, "t") != 0 || col->too_long)
-                return fail(C, TD_EPARSE, line,
-                            "the first column must be t (Unix s), got '%s'", col->name);
+                return fail(C, TD_EPARSE, line, "the first column must be t (Unix s), got '%s'",
+                            col->name);
         } else {
             if (col->len == 0)
                 return fail(C, TD_EPARSE, line, "column %d has no name", k + 1);
@@ -187,8 +193,7 @@ static int read_row(csv_t *C, const char *p, const char *e, uint32_t line)
                 return fail(C, TD_EINVAL, line, "t: %.*s is beyond the range of a double", tl,
                             cell.s);
             if (rc)
-                return fail(C, TD_EPARSE, line, "t: '%.*s' is not a number (Unix s)", tl,
-                            cell.s);
+                return fail(C, TD_EPARSE, line, "t: '%.*s' is not a number (Unix s)", tl, cell.s);
             if (!ictx_time_ok(c, t)) {
                 char at[32], what[80];
                 snprintf(at, sizeof at, "line %u", line);
@@ -211,8 +216,8 @@ static int read_row(csv_t *C, const char *p, const char *e, uint32_t line)
                                 "column %d (%s): %.*s is beyond the range of a double", k + 1,
                                 col->name, tl, cell.s);
                 if (rc)
-                    return fail(C, TD_EPARSE, line, "column %d (%s): '%.*s' is not a number",
-                                k + 1, col->name, tl, cell.s);
+                    return fail(C, TD_EPARSE, line, "column %d (%s): '%.*s' is not a number", k + 1,
+                                col->name, tl, cell.s);
                 if (!ictx_map(col->e, raw, &v)) {
                     char at[128];
                     snprintf(at, sizeof at, "line %u: column %d (%s)", line, k + 1, col->name);

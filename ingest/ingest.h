@@ -53,7 +53,10 @@ typedef struct {
     size_t cap; /* samples allocated */
 } ingest_batch_t;
 
-#define INGEST_BATCH_INIT {NULL, 0, 0}
+#define INGEST_BATCH_INIT                                                                          \
+    {                                                                                              \
+        NULL, 0, 0                                                                                 \
+    }
 
 void ingest_batch_clear(ingest_batch_t *b); /* n = 0, memory kept */
 void ingest_batch_free(ingest_batch_t *b);  /* frees and empties; NULL accepted */
@@ -86,8 +89,8 @@ typedef struct {
                                    * NULL or "": every line */
 } ingest_opts_t;
 
-#define INGEST_FUTURE_DEFAULT_S  60.0    /* s a rig clock may run ahead */
-#define INGEST_PAST_DEFAULT_S    86400.0 /* s: one day, the store's raw retention */
+#define INGEST_FUTURE_DEFAULT_S    60.0    /* s a rig clock may run ahead */
+#define INGEST_PAST_DEFAULT_S      86400.0 /* s: one day, the store's raw retention */
 #define INGEST_MAX_SAMPLES_DEFAULT 1000000
 
 /* Fills *o with the defaults: the given now, INGEST_FUTURE_DEFAULT_S,
@@ -109,8 +112,8 @@ typedef struct {
     size_t unknown;    /* values of unknown channels, dropped */
     int n_unknown;     /* distinct unknown names listed in unknown_names (<= INGEST_UNKNOWN_LIST) */
     bool unknown_more; /* other unknown names were seen beyond the list */
-    char unknown_names[INGEST_UNKNOWN_LIST][CHANMAP_NAME_MAX + 1]; /* NUL-terminated;
-                        * longer names cut to CHANMAP_NAME_MAX bytes */
+    /* the names, NUL-terminated, longer ones cut to CHANMAP_NAME_MAX bytes */
+    char unknown_names[INGEST_UNKNOWN_LIST][CHANMAP_NAME_MAX + 1];
     double t_min, t_max; /* Unix s of the earliest and latest sample (NaN when none) */
 } ingest_report_t;
 

@@ -88,7 +88,10 @@ int ictx_bad_value(ictx_t *c, const char *at, const chanmap_entry_t *e, const ch
                    size_t text_len, double raw);
 
 /* Whether time stamp t (Unix s) is inside the window. */
-static inline bool ictx_time_ok(const ictx_t *c, double t) { return t >= c->t_lo && t <= c->t_hi; }
+static inline bool ictx_time_ok(const ictx_t *c, double t)
+{
+    return t >= c->t_lo && t <= c->t_hi;
+}
 
 /* The refusal of a time stamp outside the window: TD_EINVAL with "<at>:
  * <what> is 1.7e+09 s in the past (at most 86400 s)". */

@@ -76,43 +76,67 @@ static const char *type_name(const cJSON *v)
     return "a value";
 }
 
-/* One value v of channel name at time t; at is its path ("[3].x"). */
-static int one_value(js_t *J, const char *name, const cJSON *v, double t, const char *at,
-                     uint32_t where, int col)
+/* The path of value i of channel name: ".channels.x[3]" (columnar) or
+ * "[3].x" (list); only built for a message. */
+static void value_path(const js_t *J, const char *name, uint32_t i, char *out, size_t n)
+{
+    char k[96];
+    path_key(k, sizeof k, name);
+    if (J->columnar)
+        snprintf(out, n, ".channels%s[%u]", k, i);
+    else
+        snprintf(out, n, "[%u]%s", i, k);
+}
+
+/* The entry of a channel name, NULL when unknown. */
+static const chanmap_entry_t *entry_of(const js_t *J, const char *name)
+{
+    size_t nl = strlen(name);
+    return nl <= CHANMAP_NAME_MAX ? chanmap_find(J->c.map, name, nl) : NULL;
+}
+
+/* Value v of channel name (entry e, NULL when unknown) at time t: element
+ * i of the list, or value i of the channel at position col. */
+static int one_value(js_t *J, const chanmap_entry_t *e, const char *name, const cJSON *v, double t,
+                     uint32_t i, int col)
 {
     ictx_t *c = &J->c;
     if (cJSON_IsNull(v))
         return 0;
-    size_t nl = strlen(name);
-    const chanmap_entry_t *e = nl <= CHANMAP_NAME_MAX ? chanmap_find(c->map, name, nl) : NULL;
+    char at[160];
     if (!e) {
         c->rep->unknown++;
-        if (ictx_unknown(c, name, nl))
+        if (ictx_unknown(c, name, strlen(name))) {
+            value_path(J, name, i, at, sizeof at);
             return fail(J, TD_EINVAL, "%s: unknown channel (strict: every channel must be mapped)",
                         at);
+        }
         return 0;
     }
     if (e->ch < 0) {
         c->rep->ignored++;
         return 0;
     }
-    if (!cJSON_IsNumber(v))
+    if (!cJSON_IsNumber(v)) {
+        value_path(J, name, i, at, sizeof at);
         return fail(J, TD_EINVAL, "%s: %s is not a number", at, type_name(v));
+    }
     if (!ictx_time_ok(c, t)) {
-        char ts[32];
+        char ts[32], what[64];
         ingest_fmt_num(t, ts);
-        char what[64];
         snprintf(what, sizeof what, "t = %s", ts);
+        value_path(J, name, i, at, sizeof at);
         return ictx_bad_time(c, t, at, what);
     }
     double x;
     if (!ictx_map(e, v->valuedouble, &x)) {
-        char at2[192], ts[32];
+        char at2[200], ts[32];
         ingest_fmt_num(t, ts);
+        value_path(J, name, i, at, sizeof at);
         snprintf(at2, sizeof at2, "%s (t = %s)", at, ts);
         return ictx_bad_value(c, at2, e, NULL, 0, v->valuedouble);
     }
-    return ictx_push(c, t, e->ch, x, where, col);
+    return ictx_push(c, t, e->ch, x, i, col);
 }
 
 /* [{"t": ..., "<name>": value, ...}, ...] */
@@ -123,8 +147,9 @@ static int read_list(js_t *J, const cJSON *root)
     for (const cJSON *o = root->child; o; o = o->next, i++) {
         c->rep->lines++;
         if (!cJSON_IsObject(o))
-            return fail(J, TD_EINVAL, "[%u]: expected a sample object {\"t\": <Unix s>, ...}, got %s",
-                        i, type_name(o));
+            return fail(J, TD_EINVAL,
+                        "[%u]: expected a sample object {\"t\": <Unix s>, ...}, got %s", i,
+                        type_name(o));
         const cJSON *tj = cJSON_GetObjectItemCaseSensitive(o, "t");
         if (!tj)
             return fail(J, TD_EINVAL, "[%u].t: missing (the time of the sample, Unix s)", i);
@@ -143,11 +168,7 @@ static int read_list(js_t *J, const cJSON *root)
         for (const cJSON *v = o->child; v; v = v->next, col++) {
             if (v == tj)
                 continue;
-            char at[128];
-            char k[96];
-            path_key(k, sizeof k, v->string);
-            snprintf(at, sizeof at, "[%u]%s", i, k);
-            int rc = one_value(J, v->string, v, t, at, i, col);
+            int rc = one_value(J, entry_of(J, v->string), v->string, v, t, i, col);
             if (rc)
                 return rc;
         }
@@ -170,19 +191,24 @@ static int read_columnar(js_t *J, const cJSON *root)
         else {
             char p[96];
             path_key(p, sizeof p, k->string);
-            return fail(J, TD_EINVAL, "%s: unknown key (the columnar form has t0, rate_hz and "
-                        "channels)", p);
+            return fail(J, TD_EINVAL,
+                        "%s: unknown key (the columnar form has t0, rate_hz and "
+                        "channels)",
+                        p);
         }
     }
     if (!t0 || !rate || !chans)
         return fail(J, TD_EINVAL, ".%s: missing (the columnar form has t0, rate_hz and channels)",
-                    !t0 ? "t0" : !rate ? "rate_hz" : "channels");
+                    !t0     ? "t0"
+                    : !rate ? "rate_hz"
+                            : "channels");
     if (!cJSON_IsNumber(t0))
         return fail(J, TD_EINVAL, ".t0: expected a number (Unix s), got %s", type_name(t0));
     if (!cJSON_IsNumber(rate) || !(rate->valuedouble > 0 && rate->valuedouble <= RATE_MAX_HZ))
         return fail(J, TD_EINVAL, ".rate_hz: expected a number in (0, %g] Hz", RATE_MAX_HZ);
     if (!cJSON_IsObject(chans))
-        return fail(J, TD_EINVAL, ".channels: expected an object {\"<name>\": [values], ...}, got %s",
+        return fail(J, TD_EINVAL,
+                    ".channels: expected an object {\"<name>\": [values], ...}, got %s",
                     type_name(chans));
     int n = cJSON_GetArraySize(chans);
     if (n > UINT16_MAX)
@@ -199,13 +225,12 @@ static int read_columnar(js_t *J, const cJSON *root)
         if (!cJSON_IsArray(a))
             return fail(J, TD_EINVAL, ".channels%s: expected an array of values, got %s", k,
                         type_name(a));
+        const chanmap_entry_t *e = entry_of(J, a->string); /* once per channel */
         uint32_t i = 0;
         for (const cJSON *v = a->child; v; v = v->next, i++) {
             c->rep->lines++;
             double t = t0->valuedouble + (double)i / rate->valuedouble;
-            char at[128];
-            snprintf(at, sizeof at, ".channels%s[%u]", k, i);
-            int rc = one_value(J, a->string, v, t, at, i, col);
+            int rc = one_value(J, e, a->string, v, t, i, col);
             if (rc)
                 return rc;
         }

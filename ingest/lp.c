@@ -45,15 +45,18 @@ typedef struct {
 } lp_t;
 
 /* bytes that end or escape a key (tag key, tag value, field key) */
-static const unsigned char key_special[256] = {['\\'] = 1, ['='] = 1, [','] = 1, [' '] = 1,
-                                               ['\t'] = 1};
+static const unsigned char key_special[256] = {
+    ['\\'] = 1, ['='] = 1, [','] = 1, [' '] = 1, ['\t'] = 1};
 /* bytes that end a field value that is no string */
 static const unsigned char value_end[256] = {[','] = 1, [' '] = 1, ['\t'] = 1};
 
-static inline bool blank(char c) { return c == ' ' || c == '\t'; }
+static inline bool blank(char c)
+{
+    return c == ' ' || c == '\t';
+}
 
 __attribute__((format(printf, 4, 5))) static int fail(lp_t *L, int rc, uint32_t line,
-                                                       const char *fmt, ...)
+                                                      const char *fmt, ...)
 {
     char msg[384];
     va_list ap;
@@ -213,20 +216,19 @@ static inline const char *fast_float(const char *p, const char *e, double *v)
 
 /* Reads the field value at p (p < e); *end is set past it. 0 with *kind
  * and (for numbers) *v; otherwise the refusal, with why naming key. */
-static int lp_value(lp_t *L, const char *p, const char *e, uint32_t line, const char *key,
-                    int kl, const char **end, vkind_t *kind, double *v)
+static int lp_value(lp_t *L, const char *p, const char *e, uint32_t line, const char *key, int kl,
+                    const char **end, vkind_t *kind, double *v)
 {
     if (*p == '"') {
         const char *q = p + 1;
         while (q < e && *q != '"')
             q += *q == '\\' && q + 1 < e ? 2 : 1;
         if (q >= e)
-            return fail(L, TD_EPARSE, line, "field %.*s: the string has no closing '\"'", kl,
-                        key);
+            return fail(L, TD_EPARSE, line, "field %.*s: the string has no closing '\"'", kl, key);
         q++;
         if (q < e && !value_end[(unsigned char)*q])
-            return fail(L, TD_EPARSE, line, "field %.*s: unexpected '%c' after the string", kl,
-                        key, *q);
+            return fail(L, TD_EPARSE, line, "field %.*s: unexpected '%c' after the string", kl, key,
+                        *q);
         *end = q;
         *kind = V_STRING;
         return 0;
@@ -278,9 +280,9 @@ static int lp_value(lp_t *L, const char *p, const char *e, uint32_t line, const 
     if (rc == TD_EINVAL)
         return fail(L, TD_EINVAL, line, "field %.*s: %.*s is not a finite number", kl, key, tl, p);
     if (rc == TD_ERANGE)
-        return fail(L, TD_EINVAL, line, "field %.*s: %.*s is beyond the range of a double", kl,
-                    key, tl, p);
-    static const char *const bools[] = {"t", "T", "true", "True", "TRUE",
+        return fail(L, TD_EINVAL, line, "field %.*s: %.*s is beyond the range of a double", kl, key,
+                    tl, p);
+    static const char *const bools[] = {"t", "T", "true",  "True",  "TRUE",
                                         "f", "F", "false", "False", "FALSE"};
     for (size_t i = 0; i < sizeof bools / sizeof bools[0]; i++)
         if (strlen(bools[i]) == n && !memcmp(bools[i], p, n)) {
@@ -387,8 +389,7 @@ fields:
         if (kn == 0)
             return fail(L, TD_EPARSE, line, "empty field key");
         if (p == e || *p != '=')
-            return fail(L, TD_EPARSE, line, "field %.*s has no value (expected key=value)", kl,
-                        k0);
+            return fail(L, TD_EPARSE, line, "field %.*s has no value (expected key=value)", kl, k0);
         p++;
         if (p == e || value_end[(unsigned char)*p])
             return fail(L, TD_EPARSE, line, "field %.*s: no value after '='", kl, k0);
@@ -451,8 +452,8 @@ fields:
             }
             if (rc)
                 return fail(L, TD_EINVAL, line,
-                            "field %.*s: unknown channel (strict: every field must be mapped)",
-                            kl, k0);
+                            "field %.*s: unknown channel (strict: every field must be mapped)", kl,
+                            k0);
         }
         p = q;
         if (p < e && *p == ',') {
@@ -486,8 +487,8 @@ fields:
             x = x * 10 + dg;
         }
         if (over || (*t0 != '-' && x > (uint64_t)INT64_MAX))
-            return fail(L, TD_EINVAL, line, "timestamp %.*s is out of the range of a 64-bit integer",
-                        tl, t0);
+            return fail(L, TD_EINVAL, line,
+                        "timestamp %.*s is out of the range of a 64-bit integer", tl, t0);
         int64_t ts = *t0 == '-' ? (int64_t)(0 - x) : (int64_t)x;
         t = stamp_time(ts, L->ts_div);
         while (p < e && blank(*p))

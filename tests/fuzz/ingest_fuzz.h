@@ -25,9 +25,9 @@ static const char *const fz_ours[] = {
     "motor_speed_rpm",    "tool_speed_rpm",      "motor_torque_Nm",   "load_torque_Nm",
     "shaft_in_torque_Nm", "shaft_out_torque_Nm", "housing_angle_rad", "housing_torque_Nm",
     "damping_Nspm",       "damping_cmd_Nspm",    "stator_current_A",  "housing_rate_rads"};
-#define FZ_N_OURS ((int)(sizeof fz_ours / sizeof fz_ours[0]))
+#define FZ_N_OURS         ((int)(sizeof fz_ours / sizeof fz_ours[0]))
 #define FZ_HOUSING_TORQUE 7 /* limited to +-5000 (its only source) */
-#define FZ_NOW 1734000000.0
+#define FZ_NOW            1734000000.0
 
 static chanmap_t *fz_map(void)
 {

@@ -73,8 +73,7 @@ static inline ingest_opts_t fx_opts(void)
 
 /* Parses text (strlen) in fmt into a fresh *b; fails the test unless it is
  * accepted. Returns the report. */
-#define fx_ok(fmt, map, text, o, b)                                                                \
-    fx_ok_((fmt), (map), (text), (o), (b), __FILE__, __LINE__)
+#define fx_ok(fmt, map, text, o, b) fx_ok_((fmt), (map), (text), (o), (b), __FILE__, __LINE__)
 static inline ingest_report_t fx_ok_(ingest_format_t fmt, const chanmap_t *map, const char *text,
                                      const ingest_opts_t *o, ingest_batch_t *b, const char *file,
                                      int line)
@@ -99,8 +98,8 @@ static inline ingest_report_t fx_ok_(ingest_format_t fmt, const chanmap_t *map, 
 #define fx_bad_n(fmt, map, text, len, o, rc, want)                                                 \
     fx_bad_((fmt), (map), (text), (len), (o), (rc), (want), __FILE__, __LINE__)
 static inline void fx_bad_(ingest_format_t fmt, const chanmap_t *map, const char *text, size_t len,
-                           const ingest_opts_t *o, int want_rc, const char *want,
-                           const char *file, int line)
+                           const ingest_opts_t *o, int want_rc, const char *want, const char *file,
+                           int line)
 {
     ingest_batch_t b = INGEST_BATCH_INIT;
     b.s = malloc(sizeof *b.s); /* full: the first push reallocates */

@@ -88,8 +88,9 @@ static void test_add_entries(void **state)
     char why[256];
     chanmap_t *m = chanmap_create(fx_ours, FX_N_OURS, why, sizeof why);
     assert_non_null(m);
-    assert_int_equal(chanmap_add(m, "T1", "shaft_in_torque_Nm scale=1000 offset=-2.5 min=-5000 "
-                                          "max=5000",
+    assert_int_equal(chanmap_add(m, "T1",
+                                 "shaft_in_torque_Nm scale=1000 offset=-2.5 min=-5000 "
+                                 "max=5000",
                                  why, sizeof why),
                      0);
     const chanmap_entry_t *e = chanmap_find(m, "T1", 2);
@@ -106,9 +107,8 @@ static void test_add_entries(void **state)
     assert_true(e->scale == 9.5492965855137211 && e->offset == 0 && e->min == -INFINITY &&
                 e->max == 3000);
     /* a name with blanks inside, as a CSV header or an escaped line-protocol key has it */
-    assert_int_equal(chanmap_add(m, "Load cell 2 [kN]", "load_torque_Nm scale=1e3", why,
-                                 sizeof why),
-                     0);
+    assert_int_equal(
+        chanmap_add(m, "Load cell 2 [kN]", "load_torque_Nm scale=1e3", why, sizeof why), 0);
     assert_int_equal(chanmap_find(m, "Load cell 2 [kN]", 16)->ch, FX_LOAD_TORQUE);
     /* ignore */
     assert_int_equal(chanmap_add(m, "rig_status", "ignore", why, sizeof why), 0);
@@ -146,10 +146,14 @@ static void test_add_refuses(void **state)
     chanmap_t *m = chanmap_create(fx_ours, FX_N_OURS, why, sizeof why);
     assert_non_null(m);
     static const char *const cases[][3] = {
-        {"T1", "", "channel.T1: expected <our channel> [scale=] [offset=] [min=] [max=] or ignore, got nothing"},
+        {"T1", "",
+         "channel.T1: expected <our channel> [scale=] [offset=] [min=] [max=] or ignore, got "
+         "nothing"},
         {"T1", "   ", "got nothing"},
-        {"T1", "shaft_torque", "channel.T1: unknown channel 'shaft_torque' (ours: motor_speed_rpm, tool_speed_rpm,"},
-        {"T1", "shaft_in_torque_Nm scale=abc", "channel.T1: scale: expected a decimal number, got 'abc'"},
+        {"T1", "shaft_torque",
+         "channel.T1: unknown channel 'shaft_torque' (ours: motor_speed_rpm, tool_speed_rpm,"},
+        {"T1", "shaft_in_torque_Nm scale=abc",
+         "channel.T1: scale: expected a decimal number, got 'abc'"},
         {"T1", "shaft_in_torque_Nm scale=", "channel.T1: scale: expected a decimal number, got ''"},
         {"T1", "shaft_in_torque_Nm scale=0x10", "scale: expected a decimal number, got '0x10'"},
         {"T1", "shaft_in_torque_Nm scale=inf", "scale: expected a decimal number, got 'inf'"},
@@ -160,9 +164,11 @@ static void test_add_refuses(void **state)
         {"T1", "shaft_in_torque_Nm scale=-0.0", "scale: must not be 0"},
         {"T1", "shaft_in_torque_Nm min=5 max=5", "channel.T1: min (5) must be below max (5)"},
         {"T1", "shaft_in_torque_Nm min=6 max=5", "min (6) must be below max (5)"},
-        {"T1", "shaft_in_torque_Nm max=1e39", "channel.T1: max: must be within +-3.40282347e+38 (a float32)"},
+        {"T1", "shaft_in_torque_Nm max=1e39",
+         "channel.T1: max: must be within +-3.40282347e+38 (a float32)"},
         {"T1", "shaft_in_torque_Nm scale=2 scale=3", "channel.T1: scale given twice"},
-        {"T1", "shaft_in_torque_Nm gain=2", "channel.T1: unknown option 'gain=2' (expected scale=, offset=, min= or max=)"},
+        {"T1", "shaft_in_torque_Nm gain=2",
+         "channel.T1: unknown option 'gain=2' (expected scale=, offset=, min= or max=)"},
         {"T1", "shaft_in_torque_Nm scale", "unknown option 'scale'"},
         {"T1", "shaft_in_torque_Nm Scale=2", "unknown option 'Scale=2'"},
         {"T1", "shaft_in_torque_Nm housing_torque_Nm", "unknown option 'housing_torque_Nm'"},
@@ -193,7 +199,8 @@ static void test_add_refuses(void **state)
     assert_string_equal(why, "channel.T1: given twice");
     assert_int_equal(chanmap_find(m, "T1", 2)->ch, FX_SHAFT_IN);
     /* an identity entry can be replaced once */
-    assert_int_equal(chanmap_add(m, "tool_speed_rpm", "tool_speed_rpm scale=2", why, sizeof why), 0);
+    assert_int_equal(chanmap_add(m, "tool_speed_rpm", "tool_speed_rpm scale=2", why, sizeof why),
+                     0);
     assert_int_equal(chanmap_add(m, "tool_speed_rpm", "tool_speed_rpm", why, sizeof why),
                      TD_EINVAL);
     assert_int_equal(chanmap_add(NULL, "x", "ignore", why, sizeof why), TD_EINVAL);
@@ -247,9 +254,9 @@ static void test_format_roundtrip(void **state)
     char why[256];
     chanmap_t *m = fx_map();
     assert_non_null(m);
-    assert_int_equal(chanmap_add(m, "odd", "damping_Nspm scale=0.1 offset=1e-300 min=-1.5e38", why,
-                                 sizeof why),
-                     0);
+    assert_int_equal(
+        chanmap_add(m, "odd", "damping_Nspm scale=0.1 offset=1e-300 min=-1.5e38", why, sizeof why),
+        0);
     chanmap_t *again = chanmap_create(fx_ours, FX_N_OURS, why, sizeof why);
     assert_non_null(again);
     int configured = 0;

@@ -105,7 +105,8 @@ static void test_header_names(void **state)
     /* strict: an unknown column refuses the batch at the header */
     o.strict = true;
     fx_bad(INGEST_CSV, m, "t,tool_speed_rpm,drive_speed_rpm\n", &o, TD_EINVAL,
-           "line 1: column 3 (drive_speed_rpm): unknown channel (strict: every column must be mapped)");
+           "line 1: column 3 (drive_speed_rpm): unknown channel (strict: every column must be "
+           "mapped)");
     r = fx_ok(INGEST_CSV, map, "t,tool_speed_rpm,rig_status\n1734000000,1,2\n", &o, &b);
     assert_int_equal(r.ignored, 1);
     ingest_batch_free(&b);
@@ -124,56 +125,80 @@ static void test_bad_input(void **state)
         /* the header */
         {"", TD_EPARSE, "no header row (expected t,<channel>,...)"},
         {"\n \r\n\n", TD_EPARSE, "no header row"},
-        {"time,tool_speed_rpm\n", TD_EPARSE, "line 1: the first column must be t (Unix s), got 'time'"},
-        {"tool_speed_rpm,t\n", TD_EPARSE, "the first column must be t (Unix s), got 'tool_speed_rpm'"},
+        {"time,tool_speed_rpm\n", TD_EPARSE,
+         "line 1: the first column must be t (Unix s), got 'time'"},
+        {"tool_speed_rpm,t\n", TD_EPARSE,
+         "the first column must be t (Unix s), got 'tool_speed_rpm'"},
         {"\n\nT,x\n", TD_EPARSE, "line 3: the first column must be t"},
         {"t,,tool_speed_rpm\n", TD_EPARSE, "line 1: column 2 has no name"},
         {"t,tool_speed_rpm,\n", TD_EPARSE, "line 1: column 3 has no name"},
-        {"t,tool_speed_rpm,x,tool_speed_rpm\n", TD_EPARSE, "line 1: column 4 (tool_speed_rpm) repeats column 2"},
+        {"t,tool_speed_rpm,x,tool_speed_rpm\n", TD_EPARSE,
+         "line 1: column 4 (tool_speed_rpm) repeats column 2"},
         {"t,\"a\",a\n", TD_EPARSE, "line 1: column 3 (a) repeats column 2"},
-        {"t,\"tool_speed_rpm\n1,2\n", TD_EPARSE, "line 1: column 2: a quoted name must end with '\"'"},
+        {"t,\"tool_speed_rpm\n1,2\n", TD_EPARSE,
+         "line 1: column 2: a quoted name must end with '\"'"},
         {"t,\"a\"b\n", TD_EPARSE, "line 1: column 2: a quoted name must end"},
         /* truncated and overlong rows */
-        {"t,tool_speed_rpm,motor_speed_rpm\n1734000000,1,2\n1734000001,1\n", TD_EPARSE, "line 3: 2 cells, the header has 3"},
-        {"t,tool_speed_rpm,motor_speed_rpm\n1734000000\n", TD_EPARSE, "line 2: 1 cells, the header has 3"},
+        {"t,tool_speed_rpm,motor_speed_rpm\n1734000000,1,2\n1734000001,1\n", TD_EPARSE,
+         "line 3: 2 cells, the header has 3"},
+        {"t,tool_speed_rpm,motor_speed_rpm\n1734000000\n", TD_EPARSE,
+         "line 2: 1 cells, the header has 3"},
         {"t,tool_speed_rpm\n1734000000,1,2\n", TD_EPARSE, "line 2: more cells than the header's 2"},
         {"t,tool_speed_rpm\n1734000000,1,\n", TD_EPARSE, "line 2: more cells than the header's 2"},
-        {"t,tool_speed_rpm\n1734000000,\"1\n", TD_EPARSE, "line 2: column 2: a quoted cell must end with '\"' before ',' or the end of the line"},
-        {"t,tool_speed_rpm\n1734000000,\"1\"2\n", TD_EPARSE, "line 2: column 2: a quoted cell must end"},
+        {"t,tool_speed_rpm\n1734000000,\"1\n", TD_EPARSE,
+         "line 2: column 2: a quoted cell must end with '\"' before ',' or the end of the line"},
+        {"t,tool_speed_rpm\n1734000000,\"1\"2\n", TD_EPARSE,
+         "line 2: column 2: a quoted cell must end"},
         /* the time */
         {"t,tool_speed_rpm\n,1\n", TD_EPARSE, "line 2: t is empty"},
-        {"t,tool_speed_rpm\n2024-12-12T10:40:00Z,1\n", TD_EPARSE, "line 2: t: '2024-12-12T10:40:00Z' is not a number (Unix s)"},
+        {"t,tool_speed_rpm\n2024-12-12T10:40:00Z,1\n", TD_EPARSE,
+         "line 2: t: '2024-12-12T10:40:00Z' is not a number (Unix s)"},
         {"t,tool_speed_rpm\nNaN,1\n", TD_EINVAL, "line 2: t: NaN is not a finite number"},
-        {"t,tool_speed_rpm\n1e999,1\n", TD_EINVAL, "line 2: t: 1e999 is beyond the range of a double"},
-        {"t,tool_speed_rpm\n1900000000,1\n", TD_EINVAL, "line 2: t = 1900000000 is 1.66e+08 s in the future (at most 60 s)"},
-        {"t,tool_speed_rpm\n1734000000,1\n0,1\n", TD_EINVAL, "line 3: t = 0 is 1.73e+09 s in the past (at most 86400 s)"},
-        {"t,drive_speed_rpm\n1734000000000,1\n", TD_EINVAL, "line 2: t = 1734000000000 is 1.73e+12 s in the future"},
+        {"t,tool_speed_rpm\n1e999,1\n", TD_EINVAL,
+         "line 2: t: 1e999 is beyond the range of a double"},
+        {"t,tool_speed_rpm\n1900000000,1\n", TD_EINVAL,
+         "line 2: t = 1900000000 is 1.66e+08 s in the future (at most 60 s)"},
+        {"t,tool_speed_rpm\n1734000000,1\n0,1\n", TD_EINVAL,
+         "line 3: t = 0 is 1.73e+09 s in the past (at most 86400 s)"},
+        {"t,drive_speed_rpm\n1734000000000,1\n", TD_EINVAL,
+         "line 2: t = 1734000000000 is 1.73e+12 s in the future"},
         /* wrong types and values */
-        {"t,tool_speed_rpm\n1734000000,abc\n", TD_EPARSE, "line 2: column 2 (tool_speed_rpm): 'abc' is not a number"},
-        {"t,tool_speed_rpm\n1734000000,1.2.3\n", TD_EPARSE, "line 2: column 2 (tool_speed_rpm): '1.2.3' is not a number"},
+        {"t,tool_speed_rpm\n1734000000,abc\n", TD_EPARSE,
+         "line 2: column 2 (tool_speed_rpm): 'abc' is not a number"},
+        {"t,tool_speed_rpm\n1734000000,1.2.3\n", TD_EPARSE,
+         "line 2: column 2 (tool_speed_rpm): '1.2.3' is not a number"},
         {"t,tool_speed_rpm\n1734000000,true\n", TD_EPARSE, "'true' is not a number"},
         {"t,tool_speed_rpm\n1734000000,12i\n", TD_EPARSE, "'12i' is not a number"},
-        {"t,tool_speed_rpm\n1734000000,NaN\n", TD_EINVAL, "line 2: column 2 (tool_speed_rpm): NaN is not a finite number"},
+        {"t,tool_speed_rpm\n1734000000,NaN\n", TD_EINVAL,
+         "line 2: column 2 (tool_speed_rpm): NaN is not a finite number"},
         {"t,tool_speed_rpm\n1734000000,nan\n", TD_EINVAL, "nan is not a finite number"},
         {"t,tool_speed_rpm\n1734000000,\"NaN\"\n", TD_EINVAL, "NaN is not a finite number"},
         {"t,tool_speed_rpm\n1734000000,-inf\n", TD_EINVAL, "-inf is not a finite number"},
         {"t,tool_speed_rpm\n1734000000,Infinity\n", TD_EINVAL, "Infinity is not a finite number"},
-        {"t,tool_speed_rpm\n1734000000,1e999\n", TD_EINVAL, "line 2: column 2 (tool_speed_rpm): 1e999 is beyond the range of a double"},
-        {"t,tool_speed_rpm\n1734000000,1e39\n", TD_EINVAL, "line 2: column 2 (tool_speed_rpm): 1e39 is beyond the range the store keeps (float32, +-3.4e+38)"},
-        {"t,housing_torque_Nm\n1734000000,-5001\n", TD_EINVAL, "line 2: column 2 (housing_torque_Nm): -5001 is out of [-5000, 5000]"},
-        {"t,x,T1\n1734000000,,21\n", TD_EINVAL, "line 2: column 3 (T1): 21 gives shaft_in_torque_Nm = 21000, out of [-20000, 20000]"},
+        {"t,tool_speed_rpm\n1734000000,1e999\n", TD_EINVAL,
+         "line 2: column 2 (tool_speed_rpm): 1e999 is beyond the range of a double"},
+        {"t,tool_speed_rpm\n1734000000,1e39\n", TD_EINVAL,
+         "line 2: column 2 (tool_speed_rpm): 1e39 is beyond the range the store keeps (float32, "
+         "+-3.4e+38)"},
+        {"t,housing_torque_Nm\n1734000000,-5001\n", TD_EINVAL,
+         "line 2: column 2 (housing_torque_Nm): -5001 is out of [-5000, 5000]"},
+        {"t,x,T1\n1734000000,,21\n", TD_EINVAL,
+         "line 2: column 3 (T1): 21 gives shaft_in_torque_Nm = 21000, out of [-20000, 20000]"},
         /* encoding */
         {"t,tool_speed_rpm\n1734000000,1\xC3\n", TD_EPARSE, "line 2: invalid UTF-8 at byte 13"},
         {"t,\xE2\x82\xAC\xFF\n", TD_EPARSE, "line 1: invalid UTF-8 at byte 6"},
         /* repeats */
         {"t,tool_speed_rpm\n1734000000,1\n1734000000,2\n", TD_EINVAL,
-         "line 3, column 2 (tool_speed_rpm): tool_speed_rpm at t = 1734000000 given twice with different values: 1 (at line 2, column 2 (tool_speed_rpm)) and 2"},
+         "line 3, column 2 (tool_speed_rpm): tool_speed_rpm at t = 1734000000 given twice with "
+         "different values: 1 (at line 2, column 2 (tool_speed_rpm)) and 2"},
         {"t,T1,shaft_in_torque_Nm\n1734000000,0.001,2\n", TD_EINVAL,
-         "line 2, column 3 (shaft_in_torque_Nm): shaft_in_torque_Nm at t = 1734000000 given twice with different values: 1 (at line 2, column 2 (T1)) and 2"},
+         "line 2, column 3 (shaft_in_torque_Nm): shaft_in_torque_Nm at t = 1734000000 given twice "
+         "with different values: 1 (at line 2, column 2 (T1)) and 2"},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++)
         CSV_BAD(cases[i].text, &o, cases[i].rc, cases[i].want);
-    fx_bad_n(INGEST_CSV, map, "t,x\n1734000000,\0\n", 17, &o, TD_EPARSE, "line 2: a NUL byte at byte 12");
+    fx_bad_n(INGEST_CSV, map, "t,x\n1734000000,\0\n", 17, &o, TD_EPARSE,
+             "line 2: a NUL byte at byte 12");
     /* too many columns */
     buf_t h = BUF_INIT;
     buf_puts(&h, "t");
@@ -183,7 +208,8 @@ static void test_bad_input(void **state)
     buf_reset(&h);
     /* equal repeats are kept once */
     ingest_batch_t b = INGEST_BATCH_INIT;
-    ingest_report_t r = CSV_OK("t,tool_speed_rpm\n1734000000,1\n1734000001,1\n1734000000,1\n", &o, &b);
+    ingest_report_t r =
+        CSV_OK("t,tool_speed_rpm\n1734000000,1\n1734000001,1\n1734000000,1\n", &o, &b);
     assert_int_equal(r.samples, 2);
     assert_int_equal(r.duplicates, 1);
     ingest_batch_free(&b);
@@ -221,7 +247,8 @@ static void test_truncated_everywhere(void **state)
         } else {
             refused++;
             assert_true(rc == TD_EPARSE || rc == TD_EINVAL);
-            assert_true(!strncmp(why, "line ", 5) || !strcmp(why, "no header row (expected t,<channel>,...)"));
+            assert_true(!strncmp(why, "line ", 5) ||
+                        !strcmp(why, "no header row (expected t,<channel>,...)"));
             assert_int_equal(b.n, 0);
         }
     }
@@ -301,9 +328,12 @@ static void test_simulate_csv(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_rows),        cmocka_unit_test(test_header_names),
-        cmocka_unit_test(test_bad_input),   cmocka_unit_test(test_limit),
-        cmocka_unit_test(test_truncated_everywhere), cmocka_unit_test(test_simulate_csv),
+        cmocka_unit_test(test_rows),
+        cmocka_unit_test(test_header_names),
+        cmocka_unit_test(test_bad_input),
+        cmocka_unit_test(test_limit),
+        cmocka_unit_test(test_truncated_everywhere),
+        cmocka_unit_test(test_simulate_csv),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

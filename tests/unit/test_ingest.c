@@ -21,18 +21,51 @@ static void test_number_grammar(void **state)
         const char *s;
         int rc;
     } cases[] = {
-        {"0", 0},          {"-0", 0},        {"+1", 0},       {"1.", 0},      {".5", 0},
-        {"-.5", 0},        {"1e5", 0},       {"1E+5", 0},     {"1e-5", 0},    {"00012", 0},
-        {"1.5e0003", 0},   {"", TD_EPARSE},  {"-", TD_EPARSE}, {"+", TD_EPARSE}, {".", TD_EPARSE},
-        {"-.", TD_EPARSE}, {"e5", TD_EPARSE}, {"1e", TD_EPARSE}, {"1e+", TD_EPARSE},
-        {"1.2.3", TD_EPARSE}, {"1,5", TD_EPARSE}, {" 1", TD_EPARSE}, {"1 ", TD_EPARSE},
-        {"0x10", TD_EPARSE}, {"1_000", TD_EPARSE}, {"--1", TD_EPARSE}, {"1e5.5", TD_EPARSE},
-        {"12i", TD_EPARSE}, {"nanx", TD_EPARSE}, {"in", TD_EPARSE}, {"true", TD_EPARSE},
-        {"nan", TD_EINVAL}, {"NaN", TD_EINVAL}, {"-nan", TD_EINVAL}, {"inf", TD_EINVAL},
-        {"+Inf", TD_EINVAL}, {"-INFINITY", TD_EINVAL}, {"infinity", TD_EINVAL},
-        {"1e309", TD_ERANGE}, {"-1e309", TD_ERANGE}, {"1.8e308", TD_ERANGE},
+        {"0", 0},
+        {"-0", 0},
+        {"+1", 0},
+        {"1.", 0},
+        {".5", 0},
+        {"-.5", 0},
+        {"1e5", 0},
+        {"1E+5", 0},
+        {"1e-5", 0},
+        {"00012", 0},
+        {"1.5e0003", 0},
+        {"", TD_EPARSE},
+        {"-", TD_EPARSE},
+        {"+", TD_EPARSE},
+        {".", TD_EPARSE},
+        {"-.", TD_EPARSE},
+        {"e5", TD_EPARSE},
+        {"1e", TD_EPARSE},
+        {"1e+", TD_EPARSE},
+        {"1.2.3", TD_EPARSE},
+        {"1,5", TD_EPARSE},
+        {" 1", TD_EPARSE},
+        {"1 ", TD_EPARSE},
+        {"0x10", TD_EPARSE},
+        {"1_000", TD_EPARSE},
+        {"--1", TD_EPARSE},
+        {"1e5.5", TD_EPARSE},
+        {"12i", TD_EPARSE},
+        {"nanx", TD_EPARSE},
+        {"in", TD_EPARSE},
+        {"true", TD_EPARSE},
+        {"nan", TD_EINVAL},
+        {"NaN", TD_EINVAL},
+        {"-nan", TD_EINVAL},
+        {"inf", TD_EINVAL},
+        {"+Inf", TD_EINVAL},
+        {"-INFINITY", TD_EINVAL},
+        {"infinity", TD_EINVAL},
+        {"1e309", TD_ERANGE},
+        {"-1e309", TD_ERANGE},
+        {"1.8e308", TD_ERANGE},
         {"1e99999999999", TD_ERANGE},
-        {"1.7976931348623157e308", 0}, {"1e-99999999999", 0}, {"4.9e-324", 0},
+        {"1.7976931348623157e308", 0},
+        {"1e-99999999999", 0},
+        {"4.9e-324", 0},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
         double v = 12345;
@@ -134,7 +167,7 @@ static void test_names(void **state)
     static const struct {
         const char *s;
         ingest_precision_t p;
-    } precs[] = {{"ns", INGEST_NS}, {"n", INGEST_NS}, {"us", INGEST_US},
+    } precs[] = {{"ns", INGEST_NS}, {"n", INGEST_NS},  {"us", INGEST_US},
                  {"u", INGEST_US},  {"ms", INGEST_MS}, {"s", INGEST_S}};
     for (size_t i = 0; i < sizeof precs / sizeof precs[0]; i++) {
         ingest_precision_t p = (ingest_precision_t)99;

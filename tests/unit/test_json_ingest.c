@@ -60,8 +60,8 @@ static void test_columnar(void **state)
     assert_int_equal(r.lines, 4 + 1 + 3 + 2);
     assert_true(r.t_min == 1734000000.0 && r.t_max == 1734000000.003);
     /* keys in any order, t0 with a fraction, a slow rate */
-    JS_OK("{\"channels\": {\"tool_speed_rpm\": [1, 2]}, \"rate_hz\": 0.5, \"t0\": 1733999990.5}", &o,
-          &b);
+    JS_OK("{\"channels\": {\"tool_speed_rpm\": [1, 2]}, \"rate_hz\": 0.5, \"t0\": 1733999990.5}",
+          &o, &b);
     assert_true(b.s[0].t == 1733999990.5 && b.s[1].t == 1733999992.5);
     /* no channels at all */
     r = JS_OK("{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {}}", &o, &b);
@@ -74,12 +74,13 @@ static void test_list(void **state)
     (void)state;
     ingest_opts_t o = fx_opts();
     ingest_batch_t b = INGEST_BATCH_INIT;
-    ingest_report_t r = JS_OK("[{\"t\": 1734000000.001, \"shaft_in_torque_Nm\": 120.5, "
-                              "\"housing_torque_Nm\": 410.2},"
-                              " {\"housing_torque_Nm\": null, \"t\": 1734000000.002, \"w_rad_s\": 0,"
-                              " \"note\": {\"a\": [1]}, \"rig_status\": \"ok\"},"
-                              " {\"t\": 1734000000.003}]",
-                              &o, &b);
+    ingest_report_t r =
+        JS_OK("[{\"t\": 1734000000.001, \"shaft_in_torque_Nm\": 120.5, "
+              "\"housing_torque_Nm\": 410.2},"
+              " {\"housing_torque_Nm\": null, \"t\": 1734000000.002, \"w_rad_s\": 0,"
+              " \"note\": {\"a\": [1]}, \"rig_status\": \"ok\"},"
+              " {\"t\": 1734000000.003}]",
+              &o, &b);
     assert_int_equal(b.n, 3);
     assert_true(b.s[0].t == 1734000000.001 && b.s[0].v == 120.5 && b.s[0].ch == FX_SHAFT_IN);
     assert_true(b.s[1].v == 410.2 && b.s[1].ch == FX_HOUSING_TORQUE && b.s[1].col == 2);
@@ -111,50 +112,85 @@ static void test_bad_input(void **state)
     } cases[] = {
         /* what the strict reader refuses */
         {"", TD_EPARSE, "no JSON value: the text is empty"},
-        {"[{\"t\": 1734000000, \"tool_speed_rpm\": NaN}]", TD_EPARSE, "[0].tool_speed_rpm: byte 37: expected a JSON value"},
-        {"[{\"t\": 1734000000, \"tool_speed_rpm\": Infinity}]", TD_EPARSE, "[0].tool_speed_rpm: byte 37: expected a JSON value"},
-        {"[{\"t\": 1734000000, \"tool_speed_rpm\": 1e999}]", TD_EPARSE, "[0].tool_speed_rpm: byte 37: number '1e999': out of range for a double"},
-        {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {\"x\": [NaN]}}", TD_EPARSE, ".channels.x[0]: byte 52: expected a JSON value, got 'N'"},
-        {"[{\"t\": 1734000000, \"tool_speed_rpm\": 1, \"tool_speed_rpm\": 2}]", TD_EPARSE, "[0].tool_speed_rpm: given twice"},
-        {"{\"t0\": 1, \"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {}}", TD_EPARSE, ".t0: given twice"},
+        {"[{\"t\": 1734000000, \"tool_speed_rpm\": NaN}]", TD_EPARSE,
+         "[0].tool_speed_rpm: byte 37: expected a JSON value"},
+        {"[{\"t\": 1734000000, \"tool_speed_rpm\": Infinity}]", TD_EPARSE,
+         "[0].tool_speed_rpm: byte 37: expected a JSON value"},
+        {"[{\"t\": 1734000000, \"tool_speed_rpm\": 1e999}]", TD_EPARSE,
+         "[0].tool_speed_rpm: byte 37: number '1e999': out of range for a double"},
+        {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {\"x\": [NaN]}}", TD_EPARSE,
+         ".channels.x[0]: byte 52: expected a JSON value, got 'N'"},
+        {"[{\"t\": 1734000000, \"tool_speed_rpm\": 1, \"tool_speed_rpm\": 2}]", TD_EPARSE,
+         "[0].tool_speed_rpm: given twice"},
+        {"{\"t0\": 1, \"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {}}", TD_EPARSE,
+         ".t0: given twice"},
         {"[{\"t\": 1734000000, \"n\xC3\": 1}]", TD_EPARSE, "invalid UTF-8"},
         {"[{\"t\": 1734000000}] x", TD_EPARSE, "trailing data"},
-        {"[{\"t\": 1734000000, \"tool_speed_rpm\": 1}", TD_EPARSE, "byte"},          /* truncated */
+        {"[{\"t\": 1734000000, \"tool_speed_rpm\": 1}", TD_EPARSE, "byte"}, /* truncated */
         {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {\"x\": [1, 2", TD_EPARSE, "byte"},
         /* the shapes */
-        {"42", TD_EINVAL, "expected an object {\"t0\", \"rate_hz\", \"channels\"} or an array of sample objects, got a number"},
+        {"42", TD_EINVAL,
+         "expected an object {\"t0\", \"rate_hz\", \"channels\"} or an array of sample objects, "
+         "got a number"},
         {"\"x\"", TD_EINVAL, "got a string"},
         {"[1]", TD_EINVAL, "[0]: expected a sample object {\"t\": <Unix s>, ...}, got a value"},
         {"[{\"t\": 1734000000}, []]", TD_EINVAL, "[1]: expected a sample object"},
         {"[{\"tool_speed_rpm\": 1}]", TD_EINVAL, "[0].t: missing (the time of the sample, Unix s)"},
         {"[{\"t\": \"1734000000\"}]", TD_EINVAL, "[0].t: expected a number (Unix s), got a string"},
-        {"[{\"t\": 1900000000, \"tool_speed_rpm\": 1}]", TD_EINVAL, "[0].t: 1900000000 is 1.66e+08 s in the future (at most 60 s)"},
+        {"[{\"t\": 1900000000, \"tool_speed_rpm\": 1}]", TD_EINVAL,
+         "[0].t: 1900000000 is 1.66e+08 s in the future (at most 60 s)"},
         {"[{\"t\": 0}]", TD_EINVAL, "[0].t: 0 is 1.73e+09 s in the past (at most 86400 s)"},
-        {"[{\"t\": 1734000000, \"tool_speed_rpm\": \"1\"}]", TD_EINVAL, "[0].tool_speed_rpm: a string is not a number"},
-        {"[{\"t\": 1734000000, \"tool_speed_rpm\": true}]", TD_EINVAL, "[0].tool_speed_rpm: a boolean is not a number"},
-        {"[{\"t\": 1734000000, \"tool_speed_rpm\": [1]}]", TD_EINVAL, "[0].tool_speed_rpm: an array is not a number"},
+        {"[{\"t\": 1734000000, \"tool_speed_rpm\": \"1\"}]", TD_EINVAL,
+         "[0].tool_speed_rpm: a string is not a number"},
+        {"[{\"t\": 1734000000, \"tool_speed_rpm\": true}]", TD_EINVAL,
+         "[0].tool_speed_rpm: a boolean is not a number"},
+        {"[{\"t\": 1734000000, \"tool_speed_rpm\": [1]}]", TD_EINVAL,
+         "[0].tool_speed_rpm: an array is not a number"},
         {"[{\"t\": 1734000000, \"tool_speed_rpm\": {}}]", TD_EINVAL, "an object is not a number"},
-        {"[{\"t\": 1734000000, \"housing_torque_Nm\": 1e9}]", TD_EINVAL, "[0].housing_torque_Nm (t = 1734000000): 1000000000 is out of [-5000, 5000]"},
-        {"[{\"t\": 1734000000, \"tool_speed_rpm\": 1e39}]", TD_EINVAL, "[0].tool_speed_rpm (t = 1734000000): 1e+39 is beyond the range the store keeps"},
-        {"{\"t0\": 1734000000, \"rate_hz\": 1000, \"channels\": {\"T1\": [1, 2, 30]}}", TD_EINVAL, ".channels.T1[2] (t = 1734000000.002): 30 gives shaft_in_torque_Nm = 30000, out of [-20000, 20000]"},
-        {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {\"tool_speed_rpm\": [1, \"2\"]}}", TD_EINVAL, ".channels.tool_speed_rpm[1]: a string is not a number"},
-        {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {\"tool_speed_rpm\": 1}}", TD_EINVAL, ".channels.tool_speed_rpm: expected an array of values, got a value"},
-        {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": [1]}", TD_EINVAL, ".channels: expected an object {\"<name>\": [values], ...}, got an array"},
-        {"{\"t0\": 1734000000, \"rate_hz\": 1}", TD_EINVAL, ".channels: missing (the columnar form has t0, rate_hz and channels)"},
+        {"[{\"t\": 1734000000, \"housing_torque_Nm\": 1e9}]", TD_EINVAL,
+         "[0].housing_torque_Nm (t = 1734000000): 1000000000 is out of [-5000, 5000]"},
+        {"[{\"t\": 1734000000, \"tool_speed_rpm\": 1e39}]", TD_EINVAL,
+         "[0].tool_speed_rpm (t = 1734000000): 1e+39 is beyond the range the store keeps"},
+        {"{\"t0\": 1734000000, \"rate_hz\": 1000, \"channels\": {\"T1\": [1, 2, 30]}}", TD_EINVAL,
+         ".channels.T1[2] (t = 1734000000.002): 30 gives shaft_in_torque_Nm = 30000, out of "
+         "[-20000, 20000]"},
+        {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {\"tool_speed_rpm\": [1, \"2\"]}}",
+         TD_EINVAL, ".channels.tool_speed_rpm[1]: a string is not a number"},
+        {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {\"tool_speed_rpm\": 1}}", TD_EINVAL,
+         ".channels.tool_speed_rpm: expected an array of values, got a value"},
+        {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": [1]}", TD_EINVAL,
+         ".channels: expected an object {\"<name>\": [values], ...}, got an array"},
+        {"{\"t0\": 1734000000, \"rate_hz\": 1}", TD_EINVAL,
+         ".channels: missing (the columnar form has t0, rate_hz and channels)"},
         {"{\"rate_hz\": 1, \"channels\": {}}", TD_EINVAL, ".t0: missing"},
         {"{\"t0\": 1734000000, \"channels\": {}}", TD_EINVAL, ".rate_hz: missing"},
-        {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {}, \"rate\": 5}", TD_EINVAL, ".rate: unknown key (the columnar form has t0, rate_hz and channels)"},
-        {"{\"t0\": \"now\", \"rate_hz\": 1, \"channels\": {}}", TD_EINVAL, ".t0: expected a number (Unix s), got a string"},
-        {"{\"t0\": 1734000000, \"rate_hz\": 0, \"channels\": {}}", TD_EINVAL, ".rate_hz: expected a number in (0, 1e+09] Hz"},
-        {"{\"t0\": 1734000000, \"rate_hz\": -5, \"channels\": {}}", TD_EINVAL, ".rate_hz: expected a number in (0, 1e+09] Hz"},
-        {"{\"t0\": 1734000000, \"rate_hz\": 2e9, \"channels\": {}}", TD_EINVAL, ".rate_hz: expected a number"},
-        {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {\"tool_speed_rpm\": [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43, 44, 45, 46, 47, 48, 49, 50, 51, 52, 53, 54, 55, 56, 57, 58, 59, 60, 61, 62]}}", TD_EINVAL,
+        {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {}, \"rate\": 5}", TD_EINVAL,
+         ".rate: unknown key (the columnar form has t0, rate_hz and channels)"},
+        {"{\"t0\": \"now\", \"rate_hz\": 1, \"channels\": {}}", TD_EINVAL,
+         ".t0: expected a number (Unix s), got a string"},
+        {"{\"t0\": 1734000000, \"rate_hz\": 0, \"channels\": {}}", TD_EINVAL,
+         ".rate_hz: expected a number in (0, 1e+09] Hz"},
+        {"{\"t0\": 1734000000, \"rate_hz\": -5, \"channels\": {}}", TD_EINVAL,
+         ".rate_hz: expected a number in (0, 1e+09] Hz"},
+        {"{\"t0\": 1734000000, \"rate_hz\": 2e9, \"channels\": {}}", TD_EINVAL,
+         ".rate_hz: expected a number"},
+        {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {\"tool_speed_rpm\": [1, 2, 3, 4, 5, "
+         "6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, "
+         "29, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43, 44, 45, 46, 47, 48, 49, 50, "
+         "51, 52, 53, 54, 55, 56, 57, 58, 59, 60, 61, 62]}}",
+         TD_EINVAL,
          ".channels.tool_speed_rpm[61]: t = 1734000061 is 61 s in the future (at most 60 s)"},
         /* the same channel at one time with different values: two rig names, or two objects */
-        {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {\"T1\": [0.001, 0.002], \"shaft_in_torque_Nm\": [1, 3]}}", TD_EINVAL,
-         ".channels.shaft_in_torque_Nm[1]: shaft_in_torque_Nm at t = 1734000001 given twice with different values: 2 (at .channels.T1[1]) and 3"},
-        {"[{\"t\": 1734000000, \"tool_speed_rpm\": 1}, {\"t\": 1734000001, \"tool_speed_rpm\": 1}, {\"t\": 1734000000, \"tool_speed_rpm\": 2}]", TD_EINVAL,
-         "[2]: tool_speed_rpm at t = 1734000000 given twice with different values: 1 (at [0]) and 2"},
+        {"{\"t0\": 1734000000, \"rate_hz\": 1, \"channels\": {\"T1\": [0.001, 0.002], "
+         "\"shaft_in_torque_Nm\": [1, 3]}}",
+         TD_EINVAL,
+         ".channels.shaft_in_torque_Nm[1]: shaft_in_torque_Nm at t = 1734000001 given twice with "
+         "different values: 2 (at .channels.T1[1]) and 3"},
+        {"[{\"t\": 1734000000, \"tool_speed_rpm\": 1}, {\"t\": 1734000001, \"tool_speed_rpm\": 1}, "
+         "{\"t\": 1734000000, \"tool_speed_rpm\": 2}]",
+         TD_EINVAL,
+         "[2]: tool_speed_rpm at t = 1734000000 given twice with different values: 1 (at [0]) and "
+         "2"},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++)
         JS_BAD(cases[i].text, &o, cases[i].rc, cases[i].want);

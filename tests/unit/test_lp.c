@@ -29,8 +29,8 @@ static int teardown(void **state)
     return 0;
 }
 
-#define LP_OK(text, o, b)          fx_ok(INGEST_LP, map, (text), (o), (b))
-#define LP_BAD(text, o, rc, want)  fx_bad(INGEST_LP, map, (text), (o), (rc), (want))
+#define LP_OK(text, o, b)         fx_ok(INGEST_LP, map, (text), (o), (b))
+#define LP_BAD(text, o, rc, want) fx_bad(INGEST_LP, map, (text), (o), (rc), (want))
 
 static void test_issue_line(void **state)
 {
@@ -108,12 +108,35 @@ static void test_values_exact(void **state)
     o.max_past_s = INFINITY;
     ingest_batch_t b = INGEST_BATCH_INIT;
     static const char *const nums[] = {
-        "120.5",  "-1e-3",     "0",          "-0",     "0.1",        "1465.2334", "-0.000123",
-        "1.5e-05", "3e+2",     "1E3",        ".5",     "5.",         "+7.25",     "007",
-        "123456789012345678", "1234567890123456789", "12345678901234567890",
-        "0.1234567890123456789012", "9007199254740993", "1e22", "1e23", "1e-22", "1e-23",
-        "4.9406564584124654e-324", "2.2250738585072014e-308", "3.4028234663852886e38",
-        "-3.4028234663852886e38", "1e-400", "179.99999999999999999999",
+        "120.5",
+        "-1e-3",
+        "0",
+        "-0",
+        "0.1",
+        "1465.2334",
+        "-0.000123",
+        "1.5e-05",
+        "3e+2",
+        "1E3",
+        ".5",
+        "5.",
+        "+7.25",
+        "007",
+        "123456789012345678",
+        "1234567890123456789",
+        "12345678901234567890",
+        "0.1234567890123456789012",
+        "9007199254740993",
+        "1e22",
+        "1e23",
+        "1e-22",
+        "1e-23",
+        "4.9406564584124654e-324",
+        "2.2250738585072014e-308",
+        "3.4028234663852886e38",
+        "-3.4028234663852886e38",
+        "1e-400",
+        "179.99999999999999999999",
     };
     for (size_t i = 0; i < sizeof nums / sizeof nums[0]; i++) {
         char text[160];
@@ -183,7 +206,7 @@ static void test_value_types(void **state)
     assert_string_equal(r.unknown_names[0], "note");
     assert_string_equal(r.unknown_names[1], "ok");
     assert_string_equal(r.unknown_names[2], "estop");
-    static const char *const bools[] = {"t", "T", "true", "True", "TRUE",
+    static const char *const bools[] = {"t", "T", "true",  "True",  "TRUE",
                                         "f", "F", "false", "False", "FALSE"};
     for (size_t i = 0; i < 10; i++) {
         char text[64];
@@ -194,15 +217,18 @@ static void test_value_types(void **state)
     }
     LP_BAD("m shaft_in_torque_Nm=\"abc\"", &o, TD_EINVAL,
            "line 1: field shaft_in_torque_Nm: the string \"abc\" is not a number");
-    LP_BAD("m tool_speed_rpm=-12u", &o, TD_EPARSE, "line 1: field tool_speed_rpm: '-12u' is not a value");
+    LP_BAD("m tool_speed_rpm=-12u", &o, TD_EPARSE,
+           "line 1: field tool_speed_rpm: '-12u' is not a value");
     LP_BAD("m tool_speed_rpm=1.5i", &o, TD_EPARSE, "'1.5i' is not a value");
     LP_BAD("m tool_speed_rpm=i", &o, TD_EPARSE, "'i' is not a value");
     LP_BAD("m tool_speed_rpm=9223372036854775808i", &o, TD_EINVAL,
-           "line 1: field tool_speed_rpm: 9223372036854775808i is out of the range of a 64-bit integer");
+           "line 1: field tool_speed_rpm: 9223372036854775808i is out of the range of a 64-bit "
+           "integer");
     LP_BAD("m tool_speed_rpm=18446744073709551616u", &o, TD_EINVAL,
            "is out of the range of an unsigned 64-bit integer");
     LP_BAD("m other=yes", &o, TD_EPARSE,
-           "line 1: field other: 'yes' is not a value (a number, 12i, 12u, true, false or a \"string\")");
+           "line 1: field other: 'yes' is not a value (a number, 12i, 12u, true, false or a "
+           "\"string\")");
     LP_BAD("m other=truee", &o, TD_EPARSE, "'truee' is not a value");
     LP_BAD("m tool_speed_rpm=1_000", &o, TD_EPARSE, "'1_000' is not a value");
     LP_BAD("m tool_speed_rpm=0x10", &o, TD_EPARSE, "'0x10' is not a value");
@@ -259,12 +285,12 @@ static void test_escapes(void **state)
     o.now = FX_NOW + 1;
     o.measurement = "tor sion,x=y";
     ingest_batch_t b = INGEST_BATCH_INIT;
-    ingest_report_t r =
-        fx_ok(INGEST_LP, m,
-              "tor\\ sion\\,x=y,tag\\ key=va\\,l\\=ue\\ x T\\ 2=1,a\\,b\\=c=2,x\\y=3 1734000000000000000\n"
-              "tor\\ sion\\,x=y T\\ 2=4\n"
-              "torsion T\\ 2=5\n",
-              &o, &b);
+    ingest_report_t r = fx_ok(INGEST_LP, m,
+                              "tor\\ sion\\,x=y,tag\\ key=va\\,l\\=ue\\ x T\\ "
+                              "2=1,a\\,b\\=c=2,x\\y=3 1734000000000000000\n"
+                              "tor\\ sion\\,x=y T\\ 2=4\n"
+                              "torsion T\\ 2=5\n",
+                              &o, &b);
     assert_int_equal(b.n, 4);
     assert_int_equal(b.s[0].ch, FX_SHAFT_OUT);
     assert_true(b.s[0].v == 1);
@@ -314,7 +340,8 @@ static void test_map_applied(void **state)
            "line 2: field T1: -20.5 gives shaft_in_torque_Nm = -20500, out of [-20000, 20000]");
     /* beyond what the store keeps (float32), with no limit configured */
     LP_BAD("rig tool_speed_rpm=1e39", &o, TD_EINVAL,
-           "line 1: field tool_speed_rpm: 1e39 is beyond the range the store keeps (float32, +-3.4e+38)");
+           "line 1: field tool_speed_rpm: 1e39 is beyond the range the store keeps (float32, "
+           "+-3.4e+38)");
     LP_BAD("rig tool_speed_rpm=1.7976931348623157e308", &o, TD_EINVAL,
            "1.7976931348623157e308 is beyond the range the store keeps");
     LP_BAD("rig w_rad_s=3.6e37", &o, TD_EINVAL,
@@ -384,9 +411,9 @@ static void test_caches(void **state)
     static const struct {
         int ch;
         double v;
-    } want[] = {{FX_SHAFT_IN, 1000}, {FX_TOOL_SPEED, 2}, {FX_TOOL_SPEED, 3}, {FX_SHAFT_IN, 4000},
-                {FX_SHAFT_IN, 6000}, {FX_SHAFT_IN, 8000}, {FX_SHAFT_IN, 9000},
-                {FX_SHAFT_IN, 10000}, {FX_SHAFT_IN, 11000}};
+    } want[] = {{FX_SHAFT_IN, 1000}, {FX_TOOL_SPEED, 2},   {FX_TOOL_SPEED, 3},
+                {FX_SHAFT_IN, 4000}, {FX_SHAFT_IN, 6000},  {FX_SHAFT_IN, 8000},
+                {FX_SHAFT_IN, 9000}, {FX_SHAFT_IN, 10000}, {FX_SHAFT_IN, 11000}};
     assert_int_equal(b.n, sizeof want / sizeof want[0]);
     for (size_t i = 0; i < b.n; i++) {
         assert_int_equal(b.s[i].ch, want[i].ch);
@@ -485,8 +512,8 @@ static void test_time_window(void **state)
     (void)state;
     ingest_opts_t o = fx_opts();
     ingest_batch_t b = INGEST_BATCH_INIT;
-    LP_OK("m tool_speed_rpm=1 1734000060000000000", &o, &b);           /* 60 s ahead: the most */
-    LP_OK("m tool_speed_rpm=1 1733913600000000000", &o, &b);           /* a day ago: the most */
+    LP_OK("m tool_speed_rpm=1 1734000060000000000", &o, &b); /* 60 s ahead: the most */
+    LP_OK("m tool_speed_rpm=1 1733913600000000000", &o, &b); /* a day ago: the most */
     /* (1 ns more would round to the same double: 0.24 us apart at this epoch) */
     LP_BAD("m tool_speed_rpm=1 1734000060000001000", &o, TD_EINVAL,
            "line 1: timestamp 1734000060000001000 ns is 60 s in the future (at most 60 s)");
@@ -518,19 +545,25 @@ static void test_bad_input(void **state)
         const char *want;
     } cases[] = {
         /* truncated lines */
-        {"torsion", TD_EPARSE, "line 1: no fields (expected 'measurement[,tag=value...] field=value[,...] [timestamp]')"},
+        {"torsion", TD_EPARSE,
+         "line 1: no fields (expected 'measurement[,tag=value...] field=value[,...] [timestamp]')"},
         {"torsion ", TD_EPARSE, "line 1: no fields"},
         {"torsion,", TD_EPARSE, "line 1: empty tag key"},
         {"torsion,rig", TD_EPARSE, "line 1: tag rig has no value (expected key=value)"},
         {"torsion,rig=", TD_EPARSE, "line 1: tag rig has an empty value"},
         {"torsion,rig=r1", TD_EPARSE, "line 1: no fields"},
-        {"torsion,rig=r1 shaft_in_torque_Nm", TD_EPARSE, "line 1: field shaft_in_torque_Nm has no value (expected key=value)"},
-        {"torsion,rig=r1 shaft_in_torque_Nm=", TD_EPARSE, "line 1: field shaft_in_torque_Nm: no value after '='"},
+        {"torsion,rig=r1 shaft_in_torque_Nm", TD_EPARSE,
+         "line 1: field shaft_in_torque_Nm has no value (expected key=value)"},
+        {"torsion,rig=r1 shaft_in_torque_Nm=", TD_EPARSE,
+         "line 1: field shaft_in_torque_Nm: no value after '='"},
         {"torsion,rig=r1 shaft_in_torque_Nm=120.5,", TD_EPARSE, "line 1: empty field key"},
-        {"torsion,rig=r1 shaft_in_torque_Nm=120.5,housing", TD_EPARSE, "line 1: field housing has no value"},
-        {"torsion,rig=r1 note=\"unterminated", TD_EPARSE, "line 1: field note: the string has no closing '\"'"},
+        {"torsion,rig=r1 shaft_in_torque_Nm=120.5,housing", TD_EPARSE,
+         "line 1: field housing has no value"},
+        {"torsion,rig=r1 note=\"unterminated", TD_EPARSE,
+         "line 1: field note: the string has no closing '\"'"},
         {"torsion,rig=r1 note=\"a\\\"", TD_EPARSE, "field note: the string has no closing"},
-        {"torsion,rig=r1 tool_speed_rpm=1 17340000", TD_EINVAL, "line 1: timestamp 17340000 ns is 1.73e+09 s in the past"},
+        {"torsion,rig=r1 tool_speed_rpm=1 17340000", TD_EINVAL,
+         "line 1: timestamp 17340000 ns is 1.73e+09 s in the past"},
         /* malformed */
         {",rig=r1 x=1", TD_EPARSE, "line 1: no measurement before ','"},
         {"m =1", TD_EPARSE, "line 1: empty field key"},
@@ -540,35 +573,43 @@ static void test_bad_input(void **state)
         {"m,=b x=1", TD_EPARSE, "line 1: empty tag key"},
         {"m x=1 1.5e18", TD_EPARSE, "line 1: timestamp '1.5e18' is not an integer"},
         {"m x=1 -", TD_EPARSE, "line 1: timestamp '-' is not an integer"},
-        {"m x=1 +1734000000000000000", TD_EPARSE, "timestamp '+1734000000000000000' is not an integer"},
-        {"m x=1 99999999999999999999", TD_EINVAL, "line 1: timestamp 99999999999999999999 is out of the range of a 64-bit integer"},
+        {"m x=1 +1734000000000000000", TD_EPARSE,
+         "timestamp '+1734000000000000000' is not an integer"},
+        {"m x=1 99999999999999999999", TD_EINVAL,
+         "line 1: timestamp 99999999999999999999 is out of the range of a 64-bit integer"},
         {"m x=1 9223372036854775808", TD_EINVAL, "out of the range of a 64-bit integer"},
-        {"m x=1 1734000000000000000 extra", TD_EPARSE, "line 1: unexpected 'extra' after the timestamp"},
+        {"m x=1 1734000000000000000 extra", TD_EPARSE,
+         "line 1: unexpected 'extra' after the timestamp"},
         {"m x=\"s\"y", TD_EPARSE, "line 1: field x: unexpected 'y' after the string"},
         {"m x=1 y=2", TD_EPARSE, "line 1: timestamp 'y=2' is not an integer"},
         /* NaN, Inf, beyond a double */
-        {"m tool_speed_rpm=NaN", TD_EINVAL, "line 1: field tool_speed_rpm: NaN is not a finite number"},
+        {"m tool_speed_rpm=NaN", TD_EINVAL,
+         "line 1: field tool_speed_rpm: NaN is not a finite number"},
         {"m tool_speed_rpm=nan", TD_EINVAL, "nan is not a finite number"},
         {"m tool_speed_rpm=-Inf", TD_EINVAL, "-Inf is not a finite number"},
         {"m tool_speed_rpm=+infinity", TD_EINVAL, "+infinity is not a finite number"},
         {"m other=NaN", TD_EINVAL, "line 1: field other: NaN is not a finite number"},
-        {"m tool_speed_rpm=1e999", TD_EINVAL, "line 1: field tool_speed_rpm: 1e999 is beyond the range of a double"},
+        {"m tool_speed_rpm=1e999", TD_EINVAL,
+         "line 1: field tool_speed_rpm: 1e999 is beyond the range of a double"},
         {"m tool_speed_rpm=-1.8e308", TD_EINVAL, "-1.8e308 is beyond the range of a double"},
         /* encoding */
         {"m tool_speed_rpm=1\nm note=\"\xC3\x28\"", TD_EPARSE, "line 2: invalid UTF-8 at byte 9"},
         {"m,rig=\xED\xA0\x80 x=1", TD_EPARSE, "line 1: invalid UTF-8 at byte 7"}, /* a surrogate */
         {"m,rig=\xC0\xAF x=1", TD_EPARSE, "line 1: invalid UTF-8 at byte 7"},     /* overlong */
         {"# \xFF in a comment\nm x=1", TD_EPARSE, "line 1: invalid UTF-8 at byte 3"},
-        {"m x=1\n\nm x=\"\xF4\x90\x80\x80\"", TD_EPARSE, "line 3: invalid UTF-8 at byte 6"}, /* > U+10FFFF */
-        {"m,rig=r1 x=1\xE2\x82", TD_EPARSE, "line 1: invalid UTF-8 at byte 13"},            /* cut */
+        {"m x=1\n\nm x=\"\xF4\x90\x80\x80\"", TD_EPARSE,
+         "line 3: invalid UTF-8 at byte 6"},                                     /* > U+10FFFF */
+        {"m,rig=r1 x=1\xE2\x82", TD_EPARSE, "line 1: invalid UTF-8 at byte 13"}, /* cut */
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++)
         LP_BAD(cases[i].text, &o, cases[i].rc, cases[i].want);
     /* a NUL byte */
-    fx_bad_n(INGEST_LP, map, "m x=1\nm,a\0=b x=1", 16, &o, TD_EPARSE, "line 2: a NUL byte at byte 4");
+    fx_bad_n(INGEST_LP, map, "m x=1\nm,a\0=b x=1", 16, &o, TD_EPARSE,
+             "line 2: a NUL byte at byte 4");
     /* valid UTF-8 in names and strings is fine */
     ingest_batch_t b = INGEST_BATCH_INIT;
-    ingest_report_t r = LP_OK("m,ort=M\xC3\xBCnchen \xE2\x82\xAC=1,note=\"\xF0\x9F\x98\x80\"", &o, &b);
+    ingest_report_t r =
+        LP_OK("m,ort=M\xC3\xBCnchen \xE2\x82\xAC=1,note=\"\xF0\x9F\x98\x80\"", &o, &b);
     assert_int_equal(r.n_unknown, 2);
     assert_string_equal(r.unknown_names[0], "\xE2\x82\xAC");
     ingest_batch_free(&b);
@@ -621,8 +662,9 @@ static void test_limit_and_append(void **state)
     assert_int_equal(b.n, 6);
     assert_true(b.s[0].t == FX_NOW && b.s[1].t == 1734000001.0);
     /* six: refused, the batch back to its six samples */
-    const char *six = "m tool_speed_rpm=1,motor_speed_rpm=2,load_torque_Nm=3 1734000003000000000\n"
-                      "m tool_speed_rpm=1,motor_speed_rpm=2,stator_current_A=3 1734000004000000000\n";
+    const char *six =
+        "m tool_speed_rpm=1,motor_speed_rpm=2,load_torque_Nm=3 1734000003000000000\n"
+        "m tool_speed_rpm=1,motor_speed_rpm=2,stator_current_A=3 1734000004000000000\n";
     assert_int_equal(ingest_lp(map, six, strlen(six), &o, &b, &r, why, sizeof why), TD_ETOOBIG);
     assert_string_equal(why, "the batch has more than 5 samples (the limit), at line 2");
     assert_int_equal(b.n, 6);
@@ -643,13 +685,20 @@ static void test_limit_and_append(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_issue_line),     cmocka_unit_test(test_precisions),
-        cmocka_unit_test(test_values_exact),   cmocka_unit_test(test_value_types),
-        cmocka_unit_test(test_syntax_accepted), cmocka_unit_test(test_escapes),
-        cmocka_unit_test(test_map_applied),    cmocka_unit_test(test_unknown_fields),
-        cmocka_unit_test(test_caches),         cmocka_unit_test(test_repeats),
-        cmocka_unit_test(test_time_window),    cmocka_unit_test(test_bad_input),
-        cmocka_unit_test(test_truncated_everywhere), cmocka_unit_test(test_limit_and_append),
+        cmocka_unit_test(test_issue_line),
+        cmocka_unit_test(test_precisions),
+        cmocka_unit_test(test_values_exact),
+        cmocka_unit_test(test_value_types),
+        cmocka_unit_test(test_syntax_accepted),
+        cmocka_unit_test(test_escapes),
+        cmocka_unit_test(test_map_applied),
+        cmocka_unit_test(test_unknown_fields),
+        cmocka_unit_test(test_caches),
+        cmocka_unit_test(test_repeats),
+        cmocka_unit_test(test_time_window),
+        cmocka_unit_test(test_bad_input),
+        cmocka_unit_test(test_truncated_everywhere),
+        cmocka_unit_test(test_limit_and_append),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
