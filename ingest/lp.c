@@ -2,8 +2,10 @@
  *     measurement[,tag=value...] field=value[,field=value...] [timestamp]
  * One pass over the text, no allocation per line or field: keys are looked
  * up through a per-position cache (a DAQ sends the same keys in the same
- * order on every line) in front of the map's hash table, numbers are read
- * by ingest_number, and samples go straight into the caller's batch. */
+ * order on every line) in front of the map's hash table, a line that starts
+ * with the previous line's measurement and tags skips their parse, numbers
+ * are read in the pass that finds their end (fast_float, else
+ * ingest_number), and samples go straight into the caller's batch. */
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
