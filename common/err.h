@@ -26,7 +26,8 @@
     XX(EFULL, 507, "insufficient_storage", "no space left on the device")                          \
     XX(ECORRUPT, 500, "corrupt", "data corrupted")                                                 \
     XX(ESTORAGE, 503, "storage_failed", "storage cannot record it now")                            \
-    XX(ESTALLED, 503, "engine_stalled", "the engine did not take it in time")
+    XX(ESTALLED, 503, "engine_stalled", "the engine did not take it in time")                      \
+    XX(EMEDIA, 415, "unsupported_media_type", "unsupported media type")
 
 typedef enum {
     TD_OK = 0,
