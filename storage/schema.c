@@ -1,5 +1,6 @@
 /* Opening the store: configuration checks, the schema (created, checked,
- * upgraded from version 1), repair of what a crash leaves, pragmas. */
+ * upgraded from version 1), repair of what a crash leaves, pragmas; and the
+ * probe, which takes the same decisions on a file without writing to it. */
 #include "storage/internal.h"
 
 #include <errno.h>
@@ -120,6 +121,29 @@ static int ensure_id(store_t *s)
     return meta_set(s, "db_id", s->db_id);
 }
 
+/* The refusal of PATH.lock that flock would not give (errno e from flock,
+ * fd open on the lock file, closed here): EWOULDBLOCK names the holder's
+ * PID, read from the file. TD_EBUSY or TD_EIO with why. Shared by store_open
+ * and store_probe, so that both refuse with one message. */
+static int lock_refused(int fd, int e, const char *path, const char *lock, char *why,
+                        size_t why_len)
+{
+    char text[24] = "", pid[24] = "";
+    ssize_t n = pread(fd, text, sizeof text - 1, 0);
+    for (ssize_t i = 0, k = 0; i < n && text[i] >= '0' && text[i] <= '9'; i++)
+        pid[k++] = text[i];
+    close(fd);
+    if (e == EWOULDBLOCK) {
+        td_why(why, why_len,
+               "database %s is in use by another process (pid %s holds %s): stop it, or use "
+               "another database file",
+               path, pid[0] ? pid : "unknown", lock);
+        return TD_EBUSY;
+    }
+    td_why(why, why_len, "open %s: cannot lock %s: %s", path, lock, strerror(e));
+    return TD_EIO;
+}
+
 /* Takes PATH.lock: flock(LOCK_EX | LOCK_NB), then writes this process's PID
  * into it for the one that will be refused. Nothing else is touched before;
  * the file stays (removing it would race with the next writer). */
@@ -138,22 +162,7 @@ static int take_lock(store_t *s, const char *path, char *why, size_t why_len)
                strerror(errno));
         err = TD_EIO;
     } else if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
-        int e = errno;
-        char text[24] = "", pid[24] = "";
-        ssize_t n = pread(fd, text, sizeof text - 1, 0);
-        for (ssize_t i = 0, k = 0; i < n && text[i] >= '0' && text[i] <= '9'; i++)
-            pid[k++] = text[i];
-        close(fd);
-        if (e == EWOULDBLOCK) {
-            td_why(why, why_len,
-                   "database %s is in use by another process (pid %s holds %s): stop it, or use "
-                   "another database file",
-                   path, pid[0] ? pid : "unknown", lock);
-            err = TD_EBUSY;
-        } else {
-            td_why(why, why_len, "open %s: cannot lock %s: %s", path, lock, strerror(e));
-            err = TD_EIO;
-        }
+        err = lock_refused(fd, errno, path, lock, why, why_len);
     } else {
         char pid[24];
         int n = snprintf(pid, sizeof pid, "%ld\n", (long)getpid());
@@ -161,6 +170,36 @@ static int take_lock(store_t *s, const char *path, char *why, size_t why_len)
             /* the lock holds without it: the PID only helps the message of a refused start */
         }
         s->lock_fd = fd;
+    }
+    buf_reset(&lp);
+    return err;
+}
+
+/* Whether another process holds PATH.lock, as take_lock would find, without
+ * taking it: a missing lock file is left missing (nobody holds it; store_open
+ * would create it), an existing one is opened without O_CREAT, locked shared
+ * without waiting and released at once. 0, or take_lock's refusal. */
+static int try_lock(const char *path, char *why, size_t why_len)
+{
+    buf_t lp = BUF_INIT;
+    buf_printf(&lp, "%s.lock", path);
+    if (buf_error(&lp)) {
+        td_why(why, why_len, "store: out of memory");
+        return TD_ENOMEM;
+    }
+    const char *lock = buf_str(&lp);
+    int err = 0, fd = open(lock, O_RDWR | O_CLOEXEC | O_NOCTTY | O_NONBLOCK);
+    if (fd < 0) {
+        if (errno != ENOENT) {
+            td_why(why, why_len, "open %s: cannot create the lock file %s: %s", path, lock,
+                   strerror(errno));
+            err = TD_EIO;
+        }
+    } else if (flock(fd, LOCK_SH | LOCK_NB) != 0) {
+        err = lock_refused(fd, errno, path, lock, why, why_len);
+    } else {
+        flock(fd, LOCK_UN);
+        close(fd);
     }
     buf_reset(&lp);
     return err;
@@ -194,30 +233,31 @@ static int run_check(sqlite3 *db, const char *sql, buf_t *first, int *problems)
  * PRAGMA quick_check when the file is small enough to be read within
  * budget_s at CHECK_RATE_BYTES_S, else the quick_check of the small tables
  * (SQLite 3.40 cannot interrupt a check once it runs: the budget has to be
- * kept by choosing what to check). 0 (s->check_done says whether all of the
- * file was checked), TD_ECORRUPT with why, or another code. */
-static int check_file(store_t *s, const char *path, long long bytes, double budget_s, char *why,
-                      size_t why_len)
+ * kept by choosing what to check). Shared by store_open and store_probe.
+ * 0 (*check_done says whether all of the file was checked, *check_s how long
+ * it took), TD_ECORRUPT with why, or another code. */
+static int check_file(sqlite3 *db, const char *path, long long bytes, double budget_s,
+                      double *check_s, bool *check_done, char *why, size_t why_len)
 {
     double t0 = store_mono_now();
     buf_t first = BUF_INIT;
     int problems = 0, rc;
     bool whole = (double)bytes <= budget_s * CHECK_RATE_BYTES_S;
     if (whole)
-        rc = run_check(s->db, "PRAGMA quick_check(10)", &first, &problems);
+        rc = run_check(db, "PRAGMA quick_check(10)", &first, &problems);
     else {
         static const char *const small[] = {"meta", "channels", "events", "audit", "rollup_1m"};
         rc = SQLITE_OK;
         for (size_t i = 0; rc == SQLITE_OK && !problems && i < sizeof small / sizeof *small; i++) {
             char sql[64];
             snprintf(sql, sizeof sql, "PRAGMA quick_check(%s)", small[i]);
-            rc = run_check(s->db, sql, &first, &problems);
+            rc = run_check(db, sql, &first, &problems);
             if (rc == SQLITE_ERROR) /* no such table: a file from elsewhere, found below */
                 rc = SQLITE_OK;
         }
     }
-    s->check_s = store_mono_now() - t0;
-    s->check_done = whole && rc == SQLITE_OK && !problems;
+    *check_s = store_mono_now() - t0;
+    *check_done = whole && rc == SQLITE_OK && !problems;
     int err = 0;
     if (problems) {
         buf_t d = BUF_INIT;
@@ -228,12 +268,12 @@ static int check_file(store_t *s, const char *path, long long bytes, double budg
         buf_reset(&d);
         err = TD_ECORRUPT;
     } else if (store_td(rc) == TD_ECORRUPT) {
-        corrupt_why(path, sqlite3_errmsg(s->db), why, why_len);
+        corrupt_why(path, sqlite3_errmsg(db), why, why_len);
         err = TD_ECORRUPT;
     } else if (rc != SQLITE_OK) {
         char what[320];
         snprintf(what, sizeof what, "open %s: quick_check", path);
-        err = sql_fail(s->db, rc, what, why, why_len);
+        err = sql_fail(db, rc, what, why, why_len);
     }
     buf_reset(&first);
     return err;
@@ -262,30 +302,31 @@ static int upgrade_v1(store_t *s, char *why, size_t why_len)
     return 0;
 }
 
-/* An existing file: a schema version this build reads (1 is upgraded), rate
- * and channel names in order. */
-static int check_schema(store_t *s, const store_config_t *cfg, bool *crashed, char *why,
-                        size_t why_len)
+/* An existing file, read only (store_open upgrades a version-1 file after):
+ * a schema version this build reads (*version), the rate and the channel
+ * names in order, and the clean-shutdown marker (*crashed). Shared by
+ * store_open and store_probe. */
+static int check_schema(sqlite3 *db, const store_config_t *cfg, int *version, bool *crashed,
+                        char *why, size_t why_len)
 {
     char v[64];
-    int rc = meta_get(s->db, "schema_version", v, sizeof v);
+    int rc = meta_get(db, "schema_version", v, sizeof v);
     if (rc != SQLITE_OK)
-        return sql_fail(s->db, rc, "meta", why, why_len);
+        return sql_fail(db, rc, "meta", why, why_len);
     if (!version_readable(cfg->path, v, why, why_len))
         return TD_ENOTSUP;
-    if (atoi(v) == 1 && (rc = upgrade_v1(s, why, why_len)) != 0)
-        return rc;
-    rc = meta_get(s->db, "rate_hz", v, sizeof v);
+    *version = atoi(v);
+    rc = meta_get(db, "rate_hz", v, sizeof v);
     if (rc != SQLITE_OK)
-        return sql_fail(s->db, rc, "meta", why, why_len);
+        return sql_fail(db, rc, "meta", why, why_len);
     if (strtod(v, NULL) != cfg->rate_hz) {
         td_why(why, why_len, "rate_hz: file %s has %s, config %g", cfg->path, v, cfg->rate_hz);
         return TD_EINVAL;
     }
     sqlite3_stmt *st = NULL;
-    rc = sqlite3_prepare_v2(s->db, "SELECT id, name FROM channels ORDER BY id", -1, &st, NULL);
+    rc = sqlite3_prepare_v2(db, "SELECT id, name FROM channels ORDER BY id", -1, &st, NULL);
     if (rc != SQLITE_OK)
-        return sql_fail(s->db, rc, "channels", why, why_len);
+        return sql_fail(db, rc, "channels", why, why_len);
     int n = 0, err = 0;
     while (!err && (rc = sqlite3_step(st)) == SQLITE_ROW) {
         const char *name = (const char *)sqlite3_column_text(st, 1);
@@ -307,17 +348,37 @@ static int check_schema(store_t *s, const store_config_t *cfg, bool *crashed, ch
     if (err)
         return err;
     if (rc != SQLITE_DONE)
-        return sql_fail(s->db, rc, "channels", why, why_len);
+        return sql_fail(db, rc, "channels", why, why_len);
     if (n != cfg->n_channels) {
         td_why(why, why_len, "channels: file %s has %d, config %d (\"%s\" missing)", cfg->path, n,
                cfg->n_channels, cfg->channels[n]);
         return TD_EINVAL;
     }
-    rc = meta_get(s->db, "clean_shutdown", v, sizeof v);
+    rc = meta_get(db, "clean_shutdown", v, sizeof v);
     if (rc != SQLITE_OK)
-        return sql_fail(s->db, rc, "meta", why, why_len);
+        return sql_fail(db, rc, "meta", why, why_len);
     *crashed = strcmp(v, "1") != 0;
     return 0;
+}
+
+/* The newest chunk of a channel: t0, off, n, data (newest_chunk's columns). */
+#define NEWEST_CHUNK_SQL "SELECT t0, off, n, data FROM raw WHERE channel = ?1 ORDER BY t0 DESC LIMIT 1"
+
+/* Steps last (NEWEST_CHUNK_SQL) for channel c: SQLITE_ROW with the chunk's
+ * second in *t0 and the time of its last slot in *end (Unix s: the file's
+ * newest sample of c, what store_last_t reports after store_open), the row
+ * left for the caller to read and reset; SQLITE_DONE when c has no chunk;
+ * or an error. Shared by store_open (repair) and store_probe. */
+static int newest_chunk(sqlite3_stmt *last, int c, double rate, int64_t *t0, double *end)
+{
+    sqlite3_bind_int(last, 1, c);
+    int rc = sqlite3_step(last);
+    if (rc == SQLITE_ROW) {
+        *t0 = sqlite3_column_int64(last, 0);
+        *end = (double)*t0 + sqlite3_column_double(last, 1) +
+               (sqlite3_column_int(last, 2) - 1) / rate;
+    }
+    return rc;
 }
 
 /* Rebuilds what a crash can leave behind (idempotent after a clean close):
@@ -327,10 +388,7 @@ static int check_schema(store_t *s, const store_config_t *cfg, bool *crashed, ch
 static int repair(store_t *s, char *why, size_t why_len)
 {
     sqlite3_stmt *last = NULL, *last_1m = NULL, *redo_1m = NULL;
-    int rc = sqlite3_prepare_v2(s->db,
-                                "SELECT t0, off, n, data FROM raw WHERE channel = ?1 "
-                                "ORDER BY t0 DESC LIMIT 1",
-                                -1, &last, NULL);
+    int rc = sqlite3_prepare_v2(s->db, NEWEST_CHUNK_SQL, -1, &last, NULL);
     if (rc == SQLITE_OK)
         rc = sqlite3_prepare_v2(s->db, "SELECT max(t) FROM rollup_1m WHERE channel = ?1", -1,
                                 &last_1m, NULL);
@@ -346,11 +404,9 @@ static int repair(store_t *s, char *why, size_t why_len)
     bool redo_minutes = !(s->retention[1] > 0 && s->retention[1] < 120);
     for (int c = 0; rc == SQLITE_OK && c < s->nch; c++) {
         int64_t newest = -1; /* second of the channel's newest chunk */
-        sqlite3_bind_int(last, 1, c);
-        if ((rc = sqlite3_step(last)) == SQLITE_ROW) {
-            newest = sqlite3_column_int64(last, 0);
+        double end;
+        if ((rc = newest_chunk(last, c, s->rate, &newest, &end)) == SQLITE_ROW) {
             int n = sqlite3_column_int(last, 2);
-            double end = (double)newest + sqlite3_column_double(last, 1) + (n - 1) / s->rate;
             s->last_t = end > s->last_t ? end : s->last_t;
             s->file_t0 = newest > s->file_t0 ? newest : s->file_t0;
             const void *blob = sqlite3_column_blob(last, 3);
@@ -421,6 +477,24 @@ static int page_size_for(double rate_hz)
     return 65536;
 }
 
+/* Prepares the writer's statements on the tables into st[W_FIRST_TABLE_STMT
+ * .. W_N_STMT - 1]: a file whose tables are not the store's fails here
+ * ("open PATH: not a torsiond store: ..."). Shared by store_open and
+ * store_probe. 0 or a code with why. */
+static int prepare_tables(sqlite3 *db, sqlite3_stmt **st, const char *what, char *why,
+                          size_t why_len)
+{
+    for (int i = W_FIRST_TABLE_STMT; i < W_N_STMT; i++) {
+        int rc = sqlite3_prepare_v2(db, store_writer_sql[i], -1, &st[i], NULL);
+        if (rc != SQLITE_OK) {
+            char w2[400];
+            snprintf(w2, sizeof w2, "%s: not a torsiond store", what);
+            return sql_fail(db, rc, w2, why, why_len);
+        }
+    }
+    return 0;
+}
+
 static bool alloc_buffers(store_t *s)
 {
     s->buf = malloc((size_t)s->nch * (size_t)s->cap * sizeof *s->buf);
@@ -481,7 +555,8 @@ store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t 
     }
     sqlite3_busy_timeout(s->db, BUSY_TIMEOUT_MS);
     double budget = cfg->check_budget_s == 0 ? CHECK_BUDGET_S : cfg->check_budget_s;
-    if (bytes > 0 && budget > 0 && check_file(s, cfg->path, bytes, budget, why, why_len))
+    if (bytes > 0 && budget > 0 &&
+        check_file(s->db, cfg->path, bytes, budget, &s->check_s, &s->check_done, why, why_len))
         goto out_free;
     /* page size and auto_vacuum take effect only before the first table (and before WAL);
      * journal_mode is the first statement that writes the file */
@@ -544,16 +619,11 @@ store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t 
             goto out_rollback;
         }
     }
-    for (int i = W_FIRST_TABLE_STMT; i < W_N_STMT; i++) {
-        rc = sqlite3_prepare_v2(s->db, store_writer_sql[i], -1, &s->st[i], NULL);
-        if (rc != SQLITE_OK) {
-            char w2[400];
-            snprintf(w2, sizeof w2, "%s: not a torsiond store", what);
-            sql_fail(s->db, rc, w2, why, why_len);
-            goto out_rollback;
-        }
-    }
-    if (exists ? check_schema(s, cfg, crashed, why, why_len) || repair(s, why, why_len)
+    if (prepare_tables(s->db, s->st, what, why, why_len))
+        goto out_rollback;
+    int version = SCHEMA_VERSION;
+    if (exists ? check_schema(s->db, cfg, &version, crashed, why, why_len) ||
+                     (version == 1 && upgrade_v1(s, why, why_len)) || repair(s, why, why_len)
                : fill_schema(s, cfg, why, why_len))
         goto out_rollback;
     s->open_t0 = s->file_t0;
@@ -579,4 +649,154 @@ out_rollback:
 out_free:
     free_store(s);
     return NULL;
+}
+
+/* "file:PATH?immutable=1" or "file:PATH?mode=ro", PATH percent-encoded where
+ * a URI needs it (docs: sqlite.org/uri.html). */
+static void probe_uri(buf_t *u, const char *path, bool immutable)
+{
+    buf_puts(u, path[0] == '/' ? "file://" : "file:");
+    for (const unsigned char *p = (const unsigned char *)path; *p; p++)
+        if (*p == '%' || *p == '?' || *p == '#' || *p < 0x20 || *p >= 0x7f)
+            buf_printf(u, "%%%02X", *p);
+        else
+            buf_putc(u, (char)*p);
+    buf_puts(u, immutable ? "?immutable=1" : "?mode=ro");
+}
+
+/* A value of the meta table as store_get_value gives it: 0, TD_ENOTFOUND,
+ * TD_ETOOBIG (out is then ""), or an SQLite code > 0. */
+static int probe_value(sqlite3 *db, const char *key, char *out, size_t len)
+{
+    sqlite3_stmt *st = NULL;
+    out[0] = '\0';
+    int rc = sqlite3_prepare_v2(db, store_writer_sql[W_META_GET], -1, &st, NULL);
+    if (rc != SQLITE_OK)
+        return rc;
+    sqlite3_bind_text(st, 1, key, -1, SQLITE_STATIC);
+    rc = sqlite3_step(st);
+    if (rc == SQLITE_ROW) {
+        const char *v = (const char *)sqlite3_column_text(st, 0);
+        size_t n = v ? strlen(v) : 0;
+        rc = n >= len ? TD_ETOOBIG : 0;
+        if (v && !rc)
+            memcpy(out, v, n + 1);
+    } else if (rc == SQLITE_DONE)
+        rc = TD_ENOTFOUND;
+    sqlite3_finalize(st);
+    return rc;
+}
+
+/* Opens the existing, non-empty database read only, so that nothing is
+ * created or changed: with its WAL holding frames (a crash, a reader beside),
+ * a read-only connection that reads them and never checkpoints on close;
+ * without one (a clean close removed it), an immutable one, which creates no
+ * -wal and -shm (a read-only connection would, and could not remove them). */
+static int probe_connect(const char *path, sqlite3 **db, char *why, size_t why_len)
+{
+    buf_t wal = BUF_INIT, uri = BUF_INIT;
+    buf_printf(&wal, "%s-wal", path);
+    struct stat sb;
+    bool frames = !buf_error(&wal) && stat(buf_str(&wal), &sb) == 0 && sb.st_size > 0;
+    probe_uri(&uri, path, !frames);
+    int rc = buf_error(&wal) || buf_error(&uri)
+                 ? SQLITE_NOMEM
+                 : sqlite3_open_v2(buf_str(&uri), db,
+                                   SQLITE_OPEN_READONLY | SQLITE_OPEN_URI | SQLITE_OPEN_NOMUTEX,
+                                   NULL);
+    buf_reset(&wal);
+    buf_reset(&uri);
+    if (rc == SQLITE_OK) {
+        sqlite3_busy_timeout(*db, BUSY_TIMEOUT_MS);
+        rc = sqlite3_db_config(*db, SQLITE_DBCONFIG_NO_CKPT_ON_CLOSE, 1, NULL);
+    }
+    if (rc != SQLITE_OK) {
+        char what[320];
+        snprintf(what, sizeof what, "open %s", path);
+        return sql_fail(*db, rc, what, why, why_len);
+    }
+    return 0;
+}
+
+/* The probe on an open connection, in store_open's order after the lock. */
+static int probe_file(sqlite3 *db, const store_config_t *cfg, long long bytes, const char *key,
+                      store_probe_t *out, char *why, size_t why_len)
+{
+    char what[320];
+    snprintf(what, sizeof what, "open %s", cfg->path);
+    double budget = cfg->check_budget_s == 0 ? CHECK_BUDGET_S : cfg->check_budget_s;
+    int err = 0;
+    if (budget > 0 && (err = check_file(db, cfg->path, bytes, budget, &out->check_s,
+                                        &out->check_done, why, why_len)))
+        return err;
+    sqlite3_stmt *st = NULL;
+    int rc = sqlite3_prepare_v2(db, "SELECT count(*) FROM sqlite_master WHERE name = 'meta'", -1,
+                                &st, NULL);
+    if (rc == SQLITE_OK)
+        rc = sqlite3_step(st);
+    bool exists = rc == SQLITE_ROW && sqlite3_column_int(st, 0) > 0;
+    sqlite3_finalize(st);
+    if (rc != SQLITE_ROW) {
+        if (store_td(rc) == TD_ECORRUPT) /* an unchecked file that is not a database */
+            corrupt_why(cfg->path, sqlite3_errmsg(db), why, why_len);
+        else
+            sql_fail(db, rc, what, why, why_len);
+        return store_td(rc) ? store_td(rc) : TD_EIO;
+    }
+    if (!exists) /* store_open writes the schema into it */
+        return 0;
+    sqlite3_stmt *sts[W_N_STMT] = {NULL};
+    err = prepare_tables(db, sts, what, why, why_len);
+    finalize_all(sts, W_N_STMT);
+    if (err)
+        return err;
+    out->exists = true;
+    if ((err = check_schema(db, cfg, &out->schema_version, &out->crashed, why, why_len)))
+        return err;
+    rc = sqlite3_prepare_v2(db, NEWEST_CHUNK_SQL, -1, &st, NULL);
+    for (int c = 0; rc == SQLITE_OK && c < cfg->n_channels; c++) {
+        int64_t t0;
+        double end;
+        rc = newest_chunk(st, c, cfg->rate_hz, &t0, &end);
+        if (rc == SQLITE_ROW && end > out->newest)
+            out->newest = end;
+        rc = rc == SQLITE_ROW || rc == SQLITE_DONE ? SQLITE_OK : rc;
+        sqlite3_reset(st);
+    }
+    sqlite3_finalize(st);
+    if (rc != SQLITE_OK)
+        return sql_fail(db, rc, "repair", why, why_len);
+    if (key) {
+        out->value_rc = probe_value(db, key, out->value, sizeof out->value);
+        if (out->value_rc > 0)
+            return sql_fail(db, out->value_rc, "meta", why, why_len);
+    }
+    return 0;
+}
+
+int store_probe(const store_config_t *cfg, const char *key, store_probe_t *out, char *why,
+                size_t why_len)
+{
+    if (!out) {
+        td_why(why, why_len, "out: NULL");
+        return TD_EINVAL;
+    }
+    *out = (store_probe_t){.newest = -INFINITY, .value_rc = TD_ENOTFOUND};
+    int err = check_config(cfg, why, why_len);
+    if (!err)
+        err = try_lock(cfg->path, why, why_len);
+    struct stat sb;
+    if (!err && stat(cfg->path, &sb) != 0) {
+        if (errno == ENOENT)
+            return 0; /* store_open creates the database */
+        td_why(why, why_len, "open %s: %s", cfg->path, strerror(errno));
+        return TD_EIO;
+    }
+    if (err || sb.st_size == 0)
+        return err; /* an empty file: store_open writes a new database into it */
+    sqlite3 *db = NULL;
+    if (!(err = probe_connect(cfg->path, &db, why, why_len)))
+        err = probe_file(db, cfg, (long long)sb.st_size, key, out, why, why_len);
+    sqlite3_close(db);
+    return err;
 }

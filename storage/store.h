@@ -56,6 +56,43 @@ typedef struct store_reader store_reader_t;
  * with why on any error. */
 store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t why_len);
 
+/* What store_probe found in an existing file. */
+typedef struct {
+    bool exists;        /* the file holds the store's tables (false: missing, empty, or a
+                         * database without them: store_open writes the schema) */
+    int schema_version; /* 1 (store_open upgrades it) or 2 */
+    bool crashed;       /* no clean-shutdown marker: store_open would set *crashed */
+    double newest;      /* the newest sample, Unix s (-INFINITY: none), what store_last_t
+                         * gives after store_open */
+    int value_rc;       /* the value of key as store_get_value would give it: 0 (in value),
+                         * TD_ENOTFOUND, TD_ETOOBIG */
+    char value[64];
+    double check_s;     /* duration of the quick_check, s */
+    bool check_done;    /* it read the whole file (as store_stats.check_done) */
+} store_probe_t;
+
+/* Takes store_open's decisions on cfg->path without writing anything, and
+ * reads what a caller decides on before it uses the file: the newest sample
+ * and the value of key (store_put_value's keys; NULL: none). The same code
+ * as store_open, in its order: the configuration; the lock, where PATH.lock
+ * exists (locked shared without waiting and released at once; a missing one
+ * is not created); the quick_check within cfg->check_budget_s; the tables,
+ * the schema version, the rate and the channel list. The database is read
+ * through a read-only connection that never checkpoints: an immutable one
+ * when no -wal file with frames exists (so no -wal or -shm is created), else
+ * one that reads the WAL (and, like every reader, uses the -shm index,
+ * creating it only when the WAL has frames but no -shm is left). Returns 0
+ * when store_open would accept the file (also a missing or empty file:
+ * out->exists false), else store_open's refusal with its message in why:
+ * TD_EBUSY (another process holds the lock, its PID named), TD_ECORRUPT
+ * (damaged, or not a database), TD_ENOTSUP (a schema version this build does
+ * not read), TD_EINVAL (another rate or channel list, a bad cfg), TD_EPARSE
+ * (channel ids out of order), TD_EIO (tables that are not the store's, a
+ * file that cannot be read), TD_ENOMEM. A store_t open on the file in this process counts as another
+ * process. Any thread; nothing shared. */
+int store_probe(const store_config_t *cfg, const char *key, store_probe_t *out, char *why,
+                size_t why_len);
+
 /* Appends one sample (t: Unix seconds; values[n_channels]). Samples must
  * come in time order at about rate_hz; a second's chunk is written when the
  * next second begins. Rollups are updated as chunks complete. Does not
