@@ -97,7 +97,7 @@ int main(int argc, char **argv)
 {
     config_t cfg;
     config_default(&cfg);
-    char why[512];
+    char why[1024];
     const char *cfg_path = NULL;
     bool check = false, help = false;
     /* flags are applied twice: first to find --config, then over the file */
@@ -173,14 +173,8 @@ int main(int argc, char **argv)
         return 0;
     }
     ensure_dir(cfg.db);
-    store_config_t sc = {.path = cfg.db,
-                         .n_channels = FRAME_N_CHANNELS,
-                         .channels = frame_channel_names,
-                         .units = frame_channel_units,
-                         .rate_hz = 1000.0,
-                         .retention_raw_s = cfg.retention_raw_s,
-                         .retention_1s_s = cfg.retention_1s_s,
-                         .retention_1m_s = cfg.retention_1m_s};
+    store_config_t sc;
+    preflight_store_config(&cfg, &sc); /* the store preflight_run has probed */
     bool crashed = false;
     store_t *st = store_open(&sc, &crashed, why, sizeof why);
     if (!st) {

@@ -107,12 +107,12 @@ static void iso_utc(double t, char *out, size_t len)
         strftime(out, len, "%Y-%m-%dT%H:%M:%SZ", &tm);
 }
 
-/* The time base and whether this run may use the file (see persist_load). */
-static int decide_time(persist_t *p, store_t *st, const char *db_path, double speed, double now,
-                       char *why, size_t why_len)
+/* The time base and whether this run may use the file (see persist_load),
+ * from the file's time_base value as store_get_value gives it (rc, tb) and
+ * p->newest. Shared by persist_load and persist_check_probe. */
+static int decide_time(persist_t *p, int rc, const char *tb, const char *db_path, double speed,
+                       double now, char *why, size_t why_len)
 {
-    char tb[32];
-    int rc = store_get_value(st, "time_base", tb, sizeof tb);
     if (rc && rc != TD_ENOTFOUND && rc != TD_ETOOBIG) {
         td_why(why, why_len, "%s: meta time_base: %s", db_path, td_strerror(rc));
         return rc;
@@ -169,7 +169,9 @@ int persist_load(persist_t *p, store_t *st, const char *db_path, const setpoints
     p->config = p->sp = *config;
     snprintf(p->db_id, sizeof p->db_id, "%s", store_id(st));
     p->newest = store_last_t(st);
-    int rc = decide_time(p, st, db_path, config->speed_factor, now, why, why_len);
+    char tb[32];
+    int rc = store_get_value(st, PERSIST_TIME_BASE_KEY, tb, sizeof tb);
+    rc = decide_time(p, rc, tb, db_path, config->speed_factor, now, why, why_len);
     if (rc)
         return rc;
     char *text = malloc(WRITER_VALUE_MAX);
@@ -206,6 +208,16 @@ int persist_load(persist_t *p, store_t *st, const char *db_path, const setpoints
         td_why(why, why_len, "%s: meta setpoints: %s", db_path, td_strerror(rc));
     free(text);
     return rc;
+}
+
+int persist_check_probe(const store_probe_t *probe, const char *db_path, double speed_factor,
+                        double now, char *why, size_t why_len)
+{
+    persist_t p;
+    memset(&p, 0, sizeof p);
+    p.newest = probe->newest;
+    return decide_time(&p, probe->value_rc, probe->value, db_path, speed_factor, now, why,
+                       why_len);
 }
 
 void persist_use_config(persist_t *p, const char *why_engine)
@@ -251,7 +263,7 @@ int persist_save(persist_t *p, store_t *st, char *why, size_t why_len)
     if (!rc && write_set)
         rc = store_put_value(st, "setpoints_version", ver);
     if (!rc && !p->time_base_known)
-        rc = store_put_value(st, "time_base", kind_name(p->time_base));
+        rc = store_put_value(st, PERSIST_TIME_BASE_KEY, kind_name(p->time_base));
     if (!rc)
         rc = store_commit_durable(st);
     free(text);

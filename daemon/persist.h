@@ -6,9 +6,11 @@
  * run. Rules: docs/operations.md, "Restarts and the database".
  *
  * Used by main on the open store before the writer starts (persist_load,
- * persist_use_config, persist_save: the store's one thread then), and by the
+ * persist_use_config, persist_save: the store's one thread then), by
+ * preflight before the store is opened (persist_check_probe), and by the
  * backend for setpoint changes (persist_etag, persist_check_speed,
- * persist_diff, persist_setpoints_text: pure, any thread). */
+ * persist_diff, persist_setpoints_text). The last five are pure: any
+ * thread. */
 #ifndef TORSION_PERSIST_H
 #define TORSION_PERSIST_H
 
@@ -19,6 +21,7 @@
 #include "daemon/engine.h"
 #include "storage/store.h"
 
+#define PERSIST_TIME_BASE_KEY "time_base" /* the file's value: "wall" or "simulated" */
 #define PERSIST_AHEAD_S  1.0 /* a real-time start accepts a newest sample this far ahead, s */
 #define PERSIST_CHANGES  8   /* top-level fields of a set (persist_diff's bound) */
 #define PERSIST_TEXT_MAX 160 /* a field's value as JSON text */
@@ -57,6 +60,15 @@ typedef struct {
  * another negative code with why. */
 int persist_load(persist_t *p, store_t *st, const char *db_path, const setpoints_t *config,
                  double now, char *why, size_t why_len);
+
+/* persist_load's time-base rule on what store_probe found in the file
+ * (probe->newest, and the value of PERSIST_TIME_BASE_KEY, which the probe
+ * must have been asked for): 0 when a run at speed_factor may use the file
+ * now, else TD_ECONFLICT with persist_load's message. Reads nothing else,
+ * writes nothing: --check-config says with it what the start would refuse.
+ * Pure, any thread. */
+int persist_check_probe(const store_probe_t *probe, const char *db_path, double speed_factor,
+                        double now, char *why, size_t why_len);
 
 /* The engine refused p->sp (why_engine, e.g. a stored value outside the
  * plant's limits): the configuration's set is used instead (p->note says

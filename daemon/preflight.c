@@ -1,6 +1,7 @@
 /* The checks a start of torsiond runs before it opens the database: engine
  * CPU, engine configuration, API (token file, static files, address, port),
- * database path. Shared by the start and --check-config. */
+ * database path, and an existing database's own verdicts (read only).
+ * Shared by the start and --check-config. */
 #define _GNU_SOURCE /* sched_getaffinity, CPU_ISSET */
 #include "daemon/preflight.h"
 
@@ -11,10 +12,12 @@
 #include <stdio.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "common/err.h"
 #include "common/log.h"
+#include "daemon/persist.h"
 
 int preflight_cpu(int cpu, char *why, size_t why_len)
 {
@@ -118,6 +121,32 @@ int preflight_db(const char *path, char *why, size_t why_len)
     return 0;
 }
 
+void preflight_store_config(const config_t *cfg, store_config_t *sc)
+{
+    *sc = (store_config_t){.path = cfg->db,
+                           .n_channels = FRAME_N_CHANNELS,
+                           .channels = frame_channel_names,
+                           .units = frame_channel_units,
+                           .rate_hz = 1000.0,
+                           .retention_raw_s = cfg->retention_raw_s,
+                           .retention_1s_s = cfg->retention_1s_s,
+                           .retention_1m_s = cfg->retention_1m_s};
+}
+
+int preflight_database(const store_config_t *sc, double speed_factor, double now, char *why,
+                       size_t why_len)
+{
+    char w[768] = "";
+    store_probe_t pr;
+    int rc = store_probe(sc, PERSIST_TIME_BASE_KEY, &pr, w, sizeof w);
+    if (!rc && pr.exists)
+        rc = persist_check_probe(&pr, sc->path, speed_factor, now, w, sizeof w);
+    if (!rc)
+        return 0;
+    td_why(why, why_len, "storage: %s", w);
+    return rc == TD_EBUSY || rc == TD_ENOMEM || rc == TD_EIO ? rc : TD_ECONFLICT;
+}
+
 int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, char *why,
                   size_t why_len)
 {
@@ -141,7 +170,13 @@ int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, c
     ac.request_timeout_s = cfg->http_request_timeout_s;
     if ((rc = api_open(&ac, api, why, why_len)) < 0)
         return rc;
-    if ((rc = preflight_db(cfg->db, why, why_len)) < 0) {
+    store_config_t sc;
+    preflight_store_config(cfg, &sc);
+    struct timespec now;
+    clock_gettime(CLOCK_REALTIME, &now);
+    if ((rc = preflight_db(cfg->db, why, why_len)) < 0 ||
+        (rc = preflight_database(&sc, ec->initial.speed_factor, now.tv_sec + 1e-9 * now.tv_nsec,
+                                 why, why_len)) < 0) {
         api_stop(*api);
         *api = NULL;
         return rc;
@@ -158,5 +193,8 @@ int preflight_exit_status(int rc)
 {
     if (rc == 0)
         return 0;
-    return rc == TD_EBUSY || rc == TD_EUNAVAIL || rc == TD_ENOMEM || rc == TD_EIO ? 1 : 2;
+    return rc == TD_EBUSY || rc == TD_EUNAVAIL || rc == TD_ENOMEM || rc == TD_EIO ||
+                   rc == TD_ECONFLICT
+               ? 1
+               : 2;
 }

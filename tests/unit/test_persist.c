@@ -280,6 +280,51 @@ static void test_time_base(void **state)
     assert_int_equal(load(f->path, 1000, NOW, &p, why, sizeof why), 0);
 }
 
+/* The probe's verdict (store_probe, then persist_check_probe) is
+ * persist_load's, code and message, on every kind of file, speed and clock. */
+static void test_check_probe(void **state)
+{
+    fx_t *f = *state;
+    static const struct {
+        double newest; /* relative to NOW; NAN: no sample */
+        const char *time_base;
+    } files[] = {{-100, "wall"},       {5880, "wall"},   {-3600, "simulated"}, {5880, NULL},
+                 {-3600, NULL},        {NAN, NULL},      {NAN, "simulated"},   {0.5, "wall"},
+                 {-1, "garbage-value"}};
+    static const double speeds[] = {0.5, 1, 4};
+    store_config_t sc = {.path = f->path,
+                         .n_channels = FRAME_N_CHANNELS,
+                         .channels = frame_channel_names,
+                         .units = frame_channel_units,
+                         .rate_hz = 1000};
+    int refusals = 0, n = 0;
+    for (size_t i = 0; i < sizeof files / sizeof files[0]; i++) {
+        remove_db(f->path);
+        if (isnan(files[i].newest)) {
+            store_t *st = open_store(f->path);
+            if (files[i].time_base)
+                assert_int_equal(store_put_value(st, "time_base", files[i].time_base), 0);
+            assert_int_equal(store_commit(st), 0);
+            store_close(st, true);
+        } else
+            make_file(f->path, NOW + files[i].newest, files[i].time_base);
+        for (size_t k = 0; k < sizeof speeds / sizeof speeds[0]; k++) {
+            char pwhy[512] = "", lwhy[512] = "";
+            store_probe_t pr;
+            assert_int_equal(store_probe(&sc, PERSIST_TIME_BASE_KEY, &pr, pwhy, sizeof pwhy), 0);
+            int prc = persist_check_probe(&pr, f->path, speeds[k], NOW, pwhy, sizeof pwhy);
+            persist_t p;
+            int lrc = load(f->path, speeds[k], NOW, &p, lwhy, sizeof lwhy);
+            if (prc != lrc || (lrc && strcmp(pwhy, lwhy)))
+                fail_msg("file %zu, speed %g: probe %d '%s', persist_load %d '%s'", i, speeds[k],
+                         prc, pwhy, lrc, lwhy);
+            refusals += lrc != 0;
+            n++;
+        }
+    }
+    assert_true(refusals >= 8 && refusals <= n - 8); /* both outcomes were exercised */
+}
+
 static void test_check_speed(void **state)
 {
     (void)state;
@@ -327,7 +372,7 @@ int main(void)
 #define T(fn) cmocka_unit_test_setup_teardown(fn, setup, teardown)
     const struct CMUnitTest tests[] = {
         T(test_new_file),    T(test_restore),       T(test_time_base),
-        T(test_check_speed), T(test_diff_and_text),
+        T(test_check_probe), T(test_check_speed),   T(test_diff_and_text),
     };
 #undef T
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -1,9 +1,11 @@
 /* What a start can refuse (daemon/preflight): the engine CPU, the database
  * path (with a path under a regular file and a read-only bind, which stop
- * root too), the whole run with the API opened or refused, and the exit
- * statuses. */
+ * root too), the whole run with the API opened or refused, an existing
+ * database's verdicts (in use, damaged, other channels, time base), read
+ * without a write, and the exit statuses. */
 #define _GNU_SOURCE /* sched_getaffinity */
 #include <errno.h>
+#include <math.h>
 #include <sched.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -251,11 +253,134 @@ static void test_run(void **state)
     api_stop(api);
 }
 
+/* A store file at path with the daemon's channels (or other ones), its
+ * newest sample at t (none when t is NAN) and a time base (NULL: none). */
+static void make_store(const char *path, bool daemon_channels, double t, const char *time_base)
+{
+    static const char *const other[2] = {"speed_rpm", "torque_Nm"};
+    static const char *const other_units[2] = {"rpm", "N m"};
+    store_config_t sc = {.path = path, .rate_hz = 1000};
+    if (daemon_channels) {
+        sc.n_channels = FRAME_N_CHANNELS;
+        sc.channels = frame_channel_names;
+        sc.units = frame_channel_units;
+    } else {
+        sc.n_channels = 2;
+        sc.channels = other;
+        sc.units = other_units;
+    }
+    char why[512] = "";
+    store_t *st = store_open(&sc, NULL, why, sizeof why);
+    if (!st)
+        fail_msg("store_open: %s", why);
+    double v[FRAME_N_CHANNELS] = {0};
+    if (!isnan(t)) {
+        assert_int_equal(store_append(st, t - 0.001, v), 0);
+        assert_int_equal(store_append(st, t, v), 0);
+    }
+    if (time_base)
+        assert_int_equal(store_put_value(st, "time_base", time_base), 0);
+    assert_int_equal(store_commit(st), 0);
+    store_close(st, true);
+}
+
+/* ls -l --full-time and md5sum of a directory's files, as text. */
+static void listing(const char *dir, char *out, size_t len)
+{
+    char cmd[256];
+    snprintf(cmd, sizeof cmd, "cd '%s' && ls -la --time-style=full-iso | grep -v ' \\.*$'; md5sum *",
+             dir);
+    FILE *p = popen(cmd, "r");
+    assert_non_null(p);
+    size_t n = fread(out, 1, len - 1, p);
+    out[n] = '\0';
+    pclose(p);
+}
+
+/* An existing database's own verdicts: what store_open and persist_load
+ * would refuse, found read only, with their messages and exit status 1. */
+static void test_database(void **state)
+{
+    (void)state;
+    config_t cfg;
+    config_default(&cfg);
+    char dir[128], db[200];
+    path_in(dir, sizeof dir, "dbv");
+    assert_int_equal(mkdir(dir, 0700), 0);
+    snprintf(db, sizeof db, "%s/t.db", dir);
+    snprintf(cfg.db, sizeof cfg.db, "%s", db);
+    store_config_t sc;
+    preflight_store_config(&cfg, &sc);
+    assert_string_equal(sc.path, db);
+    assert_int_equal(sc.n_channels, FRAME_N_CHANNELS);
+    assert_true(sc.channels == frame_channel_names && sc.rate_hz == 1000.0);
+    assert_true(sc.retention_raw_s == cfg.retention_raw_s);
+    double now = 1.8e9;
+    char why[1024] = "", want[512];
+    /* no database yet */
+    assert_int_equal(preflight_database(&sc, 1, now, why, sizeof why), 0);
+    /* a real-time file: speed 1 goes on, speed 4 is refused */
+    make_store(db, true, now - 60, "wall");
+    assert_int_equal(preflight_database(&sc, 1, now, why, sizeof why), 0);
+    assert_int_equal(preflight_database(&sc, 4, now, why, sizeof why), TD_ECONFLICT);
+    snprintf(want, sizeof want, "storage: database %s holds wall-clock time", db);
+    assert_non_null(strstr(why, want));
+    assert_int_equal(preflight_exit_status(TD_ECONFLICT), 1);
+    /* its newest sample ahead of the clock at speed 1 */
+    assert_int_equal(preflight_database(&sc, 1, now - 3600, why, sizeof why), TD_ECONFLICT);
+    assert_non_null(strstr(why, "is 3540 s ahead of the wall clock"));
+    /* held by a store: in use, the holder named, exit 1 */
+    store_t *st = store_open(&sc, NULL, why, sizeof why);
+    assert_non_null(st);
+    assert_int_equal(preflight_database(&sc, 1, now, why, sizeof why), TD_EBUSY);
+    snprintf(want, sizeof want, "storage: database %s is in use by another process (pid %ld holds",
+             db, (long)getpid());
+    assert_non_null(strstr(why, want));
+    store_close(st, true);
+    /* a simulated file at speed 1 */
+    unlink(db);
+    make_store(db, true, now + 5000, "simulated");
+    assert_int_equal(preflight_database(&sc, 1, now, why, sizeof why), TD_ECONFLICT);
+    assert_non_null(strstr(why, "holds simulated time"));
+    assert_int_equal(preflight_database(&sc, 10, now, why, sizeof why), 0);
+    /* another channel list */
+    unlink(db);
+    make_store(db, false, now - 60, NULL);
+    assert_int_equal(preflight_database(&sc, 1, now, why, sizeof why), TD_ECONFLICT);
+    snprintf(want, sizeof want, "storage: channels[0]: file %s has \"speed_rpm\", config \"%s\"",
+             db, frame_channel_names[0]);
+    assert_string_equal(why, want);
+    /* preflight_run finds it too, after the port, and writes nothing: the
+     * files' bytes and the listing are the same, no lock file appears */
+    char lock[320], before[4096], after[4096];
+    snprintf(lock, sizeof lock, "%s.lock", db);
+    unlink(lock);
+    listing(dir, before, sizeof before);
+    fixture_t f;
+    fixture(&f);
+    snprintf(f.cfg.db, sizeof f.cfg.db, "%s", db);
+    api_t *api = (api_t *)&api;
+    assert_int_equal(preflight_run(&f.cfg, &f.ec, &api, why, sizeof why), TD_ECONFLICT);
+    assert_null(api);
+    assert_string_equal(why, want);
+    listing(dir, after, sizeof after);
+    assert_string_equal(before, after);
+    struct stat sb;
+    assert_int_equal(stat(lock, &sb), -1);
+    /* a damaged file */
+    unlink(db);
+    make_store(db, true, now - 60, "wall");
+    assert_int_equal(truncate(db, 1000), 0);
+    assert_int_equal(preflight_database(&sc, 1, now, why, sizeof why), TD_ECONFLICT);
+    snprintf(want, sizeof want, "storage: database %s is damaged (", db);
+    assert_non_null(strstr(why, want));
+}
+
 static void test_exit_status(void **state)
 {
     (void)state;
     assert_int_equal(preflight_exit_status(0), 0);
-    static const int one[] = {TD_EBUSY, TD_EUNAVAIL, TD_ENOMEM, TD_EIO};
+    static const int one[] = {TD_EBUSY, TD_EUNAVAIL, TD_ENOMEM, TD_EIO, TD_ECONFLICT};
     for (size_t i = 0; i < sizeof one / sizeof one[0]; i++)
         assert_int_equal(preflight_exit_status(one[i]), 1);
     static const int two[] = {TD_EINVAL, TD_EPARSE, TD_ERANGE, TD_ETOOBIG, TD_ENOTFOUND};
@@ -269,6 +394,7 @@ int main(void)
         cmocka_unit_test(test_cpu),
         cmocka_unit_test(test_db),
         cmocka_unit_test(test_run),
+        cmocka_unit_test(test_database),
         cmocka_unit_test(test_exit_status),
     };
     return cmocka_run_group_tests(tests, group_setup, group_teardown);
