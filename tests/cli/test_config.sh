@@ -4,7 +4,9 @@
 # mode, and the start order: everything a start can refuse is found before
 # the database is opened, by the start and by --check-config alike, with one
 # message and exit 2 (bad input) or 1 (port in use); a refused start leaves
-# no database and no "crash" for the next start.
+# no database and no "crash" for the next start; an existing database's own
+# verdicts (in use, damaged, channels, schema, time base) are found alike,
+# with exit 1, and neither the check nor the refused start writes to it.
 set -u
 . "$(dirname "$0")/lib.sh"
 D=${TORSIOND:-build/torsiond}
@@ -154,5 +156,63 @@ code=$(curl -s -o /dev/null -w '%{http_code}' -X PUT -H "$RW" -d '{"damping_mode
 [ "$code" = 401 ] && ok || bad "PUT without a token file: $code"
 kill -TERM "$pid"; wait "$pid"; [ $? -eq 0 ] && ok || bad "clean stop"
 kill -TERM "$opid"; wait "$opid"
+
+# ---- an existing database's own verdicts: --check-config finds them, read only -----------------
+# (docs/operations.md, "Start", step 5): in use, damaged, another channel list, a newer schema,
+# a time base that does not fit the speed; each refused by --check-config and by a start alike
+# (exit 1, the same one line), neither of which changes a byte or a name in the directory
+vd="$tmp/verdicts"
+mkdir "$vd"
+state() { (cd "$vd" && ls -A && md5sum -- *); } # the listing and every file's bytes
+same() { # same MESSAGE torsiond-args...
+    msg=$1; shift
+    before=$(state)
+    check 1 "$msg" -- --port 0 --token-file "$tmp/tokens" "$@"
+    cp "$tmp/err" "$tmp/err.check"
+    [ "$(state)" = "$before" ] && ok || bad "--check-config $* changed $vd: $(ls -A "$vd")"
+    refused 1 "$msg" -- --port 0 --token-file "$tmp/tokens" "$@"
+    norm='s/is [0-9]* s ahead/is N s ahead/' # the clock moves between the two
+    [ "$(sed "$norm" "$tmp/err")" = "$(sed "$norm" "$tmp/err.check")" ] && ok ||
+        bad "start and --check-config differ: $(cat "$tmp/err.check" "$tmp/err")"
+    [ "$(state)" = "$before" ] && ok || bad "a refused start ($*) changed $vd: $(ls -A "$vd")"
+}
+rt="$vd/rt.db"
+"$D" --port 0 --db "$rt" --token-file "$tmp/tokens" 2>"$tmp/vlog" &
+vpid=$!; pids="$pids $vpid"
+if wait_ready "$tmp/vlog"; then
+    names=$(ls -A "$vd")
+    check 1 "storage: database $rt is in use by another process (pid $vpid holds $rt.lock): stop it, or use another database file" -- --port 0 --db "$rt" --token-file "$tmp/tokens"
+    [ "$(ls -A "$vd")" = "$names" ] && ok || bad "--check-config beside the daemon: $(ls -A "$vd"), was $names"
+    [ "$(cat "$rt.lock")" = "$vpid" ] && ok || bad "the lock file no longer names the daemon: $(cat "$rt.lock")"
+else
+    bad "daemon on $rt: $not_ready"
+fi
+kill -TERM "$vpid"; wait "$vpid"
+# cleanly stopped, the lock file removed: accepted, and nothing appears (no -wal, -shm or lock)
+rm -f "$rt.lock"
+before=$(state)
+"$D" --check-config --port 0 --db "$rt" --token-file "$tmp/tokens" >"$tmp/out" 2>"$tmp/err" &&
+    grep -q "configuration ok" "$tmp/out" && ok || bad "--check-config on a good database: $(cat "$tmp/err")"
+[ "$(state)" = "$before" ] && ok || bad "--check-config on a good database changed $vd: $(ls -A "$vd")"
+cp "$rt" "$vd/trunc.db"
+truncate -s $(($(stat -c %s "$rt") / 2)) "$vd/trunc.db"
+same "storage: database $vd/trunc.db is damaged (" --db "$vd/trunc.db"
+grep -qF "sqlite3 $vd/trunc.db .dump | sed" "$tmp/err" && ok || bad "damaged: no way out given: $(cat "$tmp/err")"
+cp "$rt" "$vd/ch.db"
+sqlite3 "$vd/ch.db" "UPDATE channels SET name = 'motor_speed_Hz' WHERE id = 0"
+same "storage: channels[0]: file $vd/ch.db has \"motor_speed_Hz\", config \"motor_speed_rpm\"" --db "$vd/ch.db"
+cp "$rt" "$vd/v3.db"
+sqlite3 "$vd/v3.db" "UPDATE meta SET value = '3' WHERE key = 'schema_version'"
+same "storage: schema_version: file $vd/v3.db has \"3\", this build reads 1 and 2" --db "$vd/v3.db"
+same "storage: database $rt holds wall-clock time (real-time runs; newest sample " --db "$rt" --speed 4
+"$D" --port 0 --db "$vd/sim.db" --speed 1000 --token-file "$tmp/tokens" 2>"$tmp/vlog" &
+vpid=$!; pids="$pids $vpid"
+wait_ready "$tmp/vlog" || bad "daemon on sim.db: $not_ready"
+sleep 1
+kill -TERM "$vpid"; wait "$vpid"
+same "storage: database $vd/sim.db holds simulated time (it was written faster than real time); its newest sample (" --db "$vd/sim.db" --speed 1
+grep -q "s ahead of the wall clock. At speed 1 frames are stamped with the wall clock" "$tmp/err" && ok || bad "simulated at speed 1: $(cat "$tmp/err")"
+"$D" --check-config --port 0 --db "$vd/sim.db" --speed 4 --token-file "$tmp/tokens" >"$tmp/out" 2>"$tmp/err" &&
+    grep -q "configuration ok" "$tmp/out" && ok || bad "a simulated database at speed 4: $(cat "$tmp/err")"
 
 finish
