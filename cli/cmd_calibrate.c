@@ -122,8 +122,8 @@ int cmd_calibrate(int argc, char **argv)
     calib_report_t rep;
     int rc = calib_solve(&p, &t, &rep);
     if (rc) {
-        fprintf(stderr, "torsion calibrate: %s (targets do not fit this plant)\n", td_strerror(rc));
-        return rc == TD_EINVAL ? 2 : 1;
+        fprintf(stderr, "torsion calibrate: %s\n", rep.why[0] ? rep.why : td_strerror(rc));
+        return rc == TD_EINVAL || rc == TD_ERANGE ? 2 : 1; /* the plant or the targets */
     }
     printf("calibrated in %d iterations, largest relative error %.2e\n", rep.iterations,
            rep.max_rel_error);

@@ -44,17 +44,26 @@ static void add(row_t *rows, int *n, const char *figure, double paper, double ou
     r->pass = isfinite(ours) && fabs(r->error) <= tol;
 }
 
+/* Frequency of mode k below 200 Hz (NAN when there are fewer modes), Hz; on
+ * failure prints why and returns the exit status: 2 when the model refuses
+ * the plant (TD_ERANGE: shafts too stiff for it), else 1. */
 static int mode_freq(const plant_t *p, chain_housing_t hs, int k, double *f)
 {
-    hybrid_t *h = hybrid_create(p, hs, NULL);
+    const char *hw = NULL;
+    hybrid_t *h = hybrid_create(p, hs, &hw);
     modes_t m;
-    int rc = h ? hybrid_eigen(h, 200.0, &m) : TD_ENOMEM;
+    char why[320] = "";
+    int rc = h ? hybrid_eigen_why(h, 200.0, &m, why, sizeof why) : hw ? TD_EINVAL : TD_ENOMEM;
     if (rc == 0) {
         *f = k < m.n_modes ? m.freq_hz[k] : NAN;
         modes_free(&m);
     }
     hybrid_destroy(h);
-    return rc;
+    if (rc)
+        fprintf(stderr, "torsion validate: %s housing: %s\n",
+                hs == CHAIN_HOUSING_RIGID ? "rigid" : "elastic",
+                !h && hw ? hw : why[0] ? why : td_strerror(rc));
+    return rc == 0 ? 0 : rc == TD_ERANGE || rc == TD_EINVAL ? 2 : 1;
 }
 
 /* J and metrics of one closed-loop scenario. */
@@ -120,14 +129,15 @@ int cmd_validate(int argc, char **argv)
     row_t rows[MAX_ROWS];
     int n = 0;
     double f;
-    if (mode_freq(&p, CHAIN_HOUSING_RIGID, 1, &f))
-        return 1;
+    int mst;
+    if ((mst = mode_freq(&p, CHAIN_HOUSING_RIGID, 1, &f)))
+        return mst;
     add(rows, &n, "rigid housing f1, Hz", 4.883, f, 1e-3, "rel");
-    if (mode_freq(&p, CHAIN_HOUSING_RIGID, 3, &f))
-        return 1;
+    if ((mst = mode_freq(&p, CHAIN_HOUSING_RIGID, 3, &f)))
+        return mst;
     add(rows, &n, "rigid housing f3, Hz", 51.42, f, 1e-3, "rel");
-    if (mode_freq(&p, CHAIN_HOUSING_ELASTIC, 4, &f))
-        return 1;
+    if ((mst = mode_freq(&p, CHAIN_HOUSING_ELASTIC, 4, &f)))
+        return mst;
     add(rows, &n, "elastic housing f4, Hz", 92.248, f, 1e-3, "rel");
     add(rows, &n, "inertia reduced to the motor shaft, kg m^2", 0.78, plant_reduced_inertia(&p),
         1e-2, "rel");

@@ -831,20 +831,27 @@ void backend_bind(backend_t *b, api_backend_t *be)
 }
 
 /* The running plant's natural modes (hybrid model, both supports). */
-static char *make_eigen(const plant_t *p)
+int backend_eigen_json(const plant_t *p, char **out, char *why, size_t why_len)
 {
+    *out = NULL;
     cJSON *o = cJSON_CreateObject();
     cJSON_AddStringToObject(o, "model", "hybrid");
     cJSON_AddStringToObject(o, "plant", p->name);
     cJSON_AddNumberToObject(o, "reduced_inertia_kgm2", plant_reduced_inertia(p));
     const char *names[2] = {"rigid", "elastic"};
     for (int hs = 0; hs < 2; hs++) {
-        hybrid_t *h = hybrid_create(p, hs ? CHAIN_HOUSING_ELASTIC : CHAIN_HOUSING_RIGID, NULL);
+        const char *hw = NULL;
+        hybrid_t *h = hybrid_create(p, hs ? CHAIN_HOUSING_ELASTIC : CHAIN_HOUSING_RIGID, &hw);
         modes_t m;
-        if (!h || hybrid_eigen(h, 200.0, &m)) {
+        char mw[320] = "";
+        int rc = h ? hybrid_eigen_why(h, 200.0, &m, mw, sizeof mw) : hw ? TD_EINVAL : TD_ENOMEM;
+        if (rc) {
+            td_why(why, why_len, "api: the modes GET /api/v1/model/eigen lists (hybrid model, %s "
+                   "housing): %s", names[hs],
+                   !h && hw ? hw : mw[0] ? mw : td_strerror(rc));
             hybrid_destroy(h);
             cJSON_Delete(o);
-            return NULL;
+            return rc;
         }
         cJSON *arr = cJSON_AddArrayToObject(o, names[hs]);
         for (int k = 0; k < m.n_modes; k++) {
@@ -856,7 +863,11 @@ static char *make_eigen(const plant_t *p)
         modes_free(&m);
         hybrid_destroy(h);
     }
-    return print(o);
+    if (!(*out = print(o))) {
+        td_why(why, why_len, "api: the modes GET /api/v1/model/eigen lists: out of memory");
+        return TD_ENOMEM;
+    }
+    return 0;
 }
 
 int backend_init(backend_t *b, const persist_t *ps)
@@ -871,8 +882,11 @@ int backend_init(backend_t *b, const persist_t *ps)
     atomic_init(&b->listening, false);
     if (pthread_key_create(&b->reader_key, reader_destructor) != 0)
         return TD_ENOMEM;
-    b->eigen = make_eigen(engine_plant(b->engine));
-    return b->eigen ? 0 : TD_ENOMEM;
+    char why[400];
+    int rc = backend_eigen_json(engine_plant(b->engine), &b->eigen, why, sizeof why);
+    if (rc)
+        log_msg(LOG_ERR, "torsiond", "%s", why);
+    return rc;
 }
 
 void backend_free(backend_t *b)

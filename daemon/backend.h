@@ -40,9 +40,19 @@ typedef struct {
 /* Fills *be with the callbacks over b (which must outlive the server). */
 void backend_bind(backend_t *b, api_backend_t *be);
 
+/* The natural modes of plant p below 200 Hz, hybrid model, rigid and elastic
+ * housing, as the JSON of GET /api/v1/model/eigen into *out (malloc'd, the
+ * caller frees). 0, or TD_ERANGE (the model refuses the plant: shafts too
+ * stiff for it), TD_ENOCONV, TD_ELAPACK, TD_ENOMEM with why ("api: the
+ * modes GET /api/v1/model/eigen lists (hybrid model, rigid housing): hybrid:
+ * mode 1 at 4.94 Hz not resolved at working precision: ..."). Pure;
+ * preflight runs it so that a start refuses such a plant before it opens
+ * the database. */
+int backend_eigen_json(const plant_t *p, char **out, char *why, size_t why_len);
+
 /* Initialises the fields that need work (eigen JSON, mutex); the setpoints
  * in force, their version and the file's id and time base come from ps
- * (persist_save has recorded them). 0 or negative. */
+ * (persist_save has recorded them). 0 or negative (the reason logged). */
 int backend_init(backend_t *b, const persist_t *ps);
 void backend_free(backend_t *b);
 

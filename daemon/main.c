@@ -226,7 +226,8 @@ int main(int argc, char **argv)
     be.writer = wr;
     snprintf(be.db_path, sizeof be.db_path, "%s", cfg.db);
     if (!wr || !(backend_ready = backend_init(&be, &ps) == 0)) {
-        log_msg(LOG_ERR, "torsiond", "cannot start the storage writer");
+        log_msg(LOG_ERR, "torsiond", "%s", !wr ? "cannot start the storage writer"
+                                              : "cannot initialise the API's backend");
         goto out_stop_writer;
     }
     if (crashed) {

@@ -10,6 +10,7 @@
 #include <limits.h>
 #include <sched.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <time.h>
@@ -17,6 +18,7 @@
 
 #include "common/err.h"
 #include "common/log.h"
+#include "daemon/backend.h"
 #include "daemon/persist.h"
 
 int preflight_cpu(int cpu, char *why, size_t why_len)
@@ -158,6 +160,11 @@ int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, c
     if (!probe)
         return TD_EINVAL;
     engine_destroy(probe);
+    char *eigen = NULL; /* the API's list of modes, which the start computes too */
+    rc = backend_eigen_json(ec->plant, &eigen, why, why_len);
+    free(eigen);
+    if (rc < 0)
+        return rc;
 
     api_config_t ac;
     api_config_default(&ac);

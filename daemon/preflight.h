@@ -50,7 +50,7 @@ int preflight_database(const store_config_t *sc, double speed_factor, double now
 
 /* Everything a start can refuse, in the start's order: the engine's CPU
  * (preflight_cpu), the engine configuration (an engine is built from ec and
- * freed), the API (api_open: token file, static_dir, bind address, the port
+ * freed), the plant's modes the API lists (backend_eigen_json), the API (api_open: token file, static_dir, bind address, the port
  * bound and listening), the database path (preflight_db) and, when the
  * database exists, its own verdicts on this run (preflight_database, on
  * preflight_store_config(cfg) at ec->initial.speed_factor). Starts no

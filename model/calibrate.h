@@ -23,11 +23,14 @@ typedef struct {
 typedef struct {
     int iterations;            /* Newton + secant iterations */
     double max_rel_error;      /* largest |achieved/target - 1| */
+    char why[320];             /* why calib_solve failed ("" on success) */
 } calib_report_t;
 
-/* Adjusts *p in place to meet *t. Returns 0, TD_EINVAL (targets that do not
- * fit the plant, e.g. n_rigid != number of couplings, or a tool inertia that
- * would have to be negative), or TD_ENOCONV. */
+/* Adjusts *p in place to meet *t. Returns 0, or a code with the reason in
+ * rep->why: TD_EINVAL (targets that do not fit the plant, e.g. n_rigid !=
+ * number of couplings, or a tool inertia that would have to be negative),
+ * TD_ERANGE (the hybrid model refuses the plant, hybrid_eigen_why's reason:
+ * shafts too stiff for it), TD_ENOCONV, TD_ENOMEM. */
 int calib_solve(plant_t *p, const calib_target_t *t, calib_report_t *rep);
 
 #endif

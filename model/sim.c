@@ -285,9 +285,13 @@ static int build_hybrid(sim_t *s, char *why, size_t wl)
         return TD_EINVAL;
     }
     modes_t m;
-    int rc = hybrid_eigen(h, s->cfg.mode_fmax, &m);
+    char hw[320] = "";
+    int rc = hybrid_eigen_why(h, s->cfg.mode_fmax, &m, hw, sizeof hw);
     if (rc) {
-        td_why(why, wl, "hybrid eigen analysis failed: %s", td_strerror(rc));
+        if (hw[0]) /* the model's reason, e.g. shafts too stiff for it (TD_ERANGE) */
+            td_why(why, wl, "%s", hw);
+        else
+            td_why(why, wl, "hybrid eigen analysis failed: %s", td_strerror(rc));
         hybrid_destroy(h);
         return rc;
     }

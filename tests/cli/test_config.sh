@@ -98,6 +98,19 @@ if [ "$(id -u)" -ne 0 ]; then
     mkdir "$tmp/ro"; chmod 500 "$tmp/ro"
     check 2 "db: directory $tmp/ro: cannot create files there (Permission denied)" -- $good --db "$tmp/ro/t.db"
 fi
+# a plant whose shafts are too stiff for the hybrid model (G x 1e10): the model's reason, exit 2;
+# with the FEM engine, the modes the API lists (hybrid model) refuse it alike
+python3 - "$tmp/g10.json" <<'PY'
+import json, sys
+p = json.load(open("plants/pulverizer.json"))
+for e in p["elements"]:
+    if e["type"] == "shaft":
+        e["G"] *= 1e10
+json.dump(p, open(sys.argv[1], "w"))
+PY
+check 2 "torsiond: hybrid: mode 1 at 4.51 Hz not resolved at working precision: rounding of the shafts' stiffness" -- $good --plant "$tmp/g10.json"
+grep -q "use the FEM model" "$tmp/err" && ! grep -q "value out of range" "$tmp/err" && ok || bad "stiff shafts: $(cat "$tmp/err")"
+check 2 "torsiond: api: the modes GET /api/v1/model/eigen lists (hybrid model, rigid housing): hybrid: mode 1 at 4.94 Hz" -- $good --plant "$tmp/g10.json" --model fem
 printf 'damping_Nspm = 1e12\n' >"$tmp/c1.conf"
 check 2 "setpoints.damping_Nspm: must be in" -- $good --config "$tmp/c1.conf"
 ls -A "$tmp" | grep -q torsiond-probe && bad "a probe file was left behind" || ok
@@ -128,6 +141,8 @@ refused_start 2 "permissions 0640 are too open" -- --port 0 --db "$db" --token-f
 refused_start 2 "api: bind address no.such.host.invalid: " -- --port 0 --db "$db" --bind no.such.host.invalid
 refused_start 1 "api: cannot listen on 127.0.0.1:$oport: Address already in use" -- --port "$oport" --db "$db"
 refused_start 2 "api: static_dir $tmp/nope" -- --port 0 --db "$db" --static-dir "$tmp/nope"
+refused_start 2 "torsiond: hybrid: mode 1 at 4.51 Hz not resolved" -- --port 0 --db "$db" --plant "$tmp/g10.json"
+refused_start 2 "torsiond: api: the modes GET /api/v1/model/eigen lists" -- --port 0 --db "$db" --plant "$tmp/g10.json" --model fem
 # --check-config finds the port in use too: a start would not get past it
 check 1 "api: cannot listen on 127.0.0.1:$oport: Address already in use" -- --port "$oport" --db "$db"
 grep -q "tokens: tokens:\|api: api:" "$tmp/err" && bad "doubled prefix: $(cat "$tmp/err")" || ok

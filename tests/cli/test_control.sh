@@ -17,6 +17,18 @@ for r in rows:
     assert set(r) >= {"figure", "paper", "ours", "error", "tolerance", "pass"}
     assert r["pass"] is True and abs(r["error"]) <= r["tolerance"]
 PY
+# shafts too stiff for the hybrid model (G x 1e10): its reason, exit 2 (was exit 1, silent)
+python3 - "$tmp/g10.json" <<'PY'
+import json, sys
+p = json.load(open("plants/pulverizer.json"))
+for e in p["elements"]:
+    if e["type"] == "shaft":
+        e["G"] *= 1e10
+json.dump(p, open(sys.argv[1], "w"))
+PY
+expect 2 "torsion validate: rigid housing: hybrid: mode 1 at 4.94 Hz not resolved at working precision" "$T" validate --fast --plant "$tmp/g10.json"
+grep -q "use the FEM model" "$tmp/err" && ok || bad "validate, stiff shafts: $(cat "$tmp/err")"
+[ ! -s "$tmp/out" ] && ok || bad "validate, stiff shafts: printed $(head -c 200 "$tmp/out")"
 # the full table: 11 rows; the exit status says whether all passed
 "$T" validate --json >"$tmp/full" 2>"$tmp/err"; st=$?
 python3 - "$tmp/full" "$st" <<'PY' && ok || bad "validate (full) rows and exit status"

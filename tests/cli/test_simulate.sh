@@ -99,4 +99,17 @@ expect 1 "cannot write" "$T" simulate --duration 0.1 --out /nonexistent/x.csv
 expect 0 "" "$T" simulate --help
 grep -q -- "--damping" "$tmp/out" && ok || bad "--help lacks --damping"
 
+# shafts too stiff for the hybrid model (G x 1e10): its reason, exit 2; the FEM runs them
+python3 - "$tmp/g10.json" <<'PY'
+import json, sys
+p = json.load(open("plants/pulverizer.json"))
+for e in p["elements"]:
+    if e["type"] == "shaft":
+        e["G"] *= 1e10
+json.dump(p, open(sys.argv[1], "w"))
+PY
+expect 2 "torsion simulate: hybrid: mode 1 at 4.51 Hz not resolved at working precision" "$T" simulate --plant "$tmp/g10.json" --duration 0.01 --out "$tmp/g10.csv"
+grep -q "use the FEM model" "$tmp/err" && ! grep -q "value out of range" "$tmp/err" && ok || bad "simulate, stiff shafts: $(cat "$tmp/err")"
+expect 0 "" "$T" simulate --plant "$tmp/g10.json" --model fem --duration 0.01 --out "$tmp/g10.csv"
+
 finish

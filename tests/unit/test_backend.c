@@ -1,6 +1,8 @@
 /* The daemon's body parsers (daemon/backend.h): setpoints and scenario
  * bodies as partial updates, their field messages, and the strict JSON
- * rules in front of them with the body's name in every message. */
+ * rules in front of them with the body's name in every message; and the
+ * list of modes the API serves, with the model's reason when it refuses
+ * the plant. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stdbool.h>
@@ -10,6 +12,9 @@
 #include <string.h>
 
 #include <cmocka.h>
+#include <cjson/cJSON.h>
+#include <math.h>
+#include <stdlib.h>
 
 #include "common/err.h"
 #include "daemon/backend.h"
@@ -181,12 +186,45 @@ static void test_scenario(void **state)
     check_bad(bad, sizeof bad / sizeof bad[0], true);
 }
 
+/* The reference drive's modes (the figures of DESIGN.md); shafts too stiff
+ * for the hybrid model give its reason. */
+static void test_eigen_json(void **state)
+{
+    (void)state;
+    plant_t p;
+    assert_int_equal(plant_reference(&p), 0);
+    char *out = NULL, why[512] = "";
+    assert_int_equal(backend_eigen_json(&p, &out, why, sizeof why), 0);
+    cJSON *o = cJSON_Parse(out);
+    assert_non_null(o);
+    assert_string_equal(cJSON_GetObjectItem(o, "model")->valuestring, "hybrid");
+    const cJSON *rigid = cJSON_GetObjectItem(o, "rigid"), *elastic = cJSON_GetObjectItem(o, "elastic");
+    assert_int_equal(cJSON_GetArraySize(rigid), 4);    /* 0, f1, f2, f3 below 200 Hz */
+    assert_int_equal(cJSON_GetArraySize(elastic), 5); /* and the housing's f4 */
+    double f1 = cJSON_GetObjectItem(cJSON_GetArrayItem(rigid, 1), "frequency_hz")->valuedouble;
+    double f4 = cJSON_GetObjectItem(cJSON_GetArrayItem(elastic, 4), "frequency_hz")->valuedouble;
+    assert_true(fabs(f1 / 4.883 - 1) < 1e-3);
+    assert_true(fabs(f4 / 92.248 - 1) < 1e-3);
+    cJSON_Delete(o);
+    free(out);
+    for (int e = 0; e < p.n_elements; e++)
+        if (p.elements[e].kind == PLANT_SHAFT)
+            p.elements[e].G *= 1e10;
+    out = (char *)why; /* not NULL: a refusal must clear it */
+    assert_int_equal(backend_eigen_json(&p, &out, why, sizeof why), TD_ERANGE);
+    assert_null(out);
+    assert_non_null(strstr(why, "api: the modes GET /api/v1/model/eigen lists (hybrid model, rigid "
+                                "housing): hybrid: mode 1 at "));
+    assert_non_null(strstr(why, "not resolved at working precision"));
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_setpoints_partial_update),
         cmocka_unit_test(test_setpoints_refused),
         cmocka_unit_test(test_scenario),
+        cmocka_unit_test(test_eigen_json),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

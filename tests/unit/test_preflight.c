@@ -246,6 +246,20 @@ static void test_run(void **state)
         assert_non_null(strstr(why, cases[i].want));
         assert_int_equal(preflight_exit_status(rc), 2);
     }
+    /* shafts too stiff for the hybrid model: its reason, bad input; with the
+     * FEM engine, the modes the API lists (hybrid) refuse them */
+    fixture(&g);
+    for (int e = 0; e < g.plant.n_elements; e++)
+        if (g.plant.elements[e].kind == PLANT_SHAFT)
+            g.plant.elements[e].G *= 1e10;
+    assert_int_equal(preflight_run(&g.cfg, &g.ec, &other, why, sizeof why), TD_EINVAL);
+    assert_non_null(strstr(why, "hybrid: mode 1 at "));
+    assert_non_null(strstr(why, "not resolved at working precision"));
+    assert_int_equal(preflight_exit_status(TD_ERANGE), 2);
+    g.ec.sim.model = SIM_FEM;
+    assert_int_equal(preflight_run(&g.cfg, &g.ec, &other, why, sizeof why), TD_ERANGE);
+    assert_null(other);
+    assert_non_null(strstr(why, "api: the modes GET /api/v1/model/eigen lists (hybrid model, "));
     /* a refusal after the port was bound (the database path) closed it again */
     fixture(&g);
     g.cfg.port = port;

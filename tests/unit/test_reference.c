@@ -192,9 +192,25 @@ static void test_calibration_reproducible(void **state)
             assert_true(rel(q.elements[i].stiffness, p.elements[i].stiffness) < 1e-8);
     assert_true(rel(q.gears[0].housing_inertia, p.gears[0].housing_inertia) < 1e-8);
     assert_true(rel(q.bodies[q.tool].inertia, p.bodies[p.tool].inertia) < 1e-8);
+    assert_string_equal(rep.why, "");
     /* targets that do not fit: more frequencies than couplings */
     t.n_rigid = 2;
     assert_int_equal(calib_solve(&q, &t, &rep), TD_EINVAL);
+    assert_string_equal(rep.why, "2 rigid-housing frequencies for the plant's 3 couplings (one each)");
+    /* a tool inertia that would have to be negative */
+    t.n_rigid = 3;
+    t.reduced_inertia = 0.01;
+    assert_int_equal(calib_solve(&q, &t, &rep), TD_EINVAL);
+    assert_non_null(strstr(rep.why, "inertia: 0.01 kg m^2 is less than the plant's without its tool"));
+    /* shafts too stiff for the hybrid model: its reason */
+    q = ref();
+    for (int e = 0; e < q.n_elements; e++)
+        if (q.elements[e].kind == PLANT_SHAFT)
+            q.elements[e].G *= 1e10;
+    t.reduced_inertia = 0.78;
+    assert_int_equal(calib_solve(&q, &t, &rep), TD_ERANGE);
+    assert_non_null(strstr(rep.why, "hybrid: mode 1 at "));
+    assert_non_null(strstr(rep.why, "not resolved at working precision"));
 }
 
 int main(void)

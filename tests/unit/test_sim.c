@@ -324,6 +324,23 @@ static void test_bad_config(void **state)
     p.has_motor = false;
     assert_null(sim_create(&p, &c, why, sizeof why));
     assert_non_null(strstr(why, "motor"));
+    /* shafts too stiff for the hybrid model: its reason, not a bare code; the FEM runs them */
+    p = ref();
+    for (int e = 0; e < p.n_elements; e++)
+        if (p.elements[e].kind == PLANT_SHAFT)
+            p.elements[e].G *= 1e10;
+    char w2[400] = "";
+    sim_config_default(&c);
+    assert_null(sim_create(&p, &c, w2, sizeof w2));
+    assert_non_null(strstr(w2, "hybrid: mode 1 at "));
+    assert_non_null(strstr(w2, "not resolved at working precision"));
+    assert_non_null(strstr(w2, "use the FEM model"));
+    assert_null(strstr(w2, "value out of range"));
+    c.model = SIM_FEM;
+    sim_t *s = sim_create(&p, &c, w2, sizeof w2);
+    if (!s)
+        fail_msg("FEM on stiff shafts: %s", w2);
+    sim_destroy(s);
 }
 
 int main(void)
