@@ -98,7 +98,7 @@ int main(int argc, char **argv)
 {
     config_t cfg;
     config_default(&cfg);
-    char why[512];
+    char why[1024];
     const char *cfg_path = NULL;
     bool check = false, help = false;
     /* flags are applied twice: first to find --config, then over the file */
@@ -175,14 +175,8 @@ int main(int argc, char **argv)
         return 0;
     }
     ensure_dir(cfg.db);
-    store_config_t sc = {.path = cfg.db,
-                         .n_channels = FRAME_N_CHANNELS,
-                         .channels = frame_channel_names,
-                         .units = frame_channel_units,
-                         .rate_hz = 1000.0,
-                         .retention_raw_s = cfg.retention_raw_s,
-                         .retention_1s_s = cfg.retention_1s_s,
-                         .retention_1m_s = cfg.retention_1m_s};
+    store_config_t sc;
+    preflight_store_config(&cfg, &sc); /* the store preflight_run has probed */
     bool crashed = false;
     store_t *st = store_open(&sc, &crashed, why, sizeof why);
     if (!st) {
@@ -243,7 +237,8 @@ int main(int argc, char **argv)
     be.monitor = mon;
     snprintf(be.db_path, sizeof be.db_path, "%s", cfg.db);
     if (!wr || !(backend_ready = backend_init(&be, &ps) == 0)) {
-        log_msg(LOG_ERR, "torsiond", "cannot start the storage writer");
+        log_msg(LOG_ERR, "torsiond", "%s", !wr ? "cannot start the storage writer"
+                                              : "cannot initialise the API's backend");
         goto out_stop_writer;
     }
     if (crashed) {
