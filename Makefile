@@ -150,7 +150,7 @@ web-test: $(BUILD)/torsiond
 check:
 	@scripts/deps.sh check
 	@sh scripts/layers.sh
-	@$(MAKE) --no-print-directory all $(TESTS) $(ASAN_TESTS) $(TSAN_TESTS) $(FUZZ_REPLAY)
+	@$(MAKE) --no-print-directory -j$$(nproc 2>/dev/null || echo 2) all $(TESTS) $(ASAN_TESTS) $(TSAN_TESTS) $(FUZZ_REPLAY)
 	@$(MAKE) --no-print-directory unit asan-unit tsan-unit fuzz-replay cli-test web-test
 
 bench: $(BENCHES) $(BUILD)/torsiond
