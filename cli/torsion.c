@@ -1,5 +1,6 @@
 /* torsion: offline model work on a drive-train plant (eigen analysis,
- * calibration; simulation and control studies as they land). */
+ * calibration; simulation and control studies as they land), and a fake rig
+ * (replay). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -19,6 +20,7 @@ static void usage(FILE *f)
           "  optimize    optimal constant damping / semi-active epsilon over simulated runs\n"
           "  sensitivity derivatives of the shaft torques w.r.t. the damping characteristics\n"
           "  validate    the model against the paper's published figures\n"
+          "  replay      stream a recorded run (CSV) to torsiond's ingest or InfluxDB (a fake rig)\n"
           "\n"
           "Run 'torsion COMMAND --help' for a command's options.\n",
           f);
@@ -114,6 +116,8 @@ int main(int argc, char **argv)
         return cmd_validate(argc - 2, argv + 2);
     if (strcmp(cmd, "sensitivity") == 0)
         return cmd_sensitivity(argc - 2, argv + 2);
+    if (strcmp(cmd, "replay") == 0)
+        return cmd_replay(argc - 2, argv + 2);
     fprintf(stderr, "torsion: unknown command '%s'\n", cmd);
     usage(stderr);
     return 2;
