@@ -153,10 +153,12 @@ check:
 	@$(MAKE) --no-print-directory -j$$(nproc 2>/dev/null || echo 2) all $(TESTS) $(ASAN_TESTS) $(TSAN_TESTS) $(FUZZ_REPLAY)
 	@$(MAKE) --no-print-directory unit asan-unit tsan-unit fuzz-replay cli-test web-test
 
-bench: $(BENCHES) $(BUILD)/torsiond
+bench: $(BENCHES) $(BUILD)/torsiond $(BUILD)/torsion
+	@scripts/deps.sh bench
 	@set -e; for b in $(BENCHES); do echo "== $$b"; $$b; done
 	sh bench/startup.sh $(BUILD)/torsiond
 	sh bench/daemon.sh $(BUILD)/torsiond
+	sh bench/ingest.sh $(BUILD)/torsion $(BUILD)/torsiond
 
 # builds and starts torsiond on the reference drive (semi-active control,
 # ./var/torsiond.db, port 8080); the dashboard URL is logged at start

@@ -1,18 +1,21 @@
 #!/bin/sh
 # Installs the Debian packages torsiond needs to build and test, if any is missing.
-# Usage: scripts/deps.sh [build|check|docs|fuzz]   (check adds what the test suite
+# Usage: scripts/deps.sh [build|check|docs|fuzz|bench]   (check adds what the test suite
 #        needs, docs what scripts/figures.sh needs: gnuplot and python3; check installs
-#        Chromium, a font and Node.js for the dashboard test in tests/web; fuzz installs
-#        clang and its libFuzzer runtime for make fuzz)
+#        Chromium, a font and Node.js for the dashboard test in tests/web, and the
+#        mosquitto broker for the MQTT tests; fuzz installs clang and its libFuzzer
+#        runtime for make fuzz; bench installs what make bench runs: InfluxDB 1.x, the
+#        anchor of bench/ingest.sh, and wrk for bench/daemon.sh)
 set -eu
 
-want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev"
+want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev libmosquitto-dev"
 case "${1:-build}" in
   build) ;;
-  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation" ;;
+  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation mosquitto" ;;
   docs) ;;
   fuzz) want="$want clang libclang-rt-14-dev" ;;
-  *) echo "deps.sh: unknown target '$1' (build|check|docs|fuzz)" >&2; exit 2 ;;
+  bench) want="$want curl influxdb wrk mosquitto" ;;
+  *) echo "deps.sh: unknown target '$1' (build|check|docs|fuzz|bench)" >&2; exit 2 ;;
 esac
 
 missing=""
@@ -22,7 +25,7 @@ for p in $want; do
   fi
 done
 # the CLI tests and scripts/figures.sh parse JSON with python3; any python3 on PATH will do
-case "${1:-build}" in check|docs)
+case "${1:-build}" in check|docs|bench)
   if ! command -v python3 >/dev/null 2>&1; then missing="$missing python3"; fi ;;
 esac
 # the dashboard browser test (tests/web) runs node and npm; any on PATH will do

@@ -147,10 +147,12 @@ report "d['elapsed_s']>=0.8 and d['sent']['batches']==11"
 expect 0 "" $R "$tmp/run1.csv" --to "http://127.0.0.1:$pport/i" --speed 4 --json
 report "0.2<=d['elapsed_s']"
 # an interrupted --loop stops at the signal with its report, everything acknowledged
-$R "$tmp/run1.csv" --to "http://127.0.0.1:$pport/i" --loop --json >"$tmp/out" 2>"$tmp/err" &
+"$T" replay "$tmp/run1.csv" --to "http://127.0.0.1:$pport/i" --loop --json >"$tmp/out" 2>"$tmp/err" &
 rp=$!
 sleep 1.2
 kill -INT "$rp"
+for _ in $(seq 100); do kill -0 "$rp" 2>/dev/null || break; sleep 0.05; done
+kill -9 "$rp" 2>/dev/null # still there after 5 s: the wait below reports 137
 wait "$rp"; st=$?
 [ "$st" = 0 ] && grep -q "stopped at signal" "$tmp/err" && ok || bad "SIGINT: exit $st, $(tail -2 "$tmp/err")"
 report "d['stopped']=='signal' and d['sent']['rows']>=900 and d['acknowledged']['samples']==d['sent']['samples']"

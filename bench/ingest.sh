@@ -1,0 +1,229 @@
+#!/bin/sh
+# Sustained ingest from one client (figures, never pass/fail): torsion replay
+# --no-pace sends a recorded run (torsion simulate, 6 channels) in batches of
+# 10,000 lines as fast as the server answers, 3 runs of BENCH_ROWS rows
+# (default 1,000,000 rows = 6 M samples) each, median printed.
+#   1. InfluxDB 1.x from Debian (package influxdb; scripts/deps.sh bench), the
+#      anchor: line protocol over HTTP (/write), and over its UDP listener.
+#   2. torsiond in rig mode: each format over HTTP (/api/v1/ingest), then UDP
+#      and MQTT (through a mosquitto broker started here); each section is
+#      skipped, saying why, while torsiond refuses the flags it needs.
+# Everything runs on free loopback ports in a temp dir with a generated
+# configuration, and what was started is stopped by PID.
+# Usage: [BENCH_ROWS=N] bench/ingest.sh [build/torsion] [build/torsiond]
+set -eu
+T=${1:-build/torsion}
+D=${2:-build/torsiond}
+ROWS=${BENCH_ROWS:-1000000}
+BATCH=10000
+CHANNELS=motor_speed_rpm,tool_speed_rpm,shaft_in_torque_Nm,shaft_out_torque_Nm,housing_angle_rad,housing_torque_Nm
+# torsiond's rig-mode flags (rig mode names them; override if they differ)
+RIG_FLAGS=${TORSIOND_RIG_FLAGS:---source rig}
+UDP_FLAG=${TORSIOND_UDP_FLAG:---ingest-udp}   # --ingest-udp HOST:PORT
+MQTT_FLAGS=${TORSIOND_MQTT_FLAGS:---mqtt}     # --mqtt HOST:PORT, then --mqtt-topic T
+MQTT_TOPIC_FLAG=${TORSIOND_MQTT_TOPIC_FLAG:---mqtt-topic}
+
+tmp=$(mktemp -d)
+pids=""
+cleanup() {
+    for p in $pids; do kill "$p" 2>/dev/null || true; wait "$p" 2>/dev/null || true; done
+    rm -rf "$tmp"
+}
+trap cleanup EXIT
+trap 'exit 130' INT TERM
+PY=$(python3 -c 'import sys; print(sys.executable)')
+free_port() { "$PY" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
+jfield() { "$PY" -c "import json,sys; d=json.load(open(sys.argv[1])); print($2)" "$1"; }
+median() { sort -g | awk '{a[NR] = $1} END {print a[int((NR + 1) / 2)]}'; }
+stop() { kill "$1" 2>/dev/null || true; wait "$1" 2>/dev/null || true; pids=$(echo "$pids" | sed "s/ $1\b//"); }
+
+[ -x "$T" ] || { echo "bench/ingest.sh: $T is not built (make all)"; exit 1; }
+secs=$((ROWS / 1000))
+[ "$secs" -gt 100 ] && secs=100
+echo "== a recorded run: torsion simulate --duration $secs (1 kHz); $ROWS rows a run (--loop), 6 channels, $BATCH-line batches"
+"$T" simulate --duration "$secs" --out "$tmp/run.csv" 2>/dev/null
+now=$(date +%s)
+run_no=0
+
+# replays NAME ARGS...: RUNS runs of `torsion replay --no-pace ARGS`, each at its
+# own t0 in the last day (1100 s apart, so no two runs share a time stamp);
+# prints the median of the replay's samples/s and sets $last (its report)
+replays() {
+    name=$1; shift
+    rates="" fail=""
+    for k in 1 2 3; do
+        run_no=$((run_no + 1))
+        t0=$((now - 86400 + 600 + run_no * 1100))
+        last="$tmp/replay.$run_no.json"
+        if ! "$T" replay "$tmp/run.csv" --no-pace --loop --rows "$ROWS" --batch "$BATCH" --channels "$CHANNELS" \
+            --t0 "$t0" --timeout 60 --json "$@" >"$last" 2>"$tmp/replay.err"; then
+            fail="$(grep -E 'refusal|torsion replay: [a-z]+ [0-9.]+:|connect|mqtt|udp' "$tmp/replay.err" | tail -2)"
+        fi
+        rates="$rates $(jfield "$last" "d['samples_per_s']")"
+    done
+    m=$(for r in $rates; do echo "$r"; done | median)
+    printf '%-58s %6.2f M samples/s  (runs: %s)\n' "$name" "$(echo "$m" | awk '{print $1 / 1e6}')" \
+        "$(for r in $rates; do printf '%.2f ' "$(echo "$r" | awk '{print $1 / 1e6}')"; done)"
+    [ -z "$fail" ] || echo "    not everything was acknowledged: $fail"
+}
+
+# --- 1. InfluxDB 1.x ---
+if command -v influxd >/dev/null 2>&1; then
+    ip=$(free_port) rp=$(free_port) up=$(free_port)
+    mkdir -p "$tmp/influx"
+    cat >"$tmp/influx/influxdb.conf" <<EOF
+reporting-disabled = true
+bind-address = "127.0.0.1:$rp"
+[meta]
+  dir = "$tmp/influx/meta"
+[data]
+  dir = "$tmp/influx/data"
+  wal-dir = "$tmp/influx/wal"
+  query-log-enabled = false
+[monitor]
+  store-enabled = false
+[subscriber]
+  enabled = false
+[continuous_queries]
+  enabled = false
+[http]
+  bind-address = "127.0.0.1:$ip"
+  log-enabled = false
+[logging]
+  level = "warn"
+[[udp]]
+  enabled = true
+  bind-address = "127.0.0.1:$up"
+  database = "bench"
+  batch-size = 5000
+  batch-timeout = "1s"
+  read-buffer = 8388608
+EOF
+    influxd run -config "$tmp/influx/influxdb.conf" >"$tmp/influx/log" 2>&1 &
+    ipid=$!; pids="$pids $ipid"
+    ready=""
+    for _ in $(seq 300); do
+        [ "$(curl -s -o /dev/null -w '%{http_code}' "http://127.0.0.1:$ip/ping")" = 204 ] && { ready=1; break; }
+        kill -0 "$ipid" 2>/dev/null || break
+        sleep 0.1
+    done
+    if [ -z "$ready" ]; then
+        echo "InfluxDB did not start: $(tail -3 "$tmp/influx/log")"
+    else
+        curl -s -XPOST "http://127.0.0.1:$ip/query" --data-urlencode "q=CREATE DATABASE bench" >/dev/null
+        echo "== $(influxd version | cut -d' ' -f1-2) (Debian), 127.0.0.1:$ip, data in $tmp/influx"
+        replays "InfluxDB: line protocol over HTTP (/write, precision=ns)" \
+            --format lp --to "http://127.0.0.1:$ip/write?db=bench&precision=ns"
+        count=$(curl -s "http://127.0.0.1:$ip/query?db=bench" --data-urlencode "q=SELECT count(motor_speed_rpm) FROM torsion" |
+            "$PY" -c "import json,sys; print(json.load(sys.stdin)['results'][0]['series'][0]['values'][0][1])")
+        echo "    InfluxDB holds $count points of motor_speed_rpm (3 runs x $ROWS rows sent)"
+        # UDP: no acknowledgement; what InfluxDB stored, once its batcher flushed
+        before=$count
+        run_no=$((run_no + 1))
+        "$T" replay "$tmp/run.csv" --no-pace --loop --rows "$ROWS" --channels "$CHANNELS" --udp "127.0.0.1:$up" \
+            --per-datagram 100 --t0 $((now - 86400 + 600 + run_no * 1100)) --json >"$tmp/udp.json" 2>/dev/null || true
+        sleep 2
+        count=$(curl -s "http://127.0.0.1:$ip/query?db=bench" --data-urlencode "q=SELECT count(motor_speed_rpm) FROM torsion" |
+            "$PY" -c "import json,sys; print(json.load(sys.stdin)['results'][0]['series'][0]['values'][0][1])")
+        printf '%-58s %6.2f M samples/s sent; %.1f %% of the rows stored (%d of %d)\n' \
+            "InfluxDB: line protocol over UDP (100 lines a datagram)" \
+            "$(jfield "$tmp/udp.json" "d['samples_per_s'] / 1e6")" \
+            "$(echo "$count $before $ROWS" | awk '{print 100 * ($1 - $2) / $3}')" $((count - before)) "$ROWS"
+        echo "    (UDP has no flow control: what a flood loses is the figure; InfluxDB 1.x has no MQTT input)"
+    fi
+    stop "$ipid"
+else
+    echo "== InfluxDB: skipped: influxd is not installed (scripts/deps.sh bench installs Debian's influxdb)"
+fi
+
+# --- 2. torsiond in rig mode ---
+[ -x "$D" ] || { echo "== torsiond: skipped: $D is not built"; exit 0; }
+probe() { # probe FLAGS...: 0 when torsiond --check-config accepts them; the refusal in $why
+    # shellcheck disable=SC2086
+    "$D" $RIG_FLAGS "$@" --check-config --db "$tmp/probe.db" >/dev/null 2>"$tmp/probe.err" && return 0
+    why=$(grep -v '^<' "$tmp/probe.err" | head -1)
+    return 1
+}
+if ! probe; then
+    echo "== torsiond: skipped: torsiond refuses '$RIG_FLAGS' ($why)"
+    exit 0
+fi
+printf 'bench bench-token-0123456789abcdef rw\n' >"$tmp/tokens"
+chmod 600 "$tmp/tokens"
+tpid="" base=""
+start_torsiond() { # start_torsiond [flags...]: a fresh database; sets $tpid, $base
+    rm -f "$tmp"/rig.db*
+    # shellcheck disable=SC2086
+    "$D" $RIG_FLAGS --port 0 --db "$tmp/rig.db" --token-file "$tmp/tokens" "$@" 2>"$tmp/torsiond.log" &
+    tpid=$!; pids="$pids $tpid"
+    port=""
+    for _ in $(seq 200); do
+        port=$(sed -n 's|.*listening on http://127.0.0.1:\([0-9]*\)/.*|\1|p' "$tmp/torsiond.log" | head -1)
+        [ -n "$port" ] && break
+        sleep 0.05
+    done
+    base="http://127.0.0.1:$port"
+    [ -n "$port" ] || { echo "torsiond did not start: $(tail -3 "$tmp/torsiond.log")"; return 1; }
+}
+stored() { curl -s "$base/api/v1/status" | "$PY" -c "import json,sys; print(json.load(sys.stdin)['storage']['samples'])"; }
+# after a replay without acknowledgement: waits until the stored count stops
+# growing (1 s unchanged, at most 60 s) and prints "stored rate" and drops
+settle() {
+    s1=$(stored) t1=$(date +%s.%N) same=0
+    for _ in $(seq 600); do
+        sleep 0.1
+        s=$(stored)
+        if [ "$s" = "$s1" ]; then same=$((same + 1)); [ "$same" -ge 10 ] && break; else s1=$s t1=$(date +%s.%N) same=0; fi
+    done
+    echo "$1 $s1 $2 $t1" | awk '{printf "%.2f M samples/s stored; %d of %d samples stored", ($2 - $1) / ($4 - $3) / 1e6, $2 - $1, $5}'
+}
+
+start_torsiond || exit 0
+echo "== torsiond ($RIG_FLAGS), $base, database in $tmp"
+for f in lp csv json json-list; do
+    replays "torsiond: $f over HTTP (/api/v1/ingest)" --format "$f" --to "$base/api/v1/ingest" --token-file "$tmp/tokens"
+done
+stop "$tpid"
+
+uport=$(free_port)
+if probe "$UDP_FLAG" "127.0.0.1:$uport"; then
+    start_torsiond "$UDP_FLAG" "127.0.0.1:$uport" || exit 0
+    s0=$(stored) t0=$(date +%s.%N)
+    run_no=$((run_no + 1))
+    "$T" replay "$tmp/run.csv" --no-pace --loop --rows "$ROWS" --channels "$CHANNELS" --udp "127.0.0.1:$uport" \
+        --per-datagram 100 --t0 $((now - 86400 + 600 + run_no * 1100)) --json >"$tmp/udp.json" 2>/dev/null || true
+    printf '%-58s %6.2f M samples/s sent; %s\n' "torsiond: line protocol over UDP (100 lines a datagram)" \
+        "$(jfield "$tmp/udp.json" "d['samples_per_s'] / 1e6")" "$(settle "$s0" $((ROWS * 6)) "$t0")"
+    stop "$tpid"
+else
+    echo "torsiond: UDP skipped: torsiond refuses '$UDP_FLAG 127.0.0.1:$uport' ($why); set TORSIOND_UDP_FLAG"
+fi
+
+if ! command -v mosquitto >/dev/null 2>&1; then
+    echo "torsiond: MQTT skipped: no mosquitto binary (scripts/deps.sh check installs it)"
+    exit 0
+fi
+mport=$(free_port)
+# shellcheck disable=SC2086
+if probe $MQTT_FLAGS "127.0.0.1:$mport" "$MQTT_TOPIC_FLAG" bench/torsion; then
+    printf 'listener %s 127.0.0.1\nallow_anonymous true\npersistence false\n' "$mport" >"$tmp/mosquitto.conf"
+    mosquitto -c "$tmp/mosquitto.conf" >"$tmp/mosquitto.log" 2>&1 &
+    mpid=$!; pids="$pids $mpid"
+    sleep 0.5
+    # shellcheck disable=SC2086
+    start_torsiond $MQTT_FLAGS "127.0.0.1:$mport" "$MQTT_TOPIC_FLAG" bench/torsion || exit 0
+    sleep 1 # its subscription
+    for f in lp json; do
+        s0=$(stored) t0=$(date +%s.%N)
+        run_no=$((run_no + 1))
+        "$T" replay "$tmp/run.csv" --no-pace --loop --rows "$ROWS" --batch "$BATCH" --channels "$CHANNELS" \
+            --mqtt "127.0.0.1:$mport" --topic bench/torsion --format "$f" --timeout 60 \
+            --t0 $((now - 86400 + 600 + run_no * 1100)) --json >"$tmp/mqtt.json" 2>/dev/null || true
+        printf '%-58s %6.2f M samples/s published (PUBACK); %s\n' "torsiond: $f over MQTT (QoS 1, $BATCH lines a message)" \
+            "$(jfield "$tmp/mqtt.json" "d['samples_per_s'] / 1e6")" "$(settle "$s0" $((ROWS * 6)) "$t0")"
+    done
+    stop "$tpid"
+    stop "$mpid"
+else
+    echo "torsiond: MQTT skipped: torsiond refuses '$MQTT_FLAGS 127.0.0.1:$mport $MQTT_TOPIC_FLAG bench/torsion' ($why); set TORSIOND_MQTT_FLAGS"
+fi
