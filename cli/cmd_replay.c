@@ -44,13 +44,15 @@ static const char *replay_help =
     "  --channels       columns to send (default: those named as torsiond's channels)\n"
     "  --map OURS=RIG   send column OURS under the name RIG (to test a channel map)\n"
     "  --speed X        pace at X times the data's rate (default 1); --no-pace: at once\n"
-    "  --batch N        rows a batch (HTTP: 100 paced, 10000 not; MQTT 100/1000; UDP --per-datagram)\n"
+    "  --batch N        rows a batch (HTTP: 100 paced, 10000 not; MQTT 100/1000; UDP "
+    "--per-datagram)\n"
     "  --duration S, --rows N  send at most S s of data / N rows; --loop: start over at the end\n"
     "                   (each pass stamped one run later)\n"
     "  --pause-at T --pause-for S  stop sending for S s after T s of data; the time stamps\n"
     "                   then run on S s later, as if the rig's link was down\n"
     "  --token-file F   lines NAME TOKEN rw|ro|ingest: the first rw or ingest token, or NAME's\n"
-    "  --retries N      times a 503 is retried after its Retry-After (10); --retry-max S: in all (60)\n"
+    "  --retries N      times a 503 is retried after its Retry-After (10); --retry-max S: in all "
+    "(60)\n"
     "  --timeout S      bound on each request's answer and on the final PUBACKs (10)\n"
     "  --keep-going     go on after a 4xx refusal (default: stop at the first)\n"
     "  --json           the report as JSON on stdout (it is always printed on stderr)\n"
@@ -66,16 +68,16 @@ static const char *const format_names[] = {"lp", "csv", "json", "json-list"};
 typedef struct {
     const char *file;
     tx_kind_t kind;
-    const char *dest;      /* the URL or HOST:PORT as given */
-    rp_url_t url;          /* HTTP */
+    const char *dest;        /* the URL or HOST:PORT as given */
+    rp_url_t url;            /* HTTP */
     char host[256], port[8]; /* UDP, MQTT */
     const char *topic;
     rp_format_t format;
     int64_t unit_ns;
     const char *measurement;
-    double speed;          /* 0: no pacing */
+    double speed; /* 0: no pacing */
     size_t batch, per_datagram;
-    double duration_s;     /* < 0: no limit */
+    double duration_s;             /* < 0: no limit */
     unsigned long long rows_limit; /* 0: no limit */
     bool loop;
     double pause_at_s, pause_for_s; /* pause_at_s < 0: no pause */
@@ -84,7 +86,7 @@ typedef struct {
     long retries;
     double retry_max_s, timeout_s;
     bool keep_going, json;
-    char *auth;            /* "Bearer TOKEN" or NULL */
+    char *auth; /* "Bearer TOKEN" or NULL */
 } cfg_t;
 
 typedef struct {
@@ -232,8 +234,8 @@ static const char *url_precision(const char *target, char v[16])
 
 static int64_t precision_unit(ingest_precision_t p)
 {
-    static const int64_t unit[] = {[INGEST_NS] = 1, [INGEST_US] = 1000, [INGEST_MS] = 1000000,
-                                   [INGEST_S] = 1000000000};
+    static const int64_t unit[] = {
+        [INGEST_NS] = 1, [INGEST_US] = 1000, [INGEST_MS] = 1000000, [INGEST_S] = 1000000000};
     return unit[p];
 }
 
@@ -315,7 +317,7 @@ static int parse_options(arg_opt_t *opts, cfg_t *c)
     if (args_get(opts, "per-datagram") && c->kind != TX_UDP)
         return bad("--per-datagram: only with --udp");
     c->per_datagram = (size_t)u;
-    u = c->kind == TX_HTTP ? (c->speed > 0 ? 100 : 10000)
+    u = c->kind == TX_HTTP   ? (c->speed > 0 ? 100 : 10000)
         : c->kind == TX_MQTT ? (c->speed > 0 ? 100 : 1000)
                              : (c->speed > 0 ? c->per_datagram : 1000);
     if (whole(opts, "batch", 1, 10000000, &u))
@@ -382,7 +384,9 @@ static void add_counts(report_t *rep, const buf_t *body)
                 continue;
             char name[64];
             snprintf(name, sizeof name, "%s%s%s", a->string, b == a ? "" : ".",
-                     b == a ? "" : b->string ? b->string : "");
+                     b == a      ? ""
+                     : b->string ? b->string
+                                 : "");
             int k = 0;
             while (k < rep->n_counts && strcmp(rep->count_name[k], name) != 0)
                 k++;
@@ -598,6 +602,12 @@ static void send_batch(run_t *r, size_t from, size_t to, int64_t off)
     }
 }
 
+/* ns of data before row i of pass `pass` (the data's clock, from 0). */
+static int64_t data_ns(const rp_table_t *tab, unsigned long pass, int64_t period, size_t i)
+{
+    return (int64_t)pass * period + tab->t_ns[i] - tab->t_ns[0];
+}
+
 /* The replay proper: passes over the table, batches cut at the batch size,
  * the end of a pass, the limits and the pause; each sent when the data's
  * clock (its t times 1/speed) reaches its last row. */
@@ -631,16 +641,15 @@ static void replay(run_t *r, int64_t offset0)
             pass++;
             i = 0;
         }
-#define DATA_T(row) ((int64_t)pass * period + tab->t_ns[row] - tab->t_ns[0])
         if (c->rows_limit && g >= c->rows_limit) {
             rep->stopped = "--rows";
             break;
         }
-        if (DATA_T(i) >= dur_ns) {
+        if (data_ns(tab, pass, period, i) >= dur_ns) {
             rep->stopped = "--duration";
             break;
         }
-        if (pause_due && DATA_T(i) >= pause_ns) {
+        if (pause_due && data_ns(tab, pass, period, i) >= pause_ns) {
             pause_due = false;
             if (!nap(r->mqtt, c->pause_for_s, rep)) {
                 rep->stopped = rep->failure[0] ? "error" : "signal";
@@ -654,17 +663,18 @@ static void replay(run_t *r, int64_t offset0)
         }
         size_t j = i + 1;
         while (j < n && j - i < c->batch && !(c->rows_limit && g + (j - i) >= c->rows_limit) &&
-               DATA_T(j) < dur_ns && !(pause_due && DATA_T(j) >= pause_ns))
+               data_ns(tab, pass, period, j) < dur_ns &&
+               !(pause_due && data_ns(tab, pass, period, j) >= pause_ns))
             j++;
         if (c->speed > 0) {
-            double at = start + paused + (double)DATA_T(j - 1) * 1e-9 / c->speed;
+            double at =
+                start + paused + (double)data_ns(tab, pass, period, j - 1) * 1e-9 / c->speed;
             double now = mono();
             if (at > now && !nap(r->mqtt, at - now, rep)) {
                 rep->stopped = rep->failure[0] ? "error" : "signal";
                 break;
             }
         }
-#undef DATA_T
         send_batch(r, i, j, offset0 + (int64_t)pass * period + shift);
         g += j - i;
         i = j;
@@ -709,20 +719,23 @@ static void print_report(const cfg_t *c, const rp_table_t *tab, const report_t *
     const char *unit = c->kind == TX_UDP    ? "datagrams"
                        : c->kind == TX_MQTT ? "messages"
                                             : "batches";
-    fprintf(stderr, "torsion replay: sent %llu rows, %llu samples in %llu %s (%llu bytes, %s) to %s\n",
+    fprintf(stderr,
+            "torsion replay: sent %llu rows, %llu samples in %llu %s (%llu bytes, %s) to %s\n",
             rep->rows, rep->samples, c->kind == TX_UDP ? rep->datagrams : rep->batches, unit,
             rep->bytes, format_names[c->format], c->dest);
     if (c->kind == TX_UDP)
         fprintf(stderr, "torsion replay: UDP has no acknowledgement: counted as sent\n");
     else {
-        fprintf(stderr, "torsion replay: acknowledged %llu %s, %llu samples (%s", rep->acked_batches,
-                unit, rep->acked_samples, c->kind == TX_HTTP ? "2xx" : "PUBACK");
+        fprintf(stderr, "torsion replay: acknowledged %llu %s, %llu samples (%s",
+                rep->acked_batches, unit, rep->acked_samples,
+                c->kind == TX_HTTP ? "2xx" : "PUBACK");
         for (int k = 0; k < rep->n_counts; k++)
             fprintf(stderr, "%s %s %.17g", k ? "," : "; the server's counts:", rep->count_name[k],
                     rep->count[k]);
         fputc(')', stderr);
         if (c->kind == TX_HTTP)
-            fprintf(stderr, "; refused %llu batches, %llu samples; retried %llu (503, %.1f s waited)",
+            fprintf(stderr,
+                    "; refused %llu batches, %llu samples; retried %llu (503, %.1f s waited)",
                     rep->refused_batches, rep->refused_samples, rep->retried, rep->retry_wait_s);
         if (rep->failed_batches)
             fprintf(stderr, "; unanswered %llu batches, %llu samples", rep->failed_batches,
@@ -758,12 +771,14 @@ static void json_report(const cfg_t *c, const rp_table_t *tab, const report_t *r
         buf_json_str(&b, tab->names[k]);
     }
     buf_printf(&b, "],\"read\":{\"rows\":%zu,\"samples\":%zu}", tab->n_rows, tab->samples);
-    buf_printf(&b, ",\"sent\":{\"rows\":%llu,\"samples\":%llu,\"batches\":%llu,\"bytes\":%llu", rep->rows,
-               rep->samples, rep->batches, rep->bytes);
+    buf_printf(&b, ",\"sent\":{\"rows\":%llu,\"samples\":%llu,\"batches\":%llu,\"bytes\":%llu",
+               rep->rows, rep->samples, rep->batches, rep->bytes);
     if (c->kind == TX_UDP)
         buf_printf(&b, ",\"datagrams\":%llu", rep->datagrams);
     buf_printf(&b, "},\"acknowledged\":{\"%s\":%llu,\"samples\":%llu,\"server\":{",
-               c->kind == TX_MQTT ? "messages" : c->kind == TX_UDP ? "datagrams" : "batches",
+               c->kind == TX_MQTT  ? "messages"
+               : c->kind == TX_UDP ? "datagrams"
+                                   : "batches",
                rep->acked_batches, rep->acked_samples);
     for (int k = 0; k < rep->n_counts; k++) {
         if (k)
@@ -772,8 +787,10 @@ static void json_report(const cfg_t *c, const rp_table_t *tab, const report_t *r
         buf_putc(&b, ':');
         buf_json_num(&b, rep->count[k], 17);
     }
-    buf_printf(&b, "}},\"refused\":{\"batches\":%llu,\"samples\":%llu,\"first_status\":%d,\"first_error\":",
-               rep->refused_batches, rep->refused_samples, rep->first_status);
+    buf_printf(
+        &b,
+        "}},\"refused\":{\"batches\":%llu,\"samples\":%llu,\"first_status\":%d,\"first_error\":",
+        rep->refused_batches, rep->refused_samples, rep->first_status);
     if (rep->first_error[0])
         buf_json_str(&b, rep->first_error);
     else
@@ -813,15 +830,15 @@ static void json_report(const cfg_t *c, const rp_table_t *tab, const report_t *r
 int cmd_replay(int argc, char **argv)
 {
     arg_opt_t opts[] = {
-        {"to", true, NULL},         {"udp", true, NULL},        {"mqtt", true, NULL},
-        {"topic", true, NULL},      {"format", true, NULL},     {"precision", true, NULL},
-        {"measurement", true, NULL}, {"channels", true, NULL},  {"map", true, NULL},
-        {"speed", true, NULL},      {"no-pace", false, NULL},   {"batch", true, NULL},
-        {"per-datagram", true, NULL}, {"duration", true, NULL}, {"rows", true, NULL},
-        {"loop", false, NULL},      {"pause-at", true, NULL},   {"pause-for", true, NULL},
-        {"t0", true, NULL},         {"token-file", true, NULL}, {"token-name", true, NULL},
-        {"retries", true, NULL},    {"retry-max", true, NULL},  {"timeout", true, NULL},
-        {"keep-going", false, NULL}, {"json", false, NULL},     {"help", false, NULL},
+        {"to", true, NULL},           {"udp", true, NULL},        {"mqtt", true, NULL},
+        {"topic", true, NULL},        {"format", true, NULL},     {"precision", true, NULL},
+        {"measurement", true, NULL},  {"channels", true, NULL},   {"map", true, NULL},
+        {"speed", true, NULL},        {"no-pace", false, NULL},   {"batch", true, NULL},
+        {"per-datagram", true, NULL}, {"duration", true, NULL},   {"rows", true, NULL},
+        {"loop", false, NULL},        {"pause-at", true, NULL},   {"pause-for", true, NULL},
+        {"t0", true, NULL},           {"token-file", true, NULL}, {"token-name", true, NULL},
+        {"retries", true, NULL},      {"retry-max", true, NULL},  {"timeout", true, NULL},
+        {"keep-going", false, NULL},  {"json", false, NULL},      {"help", false, NULL},
         {NULL, false, NULL}};
     /* FILE is the one argument that is not an option; it may come anywhere */
     const char *file = NULL;

@@ -13,8 +13,8 @@
 
 #include "common/buf.h"
 
-#define RP_MAX_COLUMNS 1024       /* cells of a CSV row */
-#define RP_NAME_MAX    63         /* bytes of a channel name sent */
+#define RP_MAX_COLUMNS 1024        /* cells of a CSV row */
+#define RP_NAME_MAX    63          /* bytes of a channel name sent */
 #define RP_FILE_MAX    0xF0000000u /* bytes of a CSV (cell offsets are 32-bit) */
 
 /* ---- the recorded run (cli/replay_table.c) ---- */
@@ -25,7 +25,7 @@ typedef struct {
 } rp_cell_t;
 
 typedef struct {
-    char *text;          /* the file's bytes, then cells spelt again (see below); owned */
+    char *text; /* the file's bytes, then cells spelt again (see below); owned */
     size_t text_len;
     int n_cols;          /* columns sent, in header order */
     char **csv_names;    /* n_cols names as the header has them; owned */
@@ -100,10 +100,10 @@ int rp_ns_text(int64_t ns, char *s);
 /* ---- HTTP/1.1 client (cli/replay_http.c) ---- */
 
 typedef struct {
-    char host[256];  /* as written: a name, an IPv4 address or [IPv6] without brackets */
-    char port[8];    /* decimal, "80" when absent */
+    char host[256];      /* as written: a name, an IPv4 address or [IPv6] without brackets */
+    char port[8];        /* decimal, "80" when absent */
     char authority[272]; /* host[:port] as the URL has it, for the Host header */
-    char *target;    /* path and query as given ("/" when the URL has none); owned */
+    char *target;        /* path and query as given ("/" when the URL has none); owned */
 } rp_url_t;
 
 /* Parses "http://HOST[:PORT][/PATH][?QUERY]". 0, or TD_EINVAL with why
@@ -118,8 +118,8 @@ typedef struct {
                            * starts it with BUF_INIT and frees it */
 } rp_http_resp_t;
 
-#define RP_HTTP_BODY_MAX  (1u << 20) /* bytes of a response body kept */
-#define RP_HTTP_HEAD_MAX  (64u << 10) /* bytes of a response's status line and headers */
+#define RP_HTTP_BODY_MAX (1u << 20)  /* bytes of a response body kept */
+#define RP_HTTP_HEAD_MAX (64u << 10) /* bytes of a response's status line and headers */
 
 typedef struct rp_http rp_http_t;
 
@@ -163,8 +163,8 @@ typedef struct rp_mqtt rp_mqtt_t;
 
 /* Connects to the broker host:port (MQTT 3.1.1, clean session) and waits
  * for its CONNACK, at most timeout_s. NULL with why. */
-rp_mqtt_t *rp_mqtt_open(const char *host, int port, const char *topic, double timeout_s,
-                        char *why, size_t why_len);
+rp_mqtt_t *rp_mqtt_open(const char *host, int port, const char *topic, double timeout_s, char *why,
+                        size_t why_len);
 /* Disconnects and frees; NULL accepted. */
 void rp_mqtt_close(rp_mqtt_t *m);
 

@@ -26,14 +26,15 @@
 #define RBUF_CAP (RP_HTTP_HEAD_MAX + (32u << 10))
 
 struct rp_http {
-    rp_url_t url;           /* target owned */
-    struct addrinfo *ai;    /* the host's addresses */
-    int fd;                 /* -1 when no connection is open */
-    double timeout_s;       /* per request */
+    rp_url_t url;        /* target owned */
+    struct addrinfo *ai; /* the host's addresses */
+    int fd;              /* -1 when no connection is open */
+    double timeout_s;    /* per request */
     unsigned long connections;
-    char *rbuf;             /* received, not yet consumed: rbuf[rs..re) */
+    char *rbuf; /* received, not yet consumed: rbuf[rs..re) */
     size_t rs, re;
-    size_t got;             /* bytes received for the current answer */
+    size_t got; /* bytes received for the current answer */
+    int rerr;   /* the last receive's failure: 0 the close, else an errno */
 };
 
 static double mono(void)
@@ -205,7 +206,8 @@ static int open_conn(rp_http_t *h, double deadline, char *why, size_t why_len)
 {
     int err = 0;
     for (struct addrinfo *a = h->ai; a; a = a->ai_next) {
-        int fd = socket(a->ai_family, a->ai_socktype | SOCK_NONBLOCK | SOCK_CLOEXEC, a->ai_protocol);
+        int fd =
+            socket(a->ai_family, a->ai_socktype | SOCK_NONBLOCK | SOCK_CLOEXEC, a->ai_protocol);
         if (fd < 0) {
             err = errno;
             continue;
@@ -278,15 +280,17 @@ static int fill(rp_http_t *h, double deadline)
             h->got += (size_t)k;
             return (int)k;
         }
-        if (k == 0)
+        if (k == 0) {
+            h->rerr = 0;
             return 0;
+        }
         if (errno == EINTR)
             continue;
         if (errno != EAGAIN && errno != EWOULDBLOCK)
-            return -errno;
+            return -(h->rerr = errno);
         int w = wait_fd(h->fd, POLLIN, deadline);
         if (w <= 0)
-            return w == 0 ? -ETIMEDOUT : -errno;
+            return -(h->rerr = w == 0 ? ETIMEDOUT : errno);
     }
 }
 
@@ -318,9 +322,10 @@ static double retry_after(const char *v, size_t n)
     char *e = strptime(s, "%a, %d %b %Y %H:%M:%S GMT", &tm);
     if (!e || *e)
         return -1;
-    double at = (double)days_from_civil(tm.tm_year + 1900L, (unsigned)tm.tm_mon + 1,
-                                        (unsigned)tm.tm_mday) * 86400.0 +
-                tm.tm_hour * 3600.0 + tm.tm_min * 60.0 + tm.tm_sec;
+    double at =
+        (double)days_from_civil(tm.tm_year + 1900L, (unsigned)tm.tm_mon + 1, (unsigned)tm.tm_mday) *
+            86400.0 +
+        tm.tm_hour * 3600.0 + tm.tm_min * 60.0 + tm.tm_sec;
     struct timespec now;
     clock_gettime(CLOCK_REALTIME, &now);
     double left = at - (double)now.tv_sec;
@@ -387,7 +392,8 @@ static int read_head(rp_http_t *h, double deadline, head_t *hd, rp_http_resp_t *
         size_t have = h->re - h->rs;
         bool end = false;
         for (size_t i = 0; i + 1 < have && !end; i++)
-            if (b[i] == '\n' && (b[i + 1] == '\n' || (b[i + 1] == '\r' && i + 2 < have && b[i + 2] == '\n')))
+            if (b[i] == '\n' &&
+                (b[i + 1] == '\n' || (b[i + 1] == '\r' && i + 2 < have && b[i + 2] == '\n')))
                 end = true;
         if (end)
             break;
@@ -399,8 +405,7 @@ static int read_head(rp_http_t *h, double deadline, head_t *hd, rp_http_resp_t *
         int k = fill(h, deadline);
         if (k <= 0) {
             td_why(why, why_len, "%s:%s: %s before an answer%s", h->url.host, h->url.port,
-                   k == 0 ? "connection closed" : strerror(-k),
-                   h->got > 0 ? " was complete" : "");
+                   k == 0 ? "connection closed" : strerror(-k), h->got > 0 ? " was complete" : "");
             return TD_EIO;
         }
     }
@@ -441,8 +446,8 @@ static int read_head(rp_http_t *h, double deadline, head_t *hd, rp_http_resp_t *
                 okn = okn && v[i] >= '0' && v[i] <= '9' && len < ((size_t)1 << 50) &&
                       ((len = len * 10 + (size_t)(v[i] - '0')), true);
             if (!okn) {
-                td_why(why, why_len, "%s:%s: bad Content-Length '%.*s'", h->url.host,
-                       h->url.port, (int)(vn > 40 ? 40 : vn), v);
+                td_why(why, why_len, "%s:%s: bad Content-Length '%.*s'", h->url.host, h->url.port,
+                       (int)(vn > 40 ? 40 : vn), v);
                 return TD_EPARSE;
             }
             hd->has_length = true;
@@ -476,7 +481,9 @@ static int read_body(rp_http_t *h, double deadline, head_t *hd, rp_http_resp_t *
             size_t size = 0, i = 0;
             for (; i < n && i < 15; i++) {
                 char c = l[i];
-                int d = c >= '0' && c <= '9' ? c - '0' : (c | 32) >= 'a' && (c | 32) <= 'f' ? (c | 32) - 'a' + 10 : -1;
+                int d = c >= '0' && c <= '9'                 ? c - '0'
+                        : (c | 32) >= 'a' && (c | 32) <= 'f' ? (c | 32) - 'a' + 10
+                                                             : -1;
                 if (d < 0)
                     break;
                 size = size * 16 + (size_t)d;
@@ -575,6 +582,7 @@ int rp_http_post(rp_http_t *h, const char *content_type, const char *auth, const
         if (!reused && (rc = open_conn(h, deadline, why, why_len)) != 0)
             goto out_free_head;
         h->got = 0;
+        h->rerr = 0;
         buf_reset(&r->body);
         r->status = 0;
         r->retry_after_s = -1;
@@ -587,8 +595,9 @@ int rp_http_post(rp_http_t *h, const char *content_type, const char *auth, const
         if (rc == 0)
             goto out_free_head;
         bool nothing = h->got == 0;
+        bool closed = h->rerr == 0 || h->rerr == ECONNRESET || h->rerr == EPIPE;
         disconnect(h);
-        if (reused && nothing && attempt == 0)
+        if (reused && nothing && closed && se != -ETIMEDOUT && attempt == 0)
             continue; /* the server had closed the idle connection */
         if (se < 0 && nothing)
             td_why(why, why_len, "send to %s:%s: %s", h->url.host, h->url.port, strerror(-se));

@@ -22,12 +22,12 @@ struct rp_mqtt {
     struct mosquitto *m;
     char where[300];
     char *topic;
-    int connack;         /* -1 waiting, else the CONNACK's code */
-    bool lost;           /* the connection went down unasked */
+    int connack; /* -1 waiting, else the CONNACK's code */
+    bool lost;   /* the connection went down unasked */
     int lost_rc;
     unsigned long published, acked;
     unsigned long long acked_samples;
-    uint32_t *samples;   /* by message id: the samples of a message in flight */
+    uint32_t *samples; /* by message id: the samples of a message in flight */
 };
 
 static double mono(void)
@@ -75,8 +75,8 @@ static int service(rp_mqtt_t *q, int ms, char *why, size_t why_len)
     return TD_EIO;
 }
 
-rp_mqtt_t *rp_mqtt_open(const char *host, int port, const char *topic, double timeout_s,
-                        char *why, size_t why_len)
+rp_mqtt_t *rp_mqtt_open(const char *host, int port, const char *topic, double timeout_s, char *why,
+                        size_t why_len)
 {
     mosquitto_lib_init();
     rp_mqtt_t *q = calloc(1, sizeof *q);

@@ -291,8 +291,8 @@ static int choose(const char *path, const span_t *hdr, int nh, int t_col, const 
             free(s);
         }
         if (found < 0 || found == t_col) {
-            td_why(why, why_len, "--channels: %s '%.*s' in %s", found < 0 ? "no column" : "the time column cannot be sent as",
-                   (int)n, p, path);
+            td_why(why, why_len, "--channels: %s '%.*s' in %s",
+                   found < 0 ? "no column" : "the time column cannot be sent as", (int)n, p, path);
             return TD_EINVAL;
         }
         for (int k = 0; k < *n_col; k++)
@@ -491,8 +491,8 @@ int rp_table_load(const char *path, const char *channels, const char *map,
         }
     /* the rows: at most one a remaining line */
     size_t max_rows = 1;
-    for (const char *q = tab->text + pos; (q = memchr(q, '\n', tab->text_len - (size_t)(q - tab->text)));
-         q++)
+    for (const char *q = tab->text + pos;
+         (q = memchr(q, '\n', tab->text_len - (size_t)(q - tab->text))); q++)
         max_rows++;
     tab->t_ns = malloc(max_rows * sizeof *tab->t_ns);
     tab->cells = malloc(max_rows * (size_t)n_col * sizeof *tab->cells);

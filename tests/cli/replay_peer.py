@@ -6,14 +6,18 @@ what arrives as JSON lines in --log and writes the port it listens on to
 to 127.0.0.1; runs until killed (or --count messages for mqtt).
 
   replay_peer.py http --port-file F --log F [--plan 503x2,400,200] [--retry-after S]
-                      [--close] [--message TEXT]
+                      [--close | --drop] [--chunked] [--message TEXT]
   replay_peer.py udp --port-file F --log F
   replay_peer.py mqtt --port P --topic T --ready F --log F [--count N]
 
 --plan: the statuses of the first requests in order ("503x2" is two of them),
-then 200 for every later one. 2xx answers carry {"samples": N} (the samples
-the body holds, counted for each format), 4xx and 5xx torsiond's error body,
-503 a Retry-After header."""
+then 200 for every later one; status 0 never answers (the request is read
+and the connection left hanging). 2xx answers carry {"samples": N} (the
+samples the body holds, counted for each format), 4xx and 5xx torsiond's
+error body, 503 a Retry-After header. --close answers with Connection: close,
+--drop closes the connection after each answer without saying so (as a
+server does with an idle keep-alive connection), --chunked sends a chunked
+body."""
 import argparse
 import base64
 import http.server
@@ -21,6 +25,7 @@ import json
 import socket
 import struct
 import sys
+import time
 
 
 def count_samples(ctype, body):
@@ -66,6 +71,8 @@ def http_main(a):
                                   "authorization": self.headers.get("Authorization"),
                                   "body": base64.b64encode(body).decode()}) + "\n")
             extra = {}
+            if status == 0:
+                time.sleep(3600)
             if 200 <= status < 300:
                 out = {"samples": count_samples(self.headers.get("Content-Type", ""), body),
                        "duplicates": 0}
@@ -77,14 +84,23 @@ def http_main(a):
             data = json.dumps(out).encode()
             self.send_response(status)
             self.send_header("Content-Type", "application/json")
-            self.send_header("Content-Length", str(len(data)))
+            if a.chunked:
+                self.send_header("Transfer-Encoding", "chunked")
+            else:
+                self.send_header("Content-Length", str(len(data)))
             for k, v in extra.items():
                 self.send_header(k, v)
             if a.close:
                 self.send_header("Connection", "close")
+            if a.close or a.drop:
                 self.close_connection = True
             self.end_headers()
-            self.wfile.write(data)
+            if a.chunked:
+                half = len(data) // 2
+                for part in (data[:half], data[half:], b""):
+                    self.wfile.write(b"%x;ext=1\r\n%s\r\n" % (len(part), part))
+            else:
+                self.wfile.write(data)
 
     srv = http.server.HTTPServer(("127.0.0.1", 0), H)
     with open(a.port_file, "w") as f:
@@ -172,6 +188,8 @@ def main():
     ap.add_argument("--plan", default="")
     ap.add_argument("--retry-after", default="1")
     ap.add_argument("--close", action="store_true")
+    ap.add_argument("--chunked", action="store_true")
+    ap.add_argument("--drop", action="store_true")
     ap.add_argument("--message", default="line 3: field x: refused on purpose")
     ap.add_argument("--port", type=int)
     ap.add_argument("--topic")

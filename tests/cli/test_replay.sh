@@ -104,11 +104,24 @@ report "d['pause']=={'row':200,'shift_ns':1000000000} and d['elapsed_s']>=1.0"
 check --log "$tmp/h.log" --format lp
 stop "$ppid"
 
-# --- HTTP: the server closes after each answer: one connection a request ---
+# --- HTTP: the server says it closes after each answer: one connection a request ---
 peer http hc --close
 expect 0 "acknowledged 6 batches" $R "$tmp/run.csv" --to "http://127.0.0.1:$pport/i" --no-pace --batch 100 --json
 report "d['connections']==6"
 check --log "$tmp/hc.log" --format lp
+stop "$ppid"
+
+# --- the server drops each kept-alive connection unannounced: reopened, sent again ---
+peer http hd --drop
+expect 0 "acknowledged 6 batches" $R "$tmp/run.csv" --to "http://127.0.0.1:$pport/i" --no-pace --batch 100 --json
+report "d['connections']==6 and d['acknowledged']['server']['samples']==5010"
+check --log "$tmp/hd.log" --format lp
+stop "$ppid"
+
+# --- a chunked answer is read through; an answer that never comes times out ---
+peer http hk --chunked --plan 200x3,0
+expect 1 "127.0.0.1:$pport: Connection timed out before an answer" $R "$tmp/run.csv" --to "http://127.0.0.1:$pport/i" --no-pace --batch 100 --timeout 0.5 --json
+report "d['acknowledged']['batches']==3 and d['acknowledged']['server']['samples']==3000 and d['unanswered']=={'batches':1,'samples':1000} and d['connections']==1"
 stop "$ppid"
 
 # --- 503 + Retry-After, retried; then a refusal; then a server that stays busy ---
