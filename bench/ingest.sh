@@ -40,8 +40,11 @@ stop() { kill "$1" 2>/dev/null || true; wait "$1" 2>/dev/null || true; pids=$(ec
 [ -x "$T" ] || { echo "bench/ingest.sh: $T is not built (make all)"; exit 1; }
 secs=$((ROWS / 1000))
 [ "$secs" -gt 100 ] && secs=100
-echo "== a recorded run: torsion simulate --duration $secs (1 kHz); $ROWS rows a run (--loop), 6 channels, $BATCH-line batches"
-"$T" simulate --duration "$secs" --out "$tmp/run.csv" 2>/dev/null
+[ "$secs" -lt 1 ] && secs=1
+echo "== a recorded run: torsion simulate (1 kHz, $secs s: $((secs * 1000)) rows, a whole number of batches); $ROWS rows a run (--loop), 6 channels, $BATCH-line batches"
+"$T" simulate --duration "$secs.0" --out "$tmp/run.csv.full" 2>/dev/null
+head -n $((secs * 1000 + 1)) "$tmp/run.csv.full" >"$tmp/run.csv" # t = 0 .. secs - 0.001
+rm -f "$tmp/run.csv.full"
 now=$(date +%s)
 run_no=0
 

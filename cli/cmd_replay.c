@@ -709,7 +709,7 @@ static void print_report(const cfg_t *c, const rp_table_t *tab, const report_t *
             rep->offset_ns >= 0 ? "+" : "", off, rep->offset_ns);
     if (rep->passes > 1) {
         rp_ns_text(rep->period_ns, off);
-        fprintf(stderr, "; each --loop pass %lu passes: +%s s more per pass", rep->passes, off);
+        fprintf(stderr, "; %lu passes (--loop), each +%s s on the one before", rep->passes, off);
     }
     if (rep->paused) {
         rp_ns_text(rep->pause_shift_ns, off);
@@ -902,6 +902,10 @@ int cmd_replay(int argc, char **argv)
         rc = bad("--format json: the rows are not evenly spaced (row %zu, t = %s, is off the "
                  "grid; a single row has no rate): use --format json-list",
                  tab.uneven_row + 1, t);
+        goto out_free_table;
+    }
+    if (tab.t_ns[tab.n_rows - 1] - tab.t_ns[0] > (int64_t)100000000 * 1000000000) {
+        rc = bad("%s: the rows span more than 1e8 s (3 years): not a recorded run", file);
         goto out_free_table;
     }
     if (c.loop && tab.n_rows < 2) {

@@ -280,6 +280,8 @@ expect 2 "t.csv: line 2: t = 'noon' is not a time in s" $R "$tmp/t.csv" --to htt
 printf 't,motor_speed_rpm\n0,1\n0.001,2\n0.0035,3\n' >"$tmp/uneven.csv"
 expect 2 "--format json: the rows are not evenly spaced (row 2, t = 0.001," $R "$tmp/uneven.csv" --to http://127.0.0.1:1/ --format json
 expect 2 "$tmp: not a regular file" $R "$tmp" --to http://127.0.0.1:1/
+printf 't,motor_speed_rpm\n0,1\n9000000000,2\n' >"$tmp/span.csv"
+expect 2 "span.csv: the rows span more than 1e8 s" $R "$tmp/span.csv" --to http://127.0.0.1:1/
 printf 't,motor_speed_rpm\n0,1\n' >"$tmp/one.csv"
 expect 2 "--loop: needs at least 2 rows" $R "$tmp/one.csv" --to http://127.0.0.1:1/ --loop
 
