@@ -15,11 +15,14 @@
 
 #include "common/buf.h"
 #include "common/err.h"
+#include "common/frame.h"
+#include "ingest/chanmap.h"
 
 const char config_usage[] =
     "usage: torsiond [--config FILE] [--bind ADDR] [--port N] [--db FILE] [--token-file FILE]\n"
     "                [--plant FILE] [--speed X] [--static-dir DIR] [--model hybrid|fem]\n"
     "                [--damping off|constant|semi-active] [--spin-us N] [--engine-cpu N]\n"
+    "                [--source simulation|rig] [--udp-listen ADDR:PORT] [--command-udp HOST:PORT]\n"
     "                [--check-config] [--help]\n"
     "  Runs the drive-train model and its MR damping controller in real time, stores the\n"
     "  time series in SQLite and serves REST/JSON (docs/api.md) and the dashboard.\n"
@@ -46,6 +49,10 @@ void config_default(config_t *c)
     c->http_timeout_s = 10;
     c->http_request_timeout_s = 10;
     c->engine_cpu = -1;
+    snprintf(c->source, sizeof c->source, "simulation");
+    c->rig_max_age_s = 0.05;
+    c->ingest_max_future_s = 60;
+    c->ingest_max_body_mb = 16;
 }
 
 typedef enum { K_STR, K_NUM, K_INT, K_BOOL } kind_t;
@@ -78,6 +85,13 @@ static const struct key {
     {"engine_cpu", "--engine-cpu", K_INT, FIELD(engine_cpu)},
     {"http_timeout_s", NULL, K_INT, FIELD(http_timeout_s)},
     {"http_request_timeout_s", NULL, K_INT, FIELD(http_request_timeout_s)},
+    {"source", "--source", K_STR, FIELD(source)},
+    {"rig_max_age_s", NULL, K_NUM, FIELD(rig_max_age_s)},
+    {"ingest_measurement", NULL, K_STR, FIELD(ingest_measurement)},
+    {"ingest_max_future_s", NULL, K_NUM, FIELD(ingest_max_future_s)},
+    {"ingest_max_body_mb", NULL, K_INT, FIELD(ingest_max_body_mb)},
+    {"udp_listen", "--udp-listen", K_STR, FIELD(udp_listen)},
+    {"command_udp", "--command-udp", K_STR, FIELD(command_udp)},
 };
 #define N_KEYS (sizeof keys / sizeof keys[0])
 
@@ -176,6 +190,62 @@ static int set(config_t *c, const struct key *k, const char *v, char *why, size_
     return TD_EINVAL;
 }
 
+int config_channel_map(const config_t *c, chanmap_t **out, char *why, size_t why_len)
+{
+    const char *ours[FRAME_N_CHANNELS + 1];
+    for (int i = 0; i < FRAME_N_CHANNELS; i++)
+        ours[i] = frame_channel_names[i];
+    ours[FRAME_N_CHANNELS] = CONFIG_RATE_CHANNEL;
+    chanmap_t *m = chanmap_create(ours, FRAME_N_CHANNELS + 1, why, why_len);
+    if (!m)
+        return TD_ENOMEM;
+    for (int i = 0; i < c->n_channels; i++) {
+        char msg[256];
+        int rc = chanmap_add(m, c->channels[i].rig, c->channels[i].spec, msg, sizeof msg);
+        if (rc) {
+            td_why(why, why_len, "%s%s: %s", CHANMAP_KEY_PREFIX, c->channels[i].rig, msg);
+            chanmap_destroy(m);
+            return rc;
+        }
+    }
+    *out = m;
+    return 0;
+}
+
+/* A channel.<rig> = spec entry, checked against the map built so far. */
+static int add_channel(config_t *c, const char *rig, const char *spec, int line, char *why,
+                       size_t wl)
+{
+    for (int i = 0; i < c->n_channels; i++)
+        if (!strcmp(c->channels[i].rig, rig)) {
+            td_why(why, wl, "%s%s given twice (first at line %d)", CHANMAP_KEY_PREFIX, rig,
+                   c->channels[i].line);
+            return TD_EPARSE;
+        }
+    if (c->n_channels == CONFIG_CHANNELS_MAX) {
+        td_why(why, wl, "%s%s: at most %d channel entries", CHANMAP_KEY_PREFIX, rig,
+               CONFIG_CHANNELS_MAX);
+        return TD_EINVAL;
+    }
+    config_channel_t *e = &c->channels[c->n_channels];
+    if (strlen(rig) >= sizeof e->rig || strlen(spec) >= sizeof e->spec) {
+        td_why(why, wl, "%s%.64s: name or value too long", CHANMAP_KEY_PREFIX, rig);
+        return TD_EINVAL;
+    }
+    snprintf(e->rig, sizeof e->rig, "%s", rig);
+    snprintf(e->spec, sizeof e->spec, "%s", spec);
+    e->line = line;
+    c->n_channels++;
+    chanmap_t *m;
+    int rc = config_channel_map(c, &m, why, wl); /* the whole map so far: names its fault */
+    if (rc) {
+        c->n_channels--;
+        return rc;
+    }
+    chanmap_destroy(m);
+    return 0;
+}
+
 static bool is_blank(char ch)
 {
     return ch == ' ' || ch == '\t';
@@ -243,6 +313,15 @@ int config_parse(config_t *c, const char *text, size_t len, const char *name, ch
         if (!*key) {
             td_why(why, why_len, "%s:%d: expected key = value, got no key", name, lineno);
             return TD_EPARSE;
+        }
+        if (!strncmp(key, CHANMAP_KEY_PREFIX, strlen(CHANMAP_KEY_PREFIX))) {
+            int rc = add_channel(&next, key + strlen(CHANMAP_KEY_PREFIX), value, lineno, msg,
+                                 sizeof msg);
+            if (rc) {
+                td_why(why, why_len, "%s:%d: %s", name, lineno, msg);
+                return rc;
+            }
+            continue;
         }
         const struct key *k = key_named(key);
         if (!k) {
@@ -393,7 +472,53 @@ int config_check(const config_t *c, char *why, size_t why_len)
     else if (c->http_request_timeout_s < 1 || c->http_request_timeout_s > 3600)
         td_why(why, why_len, "http_request_timeout_s: must be in [1, 3600], got %d",
                c->http_request_timeout_s);
+    else if (strcmp(c->source, "simulation") && strcmp(c->source, "rig"))
+        td_why(why, why_len, "source: expected simulation or rig, got '%s'", c->source);
+    else if (!(c->rig_max_age_s >= 0.002 && c->rig_max_age_s <= 60))
+        td_why(why, why_len, "rig_max_age_s: must be in [0.002, 60], got %g", c->rig_max_age_s);
+    else if (!(c->ingest_max_future_s >= 0 && c->ingest_max_future_s <= 86400))
+        td_why(why, why_len, "ingest_max_future_s: must be in [0, 86400], got %g",
+               c->ingest_max_future_s);
+    else if (c->ingest_max_body_mb < 1 || c->ingest_max_body_mb > 1024)
+        td_why(why, why_len, "ingest_max_body_mb: must be in [1, 1024], got %d",
+               c->ingest_max_body_mb);
+    else if (c->udp_listen[0] && config_host_port(c->udp_listen, NULL, 0, NULL) < 0)
+        td_why(why, why_len, "udp_listen: expected ADDR:PORT (PORT 0..65535), got '%s'",
+               c->udp_listen);
+    else if (c->command_udp[0] && config_host_port(c->command_udp, NULL, 0, NULL) < 0)
+        td_why(why, why_len, "command_udp: expected HOST:PORT (PORT 1..65535), got '%s'",
+               c->command_udp);
+    else if (c->command_udp[0] && !strcmp(c->source, "simulation"))
+        td_why(why, why_len, "command_udp: only with source = rig (the simulation's actuators "
+                             "are simulated)");
     else
         return 0;
     return TD_EINVAL;
+}
+
+int config_host_port(const char *s, char *host, size_t host_len, int *port)
+{
+    const char *colon = strrchr(s, ':');
+    if (!colon || colon == s)
+        return TD_EINVAL;
+    const char *h = s, *he = colon;
+    if (*h == '[') { /* [v6]:port */
+        if (he[-1] != ']')
+            return TD_EINVAL;
+        h++;
+        he--;
+    }
+    int p;
+    if ((size_t)(he - h) == 0 || parse_whole(colon + 1, &p) || p < 0 || p > 65535 ||
+        colon[1] == '-')
+        return TD_EINVAL;
+    if (host) {
+        if ((size_t)(he - h) >= host_len)
+            return TD_EINVAL;
+        memcpy(host, h, (size_t)(he - h));
+        host[he - h] = '\0';
+    }
+    if (port)
+        *port = p;
+    return 0;
 }

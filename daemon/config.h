@@ -12,6 +12,14 @@
 #define SPIN_US_DEFAULT 100.0
 #define CONFIG_LINE_MAX 1023          /* characters of a line, without its newline */
 #define CONFIG_FILE_MAX (1024 * 1024) /* bytes of a configuration file */
+#define CONFIG_CHANNELS_MAX 128        /* channel.<rig name> entries */
+
+/* One channel-map entry: key channel.<rig> = spec (ingest/chanmap.h). */
+typedef struct {
+    char rig[64];   /* the rig's channel name */
+    char spec[192]; /* "<our channel> [scale=] [offset=] [min=] [max=]" or "ignore" */
+    int line;       /* where the file gave it (0: a flag) */
+} config_channel_t;
 
 typedef struct {
     char bind[64];            /* 127.0.0.1 */
@@ -32,6 +40,16 @@ typedef struct {
     int engine_cpu; /* pin the engine thread to this CPU; -1 = no pinning */
     int http_timeout_s;         /* idle limit of a connection (and of a stalled stream), s */
     int http_request_timeout_s; /* a request's headers and body must arrive within, s */
+    /* rig mode (docs/rig.md) */
+    char source[16];          /* simulation | rig */
+    int n_channels;           /* channel map entries */
+    config_channel_t channels[CONFIG_CHANNELS_MAX];
+    double rig_max_age_s;     /* older measurements make the controller fall back, s */
+    char ingest_measurement[64]; /* line protocol: only this measurement ("" = every one) */
+    double ingest_max_future_s;  /* refuse sample times further ahead of the clock, s */
+    int ingest_max_body_mb;      /* a POST /api/v1/ingest body may have this many MiB */
+    char udp_listen[80];  /* "ADDR:PORT" for line-protocol datagrams in; "" = off */
+    char command_udp[80]; /* "HOST:PORT" the command goes to, a datagram a period; "" = off */
 } config_t;
 
 void config_default(config_t *c);
@@ -71,6 +89,21 @@ int config_args(config_t *c, int argc, char **argv, const char **config_path, bo
 /* Checks ranges and combinations; 0 or TD_EINVAL with why naming the key
  * ("spin_us: must be in [0, 500], got 900"). */
 int config_check(const config_t *c, char *why, size_t why_len);
+
+/* The name of the housing's angular velocity, a channel the controller
+ * needs that frames do not store (rig mode; the simulation computes it). */
+#define CONFIG_RATE_CHANNEL "housing_rate_rads"
+
+/* Builds the channel map of rig mode: our frame channels and
+ * CONFIG_RATE_CHANNEL, identity entries for them, and c's channel.<rig>
+ * entries. 0 with *out (the caller destroys it), or a negative code with why
+ * naming the entry. */
+struct chanmap;
+int config_channel_map(const config_t *c, struct chanmap **out, char *why, size_t why_len);
+
+/* Splits "HOST:PORT" or "[V6]:PORT" (PORT in 0..65535, decimal); host and
+ * port may be NULL. 0 or TD_EINVAL. */
+int config_host_port(const char *s, char *host, size_t host_len, int *port);
 
 /* The flags, for --help. */
 extern const char config_usage[];

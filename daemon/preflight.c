@@ -156,6 +156,10 @@ int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, c
     int rc;
     if (cfg->engine_cpu >= 0 && (rc = preflight_cpu(cfg->engine_cpu, why, why_len)) < 0)
         return rc;
+    if (!strcmp(cfg->source, "rig")) { /* until the rig source is wired in (docs/rig.md) */
+        td_why(why, why_len, "source: rig: this build runs only the simulation");
+        return TD_ENOTSUP;
+    }
     engine_t *probe = engine_create(ec, why, why_len);
     if (!probe)
         return TD_EINVAL;

@@ -14,6 +14,7 @@
 
 #include "common/err.h"
 #include "daemon/config.h"
+#include "ingest/chanmap.h"
 
 static int parse(config_t *c, const char *text, char *why, size_t len)
 {
@@ -375,10 +376,76 @@ static void test_check(void **state)
     }
 }
 
+/* channel.<rig> entries: kept in order, checked against the map as they
+ * come (the message names the line and the entry), duplicates refused. */
+static void test_channel_entries(void **state)
+{
+    (void)state;
+    config_t c;
+    config_default(&c);
+    char why[512] = "";
+    const char *text = "source = rig\n"
+                       "channel.load_cell_kN = housing_torque_Nm scale=1000 min=-5000 max=5000\n"
+                       "channel.speed_rads = motor_speed_rpm scale=9.549296585513721\n"
+                       "channel.temp = ignore   # not ours\n"
+                       "udp_listen = 127.0.0.1:0\n"
+                       "command_udp = [::1]:9000\n";
+    assert_int_equal(config_parse(&c, text, strlen(text), "r.conf", why, sizeof why), 0);
+    assert_int_equal(c.n_channels, 3);
+    assert_string_equal(c.channels[0].rig, "load_cell_kN");
+    assert_string_equal(c.channels[2].spec, "ignore");
+    assert_int_equal(c.channels[1].line, 3);
+    assert_int_equal(config_check(&c, why, sizeof why), 0);
+    chanmap_t *m;
+    assert_int_equal(config_channel_map(&c, &m, why, sizeof why), 0);
+    const chanmap_entry_t *e = chanmap_find(m, "load_cell_kN", strlen("load_cell_kN"));
+    assert_non_null(e);
+    assert_true(e->scale == 1000 && e->max == 5000);
+    assert_non_null(chanmap_find(m, "housing_rate_rads", strlen("housing_rate_rads")));
+    chanmap_destroy(m);
+    char host[64];
+    int port;
+    assert_int_equal(config_host_port(c.command_udp, host, sizeof host, &port), 0);
+    assert_string_equal(host, "::1");
+    assert_int_equal(port, 9000);
+    static const struct {
+        const char *text, *why;
+    } bad[] = {
+        {"channel.x = nope\n", "r.conf:1: channel.x: "},
+        {"channel.x = housing_torque_Nm scale=0\n", "r.conf:1: channel.x: "},
+        {"channel.x = housing_torque_Nm\nchannel.x = motor_speed_rpm\n",
+         "r.conf:2: channel.x given twice (first at line 1)"},
+        {"source = plant\n", NULL},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        config_t d;
+        config_default(&d);
+        int rc = config_parse(&d, bad[i].text, strlen(bad[i].text), "r.conf", why, sizeof why);
+        if (bad[i].why) {
+            assert_true(rc < 0);
+            assert_non_null(strstr(why, bad[i].why));
+            assert_int_equal(d.n_channels, 0); /* a refused file changes nothing */
+        } else {
+            assert_int_equal(rc, 0);
+            assert_int_equal(config_check(&d, why, sizeof why), TD_EINVAL);
+            assert_string_equal(why, "source: expected simulation or rig, got 'plant'");
+        }
+    }
+    assert_int_equal(config_host_port("host", NULL, 0, NULL), TD_EINVAL);
+    assert_int_equal(config_host_port("host:99999", NULL, 0, NULL), TD_EINVAL);
+    assert_int_equal(config_host_port(":80", NULL, 0, NULL), TD_EINVAL);
+    assert_int_equal(config_host_port("h:-1", NULL, 0, NULL), TD_EINVAL);
+    config_t d;
+    config_default(&d);
+    const char *sim_cmd = "command_udp = 127.0.0.1:9000\n";
+    assert_int_equal(config_parse(&d, sim_cmd, strlen(sim_cmd), "r.conf", why, sizeof why), 0);
+    assert_int_equal(config_check(&d, why, sizeof why), TD_EINVAL); /* simulation: no command out */
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_defaults),
+        cmocka_unit_test(test_channel_entries), cmocka_unit_test(test_defaults),
         cmocka_unit_test(test_parse_syntax),
         cmocka_unit_test(test_parse_numbers),
         cmocka_unit_test(test_parse_errors),
