@@ -3,13 +3,14 @@
 # Usage: scripts/deps.sh [build|check|docs|fuzz]   (check adds what the test suite
 #        needs, docs what scripts/figures.sh needs: gnuplot and python3; check installs
 #        Chromium, a font and Node.js for the dashboard test in tests/web; fuzz installs
-#        clang and its libFuzzer runtime for make fuzz)
+#        clang and its libFuzzer runtime for make fuzz; check installs the mosquitto broker
+#        for tests/unit/test_mqtt.c, without leaving Debian's mosquitto service running)
 set -eu
 
-want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev"
+want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev libmosquitto-dev"
 case "${1:-build}" in
   build) ;;
-  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation" ;;
+  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation mosquitto" ;;
   docs) ;;
   fuzz) want="$want clang libclang-rt-14-dev" ;;
   *) echo "deps.sh: unknown target '$1' (build|check|docs|fuzz)" >&2; exit 2 ;;
@@ -44,5 +45,22 @@ fi
 echo "deps.sh: installing$missing" >&2
 export DEBIAN_FRONTEND=noninteractive
 apt-get update -qq >&2 || apt-get update >&2
+# mosquitto's package would start (and enable) its system-wide broker on port 1883: the tests
+# start their own on free loopback ports, so no service is started during the install
+# (policy-rc.d, honoured by invoke-rc.d and deb-systemd-invoke) nor left enabled after it
+case " $missing " in *" mosquitto "*)
+  if [ ! -e /usr/sbin/policy-rc.d ]; then
+    printf '#!/bin/sh\n# deps.sh: no service starts while it installs packages\nexit 101\n' >/usr/sbin/policy-rc.d
+    chmod 755 /usr/sbin/policy-rc.d
+    trap 'rm -f /usr/sbin/policy-rc.d' EXIT
+  fi ;;
+esac
 # shellcheck disable=SC2086
 apt-get install -y -qq --no-install-recommends $missing >&2
+case " $missing " in *" mosquitto "*)
+  if command -v systemctl >/dev/null 2>&1; then
+    systemctl disable --now mosquitto.service >/dev/null 2>&1 || true
+  elif command -v update-rc.d >/dev/null 2>&1; then
+    update-rc.d mosquitto disable >/dev/null 2>&1 || true
+  fi ;;
+esac
