@@ -28,7 +28,7 @@
 #define ERR_MAX           256
 
 typedef struct {
-    int mid;   /* message id of a command sent and not acknowledged */
+    int mid; /* message id of a command sent and not acknowledged */
     bool used;
 } inflight_t;
 
@@ -53,14 +53,15 @@ struct mqtt {
     mqtt_command_t cmd;
     char *status; /* the status document waiting, or NULL */
     mqtt_stats_t st;
+    double retry_at; /* monotonic s of the next attempt while disconnected; 0 otherwise */
 
     /* the client's thread only */
-    bool up;                /* the broker accepted the current connection */
-    bool up_seen;           /* up handled by the loop (subscription made, state set) */
-    char refusal[ERR_MAX];  /* why the broker refused the current attempt, "" if it did not */
+    bool up;                 /* the broker accepted the current connection */
+    bool up_seen;            /* up handled by the loop (subscription made, state set) */
+    char refusal[ERR_MAX];   /* why the broker refused the current attempt, "" if it did not */
     char lib_error[ERR_MAX]; /* libmosquitto's last error log line of the attempt (TLS) */
     int sub_mid;
-    inflight_t *inflight;   /* max_inflight entries */
+    inflight_t *inflight; /* max_inflight entries */
     unsigned n_inflight;
     bool status_inflight;
     int status_mid;
@@ -99,9 +100,12 @@ static void free_secret(char *s)
 const char *mqtt_format_name(mqtt_format_t f)
 {
     switch (f) {
-    case MQTT_FORMAT_AUTO: return "auto";
-    case MQTT_FORMAT_LP: return "lp";
-    case MQTT_FORMAT_JSON: return "json";
+    case MQTT_FORMAT_AUTO:
+        return "auto";
+    case MQTT_FORMAT_LP:
+        return "lp";
+    case MQTT_FORMAT_JSON:
+        return "json";
     }
     return "?";
 }
@@ -120,9 +124,12 @@ int mqtt_format_parse(const char *name, mqtt_format_t *f)
 const char *mqtt_state_name(mqtt_state_t s)
 {
     switch (s) {
-    case MQTT_CONNECTING: return "connecting";
-    case MQTT_CONNECTED: return "connected";
-    case MQTT_DISCONNECTED: return "disconnected";
+    case MQTT_CONNECTING:
+        return "connecting";
+    case MQTT_CONNECTED:
+        return "connected";
+    case MQTT_DISCONNECTED:
+        return "disconnected";
     }
     return "?";
 }
@@ -161,8 +168,8 @@ static int check_topic(const char *key, const char *t, bool sub, char *why, size
         return TD_EINVAL;
     }
     if (mosquitto_validate_utf8(t, (int)n) != MOSQ_ERR_SUCCESS) {
-        td_why(why, why_len, "%s: \"%s\" is not valid UTF-8 without NUL or control characters",
-               key, t);
+        td_why(why, why_len, "%s: \"%s\" is not valid UTF-8 without NUL or control characters", key,
+               t);
         return TD_EINVAL;
     }
     if (sub && mosquitto_sub_topic_check(t) != MOSQ_ERR_SUCCESS) {
@@ -283,8 +290,9 @@ static int read_credentials(mqtt_t *m, const char *path, char *why, size_t why_l
     const char *colon = line ? memchr(line, ':', line_len) : NULL;
     if (!line || !colon || colon == line) {
         td_why(why, why_len, "%s: %s: %s; expected one line USERNAME:PASSWORD", key, path,
-               !line ? "no credentials line" : !colon ? "no ':' in the credentials line"
-                                                      : "the user name is empty");
+               !line    ? "no credentials line"
+               : !colon ? "no ':' in the credentials line"
+                        : "the user name is empty");
         goto out_free;
     }
     size_t ulen = (size_t)(colon - line), plen = line_len - ulen - 1;
@@ -324,12 +332,12 @@ static int check_readable(const char *key, const char *path, char *why, size_t w
     return 0;
 }
 
-static int check_config(const mqtt_config_t *c, const mqtt_handlers_t *h, char *why,
-                        size_t why_len)
+static int check_config(const mqtt_config_t *c, const mqtt_handlers_t *h, char *why, size_t why_len)
 {
     if (!c->host || !c->host[0] || strlen(c->host) > 253 || !printable_ascii(c->host)) {
-        td_why(why, why_len, "mqtt_host: must be a host name or address (1 to 253 characters "
-                             "without blanks)");
+        td_why(why, why_len,
+               "mqtt_host: must be a host name or address (1 to 253 characters "
+               "without blanks)");
         return TD_EINVAL;
     }
     if (c->port < 1 || c->port > 65535) {
@@ -338,8 +346,9 @@ static int check_config(const mqtt_config_t *c, const mqtt_handlers_t *h, char *
     }
     if (c->client_id && c->client_id[0] &&
         (strlen(c->client_id) > 128 || !printable_ascii(c->client_id))) {
-        td_why(why, why_len, "mqtt_client_id: must be 1 to 128 printable ASCII characters "
-                             "without blanks");
+        td_why(why, why_len,
+               "mqtt_client_id: must be 1 to 128 printable ASCII characters "
+               "without blanks");
         return TD_EINVAL;
     }
     if (c->keepalive_s < 5 || c->keepalive_s > 65535) {
@@ -347,8 +356,7 @@ static int check_config(const mqtt_config_t *c, const mqtt_handlers_t *h, char *
         return TD_EINVAL;
     }
     if (!(c->connect_timeout_s > 0 && c->connect_timeout_s <= 600)) {
-        td_why(why, why_len, "mqtt_connect_timeout_s: %g is out of (0, 600]",
-               c->connect_timeout_s);
+        td_why(why, why_len, "mqtt_connect_timeout_s: %g is out of (0, 600]", c->connect_timeout_s);
         return TD_EINVAL;
     }
     if (!(c->backoff_min_s >= 0.01 && c->backoff_min_s <= 3600)) {
@@ -383,11 +391,11 @@ static int check_config(const mqtt_config_t *c, const mqtt_handlers_t *h, char *
         return TD_EINVAL;
     }
     int rc;
-    if (c->ingest_topic && (rc = check_topic("mqtt_ingest_topic", c->ingest_topic, true, why,
-                                             why_len)))
+    if (c->ingest_topic &&
+        (rc = check_topic("mqtt_ingest_topic", c->ingest_topic, true, why, why_len)))
         return rc;
-    if (c->command_topic && (rc = check_topic("mqtt_command_topic", c->command_topic, false,
-                                              why, why_len)))
+    if (c->command_topic &&
+        (rc = check_topic("mqtt_command_topic", c->command_topic, false, why, why_len)))
         return rc;
     if (c->status_topic &&
         (rc = check_topic("mqtt_status_topic", c->status_topic, false, why, why_len)))
@@ -455,6 +463,7 @@ static bool is_stopping(mqtt_t *m)
 
 static void set_state_locked(mqtt_t *m, mqtt_state_t s, double retry_in_s)
 {
+    m->retry_at = s == MQTT_DISCONNECTED && retry_in_s > 0 ? mono_now() + retry_in_s : 0;
     double now = wall_now();
     if (m->st.state != s)
         m->st.since = now;
@@ -463,7 +472,6 @@ static void set_state_locked(mqtt_t *m, mqtt_state_t s, double retry_in_s)
     else if (m->st.state == MQTT_CONNECTED)
         m->st.down_since = now;
     m->st.state = s;
-    m->st.retry_in_s = retry_in_s;
     if (s != MQTT_CONNECTED)
         m->st.subscribed = false;
 }
@@ -569,7 +577,7 @@ static void on_connect(struct mosquitto *mosq, void *ud, int rc)
         m->up = true;
     else
         td_why(m->refusal, sizeof m->refusal, "the broker refused the connection: %s",
-                 mosquitto_connack_string(rc));
+               mosquitto_connack_string(rc));
 }
 
 /* libmosquitto says what OpenSSL refused only in its log ("OpenSSL Error[0]:
@@ -641,8 +649,8 @@ static void on_message(struct mosquitto *mosq, void *ud, const struct mosquitto_
     char why[ERR_MAX] = "";
     const char *payload = msg->payload ? msg->payload : "";
     size_t len = msg->payloadlen > 0 ? (size_t)msg->payloadlen : 0;
-    int rc = m->h.ingest(m->h.ctx, msg->topic, payload, len, format_of(m, msg->topic), why,
-                         sizeof why);
+    int rc =
+        m->h.ingest(m->h.ctx, msg->topic, payload, len, format_of(m, msg->topic), why, sizeof why);
     pthread_mutex_lock(&m->mu);
     m->st.msgs_in++;
     if (rc)
@@ -727,8 +735,8 @@ static void flush(mqtt_t *m, struct mosquitto *mosq)
             pthread_mutex_lock(&m->mu);
             m->st.status_dropped++;
             pthread_mutex_unlock(&m->mu);
-            LOG_RATELIMITED(LOG_WARNING, MOD, "%s: a status could not be sent: %s",
-                            m->status_topic, mosquitto_strerror(rc));
+            LOG_RATELIMITED(LOG_WARNING, MOD, "%s: a status could not be sent: %s", m->status_topic,
+                            mosquitto_strerror(rc));
         }
     }
 }
@@ -821,7 +829,7 @@ static bool session(mqtt_t *m)
         if (!m->up) {
             if (now >= deadline) {
                 td_why(err, sizeof err, "connect to %s: no CONNACK within %g s", m->endpoint,
-                         m->connect_timeout_s);
+                       m->connect_timeout_s);
                 break;
             }
             wait_s = fmin(wait_s, deadline - now);
@@ -861,8 +869,8 @@ static bool session(mqtt_t *m)
             log_msg(LOG_INFO, MOD, "connected to %s", m->endpoint);
             if (m->ingest_topic &&
                 (rc = mosquitto_subscribe(mosq, &m->sub_mid, m->ingest_topic, m->ingest_qos))) {
-                td_why(err, sizeof err, "%s: subscribe to %s: %s", m->endpoint,
-                         m->ingest_topic, mosquitto_strerror(rc));
+                td_why(err, sizeof err, "%s: subscribe to %s: %s", m->endpoint, m->ingest_topic,
+                       mosquitto_strerror(rc));
                 break;
             }
         }
@@ -911,9 +919,6 @@ static void wait_until(mqtt_t *m, double until)
         double left = until - mono_now();
         if (left <= 0 || is_stopping(m))
             return;
-        pthread_mutex_lock(&m->mu);
-        m->st.retry_in_s = left;
-        pthread_mutex_unlock(&m->mu);
         struct pollfd p = {m->wake_r, POLLIN, 0};
         int ms = (int)ceil(fmin(left, 1.0) * 1000);
         if (poll(&p, 1, ms) > 0)
@@ -931,7 +936,7 @@ static void *mqtt_main(void *arg)
         if (is_stopping(m))
             break;
         set_state(m, MQTT_DISCONNECTED, delay);
-        wait_until(m, mono_now() + delay);
+        wait_until(m, mono_now() + delay); /* the same instant as retry_at, near enough */
         delay = fmin(delay * 2, m->backoff_max_s);
     }
     set_state(m, MQTT_DISCONNECTED, 0);
@@ -1004,8 +1009,8 @@ mqtt_t *mqtt_start(const mqtt_config_t *c, const mqtt_handlers_t *h, char *why, 
         td_why(why, why_len, "mqtt: out of memory");
         goto out_free;
     }
-    snprintf(m->endpoint, sizeof m->endpoint, strchr(m->host, ':') ? "[%s]:%d" : "%s:%d",
-             m->host, m->port);
+    snprintf(m->endpoint, sizeof m->endpoint, strchr(m->host, ':') ? "[%s]:%d" : "%s:%d", m->host,
+             m->port);
     if (c->credentials_file && c->credentials_file[0] &&
         read_credentials(m, c->credentials_file, why, why_len))
         goto out_free;
@@ -1101,6 +1106,7 @@ void mqtt_stats(mqtt_t *m, mqtt_stats_t *st)
     }
     pthread_mutex_lock(&m->mu);
     *st = m->st;
+    st->retry_in_s = m->retry_at > 0 ? fmax(0, m->retry_at - mono_now()) : 0;
     pthread_mutex_unlock(&m->mu);
 }
 

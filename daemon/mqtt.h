@@ -15,9 +15,9 @@
 
 typedef struct mqtt mqtt_t;
 
-#define MQTT_STATUS_MAX     65536 /* bytes of a status document */
-#define MQTT_INFLIGHT_MAX   1000  /* upper bound of mqtt_config_t.max_inflight */
-#define MQTT_CREDENTIALS_MAX 4096 /* bytes of a credentials file */
+#define MQTT_STATUS_MAX      65536 /* bytes of a status document */
+#define MQTT_INFLIGHT_MAX    1000  /* upper bound of mqtt_config_t.max_inflight */
+#define MQTT_CREDENTIALS_MAX 4096  /* bytes of a credentials file */
 
 /* Payload formats. AUTO (ingest only): JSON when the message's topic ends in
  * the level "json" (rig/r1/json), line protocol otherwise. */
@@ -28,11 +28,11 @@ const char *mqtt_format_name(mqtt_format_t f);
 int mqtt_format_parse(const char *name, mqtt_format_t *f);
 
 typedef struct {
-    const char *host;      /* broker: a host name or an address */
-    int port;              /* TCP port, 1..65535 */
-    const char *client_id; /* MQTT client id, 1..128 printable ASCII bytes; NULL or "": the
-                            * broker assigns one (two daemons must not share an id: the broker
-                            * would disconnect each in turn) */
+    const char *host;             /* broker: a host name or an address */
+    int port;                     /* TCP port, 1..65535 */
+    const char *client_id;        /* MQTT client id, 1..128 printable ASCII bytes; NULL or "": the
+                                   * broker assigns one (two daemons must not share an id: the broker
+                                   * would disconnect each in turn) */
     const char *credentials_file; /* one line "USERNAME:PASSWORD" (the password may hold ':';
                                    * '#' comment lines and blank lines allowed), a regular file
                                    * of mode 0600 or 0400 owned by this user or root, read once
@@ -47,7 +47,8 @@ typedef struct {
 
     const char *command_topic;    /* where commands go (QoS 1, not retained); NULL: none */
     mqtt_format_t command_format; /* LP or JSON */
-    int max_inflight; /* commands sent and not yet acknowledged by the broker, 1..MQTT_INFLIGHT_MAX */
+    int max_inflight; /* commands sent and not yet acknowledged by the broker, 1..MQTT_INFLIGHT_MAX
+                       */
 
     const char *status_topic; /* where the status summary goes (retained); NULL: none */
     int status_qos;           /* 0 or 1 */
@@ -111,8 +112,8 @@ typedef struct {
  * So a broker that is down keeps exactly one command waiting, the newest,
  * sent first on reconnect. Any thread but the engine's (the call takes a
  * mutex for a copy and writes a byte to a pipe). Payload, line protocol:
- *   torsion_command damping_Nspm=1125,fallback=0i,sample_t=1734000000.001,ctl_t=12.5 1734000000002000000
- * or JSON: {"t":1734000000.002,"t_ns":1734000000002000000,"damping_Nspm":1125,
+ *   torsion_command damping_Nspm=1125,fallback=0i,sample_t=1734000000.001,ctl_t=12.5
+ * 1734000000002000000 or JSON: {"t":1734000000.002,"t_ns":1734000000002000000,"damping_Nspm":1125,
  *   "fallback":false,"sample_t":1734000000.001,"ctl_t":12.5}
  * (numbers in the fewest digits that read back to the same double). Returns 0,
  * TD_EINVAL (m or cmd NULL, a value not finite) or TD_ENOTSUP (no command
@@ -132,29 +133,29 @@ typedef enum { MQTT_CONNECTING = 0, MQTT_CONNECTED = 1, MQTT_DISCONNECTED = 2 } 
 const char *mqtt_state_name(mqtt_state_t s);
 
 typedef struct {
-    mqtt_state_t state;  /* connecting: an attempt is under way (TCP, TLS, waiting for the
-                          * broker's CONNACK); connected: the broker accepted us;
-                          * disconnected: waiting retry_in_s before the next attempt after
-                          * a failed attempt or a lost connection (last_error says why) */
-    double since;        /* Unix s when the state was entered */
-    double down_since;   /* Unix s since when the client has not been connected (lost, or
-                          * the start); 0 while connected */
-    double retry_in_s;   /* disconnected: s until the next attempt; else 0 */
-    bool subscribed;     /* the broker granted the ingest subscription (connected only) */
-    char last_error[256]; /* the last failure ("connect to 127.0.0.1:1883: Connection
-                           * refused", "the broker refused us: not authorised", "connection
-                           * lost"); "" when nothing failed since start */
-    double last_error_t;  /* Unix s of last_error; 0 if none */
-    unsigned long attempts;    /* connection attempts */
-    unsigned long connects;    /* attempts the broker accepted */
-    unsigned long reconnects;  /* of those, the ones after the first (connects - 1, or 0) */
-    unsigned long disconnects; /* accepted connections lost (not by mqtt_stop) */
-    unsigned long msgs_in;      /* ingest messages handed to the handler */
-    unsigned long msgs_refused; /* of those, the ones it refused */
-    unsigned long cmds_out;     /* commands the broker acknowledged (PUBACK) */
-    unsigned long cmds_dropped; /* commands replaced before they were sent, or sent and lost
-                                 * unacknowledged with their connection */
-    unsigned cmds_inflight;     /* commands sent, not yet acknowledged */
+    mqtt_state_t state;           /* connecting: an attempt is under way (TCP, TLS, waiting for the
+                                   * broker's CONNACK); connected: the broker accepted us;
+                                   * disconnected: waiting retry_in_s before the next attempt after
+                                   * a failed attempt or a lost connection (last_error says why) */
+    double since;                 /* Unix s when the state was entered */
+    double down_since;            /* Unix s since when the client has not been connected (lost, or
+                                   * the start); 0 while connected */
+    double retry_in_s;            /* disconnected: s until the next attempt; else 0 */
+    bool subscribed;              /* the broker granted the ingest subscription (connected only) */
+    char last_error[256];         /* the last failure ("connect to 127.0.0.1:1883: Connection
+                                   * refused", "the broker refused us: not authorised", "connection
+                                   * lost"); "" when nothing failed since start */
+    double last_error_t;          /* Unix s of last_error; 0 if none */
+    unsigned long attempts;       /* connection attempts */
+    unsigned long connects;       /* attempts the broker accepted */
+    unsigned long reconnects;     /* of those, the ones after the first (connects - 1, or 0) */
+    unsigned long disconnects;    /* accepted connections lost (not by mqtt_stop) */
+    unsigned long msgs_in;        /* ingest messages handed to the handler */
+    unsigned long msgs_refused;   /* of those, the ones it refused */
+    unsigned long cmds_out;       /* commands the broker acknowledged (PUBACK) */
+    unsigned long cmds_dropped;   /* commands replaced before they were sent, or sent and lost
+                                   * unacknowledged with their connection */
+    unsigned cmds_inflight;       /* commands sent, not yet acknowledged */
     unsigned long status_out;     /* status documents written (QoS 0) or acknowledged (QoS 1) */
     unsigned long status_dropped; /* status documents replaced or lost */
 } mqtt_stats_t;

@@ -4,13 +4,14 @@
 #        needs, docs what scripts/figures.sh needs: gnuplot and python3; check installs
 #        Chromium, a font and Node.js for the dashboard test in tests/web; fuzz installs
 #        clang and its libFuzzer runtime for make fuzz; check installs the mosquitto broker
-#        for tests/unit/test_mqtt.c, without leaving Debian's mosquitto service running)
+#        and openssl for tests/unit/test_mqtt.c, without leaving Debian's mosquitto service
+#        running)
 set -eu
 
 want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev libmosquitto-dev"
 case "${1:-build}" in
   build) ;;
-  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation mosquitto" ;;
+  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation mosquitto openssl" ;;
   docs) ;;
   fuzz) want="$want clang libclang-rt-14-dev" ;;
   *) echo "deps.sh: unknown target '$1' (build|check|docs|fuzz)" >&2; exit 2 ;;

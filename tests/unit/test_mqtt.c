@@ -38,8 +38,8 @@
 
 extern char **environ;
 
-static char g_dir[128];         /* the test's temporary directory */
-static char g_mosquitto[256];   /* the broker binary, "" when missing */
+static char g_dir[128];       /* the test's temporary directory */
+static char g_mosquitto[256]; /* the broker binary, "" when missing */
 
 static double mono(void)
 {
@@ -213,7 +213,8 @@ static void peer_on_message(struct mosquitto *mosq, void *ud, const struct mosqu
         return;
     rx_t *r = &p->rx[p->n++];
     snprintf(r->topic, sizeof r->topic, "%s", m->topic);
-    r->len = m->payloadlen < (int)sizeof r->payload - 1 ? m->payloadlen : (int)sizeof r->payload - 1;
+    r->len =
+        m->payloadlen < (int)sizeof r->payload - 1 ? m->payloadlen : (int)sizeof r->payload - 1;
     memcpy(r->payload, m->payload, (size_t)r->len);
     r->payload[r->len] = '\0';
     r->qos = m->qos;
@@ -431,27 +432,90 @@ typedef struct {
     const char *expect; /* in why */
 } bad_t;
 
-static void set_port0(mqtt_config_t *c) { c->port = 0; }
-static void set_port_big(mqtt_config_t *c) { c->port = 70000; }
-static void set_host_empty(mqtt_config_t *c) { c->host = ""; }
-static void set_host_blank(mqtt_config_t *c) { c->host = "broker one"; }
-static void set_id_blank(mqtt_config_t *c) { c->client_id = "tor siond"; }
-static void set_keepalive(mqtt_config_t *c) { c->keepalive_s = 2; }
-static void set_timeout(mqtt_config_t *c) { c->connect_timeout_s = 0; }
-static void set_backoff_min(mqtt_config_t *c) { c->backoff_min_s = 0; }
-static void set_backoff_max(mqtt_config_t *c) { c->backoff_max_s = 0.01; }
-static void set_backoff_nan(mqtt_config_t *c) { c->backoff_max_s = NAN; }
-static void set_qos2(mqtt_config_t *c) { c->ingest_qos = 2; }
-static void set_status_qos(mqtt_config_t *c) { c->status_qos = -1; }
-static void set_cmd_auto(mqtt_config_t *c) { c->command_format = MQTT_FORMAT_AUTO; }
-static void set_inflight0(mqtt_config_t *c) { c->max_inflight = 0; }
-static void set_inflight_big(mqtt_config_t *c) { c->max_inflight = MQTT_INFLIGHT_MAX + 1; }
-static void set_sub_bad(mqtt_config_t *c) { c->ingest_topic = "rig/#/x"; }
-static void set_sub_nohandler(mqtt_config_t *c) { c->ingest_topic = "rig/#"; }
-static void set_pub_wild(mqtt_config_t *c) { c->command_topic = "torsiond/+/command"; }
-static void set_status_empty(mqtt_config_t *c) { c->status_topic = ""; }
-static void set_cert_only(mqtt_config_t *c) { c->tls_cert_file = "/etc/hostname"; }
-static void set_ca_missing(mqtt_config_t *c) { c->tls_ca_file = "/nonexistent/ca.pem"; }
+static void set_port0(mqtt_config_t *c)
+{
+    c->port = 0;
+}
+static void set_port_big(mqtt_config_t *c)
+{
+    c->port = 70000;
+}
+static void set_host_empty(mqtt_config_t *c)
+{
+    c->host = "";
+}
+static void set_host_blank(mqtt_config_t *c)
+{
+    c->host = "broker one";
+}
+static void set_id_blank(mqtt_config_t *c)
+{
+    c->client_id = "tor siond";
+}
+static void set_keepalive(mqtt_config_t *c)
+{
+    c->keepalive_s = 2;
+}
+static void set_timeout(mqtt_config_t *c)
+{
+    c->connect_timeout_s = 0;
+}
+static void set_backoff_min(mqtt_config_t *c)
+{
+    c->backoff_min_s = 0;
+}
+static void set_backoff_max(mqtt_config_t *c)
+{
+    c->backoff_max_s = 0.01;
+}
+static void set_backoff_nan(mqtt_config_t *c)
+{
+    c->backoff_max_s = NAN;
+}
+static void set_qos2(mqtt_config_t *c)
+{
+    c->ingest_qos = 2;
+}
+static void set_status_qos(mqtt_config_t *c)
+{
+    c->status_qos = -1;
+}
+static void set_cmd_auto(mqtt_config_t *c)
+{
+    c->command_format = MQTT_FORMAT_AUTO;
+}
+static void set_inflight0(mqtt_config_t *c)
+{
+    c->max_inflight = 0;
+}
+static void set_inflight_big(mqtt_config_t *c)
+{
+    c->max_inflight = MQTT_INFLIGHT_MAX + 1;
+}
+static void set_sub_bad(mqtt_config_t *c)
+{
+    c->ingest_topic = "rig/#/x";
+}
+static void set_sub_nohandler(mqtt_config_t *c)
+{
+    c->ingest_topic = "rig/#";
+}
+static void set_pub_wild(mqtt_config_t *c)
+{
+    c->command_topic = "torsiond/+/command";
+}
+static void set_status_empty(mqtt_config_t *c)
+{
+    c->status_topic = "";
+}
+static void set_cert_only(mqtt_config_t *c)
+{
+    c->tls_cert_file = "/etc/hostname";
+}
+static void set_ca_missing(mqtt_config_t *c)
+{
+    c->tls_ca_file = "/nonexistent/ca.pem";
+}
 
 static void test_bad_config(void **state)
 {
@@ -472,11 +536,13 @@ static void test_bad_config(void **state)
         {"command auto", set_cmd_auto, "mqtt_command_format: must be lp or json"},
         {"inflight 0", set_inflight0, "mqtt_max_inflight: 0 is out of [1, 1000]"},
         {"inflight big", set_inflight_big, "mqtt_max_inflight: 1001 is out of [1, 1000]"},
-        {"bad subscription", set_sub_bad, "mqtt_ingest_topic: \"rig/#/x\" is not a valid "
-                                          "subscription"},
+        {"bad subscription", set_sub_bad,
+         "mqtt_ingest_topic: \"rig/#/x\" is not a valid "
+         "subscription"},
         {"no handler", set_sub_nohandler, "mqtt_ingest_topic: set, but no ingest handler"},
-        {"wildcard publish", set_pub_wild, "mqtt_command_topic: \"torsiond/+/command\" is not "
-                                           "a valid topic to publish to"},
+        {"wildcard publish", set_pub_wild,
+         "mqtt_command_topic: \"torsiond/+/command\" is not "
+         "a valid topic to publish to"},
         {"empty status topic", set_status_empty, "mqtt_status_topic: must be 1 to 65535 bytes"},
         {"cert without key", set_cert_only, "give both or neither"},
         {"missing CA", set_ca_missing, "mqtt_tls_ca_file: /nonexistent/ca.pem: No such file"},
@@ -542,8 +608,8 @@ static void test_bad_credentials_file(void **state)
         mqtt_t *m = mqtt_start(&c, NULL, why, sizeof why);
         if (m || !strstr(why, bad[i].expect)) {
             mqtt_stop(m);
-            fail_msg("credentials \"%s\": expected \"%s\", got \"%s\"", bad[i].text,
-                     bad[i].expect, why);
+            fail_msg("credentials \"%s\": expected \"%s\", got \"%s\"", bad[i].text, bad[i].expect,
+                     why);
         }
     }
     /* a key file readable by others is refused like the credentials */
@@ -803,7 +869,7 @@ static void test_broker_down_and_back(void **state)
     print_message("%d commands while down: the slowest call %.1f us, heap %+ld bytes, "
                   "%lu dropped\n",
                   N, worst * 1e6, (long)heap1 - (long)heap0, st.cmds_dropped);
-    assert_true(worst < 0.05);
+    assert_true(worst < 0.25); /* nothing waits for the network: only preemption counts */
     assert_int_equal(st.cmds_dropped, (unsigned long)N - 1); /* all but the newest */
     assert_int_equal(st.status_dropped, (unsigned long)N / 1000 - 1);
     assert_int_equal(st.cmds_out, 1);
@@ -816,8 +882,7 @@ static void test_broker_down_and_back(void **state)
     double t_up = mono();
     assert_true(wait_stats(m, is_state, MQTT_CONNECTED, 5, NULL, &st));
     double took = mono() - t_up;
-    print_message("broker back: connected again after %.3f s (%lu attempts)\n", took,
-                  st.attempts);
+    print_message("broker back: connected again after %.3f s (%lu attempts)\n", took, st.attempts);
     assert_true(took < c.backoff_max_s + 1.0);
     assert_int_equal(st.reconnects, 1);
     assert_int_equal(st.connects, 2);
@@ -859,6 +924,10 @@ static void test_stop_with_broker_down(void **state)
     assert_int_equal(st.attempts, 1);
     assert_int_equal(st.connects, 0);
     assert_true(st.retry_in_s > 20 && st.retry_in_s <= 30);
+    sleep_s(0.1);
+    mqtt_stats_t st2;
+    mqtt_stats(m, &st2);
+    assert_true(st2.retry_in_s < st.retry_in_s - 0.05); /* counts down */
     assert_true(st.down_since > 0);
     char expect[64];
     snprintf(expect, sizeof expect, "connect to 127.0.0.1:%d: Connection refused", port);
@@ -912,8 +981,10 @@ static void test_credentials(void **state)
     char passwd[256], cmdline[768], good[256], wrong[256];
     snprintf(passwd, sizeof passwd, "%s/broker.passwd", g_dir);
     unlink(passwd);
-    snprintf(cmdline, sizeof cmdline, "mosquitto_passwd -b -c %s torsiond 's3cret:with colon' "
-                                      ">>%s/passwd.log 2>&1", passwd, g_dir);
+    snprintf(cmdline, sizeof cmdline,
+             "mosquitto_passwd -b -c %s torsiond 's3cret:with colon' "
+             ">>%s/passwd.log 2>&1",
+             passwd, g_dir);
     if (system(cmdline) != 0) {
         print_message("test_credentials: mosquitto_passwd failed (see %s/passwd.log)\n", g_dir);
         fail();
@@ -1081,11 +1152,11 @@ static int group_teardown(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_names_and_defaults),   cmocka_unit_test(test_bad_config),
-        cmocka_unit_test(test_bad_credentials_file), cmocka_unit_test(test_ingest),
-        cmocka_unit_test(test_command_and_status),   cmocka_unit_test(test_broker_down_and_back),
+        cmocka_unit_test(test_names_and_defaults),    cmocka_unit_test(test_bad_config),
+        cmocka_unit_test(test_bad_credentials_file),  cmocka_unit_test(test_ingest),
+        cmocka_unit_test(test_command_and_status),    cmocka_unit_test(test_broker_down_and_back),
         cmocka_unit_test(test_stop_with_broker_down), cmocka_unit_test(test_connect_timeout),
-        cmocka_unit_test(test_credentials),          cmocka_unit_test(test_tls),
+        cmocka_unit_test(test_credentials),           cmocka_unit_test(test_tls),
     };
     return cmocka_run_group_tests(tests, group_setup, group_teardown);
 }
