@@ -108,6 +108,20 @@ static void print_log(const char *path)
         fclose(f);
 }
 
+/* Every broker running, so that a test that fails half-way (cmocka jumps out
+ * of it) still has its broker stopped, by PID, in the teardown. */
+#define BROKERS_MAX 8
+static pid_t g_running[BROKERS_MAX];
+
+static void running_set(pid_t old, pid_t pid)
+{
+    for (int i = 0; i < BROKERS_MAX; i++)
+        if (g_running[i] == old) {
+            g_running[i] = pid;
+            return;
+        }
+}
+
 /* Starts mosquitto on 127.0.0.1:port with `extra` configuration lines
  * (default: anonymous clients allowed) and waits until the port accepts. */
 static void broker_start(broker_t *b, int port, const char *extra)
@@ -132,12 +146,14 @@ static void broker_start(broker_t *b, int port, const char *extra)
     int e = posix_spawn(&b->pid, g_mosquitto, &fa, NULL, argv, environ);
     posix_spawn_file_actions_destroy(&fa);
     assert_int_equal(e, 0);
+    running_set(0, b->pid);
     double until = mono() + 5;
     while (!port_accepts(port)) {
         int status;
         if (waitpid(b->pid, &status, WNOHANG) == b->pid) {
             print_message("mosquitto exited at start; its log:\n");
             print_log(b->log);
+            running_set(b->pid, 0);
             b->pid = 0;
             fail_msg("mosquitto did not start on port %d", port);
         }
@@ -150,22 +166,38 @@ static void broker_start(broker_t *b, int port, const char *extra)
 }
 
 /* Stops exactly the broker this test started: SIGTERM, then SIGKILL after 3 s. */
-static void broker_stop(broker_t *b)
+static void stop_pid(pid_t pid)
 {
-    if (b->pid <= 0)
-        return;
-    kill(b->pid, SIGTERM);
+    kill(pid, SIGTERM);
     double until = mono() + 3;
     int status;
-    while (waitpid(b->pid, &status, WNOHANG) != b->pid) {
+    while (waitpid(pid, &status, WNOHANG) == 0) {
         if (mono() > until) {
-            kill(b->pid, SIGKILL);
-            waitpid(b->pid, &status, 0);
+            kill(pid, SIGKILL);
+            waitpid(pid, &status, 0);
             break;
         }
         sleep_s(0.01);
     }
+    running_set(pid, 0);
+}
+
+static void broker_stop(broker_t *b)
+{
+    if (b->pid > 0)
+        stop_pid(b->pid);
     b->pid = 0;
+}
+
+static int stop_leftover_brokers(void **state)
+{
+    (void)state;
+    for (int i = 0; i < BROKERS_MAX; i++)
+        if (g_running[i] > 0) {
+            print_message("stopping broker %ld left by a failed test\n", (long)g_running[i]);
+            stop_pid(g_running[i]);
+        }
+    return 0;
 }
 
 /* ---- a second client: the rig, or a consumer of the command ------------ */
@@ -1151,12 +1183,14 @@ static int group_teardown(void **state)
 
 int main(void)
 {
+#define T(fn) cmocka_unit_test_teardown(fn, stop_leftover_brokers)
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_names_and_defaults),    cmocka_unit_test(test_bad_config),
-        cmocka_unit_test(test_bad_credentials_file),  cmocka_unit_test(test_ingest),
-        cmocka_unit_test(test_command_and_status),    cmocka_unit_test(test_broker_down_and_back),
-        cmocka_unit_test(test_stop_with_broker_down), cmocka_unit_test(test_connect_timeout),
-        cmocka_unit_test(test_credentials),           cmocka_unit_test(test_tls),
+        T(test_names_and_defaults),    T(test_bad_config),
+        T(test_bad_credentials_file),  T(test_ingest),
+        T(test_command_and_status),    T(test_broker_down_and_back),
+        T(test_stop_with_broker_down), T(test_connect_timeout),
+        T(test_credentials),           T(test_tls),
     };
+#undef T
     return cmocka_run_group_tests(tests, group_setup, group_teardown);
 }
