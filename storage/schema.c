@@ -361,34 +361,80 @@ static int check_schema(sqlite3 *db, const store_config_t *cfg, int *version, bo
     return 0;
 }
 
-/* The newest chunk of a channel: t0, off, n, data (newest_chunk's columns). */
-#define NEWEST_CHUNK_SQL "SELECT t0, off, n, data FROM raw WHERE channel = ?1 ORDER BY t0 DESC LIMIT 1"
+/* The rows of the file's newest seconds: every chunk that can hold the
+ * newest sample (a chunk spans less than 3 s), of every channel. Bounded
+ * work whatever the size of the file: max(t0) and the range are read on
+ * raw's key, which is time first (a per-channel "newest chunk" would scan
+ * the whole table for a channel without chunks, as a rig's unused channel). */
+#define NEWEST_SECOND_SQL "SELECT max(t0) FROM raw"
+#define NEWEST_ROWS_SQL   "SELECT channel, t0, off, n, data FROM raw WHERE t0 >= ?1"
 
-/* Steps last (NEWEST_CHUNK_SQL) for channel c: SQLITE_ROW with the chunk's
- * second in *t0 and the time of its last slot in *end (Unix s: the file's
- * newest sample of c, what store_last_t reports after store_open), the row
- * left for the caller to read and reset; SQLITE_DONE when c has no chunk;
- * or an error. Shared by store_open (repair) and store_probe. */
-static int newest_chunk(sqlite3_stmt *last, int c, double rate, int64_t *t0, double *end)
+/* The file's newest second (*g, -1 when raw is empty) and its newest sample
+ * (*end, Unix s: the last slot of the chunks from *g - 2 on; -INFINITY when
+ * empty), what store_last_t reports after store_open. When fn is not NULL
+ * it is called with each row of second *g (its channel, n and data) with
+ * the statement still on it. SQLite code. Shared by store_open (repair) and
+ * store_probe. */
+static int newest_rows(sqlite3 *db, double rate, int64_t *g, double *end,
+                       int (*fn)(void *ctx, int c, int n, const void *blob, int bytes), void *ctx)
 {
-    sqlite3_bind_int(last, 1, c);
-    int rc = sqlite3_step(last);
-    if (rc == SQLITE_ROW) {
-        *t0 = sqlite3_column_int64(last, 0);
-        *end = (double)*t0 + sqlite3_column_double(last, 1) +
-               (sqlite3_column_int(last, 2) - 1) / rate;
+    *g = -1;
+    *end = -INFINITY;
+    sqlite3_stmt *st = NULL;
+    int rc = sqlite3_prepare_v2(db, NEWEST_SECOND_SQL, -1, &st, NULL);
+    if (rc == SQLITE_OK && (rc = sqlite3_step(st)) == SQLITE_ROW) {
+        if (sqlite3_column_type(st, 0) != SQLITE_NULL)
+            *g = sqlite3_column_int64(st, 0);
+        rc = SQLITE_OK;
     }
-    return rc;
+    sqlite3_finalize(st);
+    st = NULL;
+    if (rc != SQLITE_OK || *g < 0)
+        return rc;
+    rc = sqlite3_prepare_v2(db, NEWEST_ROWS_SQL, -1, &st, NULL);
+    if (rc == SQLITE_OK)
+        sqlite3_bind_int64(st, 1, *g - 2);
+    while (rc == SQLITE_OK && (rc = sqlite3_step(st)) == SQLITE_ROW) {
+        int c = sqlite3_column_int(st, 0), n = sqlite3_column_int(st, 3);
+        int64_t t0 = sqlite3_column_int64(st, 1);
+        double e = (double)t0 + sqlite3_column_double(st, 2) + (n - 1) / rate;
+        *end = e > *end ? e : *end;
+        rc = SQLITE_OK;
+        if (fn && t0 == *g)
+            rc = fn(ctx, c, n, sqlite3_column_blob(st, 4), sqlite3_column_bytes(st, 4));
+    }
+    sqlite3_finalize(st);
+    return rc == SQLITE_DONE ? SQLITE_OK : rc;
+}
+
+/* The 1 s row of one chunk of the newest second, rebuilt from the chunk. */
+static int repair_second(void *ctx, int c, int n, const void *blob, int bytes)
+{
+    store_t *s = ctx;
+    if (c < 0 || c >= s->nch)
+        return SQLITE_OK;
+    float *x = s->buf + (size_t)c * s->cap;
+    if (n < 1 || n >= s->cap || !blob || codec_decode(blob, (size_t)bytes, n, x))
+        return SQLITE_OK; /* unreadable: the readers skip it */
+    agg_t a = agg_slice(x, 0, n);
+    return a.count > 0 ? bind_rollup(s->st[W_R1S], c, s->file_t0, &a) : SQLITE_OK;
 }
 
 /* Rebuilds what a crash can leave behind (idempotent after a clean close):
- * the 1 s row of each channel's newest chunk (written only when a second
- * completes) and the 1 min rows from the newest one on (written once a
- * minute). Also finds where appends continue. */
+ * the 1 s rows of the newest second (store_append writes them only when a
+ * second completes) and the 1 min rows from the minute before its minute on
+ * (written once a minute). Also finds where appends continue. store_insert
+ * leaves every tier complete at each commit: this is the appends' repair. */
 static int repair(store_t *s, char *why, size_t why_len)
 {
-    sqlite3_stmt *last = NULL, *last_1m = NULL, *redo_1m = NULL;
-    int rc = sqlite3_prepare_v2(s->db, NEWEST_CHUNK_SQL, -1, &last, NULL);
+    sqlite3_stmt *last_1m = NULL, *redo_1m = NULL;
+    int64_t g;
+    double end;
+    int rc = newest_rows(s->db, s->rate, &g, &end, NULL, NULL);
+    s->file_t0 = g;
+    s->last_t = end;
+    if (rc == SQLITE_OK && g >= 0)
+        rc = newest_rows(s->db, s->rate, &g, &end, repair_second, s);
     if (rc == SQLITE_OK)
         rc = sqlite3_prepare_v2(s->db, "SELECT max(t) FROM rollup_1m WHERE channel = ?1", -1,
                                 &last_1m, NULL);
@@ -402,44 +448,26 @@ static int repair(store_t *s, char *why, size_t why_len)
                                -1, &redo_1m, NULL);
     /* rebuilding a minute needs all of its seconds in the 1 s tier */
     bool redo_minutes = !(s->retention[1] > 0 && s->retention[1] < 120);
-    for (int c = 0; rc == SQLITE_OK && c < s->nch; c++) {
-        int64_t newest = -1; /* second of the channel's newest chunk */
-        double end;
-        if ((rc = newest_chunk(last, c, s->rate, &newest, &end)) == SQLITE_ROW) {
-            int n = sqlite3_column_int(last, 2);
-            s->last_t = end > s->last_t ? end : s->last_t;
-            s->file_t0 = newest > s->file_t0 ? newest : s->file_t0;
-            const void *blob = sqlite3_column_blob(last, 3);
-            float *x = s->buf + (size_t)c * s->cap;
-            if (n >= 1 && n < s->cap && blob &&
-                !codec_decode(blob, (size_t)sqlite3_column_bytes(last, 3), n, x)) {
-                agg_t a = agg_slice(x, 0, n);
-                if (a.count > 0)
-                    rc = bind_rollup(s->st[W_R1S], c, newest, &a);
-            }
-        }
-        rc = rc == SQLITE_ROW || rc == SQLITE_DONE ? SQLITE_OK : rc;
-        sqlite3_reset(last);
-        if (rc != SQLITE_OK || !redo_minutes)
-            continue;
-        /* a crash loses at most the minute of the newest chunk and the one before;
+    for (int c = 0; rc == SQLITE_OK && redo_minutes && c < s->nch; c++) {
+        /* a crash loses at most the minute of the newest second and the one before;
          * older minutes are complete (bounded work however old the newest 1 min row) */
-        bool have = newest >= 0;
-        int64_t from = have ? minute_of(newest) - 60 : 0;
+        bool have = g >= 0;
+        int64_t from = have ? minute_of(g) - 60 : 0;
         sqlite3_bind_int(last_1m, 1, c);
-        if (sqlite3_step(last_1m) == SQLITE_ROW && sqlite3_column_type(last_1m, 0) != SQLITE_NULL) {
+        if ((rc = sqlite3_step(last_1m)) == SQLITE_ROW &&
+            sqlite3_column_type(last_1m, 0) != SQLITE_NULL) {
             int64_t m = sqlite3_column_int64(last_1m, 0);
             from = !have || m > from ? m : from;
             have = true;
         }
+        rc = rc == SQLITE_ROW || rc == SQLITE_DONE ? SQLITE_OK : rc;
         sqlite3_reset(last_1m);
-        if (have) {
+        if (have && rc == SQLITE_OK) {
             sqlite3_bind_int(redo_1m, 1, c);
             sqlite3_bind_int64(redo_1m, 2, from);
             rc = step_done(redo_1m);
         }
     }
-    sqlite3_finalize(last);
     sqlite3_finalize(last_1m);
     sqlite3_finalize(redo_1m);
     return rc == SQLITE_OK ? 0 : sql_fail(s->db, rc, "repair", why, why_len);
@@ -753,17 +781,8 @@ static int probe_file(sqlite3 *db, const store_config_t *cfg, long long bytes, c
     out->exists = true;
     if ((err = check_schema(db, cfg, &out->schema_version, &out->crashed, why, why_len)))
         return err;
-    rc = sqlite3_prepare_v2(db, NEWEST_CHUNK_SQL, -1, &st, NULL);
-    for (int c = 0; rc == SQLITE_OK && c < cfg->n_channels; c++) {
-        int64_t t0;
-        double end;
-        rc = newest_chunk(st, c, cfg->rate_hz, &t0, &end);
-        if (rc == SQLITE_ROW && end > out->newest)
-            out->newest = end;
-        rc = rc == SQLITE_ROW || rc == SQLITE_DONE ? SQLITE_OK : rc;
-        sqlite3_reset(st);
-    }
-    sqlite3_finalize(st);
+    int64_t g;
+    rc = newest_rows(db, cfg->rate_hz, &g, &out->newest, NULL, NULL);
     if (rc != SQLITE_OK)
         return sql_fail(db, rc, "repair", why, why_len);
     if (key) {
