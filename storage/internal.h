@@ -53,8 +53,67 @@ enum {
     W_DEL_RAW,
     W_DEL_1S,
     W_DEL_1M,
+    W_R1M_REDO,
+    W_NEWEST_SEC,
+    W_RECENT_ROWS,
     W_N_STMT
 };
+
+/* ---- store_insert's state (store_insert.c) ---- */
+
+/* One open second of a channel: its slots in memory. */
+typedef struct {
+    int64_t sec;     /* the second, -1: free */
+    int n;           /* slots up to the highest filled + 1 (the row's n) */
+    bool dirty;      /* changed since its row was written */
+    bool row_exists; /* the file has its row (committed or in this transaction) */
+    float *x;        /* rate slots (NaN: empty) */
+    enc_t enc;       /* encoder of x; enc.done = 0 when a packed slot changed */
+} ins_sec_t;
+
+typedef struct {
+    ins_sec_t sec[STORE_INSERT_OPEN_S];
+    int64_t newest;    /* newest second open or written: no row of the channel is newer
+                        * (an upper bound after open and after a rollback); -1: none */
+    int64_t last_slot; /* no stored slot of the channel is newer (upper bound); -1: none */
+    int64_t marked;    /* the last minute marked for a 1 min recompute, -1 */
+    float *buf;        /* STORE_INSERT_OPEN_S * rate slots, allocated at its first sample */
+} ins_chan_t;
+
+typedef struct {
+    int c;
+    int64_t m; /* minute start */
+} ins_minute_t;
+
+typedef struct {
+    int64_t slot; /* absolute slot: round(t * rate) */
+    uint32_t i;   /* index in the batch */
+} ins_key_t;
+
+typedef struct {
+    int rate;       /* slots per second (rate_hz, a whole number) */
+    int nch;
+    ins_chan_t *ch; /* nch */
+    /* a second older than the open ones, being merged (late samples) */
+    int late_c;
+    int64_t late_sec; /* -1: none */
+    int late_n;
+    bool late_exists;
+    float *late; /* rate slots */
+    enc_t late_enc;
+    float *cmp; /* rate slots: a file row read while checking a batch */
+    /* the batch's scratch, grown as needed */
+    size_t cap;
+    int64_t *slot;
+    uint8_t *disp; /* per sample: INS_NEW or INS_DUP */
+    ins_key_t *keys;
+    /* minutes whose 1 min row is recomputed from the 1 s rows at commit */
+    ins_minute_t *minutes;
+    size_t n_minutes, cap_minutes;
+    long long pending; /* samples stored since the last commit */
+} ins_t;
+
+typedef enum { STORE_MODE_NONE = 0, STORE_MODE_APPEND = 1, STORE_MODE_INSERT = 2 } store_mode_t;
 
 struct store {
     sqlite3 *db;
@@ -73,6 +132,9 @@ struct store {
     agg_t *acc;          /* nch: the current minute's finished seconds */
     int64_t acc_minute;  /* that minute's start, or -1 (empty) */
     bool in_txn;
+    store_mode_t mode;              /* what this store_t took since open */
+    char (*names)[STORE_NAME_MAX];  /* nch channel names, for messages */
+    ins_t *ins;                     /* store_insert's state (NULL until its first call) */
     /* the current chunk: second t0, slots at t0 + off + i / rate, same for all channels */
     bool have_chunk;
     int64_t t0;
@@ -98,6 +160,9 @@ struct store {
     _Atomic long long committed, lost;
     _Atomic double last_commit_s;
     _Atomic long long file_bytes;
+    _Atomic long long ins_stored, ins_dups, ins_ooo, ins_late, ins_committed, ins_lost,
+        ins_rewrites;
+    _Atomic long ins_batches, ins_refused;
 };
 
 extern const char *const store_writer_sql[W_N_STMT];
@@ -134,6 +199,26 @@ int meta_set(store_t *s, const char *key, const char *value);
 int bind_rollup(sqlite3_stmt *st, int c, int64_t t, const agg_t *a);
 void update_file_bytes(store_t *s);
 void free_store(store_t *s);
+/* Rolls back the open transaction after a failed write (rc, an SQLite
+ * code) and puts the in-memory state back at the last commit; returns the
+ * td_err code of rc. */
+int write_failed(store_t *s, int rc);
+int ensure_txn(store_t *s);
+void stat_add(_Atomic long *x, long d);
+void stat_add_ll(_Atomic long long *x, long long d);
+
+/* ---- store_insert.c, used by the writer's commit, rollback and close ---- */
+
+/* Writes the dirty open seconds (raw and 1 s rows) and recomputes the 1 min
+ * rows of the minutes marked since the last commit. SQLite code. */
+int ins_flush(store_t *s);
+/* After a rollback: the open seconds are dropped (the file has them as of
+ * the last commit), the marks forgotten, the samples since counted lost. */
+void ins_rolled_back(store_t *s);
+/* After a commit: the samples since the last one are committed. */
+void ins_committed(store_t *s);
+void ins_free(ins_t *in);
+
 /* Loads the file's rows of second sec into the chunk buffer (the current
  * chunk becomes sec, all of its stored slots written); false when it has
  * no readable row (the buffer is then NaN). */

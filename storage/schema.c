@@ -531,7 +531,8 @@ static bool alloc_buffers(store_t *s)
     s->enc = calloc((size_t)s->nch, sizeof *s->enc);
     s->acc = malloc((size_t)s->nch * sizeof *s->acc);
     s->c_acc = malloc((size_t)s->nch * sizeof *s->c_acc);
-    if (!s->buf || !s->raw_buf || !s->enc || !s->acc || !s->c_acc)
+    s->names = calloc((size_t)s->nch, sizeof *s->names);
+    if (!s->buf || !s->raw_buf || !s->enc || !s->acc || !s->c_acc || !s->names)
         return false;
     for (int c = 0; c < s->nch; c++) {
         s->acc[c] = s->c_acc[c] = AGG_EMPTY;
@@ -568,6 +569,8 @@ store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t 
         td_why(why, why_len, "store: out of memory");
         goto out_free;
     }
+    for (int c = 0; c < s->nch; c++)
+        snprintf(s->names[c], STORE_NAME_MAX, "%s", cfg->channels[c]);
     /* one writer per file: the lock comes before anything reads or writes the database */
     if (take_lock(s, cfg->path, why, why_len))
         goto out_free;

@@ -11,7 +11,7 @@
  * database, and checks the file (quick_check) before it writes to it.
  *
  * Threads: a store_t opened with store_open() is used by ONE thread at a
- * time, the writer (store_append, store_commit, store_retention, store_audit,
+ * time, the writer (store_append or store_insert, store_commit, store_retention, store_audit,
  * store_event, store_put_value, store_close, ...); store_stats may be called
  * from any thread. Queries go through store_reader_t handles (read-only
  * connections), one per thread; any number may run beside the writer, also
@@ -96,18 +96,77 @@ int store_probe(const store_config_t *cfg, const char *key, store_probe_t *out, 
 /* Appends one sample (t: Unix seconds; values[n_channels]). Samples must
  * come in time order at about rate_hz; a second's chunk is written when the
  * next second begins. Rollups are updated as chunks complete. Does not
- * commit. Returns 0 or a negative td_err code. */
+ * commit. Returns 0 or a negative td_err code (TD_ENOTSUP once this store_t
+ * took store_insert's samples). */
 int store_append(store_t *s, double t, const double *values);
 
-/* Commits everything appended and written so far (the writer calls it at
- * least every 250 ms). Returns 0 or a negative code: TD_EFULL when the disk
+/* One sample of one channel, for store_insert. */
+typedef struct {
+    double t; /* Unix s; stored in the raw slot round(t * rate_hz) */
+    int ch;   /* channel: index into store_config_t.channels */
+    double v; /* value (stored as float32) */
+} store_sample_t;
+
+/* What store_insert did with a batch it accepted. */
+typedef struct {
+    size_t stored;       /* samples written into an empty slot */
+    size_t duplicates;   /* samples whose slot already held the same float32 value (in the
+                          * file, in memory, or earlier in the batch): accepted, stored once */
+    size_t out_of_order; /* of stored: earlier than the newest sample of their channel before
+                          * them (in batch order), into a second still in memory */
+    size_t late;         /* of stored: into a second older than the channel's open seconds
+                          * (its row read, merged and rewritten with its 1 s row and its
+                          * minute's 1 min row) */
+} store_insert_result_t;
+
+#define STORE_INSERT_OPEN_S 4 /* seconds of each channel kept in memory (the open seconds) */
+
+/* Inserts x[n]: samples of any channels in any order, each into the raw
+ * slot round(x[i].t * rate_hz) of its channel (a whole multiple of 1/rate_hz:
+ * chunks of inserted samples have off = 0, slot i of second t0 is at
+ * t0 + i / rate_hz). All or nothing: the whole batch is checked first, and
+ * a refused batch changes nothing, in memory or in the file:
+ *   TD_EINVAL    a channel out of range, t not finite, negative, beyond 9e15
+ *                slots, or in a second older than the raw tier's retention
+ *                (the wall clock minus retention_raw_s: a row retention would
+ *                delete now), v not finite as float32; why names the sample
+ *                ("samples[12].t: ...")
+ *   TD_ECONFLICT a slot that already holds a different float32 value (in the
+ *                file, in memory, or from an earlier sample of the batch), or
+ *                a second that store_append wrote on its own time grid (a file
+ *                of an earlier run); why names the sample index, its time and
+ *                channel and both values
+ *   TD_ENOTSUP   this store_t took store_append's frames since it was opened
+ *                (a store_t takes either; docs/storage.md), or rate_hz is not
+ *                a whole number of Hz
+ *   TD_ENOMEM    no memory for the batch's scratch arrays
+ * A slot holding the same value is a duplicate: accepted and counted, not
+ * stored twice. The newest STORE_INSERT_OPEN_S seconds of each channel stay
+ * in memory, as store_append's current second does, and are written at each
+ * commit; a sample for an older second (late) reads, merges and rewrites
+ * that chunk row and recomputes its 1 s row and its minute's 1 min row.
+ * After each commit every tier holds every inserted sample. Does not commit.
+ * A failed write rolls the transaction back as store_commit says (the batch
+ * and everything since the last commit are lost and counted, the in-memory
+ * seconds are dropped and read again from the file when needed) and returns
+ * its code (TD_EFULL, TD_EBUSY, TD_EIO, ...) with SQLite's message in why.
+ * On 0, *res (may be NULL) says what happened to the batch; on refusal it is
+ * zeroed. x is only read. */
+int store_insert(store_t *s, const store_sample_t *x, size_t n, store_insert_result_t *res,
+                 char *why, size_t why_len);
+
+/* Commits everything appended, inserted and written so far (the writer
+ * calls it at least every 250 ms; inserted samples: their open seconds'
+ * rows and 1 s rows, and the 1 min rows of their minutes, are written
+ * first). Returns 0 or a negative code: TD_EFULL when the disk
  * (or the file's page limit) is full, TD_EBUSY when another connection holds
  * the write lock past the 2 s busy timeout, TD_EIO for other I/O errors.
  *
- * Any failed write (here, or in store_append, store_retention, store_audit,
- * store_event, store_put_value) rolls the transaction back: every sample
- * appended since the last successful commit is lost and counted
- * (store_stats.lost), audit and event rows and values written since then
+ * Any failed write (here, or in store_append, store_insert, store_retention,
+ * store_audit, store_event, store_put_value) rolls the transaction back:
+ * every sample appended or inserted since the last successful commit is
+ * lost and counted (store_stats.lost, .insert.lost), audit and event rows
+ * and values written since then
  * are gone too, and the store is back at that commit; later calls may try
  * again. store_errmsg() says what failed. */
 int store_commit(store_t *s);
@@ -175,6 +234,16 @@ double store_last_t(const store_t *s);
  * and releases the lock. NULL is accepted. */
 void store_close(store_t *s, bool clean);
 
+/* store_insert's counts since open (samples unless said). */
+typedef struct {
+    long long stored, duplicates, out_of_order, late; /* as store_insert_result_t */
+    long long committed; /* of stored, committed (in the file) */
+    long long lost;      /* of stored, rolled back by a failed write (never stored) */
+    long long rewrites;  /* chunk rows of older seconds read, merged and rewritten */
+    long batches;        /* batches accepted */
+    long refused;        /* batches refused: TD_EINVAL, TD_ECONFLICT, a failed write, ... */
+} store_insert_stats_t;
+
 typedef struct {
     long samples;        /* raw samples (channel values) appended since open */
     long long committed; /* of them, committed (in the file) */
@@ -185,6 +254,7 @@ typedef struct {
     long long file_bytes; /* database file size */
     double check_s;       /* duration of the quick_check at open, s */
     bool check_done;      /* it ran to the end (false: out of time, skipped, or a new file) */
+    store_insert_stats_t insert; /* store_insert's samples (not in samples, committed, lost) */
 } store_stats_t;
 void store_stats(const store_t *s, store_stats_t *st);
 

@@ -44,6 +44,13 @@ const char *const store_writer_sql[W_N_STMT] = {
                  "WHERE channel = ?3 AND t <= ?1 ORDER BY t LIMIT ?2)",
     [W_DEL_1M] = "DELETE FROM rollup_1m WHERE channel = ?3 AND t IN (SELECT t FROM rollup_1m "
                  "WHERE channel = ?3 AND t <= ?1 ORDER BY t LIMIT ?2)",
+    /* store_insert: a minute's 1 min row from its 1 s rows (replaced, not merged) */
+    [W_R1M_REDO] = "INSERT OR REPLACE INTO rollup_1m(channel, t, count, min, max, sum, sumsq) "
+                   "SELECT ?1, ?2, sum(count), min(min), max(max), sum(sum), sum(sumsq) "
+                   "FROM rollup_1s WHERE channel = ?1 AND t >= ?2 AND t < ?2 + 60 "
+                   "HAVING count(*) > 0",
+    [W_NEWEST_SEC] = "SELECT max(t0) FROM raw",
+    [W_RECENT_ROWS] = "SELECT channel, t0, off, n FROM raw WHERE t0 >= ?1",
 };
 
 /* raw is keyed time first, so each commit touches the few pages at the end
@@ -64,19 +71,19 @@ const char *const store_schema_sql =
     "CREATE TABLE events(id INTEGER PRIMARY KEY, t REAL NOT NULL, kind TEXT NOT NULL,"
     " message TEXT);";
 
-static inline void stat_add(_Atomic long *x, long d)
+void stat_add(_Atomic long *x, long d)
 {
     atomic_store_explicit(x, atomic_load_explicit(x, memory_order_relaxed) + d,
                           memory_order_relaxed);
 }
 
-static inline void stat_add_ll(_Atomic long long *x, long long d)
+void stat_add_ll(_Atomic long long *x, long long d)
 {
     atomic_store_explicit(x, atomic_load_explicit(x, memory_order_relaxed) + d,
                           memory_order_relaxed);
 }
 
-static int ensure_txn(store_t *s)
+int ensure_txn(store_t *s)
 {
     if (s->in_txn)
         return SQLITE_OK;
@@ -98,12 +105,14 @@ static void reset_encoders(store_t *s)
  * chunk of the last commit is reloaded from the file when its buffer was
  * reused), the minute accumulators are those of the commit. Returns the
  * td_err code of rc. */
-static int write_failed(store_t *s, int rc)
+int write_failed(store_t *s, int rc)
 {
     snprintf(s->errmsg, sizeof s->errmsg, "%s", sqlite3_errmsg(s->db));
     if (!sqlite3_get_autocommit(s->db))
         step_done(s->st[W_ROLLBACK]);
     s->in_txn = false;
+    if (s->ins)
+        ins_rolled_back(s);
     stat_add_ll(&s->lost, s->pending);
     s->pending = 0;
     memcpy(s->acc, s->c_acc, (size_t)s->nch * sizeof *s->acc);
@@ -280,8 +289,11 @@ static void start_chunk(store_t *s, int64_t sec, double t)
 
 int store_append(store_t *s, double t, const double *values)
 {
+    if (s && s->mode == STORE_MODE_INSERT)
+        return TD_ENOTSUP;
     if (!s || !values || !isfinite(t) || t < 0 || !(t > s->last_t))
         return TD_EINVAL;
+    s->mode = STORE_MODE_APPEND;
     if (t > 9e15)
         return TD_ERANGE;
     int64_t sec = (int64_t)t;
@@ -330,6 +342,8 @@ int store_commit(store_t *s)
         return TD_EINVAL;
     double t_start = store_mono_now();
     int rc = write_rows(s);
+    if (rc == SQLITE_OK && s->ins)
+        rc = ins_flush(s);
     if (rc != SQLITE_OK)
         return write_failed(s, rc);
     if (!s->in_txn)
@@ -338,6 +352,8 @@ int store_commit(store_t *s)
     if (rc != SQLITE_OK)
         return write_failed(s, rc);
     s->in_txn = false;
+    if (s->ins)
+        ins_committed(s);
     s->c_valid = s->have_chunk;
     s->c_t0 = s->t0;
     s->c_written = s->written;
@@ -579,6 +595,16 @@ void store_stats(const store_t *s, store_stats_t *st)
     st->commits = atomic_load_explicit(&s->commits, memory_order_relaxed);
     st->last_commit_s = atomic_load_explicit(&s->last_commit_s, memory_order_relaxed);
     st->file_bytes = atomic_load_explicit(&s->file_bytes, memory_order_relaxed);
+    store_insert_stats_t *in = &st->insert;
+    in->stored = atomic_load_explicit(&s->ins_stored, memory_order_relaxed);
+    in->duplicates = atomic_load_explicit(&s->ins_dups, memory_order_relaxed);
+    in->out_of_order = atomic_load_explicit(&s->ins_ooo, memory_order_relaxed);
+    in->late = atomic_load_explicit(&s->ins_late, memory_order_relaxed);
+    in->committed = atomic_load_explicit(&s->ins_committed, memory_order_relaxed);
+    in->lost = atomic_load_explicit(&s->ins_lost, memory_order_relaxed);
+    in->rewrites = atomic_load_explicit(&s->ins_rewrites, memory_order_relaxed);
+    in->batches = atomic_load_explicit(&s->ins_batches, memory_order_relaxed);
+    in->refused = atomic_load_explicit(&s->ins_refused, memory_order_relaxed);
 }
 
 int meta_set(store_t *s, const char *key, const char *value)
@@ -604,6 +630,8 @@ void free_store(store_t *s)
     free(s->raw_buf);
     free(s->acc);
     free(s->c_acc);
+    free(s->names);
+    ins_free(s->ins);
     free(s);
 }
 
@@ -617,6 +645,8 @@ void store_close(store_t *s, bool clean)
         int rc = s->have_chunk ? finish_second(s) : SQLITE_OK;
         if (rc == SQLITE_OK)
             rc = flush_minute(s);
+        if (rc == SQLITE_OK && s->ins)
+            rc = ins_flush(s);
         if (rc == SQLITE_OK)
             rc = ensure_txn(s);
         if (rc == SQLITE_OK)
@@ -629,6 +659,10 @@ void store_close(store_t *s, bool clean)
             step_done(s->st[W_ROLLBACK]);
         stat_add_ll(rc == SQLITE_OK ? &s->committed : &s->lost, s->pending);
         s->pending = 0;
+        if (s->ins && rc == SQLITE_OK)
+            ins_committed(s);
+        else if (s->ins)
+            ins_rolled_back(s);
     }
     free_store(s);
 }
