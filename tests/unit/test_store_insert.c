@@ -588,12 +588,420 @@ static void test_late(void **state)
     store_close(s, true);
 }
 
+/* Gaps: slots without a sample are NaN in the row and skipped by readers;
+ * the row ends at the highest slot given. */
+static void test_gaps(void **state)
+{
+    fx_t *f = *state;
+    store_config_t cfg = config(f->path);
+    store_t *s = open_ok(&cfg, NULL);
+    long long g0 = slot_of(0);
+    store_sample_t x[4] = {smp(3, g0 + 500), smp(3, g0), smp(3, g0 + 10), smp(3, g0 + 1999)};
+    store_insert_result_t r = insert_ok(s, x, 4);
+    assert_int_equal(r.stored, 4);
+    assert_int_equal(r.out_of_order, 2); /* g0 and g0 + 10 after g0 + 500 */
+    assert_int_equal(store_commit(s), 0);
+    assert_int_equal(sql_int(f->path, "SELECT n FROM raw WHERE channel = 3 AND t0 = 1700000040"),
+                     501);
+    assert_int_equal(sql_int(f->path, "SELECT n FROM raw WHERE channel = 3 AND t0 = 1700000041"),
+                     1000);
+    double *t, *v;
+    assert_int_equal(raw_of(f->path, 3, T0, T0 + 2, &t, &v), 4);
+    const long long want[4] = {g0, g0 + 10, g0 + 500, g0 + 1999};
+    for (int i = 0; i < 4; i++) {
+        assert_int_equal(llround(t[i] * RATE), want[i]);
+        assert_true(v[i] == (double)(float)value(3, want[i]));
+    }
+    free(t);
+    free(v);
+    assert_int_equal(sql_int(f->path, "SELECT count FROM rollup_1s WHERE channel = 3 AND t = "
+                                      "1700000040"),
+                     3);
+    store_reader_t *rd = reader_ok(f->path);
+    store_bucket_t b[4];
+    store_tier_t tier;
+    char why[256];
+    assert_int_equal(store_history(rd, names[3], T0, T0 + 2, 4, b, &tier, why, sizeof why), 0);
+    assert_int_equal(tier, STORE_TIER_RAW);
+    assert_int_equal(b[0].count, 2);
+    assert_int_equal(b[1].count, 1);
+    assert_int_equal(b[2].count, 0);
+    assert_true(isnan(b[2].mean));
+    assert_int_equal(b[3].count, 1);
+    store_reader_close(rd);
+    verify_tiers(f->path, 3);
+    store_close(s, true);
+}
+
+/* The channels of a rig at different seconds, each sent in its own requests
+ * (interleaved): each channel has its own open seconds, so one far ahead
+ * makes no other late. */
+static void test_channels_apart(void **state)
+{
+    fx_t *f = *state;
+    store_config_t cfg = config(f->path);
+    store_t *s = open_ok(&cfg, NULL);
+    for (int piece = 0; piece < 20; piece++)
+        for (int c = 0; c < NCH; c++) {
+            long long from = slot_of(3.0 * c) + 100 * piece;
+            size_t n;
+            store_sample_t *x = block(c, c + 1, from, from + 100, &n);
+            store_insert_result_t r = insert_ok(s, x, n);
+            assert_int_equal(r.stored, 100);
+            assert_int_equal(r.out_of_order + r.late + r.duplicates, 0);
+            free(x);
+            if (piece % 7 == 6 && c == 3)
+                assert_int_equal(store_commit(s), 0);
+        }
+    /* channel 0 goes on at T0 + 2 while channel 7 is at T0 + 23: in order for channel 0 */
+    size_t n;
+    store_sample_t *x = block(0, 1, slot_of(2), slot_of(2.5), &n);
+    store_insert_result_t r = insert_ok(s, x, n);
+    assert_int_equal(r.stored, 500);
+    assert_int_equal(r.out_of_order + r.late, 0);
+    free(x);
+    assert_int_equal(store_commit(s), 0);
+    for (int c = 0; c < NCH; c++) {
+        expect_slots(f->path, c, slot_of(3.0 * c), slot_of(3.0 * c) + 2000, NULL);
+        verify_tiers(f->path, c);
+    }
+    expect_slots(f->path, 0, slot_of(2), slot_of(2.5), NULL);
+    store_close(s, true);
+}
+
+/* Bad input: refused with the sample named, nothing stored. */
+static void test_bad_input(void **state)
+{
+    fx_t *f = *state;
+    store_config_t cfg = config(f->path);
+    cfg.retention_raw_s = 3600;
+    store_t *s = open_ok(&cfg, NULL);
+    double now = (double)time(NULL);
+    store_sample_t good = {now, 0, 1.5};
+    char why[512];
+    store_insert_result_t r;
+    struct {
+        store_sample_t x;
+        const char *want;
+    } bad[] = {
+        {{now, -1, 1}, "samples[1].ch: -1 is not a channel of the store (0 to 7)"},
+        {{now, NCH, 1}, "samples[1].ch: 8 is not a channel"},
+        {{NAN, 0, 1}, "samples[1].t: nan (channel speed_rpm) is not a Unix time"},
+        {{INFINITY, 0, 1}, "samples[1].t: inf"},
+        {{-1, 0, 1}, "samples[1].t: -1"},
+        {{1e13, 0, 1}, "samples[1].t: 1e+13"},
+        {{now, 0, NAN}, "samples[1].v: nan (channel speed_rpm at t"},
+        {{now, 0, -INFINITY}, "samples[1].v: -inf"},
+        {{now, 0, 1e39}, "samples[1].v: 1e+39 (channel speed_rpm"},
+        {{now - 7200, 2, 1}, "samples[1].t: "},
+    };
+    for (size_t k = 0; k < sizeof bad / sizeof *bad; k++) {
+        store_sample_t two[2] = {good, bad[k].x};
+        r = (store_insert_result_t){9, 9, 9, 9};
+        assert_int_equal(store_insert(s, two, 2, &r, why, sizeof why), TD_EINVAL);
+        if (!strstr(why, bad[k].want))
+            fail_msg("case %zu: \"%s\" lacks \"%s\"", k, why, bad[k].want);
+        assert_non_null(strstr(why, "nothing of the batch was stored"));
+        assert_int_equal(r.stored + r.duplicates + r.out_of_order + r.late, 0);
+    }
+    assert_non_null(strstr(why, "(channel angle_rad) is older than the raw tier's retention "
+                                "(3600 s)"));
+    /* a second that retention deletes now is refused; the one after is not */
+    store_sample_t edge = {floor(now) - 3601 + 0.5, 1, 2}, kept = {floor(now) - 3599.5, 1, 2};
+    assert_int_equal(store_insert(s, &edge, 1, &r, why, sizeof why), TD_EINVAL);
+    assert_int_equal(insert_ok(s, &kept, 1).stored, 1);
+    assert_int_equal(store_insert(NULL, &good, 1, &r, why, sizeof why), TD_EINVAL);
+    assert_int_equal(store_insert(s, NULL, 1, &r, why, sizeof why), TD_EINVAL);
+    assert_int_equal(store_insert(s, NULL, 0, &r, why, sizeof why), 0);
+    assert_int_equal(store_insert(s, &good, 1, NULL, NULL, 0), 0); /* res and why optional */
+    assert_int_equal(store_commit(s), 0);
+    assert_int_equal(sql_int(f->path, "SELECT count(*) FROM raw"), 2);
+    store_stats_t st;
+    store_stats(s, &st);
+    assert_int_equal(st.insert.refused, (long)(sizeof bad / sizeof *bad) + 1);
+    assert_int_equal(st.insert.stored, 2);
+    store_close(s, true);
+    /* a rate that is not a whole number of Hz has no whole-slot grid */
+    remove_db(f->path);
+    cfg.rate_hz = 512.5;
+    s = open_ok(&cfg, NULL);
+    assert_int_equal(store_insert(s, &good, 1, &r, why, sizeof why), TD_ENOTSUP);
+    assert_non_null(strstr(why, "512.5"));
+    store_close(s, true);
+}
+
+/* A clean close, and a close without the marker: the next run reads each
+ * channel's newest second back into memory and goes on in it, finds
+ * duplicates and conflicts against the file, and every tier stays exact. */
+static void test_reopen(void **state)
+{
+    fx_t *f = *state;
+    store_config_t cfg = config(f->path);
+    long long g0 = slot_of(0);
+    for (int run = 0; run < 4; run++) {
+        bool crashed = false;
+        store_t *s = open_ok(&cfg, &crashed);
+        assert_int_equal(crashed, run == 2 || run == 3);
+        /* channels 0-2 in time order from where the last run stopped (half a second on),
+         * channel 5 going back 2 s (still open) */
+        size_t n;
+        store_sample_t *x = block(0, 3, g0 + 1500 * run, g0 + 1500 * (run + 1), &n);
+        store_insert_result_t r = insert_ok(s, x, n);
+        assert_int_equal(r.stored, n);
+        assert_int_equal(r.out_of_order + r.late, 0);
+        free(x);
+        x = block(5, 6, g0 + 1500 * run + 2000, g0 + 1500 * run + 2100, &n);
+        insert_ok(s, x, n);
+        free(x);
+        if (run > 0) {
+            x = block(5, 6, g0 + 1500 * run, g0 + 1500 * run + 10, &n);
+            r = insert_ok(s, x, n);
+            assert_int_equal(r.stored, 10);
+            assert_int_equal(r.out_of_order, 10);
+            free(x);
+            x = block(0, 1, g0 + 1500 * run - 5, g0 + 1500 * run + 5, &n); /* what it has */
+            r = insert_ok(s, x, n);
+            assert_int_equal(r.duplicates, 10);
+            assert_int_equal(r.stored, 0);
+            x[0].v += 1;
+            char why[512];
+            assert_int_equal(store_insert(s, x, n, &r, why, sizeof why), TD_ECONFLICT);
+            free(x);
+        }
+        if (run == 1)
+            store_close(s, false); /* no marker: the next open says crashed */
+        else
+            store_close(s, run != 2); /* run 2: crashed after a crash */
+    }
+    for (int c = 0; c < 3; c++) {
+        expect_slots(f->path, c, g0, g0 + 6000, NULL);
+        assert_int_equal(verify_tiers(f->path, c), 6000);
+    }
+    assert_int_equal(verify_tiers(f->path, 5), 430);
+    assert_int_equal(sql_int(f->path, "SELECT count(*) FROM raw WHERE channel = 0"), 6);
+}
+
+/* kill -9 of a process inserting and committing, with samples in order,
+ * backwards, and late: after the restart every batch whose commit returned
+ * is in the file, and every tier agrees with the raw samples. */
+#define KB    200 /* slots per channel and batch */
+#define KCH   3
+#define KLATE 30 /* a batch also fills the gaps of the batch this many before (6 s: late) */
+
+static bool kill_hole(long long g)
+{
+    return (g - slot_of(0)) % 10 == 7;
+}
+
+/* Batch b: slots [b KB, (b + 1) KB) of channels 0..KCH-1 but the holes, and
+ * the holes of batch b - KLATE; odd batches backwards. Returns n. */
+static size_t kill_batch(long b, store_sample_t *x)
+{
+    size_t n = 0;
+    long long from = slot_of(0) + b * KB;
+    for (long long g = from; g < from + KB; g++)
+        for (int c = 0; c < KCH; c++)
+            if (!kill_hole(g))
+                x[n++] = smp(c, g);
+    if (b >= KLATE)
+        for (long long g = from - KLATE * KB; g < from - (KLATE - 1) * KB; g++)
+            for (int c = 0; c < KCH; c++)
+                if (kill_hole(g))
+                    x[n++] = smp(c, g);
+    if (b % 2)
+        for (size_t i = 0; i < n / 2; i++) {
+            store_sample_t t = x[i];
+            x[i] = x[n - 1 - i];
+            x[n - 1 - i] = t;
+        }
+    return n;
+}
+
+static void test_kill9(void **state)
+{
+    fx_t *f = *state;
+    store_config_t cfg = config(f->path);
+    int acks[2];
+    assert_int_equal(pipe(acks), 0);
+    fflush(NULL);
+    pid_t pid = fork();
+    assert_true(pid >= 0);
+    if (pid == 0) {
+        close(acks[0]);
+        char why[256];
+        store_t *s = store_open(&cfg, NULL, why, sizeof why);
+        store_sample_t *x = malloc(sizeof *x * 2 * KB * KCH);
+        for (long b = 0; s && x; b++) {
+            size_t n = kill_batch(b, x);
+            if (store_insert(s, x, n, NULL, why, sizeof why) || store_commit(s))
+                _exit(2);
+            if (write(acks[1], &b, sizeof b) != (ssize_t)sizeof b)
+                _exit(1);
+        }
+        _exit(3);
+    }
+    close(acks[1]);
+    long last = -1, b;
+    struct timespec t0, t1;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    do { /* at least 60 batches (12 s of data, late ones among them), at most 10 s */
+        assert_int_equal(read(acks[0], &b, sizeof b), (ssize_t)sizeof b);
+        last = b;
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+    } while (last < 60 && t1.tv_sec - t0.tv_sec < 10);
+    kill(pid, SIGKILL);
+    while (read(acks[0], &b, sizeof b) == (ssize_t)sizeof b) /* acknowledged before the kill */
+        last = b;
+    close(acks[0]);
+    int status;
+    assert_int_equal(waitpid(pid, &status, 0), pid);
+    assert_true(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL);
+    assert_true(last >= 60);
+    bool crashed = false;
+    store_t *s = open_ok(&cfg, &crashed);
+    assert_true(crashed);
+    /* every acknowledged batch: its slots, and the holes it filled */
+    double *t, *v;
+    for (int c = 0; c < KCH; c++) {
+        long n = raw_of(f->path, c, T0, T0 + (last + 1) * KB / RATE, &t, &v);
+        long k = 0;
+        for (long long g = slot_of(0); g < slot_of(0) + (last + 1) * KB; g++) {
+            bool filled = !kill_hole(g) || (g - slot_of(0)) / KB + KLATE <= last;
+            if (!filled)
+                continue;
+            if (k >= n || llround(t[k] * RATE) != g)
+                fail_msg("channel %d: acknowledged slot %lld missing", c, g);
+            assert_true(v[k] == (double)(float)value(c, g));
+            k++;
+        }
+        assert_int_equal(k, n);
+        free(t);
+        free(v);
+        verify_tiers(f->path, c);
+    }
+    /* and it goes on: the next batches after the last acknowledged one */
+    store_sample_t *x = malloc(sizeof *x * 2 * KB * KCH);
+    for (long k = last + 1; k < last + 40; k++) {
+        size_t n = kill_batch(k, x);
+        store_insert_result_t r;
+        char why[512];
+        assert_int_equal(store_insert(s, x, n, &r, why, sizeof why), 0);
+    }
+    free(x);
+    assert_int_equal(store_commit(s), 0);
+    store_close(s, true);
+    for (int c = 0; c < KCH; c++)
+        verify_tiers(f->path, c);
+}
+
+/* store_append and store_insert on one store_t: one or the other. A second
+ * that store_append wrote in an earlier run (its own time grid) takes no
+ * inserted sample; the next second does. */
+static void test_append_beside(void **state)
+{
+    fx_t *f = *state;
+    store_config_t cfg = config(f->path);
+    store_t *s = open_ok(&cfg, NULL);
+    double v[NCH] = {0};
+    for (int i = 0; i < 700; i++) { /* 0.7 s from T0 + 0.0004: off 0.0004 */
+        for (int c = 0; c < NCH; c++)
+            v[c] = value(c, i);
+        assert_int_equal(store_append(s, T0 + 0.0004 + i / RATE, v), 0);
+    }
+    store_sample_t one = smp(0, slot_of(5));
+    char why[512];
+    store_insert_result_t r;
+    assert_int_equal(store_insert(s, &one, 1, &r, why, sizeof why), TD_ENOTSUP);
+    assert_non_null(strstr(why, "store_append"));
+    store_close(s, true);
+    s = open_ok(&cfg, NULL);
+    store_sample_t in_it[2] = {smp(1, slot_of(0.9)), smp(1, slot_of(0.95))};
+    assert_int_equal(store_insert(s, in_it, 2, &r, why, sizeof why), TD_ECONFLICT);
+    assert_non_null(strstr(why, "samples[0]: channel torque_Nm at t 1700000040.900000: second "
+                                "1700000040 was stored by store_append on its own time grid "
+                                "(offset 0.000400 s, 700 slots)"));
+    store_sample_t next[2] = {smp(1, slot_of(1)), smp(1, slot_of(1.5))};
+    assert_int_equal(insert_ok(s, next, 2).stored, 2);
+    assert_int_equal(store_append(s, T0 + 3, v), TD_ENOTSUP);
+    assert_int_equal(store_commit(s), 0);
+    store_close(s, true);
+    double *t, *val;
+    assert_int_equal(raw_of(f->path, 1, T0, T0 + 2, &t, &val), 702);
+    assert_true(fabs(t[700] - (T0 + 1)) < 1e-6 && fabs(t[701] - (T0 + 1.5)) < 1e-6);
+    free(t);
+    free(val);
+    verify_tiers(f->path, 1);
+}
+
+/* A full disk (the file's page limit): the failing write rolls back every
+ * sample inserted since the last commit (counted lost) and the seconds in
+ * memory; the same batches sent again once there is room are stored (not
+ * taken for duplicates), and every tier agrees with the raw samples. */
+static void test_full_disk(void **state)
+{
+    fx_t *f = *state;
+    store_config_t cfg = config(f->path);
+    store_t *s = open_ok(&cfg, NULL);
+    const int per = 250; /* slots per batch: 4 batches a second */
+    store_sample_t *x = malloc(sizeof *x * (size_t)per * NCH);
+    long b = 0;
+    for (; b < 8; b++) {
+        size_t n;
+        store_sample_t *y = block(0, NCH, slot_of(0) + b * per, slot_of(0) + (b + 1) * per, &n);
+        insert_ok(s, y, n);
+        free(y);
+        assert_int_equal(store_commit(s), 0);
+    }
+    assert_int_equal(store_set_max_pages(s, sql_int(f->path, "PRAGMA page_count") + 4), 0);
+    long first_lost = -1, committed_upto = b;
+    int rc = 0;
+    for (; b < 400 && first_lost < 0; b++) {
+        size_t n;
+        store_sample_t *y = block(0, NCH, slot_of(0) + b * per, slot_of(0) + (b + 1) * per, &n);
+        char why[512];
+        rc = store_insert(s, y, n, NULL, why, sizeof why);
+        free(y);
+        if (rc == 0)
+            rc = store_commit(s);
+        if (rc)
+            first_lost = committed_upto;
+        else
+            committed_upto = b + 1;
+    }
+    assert_int_equal(rc, TD_EFULL);
+    assert_non_null(strstr(store_errmsg(s), "full"));
+    store_stats_t st;
+    store_stats(s, &st);
+    assert_true(st.insert.lost > 0);
+    assert_int_equal(st.insert.committed + st.insert.lost, st.insert.stored);
+    long end = b;
+    /* room again: what was lost is sent again, and more */
+    assert_int_equal(store_set_max_pages(s, 1 << 30), 0);
+    for (b = first_lost; b < end + 8; b++) {
+        size_t n;
+        store_sample_t *y = block(0, NCH, slot_of(0) + b * per, slot_of(0) + (b + 1) * per, &n);
+        store_insert_result_t r = insert_ok(s, y, n);
+        assert_int_equal(r.duplicates, 0);
+        assert_int_equal(r.stored, n);
+        free(y);
+    }
+    assert_int_equal(store_commit(s), 0);
+    store_close(s, true);
+    for (int c = 0; c < NCH; c++) {
+        expect_slots(f->path, c, slot_of(0), slot_of(0) + (end + 8) * per, NULL);
+        verify_tiers(f->path, c);
+    }
+    free(x);
+}
+
 int main(void)
 {
 #define T(fn) cmocka_unit_test_setup_teardown(fn, setup, teardown)
     const struct CMUnitTest tests[] = {
-        T(test_in_order), T(test_out_of_order), T(test_duplicates), T(test_conflicts),
-        T(test_late),
+        T(test_in_order),   T(test_out_of_order),   T(test_duplicates),
+        T(test_conflicts),  T(test_late),           T(test_gaps),
+        T(test_channels_apart), T(test_bad_input),  T(test_reopen),
+        T(test_kill9),      T(test_append_beside),  T(test_full_disk),
     };
 #undef T
     return cmocka_run_group_tests(tests, NULL, NULL);
