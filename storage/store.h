@@ -136,20 +136,24 @@ typedef struct {
  *                a second that store_append wrote on its own time grid (a file
  *                of an earlier run); why names the sample index, its time and
  *                channel and both values
+ *   TD_ETOOBIG   more than UINT32_MAX samples
  *   TD_ENOTSUP   this store_t took store_append's frames since it was opened
  *                (a store_t takes either; docs/storage.md), or rate_hz is not
  *                a whole number of Hz
- *   TD_ENOMEM    no memory for the batch's scratch arrays
+ * (These four are refusals: the open transaction goes on. Any other code is
+ * a storage failure, after which the transaction was rolled back as below.)
  * A slot holding the same value is a duplicate: accepted and counted, not
  * stored twice. The newest STORE_INSERT_OPEN_S seconds of each channel stay
  * in memory, as store_append's current second does, and are written at each
  * commit; a sample for an older second (late) reads, merges and rewrites
  * that chunk row and recomputes its 1 s row and its minute's 1 min row.
  * After each commit every tier holds every inserted sample. Does not commit.
- * A failed write rolls the transaction back as store_commit says (the batch
- * and everything since the last commit are lost and counted, the in-memory
- * seconds are dropped and read again from the file when needed) and returns
- * its code (TD_EFULL, TD_EBUSY, TD_EIO, ...) with SQLite's message in why.
+ * A failed write, a read that fails, or no memory for the batch's scratch
+ * rolls the transaction back as store_commit says (the batch and everything
+ * since the last commit are lost and counted, the in-memory seconds are
+ * dropped and read again from the file when needed) and returns its code
+ * (TD_EFULL, TD_EBUSY, TD_EIO, TD_ENOMEM, TD_ECORRUPT) with the message in
+ * why and store_errmsg.
  * On 0, *res (may be NULL) says what happened to the batch; on refusal it is
  * zeroed. x is only read. */
 int store_insert(store_t *s, const store_sample_t *x, size_t n, store_insert_result_t *res,

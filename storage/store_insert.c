@@ -387,6 +387,17 @@ void ins_committed(store_t *s)
     s->ins->pending = 0;
 }
 
+/* A storage failure inside store_insert that is not a failed write (a read
+ * error, no memory): the transaction is rolled back all the same, so that
+ * every code but a refusal means "back at the last commit" (store.h). The
+ * message stays in why and in store_errmsg. Returns err. */
+static int ins_failed(store_t *s, int sqlite_rc, int err, const char *why)
+{
+    write_failed(s, sqlite_rc);
+    snprintf(s->errmsg, sizeof s->errmsg, "%s", why);
+    return err;
+}
+
 /* ---- checking a batch (no side effect) ---- */
 
 static void why_conflict(store_t *s, const store_sample_t *x, size_t i, int64_t slot, float had,
@@ -564,8 +575,12 @@ int store_insert(store_t *s, const store_sample_t *x, size_t n, store_insert_res
         return TD_EINVAL;
     }
     int rc = ins_init(s, why, why_len);
-    if (rc)
+    if (rc == TD_ENOTSUP)
         return rc;
+    if (rc) {
+        stat_add(&s->ins_refused, 1);
+        return ins_failed(s, rc == TD_ENOMEM ? SQLITE_NOMEM : SQLITE_IOERR, rc, why ? why : "");
+    }
     if (n == 0)
         return 0;
     ins_t *in = s->ins;
@@ -579,7 +594,7 @@ int store_insert(store_t *s, const store_sample_t *x, size_t n, store_insert_res
     if (!scratch(in, n)) {
         td_why(why, why_len, "store_insert: out of memory for a batch of %zu samples", n);
         err = TD_ENOMEM;
-        goto out_refused;
+        goto out_failed;
     }
     /* 1. every sample on its own, and each channel's order */
     double oldest = s->retention[0] > 0 ? store_wall_now() - s->retention[0] : -INFINITY;
@@ -648,7 +663,7 @@ int store_insert(store_t *s, const store_sample_t *x, size_t n, store_insert_res
         if (count[c] && !chan_alloc(in, ch)) {
             td_why(why, why_len, "store_insert: out of memory for channel %s", s->names[c]);
             err = TD_ENOMEM;
-            goto out_refused;
+            goto out_failed;
         }
     }
     start[nch] = n_other;
@@ -664,8 +679,11 @@ int store_insert(store_t *s, const store_sample_t *x, size_t n, store_insert_res
                 continue;
             if (!increasing[c])
                 qsort(in->keys + start[c], m, sizeof *in->keys, cmp_key);
-            if ((err = check_channel(s, x, c, in->keys + start[c], m, why, why_len)))
+            err = check_channel(s, x, c, in->keys + start[c], m, why, why_len);
+            if (err == TD_ECONFLICT)
                 goto out_refused;
+            if (err)
+                goto out_failed; /* the file could not be read */
         }
     }
     /* 3. the counts, in batch order: out of order against the newest slot so far */
@@ -734,4 +752,8 @@ int store_insert(store_t *s, const store_sample_t *x, size_t n, store_insert_res
 out_refused:
     stat_add(&s->ins_refused, 1);
     return err;
+
+out_failed:
+    stat_add(&s->ins_refused, 1);
+    return ins_failed(s, err == TD_ENOMEM ? SQLITE_NOMEM : SQLITE_IOERR, err, why ? why : "");
 }
