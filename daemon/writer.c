@@ -1,6 +1,7 @@
-/* Storage writer thread (daemon/writer.h): frames, events, audit rows and
- * values into the store, commits by cadence or on request, retention,
- * WAL size, and what happens while the store fails. */
+/* Storage writer thread (daemon/writer.h): frames, events, audit rows,
+ * values and ingest batches into the store, commits by cadence or on
+ * request (group commit), retention, WAL size, and what happens while the
+ * store fails. */
 #include "daemon/writer.h"
 
 #include <errno.h>
@@ -26,6 +27,21 @@ typedef struct {
     int rc;
     bool done;
 } sync_req_t;
+
+/* An ingest batch: on its caller's stack while it waits (sync), else on the
+ * heap with its copy of the samples after it (async). */
+typedef enum { ING_QUEUED, ING_CLAIMED, ING_IN_TXN, ING_DONE } ing_state_t;
+
+typedef struct ingest_req {
+    struct ingest_req *next;
+    const store_sample_t *x;
+    size_t n, bytes;
+    bool sync;
+    ing_state_t state;           /* under mu */
+    int rc;                      /* when done */
+    store_insert_result_t res;   /* written by the writer thread, read by the caller when done */
+    char why[256];
+} ingest_req_t;
 
 typedef struct {
     rec_kind_t kind;
@@ -55,10 +71,19 @@ struct writer {
     record_t recs[WRITER_QUEUE_MAX];
     int n_recs;
     writer_stats_t stats;
+    ingest_req_t *iq_head, *iq_tail; /* ingest batches, oldest first, until done */
+    unsigned long iq_unclaimed;      /* of them, not yet taken by the writer */
+    unsigned long rig_pending, rig_committed, rig_lost; /* rig mode: frames (command samples) */
     /* ---- the thread's own */
     record_t claimed[WRITER_QUEUE_MAX]; /* copies of the records written this pass */
     int claimed_at[WRITER_QUEUE_MAX];   /* their places in recs */
     bool sync_in_txn;                   /* the open transaction holds a synchronous request */
+    bool ingest_sync_in_txn;            /* ... a writer_insert_sync batch */
+    bool ingest_in_txn;                 /* ... any ingest batch */
+    double ingest_t0;                   /* when the pass began inserting the open transaction's
+                                         * batches (monotonic) */
+    ingest_req_t **work;                /* the batches claimed by this pass */
+    size_t work_cap;
     double last_commit, last_retention, last_retry, last_ckpt;
     double first_pending_t, last_t; /* stamps: first frame since the last commit, last frame */
     long long store_lost_ok;        /* the store's lost samples at the last good commit */
@@ -201,6 +226,105 @@ static int failing_code(const writer_t *w)
     return w->stats.state == WRITER_DISK_FULL ? TD_EFULL : TD_EIO;
 }
 
+/* Whether store_insert's code is a refusal (nothing changed, the
+ * transaction goes on) rather than a storage failure (rolled back). */
+static bool refusal(int rc)
+{
+    return rc == TD_EINVAL || rc == TD_ECONFLICT || rc == TD_ENOTSUP || rc == TD_ETOOBIG;
+}
+
+/* Unlinks r from the ingest queue and counts it where it ended (under mu).
+ * An async batch is freed; a sync one is its caller's. */
+static void ingest_end(writer_t *w, ingest_req_t *r, int rc)
+{
+    ingest_req_t **pp = &w->iq_head, *prev = NULL;
+    while (*pp && *pp != r) {
+        prev = *pp;
+        pp = &(*pp)->next;
+    }
+    if (*pp) {
+        *pp = r->next;
+        if (w->iq_tail == r)
+            w->iq_tail = prev;
+    }
+    if (r->state == ING_QUEUED)
+        w->iq_unclaimed--;
+    writer_ingest_stats_t *g = &w->stats.ingest;
+    g->queued_batches--;
+    g->queued_samples -= r->n;
+    g->queued_bytes -= r->bytes;
+    if (rc == 0) {
+        g->batches++;
+        g->accepted += r->res.stored + r->res.duplicates;
+        g->stored += r->res.stored;
+        g->duplicates += r->res.duplicates;
+        g->out_of_order += r->res.out_of_order;
+        g->late += r->res.late;
+    } else if (rc == TD_EBUSY) {
+        g->batches_busy++;
+        g->busy += r->n;
+    } else if (refusal(rc)) {
+        g->batches_refused++;
+        g->refused += r->n;
+    } else {
+        g->batches_failed++;
+        g->failed += r->n;
+    }
+    r->rc = rc;
+    r->state = ING_DONE;
+    if (!r->sync)
+        free(r);
+}
+
+/* The storage failure's code for an ingest batch: TD_EFULL or TD_ESTORAGE,
+ * TD_EUNAVAIL when stopping; why gets the writer's last error. */
+static int ingest_fail_code(const writer_t *w, int rc, ingest_req_t *r)
+{
+    if (rc == TD_EUNAVAIL) {
+        snprintf(r->why, sizeof r->why, "storage: the daemon is stopping; nothing was stored");
+        return rc;
+    }
+    snprintf(r->why, sizeof r->why, "%.200s; nothing of the batch was stored",
+             w->stats.last_error[0] ? w->stats.last_error : td_strerror(rc));
+    return rc == TD_EFULL ? TD_EFULL : TD_ESTORAGE;
+}
+
+/* Ends the ingest batches that storage failed (under mu): those in the
+ * rolled-back transaction and those claimed by this pass (all), and the
+ * ones still queued when queued is true. rc: the store's code or
+ * TD_EUNAVAIL. Returns whether a caller must be woken. */
+static bool ingest_fail(writer_t *w, int rc, bool queued)
+{
+    bool woke = false;
+    for (ingest_req_t *r = w->iq_head, *next; r; r = next) {
+        next = r->next;
+        if (r->state == ING_QUEUED && !queued)
+            continue;
+        woke |= r->sync;
+        if (!r->sync)
+            LOG_RATELIMITED(LOG_WARNING, "storage",
+                            "an ingest batch of %zu samples (async) was lost: %s", r->n,
+                            w->stats.last_error);
+        ingest_end(w, r, ingest_fail_code(w, rc, r));
+    }
+    w->ingest_in_txn = w->ingest_sync_in_txn = false;
+    return woke;
+}
+
+/* The transaction holding the ingest batches was committed (under mu). */
+static bool ingest_committed(writer_t *w)
+{
+    bool woke = false;
+    for (ingest_req_t *r = w->iq_head, *next; r; r = next) {
+        next = r->next;
+        if (r->state != ING_IN_TXN)
+            continue;
+        woke |= r->sync;
+        ingest_end(w, r, 0);
+    }
+    return woke;
+}
+
 static void queue_event(writer_t *w, double t, const char *kind, const char *message)
 {
     record_t r = {.kind = REC_EVENT, .t = t, .has_new = true};
@@ -227,6 +351,13 @@ static void enter_failure(writer_t *w, int rc, double t_fail, const char *detail
     store_stats(w->st, &ss);
     unsigned long rolled = (unsigned long)((ss.lost - w->store_lost_ok) / FRAME_N_CHANNELS);
     w->store_lost_ok = ss.lost;
+    if (w->cfg.rig) { /* the frames inserted since the last commit went with it */
+        pthread_mutex_lock(&w->mu);
+        rolled = w->rig_pending;
+        w->rig_lost += w->rig_pending;
+        w->rig_pending = 0;
+        pthread_mutex_unlock(&w->mu);
+    }
     bool again = w->probation; /* the failure was not over: the same episode goes on */
     w->probation = false;
     if (!again) {
@@ -250,6 +381,7 @@ static void enter_failure(writer_t *w, int rc, double t_fail, const char *detail
     w->stats.errors++;
     w->n_dropped += isnan(t_fail) ? 0 : 1;
     bool woke = fail_waiting(w, failing_code(w));
+    woke |= ingest_fail(w, rc, true);
     pthread_mutex_unlock(&w->mu);
     if (woke)
         pthread_cond_broadcast(&w->done);
@@ -313,11 +445,23 @@ static void committed(writer_t *w, double dur)
     w->first_pending_t = NAN;
     finish_txn(w, 0);
     pthread_mutex_lock(&w->mu);
+    bool woke = false;
+    if (w->ingest_in_txn) {
+        woke = ingest_committed(w);
+        w->stats.ingest.commits++;
+        w->stats.ingest.last_commit_s = mono() - w->ingest_t0;
+        w->stats.ingest.last_commit_t = wall();
+        w->ingest_in_txn = w->ingest_sync_in_txn = false;
+    }
+    w->rig_committed += w->rig_pending;
+    w->rig_pending = 0;
     w->stats.commits++;
     w->stats.last_commit_s = dur;
     w->stats.last_ok_mono = mono();
     w->stats.file_bytes = ss.file_bytes;
     pthread_mutex_unlock(&w->mu);
+    if (woke)
+        pthread_cond_broadcast(&w->done);
     if (dur > 0.1)
         LOG_RATELIMITED(LOG_WARNING, "storage", "commit took %.0f ms", 1e3 * dur);
 }
@@ -358,7 +502,7 @@ static void drop_frames(writer_t *w, bool all)
 {
     frame_t f;
     unsigned long n = 0;
-    while ((all || n < (1u << 20)) && ring_pop(engine_ring(w->e), &f)) {
+    while (w->e && (all || n < (1u << 20)) && ring_pop(engine_ring(w->e), &f)) {
         if (isnan(w->gap_t0))
             w->gap_t0 = f.t;
         w->gap_t1 = f.t;
@@ -434,13 +578,66 @@ static void end_failure(writer_t *w)
                  "storage resumed after %.1f s of %s: %lu frames (%lu samples) lost, stamped "
                  "%.3f (%s) to %.3f (%s)",
                  now - w->fail_mono, condition(was), w->gap_frames,
-                 w->gap_frames * (unsigned long)FRAME_N_CHANNELS, w->gap_t0, a, w->gap_t1, b);
+                 w->gap_frames * (w->cfg.rig ? 1ul : (unsigned long)FRAME_N_CHANNELS), w->gap_t0,
+                 a, w->gap_t1, b);
     else
         snprintf(msg, sizeof msg, "storage resumed after %.1f s of %s: no frame lost",
                  now - w->fail_mono, condition(was));
     static log_limit_t lim; /* a flapping disk is told once per 10 s; the events keep all */
     log_limited(&lim, LOG_NOTICE, "storage", "%s", msg);
     queue_event(w, w->gap_frames ? w->gap_t1 : wall(), "storage_resumed", msg);
+}
+
+/* Rig mode: the frames' command samples are inserted (the frames' other
+ * values are the newest measured ones, stored from the ingest batches),
+ * DRAIN_CHECK at a time; a chunk the store refuses (a slot given another
+ * value) is inserted frame by frame, so only the refused frames go. 0, or
+ * the store's code after a failure (then in the failure state, the frames
+ * taken and not committed counted lost). */
+static int insert_frames(writer_t *w, bool final, unsigned long *refused)
+{
+    store_sample_t x[DRAIN_CHECK];
+    double t_start = mono();
+    char why[256];
+    for (;;) {
+        frame_t f;
+        size_t k = 0;
+        while (k < DRAIN_CHECK && ring_pop(engine_ring(w->e), &f))
+            x[k++] = (store_sample_t){f.t, FRAME_CH_damping_cmd_Nspm,
+                                      f.v[FRAME_CH_damping_cmd_Nspm]};
+        if (k == 0)
+            return 0;
+        w->n_popped += k;
+        if (isnan(w->first_pending_t))
+            w->first_pending_t = x[0].t;
+        w->last_t = x[k - 1].t;
+        int rc = store_insert(w->st, x, k, NULL, why, sizeof why);
+        size_t taken = rc == 0 ? k : 0; /* inserted, or lost with the transaction */
+        if (refusal(rc)) {
+            rc = 0;
+            for (size_t i = 0; i < k && !rc; i++) {
+                int r1 = store_insert(w->st, &x[i], 1, NULL, why, sizeof why);
+                if (refusal(r1))
+                    ++*refused;
+                else if (r1 == 0)
+                    taken++;
+                else { /* this one and the rest go with the transaction */
+                    taken += k - i;
+                    rc = r1;
+                }
+            }
+        } else if (rc)
+            taken = k;
+        pthread_mutex_lock(&w->mu);
+        w->rig_pending += taken;
+        pthread_mutex_unlock(&w->mu);
+        if (rc) {
+            enter_failure(w, rc, NAN, store_errmsg(w->st));
+            return rc;
+        }
+        if (!final && mono() - t_start > DRAIN_MAX_S)
+            return 0;
+    }
 }
 
 /* Frames into the store, for at most DRAIN_MAX_S (all of them when final).
@@ -451,6 +648,22 @@ static int append_frames(writer_t *w, bool final)
     unsigned long n = 0, refused = 0;
     double t_start = mono();
     int rc = 0;
+    if (!w->e)
+        return 0;
+    if (w->cfg.rig) {
+        rc = insert_frames(w, final, &refused);
+        if (refused) {
+            pthread_mutex_lock(&w->mu);
+            w->n_refused += refused;
+            w->stats.errors += refused;
+            pthread_mutex_unlock(&w->mu);
+            LOG_RATELIMITED(LOG_ERR, "storage",
+                            "%lu frames' commands refused by the store (a slot stored with "
+                            "another value)",
+                            refused);
+        }
+        return rc;
+    }
     while (ring_pop(engine_ring(w->e), &f)) {
         w->n_popped++;
         rc = store_append(w->st, f.t, f.v);
@@ -480,12 +693,69 @@ static int append_frames(writer_t *w, bool final)
     return rc;
 }
 
-/* One pass: frames, engine events, records, a commit when due or asked for. */
+/* The ingest batches queued since the last pass into the open transaction:
+ * each is inserted on its own; a refused one ends at once with its code (it
+ * changed nothing), the others wait for the commit. 0, or the store's code
+ * after a storage failure (then in the failure state: every batch of the
+ * transaction and of this pass ends with the failure's code). */
+static int insert_batches(writer_t *w)
+{
+    pthread_mutex_lock(&w->mu);
+    size_t n = 0;
+    if (w->iq_unclaimed > w->work_cap) {
+        size_t cap = w->work_cap ? w->work_cap : 64;
+        while (cap < w->iq_unclaimed)
+            cap *= 2;
+        ingest_req_t **p = realloc(w->work, sizeof *p * cap);
+        if (p) {
+            w->work = p;
+            w->work_cap = cap;
+        }
+    }
+    for (ingest_req_t *r = w->iq_head; r && n < w->work_cap; r = r->next)
+        if (r->state == ING_QUEUED) {
+            r->state = ING_CLAIMED;
+            w->iq_unclaimed--;
+            w->work[n++] = r;
+        }
+    pthread_mutex_unlock(&w->mu);
+    if (n == 0)
+        return 0;
+    w->ingest_t0 = mono(); /* last_commit_s: this pass's inserts and the commit */
+    for (size_t i = 0; i < n; i++) {
+        ingest_req_t *r = w->work[i];
+        int rc = store_insert(w->st, r->x, r->n, &r->res, r->why, sizeof r->why);
+        if (rc && !refusal(rc)) {
+            enter_failure(w, rc, NAN, store_errmsg(w->st));
+            return rc;
+        }
+        pthread_mutex_lock(&w->mu);
+        if (rc) {
+            bool sync = r->sync;
+            if (!sync)
+                LOG_RATELIMITED(LOG_WARNING, "storage", "an ingest batch (async) refused: %s",
+                                r->why);
+            ingest_end(w, r, rc);
+            pthread_mutex_unlock(&w->mu);
+            if (sync)
+                pthread_cond_broadcast(&w->done);
+            continue;
+        }
+        r->state = ING_IN_TXN;
+        w->ingest_in_txn = true;
+        w->ingest_sync_in_txn |= r->sync;
+        pthread_mutex_unlock(&w->mu);
+    }
+    return 0;
+}
+
+/* One pass: frames, engine events, records, ingest batches, a commit when
+ * due or asked for. */
 static void pass(writer_t *w, bool final)
 {
     double now = mono();
     engine_event_t ev;
-    while (engine_pop_event(w->e, &ev)) {
+    while (w->e && engine_pop_event(w->e, &ev)) {
         queue_event(w, ev.t, ev.kind, ev.message);
         log_msg(LOG_NOTICE, "engine", "%s: %s", ev.kind, ev.message);
     }
@@ -509,11 +779,15 @@ static void pass(writer_t *w, bool final)
         enter_failure(w, rc, NAN, store_errmsg(w->st));
         return;
     }
+    if (insert_batches(w))
+        return;
     now = mono();
-    if (!(final || w->sync_in_txn || w->probation || now - w->last_commit >= w->cfg.commit_s))
+    bool waited = w->sync_in_txn || w->ingest_sync_in_txn;
+    if (!(final || waited || w->probation || now - w->last_commit >= w->cfg.commit_s))
         return;
     w->last_commit = now;
-    rc = w->sync_in_txn ? store_commit_durable(w->st) : store_commit(w->st);
+    bool durable = w->sync_in_txn || (w->ingest_sync_in_txn && !w->cfg.ingest_nosync);
+    rc = durable ? store_commit_durable(w->st) : store_commit(w->st);
     if (rc) {
         enter_failure(w, rc, NAN, store_errmsg(w->st));
         return;
@@ -530,7 +804,7 @@ static void *writer_main(void *arg)
     w->last_commit = w->last_retention = mono();
     pthread_mutex_lock(&w->mu);
     while (!w->stop) {
-        if (w->n_sync == 0) {
+        if (w->n_sync == 0 && w->iq_unclaimed == 0) {
             struct timespec until = deadline_in(WRITER_POLL_S);
             pthread_cond_timedwait(&w->wake, &w->mu, &until);
         }
@@ -554,6 +828,7 @@ static void *writer_main(void *arg)
     pass(w, true);
     pthread_mutex_lock(&w->mu);
     bool woke = fail_waiting(w, TD_EUNAVAIL);
+    woke |= ingest_fail(w, TD_EUNAVAIL, true);
     pthread_mutex_unlock(&w->mu);
     if (woke)
         pthread_cond_broadcast(&w->done);
@@ -577,10 +852,19 @@ writer_t *writer_start(store_t *st, engine_t *e, const writer_config_t *cfg)
         w->cfg.wal_checkpoint_bytes = WRITER_WAL_CHECKPOINT_BYTES;
     if (w->cfg.wal_max_bytes <= 0)
         w->cfg.wal_max_bytes = WRITER_WAL_MAX_BYTES;
+    if (w->cfg.ingest_samples <= 0)
+        w->cfg.ingest_samples = WRITER_INGEST_SAMPLES;
+    if (w->cfg.ingest_bytes <= 0)
+        w->cfg.ingest_bytes = WRITER_INGEST_BYTES;
     snprintf(w->path, sizeof w->path, "%s",
              cfg && cfg->db_path && cfg->db_path[0] ? cfg->db_path : "the database");
     w->cfg.db_path = NULL;
     w->first_pending_t = w->last_t = w->gap_t0 = w->gap_t1 = NAN;
+    w->work_cap = 256; /* grown when more wait; so a pass always takes some */
+    if (!(w->work = malloc(sizeof *w->work * w->work_cap))) {
+        free(w);
+        return NULL;
+    }
     store_stats_t ss;
     store_stats(st, &ss);
     w->store_lost_ok = ss.lost;
@@ -597,6 +881,7 @@ writer_t *writer_start(store_t *st, engine_t *e, const writer_config_t *cfg)
         pthread_cond_destroy(&w->wake);
         pthread_cond_destroy(&w->done);
         pthread_mutex_destroy(&w->mu);
+        free(w->work);
         free(w);
         return NULL;
     }
@@ -698,6 +983,132 @@ int writer_commit_sync(writer_t *w, double t, const writer_audit_t *rows, int n_
     return req.rc;
 }
 
+/* Queues r (under mu) unless the writer stops or fails, or the queue is
+ * full. 0 or the code r ends with (r->why filled). */
+static int ingest_enqueue(writer_t *w, ingest_req_t *r)
+{
+    writer_ingest_stats_t *g = &w->stats.ingest;
+    int rc = 0;
+    if (w->stop)
+        rc = ingest_fail_code(w, TD_EUNAVAIL, r);
+    else if (w->stats.state != WRITER_OK)
+        rc = ingest_fail_code(w, failing_code(w), r);
+    else if ((long long)r->n > w->cfg.ingest_samples || (long long)r->bytes > w->cfg.ingest_bytes) {
+        snprintf(r->why, sizeof r->why,
+                 "storage: a batch of %zu samples is larger than the ingest queue (%lld samples, "
+                 "%lld MB): send smaller batches",
+                 r->n, w->cfg.ingest_samples, w->cfg.ingest_bytes >> 20);
+        rc = TD_ETOOBIG;
+    } else if ((long long)(g->queued_samples + r->n) > w->cfg.ingest_samples ||
+               (long long)(g->queued_bytes + r->bytes) > w->cfg.ingest_bytes) {
+        snprintf(r->why, sizeof r->why,
+                 "storage: the ingest queue holds %llu samples in %lu batches (limit %lld): "
+                 "nothing was stored, retry later",
+                 g->queued_samples, g->queued_batches, w->cfg.ingest_samples);
+        rc = TD_EBUSY;
+    }
+    if (rc) {
+        if (rc == TD_EBUSY) {
+            g->batches_busy++;
+            g->busy += r->n;
+        } else if (rc == TD_ETOOBIG) {
+            g->batches_refused++;
+            g->refused += r->n;
+        } else {
+            g->batches_failed++;
+            g->failed += r->n;
+        }
+        return rc;
+    }
+    r->state = ING_QUEUED;
+    r->next = NULL;
+    if (w->iq_tail)
+        w->iq_tail->next = r;
+    else
+        w->iq_head = r;
+    w->iq_tail = r;
+    w->iq_unclaimed++;
+    g->queued_batches++;
+    g->queued_samples += r->n;
+    g->queued_bytes += r->bytes;
+    pthread_cond_signal(&w->wake);
+    return 0;
+}
+
+static void copy_why(char *why, size_t why_len, const char *text)
+{
+    if (why && why_len)
+        snprintf(why, why_len, "%s", text);
+}
+
+int writer_insert_sync(writer_t *w, const store_sample_t *x, size_t n, store_insert_result_t *res,
+                       double timeout_s, char *why, size_t why_len)
+{
+    if (res)
+        *res = (store_insert_result_t){0};
+    copy_why(why, why_len, "");
+    if (!w || (n && !x) || isnan(timeout_s)) {
+        copy_why(why, why_len, "writer_insert_sync: NULL writer or samples");
+        return TD_EINVAL;
+    }
+    if (n == 0)
+        return 0;
+    ingest_req_t r = {.x = x, .n = n, .bytes = n * sizeof *x + sizeof r, .sync = true};
+    pthread_mutex_lock(&w->mu);
+    int rc = ingest_enqueue(w, &r);
+    if (rc) {
+        pthread_mutex_unlock(&w->mu);
+        copy_why(why, why_len, r.why);
+        return rc;
+    }
+    struct timespec until = deadline_in(timeout_s > 0 ? timeout_s : 0);
+    while (r.state != ING_DONE) {
+        if (pthread_cond_timedwait(&w->done, &w->mu, &until) != ETIMEDOUT)
+            continue;
+        if (r.state == ING_QUEUED) { /* not taken in time: it goes, untouched */
+            snprintf(r.why, sizeof r.why,
+                     "storage: the writer did not take the batch within %g s; nothing was "
+                     "stored, retry later",
+                     timeout_s);
+            ingest_end(w, &r, TD_EBUSY);
+        } else if (r.state != ING_DONE)
+            until = deadline_in(3600); /* its commit is under way: it ends in bounded time */
+    }
+    pthread_mutex_unlock(&w->mu);
+    if (r.rc == 0 && res)
+        *res = r.res;
+    copy_why(why, why_len, r.rc ? r.why : "");
+    return r.rc;
+}
+
+int writer_insert_async(writer_t *w, const store_sample_t *x, size_t n)
+{
+    if (!w || (n && !x))
+        return TD_EINVAL;
+    if (n == 0)
+        return 0;
+    ingest_req_t *r = malloc(sizeof *r + n * sizeof *x);
+    if (!r) {
+        pthread_mutex_lock(&w->mu);
+        w->stats.ingest.batches_failed++;
+        w->stats.ingest.failed += n;
+        pthread_mutex_unlock(&w->mu);
+        return TD_ENOMEM;
+    }
+    store_sample_t *copy = (store_sample_t *)(r + 1);
+    memcpy(copy, x, n * sizeof *x);
+    *r = (ingest_req_t){.x = copy, .n = n, .bytes = sizeof *r + n * sizeof *x, .sync = false};
+    pthread_mutex_lock(&w->mu);
+    int rc = ingest_enqueue(w, r);
+    pthread_mutex_unlock(&w->mu);
+    if (rc) {
+        LOG_RATELIMITED(LOG_WARNING, "storage", "an ingest batch of %zu samples dropped: %s", n,
+                        r->why);
+        free(r);
+    }
+    return rc;
+}
+
 void writer_event(writer_t *w, double t, const char *kind, const char *message)
 {
     if (!w || !kind)
@@ -723,6 +1134,7 @@ void writer_stop(writer_t *w)
     pthread_cond_destroy(&w->wake);
     pthread_cond_destroy(&w->done);
     pthread_mutex_destroy(&w->mu);
+    free(w->work);
     free(w);
 }
 
@@ -732,10 +1144,16 @@ void writer_stats(writer_t *w, writer_stats_t *st)
     store_stats(w->st, &ss);
     pthread_mutex_lock(&w->mu);
     *st = w->stats;
-    st->frames_lost = (unsigned long)(ss.lost / FRAME_N_CHANNELS) + w->n_dropped + w->n_refused;
+    if (w->cfg.rig) {
+        st->frames = w->rig_committed;
+        st->frames_lost = w->rig_lost + w->n_dropped + w->n_refused;
+        st->frames_pending = w->rig_pending;
+    } else {
+        st->frames_lost = (unsigned long)(ss.lost / FRAME_N_CHANNELS) + w->n_dropped + w->n_refused;
+        st->frames = (unsigned long)(ss.committed / FRAME_N_CHANNELS);
+        long long pending = ss.samples - ss.committed - ss.lost;
+        st->frames_pending = pending > 0 ? (unsigned long)(pending / FRAME_N_CHANNELS) : 0;
+    }
     pthread_mutex_unlock(&w->mu);
-    st->frames = (unsigned long)(ss.committed / FRAME_N_CHANNELS);
-    long long pending = ss.samples - ss.committed - ss.lost;
-    st->frames_pending = pending > 0 ? (unsigned long)(pending / FRAME_N_CHANNELS) : 0;
-    st->lag = ring_used(engine_ring(w->e));
+    st->lag = w->e ? ring_used(engine_ring(w->e)) : 0;
 }

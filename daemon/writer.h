@@ -4,6 +4,16 @@
  * in bounded batches once a minute and keeps the WAL bounded. It is the only
  * thread that writes the database.
  *
+ * In rig mode it also stores batches of ingested samples (store_insert):
+ * writer_insert_sync waits until the transaction holding its batch is
+ * committed (group commit: each pass takes every waiting batch, inserts
+ * each, a refused one alone changing nothing, and commits once for all),
+ * writer_insert_async queues without waiting; a queue over its limit refuses
+ * (TD_EBUSY), never drops silently. From the engine's frames it then stores
+ * only the command (damping_cmd_Nspm) at the engine's stamps: the rest of a
+ * rig-mode frame is the newest measured values, stored from the batches at
+ * the rig's stamps (docs/storage.md, "Inserting samples").
+ *
  * When the store fails (disk full, I/O error, a lock held by another
  * connection, a WAL that cannot be checkpointed) the writer keeps draining
  * the ring, so the engine never waits, and drops and counts the frames; it
@@ -31,6 +41,8 @@ typedef struct writer writer_t;
 #define WRITER_QUEUE_MAX     256           /* audit rows, events and values waiting for a commit */
 #define WRITER_TEXT_MAX      256  /* bytes of an audit row's old or new value, an event's message */
 #define WRITER_VALUE_MAX     1024 /* bytes of a value (writer_value_t) */
+#define WRITER_INGEST_SAMPLES 1000000LL  /* samples of ingest batches waiting or being stored */
+#define WRITER_INGEST_BYTES   (32LL << 20) /* and the bytes they hold (the samples, 24 each) */
 
 typedef struct {
     double commit_s;                /* 0: WRITER_COMMIT_S */
@@ -38,12 +50,38 @@ typedef struct {
     long long wal_checkpoint_bytes; /* 0: WRITER_WAL_CHECKPOINT_BYTES */
     long long wal_max_bytes;        /* 0: WRITER_WAL_MAX_BYTES */
     const char *db_path;            /* named in the log (copied; NULL: "the database") */
+    bool rig; /* rig mode: frames give only damping_cmd_Nspm, through store_insert (the
+               * store then takes no store_append) */
+    bool ingest_nosync; /* a commit holding writer_insert_sync batches is not fsync'ed: the
+                         * batches survive a kill -9 of the daemon, not a power loss (default:
+                         * fsync'ed, as writer_commit_sync's records are; docs/storage.md,
+                         * "Durability of acknowledged samples") */
+    long long ingest_samples; /* queue limit (0: WRITER_INGEST_SAMPLES) */
+    long long ingest_bytes;   /* queue limit (0: WRITER_INGEST_BYTES) */
 } writer_config_t;
 
 typedef enum { WRITER_OK = 0, WRITER_DISK_FULL = 1, WRITER_FAILING = 2 } writer_state_t;
 
 /* "ok", "disk_full", "error" (the names of status.storage.state). */
 const char *writer_state_name(writer_state_t s);
+
+/* The ingest batches (writer_insert_sync and _async) since start. Samples
+ * unless said; a batch is counted once, where it ended. */
+typedef struct {
+    unsigned long long accepted;   /* in committed batches: stored + duplicates */
+    unsigned long long stored, duplicates, out_of_order, late; /* as store_insert_result_t */
+    unsigned long long refused;    /* in batches the store refused (conflict, invalid) */
+    unsigned long long busy;       /* in batches refused because the queue was full (the
+                                    * caller told TD_EBUSY; async: dropped) or not taken in time */
+    unsigned long long failed;     /* in batches storage could not record (disk full, I/O
+                                    * error, the writer stopping) */
+    unsigned long batches, batches_refused, batches_busy, batches_failed;
+    unsigned long queued_batches; /* waiting or being stored now */
+    unsigned long long queued_samples, queued_bytes;
+    unsigned long commits;  /* commits that held batches */
+    double last_commit_s;   /* the last of them: its batches' inserts and the commit, s */
+    double last_commit_t;   /* when it ended, Unix s (0: none yet) */
+} writer_ingest_stats_t;
 
 typedef struct {
     unsigned long frames;         /* committed to the file */
@@ -63,10 +101,12 @@ typedef struct {
     double since;         /* Unix s when the current failure began; 0 while ok */
     char last_error[320]; /* what failed last ("disk full: ...: database or disk is full"), "" if
                            * nothing failed since start */
+    writer_ingest_stats_t ingest;
 } writer_stats_t;
 
 /* Starts the thread on an open store (borrowed: closed by the caller after
- * writer_stop). cfg may be NULL (defaults). NULL on failure. */
+ * writer_stop). e may be NULL: no frames and no engine events (tests,
+ * benchmarks). cfg may be NULL (defaults). NULL on failure. */
 writer_t *writer_start(store_t *st, engine_t *e, const writer_config_t *cfg);
 
 /* One audit row of a synchronous request (texts copied; client, token,
@@ -99,6 +139,36 @@ int writer_commit_sync(writer_t *w, double t, const writer_audit_t *rows, int n_
  * full queue drops it and counts it (events_dropped). Never blocks for long;
  * any thread. */
 void writer_event(writer_t *w, double t, const char *kind, const char *message);
+
+/* Stores x[n] (samples of any channels in any order, store_insert's rules)
+ * and waits until the transaction holding it is committed: fsync'ed unless
+ * ingest_nosync (then it survives a kill -9 of the daemon, not a power
+ * loss). x is not copied: the writer reads it while the call waits. Returns
+ * 0 with *res (may be NULL), or, with nothing of the batch stored and why
+ * (may be NULL) saying what:
+ *   TD_EINVAL, TD_ECONFLICT, TD_ENOTSUP  store_insert's refusal and its why
+ *                (a conflicting batch does not affect the others of its commit)
+ *   TD_EBUSY     the queue holds more than its limit in samples or bytes with
+ *                this batch, or the writer did not take it within timeout_s:
+ *                retry later (HTTP 503 + Retry-After)
+ *   TD_ETOOBIG   the batch alone is larger than the queue's limit
+ *   TD_EFULL     the disk is full (now, or the commit failed on it)
+ *   TD_ESTORAGE  any other storage failure (why: the writer's last_error)
+ *   TD_EUNAVAIL  the writer is stopping
+ * n == 0 returns 0 at once. Never waits past timeout_s for a batch the
+ * writer has not started; one it has started is waited for until its commit
+ * ends. Any thread, many at once. */
+int writer_insert_sync(writer_t *w, const store_sample_t *x, size_t n, store_insert_result_t *res,
+                       double timeout_s, char *why, size_t why_len);
+
+/* Queues a copy of x[n] without waiting (UDP, MQTT): committed with the
+ * next commit (within WRITER_COMMIT_S, or with the next synchronous one).
+ * 0 (queued); TD_EBUSY (the queue is full), TD_EFULL or TD_ESTORAGE (storage
+ * fails now), TD_ENOMEM (no memory for the copy), TD_EUNAVAIL (stopping):
+ * dropped and counted; TD_EINVAL for NULL arguments. What the store does with
+ * the batch later (refusal, a failed commit) is counted in writer_stats and
+ * logged, rate-limited. Any thread; never blocks for long. */
+int writer_insert_async(writer_t *w, const store_sample_t *x, size_t n);
 
 /* Drains everything queued, commits, stops the thread, logs what was stored
  * and lost. NULL accepted. */
