@@ -300,6 +300,29 @@ static char *build_status(backend_t *b)
     cJSON_AddNumberToObject(st, "wal_bytes", (double)ws.wal_bytes);
     cJSON_AddStringToObject(st, "time_base",
                             b->ps.time_base == PERSIST_TIME_WALL ? "wall" : "simulated");
+    const writer_ingest_stats_t *g = &ws.ingest; /* batches of ingested samples (rig mode) */
+    cJSON *ig = cJSON_AddObjectToObject(st, "ingest");
+    cJSON_AddNumberToObject(ig, "accepted", (double)g->accepted);
+    cJSON_AddNumberToObject(ig, "stored", (double)g->stored);
+    cJSON_AddNumberToObject(ig, "duplicates", (double)g->duplicates);
+    cJSON_AddNumberToObject(ig, "out_of_order", (double)g->out_of_order);
+    cJSON_AddNumberToObject(ig, "late", (double)g->late);
+    cJSON_AddNumberToObject(ig, "refused", (double)g->refused);
+    cJSON_AddNumberToObject(ig, "busy", (double)g->busy);
+    cJSON_AddNumberToObject(ig, "failed", (double)g->failed);
+    cJSON_AddNumberToObject(ig, "batches", (double)g->batches);
+    cJSON_AddNumberToObject(ig, "batches_refused", (double)g->batches_refused);
+    cJSON_AddNumberToObject(ig, "batches_busy", (double)g->batches_busy);
+    cJSON_AddNumberToObject(ig, "batches_failed", (double)g->batches_failed);
+    cJSON_AddNumberToObject(ig, "queued_batches", (double)g->queued_batches);
+    cJSON_AddNumberToObject(ig, "queued_samples", (double)g->queued_samples);
+    cJSON_AddNumberToObject(ig, "queued_bytes", (double)g->queued_bytes);
+    cJSON_AddNumberToObject(ig, "commits", (double)g->commits);
+    cJSON_AddNumberToObject(ig, "last_commit_ms", 1e3 * g->last_commit_s);
+    if (g->last_commit_t > 0)
+        cJSON_AddNumberToObject(ig, "last_commit_t", g->last_commit_t);
+    else
+        cJSON_AddNullToObject(ig, "last_commit_t");
     cJSON *al = cJSON_AddArrayToObject(o, "alarms");
     for (int i = 0; i < ms.n_alarms; i++)
         cJSON_AddItemToArray(al, cJSON_CreateString(ms.alarms[i]));
@@ -791,6 +814,45 @@ static char *metrics_text(void *ctx)
     M("# HELP torsiond_storage_file_bytes Database file size.\n"
       "# TYPE torsiond_storage_file_bytes gauge\ntorsiond_storage_file_bytes %lld\n",
       ws.file_bytes);
+    const writer_ingest_stats_t *g = &ws.ingest;
+    M("# HELP torsiond_storage_ingest_samples_total Ingested samples by what storage did with "
+      "them: stored, duplicate (accepted, already stored), refused (in a batch the store refused),"
+      " busy (in a batch refused because the queue was full or slow), failed (storage could not "
+      "record it).\n"
+      "# TYPE torsiond_storage_ingest_samples_total counter\n"
+      "torsiond_storage_ingest_samples_total{outcome=\"stored\"} %llu\n"
+      "torsiond_storage_ingest_samples_total{outcome=\"duplicate\"} %llu\n"
+      "torsiond_storage_ingest_samples_total{outcome=\"refused\"} %llu\n"
+      "torsiond_storage_ingest_samples_total{outcome=\"busy\"} %llu\n"
+      "torsiond_storage_ingest_samples_total{outcome=\"failed\"} %llu\n",
+      g->stored, g->duplicates, g->refused, g->busy, g->failed);
+    M("# HELP torsiond_storage_ingest_out_of_order_samples_total Stored samples earlier than their "
+      "channel's newest, into a second still in memory.\n"
+      "# TYPE torsiond_storage_ingest_out_of_order_samples_total counter\n"
+      "torsiond_storage_ingest_out_of_order_samples_total %llu\n",
+      g->out_of_order);
+    M("# HELP torsiond_storage_ingest_late_samples_total Stored samples into an older second "
+      "already written (its row rewritten).\n"
+      "# TYPE torsiond_storage_ingest_late_samples_total counter\n"
+      "torsiond_storage_ingest_late_samples_total %llu\n",
+      g->late);
+    M("# HELP torsiond_storage_ingest_batches_total Ingest batches by outcome.\n"
+      "# TYPE torsiond_storage_ingest_batches_total counter\n"
+      "torsiond_storage_ingest_batches_total{outcome=\"accepted\"} %lu\n"
+      "torsiond_storage_ingest_batches_total{outcome=\"refused\"} %lu\n"
+      "torsiond_storage_ingest_batches_total{outcome=\"busy\"} %lu\n"
+      "torsiond_storage_ingest_batches_total{outcome=\"failed\"} %lu\n",
+      g->batches, g->batches_refused, g->batches_busy, g->batches_failed);
+    M("# HELP torsiond_storage_ingest_queue_samples Samples of ingest batches waiting or being "
+      "stored.\n"
+      "# TYPE torsiond_storage_ingest_queue_samples gauge\n"
+      "torsiond_storage_ingest_queue_samples %llu\n",
+      g->queued_samples);
+    M("# HELP torsiond_storage_ingest_commit_seconds Duration of the last commit holding ingest "
+      "batches (their inserts and the commit).\n"
+      "# TYPE torsiond_storage_ingest_commit_seconds gauge\n"
+      "torsiond_storage_ingest_commit_seconds %.9g\n",
+      g->last_commit_s);
     M("# HELP torsiond_controller_fallback 1 while the controller runs on its safe fallback.\n"
       "# TYPE torsiond_controller_fallback gauge\ntorsiond_controller_fallback %d\n",
       s.ctl.fallback ? 1 : 0);
