@@ -1,7 +1,10 @@
 /* Benchmark of the time-series store (storage/store.h): sustained samples/s
- * the writer absorbs, bytes per sample on disk for realistic signals, and the
- * time of a 1000-point history query over 24 h of 1 kHz data. Prints the
- * issue's targets beside the figures; never fails on them. */
+ * the writer absorbs, bytes per sample on disk for realistic signals, the
+ * time of a 1000-point history query over 24 h of 1 kHz data, and the insert
+ * path of rig mode (60,000-sample batches through writer_insert_sync one
+ * after another, with and without fsync; store_insert and its commit apart;
+ * the cost of late samples). Prints the issue's targets beside the figures;
+ * never fails on them. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -38,6 +41,14 @@ static double median(const double *x, int n)
     memcpy(s, x, sizeof *x * (size_t)n);
     qsort(s, (size_t)n, sizeof *s, cmp);
     return s[n / 2];
+}
+
+/* The q-quantile of x[n] (sorts x). */
+static double quantile(double *x, int n, double q)
+{
+    qsort(x, (size_t)n, sizeof *x, cmp);
+    int i = (int)(q * (n - 1) + 0.5);
+    return x[i < n ? i : n - 1];
 }
 
 /* Noise-free drive-train signals: the running drive's modes (4.88, 51.42,
@@ -379,11 +390,203 @@ static int bench_history(void)
     return 0;
 }
 
-/* bench_store [write|history]: one part only (for profiling). */
+/* ---- the insert path (rig mode) ---- */
+
+#define INS_CH      6     /* the batch: 10,000 lines of 6 fields */
+#define INS_ROWS    10000 /* time stamps per batch, 1 kHz: 10 s of data */
+#define INS_BATCHES 40    /* per run: 400 s of data, 2.4 M samples */
+#define INS_RUNS    5
+
+/* Batch b of a run starting at second t0: INS_ROWS stamps of INS_CH
+ * channels of the drive's signals, channels interleaved as line protocol
+ * gives them; slots with (i % skip == 0) left out when skip > 0 (gaps for
+ * the late-sample figures). Returns the count. */
+static size_t insert_batch(double t0, int b, int skip, store_sample_t *x)
+{
+    size_t k = 0;
+    double v[NCH];
+    for (long i = (long)b * INS_ROWS; i < (long)(b + 1) * INS_ROWS; i++) {
+        if (skip > 0 && i % skip == 0)
+            continue;
+        signal_harmonic(i / RATE, v);
+        for (int c = 0; c < INS_CH; c++)
+            x[k++] = (store_sample_t){t0 + i / RATE, c, v[c]};
+    }
+    return k;
+}
+
+/* INS_RUNS fresh files, INS_BATCHES batches each through writer_insert_sync
+ * one after another (the batch built before the call, not timed); prints
+ * the median rate and the latency quantiles of the calls. */
+static int bench_insert_writer(bool nosync, double t0)
+{
+    store_sample_t *x = malloc(sizeof *x * INS_ROWS * INS_CH);
+    double rate[INS_RUNS], lat[INS_RUNS * INS_BATCHES];
+    int nl = 0;
+    char path[256];
+    temp_path(path, sizeof path, nosync ? "ins_nosync" : "ins_sync");
+    for (int r = 0; r < INS_RUNS && x; r++) {
+        remove_db(path);
+        store_t *s = open_store(path, INS_CH, 0);
+        writer_config_t wc = {.ingest_nosync = nosync, .db_path = path};
+        writer_t *w = s ? writer_start(s, NULL, &wc) : NULL;
+        if (!w)
+            return 1;
+        double busy = 0;
+        for (int b = 0; b < INS_BATCHES; b++) {
+            size_t n = insert_batch(t0, b, 0, x);
+            char why[256];
+            double a = now();
+            int rc = writer_insert_sync(w, x, n, NULL, 10, why, sizeof why);
+            double d = now() - a;
+            if (rc) {
+                fprintf(stderr, "bench_store: writer_insert_sync: %s\n", why);
+                return 1;
+            }
+            busy += d;
+            lat[nl++] = d;
+        }
+        writer_stop(w);
+        store_close(s, true);
+        rate[r] = (double)INS_BATCHES * INS_ROWS * INS_CH / busy;
+    }
+    free(x);
+    remove_db(path);
+    double med = median(rate, INS_RUNS);
+    printf("  writer_insert_sync, %s: %5.1f batches/s, %5.2f M samples/s (median of %d runs of %d "
+           "batches: %.2f / %.2f / %.2f / %.2f / %.2f M/s); per call median %.2f ms, p90 %.2f, "
+           "max %.2f\n",
+           nosync ? "no fsync (ingest_nosync)" : "fsync'ed (the default)", med / (INS_ROWS * INS_CH),
+           med / 1e6, INS_RUNS, INS_BATCHES, rate[0] / 1e6, rate[1] / 1e6, rate[2] / 1e6,
+           rate[3] / 1e6, rate[4] / 1e6, 1e3 * quantile(lat, nl, 0.5), 1e3 * quantile(lat, nl, 0.9),
+           1e3 * quantile(lat, nl, 1.0));
+    return 0;
+}
+
+/* store_insert and its commit apart, on the writer's own thread (no queue):
+ * medians over INS_RUNS x INS_BATCHES batches. */
+static int bench_insert_store(bool durable, double t0)
+{
+    store_sample_t *x = malloc(sizeof *x * INS_ROWS * INS_CH);
+    double ins[INS_RUNS * INS_BATCHES], com[INS_RUNS * INS_BATCHES];
+    int k = 0;
+    char path[256], why[256];
+    temp_path(path, sizeof path, "ins_store");
+    for (int r = 0; r < INS_RUNS && x; r++) {
+        remove_db(path);
+        store_t *s = open_store(path, INS_CH, 0);
+        if (!s)
+            return 1;
+        for (int b = 0; b < INS_BATCHES; b++) {
+            size_t n = insert_batch(t0, b, 0, x);
+            double a = now();
+            int rc = store_insert(s, x, n, NULL, why, sizeof why);
+            double m = now();
+            if (rc || (durable ? store_commit_durable(s) : store_commit(s))) {
+                fprintf(stderr, "bench_store: store_insert: %s %s\n", why, store_errmsg(s));
+                return 1;
+            }
+            ins[k] = m - a;
+            com[k++] = now() - m;
+        }
+        store_close(s, true);
+    }
+    free(x);
+    remove_db(path);
+    double i50 = quantile(ins, k, 0.5), c50 = quantile(com, k, 0.5), c90 = quantile(com, k, 0.9);
+    printf("  store_insert + %s: insert median %.2f ms (%.1f M samples/s), commit median %.2f ms, "
+           "p90 %.2f ms (some commits run SQLite's checkpoint of the WAL past 4 MB)\n",
+           durable ? "store_commit_durable" : "store_commit", 1e3 * i50,
+           INS_ROWS * INS_CH / i50 / 1e6, 1e3 * c50, 1e3 * c90);
+    return 0;
+}
+
+/* Late samples: a file of 120 s with every 10th slot empty, then batches
+ * into its written seconds (all older than the open ones): scattered (one
+ * sample in each of 100 seconds of one channel) and dense (the gaps of 10 s
+ * of every channel: 100 samples a row). Time per rewritten row, insert and
+ * commit, median of INS_RUNS. */
+static int bench_late(double t0)
+{
+    store_sample_t *x = malloc(sizeof *x * INS_ROWS * INS_CH);
+    char path[256], why[256];
+    temp_path(path, sizeof path, "late");
+    remove_db(path);
+    store_t *s = open_store(path, INS_CH, 0);
+    if (!s || !x)
+        return 1;
+    for (int b = 0; b < 12; b++) {
+        size_t n = insert_batch(t0, b, 10, x);
+        if (store_insert(s, x, n, NULL, why, sizeof why) || store_commit(s))
+            return 1;
+    }
+    double scattered[INS_RUNS], dense[INS_RUNS];
+    store_stats_t st0, st1;
+    for (int r = 0; r < INS_RUNS; r++) {
+        /* one sample in each of seconds 0..99 of channel r: slot 10 r of the second */
+        size_t n = 0;
+        double v[NCH];
+        for (int sec = 0; sec < 100; sec++) {
+            long i = sec * (long)RATE + 10 * r;
+            signal_harmonic(i / RATE, v);
+            x[n++] = (store_sample_t){t0 + i / RATE, r, v[r]};
+        }
+        store_stats(s, &st0);
+        double a = now();
+        if (store_insert(s, x, n, NULL, why, sizeof why) || store_commit(s))
+            return 1;
+        scattered[r] = (now() - a) / 100;
+        store_stats(s, &st1);
+        if (st1.insert.rewrites - st0.insert.rewrites != 100 || st1.insert.late - st0.insert.late != 100)
+            fprintf(stderr, "bench_store: %lld rows rewritten, want 100\n",
+                    st1.insert.rewrites - st0.insert.rewrites);
+        /* the remaining gaps of seconds 10 r .. 10 r + 9 of every channel */
+        n = 0;
+        for (long i = (long)(10 * r) * (long)RATE; i < (long)(10 * r + 10) * (long)RATE; i += 10) {
+            signal_harmonic(i / RATE, v);
+            for (int c = 0; c < INS_CH; c++)
+                if (!(c <= r && (i % 1000) == 10 * c)) /* not filled by a scattered batch */
+                    x[n++] = (store_sample_t){t0 + i / RATE, c, v[c]};
+        }
+        store_stats(s, &st0);
+        a = now();
+        if (store_insert(s, x, n, NULL, why, sizeof why) || store_commit(s))
+            return 1;
+        store_stats(s, &st1);
+        dense[r] = (now() - a) / (double)(st1.insert.rewrites - st0.insert.rewrites);
+    }
+    store_close(s, true);
+    remove_db(path);
+    free(x);
+    printf("  late samples (into written seconds of a 120 s file, every 10th slot empty): %.1f us "
+           "per rewritten row scattered (1 sample a row, 100 rows a batch), %.1f us dense (about "
+           "100 samples a row, 60 rows a batch); insert and commit, medians of %d\n",
+           1e6 * median(scattered, INS_RUNS), 1e6 * median(dense, INS_RUNS), INS_RUNS);
+    return 0;
+}
+
+static int bench_insert(void)
+{
+    /* an hour ago, on a whole second: inside the raw tier's retention (store_insert refuses
+     * older samples) */
+    double t0 = floor((double)time(NULL)) - 3600;
+    printf("insert (rig mode): batches of %d stamps x %d channels = %d samples at 1 kHz, one "
+           "after another; target: storage well inside the 10 ms a batch has at 6 M samples/s "
+           "over HTTP\n",
+           INS_ROWS, INS_CH, INS_ROWS * INS_CH);
+    if (bench_insert_writer(false, t0) || bench_insert_writer(true, t0) ||
+        bench_insert_store(false, t0) || bench_insert_store(true, t0) || bench_late(t0))
+        return 1;
+    return 0;
+}
+
+/* bench_store [write|history|insert]: one part only (for profiling). */
 int main(int argc, char **argv)
 {
     const char *only = argc > 1 ? argv[1] : "";
-    if (strcmp(only, "history") && bench_throughput())
+    if ((!only[0] || !strcmp(only, "write")) && bench_throughput())
         return 1;
-    return strcmp(only, "write") ? bench_history() : 0;
+    if ((!only[0] || !strcmp(only, "insert")) && bench_insert())
+        return 1;
+    return !only[0] || !strcmp(only, "history") ? bench_history() : 0;
 }

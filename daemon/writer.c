@@ -1127,10 +1127,18 @@ void writer_stop(writer_t *w)
     pthread_join(w->thread, NULL);
     writer_stats_t s;
     writer_stats(w, &s);
-    log_msg(LOG_NOTICE, "storage",
-            "%lu frames taken from the engine: %lu stored, %lu lost (%lu dropped while storage "
-            "failed, in %lu episode(s); %lu refused)",
-            w->n_popped, s.frames, s.frames_lost, w->n_dropped, s.failures, w->n_refused);
+    if (w->e)
+        log_msg(LOG_NOTICE, "storage",
+                "%lu frames taken from the engine: %lu stored, %lu lost (%lu dropped while storage "
+                "failed, in %lu episode(s); %lu refused)",
+                w->n_popped, s.frames, s.frames_lost, w->n_dropped, s.failures, w->n_refused);
+    const writer_ingest_stats_t *g = &s.ingest;
+    if (g->batches + g->batches_refused + g->batches_busy + g->batches_failed)
+        log_msg(LOG_NOTICE, "storage",
+                "ingest: %lu batches committed (%llu samples stored, %llu duplicates), %lu "
+                "refused, %lu busy, %lu failed",
+                g->batches, g->stored, g->duplicates, g->batches_refused, g->batches_busy,
+                g->batches_failed);
     pthread_cond_destroy(&w->wake);
     pthread_cond_destroy(&w->done);
     pthread_mutex_destroy(&w->mu);

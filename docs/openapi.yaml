@@ -654,6 +654,28 @@ components:
             lag_frames: {type: number}
             last_commit_ms: {type: number}
             file_bytes: {type: number}
+            ingest:
+              type: object
+              description: batches of ingested samples (rig mode; docs/storage.md, "Inserting samples"); samples unless said
+              properties:
+                accepted: {type: number, description: in committed batches, stored + duplicates}
+                stored: {type: number}
+                duplicates: {type: number, description: the same value again, stored once}
+                out_of_order: {type: number, description: stored earlier than their channel's newest, into a second still in memory}
+                late: {type: number, description: stored into an older second (its row rewritten)}
+                refused: {type: number, description: in batches the store refused (409, 400)}
+                busy: {type: number, description: in batches refused because the queue was full or slow (503)}
+                failed: {type: number, description: in batches storage could not record}
+                batches: {type: number}
+                batches_refused: {type: number}
+                batches_busy: {type: number}
+                batches_failed: {type: number}
+                queued_batches: {type: number}
+                queued_samples: {type: number}
+                queued_bytes: {type: number}
+                commits: {type: number, description: commits that held batches}
+                last_commit_ms: {type: number, description: the last of them, its inserts and the commit}
+                last_commit_t: {type: number, nullable: true, description: when it ended, Unix s}
         alarms:
           type: array
           items: {type: string}

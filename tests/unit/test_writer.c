@@ -789,6 +789,44 @@ static void test_ingest_conflict(void **state)
     free(x);
 }
 
+/* Asynchronous batches (UDP, MQTT): queued copies (the caller's buffer may
+ * go at once), committed within the cadence; one the store refuses is
+ * counted and changes nothing; writer_stop commits what is queued. */
+static void test_ingest_async(void **state)
+{
+    fx_t *f = *state;
+    f->w = writer_start(f->st, NULL, NULL);
+    for (int b = 0; b < 20; b++) {
+        size_t n;
+        store_sample_t *x = ibatch(0, 3, G0 + 100 * b, G0 + 100 * (b + 1), &n);
+        assert_int_equal(writer_insert_async(f->w, x, n), 0);
+        memset(x, 0xff, sizeof *x * n); /* copied: the caller's buffer is its own again */
+        free(x);
+    }
+    WAIT_FOR(stats(f).ingest.batches == 20, 2); /* within the 200 ms cadence */
+    writer_stats_t s = stats(f);
+    assert_int_equal(s.ingest.batches, 20);
+    assert_int_equal(s.ingest.stored, 6000);
+    expect_ingested(f->path, 1, G0, G0 + 2000);
+    size_t n;
+    store_sample_t *x = ibatch(0, 3, G0 + 1900, G0 + 2100, &n); /* half duplicates */
+    x[0].v += 1;                                                /* and one conflict */
+    assert_int_equal(writer_insert_async(f->w, x, n), 0);
+    free(x);
+    WAIT_FOR(stats(f).ingest.batches_refused == 1, 2);
+    s = stats(f);
+    assert_int_equal(s.ingest.batches_refused, 1);
+    assert_int_equal(s.ingest.refused, 600);
+    assert_int_equal(s.ingest.batches, 20);
+    x = ibatch(3, 4, G0, G0 + 700, &n);
+    assert_int_equal(writer_insert_async(f->w, x, n), 0);
+    free(x);
+    writer_stop(f->w); /* commits what is queued */
+    f->w = NULL;
+    expect_ingested(f->path, 0, G0, G0 + 2000); /* nothing of the refused batch */
+    expect_ingested(f->path, 3, G0, G0 + 700);
+}
+
 /* Rig mode: from the engine's frames only the command is stored (at the
  * frames' stamps), through store_insert, beside the ingested channels; a
  * frame whose slot holds another value is refused and counted, alone. */
@@ -987,7 +1025,8 @@ int main(int argc, char **argv)
         T(test_frames_committed),  T(test_sync_commit),      T(test_queue_full_and_lock),
         T(test_disk_full),         T(test_wal_bounded),      T(test_ingest_threads),
         T(test_group_commit),      T(test_ingest_backpressure), T(test_ingest_conflict),
-        T(test_rig_frames),        T(test_ingest_disk_full), T(test_ingest_kill9),
+        T(test_ingest_async),      T(test_rig_frames),       T(test_ingest_disk_full),
+        T(test_ingest_kill9),
     };
 #undef T
     return cmocka_run_group_tests(tests, NULL, NULL);
