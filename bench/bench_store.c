@@ -456,10 +456,10 @@ static int bench_insert_writer(bool nosync, double t0)
     printf("  writer_insert_sync, %s: %5.1f batches/s, %5.2f M samples/s (median of %d runs of %d "
            "batches: %.2f / %.2f / %.2f / %.2f / %.2f M/s); per call median %.2f ms, p90 %.2f, "
            "max %.2f\n",
-           nosync ? "no fsync (ingest_nosync)" : "fsync'ed (the default)", med / (INS_ROWS * INS_CH),
-           med / 1e6, INS_RUNS, INS_BATCHES, rate[0] / 1e6, rate[1] / 1e6, rate[2] / 1e6,
-           rate[3] / 1e6, rate[4] / 1e6, 1e3 * quantile(lat, nl, 0.5), 1e3 * quantile(lat, nl, 0.9),
-           1e3 * quantile(lat, nl, 1.0));
+           nosync ? "no fsync (ingest_nosync)" : "fsync'ed (the default)",
+           med / (INS_ROWS * INS_CH), med / 1e6, INS_RUNS, INS_BATCHES, rate[0] / 1e6,
+           rate[1] / 1e6, rate[2] / 1e6, rate[3] / 1e6, rate[4] / 1e6, 1e3 * quantile(lat, nl, 0.5),
+           1e3 * quantile(lat, nl, 0.9), 1e3 * quantile(lat, nl, 1.0));
     return 0;
 }
 
@@ -537,7 +537,8 @@ static int bench_late(double t0)
             return 1;
         scattered[r] = (now() - a) / 100;
         store_stats(s, &st1);
-        if (st1.insert.rewrites - st0.insert.rewrites != 100 || st1.insert.late - st0.insert.late != 100)
+        if (st1.insert.rewrites - st0.insert.rewrites != 100 ||
+            st1.insert.late - st0.insert.late != 100)
             fprintf(stderr, "bench_store: %lld rows rewritten, want 100\n",
                     st1.insert.rewrites - st0.insert.rewrites);
         /* the remaining gaps of seconds 10 r .. 10 r + 9 of every channel */

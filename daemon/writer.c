@@ -37,9 +37,9 @@ typedef struct ingest_req {
     const store_sample_t *x;
     size_t n, bytes;
     bool sync;
-    ing_state_t state;           /* under mu */
-    int rc;                      /* when done */
-    store_insert_result_t res;   /* written by the writer thread, read by the caller when done */
+    ing_state_t state;         /* under mu */
+    int rc;                    /* when done */
+    store_insert_result_t res; /* written by the writer thread, read by the caller when done */
     char why[256];
 } ingest_req_t;
 
@@ -578,8 +578,8 @@ static void end_failure(writer_t *w)
                  "storage resumed after %.1f s of %s: %lu frames (%lu samples) lost, stamped "
                  "%.3f (%s) to %.3f (%s)",
                  now - w->fail_mono, condition(was), w->gap_frames,
-                 w->gap_frames * (w->cfg.rig ? 1ul : (unsigned long)FRAME_N_CHANNELS), w->gap_t0,
-                 a, w->gap_t1, b);
+                 w->gap_frames * (w->cfg.rig ? 1ul : (unsigned long)FRAME_N_CHANNELS), w->gap_t0, a,
+                 w->gap_t1, b);
     else
         snprintf(msg, sizeof msg, "storage resumed after %.1f s of %s: no frame lost",
                  now - w->fail_mono, condition(was));
@@ -603,8 +603,8 @@ static int insert_frames(writer_t *w, bool final, unsigned long *refused)
         frame_t f;
         size_t k = 0;
         while (k < DRAIN_CHECK && ring_pop(engine_ring(w->e), &f))
-            x[k++] = (store_sample_t){f.t, FRAME_CH_damping_cmd_Nspm,
-                                      f.v[FRAME_CH_damping_cmd_Nspm]};
+            x[k++] =
+                (store_sample_t){f.t, FRAME_CH_damping_cmd_Nspm, f.v[FRAME_CH_damping_cmd_Nspm]};
         if (k == 0)
             return 0;
         w->n_popped += k;

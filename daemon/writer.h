@@ -36,12 +36,12 @@ typedef struct writer writer_t;
 #define WRITER_POLL_S   0.02 /* the thread drains the ring this often */
 #define WRITER_RETRY_S  1.0  /* while the store fails, a write is tried this often */
 #define WRITER_WAL_CHECKPOINT_BYTES                                                                \
-    (64LL << 20)                           /* past this, a TRUNCATE checkpoint (once a second) */
-#define WRITER_WAL_MAX_BYTES (256LL << 20) /* past this, writes stop until one succeeds */
-#define WRITER_QUEUE_MAX     256           /* audit rows, events and values waiting for a commit */
-#define WRITER_TEXT_MAX      256  /* bytes of an audit row's old or new value, an event's message */
-#define WRITER_VALUE_MAX     1024 /* bytes of a value (writer_value_t) */
-#define WRITER_INGEST_SAMPLES 1000000LL  /* samples of ingest batches waiting or being stored */
+    (64LL << 20)                            /* past this, a TRUNCATE checkpoint (once a second) */
+#define WRITER_WAL_MAX_BYTES  (256LL << 20) /* past this, writes stop until one succeeds */
+#define WRITER_QUEUE_MAX      256           /* audit rows, events and values waiting for a commit */
+#define WRITER_TEXT_MAX       256 /* bytes of an audit row's old or new value, an event's message */
+#define WRITER_VALUE_MAX      1024         /* bytes of a value (writer_value_t) */
+#define WRITER_INGEST_SAMPLES 1000000LL    /* samples of ingest batches waiting or being stored */
 #define WRITER_INGEST_BYTES   (32LL << 20) /* and the bytes they hold (the samples, 24 each) */
 
 typedef struct {
@@ -50,8 +50,8 @@ typedef struct {
     long long wal_checkpoint_bytes; /* 0: WRITER_WAL_CHECKPOINT_BYTES */
     long long wal_max_bytes;        /* 0: WRITER_WAL_MAX_BYTES */
     const char *db_path;            /* named in the log (copied; NULL: "the database") */
-    bool rig; /* rig mode: frames give only damping_cmd_Nspm, through store_insert (the
-               * store then takes no store_append) */
+    bool rig;           /* rig mode: frames give only damping_cmd_Nspm, through store_insert (the
+                         * store then takes no store_append) */
     bool ingest_nosync; /* a commit holding writer_insert_sync batches is not fsync'ed: the
                          * batches survive a kill -9 of the daemon, not a power loss (default:
                          * fsync'ed, as writer_commit_sync's records are; docs/storage.md,
@@ -68,19 +68,19 @@ const char *writer_state_name(writer_state_t s);
 /* The ingest batches (writer_insert_sync and _async) since start. Samples
  * unless said; a batch is counted once, where it ended. */
 typedef struct {
-    unsigned long long accepted;   /* in committed batches: stored + duplicates */
+    unsigned long long accepted; /* in committed batches: stored + duplicates */
     unsigned long long stored, duplicates, out_of_order, late; /* as store_insert_result_t */
-    unsigned long long refused;    /* in batches the store refused (conflict, invalid) */
-    unsigned long long busy;       /* in batches refused because the queue was full (the
-                                    * caller told TD_EBUSY; async: dropped) or not taken in time */
-    unsigned long long failed;     /* in batches storage could not record (disk full, I/O
-                                    * error, the writer stopping) */
+    unsigned long long refused; /* in batches the store refused (conflict, invalid) */
+    unsigned long long busy;    /* in batches refused because the queue was full (the
+                                 * caller told TD_EBUSY; async: dropped) or not taken in time */
+    unsigned long long failed;  /* in batches storage could not record (disk full, I/O
+                                 * error, the writer stopping) */
     unsigned long batches, batches_refused, batches_busy, batches_failed;
     unsigned long queued_batches; /* waiting or being stored now */
     unsigned long long queued_samples, queued_bytes;
-    unsigned long commits;  /* commits that held batches */
-    double last_commit_s;   /* the last of them: its batches' inserts and the commit, s */
-    double last_commit_t;   /* when it ended, Unix s (0: none yet) */
+    unsigned long commits; /* commits that held batches */
+    double last_commit_s;  /* the last of them: its batches' inserts and the commit, s */
+    double last_commit_t;  /* when it ended, Unix s (0: none yet) */
 } writer_ingest_stats_t;
 
 typedef struct {

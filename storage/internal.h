@@ -91,7 +91,7 @@ typedef struct {
 } ins_key_t;
 
 typedef struct {
-    int rate;       /* slots per second (rate_hz, a whole number) */
+    int rate; /* slots per second (rate_hz, a whole number) */
     int nch;
     ins_chan_t *ch; /* nch */
     /* a second older than the open ones, being merged (late samples) */
@@ -132,9 +132,9 @@ struct store {
     agg_t *acc;          /* nch: the current minute's finished seconds */
     int64_t acc_minute;  /* that minute's start, or -1 (empty) */
     bool in_txn;
-    store_mode_t mode;              /* what this store_t took since open */
-    char (*names)[STORE_NAME_MAX];  /* nch channel names, for messages */
-    ins_t *ins;                     /* store_insert's state (NULL until its first call) */
+    store_mode_t mode;             /* what this store_t took since open */
+    char (*names)[STORE_NAME_MAX]; /* nch channel names, for messages */
+    ins_t *ins;                    /* store_insert's state (NULL until its first call) */
     /* the current chunk: second t0, slots at t0 + off + i / rate, same for all channels */
     bool have_chunk;
     int64_t t0;

@@ -240,7 +240,8 @@ void store_close(store_t *s, bool clean);
 
 /* store_insert's counts since open (samples unless said). */
 typedef struct {
-    long long stored, duplicates, out_of_order, late; /* as store_insert_result_t */
+    /* as store_insert_result_t */
+    long long stored, duplicates, out_of_order, late;
     long long committed; /* of stored, committed (in the file) */
     long long lost;      /* of stored, rolled back by a failed write (never stored) */
     long long rewrites;  /* chunk rows of older seconds read, merged and rewritten */

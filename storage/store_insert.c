@@ -94,8 +94,9 @@ static int find_newest(store_t *s)
         int64_t t0 = sqlite3_column_int64(st, 1);
         double off = sqlite3_column_double(st, 2);
         /* the row's last slot; a row of another grid (store_append's) is rounded up */
-        double end = n >= 1 && isfinite(off) ? ceil(((double)t0 + off + (n - 1) / s->rate) * s->rate)
-                                             : (double)(t0 + 3) * in->rate;
+        double end = n >= 1 && isfinite(off)
+                         ? ceil(((double)t0 + off + (n - 1) / s->rate) * s->rate)
+                         : (double)(t0 + 3) * in->rate;
         ins_chan_t *ch = &in->ch[c];
         if (!seen[c]) {
             ch->newest = t0;
@@ -242,8 +243,7 @@ static int read_row(store_t *s, int c, int64_t sec, float *x, int *n, row_kind_t
             *off_out = off;
         } else {
             *kind = ROW_OK; /* it exists, readable or not */
-            if (rn >= 1 && blob &&
-                !codec_decode(blob, (size_t)sqlite3_column_bytes(st, 2), rn, x))
+            if (rn >= 1 && blob && !codec_decode(blob, (size_t)sqlite3_column_bytes(st, 2), rn, x))
                 *n = rn;
             else
                 fill_nan(x, in->rate);
@@ -484,8 +484,7 @@ static int check_channel(store_t *s, const store_sample_t *x, int c, const ins_k
                     j--;
                 float first = (float)x[keys[j].i].v;
                 if (bits_of(first) != bits_of(f)) {
-                    why_conflict(s, x, i, keys[k].slot, first, (long long)keys[j].i, why,
-                                 why_len);
+                    why_conflict(s, x, i, keys[k].slot, first, (long long)keys[j].i, why, why_len);
                     return TD_ECONFLICT;
                 }
                 in->disp[i] = INS_DUP;
@@ -655,9 +654,9 @@ int store_insert(store_t *s, const store_sample_t *x, size_t n, store_insert_res
     size_t start[STORE_MAX_CHANNELS + 1], n_other = 0;
     for (int c = 0; c < nch; c++) {
         ins_chan_t *ch = &in->ch[c];
-        fresh[c] = count[c] == 0 || (increasing[c] && lo[c] > ch->last_slot &&
-                                     (lo[c] / in->rate > ch->newest ||
-                                      find_open(ch, lo[c] / in->rate) != NULL));
+        fresh[c] = count[c] == 0 ||
+                   (increasing[c] && lo[c] > ch->last_slot &&
+                    (lo[c] / in->rate > ch->newest || find_open(ch, lo[c] / in->rate) != NULL));
         start[c] = n_other;
         n_other += fresh[c] ? 0 : count[c];
         if (count[c] && !chan_alloc(in, ch)) {

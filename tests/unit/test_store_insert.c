@@ -31,7 +31,7 @@
 #define RATE 1000.0
 #define NCH  8
 
-static const char *const names[NCH] = {"speed_rpm",   "torque_Nm",  "angle_rad", "noise",
+static const char *const names[NCH] = {"speed_rpm",  "torque_Nm", "angle_rad", "noise",
                                        "housing_Nm", "damping_N", "current_A", "cmd_N"};
 static const char *const units[NCH] = {"rpm", "N m", "rad", "1", "N m", "N s/m", "A", "N s/m"};
 
@@ -246,7 +246,7 @@ static agg_row_t *rollup_rows(const char *path, const char *table, int c, long *
     while (sqlite3_step(st) == SQLITE_ROW) {
         if (k == cap)
             rows = realloc(rows, sizeof *rows * (size_t)(cap *= 2));
-        rows[k++] = (agg_row_t){sqlite3_column_int64(st, 0), (long)sqlite3_column_int64(st, 1),
+        rows[k++] = (agg_row_t){sqlite3_column_int64(st, 0),  (long)sqlite3_column_int64(st, 1),
                                 sqlite3_column_double(st, 2), sqlite3_column_double(st, 3),
                                 sqlite3_column_double(st, 4), sqlite3_column_double(st, 5)};
     }
@@ -417,8 +417,8 @@ static void test_duplicates(void **state)
     size_t n;
     store_sample_t *x = block(0, 2, g0, g0 + 300, &n);
     x = realloc(x, sizeof *x * (n + 3));
-    x[n] = x[5];                                  /* the same sample again */
-    x[n + 1] = x[0];                              /* and again, its time a little off */
+    x[n] = x[5];     /* the same sample again */
+    x[n + 1] = x[0]; /* and again, its time a little off */
     x[n + 1].t += 2e-4;
     x[n + 2] = smp(1, g0 + 299);
     store_insert_result_t r = insert_ok(s, x, n + 3);
@@ -474,8 +474,9 @@ static void test_conflicts(void **state)
     mix[10].v = 7.25;
     assert_int_equal(store_insert(s, mix, 11, &r, why, sizeof why), TD_ECONFLICT);
     char want[160];
-    snprintf(want, sizeof want, "samples[10]: channel speed_rpm at t 1700000040.500000 (slot "
-                                "1700000040.500000): 7.25 differs from the stored %.9g",
+    snprintf(want, sizeof want,
+             "samples[10]: channel speed_rpm at t 1700000040.500000 (slot "
+             "1700000040.500000): 7.25 differs from the stored %.9g",
              (double)(float)value(0, g0 + 500));
     assert_non_null(strstr(why, want));
     assert_non_null(strstr(why, "nothing of the batch was stored"));
@@ -998,10 +999,9 @@ int main(void)
 {
 #define T(fn) cmocka_unit_test_setup_teardown(fn, setup, teardown)
     const struct CMUnitTest tests[] = {
-        T(test_in_order),   T(test_out_of_order),   T(test_duplicates),
-        T(test_conflicts),  T(test_late),           T(test_gaps),
-        T(test_channels_apart), T(test_bad_input),  T(test_reopen),
-        T(test_kill9),      T(test_append_beside),  T(test_full_disk),
+        T(test_in_order), T(test_out_of_order), T(test_duplicates),     T(test_conflicts),
+        T(test_late),     T(test_gaps),         T(test_channels_apart), T(test_bad_input),
+        T(test_reopen),   T(test_kill9),        T(test_append_beside),  T(test_full_disk),
     };
 #undef T
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -623,8 +623,12 @@ static void test_ingest_threads(void **state)
     ing_arg_t a[4];
     pthread_t th[4];
     for (int i = 0; i < 4; i++) {
-        a[i] = (ing_arg_t){.w = f->w, .c0 = 2 * i, .c1 = 2 * i + 2, .from = G0 + 5000 * i,
-                           .batches = 25, .per = 1000};
+        a[i] = (ing_arg_t){.w = f->w,
+                           .c0 = 2 * i,
+                           .c1 = 2 * i + 2,
+                           .from = G0 + 5000 * i,
+                           .batches = 25,
+                           .per = 1000};
         assert_int_equal(pthread_create(&th[i], NULL, ing_thread, &a[i]), 0);
     }
     for (int i = 0; i < 4; i++) {
@@ -670,8 +674,8 @@ static void test_group_commit(void **state)
     ing_arg_t a[9];
     pthread_t th[9];
     for (int i = 0; i < 9; i++) {
-        a[i] = (ing_arg_t){.w = f->w, .c0 = i, .c1 = i + 1, .from = G0 + 1000, .batches = 1,
-                           .per = 2000};
+        a[i] = (ing_arg_t){
+            .w = f->w, .c0 = i, .c1 = i + 1, .from = G0 + 1000, .batches = 1, .per = 2000};
         assert_int_equal(pthread_create(&th[i], NULL, ing_thread, &a[i]), 0);
         if (i == 0)
             WAIT_FOR(stats(f).ingest.queued_batches == 1 && stats(f).ingest.commits == c0, 1);
@@ -854,9 +858,8 @@ static void test_rig_frames(void **state)
     char why[256];
     store_reader_t *r = store_reader_open(f->path, why, sizeof why);
     double t[3000], v[3000];
-    assert_int_equal(store_raw(r, frame_channel_names[cmd], T0, T0 + 10, 3000, t, v, why,
-                               sizeof why),
-                     2500);
+    assert_int_equal(
+        store_raw(r, frame_channel_names[cmd], T0, T0 + 10, 3000, t, v, why, sizeof why), 2500);
     for (int i = 0; i < 2500; i++) {
         assert_true(fabs(t[i] - (T0 + i / 1000.0)) < 1e-6);
         assert_true(v[i] == (double)(float)(100 * cmd + sin(i * 1e-2 * (cmd + 1))));
@@ -999,9 +1002,9 @@ static void test_ingest_kill9(void **state)
         store_reader_t *r = store_reader_open(f->path, why, sizeof why);
         long max = 500 * (last + 1);
         double *t = malloc(sizeof *t * (size_t)max), *v = malloc(sizeof *v * (size_t)max);
-        assert_int_equal(store_raw(r, frame_channel_names[c], T0, T0 + max / 1000.0, max, t, v,
-                                   why, sizeof why),
-                         max);
+        assert_int_equal(
+            store_raw(r, frame_channel_names[c], T0, T0 + max / 1000.0, max, t, v, why, sizeof why),
+            max);
         for (long i = 0; i < max; i++) {
             assert_int_equal(llround(t[i] * 1000), G0 + i);
             assert_true(v[i] == (double)(float)ivalue(c, G0 + i));
@@ -1022,10 +1025,10 @@ int main(int argc, char **argv)
     self_path[len] = '\0';
 #define T(fn) cmocka_unit_test_setup_teardown(fn, setup, teardown)
     const struct CMUnitTest tests[] = {
-        T(test_frames_committed),  T(test_sync_commit),      T(test_queue_full_and_lock),
-        T(test_disk_full),         T(test_wal_bounded),      T(test_ingest_threads),
-        T(test_group_commit),      T(test_ingest_backpressure), T(test_ingest_conflict),
-        T(test_ingest_async),      T(test_rig_frames),       T(test_ingest_disk_full),
+        T(test_frames_committed), T(test_sync_commit),         T(test_queue_full_and_lock),
+        T(test_disk_full),        T(test_wal_bounded),         T(test_ingest_threads),
+        T(test_group_commit),     T(test_ingest_backpressure), T(test_ingest_conflict),
+        T(test_ingest_async),     T(test_rig_frames),          T(test_ingest_disk_full),
         T(test_ingest_kill9),
     };
 #undef T
