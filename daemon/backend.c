@@ -285,9 +285,9 @@ static char *build_status(backend_t *b)
     else
         cJSON_AddNullToObject(st, "last_error");
     cJSON_AddNumberToObject(st, "frames", (double)ws.frames);
-    cJSON_AddNumberToObject(st, "samples", (double)ws.frames * FRAME_N_CHANNELS);
+    cJSON_AddNumberToObject(st, "samples", (double)ws.frames * ws.frame_samples);
     cJSON_AddNumberToObject(st, "frames_lost", (double)ws.frames_lost);
-    cJSON_AddNumberToObject(st, "samples_lost", (double)ws.frames_lost * FRAME_N_CHANNELS);
+    cJSON_AddNumberToObject(st, "samples_lost", (double)ws.frames_lost * ws.frame_samples);
     cJSON_AddNumberToObject(st, "frames_pending", (double)ws.frames_pending);
     cJSON_AddNumberToObject(st, "failures", (double)ws.failures);
     cJSON_AddNumberToObject(st, "commits", (double)ws.commits);

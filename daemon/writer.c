@@ -1152,6 +1152,7 @@ void writer_stats(writer_t *w, writer_stats_t *st)
     store_stats(w->st, &ss);
     pthread_mutex_lock(&w->mu);
     *st = w->stats;
+    st->frame_samples = w->cfg.rig ? 1 : FRAME_N_CHANNELS;
     if (w->cfg.rig) {
         st->frames = w->rig_committed;
         st->frames_lost = w->rig_lost + w->n_dropped + w->n_refused;

@@ -85,6 +85,7 @@ typedef struct {
 
 typedef struct {
     unsigned long frames;         /* committed to the file */
+    unsigned frame_samples;       /* samples a frame stores: FRAME_N_CHANNELS, 1 in rig mode */
     unsigned long frames_lost;    /* taken from the ring and never stored: dropped while the
                                    * store failed, rolled back with a failed transaction, or
                                    * refused by the store (out of time order) */

@@ -205,6 +205,7 @@ static void test_frames_committed(void **state)
     writer_stats_t s = stats(f);
     assert_int_equal(s.frames, 3000);
     assert_int_equal(s.frames_lost, 0);
+    assert_int_equal(s.frame_samples, FRAME_N_CHANNELS);
     assert_int_equal(s.state, WRITER_OK);
     assert_string_equal(writer_state_name(s.state), "ok");
     assert_true(s.commits >= 1);
@@ -847,6 +848,7 @@ static void test_rig_frames(void **state)
     WAIT_FOR(stats(f).frames == 2500, 2);
     writer_stats_t s = stats(f);
     assert_int_equal(s.frames, 2500);
+    assert_int_equal(s.frame_samples, 1);
     assert_int_equal(s.frames_lost + s.frames_pending, 0);
     const int cmd = FRAME_CH_damping_cmd_Nspm;
     char sql[160];
