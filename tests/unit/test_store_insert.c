@@ -403,6 +403,18 @@ static void test_out_of_order(void **state)
     store_stats(s, &st);
     assert_int_equal(st.insert.out_of_order, 2998);
     assert_int_equal(st.insert.late, 0);
+    /* the open seconds are the newest and the three before, with or without samples: after
+     * second 10, second 7 (never given a sample) is still open, second 6 is late */
+    store_sample_t ten = smp(0, g0 + 10000), seven = smp(0, g0 + 7000), six = smp(0, g0 + 6000);
+    assert_int_equal(insert_ok(s, &ten, 1).stored, 1);
+    r = insert_ok(s, &seven, 1);
+    assert_int_equal(r.out_of_order, 1);
+    assert_int_equal(r.late, 0);
+    r = insert_ok(s, &six, 1);
+    assert_int_equal(r.out_of_order, 0);
+    assert_int_equal(r.late, 1);
+    assert_int_equal(store_commit(s), 0);
+    verify_tiers(f->path, 0);
     store_close(s, true);
 }
 
