@@ -2,16 +2,17 @@
 # Installs the Debian packages torsiond needs to build and test, if any is missing.
 # Usage: scripts/deps.sh [build|check|docs|fuzz|bench]   (check adds what the test suite
 #        needs, docs what scripts/figures.sh needs: gnuplot and python3; check installs
-#        Chromium, a font and Node.js for the dashboard test in tests/web, and the
-#        mosquitto broker for the MQTT tests; fuzz installs clang and its libFuzzer
-#        runtime for make fuzz; bench installs what make bench runs: InfluxDB 1.x, the
-#        anchor of bench/ingest.sh, and wrk for bench/daemon.sh)
+#        Chromium, a font and Node.js for the dashboard test in tests/web; fuzz installs
+#        clang and its libFuzzer runtime for make fuzz; check installs the mosquitto broker
+#        and openssl for tests/unit/test_mqtt.c and tests/cli/test_replay.sh, without leaving
+#        Debian's mosquitto service running; bench installs what make bench runs: InfluxDB
+#        1.x, the anchor of bench/ingest.sh, and wrk for bench/daemon.sh)
 set -eu
 
 want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev libmosquitto-dev"
 case "${1:-build}" in
   build) ;;
-  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation mosquitto" ;;
+  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation mosquitto openssl" ;;
   docs) ;;
   fuzz) want="$want clang libclang-rt-14-dev" ;;
   bench) want="$want curl influxdb wrk mosquitto" ;;
@@ -47,5 +48,25 @@ fi
 echo "deps.sh: installing$missing" >&2
 export DEBIAN_FRONTEND=noninteractive
 apt-get update -qq >&2 || apt-get update >&2
+# mosquitto's and influxdb's packages would start (and enable) their system-wide servers on
+# ports 1883 and 8086: the tests and benchmarks start their own on free loopback ports, so no
+# service is started during the install (policy-rc.d, honoured by invoke-rc.d and
+# deb-systemd-invoke) nor left enabled after it
+case " $missing " in *" mosquitto "* | *" influxdb "*)
+  if [ ! -e /usr/sbin/policy-rc.d ]; then
+    printf '#!/bin/sh\n# deps.sh: no service starts while it installs packages\nexit 101\n' >/usr/sbin/policy-rc.d
+    chmod 755 /usr/sbin/policy-rc.d
+    trap 'rm -f /usr/sbin/policy-rc.d' EXIT
+  fi ;;
+esac
 # shellcheck disable=SC2086
 apt-get install -y -qq --no-install-recommends $missing >&2
+for svc in mosquitto influxdb; do
+  case " $missing " in *" $svc "*)
+    if command -v systemctl >/dev/null 2>&1; then
+      systemctl disable --now "$svc.service" >/dev/null 2>&1 || true
+    elif command -v update-rc.d >/dev/null 2>&1; then
+      update-rc.d "$svc" disable >/dev/null 2>&1 || true
+    fi ;;
+  esac
+done
