@@ -17,11 +17,9 @@ D=${2:-build/torsiond}
 ROWS=${BENCH_ROWS:-1000000}
 BATCH=10000
 CHANNELS=motor_speed_rpm,tool_speed_rpm,shaft_in_torque_Nm,shaft_out_torque_Nm,housing_angle_rad,housing_torque_Nm
-# torsiond's rig-mode flags (rig mode names them; override if they differ)
+# torsiond in rig mode: --source rig; UDP: --udp-listen ADDR:PORT (docs/operations.md); MQTT:
+# the keys mqtt_host, mqtt_port, mqtt_ingest_topic in a configuration file (docs/rig.md)
 RIG_FLAGS=${TORSIOND_RIG_FLAGS:---source rig}
-UDP_FLAG=${TORSIOND_UDP_FLAG:---ingest-udp}   # --ingest-udp HOST:PORT
-MQTT_FLAGS=${TORSIOND_MQTT_FLAGS:---mqtt}     # --mqtt HOST:PORT, then --mqtt-topic T
-MQTT_TOPIC_FLAG=${TORSIOND_MQTT_TOPIC_FLAG:---mqtt-topic}
 
 tmp=$(mktemp -d)
 pids=""
@@ -30,7 +28,7 @@ cleanup() {
     rm -rf "$tmp"
 }
 trap cleanup EXIT
-trap 'exit 130' INT TERM
+trap 'exit 130' INT TERM HUP PIPE
 PY=$(python3 -c 'import sys; print(sys.executable)')
 free_port() { "$PY" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
 jfield() { "$PY" -c "import json,sys; d=json.load(open(sys.argv[1])); print($2)" "$1"; }
@@ -169,8 +167,10 @@ start_torsiond() { # start_torsiond [flags...]: a fresh database; sets $tpid, $b
     [ -n "$port" ] || { echo "torsiond did not start: $(tail -3 "$tmp/torsiond.log")"; return 1; }
 }
 stored() { curl -s "$base/api/v1/status" | "$PY" -c "import json,sys; print(json.load(sys.stdin)['storage']['samples'])"; }
-# after a replay without acknowledgement: waits until the stored count stops
-# growing (1 s unchanged, at most 60 s) and prints "stored rate" and drops
+# settle S0 T0 SENT, after a replay without acknowledgement (S0 samples stored at
+# time T0, when it started): waits until the stored count stops growing (1 s
+# unchanged, at most 60 s) and prints the rate it grew at and how much of SENT
+# (the engine's own command channel adds its 1000 samples/s to the count)
 settle() {
     s1=$(stored) t1=$(date +%s.%N) same=0
     for _ in $(seq 600); do
@@ -178,7 +178,7 @@ settle() {
         s=$(stored)
         if [ "$s" = "$s1" ]; then same=$((same + 1)); [ "$same" -ge 10 ] && break; else s1=$s t1=$(date +%s.%N) same=0; fi
     done
-    echo "$1 $s1 $2 $t1" | awk '{printf "%.2f M samples/s stored; %d of %d samples stored", ($2 - $1) / ($4 - $3) / 1e6, $2 - $1, $5}'
+    echo "$1 $s1 $2 $t1 $3" | awk '{printf "%.2f M samples/s stored; %d of %d samples stored", ($2 - $1) / ($4 - $3) / 1e6, $2 - $1, $5}'
 }
 
 start_torsiond || exit 0
@@ -189,44 +189,44 @@ done
 stop "$tpid"
 
 uport=$(free_port)
-if probe "$UDP_FLAG" "127.0.0.1:$uport"; then
-    start_torsiond "$UDP_FLAG" "127.0.0.1:$uport" || exit 0
+if probe --udp-listen "127.0.0.1:$uport"; then
+    start_torsiond --udp-listen "127.0.0.1:$uport" || exit 0
     s0=$(stored) t0=$(date +%s.%N)
     run_no=$((run_no + 1))
     "$T" replay "$tmp/run.csv" --no-pace --loop --rows "$ROWS" --channels "$CHANNELS" --udp "127.0.0.1:$uport" \
         --per-datagram 100 --t0 $((now - 86400 + 600 + run_no * 1100)) --json >"$tmp/udp.json" 2>/dev/null || true
     printf '%-58s %6.2f M samples/s sent; %s\n' "torsiond: line protocol over UDP (100 lines a datagram)" \
-        "$(jfield "$tmp/udp.json" "d['samples_per_s'] / 1e6")" "$(settle "$s0" $((ROWS * 6)) "$t0")"
+        "$(jfield "$tmp/udp.json" "d['samples_per_s'] / 1e6")" "$(settle "$s0" "$t0" $((ROWS * 6)))"
     stop "$tpid"
 else
-    echo "torsiond: UDP skipped: torsiond refuses '$UDP_FLAG 127.0.0.1:$uport' ($why); set TORSIOND_UDP_FLAG"
+    echo "torsiond: UDP skipped: torsiond refuses '--udp-listen 127.0.0.1:$uport' ($why)"
 fi
 
 if ! command -v mosquitto >/dev/null 2>&1; then
-    echo "torsiond: MQTT skipped: no mosquitto binary (scripts/deps.sh check installs it)"
+    echo "torsiond: MQTT skipped: no mosquitto binary (scripts/deps.sh bench installs it)"
     exit 0
 fi
 mport=$(free_port)
-# shellcheck disable=SC2086
-if probe $MQTT_FLAGS "127.0.0.1:$mport" "$MQTT_TOPIC_FLAG" bench/torsion; then
+# the format by the topic's last level (mqtt_ingest_format auto: .../json is JSON)
+printf 'mqtt_host = 127.0.0.1\nmqtt_port = %s\nmqtt_ingest_topic = bench/torsion/#\n' "$mport" >"$tmp/mqtt.conf"
+if probe --config "$tmp/mqtt.conf"; then
     printf 'listener %s 127.0.0.1\nallow_anonymous true\npersistence false\n' "$mport" >"$tmp/mosquitto.conf"
     mosquitto -c "$tmp/mosquitto.conf" >"$tmp/mosquitto.log" 2>&1 &
     mpid=$!; pids="$pids $mpid"
     sleep 0.5
-    # shellcheck disable=SC2086
-    start_torsiond $MQTT_FLAGS "127.0.0.1:$mport" "$MQTT_TOPIC_FLAG" bench/torsion || exit 0
+    start_torsiond --config "$tmp/mqtt.conf" || exit 0
     sleep 1 # its subscription
     for f in lp json; do
         s0=$(stored) t0=$(date +%s.%N)
         run_no=$((run_no + 1))
         "$T" replay "$tmp/run.csv" --no-pace --loop --rows "$ROWS" --batch "$BATCH" --channels "$CHANNELS" \
-            --mqtt "127.0.0.1:$mport" --topic bench/torsion --format "$f" --timeout 60 \
+            --mqtt "127.0.0.1:$mport" --topic "bench/torsion/$f" --format "$f" --timeout 60 \
             --t0 $((now - 86400 + 600 + run_no * 1100)) --json >"$tmp/mqtt.json" 2>/dev/null || true
         printf '%-58s %6.2f M samples/s published (PUBACK); %s\n' "torsiond: $f over MQTT (QoS 1, $BATCH lines a message)" \
-            "$(jfield "$tmp/mqtt.json" "d['samples_per_s'] / 1e6")" "$(settle "$s0" $((ROWS * 6)) "$t0")"
+            "$(jfield "$tmp/mqtt.json" "d['samples_per_s'] / 1e6")" "$(settle "$s0" "$t0" $((ROWS * 6)))"
     done
     stop "$tpid"
     stop "$mpid"
 else
-    echo "torsiond: MQTT skipped: torsiond refuses '$MQTT_FLAGS 127.0.0.1:$mport $MQTT_TOPIC_FLAG bench/torsion' ($why); set TORSIOND_MQTT_FLAGS"
+    echo "torsiond: MQTT skipped: torsiond refuses mqtt_host, mqtt_port, mqtt_ingest_topic in --config ($why)"
 fi
