@@ -151,11 +151,20 @@ void ctl_destroy(ctl_t *c)
     free(c);
 }
 
-/* Time checks: t finite, not backwards, not frozen or gapped longer than
- * stale_s. Updates the bookkeeping; *dt is the interval to integrate over. */
-static bool check_time(ctl_t *c, double t, double *dt, char *why, size_t len)
+/* Time checks: the sample's age at most stale_s, t finite, not backwards,
+ * not frozen or gapped longer than stale_s. Updates the bookkeeping; *dt is
+ * the interval to integrate over. */
+static bool check_time(ctl_t *c, double t, double age_s, double *dt, char *why, size_t len)
 {
     *dt = 0;
+    if (!(age_s <= c->cfg.stale_s)) { /* NaN included; infinite: there is no sample */
+        if (isinf(age_s))
+            td_why(why, len, "t: no sample yet");
+        else
+            td_why(why, len, "t: the sample is %.4g s old (at most %.4g s)", age_s,
+                   c->cfg.stale_s);
+        return false;
+    }
     if (!isfinite(t)) {
         td_why(why, len, "t: not finite");
         return false;
@@ -198,7 +207,7 @@ static bool check_meas(ctl_t *c, const ctl_meas_t *m, double *dt, char *why, siz
         td_why(why, len, "measurement: missing");
         return false;
     }
-    if (!check_time(c, m->t, dt, why, len))
+    if (!check_time(c, m->t, m->age_s, dt, why, len))
         return false;
     const struct {
         const char *name;

@@ -43,6 +43,9 @@
 /* What a rig measures, one sample per control period. SI units as named. */
 typedef struct {
     double t;                   /* s, time of the sample (any origin; must advance) */
+    double age_s;               /* s, how old the sample is at this tick (0: measured now; a
+                                 * rig's samples arrive with an age): above stale_s, or not a
+                                 * number, the sample is stale */
     double housing_torque_Nm;   /* support load cell: reaction K0 phi_R + C0 phi_R' */
     double housing_angle_rad;   /* phi_R, housing angle against the foundation */
     double housing_rate_rads;   /* phi_R', housing angular velocity */
@@ -78,8 +81,8 @@ typedef struct {
     double fallback_Nspm; /* safe constant damping on bad measurements (clipped), N s/m */
     double period_s;      /* interval between ctl_update() calls, s: ages a sample
                            * whose t does not advance */
-    double stale_s;       /* t frozen (repeats x period_s) or a gap in t longer than this,
-                           * or t going backwards: stale, s */
+    double stale_s;       /* age_s above this, t frozen (repeats x period_s) or a gap in t
+                           * longer than this, or t going backwards: stale, s */
     double torque_max_Nm; /* |housing_torque_Nm| limit, N m */
     double angle_max_rad; /* |housing_angle_rad| limit, rad */
     double speed_max_rpm; /* |motor_speed_rpm| and |tool_speed_rpm| limit, rpm */

@@ -453,6 +453,41 @@ static void test_fallback_stale(void **state)
     ctl_destroy(c);
 }
 
+/* A rig's sample comes with its age: older than stale_s (or none at all) is
+ * stale whatever t says, and fresh samples recover after recover_s. */
+static void test_fallback_age(void **state)
+{
+    (void)state;
+    ctl_config_t cfg = semi_safety();
+    ctl_t *c = make(&cfg);
+    feed_good(c, 0, 5);
+    ctl_meas_t m = meas(5e-3, 20, 0.1);
+    m.age_s = 0.05; /* at the limit: still fresh */
+    assert_true(fabs(ctl_update(c, &m) - 3200) < 1e-9);
+    m.t = 6e-3;
+    m.age_s = 0.0625;
+    assert_true(ctl_update(c, &m) == 2000);
+    expect_fallback(c, "t: the sample is 0.0625 s old (at most 0.05 s)", 1);
+    m.t = 7e-3;
+    m.age_s = INFINITY;
+    assert_true(ctl_update(c, &m) == 2000);
+    expect_fallback(c, "t: no sample yet", 1);
+    m.t = 8e-3;
+    m.age_s = NAN;
+    assert_true(ctl_update(c, &m) == 2000);
+    expect_fallback(c, "t: the sample is nan s old (at most 0.05 s)", 1);
+    /* a clock ahead of ours gives negative ages: fresh */
+    m.age_s = -0.5;
+    double t = 9e-3;
+    for (int i = 0; i < 100; i++, t += 1e-3) {
+        m.t = t;
+        assert_true(ctl_update(c, &m) == 2000); /* recover_s of good samples first */
+    }
+    m.t = t;
+    assert_true(fabs(ctl_update(c, &m) - 3200) < 1e-9);
+    ctl_destroy(c);
+}
+
 static void test_fallback_range(void **state)
 {
     (void)state;
@@ -692,6 +727,7 @@ int main(void)
         cmocka_unit_test(test_semi_random_bounds), cmocka_unit_test(test_semi_zero_var),
         cmocka_unit_test(test_semi_exact),         cmocka_unit_test(test_semi_smoothing_step),
         cmocka_unit_test(test_fallback_nan),       cmocka_unit_test(test_fallback_stale),
+        cmocka_unit_test(test_fallback_age),
         cmocka_unit_test(test_fallback_range),     cmocka_unit_test(test_recovery),
         cmocka_unit_test(test_set_config),         cmocka_unit_test(test_determinism),
         cmocka_unit_test(test_create_rejects),     cmocka_unit_test(test_mode_names),
