@@ -27,6 +27,10 @@ typedef struct {
     double age_s[FRAME_N_CHANNELS]; /* how old each value is at the read, s (INFINITY: none) */
     double housing_rate_rads;       /* phi_R', the housing's angular velocity, rad/s */
     double plant_t;                 /* s since the current start-up (the rig: since start) */
+    double now_unix;                /* the rig: Unix s of the read, which the ages count from
+                                     * (a sample's time is now_unix - age_s, exactly: both are
+                                     * Unix times within a factor 2 of each other, so the
+                                     * differences are exact); the simulation: 0 */
     bool restarted;                 /* this read is the first of a new start-up */
 } source_meas_t;
 
@@ -90,6 +94,34 @@ struct source {
  * later start-ups. NULL with why on bad input. */
 source_t *source_sim_create(const plant_t *p, const sim_config_t *cfg, double period_s,
                             double c_initial, char *why, size_t why_len);
+
+/* The live rig (daemon/source_rig.c): the newest sample of each channel,
+ * handed in from other threads (the hub, daemon/rig.h) and read by the
+ * engine without a lock: one seqlock per channel, the writers serialised
+ * among themselves by a mutex the engine never takes. read() gives each
+ * value with its age (now - its time stamp, on CLOCK_REALTIME; INFINITY and
+ * NaN before the first sample), damping_cmd_Nspm the last command();
+ * request() answers TD_ENOTSUP (a rig's load and start-ups are its own).
+ *
+ * The housing's angular velocity is the channel housing_rate_rads
+ * (SOURCE_RIG_RATE) while the rig sends it; until then it is the derivative
+ * of housing_angle_rad over its two newest samples, (v1 - v0) / (t1 - t0),
+ * with the newer sample's time and age. NULL with why when out of memory. */
+#define SOURCE_RIG_RATE     FRAME_N_CHANNELS       /* housing_rate_rads, after the frame's */
+#define SOURCE_RIG_CHANNELS (FRAME_N_CHANNELS + 1) /* channels a rig source keeps */
+source_t *source_rig_create(char *why, size_t why_len);
+
+/* Any thread but the engine's, s from source_rig_create: channel ch
+ * (0 <= ch < SOURCE_RIG_CHANNELS; the frame's channels in their order, then
+ * SOURCE_RIG_RATE) had value v at Unix time t. Kept when t is later than
+ * the channel's newest (the newest time stamp wins, whatever the order of
+ * arrival); returns whether it was. damping_cmd_Nspm is the engine's own
+ * and never kept. Brief: a mutex among writers, never waited on by read(). */
+bool source_rig_update(source_t *s, int ch, double t, double v);
+
+/* Whether the rig has sent housing_rate_rads (then it is used, not the
+ * derivative of the angle). Any thread. */
+bool source_rig_rate_measured(source_t *s);
 
 static inline void source_destroy(source_t *s)
 {

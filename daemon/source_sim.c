@@ -143,6 +143,7 @@ static int sim_read(source_t *base, source_meas_t *m)
         m->age_s[c] = 0; /* measured this very period */
     m->housing_rate_rads = f.housing_rate_rads;
     m->plant_t = s->run_t;
+    m->now_unix = 0; /* ages are 0: measured this very period */
     m->restarted = s->swapped;
     s->swapped = false;
     return 0;
