@@ -45,6 +45,10 @@ struct engine {
                             * directly: no frame is published while it grows) */
     unsigned long startups;
     bool was_fallback;
+    bool was_stale;          /* rig: the "measurements stale" alarm is raised */
+    double housing_age;      /* rig: at the latest period, s */
+    double ctl_stale_s;      /* the controller's stale_s */
+    engine_command_t cmd;    /* of the latest period */
     bool startup_pending;       /* an operator start-up the source could not take yet */
     const char *startup_reason; /* of the start-up being prepared */
     /* timing */
@@ -128,6 +132,14 @@ static void ctl_config_from(const engine_t *e, const setpoints_t *sp, ctl_config
     c->c_base_Nspm = sp->c_base_Nspm;
     c->smoothing_s = sp->smoothing_s;
     c->period_s = e->cfg.period_s;
+    if (e->cfg.stale_s > 0)
+        c->stale_s = e->cfg.stale_s;
+}
+
+/* Plant seconds per wall second: the rig runs in real time. */
+static double speed_of(const engine_t *e)
+{
+    return e->cfg.rig ? 1.0 : e->sp.speed_factor;
 }
 
 static void queue_event(engine_t *e, const char *kind, const char *fmt, const char *arg)
@@ -287,6 +299,10 @@ static void publish(engine_t *e, const frame_t *f)
     s->startups = e->startups;
     s->running = true;
     s->realtime = e->realtime;
+    s->command = e->cmd;
+    s->rig = e->cfg.rig;
+    s->meas_stale = e->was_stale;
+    s->housing_age_s = e->housing_age;
     pthread_mutex_unlock(&e->latest_mu);
 }
 
@@ -307,10 +323,20 @@ static void control_period(engine_t *e)
         e->startups++;
         queue_event(e, "startup", "%s", e->startup_reason);
     }
-    /* the controller sees what a rig measures; its time is that of the newest
-     * housing sample, so a stale one stops advancing */
+    /* the controller sees what a rig measures. Simulation: measured this
+     * period, at the engine's clock. Rig: the time of the older of the newest
+     * housing torque and angle samples (exact: now_unix - age), so t stays put
+     * while no new sample comes, and their age, which the controller checks
+     * against stale_s */
+    double age = 0, sample_t = e->epoch + e->plant_clock, t = e->plant_clock;
+    if (e->cfg.rig) {
+        age = fmax(m.age_s[FRAME_CH_housing_torque_Nm], m.age_s[FRAME_CH_housing_angle_rad]);
+        sample_t = isinf(age) ? NAN : m.now_unix - age;
+        t = sample_t - e->epoch;
+    }
     ctl_meas_t cm = {
-        .t = e->plant_clock - m.age_s[FRAME_CH_housing_torque_Nm],
+        .t = t,
+        .age_s = age,
         .housing_torque_Nm = m.v[FRAME_CH_housing_torque_Nm],
         .housing_angle_rad = m.v[FRAME_CH_housing_angle_rad],
         .housing_rate_rads = m.housing_rate_rads,
@@ -329,7 +355,32 @@ static void control_period(engine_t *e)
                     st.fallback ? st.reason : "measurements good again");
         e->was_fallback = st.fallback;
     }
+    if (e->cfg.rig) {
+        bool stale = !(age <= e->ctl_stale_s);
+        if (stale != e->was_stale) {
+            char msg[96];
+            if (!stale)
+                snprintf(msg, sizeof msg, "measurements fresh again");
+            else if (isinf(age))
+                snprintf(msg, sizeof msg, "measurements stale: no housing sample yet");
+            else
+                snprintf(msg, sizeof msg, "measurements stale: the housing sample is %.3g s old "
+                         "(rig_max_age_s %.3g)", age, e->ctl_stale_s);
+            queue_event(e, stale ? "alarm" : "recovered", "%s", msg);
+            e->was_stale = stale;
+        }
+        e->housing_age = age;
+    }
     frame_t fr = {.t = e->epoch + e->plant_clock, .plant_t = m.plant_t};
+    e->cmd = (engine_command_t){.seq = e->cmd.seq + 1,
+                                .t = fr.t,
+                                .damping_Nspm = e->c_cmd,
+                                .mode = st.mode,
+                                .fallback = st.fallback,
+                                .sample_t = sample_t,
+                                .ctl_t = t};
+    if (e->cfg.on_command)
+        e->cfg.on_command(e->cfg.command_ctx, &e->cmd);
     memcpy(fr.v, m.v, sizeof fr.v);
     fr.v[FRAME_CH_damping_cmd_Nspm] = e->c_cmd;
     ring_push(&e->ring, &fr);
@@ -347,10 +398,10 @@ static void control_period(engine_t *e)
  * run ahead by design. */
 static void follow_wall_clock(engine_t *e, bool resynced)
 {
-    if (e->sp.speed_factor > 1)
+    if (speed_of(e) > 1)
         return;
     double lag = wall_unix() - (e->epoch + e->plant_clock);
-    if (!(lag > (resynced ? 0 : STAMP_LAG_S)) || (!resynced && e->sp.speed_factor != 1))
+    if (!(lag > (resynced ? 0 : STAMP_LAG_S)) || (!resynced && speed_of(e) != 1))
         return;
     e->epoch += lag;
     char msg[64];
@@ -409,7 +460,7 @@ static void *engine_main(void *arg)
     e->t_start = next;
     e->win_start = mono_s(&next);
     double last_stats = e->win_start - 0.9; /* the first figures after 0.1 s */
-    if (e->sp.speed_factor <= 1) {          /* the thread starts a little after engine_create */
+    if (speed_of(e) <= 1) {                  /* the thread starts a little after engine_create */
         double lag = wall_unix() - (e->epoch + e->plant_clock);
         e->epoch += lag > 0 ? lag : 0;
     }
@@ -423,11 +474,11 @@ static void *engine_main(void *arg)
         double late_us = (mono_s(&woke) - mono_s(&next)) * 1e6;
         apply_commands(e);
         /* plant time owed this period */
-        e->step_acc += e->sp.speed_factor;
+        e->step_acc += speed_of(e);
         while (e->step_acc >= 1.0 - 1e-12) {
             /* faster than real time the storage sets the pace: with the ring
              * 3/4 full the plant waits rather than a frame being dropped */
-            if (e->sp.speed_factor > 1 && ring_used(&e->ring) > e->ring.cap - e->ring.cap / 4) {
+            if (speed_of(e) > 1 && ring_used(&e->ring) > e->ring.cap - e->ring.cap / 4) {
                 double owed = floor(e->step_acc + 1e-12);
                 atomic_store_explicit(&e->held_s,
                                       atomic_load_explicit(&e->held_s, memory_order_relaxed) +
@@ -470,11 +521,17 @@ static void *engine_main(void *arg)
 engine_t *engine_create(const engine_config_t *cfg, char *why, size_t why_len)
 {
     if (cfg->plant->n_gears < 1 || !cfg->plant->has_motor) {
+        source_destroy(cfg->source); /* ours also on failure */
         td_why(why, why_len, "plant: needs a gear stage with a housing and a motor");
+        return NULL;
+    }
+    if (cfg->rig && !cfg->source) {
+        td_why(why, why_len, "engine: rig mode needs the rig's source");
         return NULL;
     }
     engine_t *e = calloc(1, sizeof *e);
     if (!e) {
+        source_destroy(cfg->source);
         td_why(why, why_len, "out of memory");
         return NULL;
     }
@@ -500,6 +557,8 @@ engine_t *engine_create(const engine_config_t *cfg, char *why, size_t why_len)
     ctl_config_from(e, &e->sp, &cc);
     if (!(e->ctl = ctl_create(&cc, why, why_len)))
         goto out_destroy;
+    e->ctl_stale_s = cc.stale_s;
+    e->housing_age = INFINITY;
     ctl_meas_t m0 = {.t = -cfg->period_s};
     e->c_cmd = ctl_update(e->ctl, &m0); /* the fluid starts at the first command */
     e->epoch = wall_unix();

@@ -34,6 +34,20 @@ typedef struct {
     double speed_factor; /* plant seconds per wall second */
 } setpoints_t;
 
+/* The command of one control period: what goes to the actuator driver
+ * (daemon/cmdout.h), GET /api/v1/command and the status. */
+typedef struct {
+    uint64_t seq;        /* increments every period (1: the first) */
+    double t;            /* Unix s of the period (the frame's time) */
+    double damping_Nspm; /* per-actuator damping command, N s/m */
+    ctl_mode_t mode;
+    bool fallback;       /* the controller's safe constant (bad or stale measurements) */
+    double sample_t;     /* Unix s of the housing sample the controller ran on (the rig: the
+                          * older of the newest housing torque and angle samples; NaN: none
+                          * yet; the simulation: the period's time) */
+    double ctl_t;        /* the controller's t (ctl_meas_t.t), s */
+} engine_command_t;
+
 typedef struct {
     const plant_t *plant; /* copied */
     sim_config_t sim;     /* model, housing, dt */
@@ -50,6 +64,16 @@ typedef struct {
                             * plant built from plant and sim */
     double epoch_min;      /* frames are stamped after this Unix time (the store's newest); at
                             * speed <= 1 they carry the wall clock (daemon/persist.h) */
+    /* rig mode (docs/rig.md): source is source_rig_create's. One control period per wall
+     * period whatever speed_factor says; the controller's t is the housing sample's time
+     * and its age is checked against stale_s; a "measurements stale" alarm while the
+     * housing samples are older than stale_s (raised and cleared as events). */
+    bool rig;
+    double stale_s; /* the controller's staleness limit, s (rig_max_age_s); 0: ctl's default */
+    /* Called on the engine thread every period with the new command: must not block,
+     * allocate or log (daemon/cmdout.h's cmdout_post posts a semaphore). NULL: none. */
+    void (*on_command)(void *ctx, const engine_command_t *c);
+    void *command_ctx;
 } engine_config_t;
 
 #define ENGINE_WINDOW_S 10.0 /* default timing window: the figures cover the last 10-20 s */
@@ -87,6 +111,10 @@ typedef struct {
     unsigned long startups;
     bool running;  /* the first step has been taken */
     bool realtime; /* the engine thread got SCHED_FIFO */
+    engine_command_t command; /* of the latest period */
+    bool rig;                 /* engine_config_t.rig */
+    bool meas_stale;          /* rig: the housing samples are older than stale_s (or none) */
+    double housing_age_s;     /* rig: their age at the latest period, s (INFINITY: none) */
 } engine_snapshot_t;
 
 typedef enum { ENGINE_CMD_SETPOINTS = 0, ENGINE_CMD_STARTUP = 1 } engine_cmd_kind_t;

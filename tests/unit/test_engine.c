@@ -217,6 +217,154 @@ static void test_storage_backpressure(void **state)
     engine_destroy(e);
 }
 
+/* ---- rig mode ---- */
+
+static double unix_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_REALTIME, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+/* The hook: commands seen by the engine thread (written there, read after
+ * engine_stop, which joins it). */
+static struct {
+    unsigned long calls;
+    uint64_t last_seq;
+    bool in_order;
+    engine_command_t last;
+} H;
+
+static void on_command(void *ctx, const engine_command_t *c)
+{
+    (void)ctx;
+    H.in_order = H.in_order && c->seq == H.last_seq + 1;
+    H.last_seq = c->seq;
+    H.last = *c;
+    H.calls++;
+}
+
+/* One healthy sample of every channel the controller checks, at Unix t. */
+static void feed(source_t *src, double t, double angle)
+{
+    const struct {
+        int ch;
+        double v;
+    } v[] = {
+        {FRAME_CH_housing_torque_Nm, 120},  {FRAME_CH_housing_angle_rad, angle},
+        {FRAME_CH_motor_speed_rpm, 1465},   {FRAME_CH_tool_speed_rpm, 344.7},
+        {FRAME_CH_shaft_in_torque_Nm, 143}, {FRAME_CH_shaft_out_torque_Nm, 608},
+        {FRAME_CH_damping_Nspm, 1125},
+    };
+    for (size_t i = 0; i < sizeof v / sizeof v[0]; i++)
+        assert_true(source_rig_update(src, v[i].ch, t, v[i].v));
+}
+
+/* Feeds samples stamped now every ms for dur_s; returns the last stamp. */
+static double feed_for(source_t *src, double dur_s, double *angle)
+{
+    double end = unix_now() + dur_s, t, fed = 0;
+    while ((t = unix_now()) < end) {
+        *angle += 1e-6;
+        feed(src, t, *angle);
+        fed = t;
+        sleep_s(1e-3);
+    }
+    return fed;
+}
+
+/* The engine on a rig source: real time whatever speed_factor says, the
+ * controller on the newest samples at their own time, the watchdog (stale
+ * housing samples: fallback, alarm, recovery), the command hook each period,
+ * no start-ups. */
+static void test_rig_mode(void **state)
+{
+    (void)state;
+    char why[128];
+    source_t *src = source_rig_create(why, sizeof why);
+    assert_non_null(src);
+    plant_t p;
+    memset(&H, 0, sizeof H);
+    H.in_order = true;
+    engine_config_t c = {.source = src, .rig = true, .stale_s = 0.02, .on_command = on_command,
+                         .monitor_frames = 0};
+    assert_int_equal(plant_reference(&p), 0);
+    c.plant = &p;
+    c.initial = defaults();
+    c.initial.mode = CTL_SEMI_ACTIVE;
+    c.initial.speed_factor = 10; /* ignored: a rig runs in real time */
+    c.period_s = 1e-3;
+    c.ring_frames = 1 << 14;
+    sim_config_default(&c.sim);
+    engine_t *e = engine_create(&c, why, sizeof why);
+    if (!e)
+        fail_msg("engine_create: %s", why);
+    assert_null(engine_monitor_ring(e));
+    assert_int_equal(engine_start(e), 0);
+    sleep_s(0.1);
+    engine_snapshot_t s;
+    engine_snapshot(e, &s);
+    assert_string_equal(s.source_name, "rig");
+    assert_true(s.rig && s.meas_stale && isinf(s.housing_age_s));
+    assert_true(s.ctl.fallback); /* no sample yet */
+    assert_string_equal(s.ctl.reason, "t: no sample yet");
+    assert_true(isnan(s.command.sample_t));
+    /* speed 10 ignored: about one frame per wall ms */
+    assert_true(s.frames > 20 && s.frames < 160);
+    assert_true(isnan(s.frame.v[FRAME_CH_housing_torque_Nm]));
+    /* data flows: recovery after recover_s (0.1 s) of fresh samples */
+    double angle = 0.001;
+    double last = feed_for(src, 0.4, &angle);
+    engine_snapshot(e, &s);
+    assert_false(s.meas_stale);
+    assert_true(s.housing_age_s >= 0 && s.housing_age_s < 0.02);
+    assert_false(s.ctl.fallback);
+    assert_true(s.frame.v[FRAME_CH_housing_torque_Nm] == 120);
+    assert_true(s.frame.v[FRAME_CH_motor_speed_rpm] == 1465);
+    assert_true(s.command.sample_t <= last && s.command.sample_t > last - 0.02);
+    assert_true(fabs(s.command.ctl_t - (s.command.sample_t - (s.command.t - s.frame.plant_t))) <
+                1.0); /* ctl_t counts from the engine's start, as plant_t roughly does */
+    assert_true(s.command.damping_Nspm == s.ctl.command_Nspm);
+    /* data stops: stale within stale_s and a few periods */
+    sleep_s(0.05);
+    engine_snapshot(e, &s);
+    assert_true(s.meas_stale && s.housing_age_s > 0.02);
+    assert_true(s.ctl.fallback);
+    assert_non_null(strstr(s.ctl.reason, "t: the sample is"));
+    assert_true(s.command.sample_t == last); /* the last sample, still the newest */
+    /* and flows again */
+    feed_for(src, 0.3, &angle);
+    engine_snapshot(e, &s);
+    assert_false(s.meas_stale);
+    assert_false(s.ctl.fallback);
+    /* a start-up has nothing to start */
+    engine_cmd_t r = {.kind = ENGINE_CMD_STARTUP};
+    assert_int_equal(engine_submit(e, &r), 0);
+    sleep_s(0.005); /* within stale_s of the last sample */
+    engine_stop(e);
+    engine_snapshot(e, &s);
+    assert_int_equal(s.startups, 0);
+    assert_true(H.in_order && H.calls == s.command.seq && H.calls > 400);
+    assert_true(H.last.seq == s.command.seq || H.last.seq == s.command.seq + 1);
+    engine_event_t ev;
+    int alarms = 0, fresh = 0, fallbacks = 0, recovered = 0, refused = 0, startups = 0;
+    while (engine_pop_event(e, &ev)) {
+        alarms += !strcmp(ev.kind, "alarm") && strstr(ev.message, "measurements stale");
+        fresh += !strcmp(ev.kind, "recovered") && strstr(ev.message, "measurements fresh");
+        fallbacks += !strcmp(ev.kind, "fallback");
+        recovered += !strcmp(ev.kind, "recovered");
+        refused += !strcmp(ev.kind, "error") && strstr(ev.message, "start-up refused");
+        startups += !strcmp(ev.kind, "startup");
+    }
+    assert_int_equal(alarms, 2); /* at start (no sample) and when the data stopped */
+    assert_int_equal(fresh, 2);
+    assert_int_equal(fallbacks, 2);
+    assert_int_equal(recovered, 4); /* measurements fresh, and the controller, twice each */
+    assert_int_equal(refused, 1);
+    assert_int_equal(startups, 0);
+    engine_destroy(e); /* frees the source */
+}
+
 static void test_check_setpoints(void **state)
 {
     (void)state;
@@ -243,7 +391,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_runs_paced),      cmocka_unit_test(test_commands),
         cmocka_unit_test(test_timing_window),   cmocka_unit_test(test_storage_backpressure),
-        cmocka_unit_test(test_check_setpoints), cmocka_unit_test(test_snapshot_while_commands),
+        cmocka_unit_test(test_check_setpoints), cmocka_unit_test(test_rig_mode), cmocka_unit_test(test_snapshot_while_commands),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
