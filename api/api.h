@@ -55,12 +55,23 @@ typedef struct {
      * its own HTTP counters */
     char *(*metrics_text)(void *ctx);
     bool (*ready)(void *ctx);
+    /* POST /api/v1/ingest (rig mode): the body (len bytes, NUL-terminated
+     * beyond them; NUL bytes inside are the parser's to refuse), its
+     * Content-Type (NULL: none) and ?precision= (NULL: not given). Answers
+     * only once the samples are committed: 0 with *doc (JSON counts,
+     * malloc'd), or a negative td_err code with *err: TD_EPARSE / TD_EINVAL
+     * 400, TD_ETOOBIG 413, TD_EMEDIA 415, TD_ECONFLICT 409, TD_EBUSY 503 (with
+     * Retry-After: 1), TD_EFULL 507, TD_ENOTSUP 501, ... */
+    int (*ingest)(void *ctx, const char *body, size_t len, const char *content_type,
+                  const char *precision, const api_client_t *who, char **doc, api_error_t *err);
+    /* GET /api/v1/command: the damping command of the latest period */
+    char *(*command_json)(void *ctx);
 } api_backend_t;
 
 typedef struct {
     const char *bind;       /* "127.0.0.1" (a name is resolved, the first address used) */
     int port;               /* 8080; 0 = any free port (see api_port) */
-    const char *token_file; /* lines "NAME TOKEN rw|ro", mode 0600 or 0400 (auth.h);
+    const char *token_file; /* lines "NAME TOKEN rw|ro|ingest", mode 0600 or 0400 (auth.h);
                                NULL: writes refused (401) */
     bool protect_reads;     /* reads need a token too */
     const char *static_dir; /* dashboard files served under / (NULL: none) */
@@ -73,6 +84,7 @@ typedef struct {
                                previous request on a kept-alive connection), whatever the
                                client sends meanwhile */
     size_t max_body;        /* 65536 bytes: larger gets 413 */
+    size_t max_ingest_body; /* POST /api/v1/ingest's limit, bytes (0: max_body) */
     int threads;            /* worker threads (2) */
 } api_config_t;
 

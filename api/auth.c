@@ -97,7 +97,7 @@ static int parse_line(const char *label, const char *line, size_t len, int linen
     size_t fl[3];
     int n = split_fields(line, len, f, fl, 3);
     if (n != 3) {
-        td_why(why, why_len, "%s: line %d: expected NAME TOKEN rw|ro", label, lineno);
+        td_why(why, why_len, "%s: line %d: expected NAME TOKEN rw|ro|ingest", label, lineno);
         return TD_EPARSE;
     }
     if (fl[0] > AUTH_NAME_MAX) {
@@ -125,8 +125,11 @@ static int parse_line(const char *label, const char *line, size_t len, int linen
         e->role = AUTH_RW;
     else if (fl[2] == 2 && memcmp(f[2], "ro", 2) == 0)
         e->role = AUTH_RO;
+    else if (fl[2] == 6 && memcmp(f[2], "ingest", 6) == 0)
+        e->role = AUTH_INGEST;
     else {
-        td_why(why, why_len, "%s: line %d: expected NAME TOKEN rw|ro (role must be rw or ro)",
+        td_why(why, why_len,
+               "%s: line %d: expected NAME TOKEN rw|ro|ingest (role must be rw, ro or ingest)",
                label, lineno);
         return TD_EPARSE;
     }

@@ -1,5 +1,5 @@
-/* Bearer tokens of the HTTP API: the token file (one "NAME TOKEN rw|ro" a
- * line), lookup by a constant-time comparison against every token, and the
+/* Bearer tokens of the HTTP API: the token file (one "NAME TOKEN ROLE" a
+ * line, ROLE rw, ro or ingest), lookup by a constant-time comparison against every token, and the
  * Authorization header's "Bearer <token>" form. No HTTP library here. */
 #ifndef TORSION_AUTH_H
 #define TORSION_AUTH_H
@@ -17,16 +17,17 @@ typedef enum {
     AUTH_NONE = 0, /* unknown token */
     AUTH_RO = 1,   /* reads only */
     AUTH_RW = 2,   /* reads and writes */
+    AUTH_INGEST = 3, /* reads, and the one write of a rig's DAQ: POST /api/v1/ingest */
 } auth_role_t;
 
 typedef struct auth auth_t;
 
 /* Parses a token file's text (len bytes, need not be NUL-terminated).
- * Lines: "NAME TOKEN rw|ro" separated by blanks; blank lines and lines whose
+ * Lines: "NAME TOKEN rw|ro|ingest" separated by blanks; blank lines and lines whose
  * first non-blank character is '#' are skipped. NAME is 1..47 of
  * [A-Za-z0-9_.@-]; TOKEN is 16..256 of the RFC 6750 token characters
  * [A-Za-z0-9-._~+/=]; names and tokens are unique. Returns NULL with why on
- * the first bad line ("tokens: line 3: expected NAME TOKEN rw|ro") or when
+ * the first bad line ("tokens: line 3: expected NAME TOKEN rw|ro|ingest") or when
  * out of memory. The text is copied. */
 auth_t *auth_parse(const char *text, size_t len, char *why, size_t why_len);
 
@@ -37,7 +38,7 @@ auth_t *auth_parse(const char *text, size_t len, char *why, size_t why_len);
  * are too open (...); run: chmod 600 /etc/torsiond/tokens"). NULL with why
  * when it cannot be read ("tokens: /etc/torsiond/tokens: No such file or
  * directory"), is refused, or is bad (auth_parse's messages with the path:
- * "tokens: /etc/torsiond/tokens: line 3: expected NAME TOKEN rw|ro"). */
+ * "tokens: /etc/torsiond/tokens: line 3: expected NAME TOKEN rw|ro|ingest"). */
 auth_t *auth_load(const char *path, char *why, size_t why_len);
 
 /* Wipes the tokens and frees; NULL accepted. */

@@ -37,6 +37,7 @@ struct api {
     auth_t *auth;
     bool protect_reads;
     size_t max_body;
+    size_t max_ingest_body; /* of the routes flagged R_INGEST */
     char *static_root; /* realpath of static_dir, NULL: no static files */
     int port;      /* bound */
     int listen_fd; /* from api_open to api_serve (then MHD's); -1: none */
@@ -79,12 +80,18 @@ enum { M_GET = 1, M_HEAD = 2, M_PUT = 4, M_POST = 8, M_OPTIONS = 16, M_OTHER = 3
 typedef struct req req_t;
 typedef enum MHD_Result (*handler_fn)(req_t *r);
 
+/* R_INGEST: a rig's measurements in. The ingest role may write it, its body
+ * may hold max_ingest_body bytes (not max_body), and a NUL byte in it is
+ * left to the handler (the parser names its line). */
+enum { R_INGEST = 1 };
+
 typedef struct {
     const char *path;
     unsigned methods; /* GET implies HEAD; every route answers OPTIONS */
     const char *allow;
     bool guarded; /* protect_reads applies */
     handler_fn read, write;
+    unsigned flags; /* R_INGEST */
 } route_t;
 
 /* per request; on the stack for reads, on the heap for writes (which get a body) */
@@ -96,7 +103,8 @@ struct req {
     unsigned method;
     double t0; /* monotonic seconds at the first call */
     api_client_t who;
-    buf_t body;       /* limited to max_body: TD_ETOOBIG past it */
+    buf_t body;       /* limited to the route's limit: TD_ETOOBIG past it */
+    size_t max_body;  /* the route's limit, bytes */
     size_t discarded; /* body bytes dropped after it grew too large */
 };
 
@@ -173,6 +181,8 @@ enum MHD_Result h_readyz(req_t *r);
 enum MHD_Result h_metrics(req_t *r);
 enum MHD_Result h_stream(req_t *r);
 enum MHD_Result h_static(req_t *r);
+enum MHD_Result h_ingest(req_t *r);
+enum MHD_Result h_command(req_t *r);
 
 /* ---- the listening socket (listen.c) ---- */
 

@@ -1,5 +1,6 @@
 /* HTTP server of torsiond on libmicrohttpd: the route table, dispatch,
- * request bodies, authentication, and the server's lifecycle. The handlers
+ * request bodies (each route's limit), authentication, and the server's
+ * lifecycle. The handlers
  * live in routes_*.c, sse.c and static.c; answers are built by reply.c.
  *
  * Threads: MHD's worker pool (cfg->threads) runs every handler and so every
@@ -113,8 +114,13 @@ static bool authorize(req_t *r, bool write, enum MHD_Result *ret)
                              REALM ", error=\"invalid_token\"", "unknown token");
         return false;
     }
-    if (write && role != AUTH_RW) {
-        *ret = reply_error(r, 403, "token '%s' is read-only", r->who.token_id);
+    bool may = role == AUTH_RW || (role == AUTH_INGEST && (r->route->flags & R_INGEST));
+    if (write && !may) {
+        if (role == AUTH_INGEST)
+            *ret = reply_error(r, 403, "token '%s' may only send measurements (POST "
+                                       "/api/v1/ingest)", r->who.token_id);
+        else
+            *ret = reply_error(r, 403, "token '%s' is read-only", r->who.token_id);
         return false;
     }
     return true;
@@ -256,23 +262,25 @@ void conns_sweep(api_t *a, double now)
 #define ALLOW_GET "GET, HEAD, OPTIONS"
 
 static const route_t routes[] = {
-    {"/api/v1/status", M_GET, ALLOW_GET, true, h_status, NULL},
+    {"/api/v1/status", M_GET, ALLOW_GET, true, h_status, NULL, 0},
     {"/api/v1/setpoints", M_GET | M_PUT, "GET, HEAD, PUT, OPTIONS", true, h_setpoints_get,
-     h_setpoints_put},
-    {"/api/v1/scenario", M_POST, "POST, OPTIONS", true, NULL, h_scenario},
-    {"/api/v1/history", M_GET, ALLOW_GET, true, h_history, NULL},
-    {"/api/v1/channels", M_GET, ALLOW_GET, true, h_channels, NULL},
-    {"/api/v1/events", M_GET, ALLOW_GET, true, h_events, NULL},
-    {"/api/v1/audit", M_GET, ALLOW_GET, true, h_audit, NULL},
-    {"/api/v1/model/eigen", M_GET, ALLOW_GET, true, h_eigen, NULL},
-    {"/api/v1/stream", M_GET, ALLOW_GET, true, h_stream, NULL},
-    {"/metrics", M_GET, ALLOW_GET, true, h_metrics, NULL},
-    {"/livez", M_GET, ALLOW_GET, false, h_livez, NULL},
-    {"/readyz", M_GET, ALLOW_GET, false, h_readyz, NULL},
+     h_setpoints_put, 0},
+    {"/api/v1/scenario", M_POST, "POST, OPTIONS", true, NULL, h_scenario, 0},
+    {"/api/v1/history", M_GET, ALLOW_GET, true, h_history, NULL, 0},
+    {"/api/v1/channels", M_GET, ALLOW_GET, true, h_channels, NULL, 0},
+    {"/api/v1/events", M_GET, ALLOW_GET, true, h_events, NULL, 0},
+    {"/api/v1/audit", M_GET, ALLOW_GET, true, h_audit, NULL, 0},
+    {"/api/v1/model/eigen", M_GET, ALLOW_GET, true, h_eigen, NULL, 0},
+    {"/api/v1/stream", M_GET, ALLOW_GET, true, h_stream, NULL, 0},
+    {"/api/v1/ingest", M_POST, "POST, OPTIONS", true, NULL, h_ingest, R_INGEST},
+    {"/api/v1/command", M_GET, ALLOW_GET, true, h_command, NULL, 0},
+    {"/metrics", M_GET, ALLOW_GET, true, h_metrics, NULL, 0},
+    {"/livez", M_GET, ALLOW_GET, false, h_livez, NULL, 0},
+    {"/readyz", M_GET, ALLOW_GET, false, h_readyz, NULL, 0},
 };
 
 /* everything outside /api/ and the routes above: read-only files */
-static const route_t static_route = {NULL, M_GET, ALLOW_GET, false, h_static, NULL};
+static const route_t static_route = {NULL, M_GET, ALLOW_GET, false, h_static, NULL, 0};
 
 static unsigned method_of(const char *m)
 {
@@ -355,9 +363,10 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const 
             return req_append(w, upload_data, n);
         }
         if (buf_error(&w->body) == TD_ETOOBIG)
-            return reply_error(w, 413, "body larger than %zu bytes", a->max_body);
+            return reply_error(w, 413, "body larger than %zu bytes", w->max_body);
         conn_reached(a, conn);
-        if (w->body.len && memchr(buf_str(&w->body), '\0', w->body.len))
+        if (!(w->route->flags & R_INGEST) && w->body.len &&
+            memchr(buf_str(&w->body), '\0', w->body.len))
             return reply_error(w, 400, "body: contains a NUL byte");
         return w->route->write(w);
     }
@@ -395,21 +404,23 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const 
     }
     if (!authorize(&r, true, &ret))
         return ret;
+    size_t limit = rt->flags & R_INGEST ? a->max_ingest_body : a->max_body;
     const char *cl =
         MHD_lookup_connection_value(conn, MHD_HEADER_KIND, MHD_HTTP_HEADER_CONTENT_LENGTH);
     if (cl) {
         char *end;
         errno = 0;
         unsigned long long v = strtoull(cl, &end, 10);
-        if (!errno && end != cl && v > a->max_body)
-            return reply_error(&r, 413, "body larger than %zu bytes", a->max_body);
+        if (!errno && end != cl && v > limit)
+            return reply_error(&r, 413, "body larger than %zu bytes", limit);
     }
     req_t *heap = malloc(sizeof *heap);
     if (!heap)
         return MHD_NO;
     *heap = r;
     heap->url = NULL;
-    buf_init(&heap->body, a->max_body);
+    heap->max_body = limit;
+    buf_init(&heap->body, limit);
     *con_cls = heap;
     return MHD_YES;
 }
@@ -457,6 +468,8 @@ static int check_config(const api_config_t *c, char *why, size_t len)
         td_why(why, len, "api: request_timeout_s %d: must be in [1, 86400]", c->request_timeout_s);
     else if (c->max_body > (size_t)1 << 30)
         td_why(why, len, "api: max_body %zu: must be at most 1 GiB", c->max_body);
+    else if (c->max_ingest_body > (size_t)1 << 30)
+        td_why(why, len, "api: max_ingest_body %zu: must be at most 1 GiB", c->max_ingest_body);
     else
         return 0;
     return TD_EINVAL;
@@ -495,6 +508,7 @@ int api_open(const api_config_t *cfg, api_t **out, char *why, size_t why_len)
     a->listen_fd = -1;
     a->protect_reads = cfg->protect_reads;
     a->max_body = cfg->max_body;
+    a->max_ingest_body = cfg->max_ingest_body ? cfg->max_ingest_body : cfg->max_body;
     a->threads = (unsigned)cfg->threads;
     a->max_connections = (unsigned)cfg->max_connections;
     a->max_per_ip = (unsigned)cfg->max_per_ip;

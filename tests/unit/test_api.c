@@ -35,6 +35,8 @@
 #define RO_TOKEN "ro-token-0123456789abcdef"
 #define AUTH_RW  "Authorization: Bearer " RW_TOKEN "\r\n"
 #define AUTH_RO  "Authorization: Bearer " RO_TOKEN "\r\n"
+#define INGEST_TOKEN "daq-token-0123456789abcdef"
+#define AUTH_INGEST  "Authorization: Bearer " INGEST_TOKEN "\r\n"
 
 /* ---- fake backend --------------------------------------------------------- */
 
@@ -53,6 +55,11 @@ static struct fake {
     int limit;
     bool ready, fail_status;
     int status_pad;       /* bytes of padding in the status document */
+    int ingest_calls;
+    size_t ingest_len;         /* the body's length as the backend got it */
+    bool ingest_has_nul;       /* and whether it held a NUL byte */
+    char ingest_ctype[128];    /* Content-Type ("(none)" when absent) */
+    char ingest_precision[16]; /* ?precision= ("(none)" when absent) */
     int history_delay_ms; /* the history call takes this long */
     atomic_int status_calls;
 } F;
@@ -89,6 +96,10 @@ static void fake_reset(void)
     F.fail_status = false;
     F.status_pad = 0;
     F.history_delay_ms = 0;
+    F.ingest_calls = 0;
+    F.ingest_len = 0;
+    F.ingest_has_nul = false;
+    F.ingest_ctype[0] = F.ingest_precision[0] = '\0';
     pthread_mutex_unlock(&F.mu);
     atomic_store(&F.status_calls, 0);
 }
@@ -233,6 +244,46 @@ static char *fake_metrics(void *ctx)
                   "torsiond_engine_overruns_total 3"); /* no final newline on purpose */
 }
 
+/* The verdict is picked by a word in the body. */
+static int fake_ingest(void *ctx, const char *body, size_t len, const char *ctype,
+                       const char *precision, const api_client_t *who, char **doc,
+                       api_error_t *err)
+{
+    (void)ctx;
+    pthread_mutex_lock(&F.mu);
+    F.ingest_calls++;
+    F.ingest_len = len;
+    F.ingest_has_nul = memchr(body, '\0', len) != NULL;
+    snprintf(F.ingest_ctype, sizeof F.ingest_ctype, "%s", ctype ? ctype : "(none)");
+    snprintf(F.ingest_precision, sizeof F.ingest_precision, "%s", precision ? precision : "(none)");
+    F.who = *who;
+    pthread_mutex_unlock(&F.mu);
+    static const struct {
+        const char *word;
+        int rc;
+        const char *msg;
+    } verdicts[] = {
+        {"busy", TD_EBUSY, "ingest: the storage writer cannot keep up; nothing was stored"},
+        {"conflict", TD_ECONFLICT, "line 2: housing_torque_Nm at t = 1 conflicts"},
+        {"media", TD_EMEDIA, "ingest: Content-Type text/xml is none of text/plain, text/csv"},
+        {"toomany", TD_ETOOBIG, "the batch has more than 5 samples (the limit), at line 2"},
+        {"notsup", TD_ENOTSUP, "storage of rig samples is not in this build"},
+        {"full", TD_EFULL, "storage: disk full"},
+        {"syntax", TD_EPARSE, "line 1: field x: expected '='"},
+    };
+    for (size_t i = 0; i < sizeof verdicts / sizeof verdicts[0]; i++)
+        if (strstr(body, verdicts[i].word))
+            return set_err(err, verdicts[i].rc, verdicts[i].msg);
+    *doc = strdup("{\"accepted\":2}");
+    return 0;
+}
+
+static char *fake_command(void *ctx)
+{
+    (void)ctx;
+    return strdup("{\"seq\":7,\"damping_Nspm\":1125}");
+}
+
 static bool fake_ready(void *ctx)
 {
     (void)ctx;
@@ -255,6 +306,8 @@ static const api_backend_t fake_be = {
     .eigen_json = fake_eigen,
     .metrics_text = fake_metrics,
     .ready = fake_ready,
+    .ingest = fake_ingest,
+    .command_json = fake_command,
 };
 
 /* ---- files ------------------------------------------------------------------ */
@@ -280,7 +333,8 @@ static int group_setup(void **state)
     write_file(g_tokens, "# NAME TOKEN rw|ro\n"
                          "alice " RW_TOKEN " rw\n"
                          "\n"
-                         "viewer " RO_TOKEN " ro\n");
+                         "viewer " RO_TOKEN " ro\n"
+                         "daq " INGEST_TOKEN " ingest\n");
     chmod(g_tokens, 0600);
     snprintf(g_static, sizeof g_static, "%s/www", g_dir);
     mkdir(g_static, 0755);
@@ -620,7 +674,7 @@ static void test_bad_token_file(void **state)
     c.token_file = path;
     char why[256] = "", want[256];
     assert_null(api_start(&c, &fake_be, why, sizeof why));
-    snprintf(want, sizeof want, "tokens: %s: line 3: expected NAME TOKEN rw|ro", path);
+    snprintf(want, sizeof want, "tokens: %s: line 3: expected NAME TOKEN rw|ro|ingest", path);
     assert_string_equal(why, want);
     c.token_file = "/nonexistent/tokens";
     assert_null(api_start(&c, &fake_be, why, sizeof why));
@@ -997,6 +1051,155 @@ static void test_auth_matrix(void **state)
     http(port, "GET", "/api/v1/status", "Authorization: Bearer wrong-token-0123456789\r\n", NULL,
          &r);
     assert_error(&r, 401, "unauthorized", "unknown token");
+    resp_free(&r);
+    api_stop(a);
+}
+
+/* A request with a body of type ctype (NULL: no Content-Type), len bytes. */
+static int post(int port, const char *path, const char *headers, const char *ctype,
+                const char *body, size_t len, resp_t *out)
+{
+    buf_t req = BUF_INIT;
+    buf_printf(&req, "POST %s HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n", path);
+    if (headers)
+        buf_puts(&req, headers);
+    if (ctype)
+        buf_printf(&req, "Content-Type: %s\r\n", ctype);
+    buf_printf(&req, "Content-Length: %zu\r\n\r\n", len);
+    buf_append(&req, body, len);
+    assert_int_equal(buf_error(&req), 0);
+    http_raw(port, buf_str(&req), req.len, out);
+    buf_reset(&req);
+    return out->status;
+}
+
+/* POST /api/v1/ingest: the ingest role, its own body limit, the request's
+ * parts handed over as they came, every verdict's status; GET /api/v1/command. */
+static void test_ingest_route(void **state)
+{
+    (void)state;
+    api_config_t c;
+    base_cfg(&c); /* max_body 4096 */
+    c.max_ingest_body = 100000;
+    api_t *a = start(&c);
+    int port = api_port(a);
+    resp_t r;
+    const char *lp = "torsion housing_torque_Nm=1 1\n";
+    /* who may */
+    post(port, "/api/v1/ingest", NULL, "text/plain", lp, strlen(lp), &r);
+    assert_error(&r, 401, "unauthorized", "missing 'Authorization: Bearer <token>'");
+    resp_free(&r);
+    post(port, "/api/v1/ingest", AUTH_RO, "text/plain", lp, strlen(lp), &r);
+    assert_error(&r, 403, "forbidden", "token 'viewer' is read-only");
+    resp_free(&r);
+    assert_int_equal(snap()->ingest_calls, 0);
+    assert_int_equal(post(port, "/api/v1/ingest", AUTH_INGEST, "text/plain", lp, strlen(lp), &r),
+                     200);
+    assert_string_equal(r.body, "{\"accepted\":2}");
+    assert_string_equal(header(&r, "Content-Type"), "application/json");
+    assert_string_equal(snap()->who.token_id, "daq");
+    assert_int_equal(snap()->ingest_len, strlen(lp));
+    assert_string_equal(snap()->ingest_ctype, "text/plain");
+    assert_string_equal(snap()->ingest_precision, "(none)");
+    resp_free(&r);
+    assert_int_equal(post(port, "/api/v1/ingest?precision=ms", AUTH_RW, NULL, lp, strlen(lp), &r),
+                     200);
+    assert_string_equal(snap()->who.token_id, "alice");
+    assert_string_equal(snap()->ingest_ctype, "(none)");
+    assert_string_equal(snap()->ingest_precision, "ms");
+    resp_free(&r);
+    /* the ingest role writes nothing else, and reads as ro does */
+    http(port, "PUT", "/api/v1/setpoints", AUTH_INGEST, "{\"damping_mode\": \"off\"}", &r);
+    assert_error(&r, 403, "forbidden",
+                 "token 'daq' may only send measurements (POST /api/v1/ingest)");
+    resp_free(&r);
+    http(port, "POST", "/api/v1/scenario", AUTH_INGEST, "{\"action\":\"startup\"}", &r);
+    assert_error(&r, 403, "forbidden", "may only send measurements");
+    resp_free(&r);
+    assert_int_equal(snap()->put_calls + snap()->scenario_calls, 0);
+    assert_int_equal(http(port, "GET", "/api/v1/status", AUTH_INGEST, NULL, &r), 200);
+    resp_free(&r);
+    /* an unknown parameter */
+    post(port, "/api/v1/ingest?db=rig", AUTH_INGEST, "text/plain", lp, strlen(lp), &r);
+    assert_error(&r, 400, "bad_request", "db");
+    resp_free(&r);
+    /* its own body limit: far above max_body, and exact */
+    size_t big = 100000;
+    char *body = malloc(big + 2);
+    memset(body, 'x', big + 1);
+    body[big + 1] = '\0';
+    int calls = snap()->ingest_calls;
+    assert_int_equal(post(port, "/api/v1/ingest", AUTH_INGEST, "text/csv", body, big, &r), 200);
+    assert_int_equal(snap()->ingest_len, big);
+    resp_free(&r);
+    post(port, "/api/v1/ingest", AUTH_INGEST, "text/csv", body, big + 1, &r);
+    assert_error(&r, 413, "payload_too_large", "body larger than 100000 bytes");
+    resp_free(&r);
+    post(port, "/api/v1/setpoints", AUTH_RW, "application/json", body, 5000, &r);
+    assert_true(r.status == 405); /* setpoints takes PUT: its own route answers first */
+    resp_free(&r);
+    http_raw(port, "PUT /api/v1/setpoints HTTP/1.1\r\nHost: x\r\n" AUTH_RW
+                   "Content-Length: 5000\r\n\r\n",
+             strlen("PUT /api/v1/setpoints HTTP/1.1\r\nHost: x\r\n" AUTH_RW
+                    "Content-Length: 5000\r\n\r\n"),
+             &r);
+    assert_error(&r, 413, "payload_too_large", "body larger than 4096 bytes");
+    resp_free(&r);
+    assert_int_equal(snap()->ingest_calls, calls + 1);
+    free(body);
+    /* a NUL byte reaches the parser (which names its line) */
+    assert_int_equal(post(port, "/api/v1/ingest", AUTH_INGEST, "text/plain", "a\0b", 3, &r), 200);
+    assert_true(snap()->ingest_has_nul);
+    assert_int_equal(snap()->ingest_len, 3);
+    resp_free(&r);
+    /* the verdicts */
+    static const struct {
+        const char *word;
+        int status;
+        const char *code, *what;
+    } v[] = {
+        {"busy", 503, "busy", "cannot keep up"},
+        {"conflict", 409, "conflict", "line 2: housing_torque_Nm"},
+        {"media", 415, "unsupported_media_type", "Content-Type text/xml"},
+        {"toomany", 413, "payload_too_large", "more than 5 samples"},
+        {"notsup", 501, "not_implemented", "storage of rig samples is not in this build"},
+        {"full", 507, "insufficient_storage", "disk full"},
+        {"syntax", 400, "bad_request", "line 1: field x"},
+    };
+    for (size_t i = 0; i < sizeof v / sizeof v[0]; i++) {
+        post(port, "/api/v1/ingest", AUTH_INGEST, "text/plain", v[i].word, strlen(v[i].word), &r);
+        assert_error(&r, v[i].status, v[i].code, v[i].what);
+        const char *ra = header(&r, "Retry-After");
+        if (v[i].status == 503)
+            assert_string_equal(ra, "1");
+        else
+            assert_null(ra);
+        resp_free(&r);
+    }
+    /* the methods */
+    http(port, "GET", "/api/v1/ingest", NULL, NULL, &r);
+    assert_error(&r, 405, "method_not_allowed", NULL);
+    assert_string_equal(header(&r, "Allow"), "POST, OPTIONS");
+    resp_free(&r);
+    assert_int_equal(GET(port, "/api/v1/command", &r), 200);
+    assert_string_equal(r.body, "{\"seq\":7,\"damping_Nspm\":1125}");
+    resp_free(&r);
+    post(port, "/api/v1/command", AUTH_RW, "text/plain", "x", 1, &r);
+    assert_error(&r, 405, "method_not_allowed", NULL);
+    resp_free(&r);
+    api_stop(a);
+
+    /* a daemon without the callbacks */
+    api_backend_t be = {.status_json = fake_status};
+    char why[256];
+    a = api_start(&c, &be, why, sizeof why);
+    assert_non_null(a);
+    port = api_port(a);
+    post(port, "/api/v1/ingest", AUTH_INGEST, "text/plain", lp, strlen(lp), &r);
+    assert_error(&r, 501, "not_implemented", "ingest: not provided");
+    resp_free(&r);
+    GET(port, "/api/v1/command", &r);
+    assert_error(&r, 501, "not_implemented", "command_json: not provided");
     resp_free(&r);
     api_stop(a);
 }
@@ -1993,6 +2196,7 @@ int main(void)
         cmocka_unit_test(test_not_found_and_methods),
         cmocka_unit_test(test_history),
         cmocka_unit_test(test_auth_matrix),
+        cmocka_unit_test(test_ingest_route),
         cmocka_unit_test(test_protect_reads_and_no_tokens),
         cmocka_unit_test(test_open_routes_ignore_credentials),
         cmocka_unit_test(test_error_bodies_are_valid_utf8),

@@ -15,6 +15,7 @@
 
 #define RW_TOKEN "rw-token-0123456789abcdef"
 #define RO_TOKEN "ro-token-0123456789abcdef"
+#define INGEST_TOKEN "daq-token-0123456789abcdef"
 
 static auth_t *parse(const char *text, char *why, size_t len)
 {
@@ -30,15 +31,19 @@ static void test_parse_good(void **state)
                       "   \t\n"
                       "alice " RW_TOKEN " rw\r\n"
                       "  # indented comment\n"
+                      "daq " INGEST_TOKEN " ingest\n"
                       "viewer\t" RO_TOKEN "\tro", /* no final newline */
                       why, sizeof why);
     assert_non_null(a);
-    assert_int_equal(auth_count(a), 2);
+    assert_int_equal(auth_count(a), 3);
     char name[48];
     assert_int_equal(auth_lookup(a, RW_TOKEN, strlen(RW_TOKEN), name, sizeof name), AUTH_RW);
     assert_string_equal(name, "alice");
     assert_int_equal(auth_lookup(a, RO_TOKEN, strlen(RO_TOKEN), name, sizeof name), AUTH_RO);
     assert_string_equal(name, "viewer");
+    assert_int_equal(auth_lookup(a, INGEST_TOKEN, strlen(INGEST_TOKEN), name, sizeof name),
+                     AUTH_INGEST);
+    assert_string_equal(name, "daq");
     auth_destroy(a);
     /* empty file: no tokens, every lookup fails */
     a = parse("# nothing yet\n", why, sizeof why);
@@ -83,7 +88,9 @@ static void test_parse_bad(void **state)
     } cases[] = {
         {"# c\n\nalice " RW_TOKEN "\n", "tokens: line 3: expected NAME TOKEN rw|ro"},
         {"alice " RW_TOKEN " rw extra\n", "tokens: line 1: expected NAME TOKEN rw|ro"},
-        {"alice " RW_TOKEN " admin\n", "tokens: line 1: expected NAME TOKEN rw|ro (role"},
+        {"alice " RW_TOKEN " admin\n", "tokens: line 1: expected NAME TOKEN rw|ro|ingest (role must be rw, ro or ingest)"},
+        {"alice " RW_TOKEN " ingest2\n", "tokens: line 1: expected NAME TOKEN rw|ro|ingest (role"},
+        {"alice " RW_TOKEN " Ingest\n", "tokens: line 1: expected NAME TOKEN rw|ro|ingest (role"},
         {"alice short rw\n", "tokens: line 1: TOKEN must have 16 to 256 characters"},
         {"alice " RW_TOKEN "! rw\n", "tokens: line 1: TOKEN may hold only"},
         {"al ice " RW_TOKEN " rw\n", "tokens: line 1: expected NAME TOKEN rw|ro"},
@@ -142,7 +149,7 @@ static void test_load(void **state)
     token_file(path, sizeof path, "# c\nalice " RW_TOKEN "\n", 0600);
     assert_null(auth_load(path, why, sizeof why));
     char want[256];
-    snprintf(want, sizeof want, "tokens: %s: line 2: expected NAME TOKEN rw|ro", path);
+    snprintf(want, sizeof want, "tokens: %s: line 2: expected NAME TOKEN rw|ro|ingest", path);
     assert_string_equal(why, want);
     unlink(path);
 }
