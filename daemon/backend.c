@@ -216,6 +216,73 @@ static char *status_json(void *ctx)
     return out;
 }
 
+/* status.command: the command of the latest period (also on the event stream) */
+static void add_command(cJSON *o, const engine_snapshot_t *s)
+{
+    cJSON *c = cJSON_AddObjectToObject(o, "command");
+    cJSON_AddNumberToObject(c, "seq", (double)s->command.seq);
+    cJSON_AddNumberToObject(c, "t", s->command.t);
+    cJSON_AddNumberToObject(c, "damping_Nspm", s->command.damping_Nspm);
+    cJSON_AddBoolToObject(c, "fallback", s->command.fallback);
+    cJSON_AddNumberToObject(c, "sample_t", s->command.sample_t); /* NaN: null */
+    cJSON_AddNumberToObject(c, "ctl_t", s->command.ctl_t);
+}
+
+/* status.rig: the measurements' way in and the command's way out */
+static void add_rig(backend_t *b, cJSON *o, const engine_snapshot_t *s)
+{
+    rig_stats_t rs;
+    rig_stats(b->rig, &rs);
+    cJSON *r = cJSON_AddObjectToObject(o, "rig");
+    cJSON_AddNumberToObject(r, "housing_age_s", s->housing_age_s); /* none: null */
+    cJSON_AddBoolToObject(r, "stale", s->meas_stale);
+    cJSON_AddNumberToObject(r, "newest_t", rs.newest_t);
+    cJSON *in = cJSON_AddObjectToObject(r, "ingest");
+    cJSON_AddNumberToObject(in, "batches", (double)rs.batches);
+    cJSON_AddNumberToObject(in, "samples", (double)rs.samples);
+    cJSON_AddNumberToObject(in, "stored", (double)rs.stored);
+    cJSON_AddNumberToObject(in, "duplicates", (double)rs.duplicates);
+    cJSON_AddNumberToObject(in, "out_of_order", (double)rs.out_of_order);
+    cJSON_AddNumberToObject(in, "late", (double)rs.late);
+    cJSON_AddNumberToObject(in, "ignored", (double)rs.ignored);
+    cJSON_AddNumberToObject(in, "unknown", (double)rs.unknown);
+    cJSON_AddNumberToObject(in, "refused_samples", (double)rs.refused_samples);
+    cJSON_AddNumberToObject(in, "dropped", (double)rs.dropped);
+    cJSON_AddNumberToObject(in, "dropped_samples", (double)rs.dropped_samples);
+    cJSON *ref = cJSON_AddObjectToObject(in, "refused");
+    for (int i = 0; i < RIG_N_REFUSALS; i++)
+        cJSON_AddNumberToObject(ref, rig_refusal_names[i], (double)rs.refused[i]);
+    cJSON *un = cJSON_AddArrayToObject(r, "unknown_channels");
+    for (int i = 0; i < rs.n_listed; i++)
+        cJSON_AddItemToArray(un, cJSON_CreateString(rs.unknown_names[i]));
+    cJSON_AddNumberToObject(r, "unknown_channels_total", rs.n_unknown_names);
+    if (b->udp) {
+        udp_stats_t us;
+        udp_stats(b->udp, &us);
+        cJSON *u = cJSON_AddObjectToObject(r, "udp");
+        cJSON_AddNumberToObject(u, "datagrams", (double)us.datagrams);
+        cJSON_AddNumberToObject(u, "accepted", (double)us.accepted);
+        cJSON_AddNumberToObject(u, "bad", (double)us.bad);
+        cJSON_AddNumberToObject(u, "dropped", (double)us.dropped);
+        cJSON_AddNumberToObject(u, "samples", (double)us.samples);
+        cJSON_AddStringToObject(u, "last_error", us.last_error);
+    } else {
+        cJSON_AddNullToObject(r, "udp");
+    }
+    if (b->cmdout) {
+        cmdout_stats_t cs;
+        cmdout_stats(b->cmdout, &cs);
+        cJSON *c = cJSON_AddObjectToObject(r, "command_out");
+        cJSON_AddStringToObject(c, "target", cs.target);
+        cJSON_AddNumberToObject(c, "sent", (double)cs.sent);
+        cJSON_AddNumberToObject(c, "errors", (double)cs.errors);
+        cJSON_AddNumberToObject(c, "skipped", (double)cs.skipped);
+        cJSON_AddStringToObject(c, "last_error", cs.last_error);
+    } else {
+        cJSON_AddNullToObject(r, "command_out");
+    }
+}
+
 static char *build_status(backend_t *b)
 {
     engine_snapshot_t s;
@@ -247,6 +314,9 @@ static char *build_status(backend_t *b)
     cJSON_AddBoolToObject(c, "fallback", s.ctl.fallback);
     cJSON_AddStringToObject(c, "reason", s.ctl.reason);
     cJSON_AddNumberToObject(c, "fallbacks", (double)s.ctl.fallbacks);
+    add_command(o, &s);
+    if (b->rig)
+        add_rig(b, o, &s);
     cJSON *e = cJSON_AddObjectToObject(o, "engine");
     cJSON_AddNumberToObject(e, "speed_factor", s.sp.speed_factor);
     cJSON_AddBoolToObject(e, "realtime_priority", s.realtime);
@@ -305,6 +375,8 @@ static char *build_status(backend_t *b)
         cJSON_AddItemToArray(al, cJSON_CreateString(ms.alarms[i]));
     if (s.ctl.fallback)
         cJSON_AddItemToArray(al, cJSON_CreateString("controller in fallback"));
+    if (s.rig && s.meas_stale)
+        cJSON_AddItemToArray(al, cJSON_CreateString("measurements stale"));
     if (ws.state != WRITER_OK) /* until the alarm subsystem exists: a string like the engine's */
         cJSON_AddItemToArray(al, cJSON_CreateString(ws.state == WRITER_DISK_FULL
                                                         ? "storage: disk full, frames are lost"
@@ -382,7 +454,8 @@ static int setpoints_change(backend_t *b, const char *body, sp_parser_t parse, c
         rc = fill_err(err, prc, why);
         goto out;
     }
-    if (persist_check_speed(&b->ps, sp.speed_factor, why, sizeof why)) {
+    if (persist_check_speed(&b->ps, sp.speed_factor, why, sizeof why) ||
+        (b->rig && backend_rig_setpoints_check(&b->sp, &sp, why, sizeof why))) {
         rc = fill_err(err, TD_ECONFLICT, why);
         goto out;
     }
@@ -446,6 +519,9 @@ static int scenario_post(void *ctx, const char *body, const api_client_t *who, a
 {
     backend_t *b = ctx;
     char why[256];
+    if (b->rig)
+        return fill_err(err, TD_ECONFLICT,
+                        "scenario: the rig's load and start-ups are the rig's (source = rig)");
     bool startup, load;
     setpoints_t probe;
     memset(&probe, 0, sizeof probe);
@@ -472,6 +548,97 @@ static int scenario_post(void *ctx, const char *body, const api_client_t *who, a
         }
     }
     return rc;
+}
+
+int backend_rig_setpoints_check(const setpoints_t *old, const setpoints_t *sp, char *why,
+                                size_t why_len)
+{
+    if (sp->k != old->k || sp->a != old->a || sp->load_kind != old->load_kind ||
+        sp->seed != old->seed) {
+        td_why(why, why_len, "setpoints.load: the rig's load and start-ups are the rig's "
+                             "(source = rig)");
+        return TD_ECONFLICT;
+    }
+    if (sp->speed_factor != old->speed_factor) {
+        td_why(why, why_len, "setpoints.speed_factor: the rig runs in real time (source = rig)");
+        return TD_ECONFLICT;
+    }
+    return 0;
+}
+
+char *backend_ingest_json(const rig_result_t *res)
+{
+    buf_t o = BUF_INIT;
+    buf_printf(&o,
+               "{\"accepted\":%zu,\"stored\":%zu,\"duplicates\":%zu,\"out_of_order\":%zu,"
+               "\"late\":%zu,\"ignored\":%zu,\"unknown\":%zu,\"unknown_names\":[",
+               res->accepted, res->stored, res->duplicates, res->out_of_order, res->late,
+               res->ignored, res->unknown);
+    for (int i = 0; i < res->n_unknown && i < INGEST_UNKNOWN_LIST; i++) {
+        if (i)
+            buf_putc(&o, ',');
+        buf_json_str(&o, res->unknown_names[i]);
+    }
+    buf_printf(&o, "],\"unknown_more\":%s}", res->unknown_more ? "true" : "false");
+    return buf_finish(&o, NULL);
+}
+
+char *backend_command_json(const engine_snapshot_t *s)
+{
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddNumberToObject(o, "seq", (double)s->command.seq);
+    cJSON_AddNumberToObject(o, "t", s->command.t);
+    cJSON_AddNumberToObject(o, "damping_Nspm", s->command.damping_Nspm);
+    cJSON_AddStringToObject(o, "mode", ctl_mode_name(s->command.mode));
+    cJSON_AddBoolToObject(o, "fallback", s->command.fallback);
+    cJSON_AddStringToObject(o, "reason", s->ctl.reason);
+    cJSON_AddNumberToObject(o, "sample_t", s->command.sample_t); /* NaN: null */
+    cJSON_AddNumberToObject(o, "ctl_t", s->command.ctl_t);
+    cJSON_AddStringToObject(o, "source", s->source_name ? s->source_name : "simulation");
+    return print(o);
+}
+
+static char *command_json(void *ctx)
+{
+    backend_t *b = ctx;
+    engine_snapshot_t s;
+    engine_snapshot(b->engine, &s);
+    return backend_command_json(&s);
+}
+
+/* POST /api/v1/ingest: parsed with the daemon's map, handed to the hub,
+ * which answers once storage has committed the samples. */
+static int ingest(void *ctx, const char *body, size_t len, const char *ctype, const char *precision,
+                  const api_client_t *who, char **doc, api_error_t *err)
+{
+    backend_t *b = ctx;
+    (void)who;
+    char why[256] = "";
+    if (!b->rig)
+        return fill_err(err, TD_ENOTSUP,
+                        "ingest: source = simulation; start torsiond with --source rig");
+    ingest_format_t fmt;
+    ingest_precision_t prec = INGEST_NS;
+    int rc = ingest_format_of(ctype, &fmt, why, sizeof why);
+    if (!rc && precision)
+        rc = ingest_precision_of(precision, &prec, why, sizeof why);
+    if (rc) {
+        rig_refused(b->rig, rc);
+        return fill_err(err, rc, why);
+    }
+    ingest_batch_t batch = INGEST_BATCH_INIT;
+    rig_result_t res;
+    rc = rig_ingest(b->rig, fmt, body, len, prec, wall_unix(), true, &batch, &res, why,
+                    sizeof why);
+    ingest_batch_free(&batch);
+    if (rc == TD_EBUSY)
+        return fill_err(err, rc, "ingest: the storage writer cannot keep up; nothing of this "
+                                 "request was stored: retry");
+    if (rc)
+        return fill_err(err, rc, why);
+    if (!(*doc = backend_ingest_json(&res)))
+        return fill_err(err, TD_ENOMEM, "ingest: out of memory (the samples are stored)");
+    return 0;
 }
 
 static char *channels_json(void *ctx)
@@ -695,6 +862,76 @@ static char *eigen_json(void *ctx)
     return b->eigen ? strdup(b->eigen) : NULL;
 }
 
+/* The rig's part of /metrics: ingest, UDP, the command out, the watchdog. */
+static void metrics_rig(backend_t *b, const engine_snapshot_t *s, buf_t *o)
+{
+    rig_stats_t rs;
+    rig_stats(b->rig, &rs);
+#define M(...) buf_printf(o, __VA_ARGS__)
+    M("# HELP torsiond_ingest_batches_total Batches of measurements accepted (all transports).\n"
+      "# TYPE torsiond_ingest_batches_total counter\ntorsiond_ingest_batches_total %lu\n",
+      rs.batches);
+    M("# HELP torsiond_ingest_samples_total Samples of measurements, by what became of them "
+      "(accepted, stored, duplicate, out_of_order, late, ignored, unknown: dropped as not "
+      "mapped; refused: in refused batches).\n"
+      "# TYPE torsiond_ingest_samples_total counter\n"
+      "torsiond_ingest_samples_total{result=\"accepted\"} %lu\n"
+      "torsiond_ingest_samples_total{result=\"stored\"} %lu\n"
+      "torsiond_ingest_samples_total{result=\"duplicate\"} %lu\n"
+      "torsiond_ingest_samples_total{result=\"out_of_order\"} %lu\n"
+      "torsiond_ingest_samples_total{result=\"late\"} %lu\n"
+      "torsiond_ingest_samples_total{result=\"ignored\"} %lu\n"
+      "torsiond_ingest_samples_total{result=\"unknown\"} %lu\n"
+      "torsiond_ingest_samples_total{result=\"refused\"} %lu\n",
+      rs.samples, rs.stored, rs.duplicates, rs.out_of_order, rs.late, rs.ignored, rs.unknown,
+      rs.refused_samples);
+    M("# HELP torsiond_ingest_refused_total Batches of measurements refused, by reason.\n"
+      "# TYPE torsiond_ingest_refused_total counter\n");
+    for (int i = 0; i < RIG_N_REFUSALS; i++)
+        M("torsiond_ingest_refused_total{reason=\"%s\"} %lu\n", rig_refusal_names[i],
+          rs.refused[i]);
+    M("# HELP torsiond_ingest_dropped_total Batches not waited for (UDP, MQTT) that storage could "
+      "not take.\n"
+      "# TYPE torsiond_ingest_dropped_total counter\ntorsiond_ingest_dropped_total %lu\n",
+      rs.dropped);
+    M("# HELP torsiond_ingest_unknown_channels Distinct unknown channel names seen.\n"
+      "# TYPE torsiond_ingest_unknown_channels gauge\ntorsiond_ingest_unknown_channels %d\n",
+      rs.n_unknown_names);
+    char age[32] = "+Inf"; /* none yet */
+    if (!isinf(s->housing_age_s))
+        snprintf(age, sizeof age, "%.6g", s->housing_age_s);
+    M("# HELP torsiond_measurement_age_seconds Age of the housing samples the controller ran on "
+      "last.\n"
+      "# TYPE torsiond_measurement_age_seconds gauge\ntorsiond_measurement_age_seconds %s\n",
+      age);
+    M("# HELP torsiond_measurements_stale 1 while the housing samples are older than "
+      "rig_max_age_s.\n"
+      "# TYPE torsiond_measurements_stale gauge\ntorsiond_measurements_stale %d\n",
+      s->meas_stale ? 1 : 0);
+    if (b->udp) {
+        udp_stats_t us;
+        udp_stats(b->udp, &us);
+        M("# HELP torsiond_udp_datagrams_total Line-protocol datagrams received, by result.\n"
+          "# TYPE torsiond_udp_datagrams_total counter\n"
+          "torsiond_udp_datagrams_total{result=\"accepted\"} %lu\n"
+          "torsiond_udp_datagrams_total{result=\"bad\"} %lu\n"
+          "torsiond_udp_datagrams_total{result=\"dropped\"} %lu\n",
+          us.accepted, us.bad, us.dropped);
+    }
+    if (b->cmdout) {
+        cmdout_stats_t cs;
+        cmdout_stats(b->cmdout, &cs);
+        M("# HELP torsiond_command_datagrams_total Command datagrams to the actuator driver, by "
+          "result (skipped: periods the sender was behind).\n"
+          "# TYPE torsiond_command_datagrams_total counter\n"
+          "torsiond_command_datagrams_total{result=\"sent\"} %lu\n"
+          "torsiond_command_datagrams_total{result=\"error\"} %lu\n"
+          "torsiond_command_datagrams_total{result=\"skipped\"} %lu\n",
+          cs.sent, cs.errors, cs.skipped);
+    }
+#undef M
+}
+
 static char *metrics_text(void *ctx)
 {
     backend_t *b = ctx;
@@ -795,6 +1032,8 @@ static char *metrics_text(void *ctx)
       "# TYPE torsiond_controller_fallback gauge\ntorsiond_controller_fallback %d\n",
       s.ctl.fallback ? 1 : 0);
 #undef M
+    if (b->rig)
+        metrics_rig(b, &s, &o);
     return buf_finish(&o, NULL);
 }
 
@@ -824,6 +1063,8 @@ void backend_bind(backend_t *b, api_backend_t *be)
     be->eigen_json = eigen_json;
     be->metrics_text = metrics_text;
     be->ready = ready;
+    be->ingest = ingest;
+    be->command_json = command_json;
 }
 
 /* The running plant's natural modes (hybrid model, both supports). */

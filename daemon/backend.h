@@ -10,8 +10,11 @@
 #include <stdbool.h>
 
 #include "api/api.h"
+#include "daemon/cmdout.h"
 #include "daemon/engine.h"
 #include "daemon/persist.h"
+#include "daemon/rig.h"
+#include "daemon/udp.h"
 #include "daemon/writer.h"
 #include "monitor/monitor.h"
 
@@ -22,6 +25,11 @@ typedef struct {
     engine_t *engine;
     writer_t *writer;
     monitor_t *monitor; /* the figures derived from the frames (borrowed) */
+    /* rig mode (borrowed; NULL in the simulation): the hub, its UDP listener and the
+     * command out (each NULL when not configured) */
+    rig_t *rig;
+    udp_t *udp;
+    cmdout_t *cmdout;
     api_t *api; /* set once listening (for its stats) */
     char db_path[256];
     bool crashed;          /* the previous run did not shut down cleanly */
@@ -79,5 +87,25 @@ int backend_parse_setpoints(const char *json, setpoints_t *sp, char *why, size_t
  * false (*sp may be partly updated). Pure (fuzzable). */
 int backend_parse_scenario(const char *json, setpoints_t *sp, bool *startup, bool *load, char *why,
                            size_t why_len);
+
+/* The answer to an accepted POST /api/v1/ingest (malloc'd JSON; NULL when
+ * out of memory):
+ *   {"accepted": n, "stored": n, "duplicates": n, "out_of_order": n, "late": n,
+ *    "ignored": n, "unknown": n, "unknown_names": ["..."], "unknown_more": false}
+ * Pure. */
+char *backend_ingest_json(const rig_result_t *res);
+
+/* GET /api/v1/command from a snapshot (malloc'd JSON; NULL when out of
+ * memory): {"seq", "t", "damping_Nspm", "mode", "fallback", "reason",
+ * "sample_t", "ctl_t", "source"}; reason is the controller's last bad
+ * measurement ("" if none), sample_t null before the first sample. Pure. */
+char *backend_command_json(const engine_snapshot_t *s);
+
+/* Rig mode: what a setpoint change may not touch, the rig's own load and
+ * pace: 0, or TD_ECONFLICT with why ("setpoints.load: the rig's load and
+ * start-ups are the rig's (source = rig)", "setpoints.speed_factor: the rig
+ * runs in real time (source = rig)"). Pure. */
+int backend_rig_setpoints_check(const setpoints_t *old, const setpoints_t *sp, char *why,
+                                size_t why_len);
 
 #endif

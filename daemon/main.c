@@ -1,8 +1,11 @@
 /* torsiond: runs the drive-train model with its MR damping controller in
- * real time, stores the time series in SQLite, serves REST/JSON and the
- * dashboard. Lifecycle: configuration, every check a start can fail
- * (preflight.h) before the database is opened, then storage, engine, storage
- * writer, HTTP server, signals (SIGTERM/SIGINT: clean shutdown), sd_notify. */
+ * real time (or, in rig mode, the controller on a test rig's measurements),
+ * stores the time series in SQLite, serves REST/JSON and the dashboard.
+ * Lifecycle: configuration, every check a start can fail (preflight.h; in
+ * rig mode also the UDP socket and the command's target) before the
+ * database is opened, then storage, engine, storage writer, the rig's hub
+ * and UDP listener, HTTP server, signals (SIGTERM/SIGINT: clean shutdown),
+ * sd_notify. */
 #define _GNU_SOURCE /* sched_getaffinity, CPU_SET */
 #include <errno.h>
 #include <sched.h>
@@ -19,9 +22,13 @@
 
 #include "api/api.h"
 #include "daemon/backend.h"
+#include "daemon/cmdout.h"
 #include "daemon/config.h"
 #include "daemon/engine.h"
 #include "daemon/preflight.h"
+#include "daemon/rig.h"
+#include "daemon/udp.h"
+#include "ingest/chanmap.h"
 #include "common/log.h"
 #include "daemon/persist.h"
 #include "daemon/watch.h"
@@ -81,6 +88,30 @@ static double wall_now(void)
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
+/* The hub's way to storage (daemon/rig.h, rig_store_fn). This build's
+ * writer stores the engine's frames only, so a batch of samples cannot be
+ * stored yet: the hub answers 501 for HTTP and counts UDP datagrams as
+ * dropped, while the controller still acts on every sample. With the
+ * writer's sample requests this body becomes writer_insert_sync (wait) or
+ * writer_insert_async (!wait) on ctx, the writer, with their counts in *out. */
+static int rig_store(void *ctx, const ingest_sample_t *s, size_t n, bool wait,
+                     rig_store_counts_t *out, char *why, size_t why_len)
+{
+    (void)ctx;
+    (void)s;
+    (void)n;
+    (void)wait;
+    *out = (rig_store_counts_t){0};
+    td_why(why, why_len, "storage of rig samples is not in this build");
+    return TD_ENOTSUP;
+}
+
+/* The hub's events go to the record as the engine's do. */
+static void rig_event(void *ctx, double t, const char *kind, const char *message)
+{
+    writer_event(ctx, t, kind, message);
+}
+
 /* Creates the database's directory if it is missing (one level). */
 static void ensure_dir(const char *db)
 {
@@ -133,13 +164,17 @@ int main(int argc, char **argv)
         fprintf(stderr, "torsiond: plant: needs a \"motor\" and a gear stage\n");
         return 2;
     }
+    const bool rig_mode = !strcmp(cfg.source, "rig");
     engine_config_t ec = {.plant = &plant,
                           .period_s = 1e-3,
                           .spin_s = 1e-6 * cfg.spin_us,
                           .pin = cfg.engine_cpu >= 0,
                           .cpu = cfg.engine_cpu,
                           .ring_frames = 1 << 18,
-                          .monitor_frames = 1 << 15};
+                          /* in rig mode the hub feeds the monitor the ingested samples */
+                          .monitor_frames = rig_mode ? 0 : 1 << 15,
+                          .rig = rig_mode,
+                          .stale_s = rig_mode ? cfg.rig_max_age_s : 0};
     sim_config_default(&ec.sim);
     ec.sim.model = strcmp(cfg.model, "fem") ? SIM_HYBRID : SIM_FEM;
     ctl_mode_t mode = CTL_SEMI_ACTIVE;
@@ -168,9 +203,45 @@ int main(int argc, char **argv)
         fprintf(stderr, "torsiond: %s\n", why);
         return preflight_exit_status(rc);
     }
+    /* rig mode's own refusals, also before the database: the map, the UDP
+     * socket (bound now, read once the hub runs), the command's target */
+    chanmap_t *map = NULL;
+    int udp_fd = -1;
+    cmdout_t *cmdout = NULL;
+    if (rig_mode) {
+        char bound[96] = "";
+        if ((rc = config_channel_map(&cfg, &map, why, sizeof why)) == 0 && cfg.udp_listen[0])
+            rc = udp_open(cfg.udp_listen, &udp_fd, bound, sizeof bound, why, sizeof why);
+        cmdout_config_t oc = {.target = cfg.command_udp};
+        if (rc == 0 && cfg.command_udp[0]) /* the MQTT publisher's hook goes in oc too */
+            cmdout = cmdout_start(&oc, &rc, why, sizeof why);
+        if (rc < 0) {
+            fprintf(stderr, "torsiond: %s\n", why);
+            chanmap_destroy(map);
+            if (udp_fd >= 0)
+                close(udp_fd);
+            api_stop(api);
+            return preflight_exit_status(rc);
+        }
+        if (udp_fd >= 0 && !check)
+            log_msg(LOG_NOTICE, "udp", "listening on %s (line protocol)", bound);
+        if (cmdout) {
+            cmdout_stats_t cs;
+            cmdout_stats(cmdout, &cs);
+            if (!check)
+                log_msg(LOG_NOTICE, "cmdout", "the damping command goes to %s, a datagram a period",
+                        cs.target);
+            ec.on_command = cmdout_on_command;
+            ec.command_ctx = cmdout;
+        }
+    }
     if (check) {
-        printf("torsiond: configuration ok (plant \"%s\", db %s, %s:%d)\n", plant.name, cfg.db,
-               cfg.bind, cfg.port);
+        printf("torsiond: configuration ok (plant \"%s\", db %s, %s:%d%s)\n", plant.name, cfg.db,
+               cfg.bind, cfg.port, rig_mode ? ", source rig" : "");
+        cmdout_stop(cmdout);
+        if (udp_fd >= 0)
+            close(udp_fd);
+        chanmap_destroy(map);
         api_stop(api);
         return 0;
     }
@@ -181,6 +252,10 @@ int main(int argc, char **argv)
     store_t *st = store_open(&sc, &crashed, why, sizeof why);
     if (!st) {
         log_msg(LOG_ERR, "storage", "%s", why);
+        cmdout_stop(cmdout);
+        if (udp_fd >= 0)
+            close(udp_fd);
+        chanmap_destroy(map);
         api_stop(api);
         return 1;
     }
@@ -197,6 +272,9 @@ int main(int argc, char **argv)
     engine_t *eng = NULL;
     monitor_t *mon = NULL;
     watch_t *watch = NULL;
+    rig_t *hub = NULL;
+    udp_t *udp = NULL;
+    source_t *rig_src = NULL; /* the engine's once engine_create has it */
     backend_t be = {.crashed = crashed, .Mn = ec.sim.load.Mn};
     /* the setpoints in force and what this run may do with the file (docs/operations.md) */
     persist_t ps;
@@ -206,10 +284,15 @@ int main(int argc, char **argv)
     }
     ec.initial = ps.sp;
     ec.epoch_min = ps.epoch_min;
+    /* the rig source, the engine's from engine_create on (also when it fails) */
+    if (rig_mode && !(ec.source = rig_src = source_rig_create(why, sizeof why)))
+        goto out_close_store;
     eng = engine_create(&ec, why, sizeof why);
     if (!eng && ps.restored) { /* a stored value this plant refuses */
         persist_use_config(&ps, why);
         ec.initial = ps.sp;
+        if (rig_mode && !(ec.source = rig_src = source_rig_create(why, sizeof why)))
+            goto out_close_store;
         eng = engine_create(&ec, why, sizeof why);
     }
     if (!eng) {
@@ -225,16 +308,45 @@ int main(int argc, char **argv)
     if (cfg.engine_cpu >= 0)
         keep_off_cpu(cfg.engine_cpu);
     writer_config_t wc = {.db_path = cfg.db};
+    /* rig mode: the writer is to keep only damping_cmd_Nspm of the engine's frames (the
+     * measured channels come from the hub at the rig's time stamps): its flag goes in wc */
     wr = writer_start(st, eng, &wc);
     monitor_config_t mc = {.Mn = ec.sim.load.Mn, .window_s = 1.0};
     if (!(mon = monitor_create(&mc, why, sizeof why)) ||
-        !(watch = watch_start(mon, engine_monitor_ring(eng)))) {
+        (!rig_mode && !(watch = watch_start(mon, engine_monitor_ring(eng))))) {
         log_msg(LOG_ERR, "torsiond", "cannot start the monitor: %s", mon ? "no thread" : why);
         goto out_stop_writer;
+    }
+    if (rig_mode && wr) {
+        rig_config_t hc = {.source = rig_src,
+                           .monitor = mon,
+                           .map = map,
+                           .store = rig_store,
+                           .store_ctx = wr,
+                           .event = rig_event,
+                           .event_ctx = wr,
+                           .max_future_s = cfg.ingest_max_future_s,
+                           .max_past_s = cfg.retention_raw_s,
+                           .measurement = cfg.ingest_measurement};
+        if (!(hub = rig_create(&hc, why, sizeof why))) {
+            log_msg(LOG_ERR, "rig", "%s", why);
+            goto out_stop_writer;
+        }
+        if (udp_fd >= 0) {
+            udp = udp_start(udp_fd, hub, why, sizeof why);
+            udp_fd = -1; /* the listener's, also on failure */
+            if (!udp) {
+                log_msg(LOG_ERR, "udp", "%s", why);
+                goto out_stop_writer;
+            }
+        }
     }
     be.engine = eng;
     be.writer = wr;
     be.monitor = mon;
+    be.rig = hub;
+    be.udp = udp;
+    be.cmdout = cmdout;
     snprintf(be.db_path, sizeof be.db_path, "%s", cfg.db);
     if (!wr || !(backend_ready = backend_init(&be, &ps) == 0)) {
         log_msg(LOG_ERR, "torsiond", "%s", !wr ? "cannot start the storage writer"
@@ -299,15 +411,23 @@ out_shutdown:
     notify("STOPPING=1");
     api_stop(api);
     api = NULL;
+    udp_stop(udp); /* no batch arrives from here on */
+    udp = NULL;
     engine_stop(eng);
 out_stop_writer:
     watch_stop(watch);
+    udp_stop(udp);
+    rig_destroy(hub); /* before the writer it stores through and the source the engine frees */
     writer_stop(wr);
     if (backend_ready)
         backend_free(&be);
     monitor_destroy(mon);
-    engine_destroy(eng);
+    engine_destroy(eng); /* its thread stopped: no cmdout_post from here on */
 out_close_store:
+    cmdout_stop(cmdout);
+    if (udp_fd >= 0)
+        close(udp_fd);
+    chanmap_destroy(map);
     api_stop(api);
     store_close(st, on_record);
     log_msg(LOG_NOTICE, "torsiond", "stopped%s", status == 0 ? " cleanly" : "");

@@ -156,11 +156,22 @@ int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, c
     int rc;
     if (cfg->engine_cpu >= 0 && (rc = preflight_cpu(cfg->engine_cpu, why, why_len)) < 0)
         return rc;
-    if (!strcmp(cfg->source, "rig")) { /* until the rig source is wired in (docs/rig.md) */
-        td_why(why, why_len, "source: rig: this build runs only the simulation");
-        return TD_ENOTSUP;
+    bool rig = !strcmp(cfg->source, "rig");
+    if (rig && ec->initial.speed_factor != 1) {
+        td_why(why, why_len, "speed: must be 1 with source = rig (a rig runs in real time), got %g",
+               ec->initial.speed_factor);
+        return TD_EINVAL;
     }
-    engine_t *probe = engine_create(ec, why, why_len);
+    if (!rig && cfg->udp_listen[0]) {
+        td_why(why, why_len, "udp_listen: only with source = rig (the simulation takes no "
+                             "measurements)");
+        return TD_EINVAL;
+    }
+    engine_config_t pc = *ec; /* the probe's: a source of its own */
+    if (rig && !(pc.source = source_rig_create(why, why_len)))
+        return TD_ENOMEM;
+    pc.rig = rig;
+    engine_t *probe = engine_create(&pc, why, why_len);
     if (!probe)
         return TD_EINVAL;
     engine_destroy(probe);

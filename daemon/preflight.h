@@ -49,8 +49,9 @@ int preflight_database(const store_config_t *sc, double speed_factor, double now
                        size_t why_len);
 
 /* Everything a start can refuse, in the start's order: the engine's CPU
- * (preflight_cpu), the engine configuration (an engine is built from ec and
- * freed), the plant's modes the API lists (backend_eigen_json), the API (api_open: token file, static_dir, bind address, the port
+ * (preflight_cpu), rig mode's rules (source = rig runs at speed 1;
+ * udp_listen only with source = rig), the engine configuration (an engine
+ * is built from ec, on a rig source of its own in rig mode, and freed), the plant's modes the API lists (backend_eigen_json), the API (api_open: token file, static_dir, bind address, the port
  * bound and listening), the database path (preflight_db) and, when the
  * database exists, its own verdicts on this run (preflight_database, on
  * preflight_store_config(cfg) at ec->initial.speed_factor). Starts no
