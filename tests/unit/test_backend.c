@@ -218,6 +218,107 @@ static void test_eigen_json(void **state)
     assert_non_null(strstr(why, "not resolved at working precision"));
 }
 
+/* The answer to an accepted ingest: every count, the unknown names as
+ * valid JSON whatever bytes they hold. */
+static void test_ingest_json(void **state)
+{
+    (void)state;
+    rig_result_t res = {.accepted = 6,
+                        .stored = 5,
+                        .duplicates = 2,
+                        .out_of_order = 1,
+                        .late = 3,
+                        .ignored = 4,
+                        .unknown = 7,
+                        .n_unknown = 2,
+                        .unknown_more = true};
+    snprintf(res.unknown_names[0], sizeof res.unknown_names[0], "drive_speed_rpm");
+    snprintf(res.unknown_names[1], sizeof res.unknown_names[1], "quote\"back\\slash");
+    char *doc = backend_ingest_json(&res);
+    assert_string_equal(doc, "{\"accepted\":6,\"stored\":5,\"duplicates\":2,\"out_of_order\":1,"
+                             "\"late\":3,\"ignored\":4,\"unknown\":7,\"unknown_names\":["
+                             "\"drive_speed_rpm\",\"quote\\\"back\\\\slash\"],"
+                             "\"unknown_more\":true}");
+    cJSON *o = cJSON_Parse(doc);
+    assert_non_null(o);
+    assert_string_equal(cJSON_GetArrayItem(cJSON_GetObjectItem(o, "unknown_names"), 1)->valuestring,
+                        "quote\"back\\slash");
+    cJSON_Delete(o);
+    free(doc);
+    memset(&res, 0, sizeof res);
+    doc = backend_ingest_json(&res);
+    assert_non_null(strstr(doc, "\"unknown_names\":[],\"unknown_more\":false}"));
+    free(doc);
+}
+
+static void test_command_json(void **state)
+{
+    (void)state;
+    engine_snapshot_t s;
+    memset(&s, 0, sizeof s);
+    s.command = (engine_command_t){.seq = 42,
+                                   .t = 1734000000.5,
+                                   .damping_Nspm = 2000,
+                                   .mode = CTL_SEMI_ACTIVE,
+                                   .fallback = true,
+                                   .sample_t = 1734000000.25,
+                                   .ctl_t = 12.5};
+    snprintf(s.ctl.reason, sizeof s.ctl.reason, "t: the sample is 0.25 s old (at most 0.05 s)");
+    s.source_name = "rig";
+    char *doc = backend_command_json(&s);
+    cJSON *o = cJSON_Parse(doc);
+    assert_non_null(o);
+    assert_true(cJSON_GetObjectItem(o, "seq")->valuedouble == 42);
+    assert_true(cJSON_GetObjectItem(o, "t")->valuedouble == 1734000000.5);
+    assert_true(cJSON_GetObjectItem(o, "damping_Nspm")->valuedouble == 2000);
+    assert_string_equal(cJSON_GetObjectItem(o, "mode")->valuestring, "semi-active");
+    assert_true(cJSON_IsTrue(cJSON_GetObjectItem(o, "fallback")));
+    assert_string_equal(cJSON_GetObjectItem(o, "reason")->valuestring, s.ctl.reason);
+    assert_true(cJSON_GetObjectItem(o, "sample_t")->valuedouble == 1734000000.25);
+    assert_true(cJSON_GetObjectItem(o, "ctl_t")->valuedouble == 12.5);
+    assert_string_equal(cJSON_GetObjectItem(o, "source")->valuestring, "rig");
+    cJSON_Delete(o);
+    free(doc);
+    s.command.sample_t = NAN; /* no sample yet */
+    doc = backend_command_json(&s);
+    assert_non_null(strstr(doc, "\"sample_t\":null"));
+    free(doc);
+}
+
+static void test_rig_setpoints(void **state)
+{
+    (void)state;
+    char why[160] = "";
+    setpoints_t old = base(), sp = base();
+    sp.mode = CTL_CONSTANT; /* the damping's setpoints work as in the simulation */
+    sp.damping_Nspm = 800;
+    sp.epsilon = 2;
+    assert_int_equal(backend_rig_setpoints_check(&old, &sp, why, sizeof why), 0);
+    const struct {
+        size_t off;
+        double v;
+        const char *why;
+    } cases[] = {
+        {offsetof(setpoints_t, k), 0.425, "setpoints.load: the rig's load and start-ups are the "
+                                          "rig's (source = rig)"},
+        {offsetof(setpoints_t, a), 0.5, "setpoints.load"},
+        {offsetof(setpoints_t, speed_factor), 4,
+         "setpoints.speed_factor: the rig runs in real time (source = rig)"},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        sp = base();
+        *(double *)((char *)&sp + cases[i].off) = cases[i].v;
+        assert_int_equal(backend_rig_setpoints_check(&old, &sp, why, sizeof why), TD_ECONFLICT);
+        assert_true(strncmp(why, cases[i].why, strlen(cases[i].why)) == 0);
+    }
+    sp = base();
+    sp.seed = 9;
+    assert_int_equal(backend_rig_setpoints_check(&old, &sp, why, sizeof why), TD_ECONFLICT);
+    sp = base();
+    sp.load_kind = LOAD_STOCHASTIC;
+    assert_int_equal(backend_rig_setpoints_check(&old, &sp, why, sizeof why), TD_ECONFLICT);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -225,6 +326,9 @@ int main(void)
         cmocka_unit_test(test_setpoints_refused),
         cmocka_unit_test(test_scenario),
         cmocka_unit_test(test_eigen_json),
+        cmocka_unit_test(test_ingest_json),
+        cmocka_unit_test(test_command_json),
+        cmocka_unit_test(test_rig_setpoints),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

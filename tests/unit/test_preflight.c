@@ -210,6 +210,8 @@ static void test_run(void **state)
         {"db unusable", "db: directory /proc/self/status: Not a directory"},
         {"engine setpoints", "setpoints.damping_Nspm: must be in"},
         {"cpu", "engine_cpu: CPU 1023"},
+        {"rig speed", "speed: must be 1 with source = rig (a rig runs in real time), got 4"},
+        {"udp without rig", "udp_listen: only with source = rig"},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
         fixture(&g);
@@ -234,6 +236,14 @@ static void test_run(void **state)
             break;
         case 6:
             g.cfg.engine_cpu = 1023;
+            break;
+        case 7:
+            snprintf(g.cfg.source, sizeof g.cfg.source, "rig");
+            g.ec.rig = true;
+            g.ec.initial.speed_factor = 4;
+            break;
+        case 8:
+            snprintf(g.cfg.udp_listen, sizeof g.cfg.udp_listen, "127.0.0.1:0");
             break;
         }
         other = (api_t *)&other; /* not NULL: a refusal must clear it */
@@ -260,6 +270,14 @@ static void test_run(void **state)
     assert_int_equal(preflight_run(&g.cfg, &g.ec, &other, why, sizeof why), TD_ERANGE);
     assert_null(other);
     assert_non_null(strstr(why, "api: the modes GET /api/v1/model/eigen lists (hybrid model, "));
+    /* source = rig passes: the probe engine runs on a rig source of its own */
+    fixture(&g);
+    snprintf(g.cfg.source, sizeof g.cfg.source, "rig");
+    g.ec.rig = true;
+    g.ec.stale_s = 0.05;
+    assert_int_equal(preflight_run(&g.cfg, &g.ec, &other, why, sizeof why), 0);
+    assert_null(g.ec.source); /* the caller's config is not touched */
+    api_stop(other);
     /* a refusal after the port was bound (the database path) closed it again */
     fixture(&g);
     g.cfg.port = port;
