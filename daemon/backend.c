@@ -454,8 +454,8 @@ static int setpoints_change(backend_t *b, const char *body, sp_parser_t parse, c
         rc = fill_err(err, prc, why);
         goto out;
     }
-    if (persist_check_speed(&b->ps, sp.speed_factor, why, sizeof why) ||
-        (b->rig && backend_rig_setpoints_check(&b->sp, &sp, why, sizeof why))) {
+    if ((b->rig && backend_rig_setpoints_check(&b->sp, &sp, why, sizeof why)) ||
+        persist_check_speed(&b->ps, sp.speed_factor, why, sizeof why)) {
         rc = fill_err(err, TD_ECONFLICT, why);
         goto out;
     }

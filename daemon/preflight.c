@@ -190,6 +190,7 @@ int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, c
     ac.protect_reads = cfg->protect_reads;
     ac.timeout_s = cfg->http_timeout_s;
     ac.request_timeout_s = cfg->http_request_timeout_s;
+    ac.max_ingest_body = (size_t)cfg->ingest_max_body_mb << 20;
     if ((rc = api_open(&ac, api, why, why_len)) < 0)
         return rc;
     store_config_t sc;
