@@ -48,6 +48,8 @@ struct engine {
     bool was_stale;          /* rig: the "measurements stale" alarm is raised */
     double housing_age;      /* rig: at the latest period, s */
     double ctl_stale_s;      /* the controller's stale_s */
+    double rig_t0;           /* rig: Unix s at creation, the origin of the controller's t (fixed:
+                              * epoch moves when the stamps follow the wall clock) */
     engine_command_t cmd;    /* of the latest period */
     bool startup_pending;       /* an operator start-up the source could not take yet */
     const char *startup_reason; /* of the start-up being prepared */
@@ -332,7 +334,7 @@ static void control_period(engine_t *e)
     if (e->cfg.rig) {
         age = fmax(m.age_s[FRAME_CH_housing_torque_Nm], m.age_s[FRAME_CH_housing_angle_rad]);
         sample_t = isinf(age) ? NAN : m.now_unix - age;
-        t = sample_t - e->epoch;
+        t = sample_t - e->rig_t0;
     }
     ctl_meas_t cm = {
         .t = t,
@@ -561,7 +563,7 @@ engine_t *engine_create(const engine_config_t *cfg, char *why, size_t why_len)
     e->housing_age = INFINITY;
     ctl_meas_t m0 = {.t = -cfg->period_s};
     e->c_cmd = ctl_update(e->ctl, &m0); /* the fluid starts at the first command */
-    e->epoch = wall_unix();
+    e->epoch = e->rig_t0 = wall_unix();
     if (e->epoch <= cfg->epoch_min) /* time must not go back across restarts (at speed <= 1
                                      * the daemon refuses a file more than 1 s ahead) */
         e->epoch = cfg->epoch_min + 1e-3;

@@ -45,7 +45,8 @@ typedef struct {
     double sample_t;     /* Unix s of the housing sample the controller ran on (the rig: the
                           * older of the newest housing torque and angle samples; NaN: none
                           * yet; the simulation: the period's time) */
-    double ctl_t;        /* the controller's t (ctl_meas_t.t), s */
+    double ctl_t;        /* the controller's t (ctl_meas_t.t), s (the rig: the sample's time,
+                          * counted from the engine's creation) */
 } engine_command_t;
 
 typedef struct {

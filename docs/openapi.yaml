@@ -12,9 +12,10 @@ info:
     Every response carries `X-Content-Type-Options: nosniff`; the API, metrics,
     probes and errors carry `Cache-Control: no-store`.
 
-    Writes (PUT, POST) need `Authorization: Bearer <token>` with an `rw` token.
-    Reads are open unless the daemon runs with `protect_reads`, in which case the
-    routes marked with the bearer scheme need a `ro` or `rw` token too.
+    Writes (PUT, POST) need `Authorization: Bearer <token>` with an `rw` token;
+    POST /api/v1/ingest takes an `ingest` token too. Reads are open unless the
+    daemon runs with `protect_reads`, in which case the routes marked with the
+    bearer scheme need a `ro`, `ingest` or `rw` token too.
   license:
     name: see the repository
 servers:
@@ -22,6 +23,7 @@ servers:
     description: default listener
 tags:
   - name: drive
+  - name: rig
   - name: data
   - name: operations
   - name: dashboard
@@ -145,6 +147,90 @@ paths:
         "413": {$ref: "#/components/responses/PayloadTooLarge"}
         "503": {$ref: "#/components/responses/Unavailable"}
         "507": {$ref: "#/components/responses/InsufficientStorage"}
+
+  /api/v1/ingest:
+    post:
+      tags: [rig]
+      summary: A batch of a rig's measurements (rig mode), answered once committed
+      description: |
+        All or nothing; formats, channel map and rules in docs/rig.md. The
+        Content-Type picks the format (text/plain, none or
+        application/x-www-form-urlencoded: InfluxDB line protocol; text/csv;
+        application/json). The body may hold ingest_max_body_mb MiB. A 200 is
+        sent only after the samples are committed; the controller has the newest
+        values of a well-formed batch as soon as it is parsed.
+      operationId: postIngest
+      security: [{bearerAuth: []}]
+      parameters:
+        - name: precision
+          in: query
+          required: false
+          description: unit of line protocol's time stamps
+          schema: {type: string, enum: [ns, n, us, u, ms, s], default: ns}
+      requestBody:
+        required: true
+        content:
+          text/plain:
+            schema: {type: string}
+            example: "torsion,rig=r1 shaft_in_torque_Nm=120.5,housing_torque_Nm=410.2 1734000000000000000\n"
+          text/csv:
+            schema: {type: string}
+            example: "t,shaft_in_torque_Nm,housing_torque_Nm\n1734000000.001,120.5,410.2\n"
+          application/json:
+            schema: {}
+            examples:
+              columnar: {value: {t0: 1734000000.0, rate_hz: 1000, channels: {shaft_in_torque_Nm: [120.5, 121.0]}}}
+              list: {value: [{t: 1734000000.001, shaft_in_torque_Nm: 120.5}]}
+      responses:
+        "200":
+          description: committed
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/IngestResult"}
+        "400":
+          description: a refused batch (nothing stored), naming the line or JSON path and the field
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+              example: {error: {code: bad_request, message: "line 2: field housing_torque_Nm: NaN is not a finite number"}}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Forbidden"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "409":
+          description: a sample conflicts with a stored one (same channel and millisecond, another value); nothing stored
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "413": {$ref: "#/components/responses/PayloadTooLarge"}
+        "415":
+          description: a Content-Type none of the three formats
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "501":
+          description: the source is the simulation, or this build cannot store ingested samples
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+              example: {error: {code: not_implemented, message: "ingest: source = simulation; start torsiond with --source rig"}}
+        "503": {$ref: "#/components/responses/Unavailable"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
+
+  /api/v1/command:
+    get:
+      tags: [rig]
+      summary: The damping command of the latest control period
+      operationId: getCommand
+      security: [{}, {bearerAuth: []}]
+      responses:
+        "200":
+          description: the command, its time and the controller's state
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Command"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
 
   /api/v1/history:
     get:
@@ -418,8 +504,9 @@ components:
       type: http
       scheme: bearer
       description: |
-        A token from the daemon's token file (`NAME TOKEN rw|ro` lines). `rw`
-        tokens may write; `ro` tokens only read (403 on a write). Missing, malformed
+        A token from the daemon's token file (`NAME TOKEN rw|ro|ingest` lines). `rw`
+        tokens may write; `ro` tokens only read (403 on a write); `ingest` tokens
+        read and may POST /api/v1/ingest, nothing else that writes. Missing, malformed
         or unknown tokens get 401 with `WWW-Authenticate: Bearer realm="torsiond"`.
 
   headers:
@@ -461,7 +548,7 @@ components:
           schema: {$ref: "#/components/schemas/Error"}
           example: {error: {code: unauthorized, message: "missing 'Authorization: Bearer <token>'"}}
     Forbidden:
-      description: a read-only token on a write
+      description: a read-only token on a write, or an ingest token on a write other than POST /api/v1/ingest
       content:
         application/json:
           schema: {$ref: "#/components/schemas/Error"}
@@ -583,6 +670,32 @@ components:
         action: {type: string, enum: [startup]}
         load: {$ref: "#/components/schemas/Load"}
 
+    IngestResult:
+      type: object
+      required: [accepted, stored, duplicates, out_of_order, late, ignored, unknown, unknown_names, unknown_more]
+      properties:
+        accepted: {type: integer, description: samples of our channels in the batch}
+        stored: {type: integer}
+        duplicates: {type: integer, description: repeats (within the batch or of stored samples) kept once}
+        out_of_order: {type: integer}
+        late: {type: integer, description: samples for a second already finished}
+        ignored: {type: integer, description: values of ignored channels and a rig's damping_cmd_Nspm}
+        unknown: {type: integer, description: values of unknown channels, dropped}
+        unknown_names: {type: array, items: {type: string}, maxItems: 16}
+        unknown_more: {type: boolean}
+    Command:
+      type: object
+      required: [seq, t, damping_Nspm, mode, fallback, reason, sample_t, ctl_t, source]
+      properties:
+        seq: {type: integer, description: counts control periods from 1}
+        t: {type: number, description: Unix s of the period}
+        damping_Nspm: {type: number, description: per-actuator damping command, N s/m}
+        mode: {type: string, enum: ["off", constant, semi-active]}
+        fallback: {type: boolean}
+        reason: {type: string, description: the controller's last bad measurement ("" if none)}
+        sample_t: {type: number, nullable: true, description: Unix s of the housing sample used (null before the first)}
+        ctl_t: {type: number, nullable: true, description: the controller's time, s}
+        source: {type: string, enum: [simulation, rig]}
     Status:
       type: object
       additionalProperties: true
@@ -654,6 +767,20 @@ components:
             lag_frames: {type: number}
             last_commit_ms: {type: number}
             file_bytes: {type: number}
+        command:
+          type: object
+          description: the command of the latest period (GET /api/v1/command's fields)
+          properties:
+            seq: {type: integer}
+            t: {type: number}
+            damping_Nspm: {type: number}
+            fallback: {type: boolean}
+            sample_t: {type: number, nullable: true}
+            ctl_t: {type: number, nullable: true}
+        rig:
+          type: object
+          description: rig mode only (docs/rig.md, "Counters")
+          additionalProperties: true
         alarms:
           type: array
           items: {type: string}

@@ -257,16 +257,23 @@ python3 - "$tmp/cmds" <<'PY' && ok || bad "command datagrams: $(tail -3 "$tmp/cm
 import re, sys
 lines = [l for l in open(sys.argv[1]).read().split("\n") if l]
 assert len(lines) > 300, len(lines)
-seqs, fresh = [], 0
+seqs, fresh, ages = [], 0, []
 for l in lines:
     m = re.match(r"^torsion_command damping_Nspm=([^,]+),fallback=([01])i(,sample_t=([^,]+))?(,ctl_t=([^,]+))?,seq=(\d+)i (\d+)$", l)
     assert m, l
     seqs.append(int(m.group(7)))
     if m.group(2) == "0" and m.group(4):
-        assert abs(float(m.group(4)) - int(m.group(8)) * 1e-9) < 0.1, l  # the sample is at most 0.1 s old
+        age = int(m.group(8)) * 1e-9 - float(m.group(4))
+        assert abs(age) < 0.1, l  # the sample is at most rig_max_age_s old
+        ages.append(age)
         fresh += 1
 assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
 assert fresh > 100, fresh
+ages.sort()
+# a figure, not a check: docs/rig.md quotes it
+print("rig: %d command datagrams; the housing sample's age at its period: median %.2f ms, "
+      "p99 %.2f ms, max %.2f ms" % (len(lines), 1e3 * ages[len(ages) // 2],
+                                     1e3 * ages[int(0.99 * (len(ages) - 1))], 1e3 * ages[-1]))
 PY
 req 200 GET /metrics
 body_has 'torsiond_udp_datagrams_total{result="bad"} 1'
