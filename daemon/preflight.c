@@ -135,6 +135,13 @@ void preflight_store_config(const config_t *cfg, store_config_t *sc)
                            .retention_1m_s = cfg->retention_1m_s};
 }
 
+/* A rig's clock may run ahead of ours by up to ingest_max_future_s, and its
+ * samples are stored at its time stamps: the time-base rule allows for it. */
+double time_base_slack(const config_t *cfg)
+{
+    return strcmp(cfg->source, "rig") ? 0 : cfg->ingest_max_future_s;
+}
+
 int preflight_database(const store_config_t *sc, double speed_factor, double now, char *why,
                        size_t why_len)
 {
@@ -156,11 +163,23 @@ int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, c
     int rc;
     if (cfg->engine_cpu >= 0 && (rc = preflight_cpu(cfg->engine_cpu, why, why_len)) < 0)
         return rc;
-    if (!strcmp(cfg->source, "rig")) { /* until the rig source is wired in (docs/rig.md) */
-        td_why(why, why_len, "source: rig: this build runs only the simulation");
-        return TD_ENOTSUP;
+    bool rig = !strcmp(cfg->source, "rig");
+    if (rig && ec->initial.speed_factor != 1) {
+        td_why(why, why_len, "speed: must be 1 with source = rig (a rig runs in real time), got %g",
+               ec->initial.speed_factor);
+        return TD_EINVAL;
     }
-    engine_t *probe = engine_create(ec, why, why_len);
+    if (!rig && cfg->udp_listen[0]) {
+        td_why(why, why_len,
+               "udp_listen: only with source = rig (the simulation takes no "
+               "measurements)");
+        return TD_EINVAL;
+    }
+    engine_config_t pc = *ec; /* the probe's: a source of its own */
+    if (rig && !(pc.source = source_rig_create(why, why_len)))
+        return TD_ENOMEM;
+    pc.rig = rig;
+    engine_t *probe = engine_create(&pc, why, why_len);
     if (!probe)
         return TD_EINVAL;
     engine_destroy(probe);
@@ -179,6 +198,7 @@ int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, c
     ac.protect_reads = cfg->protect_reads;
     ac.timeout_s = cfg->http_timeout_s;
     ac.request_timeout_s = cfg->http_request_timeout_s;
+    ac.max_ingest_body = (size_t)cfg->ingest_max_body_mb << 20;
     if ((rc = api_open(&ac, api, why, why_len)) < 0)
         return rc;
     store_config_t sc;
@@ -186,8 +206,9 @@ int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, c
     struct timespec now;
     clock_gettime(CLOCK_REALTIME, &now);
     if ((rc = preflight_db(cfg->db, why, why_len)) < 0 ||
-        (rc = preflight_database(&sc, ec->initial.speed_factor, now.tv_sec + 1e-9 * now.tv_nsec,
-                                 why, why_len)) < 0) {
+        (rc = preflight_database(&sc, ec->initial.speed_factor,
+                                 now.tv_sec + 1e-9 * now.tv_nsec + time_base_slack(cfg), why,
+                                 why_len)) < 0) {
         api_stop(*api);
         *api = NULL;
         return rc;

@@ -49,8 +49,10 @@ int preflight_database(const store_config_t *sc, double speed_factor, double now
                        size_t why_len);
 
 /* Everything a start can refuse, in the start's order: the engine's CPU
- * (preflight_cpu), the engine configuration (an engine is built from ec and
- * freed), the plant's modes the API lists (backend_eigen_json), the API (api_open: token file, static_dir, bind address, the port
+ * (preflight_cpu), rig mode's rules (source = rig runs at speed 1;
+ * udp_listen only with source = rig), the engine configuration (an engine
+ * is built from ec, on a rig source of its own in rig mode, and freed), the plant's modes the API
+ * lists (backend_eigen_json), the API (api_open: token file, static_dir, bind address, the port
  * bound and listening), the database path (preflight_db) and, when the
  * database exists, its own verdicts on this run (preflight_database, on
  * preflight_store_config(cfg) at ec->initial.speed_factor). Starts no
@@ -60,6 +62,11 @@ int preflight_database(const store_config_t *sc, double speed_factor, double now
  * when no token file is configured. Returns 0, or the first refusal's code
  * with why: one message with one prefix, e.g. "tokens: /etc/torsiond/tokens:
  * No such file or directory". */
+/* Seconds the database's newest sample may be ahead of the wall clock beyond
+ * the time-base rule's own margin: a rig's clock may lead ours by up to
+ * ingest_max_future_s (its samples keep their stamps); 0 for the simulation. */
+double time_base_slack(const config_t *cfg);
+
 int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, char *why,
                   size_t why_len);
 
