@@ -166,11 +166,11 @@ start_torsiond() { # start_torsiond [flags...]: a fresh database; sets $tpid, $b
     base="http://127.0.0.1:$port"
     [ -n "$port" ] || { echo "torsiond did not start: $(tail -3 "$tmp/torsiond.log")"; return 1; }
 }
-stored() { curl -s "$base/api/v1/status" | "$PY" -c "import json,sys; print(json.load(sys.stdin)['storage']['samples'])"; }
+# samples of the rig's the writer stored (status rig.ingest.stored)
+stored() { curl -s "$base/api/v1/status" | "$PY" -c "import json,sys; print(json.load(sys.stdin)['rig']['ingest']['stored'])"; }
 # settle S0 T0 SENT, after a replay without acknowledgement (S0 samples stored at
 # time T0, when it started): waits until the stored count stops growing (1 s
 # unchanged, at most 60 s) and prints the rate it grew at and how much of SENT
-# (the engine's own command channel adds its 1000 samples/s to the count)
 settle() {
     s1=$(stored) t1=$(date +%s.%N) same=0
     for _ in $(seq 600); do
