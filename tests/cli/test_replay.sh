@@ -217,6 +217,35 @@ else
     echo "test_replay: skipping the MQTT cases: no mosquitto binary (scripts/deps.sh check installs it)"
 fi
 
+# --- the real torsiond in rig mode: every format parsed, committed and counted ---
+D=${TORSIOND:-build/torsiond}
+if [ -x "$D" ] && "$D" --source rig --check-config --db "$tmp/probe.db" >/dev/null 2>&1; then
+    printf 'viewer %s ro\ndaq %s ingest\n' ro-token-0123456789 daq-token-0123456789 >"$tmp/rig-tokens"
+    chmod 600 "$tmp/rig-tokens"
+    "$D" --source rig --port 0 --db "$tmp/rig.db" --token-file "$tmp/rig-tokens" 2>"$tmp/rig.log" &
+    dpid=$!; pids="$pids $dpid"
+    if wait_ready "$tmp/rig.log"; then
+        n=0
+        for f in lp csv json json-list; do
+            expect 0 "accepted 5010, stored 5010" $R "$tmp/run.csv" --to "$base/api/v1/ingest" --format "$f" --no-pace \
+                --batch 100 --token-file "$tmp/rig-tokens" --t0 $(($(date +%s) - 3600 + n)) --json
+            report "d['acknowledged']['server']['stored']==5010 and d['refused']['batches']==0"
+            n=$((n + 1))
+        done
+        curl -s "$base/api/v1/status" >"$tmp/out"
+        report "d['rig']['ingest']['stored']==4*5010 and d['rig']['ingest']['batches']==4*6"
+        # a refusal reports torsiond's message (a value beyond the store's float32 range)
+        printf 't,motor_speed_rpm\n0,1\n0.001,1e300\n' >"$tmp/huge.csv"
+        expect 1 "first refusal: HTTP 400 bad_request: line 2: field motor_speed_rpm" $R "$tmp/huge.csv" \
+            --to "$base/api/v1/ingest" --no-pace --token-file "$tmp/rig-tokens"
+    else
+        bad "torsiond --source rig did not become ready: $not_ready"
+    fi
+    stop "$dpid"
+else
+    echo "test_replay: skipping the torsiond cases: $D is missing or has no rig mode"
+fi
+
 # --- bad usage: exit 2 naming the option ---
 csv="$tmp/run.csv"
 expect 2 "no destination" $R "$csv"
