@@ -35,7 +35,7 @@ FUZZ_CFLAGS := -O1 -g -std=c17 $(WARN) -D_XOPEN_SOURCE=700 -MMD -MP -I. -I$(BUIL
                -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
 FUZZ_OBJ := $(LIB_SRC:%.c=$(BUILD)/fuzz/obj/%.o) $(BUILD)/fuzz/obj/gen/plant_reference_json.o
 
-.PHONY: all check layers unit asan-unit tsan-unit cli-test web-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
+.PHONY: all check layers unit asan-unit tsan-unit cli-test web-test api-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
 all: $(BUILD)/torsion $(if $(wildcard daemon/main.c),$(BUILD)/torsiond)
 
 deps:
@@ -147,11 +147,15 @@ fuzz:
 web-test: $(BUILD)/torsiond
 	@echo "== tests/web/test_dashboard.sh"; TORSIOND=$(BUILD)/torsiond sh tests/web/test_dashboard.sh
 
+# docs/openapi.yaml: Redocly's lint, and its paths and methods against the server's (tests/api)
+api-test: $(BUILD)/torsiond
+	@echo "== tests/api/test_openapi.sh"; TORSIOND=$(BUILD)/torsiond sh tests/api/test_openapi.sh
+
 check:
 	@scripts/deps.sh check
 	@sh scripts/layers.sh
 	@$(MAKE) --no-print-directory -j$$(nproc 2>/dev/null || echo 2) all $(TESTS) $(ASAN_TESTS) $(TSAN_TESTS) $(FUZZ_REPLAY)
-	@$(MAKE) --no-print-directory unit asan-unit tsan-unit fuzz-replay cli-test web-test
+	@$(MAKE) --no-print-directory unit asan-unit tsan-unit fuzz-replay cli-test web-test api-test
 
 bench: $(BENCHES) $(BUILD)/torsiond $(BUILD)/torsion
 	@scripts/deps.sh bench

@@ -23,10 +23,15 @@ servers:
     description: default listener
 tags:
   - name: drive
+    description: "the simulated or measured drive: status, setpoints, scenario, the model's modes"
   - name: rig
+    description: "rig mode: live measurements in, the damping command out"
   - name: data
+    description: "stored time series, events and the audit log"
   - name: operations
+    description: "metrics and probes for monitoring systems and load balancers"
   - name: dashboard
+    description: "the operators' web dashboard's files"
 
 paths:
   /api/v1/status:
@@ -680,7 +685,7 @@ components:
         out_of_order: {type: integer}
         late: {type: integer, description: samples for a second already finished}
         ignored: {type: integer, description: values of ignored channels and a rig's damping_cmd_Nspm}
-        unknown: {type: integer, description: values of unknown channels, dropped}
+        unknown: {type: integer, description: "values of unknown channels, dropped"}
         unknown_names: {type: array, items: {type: string}, maxItems: 16}
         unknown_more: {type: boolean}
     Command:
@@ -689,12 +694,12 @@ components:
       properties:
         seq: {type: integer, description: counts control periods from 1}
         t: {type: number, description: Unix s of the period}
-        damping_Nspm: {type: number, description: per-actuator damping command, N s/m}
+        damping_Nspm: {type: number, description: "per-actuator damping command, N s/m"}
         mode: {type: string, enum: ["off", constant, semi-active]}
         fallback: {type: boolean}
         reason: {type: string, description: the controller's last bad measurement ("" if none)}
         sample_t: {type: number, nullable: true, description: Unix s of the housing sample used (null before the first)}
-        ctl_t: {type: number, nullable: true, description: the controller's time, s}
+        ctl_t: {type: number, nullable: true, description: "the controller's time, s"}
         source: {type: string, enum: [simulation, rig]}
     Status:
       type: object
@@ -752,7 +757,7 @@ components:
             frames: {type: number}
             frames_dropped: {type: number}
             storage_held_s: {type: number, description: plant seconds held back at speed > 1 while the storage ring was 3/4 full}
-            startups: {type: number, description: start-ups swapped in since start, the first included}
+            startups: {type: number, description: "start-ups swapped in since start, the first included"}
             startup_building: {type: boolean, description: a start-up is being built off the engine thread}
             last_build_ms: {type: number, description: build time of the last start-up's simulation}
             divergences: {type: number, description: simulations that diverged and were restarted}
@@ -771,12 +776,12 @@ components:
               type: object
               description: batches of ingested samples (rig mode; docs/storage.md, "Inserting samples"); samples unless said
               properties:
-                accepted: {type: number, description: in committed batches, stored + duplicates}
+                accepted: {type: number, description: "in committed batches, stored + duplicates"}
                 stored: {type: number}
-                duplicates: {type: number, description: the same value again, stored once}
-                out_of_order: {type: number, description: stored earlier than their channel's newest, into a second still in memory}
+                duplicates: {type: number, description: "the same value again, stored once"}
+                out_of_order: {type: number, description: "stored earlier than their channel's newest, into a second still in memory"}
                 late: {type: number, description: stored into an older second (its row rewritten)}
-                refused: {type: number, description: in batches the store refused (409, 400)}
+                refused: {type: number, description: "in batches the store refused (409, 400)"}
                 busy: {type: number, description: in batches refused because the queue was full or slow (503)}
                 failed: {type: number, description: in batches storage could not record}
                 batches: {type: number}
@@ -787,8 +792,8 @@ components:
                 queued_samples: {type: number}
                 queued_bytes: {type: number}
                 commits: {type: number, description: commits that held batches}
-                last_commit_ms: {type: number, description: the last of them, its inserts and the commit}
-                last_commit_t: {type: number, nullable: true, description: when it ended, Unix s}
+                last_commit_ms: {type: number, description: "the last of them, its inserts and the commit"}
+                last_commit_t: {type: number, nullable: true, description: "when it ended, Unix s"}
         command:
           type: object
           description: the command of the latest period (GET /api/v1/command's fields)
