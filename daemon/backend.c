@@ -989,6 +989,11 @@ static char *metrics_text(void *ctx)
       "torsiond_damping_nspm{value=\"actual\"} %.6g\ntorsiond_damping_nspm{value=\"command\"} "
       "%.6g\n",
       s.frame.v[FRAME_CH_damping_Nspm], s.ctl.command_Nspm);
+    M("# HELP torsiond_damping_mode The damping mode in force (setpoint damping_mode): 1 for "
+      "it, 0 for the others.\n# TYPE torsiond_damping_mode gauge\n");
+    for (int m = CTL_OFF; m <= CTL_SEMI_ACTIVE; m++)
+        M("torsiond_damping_mode{mode=\"%s\"} %d\n", ctl_mode_name((ctl_mode_t)m),
+          s.sp.mode == (ctl_mode_t)m);
     M("# HELP torsiond_engine_jitter_p50_seconds Median lateness of the engine's wake-ups (last "
       "10-20 s).\n"
       "# TYPE torsiond_engine_jitter_p50_seconds gauge\ntorsiond_engine_jitter_p50_seconds %.9g\n",
