@@ -29,6 +29,20 @@ typedef struct {
     bool csv;        /* format=csv */
 } api_history_req_t;
 
+#define API_EVENT_KINDS 8
+
+/* GET /api/v1/events: ids after < id < before (0: no bound), times
+ * from <= t < to, one of kinds[] (none: any), at most limit rows,
+ * newest first or oldest first. */
+typedef struct {
+    long after, before;
+    double from, to; /* Unix s; -INFINITY / INFINITY when not given */
+    const char *kinds[API_EVENT_KINDS];
+    int n_kinds;
+    int limit;
+    bool newest_first;
+} api_events_req_t;
+
 /* What the server asks of the daemon. Every char * returned is malloc'd and
  * freed by the server; NULL means an internal error (500). Calls may come
  * from several server threads at once: the backend synchronises. */
@@ -48,7 +62,7 @@ typedef struct {
     char *(*channels_json)(void *ctx);
     /* history in JSON or CSV (q->csv); NULL with *err on bad requests */
     char *(*history)(void *ctx, const api_history_req_t *q, api_error_t *err);
-    char *(*events_json)(void *ctx, long after_id, int limit);
+    char *(*events_json)(void *ctx, const api_events_req_t *q);
     char *(*audit_json)(void *ctx, long after_id, int limit);
     char *(*eigen_json)(void *ctx);
     /* the daemon's part of /metrics (Prometheus text); the server appends

@@ -4,8 +4,10 @@
 #include <errno.h>
 #include <limits.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "common/err.h"
 
@@ -87,24 +89,209 @@ static bool channel_char(char c)
            c == '.' || c == '-';
 }
 
-/* A time parameter: required, a number, inside 1970..2200. */
-static int parse_time(const query_t *q, const char *key, double *out, char *why, size_t why_len)
+/* Days from 1970-01-01 to y-m-d, proleptic Gregorian (H. Hinnant,
+ * "chrono-Compatible Low-Level Date Algorithms", days_from_civil). */
+static long days_from_civil(long y, int m, int d)
 {
-    const char *v = query_get(q, key);
-    if (!v) {
-        td_why(why, why_len, "%s: required (Unix seconds)", key);
+    y -= m <= 2;
+    long era = (y >= 0 ? y : y - 399) / 400;
+    long yoe = y - era * 400;
+    long doy = (153L * (m + (m > 2 ? -3 : 9)) + 2) / 5 + d - 1;
+    long doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    return era * 146097 + doe - 719468;
+}
+
+static int days_in_month(long y, int m)
+{
+    static const int dm[12] = {31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31};
+    bool leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
+    return m == 2 && leap ? 29 : dm[m - 1];
+}
+
+/* Exactly n decimal digits at *p into *v; advances *p. */
+static bool digits(const char **p, int n, int *v)
+{
+    int x = 0;
+    for (int i = 0; i < n; i++) {
+        char c = (*p)[i];
+        if (c < '0' || c > '9')
+            return false;
+        x = x * 10 + (c - '0');
+    }
+    *p += n;
+    *v = x;
+    return true;
+}
+
+/* An RFC 3339 date-time (section 5.6) into Unix seconds. */
+static int parse_rfc3339(const char *key, const char *s, double *out, char *why, size_t why_len)
+{
+    const char *p = s;
+    int y, mo, d, h, mi, sec;
+    if (!digits(&p, 4, &y) || *p++ != '-' || !digits(&p, 2, &mo) || *p++ != '-' ||
+        !digits(&p, 2, &d)) {
+        td_why(why, why_len, "%s: '%.40s' is not a date: want YYYY-MM-DD, as in 2026-12-16T23:00:00Z",
+               key, s);
         return TD_EINVAL;
     }
-    if (!query_parse_number(v, out)) {
-        td_why(why, why_len, "%s: must be a number (Unix seconds)", key);
+    if (mo < 1 || mo > 12) {
+        td_why(why, why_len, "%s: month %02d is not in 01..12", key, mo);
         return TD_EINVAL;
     }
+    if (d < 1 || d > days_in_month(y, mo)) {
+        td_why(why, why_len, "%s: day %02d is not in 01..%02d (%04d-%02d)", key, d,
+               days_in_month(y, mo), y, mo);
+        return TD_EINVAL;
+    }
+    if (*p == '\0') {
+        td_why(why, why_len, "%s: a date needs a time and an offset: %.10sT00:00:00Z", key, s);
+        return TD_EINVAL;
+    }
+    if (*p != 'T' && *p != 't' && *p != ' ') {
+        td_why(why, why_len, "%s: want 'T' between the date and the time, got '%c'", key, *p);
+        return TD_EINVAL;
+    }
+    p++;
+    if (!digits(&p, 2, &h) || *p++ != ':' || !digits(&p, 2, &mi) || *p++ != ':' ||
+        !digits(&p, 2, &sec)) {
+        td_why(why, why_len, "%s: the time must be HH:MM:SS, as in 2026-12-16T23:00:00Z", key);
+        return TD_EINVAL;
+    }
+    if (h > 23 || mi > 59 || sec > 59) {
+        td_why(why, why_len, "%s: %02d:%02d:%02d is not a time of day (00:00:00..23:59:59; no "
+               "leap seconds)", key, h, mi, sec);
+        return TD_EINVAL;
+    }
+    double frac = 0;
+    if (*p == '.') {
+        p++;
+        int n = 0;
+        double scale = 0.1;
+        for (; *p >= '0' && *p <= '9'; p++, n++, scale /= 10)
+            frac += (*p - '0') * scale;
+        if (n == 0 || n > 9) {
+            td_why(why, why_len, "%s: a fraction of a second needs 1 to 9 digits after '.'", key);
+            return TD_EINVAL;
+        }
+    }
+    long off = 0; /* seconds east of UTC */
+    if (*p == 'Z' || *p == 'z') {
+        p++;
+    } else if (*p == '+' || *p == '-') {
+        int sign = *p++ == '-' ? -1 : 1, oh, om;
+        if (!digits(&p, 2, &oh) || *p++ != ':' || !digits(&p, 2, &om) || oh > 23 || om > 59) {
+            td_why(why, why_len, "%s: the offset must be Z or +HH:MM / -HH:MM (00..23, 00..59)",
+                   key);
+            return TD_EINVAL;
+        }
+        off = sign * (oh * 3600L + om * 60L);
+    } else if (*p == ' ') {
+        td_why(why, why_len,
+               "%s: a blank where the offset should be: write '+' as %%2B in a URL "
+               "(2026-12-16T23:00:00%%2B01:00)", key);
+        return TD_EINVAL;
+    } else {
+        td_why(why, why_len, "%s: the time needs an offset: Z (UTC) or +HH:MM", key);
+        return TD_EINVAL;
+    }
+    if (*p) {
+        td_why(why, why_len, "%s: unexpected '%.20s' after the time", key, p);
+        return TD_EINVAL;
+    }
+    *out = (double)(days_from_civil(y, mo, d) * 86400L + h * 3600L + mi * 60L + sec - off) + frac;
+    return 0;
+}
+
+/* "now", "now-1h", "now+30s": now plus or minus an amount of s, m, h or d. */
+static int parse_relative(const char *key, const char *s, double now, double *out, char *why,
+                          size_t why_len)
+{
+    const char *p = s + 3;
+    if (*p == '\0') {
+        *out = now;
+        return 0;
+    }
+    if (*p == ' ') {
+        td_why(why, why_len, "%s: a blank after 'now': write '+' as %%2B in a URL (now%%2B1h)", key);
+        return TD_EINVAL;
+    }
+    if (*p != '-' && *p != '+') {
+        td_why(why, why_len, "%s: want now, now-N[smhd] or now+N[smhd], got '%.40s'", key, s);
+        return TD_EINVAL;
+    }
+    double sign = *p++ == '-' ? -1 : 1;
+    const char *num = p;
+    while ((*p >= '0' && *p <= '9') || *p == '.')
+        p++;
+    char amount[32];
+    size_t n = (size_t)(p - num);
+    double v = 0;
+    bool ok = n > 0 && n < sizeof amount && num[0] != '.';
+    if (ok) {
+        memcpy(amount, num, n);
+        amount[n] = '\0';
+        ok = query_parse_number(amount, &v) && strchr(amount, '.') == strrchr(amount, '.');
+    }
+    if (!ok) {
+        td_why(why, why_len, "%s: want an amount after 'now%c', as in now-15m, got '%.40s'", key,
+               sign < 0 ? '-' : '+', s);
+        return TD_EINVAL;
+    }
+    double unit = *p == 's' ? 1 : *p == 'm' ? 60 : *p == 'h' ? 3600 : *p == 'd' ? 86400 : 0;
+    if (unit == 0 || p[1] != '\0') {
+        td_why(why, why_len, "%s: the unit after %s must be one of s, m, h, d, got '%.20s'", key,
+               amount, p);
+        return TD_EINVAL;
+    }
+    *out = now + sign * v * unit;
+    return 0;
+}
+
+int query_parse_time(const char *key, const char *s, double now, double *out, char *why,
+                     size_t why_len)
+{
+    if (!s || !*s) {
+        td_why(why, why_len, "%s: empty (want Unix seconds, an RFC 3339 time or now-1h)", key);
+        return TD_EINVAL;
+    }
+    int rc = 0;
+    size_t n = strlen(s);
+    if (strncmp(s, "now", 3) == 0)
+        rc = parse_relative(key, s, now, out, why, why_len);
+    else if (n >= 5 && s[4] == '-' && s[0] >= '0' && s[0] <= '9')
+        rc = parse_rfc3339(key, s, out, why, why_len);
+    else if (!query_parse_number(s, out)) {
+        td_why(why, why_len,
+               "%s: '%.40s' is not a time (want Unix seconds, an RFC 3339 time such as "
+               "2026-12-16T23:00:00Z, or now-1h)", key, s);
+        rc = TD_EINVAL;
+    }
+    if (rc)
+        return rc;
     if (!(*out >= HISTORY_T_MIN && *out <= HISTORY_T_MAX)) {
         td_why(why, why_len, "%s: must be in [%.0f, %.0f] (Unix seconds, 1970 to 2200), got %.6g",
                key, HISTORY_T_MIN, HISTORY_T_MAX, *out);
         return TD_EINVAL;
     }
     return 0;
+}
+
+static double wall_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_REALTIME, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* A time parameter: required, in any form query_parse_time reads. */
+static int parse_time(const query_t *q, const char *key, double *out, char *why, size_t why_len)
+{
+    const char *v = query_get(q, key);
+    if (!v) {
+        td_why(why, why_len, "%s: required (Unix seconds, an RFC 3339 time or now-1h)", key);
+        return TD_EINVAL;
+    }
+    return query_parse_time(key, v, q->now != 0 ? q->now : wall_now(), out, why, why_len);
 }
 
 /* Splits the comma-separated channel list in names (modified) into h. */
@@ -211,4 +398,109 @@ int query_list(const query_t *q, long *after, int *limit, char *why, size_t why_
     *after = a;
     *limit = (int)l;
     return 0;
+}
+
+static bool kind_char(char c)
+{
+    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' ||
+           c == '.' || c == '-';
+}
+
+/* Splits the comma-separated kinds in list (modified) into e. */
+static int split_kinds(char *list, api_events_req_t *e, char *why, size_t why_len)
+{
+    for (char *p = list;;) {
+        char *comma = strchr(p, ',');
+        if (comma)
+            *comma = '\0';
+        size_t n = strlen(p);
+        bool ok = n >= 1 && n <= EVENT_KIND_MAX;
+        for (size_t i = 0; ok && i < n; i++)
+            ok = kind_char(p[i]);
+        if (!ok) {
+            td_why(why, why_len, "kind: '%.64s' is not an event kind (letters, digits, _ . -)", p);
+            return TD_EINVAL;
+        }
+        if (e->n_kinds == API_EVENT_KINDS) {
+            td_why(why, why_len, "kind: at most %d kinds", API_EVENT_KINDS);
+            return TD_EINVAL;
+        }
+        e->kinds[e->n_kinds++] = p;
+        if (!comma)
+            return 0;
+        p = comma + 1;
+    }
+}
+
+int query_events(const query_t *q, api_events_req_t *e, char **kinds, char *why, size_t why_len)
+{
+    memset(e, 0, sizeof *e);
+    *kinds = NULL;
+    e->from = -INFINITY;
+    e->to = INFINITY;
+    long after = 0, before = 0, limit = LIST_DEFAULT_LIMIT;
+    const char *v;
+    if ((v = query_get(q, "after")) && !query_parse_long(v, 0, LONG_MAX, &after)) {
+        td_why(why, why_len, "after: must be an integer >= 0 (an id)");
+        return TD_EINVAL;
+    }
+    if ((v = query_get(q, "before")) && !query_parse_long(v, 1, LONG_MAX, &before)) {
+        td_why(why, why_len, "before: must be an integer >= 1 (an id)");
+        return TD_EINVAL;
+    }
+    if ((v = query_get(q, "limit")) && !query_parse_long(v, 1, LIST_MAX_LIMIT, &limit)) {
+        td_why(why, why_len, "limit: must be an integer in [1, %d]", LIST_MAX_LIMIT);
+        return TD_EINVAL;
+    }
+    int rc;
+    if (query_get(q, "from") && (rc = parse_time(q, "from", &e->from, why, why_len)))
+        return rc;
+    if (query_get(q, "to") && (rc = parse_time(q, "to", &e->to, why, why_len)))
+        return rc;
+    if (!(e->from < e->to)) {
+        td_why(why, why_len, "to: must be greater than from");
+        return TD_EINVAL;
+    }
+    if (before && !(after < before - 1)) {
+        td_why(why, why_len, "before: must be greater than after + 1 (no id lies between them)");
+        return TD_EINVAL;
+    }
+    e->after = after;
+    e->before = before;
+    e->limit = (int)limit;
+    e->newest_first = !(query_get(q, "after") && !query_get(q, "before"));
+    if ((v = query_get(q, "order"))) {
+        if (strcmp(v, "asc") == 0)
+            e->newest_first = false;
+        else if (strcmp(v, "desc") == 0)
+            e->newest_first = true;
+        else {
+            td_why(why, why_len, "order: must be asc (oldest first) or desc (newest first)");
+            return TD_EINVAL;
+        }
+    }
+    if (!(v = query_get(q, "kind")))
+        return 0;
+    if (!(*kinds = strdup(v))) {
+        td_why(why, why_len, "events: out of memory");
+        return TD_ENOMEM;
+    }
+    return split_kinds(*kinds, e, why, why_len);
+}
+
+/* Unix s as 20261216T230000Z (UTC, whole seconds). */
+static void utc_stamp(double t, char *out, size_t len)
+{
+    time_t tt = (time_t)floor(t);
+    struct tm tm;
+    if (!gmtime_r(&tt, &tm) || !strftime(out, len, "%Y%m%dT%H%M%SZ", &tm))
+        snprintf(out, len, "%.0f", floor(t));
+}
+
+void query_history_filename(const api_history_req_t *h, char *out, size_t len)
+{
+    char a[32], b[32];
+    utc_stamp(h->from, a, sizeof a);
+    utc_stamp(h->to, b, sizeof b);
+    snprintf(out, len, "torsiond-history-%s-%s.csv", a, b);
 }

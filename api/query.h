@@ -19,6 +19,7 @@
 #define LIST_MAX_LIMIT         1000
 #define LIST_DEFAULT_LIMIT     100
 #define CHANNEL_NAME_MAX       63
+#define EVENT_KIND_MAX         63
 
 /* The query's keys and values: pointers into the caller's strings (not
  * copied), in the order given. */
@@ -26,6 +27,7 @@ typedef struct query {
     const char *key[QUERY_MAX_ARGS], *value[QUERY_MAX_ARGS];
     int n;
     bool overflow; /* more than QUERY_MAX_ARGS were offered */
+    double now;    /* Unix s that relative times ("now-1h") count from; 0: the wall clock */
 } query_t;
 
 /* Adds a pair (value NULL reads as ""); false, with overflow set, when full. */
@@ -44,12 +46,37 @@ bool query_parse_long(const char *s, long lo, long hi, long *out);
 /* A finite decimal number ("1700000000.5", "1.7e9"): no hex, inf or nan. */
 bool query_parse_number(const char *s, double *out);
 
+/* A time parameter's value s into *out (Unix s), in one of three forms:
+ *   Unix seconds     "1765926000", "1.7659e9", "1765926000.25"
+ *   RFC 3339         "2026-12-16T23:00:00Z", "2026-12-16T23:00:00.5+01:00"
+ *                    ('T' or 't' or one blank between date and time, 'Z' or
+ *                    'z' or +-HH:MM; up to 9 digits of fraction; no leap second)
+ *   relative to now  "now", "now-1h", "now-15m", "now-30s", "now-2d", "now+1.5h"
+ *                    (units s, m, h, d; a decimal amount)
+ * and inside 1970..2200. now (Unix s) is what "now" means. 0, or TD_EINVAL
+ * with why naming key and what is wrong ("from: month 13 is not in 01..12"). */
+int query_parse_time(const char *key, const char *s, double now, double *out, char *why,
+                     size_t why_len);
+
 /* The history route's parameters (channels, from, to, points, format) into
  * *h. The channel names point into *names, a malloc'd copy the caller frees
  * (also on failure; NULL then is fine). Times must lie in 1970..2200 and a
  * bucket must be at least 1 ms wide (a single one may be narrower). 0,
  * TD_EINVAL with why, or TD_ENOMEM. */
 int query_history(const query_t *q, api_history_req_t *h, char **names, char *why, size_t why_len);
+
+/* The events route's parameters: after, before (ids), limit, kind (one
+ * kind or a comma list), from and to (times as query_parse_time reads them;
+ * from <= t < to), order (asc or desc). The kinds point into *kinds, a
+ * malloc'd copy the caller frees (also on failure; NULL then is fine).
+ * Without order: oldest first when after alone is given (the id cursor of
+ * old clients), else newest first. 0, TD_EINVAL with why, or TD_ENOMEM. */
+int query_events(const query_t *q, api_events_req_t *e, char **kinds, char *why, size_t why_len);
+
+/* The file name a CSV history download is offered under (Content-Disposition):
+ * "torsiond-history-20261216T230000Z-20261217T000000Z.csv" (from and to in
+ * UTC, to the second; only [A-Za-z0-9.-] in it). */
+void query_history_filename(const api_history_req_t *h, char *out, size_t len);
 
 /* The list routes' parameters: after (an id, default 0) and limit (default
  * LIST_DEFAULT_LIMIT). 0 or TD_EINVAL with why. */

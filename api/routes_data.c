@@ -1,6 +1,7 @@
 /* Routes of the stored data: history (JSON or CSV), events, audit. */
 #include "api/internal.h"
 
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -35,11 +36,44 @@ enum MHD_Result h_history(req_t *r)
             return reply_error(r, 500, "history: internal error in the daemon");
         return reply_backend_error(r, TD_EIO, &err, "history");
     }
-    return reply_doc(r, 200, doc, h.csv ? "text/csv; charset=utf-8" : JSON_TYPE, "history");
+    if (!h.csv)
+        return reply_doc(r, 200, doc, JSON_TYPE, "history");
+    char name[96];
+    query_history_filename(&h, name, sizeof name);
+    char disp[128];
+    snprintf(disp, sizeof disp, "attachment; filename=\"%s\"", name);
+    struct MHD_Response *resp = text_response(doc, strlen(doc));
+    if (resp)
+        MHD_add_response_header(resp, "Content-Disposition", disp);
+    return send_response(r, 200, resp, "text/csv; charset=utf-8", CACHE_NO_STORE);
 }
 
-/* events and audit: ?after=ID&limit=N */
-static enum MHD_Result list_route(req_t *r, char *(*fn)(void *, long, int), const char *what)
+enum MHD_Result h_events(req_t *r)
+{
+    static const char *const keys[] = {"after", "before", "limit", "kind", "from", "to", "order",
+                                       NULL};
+    query_t q;
+    enum MHD_Result ret;
+    if (!query_read(r, &q, keys, &ret))
+        return ret;
+    api_events_req_t e;
+    char *kinds = NULL, why[256];
+    int rc = query_events(&q, &e, &kinds, why, sizeof why);
+    if (rc) {
+        free(kinds);
+        return reply_error(r, rc == TD_ENOMEM ? 500 : 400, "%s", why);
+    }
+    if (!r->a->be.events_json) {
+        free(kinds);
+        return reply_error(r, 501, "events: not provided by this daemon");
+    }
+    char *doc = r->a->be.events_json(r->a->be.ctx, &e);
+    free(kinds);
+    return reply_doc(r, 200, doc, JSON_TYPE, "events");
+}
+
+/* audit: ?after=ID&limit=N, oldest first */
+enum MHD_Result h_audit(req_t *r)
 {
     static const char *const keys[] = {"after", "limit", NULL};
     query_t q;
@@ -51,17 +85,7 @@ static enum MHD_Result list_route(req_t *r, char *(*fn)(void *, long, int), cons
     char why[128];
     if (query_list(&q, &after, &limit, why, sizeof why))
         return reply_error(r, 400, "%s", why);
-    if (!fn)
-        return reply_error(r, 501, "%s: not provided by this daemon", what);
-    return reply_doc(r, 200, fn(r->a->be.ctx, after, limit), JSON_TYPE, what);
-}
-
-enum MHD_Result h_events(req_t *r)
-{
-    return list_route(r, r->a->be.events_json, "events");
-}
-
-enum MHD_Result h_audit(req_t *r)
-{
-    return list_route(r, r->a->be.audit_json, "audit");
+    if (!r->a->be.audit_json)
+        return reply_error(r, 501, "audit: not provided by this daemon");
+    return reply_doc(r, 200, r->a->be.audit_json(r->a->be.ctx, after, limit), JSON_TYPE, "audit");
 }

@@ -10,6 +10,7 @@
 
 #include "common/buf.h"
 #include "common/err.h"
+#include "common/frame.h"
 #include "common/json.h"
 #include "common/log.h"
 #include "model/hybrid.h"
@@ -763,10 +764,14 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
             buf_printf(&o, "%.3f", bk[i].t);
             for (int c = 0; c < q->n_channels; c++) {
                 const store_bucket_t *x = &bk[(size_t)c * q->points + i];
-                if (x->count)
-                    buf_printf(&o, ",%ld,%.6g,%.6g,%.6g,%.6g", x->count, x->min, x->max, x->mean,
-                               x->rms);
-                else
+                if (x->count) { /* buf_json_num: finite here, and never "-0" */
+                    buf_printf(&o, ",%ld", x->count);
+                    const double v[4] = {x->min, x->max, x->mean, x->rms};
+                    for (int k = 0; k < 4; k++) {
+                        buf_putc(&o, ',');
+                        buf_json_num(&o, v[k], 6);
+                    }
+                } else
                     buf_puts(&o, ",0,,,,");
             }
             buf_putc(&o, '\n');
@@ -776,7 +781,17 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
         buf_json_num(&o, q->from, 17);
         buf_puts(&o, ",\"to\":");
         buf_json_num(&o, q->to, 17);
-        buf_printf(&o, ",\"points\":%d,\"tier\":\"%s\",\"t\":[", q->points, tier_name(coarsest));
+        buf_printf(&o, ",\"points\":%d,\"bucket_s\":", q->points);
+        buf_json_num(&o, (q->to - q->from) / q->points, 17);
+        buf_printf(&o, ",\"t_is\":\"start\",\"tier\":\"%s\",\"units\":{", tier_name(coarsest));
+        for (int c = 0; c < q->n_channels; c++) {
+            int k = frame_channel_index(q->channels[c]);
+            buf_printf(&o, "%s", c ? "," : "");
+            buf_json_str(&o, q->channels[c]);
+            buf_putc(&o, ':');
+            buf_json_str(&o, k >= 0 ? frame_channel_units[k] : NULL);
+        }
+        buf_puts(&o, "},\"t\":[");
         for (int i = 0; i < q->points; i++)
             buf_printf(&o, "%s%.3f", i ? "," : "", bk[i].t);
         buf_puts(&o, "],\"channels\":{");
@@ -870,9 +885,45 @@ static char *rows_json(backend_t *b, long after, int limit, bool audit)
     return buf_finish(&x.o, NULL);
 }
 
-static char *events_json(void *ctx, long after_id, int limit)
+/* A page of events: the last id handed over is the next page's cursor. */
+typedef struct {
+    rows_t rows;
+    long last_id;
+} event_page_t;
+
+static int event_page_row(void *ctx, const store_event_t *e)
 {
-    return rows_json(ctx, after_id, limit, false);
+    event_page_t *pg = ctx;
+    pg->last_id = e->id;
+    return event_row(&pg->rows, e);
+}
+
+/* {"order": "desc", "events": [...], "next": {"before": ID} or null}: a full
+ * page names the cursor of the next one (before= newest first, after= oldest
+ * first). */
+static char *events_json(void *ctx, const api_events_req_t *q)
+{
+    backend_t *b = ctx;
+    char why[256];
+    store_reader_t *r = thread_reader(b, why, sizeof why);
+    if (!r)
+        return NULL;
+    store_events_query_t sq = {q->after, q->before, q->from, q->to, q->kinds, q->n_kinds,
+                               q->limit, q->newest_first};
+    event_page_t pg = {{BUF_INIT, 0}, 0};
+    buf_printf(&pg.rows.o, "{\"order\":\"%s\",\"events\":[", q->newest_first ? "desc" : "asc");
+    int rc = store_events_find(r, &sq, event_page_row, &pg, why, sizeof why);
+    if (rc < 0) {
+        drop_reader(b, rc);
+        buf_reset(&pg.rows.o);
+        return NULL;
+    }
+    if (rc == q->limit && rc > 0)
+        buf_printf(&pg.rows.o, "],\"next\":{\"%s\":%ld}}", q->newest_first ? "before" : "after",
+                   pg.last_id);
+    else
+        buf_puts(&pg.rows.o, "],\"next\":null}");
+    return buf_finish(&pg.rows.o, NULL);
 }
 static char *audit_json(void *ctx, long after_id, int limit)
 {

@@ -332,4 +332,26 @@ int store_events(store_reader_t *r, long after_id, int max, store_event_fn fn, v
 int store_audits(store_reader_t *r, long after_id, int max, store_audit_fn fn, void *ctx, char *why,
                  size_t why_len);
 
+#define STORE_EVENT_KINDS 8
+
+/* Which events store_events_find hands over: ids in (after_id, before_id)
+ * (before_id 0: no upper bound), times in [from, to) (non-finite: open),
+ * kind one of kinds[0..n_kinds) (n_kinds 0: any kind; the strings are the
+ * caller's, used during the call only), at most max rows, by id descending
+ * (newest_first) or ascending. */
+typedef struct {
+    long after_id, before_id;
+    double from, to; /* Unix s */
+    const char *const *kinds;
+    int n_kinds; /* 0..STORE_EVENT_KINDS */
+    int max;
+    bool newest_first;
+} store_events_query_t;
+
+/* Events matching *q handed to fn in q's order. Returns the number of rows
+ * handed over, or a negative code with why (TD_EINVAL: NULL reader or
+ * query, max < 0, more than STORE_EVENT_KINDS kinds). */
+int store_events_find(store_reader_t *r, const store_events_query_t *q, store_event_fn fn,
+                      void *ctx, char *why, size_t why_len);
+
 #endif

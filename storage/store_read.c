@@ -3,13 +3,28 @@
  * events and the audit rows. */
 #include "storage/internal.h"
 
+#include <float.h>
+#include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "common/err.h"
 
-enum { R_RAW, R_1S, R_1M, R_FIRST_RAW, R_FIRST_1S, R_FIRST_1M, R_EVENTS, R_AUDIT, R_N_STMT };
+enum {
+    R_RAW,
+    R_1S,
+    R_1M,
+    R_FIRST_RAW,
+    R_FIRST_1S,
+    R_FIRST_1M,
+    R_EVENTS,
+    R_AUDIT,
+    R_EVENTS_ASC,
+    R_EVENTS_DESC,
+    R_N_STMT
+};
 
 static const char *const reader_sql[R_N_STMT] = {
     [R_RAW] = "SELECT t0, n, off, data FROM raw WHERE channel = ?1 AND t0 > ?2 AND t0 < ?3 "
@@ -24,6 +39,13 @@ static const char *const reader_sql[R_N_STMT] = {
     [R_EVENTS] = "SELECT id, t, kind, message FROM events WHERE id > ?1 ORDER BY id LIMIT ?2",
     [R_AUDIT] = "SELECT id, t, client, token, field, old, new FROM audit WHERE id > ?1 "
                 "ORDER BY id LIMIT ?2",
+/* ids in (?1, ?2), times in [?3, ?4), kind one of ?5..?12 unless ?5 is NULL */
+#define EVENTS_WHERE                                                                               \
+    "SELECT id, t, kind, message FROM events WHERE id > ?1 AND id < ?2 AND t >= ?3 AND t < ?4 "    \
+    "AND (?5 IS NULL OR kind IN (?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)) "
+    [R_EVENTS_ASC] = EVENTS_WHERE "ORDER BY id LIMIT ?13",
+    [R_EVENTS_DESC] = EVENTS_WHERE "ORDER BY id DESC LIMIT ?13",
+#undef EVENTS_WHERE
 };
 
 struct store_reader {
@@ -432,4 +454,40 @@ int store_audits(store_reader_t *r, long after_id, int max, store_audit_fn fn, v
 {
     rows_ctx_t c = {.afn = fn, .ctx = ctx};
     return scan_rows(r, R_AUDIT, after_id, max, 5, emit_audit, &c, why, why_len);
+}
+
+int store_events_find(store_reader_t *r, const store_events_query_t *q, store_event_fn fn,
+                      void *ctx, char *why, size_t why_len)
+{
+    if (!r || !q || q->max < 0 || q->n_kinds < 0 || q->n_kinds > STORE_EVENT_KINDS ||
+        (q->n_kinds > 0 && !q->kinds)) {
+        td_why(why, why_len, "%s",
+               !r || !q ? "events: NULL reader or query"
+                        : (q->max < 0 ? "max: must be >= 0" : "kinds: at most 8, not NULL"));
+        return TD_EINVAL;
+    }
+    sqlite3_stmt *st = r->st[q->newest_first ? R_EVENTS_DESC : R_EVENTS_ASC];
+    sqlite3_clear_bindings(st); /* unused kind slots read NULL */
+    sqlite3_bind_int64(st, 1, q->after_id);
+    sqlite3_bind_int64(st, 2, q->before_id > 0 ? q->before_id : INT64_MAX);
+    /* open ends as the largest finite doubles: every stored t compares inside */
+    sqlite3_bind_double(st, 3, isfinite(q->from) ? q->from : -DBL_MAX);
+    sqlite3_bind_double(st, 4, isfinite(q->to) ? q->to : DBL_MAX);
+    for (int i = 0; i < q->n_kinds; i++)
+        sqlite3_bind_text(st, 5 + i, q->kinds[i], -1, SQLITE_STATIC);
+    sqlite3_bind_int(st, 13, q->max);
+    int rc, rows = 0;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+        store_event_t e = {sqlite3_column_int64(st, 0), sqlite3_column_double(st, 1),
+                           (const char *)sqlite3_column_text(st, 2),
+                           (const char *)sqlite3_column_text(st, 3)};
+        rows++;
+        if (fn(ctx, &e))
+            break;
+    }
+    int err =
+        rc == SQLITE_ROW || rc == SQLITE_DONE ? 0 : sql_fail(r->db, rc, "events", why, why_len);
+    sqlite3_reset(st);
+    sqlite3_clear_bindings(st); /* the kinds were the caller's */
+    return err ? err : rows;
 }

@@ -3,6 +3,7 @@
  * and auth matrices, body limits, server-sent events, static files, metrics. */
 #include <arpa/inet.h>
 #include <errno.h>
+#include <math.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <pthread.h>
@@ -53,6 +54,9 @@ static struct fake {
     char q_names[32][64];
     long after;
     int limit;
+    api_events_req_t ev; /* the last events request (kinds copied to ev_kinds) */
+    char ev_kinds[API_EVENT_KINDS][64];
+    int ev_n_kinds;
     bool ready, fail_status;
     int status_pad;       /* bytes of padding in the status document */
     int ingest_calls;
@@ -220,12 +224,26 @@ static char *fake_history(void *ctx, const api_history_req_t *q, api_error_t *er
     return strdup("{\"t\":[1.5],\"series\":{}}");
 }
 
-static char *fake_events(void *ctx, long after, int limit)
+static char *fake_audit(void *ctx, long after, int limit)
 {
     (void)ctx;
     pthread_mutex_lock(&F.mu);
     F.after = after;
     F.limit = limit;
+    pthread_mutex_unlock(&F.mu);
+    return strdup("{\"audit\":[]}");
+}
+
+static char *fake_events(void *ctx, const api_events_req_t *q)
+{
+    (void)ctx;
+    pthread_mutex_lock(&F.mu);
+    F.after = q->after;
+    F.limit = q->limit;
+    F.ev = *q;
+    F.ev_n_kinds = q->n_kinds;
+    for (int i = 0; i < q->n_kinds; i++)
+        snprintf(F.ev_kinds[i], sizeof F.ev_kinds[i], "%s", q->kinds[i]);
     pthread_mutex_unlock(&F.mu);
     return strdup("{\"events\":[]}");
 }
@@ -302,7 +320,7 @@ static const api_backend_t fake_be = {
     .channels_json = fake_channels,
     .history = fake_history,
     .events_json = fake_events,
-    .audit_json = fake_events,
+    .audit_json = fake_audit,
     .eigen_json = fake_eigen,
     .metrics_text = fake_metrics,
     .ready = fake_ready,
@@ -790,6 +808,32 @@ static void test_read_routes(void **state)
     assert_string_equal(r.body, "{\"events\":[]}");
     assert_int_equal(snap()->after, 41);
     assert_int_equal(snap()->limit, 7);
+    assert_false(snap()->ev.newest_first); /* after alone: the old clients' order */
+    assert_true(isinf(snap()->ev.from) && snap()->ev.from < 0 && isinf(snap()->ev.to));
+    assert_int_equal(snap()->ev_n_kinds, 0);
+    resp_free(&r);
+    /* without after: newest first; kinds, times and the before cursor pass through */
+    assert_int_equal(GET(port,
+                         "/api/v1/events?limit=3&kind=alarm.raise,storage&before=90"
+                         "&from=2026-12-16T23:00:00Z&to=2026-12-17T01:00:00.25%2B01:00",
+                         &r),
+                     200);
+    assert_true(snap()->ev.newest_first);
+    assert_int_equal(snap()->ev.before, 90);
+    assert_int_equal(snap()->ev.after, 0);
+    assert_int_equal(snap()->ev.limit, 3);
+    assert_int_equal(snap()->ev_n_kinds, 2);
+    assert_string_equal(snap()->ev_kinds[0], "alarm.raise");
+    assert_string_equal(snap()->ev_kinds[1], "storage");
+    assert_true(snap()->ev.from == 1797462000.0);
+    assert_true(snap()->ev.to == 1797465600.25);
+    resp_free(&r);
+    assert_int_equal(GET(port, "/api/v1/events", &r), 200);
+    assert_true(snap()->ev.newest_first);
+    assert_int_equal(snap()->ev.limit, 100);
+    resp_free(&r);
+    assert_int_equal(GET(port, "/api/v1/events?after=3&order=desc", &r), 200);
+    assert_true(snap()->ev.newest_first);
     resp_free(&r);
     assert_int_equal(GET(port, "/api/v1/audit", &r), 200);
     assert_int_equal(snap()->after, 0);
@@ -803,7 +847,15 @@ static void test_read_routes(void **state)
         {"/api/v1/audit?limit=ten", "limit: must be an integer in [1, 1000]"},
         {"/api/v1/audit?after=-1", "after: must be an integer >= 0"},
         {"/api/v1/audit?after=1.5", "after: must be an integer >= 0"},
-        {"/api/v1/events?before=3", "before: unknown parameter"},
+        {"/api/v1/events?before=0", "before: must be an integer >= 1"},
+        {"/api/v1/events?after=5&before=6", "before: must be greater than after + 1"},
+        {"/api/v1/events?order=up", "order: must be asc (oldest first) or desc (newest first)"},
+        {"/api/v1/events?kind=a,,b", "kind: '' is not an event kind"},
+        {"/api/v1/events?kind=a%20b", "kind: 'a b' is not an event kind"},
+        {"/api/v1/events?kind=a,b,c,d,e,f,g,h,i", "kind: at most 8 kinds"},
+        {"/api/v1/events?from=now&to=now-1h", "to: must be greater than from"},
+        {"/api/v1/events?from=2026-12-16", "from: a date needs a time and an offset"},
+        {"/api/v1/events?colour=red", "colour: unknown parameter"},
         {"/api/v1/events?limit=1&limit=2", "limit: given more than once"},
     };
     for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
@@ -901,9 +953,21 @@ static void test_history(void **state)
         GET(port, "/api/v1/history?format=csv&points=10000&to=2e9&from=1.5e9&channels=a", &r), 200);
     assert_string_equal(header(&r, "Content-Type"), "text/csv; charset=utf-8");
     assert_string_equal(r.body, "t,motor_speed_rpm_mean\n1.5,1465\n");
+    assert_string_equal(header(&r, "Content-Disposition"),
+                        "attachment; filename=\"torsiond-history-20170714T024000Z-20330518T033320Z.csv\"");
     assert_true(snap()->q.csv);
     assert_int_equal(snap()->q.points, 10000);
     assert_true(snap()->q.from == 1.5e9 && snap()->q.to == 2e9);
+    resp_free(&r);
+    /* RFC 3339 with a percent-encoded '+' and a fraction, and the JSON answer has no
+     * Content-Disposition */
+    assert_int_equal(GET(port,
+                         "/api/v1/history?channels=a&from=2026-12-16T23:00:00.5%2B01:00"
+                         "&to=2026-12-16T23:00:00Z",
+                         &r),
+                     200);
+    assert_true(snap()->q.from == 1797462000.5 - 3600 && snap()->q.to == 1797462000.0);
+    assert_null(header(&r, "Content-Disposition"));
     resp_free(&r);
     /* percent-encoded comma */
     assert_int_equal(GET(port, "/api/v1/history?channels=a%2Cb&from=1&to=2&points=1", &r), 200);
@@ -937,11 +1001,14 @@ static void test_history(void **state)
         {"channels=a&from=1", "to: required"},
         {"channels=a&from=2&to=1", "to: must be greater than from"},
         {"channels=a&from=2&to=2", "to: must be greater than from"},
-        {"channels=a&from=yesterday&to=2", "from: must be a number"},
-        {"channels=a&from=nan&to=2", "from: must be a number"},
-        {"channels=a&from=0x10&to=20", "from: must be a number"},
-        {"channels=a&from=1&to=1e999", "to: must be a number"},
-        {"channels=a&from=1&to=", "to: must be a number"},
+        {"channels=a&from=yesterday&to=2", "from: 'yesterday' is not a time (want Unix seconds"},
+        {"channels=a&from=nan&to=2", "from: 'nan' is not a time"},
+        {"channels=a&from=0x10&to=20", "from: '0x10' is not a time"},
+        {"channels=a&from=1&to=1e999", "to: '1e999' is not a time"},
+        {"channels=a&from=1&to=", "to: empty (want Unix seconds, an RFC 3339 time or now-1h)"},
+        {"channels=a&from=2026-13-01T00:00:00Z&to=now", "from: month 13 is not in 01..12"},
+        {"channels=a&from=now-1h&to=now%201h", "to: a blank after 'now'"},
+        {"channels=a&from=now-1w&to=now", "from: the unit after 1 must be one of s, m, h, d, got 'w'"},
         {"channels=a&from=1&to=2&points=0", "points: must be an integer in [1, 10000]"},
         {"channels=a&from=1&to=2&points=10001", "points: must be an integer in [1, 10000]"},
         {"channels=a&from=1&to=2&points=5.5", "points: must be an integer in [1, 10000]"},
