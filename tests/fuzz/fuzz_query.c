@@ -1,4 +1,4 @@
-/* Fuzz target: query strings of the history and list routes (api/query.h),
+/* Fuzz target: query strings of the history, events and list routes (api/query.h),
  * split and percent-decoded as libmicrohttpd would hand them over. Whatever
  * the input, a refusal names a parameter, and an accepted history request
  * satisfies the route's invariants. */
@@ -38,6 +38,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     text[size] = '\0';
     query_t q;
     memset(&q, 0, sizeof q);
+    q.now = 1797462000.0; /* relative times count from a fixed instant: runs repeat */
     for (char *save = NULL, *pair = strtok_r(text, "&", &save); pair;
          pair = strtok_r(NULL, "&", &save)) {
         char *eq = strchr(pair, '=');
@@ -73,6 +74,32 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         int limit;
         if (query_list(&q, &after, &limit, why, sizeof why) == 0)
             assert(after >= 0 && limit >= 1 && limit <= LIST_MAX_LIMIT);
+    }
+    static const char *const ekeys[] = {"after", "before", "limit", "kind", "from", "to", "order",
+                                        NULL};
+    if (query_check(&q, ekeys, why, sizeof why) == 0) {
+        api_events_req_t e;
+        char *kinds = NULL;
+        why[0] = '\0';
+        if (query_events(&q, &e, &kinds, why, sizeof why) == 0) {
+            assert(e.after >= 0 && e.before >= 0 && e.limit >= 1 && e.limit <= LIST_MAX_LIMIT);
+            assert(e.from < e.to && !(e.before && e.after >= e.before - 1));
+            assert(e.n_kinds >= 0 && e.n_kinds <= API_EVENT_KINDS);
+            for (int i = 0; i < e.n_kinds; i++)
+                assert(strlen(e.kinds[i]) >= 1 && strlen(e.kinds[i]) <= EVENT_KIND_MAX);
+        } else
+            assert(why[0] != '\0');
+        free(kinds);
+    }
+    /* a single time parameter, whatever its form */
+    const char *tv = query_get(&q, "t");
+    if (tv) {
+        double t = -1;
+        why[0] = '\0';
+        if (query_parse_time("t", tv, q.now, &t, why, sizeof why) == 0)
+            assert(t >= HISTORY_T_MIN && t <= HISTORY_T_MAX);
+        else
+            assert(strncmp(why, "t: ", 3) == 0);
     }
     free(text);
     return 0;

@@ -880,6 +880,79 @@ static void test_audit_events(void **state)
     store_close(s, true);
 }
 
+/* store_events_find: both orders, the id bounds, the time window, kinds. */
+static void test_events_find(void **state)
+{
+    fx_t *f = *state;
+    store_config_t cfg = config(f->path);
+    store_t *s = open_ok(&cfg, NULL);
+    static const char *const kind[6] = {"start", "alarm.raise", "mode", "alarm.clear", "alarm.raise",
+                                        "stop"};
+    for (int i = 0; i < 6; i++) /* ids 1..6 at T0 + 10 i */
+        assert_int_equal(store_event(s, T0 + 10 * i, kind[i], "m"), 0);
+    assert_int_equal(store_commit(s), 0);
+    store_reader_t *r = reader_ok(f->path);
+    char why[128];
+    rows_t x = {0};
+    store_events_query_t q = {0, 0, -INFINITY, INFINITY, NULL, 0, 4, true};
+    assert_int_equal(store_events_find(r, &q, keep_event, &x, why, sizeof why), 4);
+    assert_int_equal(x.id[0], 6); /* newest first */
+    assert_int_equal(x.id[3], 3);
+    /* the next page: before the last id handed over */
+    memset(&x, 0, sizeof x);
+    q.before_id = 3;
+    assert_int_equal(store_events_find(r, &q, keep_event, &x, why, sizeof why), 2);
+    assert_int_equal(x.id[0], 2);
+    assert_int_equal(x.id[1], 1);
+    /* oldest first with both bounds */
+    memset(&x, 0, sizeof x);
+    q = (store_events_query_t){2, 6, -INFINITY, INFINITY, NULL, 0, 10, false};
+    assert_int_equal(store_events_find(r, &q, keep_event, &x, why, sizeof why), 3);
+    assert_int_equal(x.id[0], 3);
+    assert_int_equal(x.id[2], 5);
+    /* time window [T0 + 10, T0 + 40): ids 2, 3, 4 */
+    memset(&x, 0, sizeof x);
+    q = (store_events_query_t){0, 0, T0 + 10, T0 + 40, NULL, 0, 10, false};
+    assert_int_equal(store_events_find(r, &q, keep_event, &x, why, sizeof why), 3);
+    assert_int_equal(x.id[0], 2);
+    assert_int_equal(x.id[2], 4);
+    /* kinds, one and two; the unused slots of the statement hold nothing from before */
+    const char *raise[] = {"alarm.raise"};
+    memset(&x, 0, sizeof x);
+    q = (store_events_query_t){0, 0, -INFINITY, INFINITY, raise, 1, 10, true};
+    assert_int_equal(store_events_find(r, &q, keep_event, &x, why, sizeof why), 2);
+    assert_int_equal(x.id[0], 5);
+    assert_int_equal(x.id[1], 2);
+    const char *two[] = {"stop", "start"};
+    memset(&x, 0, sizeof x);
+    q = (store_events_query_t){0, 0, -INFINITY, INFINITY, two, 2, 10, false};
+    assert_int_equal(store_events_find(r, &q, keep_event, &x, why, sizeof why), 2);
+    assert_int_equal(x.id[0], 1);
+    assert_int_equal(x.id[1], 6);
+    memset(&x, 0, sizeof x);
+    q = (store_events_query_t){0, 0, -INFINITY, INFINITY, NULL, 0, 10, false}; /* any again */
+    assert_int_equal(store_events_find(r, &q, keep_event, &x, why, sizeof why), 6);
+    /* everything at once: alarm.raise in [T0, T0 + 35), id > 1 */
+    memset(&x, 0, sizeof x);
+    q = (store_events_query_t){1, 0, T0, T0 + 35, raise, 1, 10, true};
+    assert_int_equal(store_events_find(r, &q, keep_event, &x, why, sizeof why), 1);
+    assert_int_equal(x.id[0], 2);
+    const char *unknown[] = {"nope"};
+    q = (store_events_query_t){0, 0, -INFINITY, INFINITY, unknown, 1, 10, true};
+    assert_int_equal(store_events_find(r, &q, keep_event, &x, why, sizeof why), 0);
+    /* refusals */
+    q.max = -1;
+    assert_int_equal(store_events_find(r, &q, keep_event, &x, why, sizeof why), TD_EINVAL);
+    assert_string_equal(why, "max: must be >= 0");
+    q.max = 1;
+    q.n_kinds = STORE_EVENT_KINDS + 1;
+    assert_int_equal(store_events_find(r, &q, keep_event, &x, why, sizeof why), TD_EINVAL);
+    assert_int_equal(store_events_find(NULL, &q, keep_event, &x, why, sizeof why), TD_EINVAL);
+    assert_int_equal(store_events_find(r, NULL, keep_event, &x, why, sizeof why), TD_EINVAL);
+    store_reader_close(r);
+    store_close(s, true);
+}
+
 /* ---- bad inputs ---- */
 
 static void test_bad_inputs(void **state)
@@ -1632,6 +1705,7 @@ int main(void)
         T(test_vacuum_shrinks),
         T(test_too_dense),
         T(test_audit_events),
+        T(test_events_find),
         T(test_bad_inputs),
         T(test_reader_beside_writer),
         T(test_restart_same_second),
