@@ -707,3 +707,53 @@ void json_why_prefix(char *why, size_t why_len, const char *name, const char *ms
     else
         td_why(why, why_len, "%s: %s", name, msg);
 }
+
+void json_tidy_numbers(cJSON *v)
+{
+    for (; v; v = v->next) {
+        if (cJSON_IsNumber(v) && (v->valuedouble == 0 || fpclassify(v->valuedouble) == FP_SUBNORMAL))
+            (void)cJSON_SetNumberHelper(v, 0.0);
+        json_tidy_numbers(v->child);
+    }
+}
+
+static void buf_value(buf_t *b, const cJSON *v, int depth)
+{
+    if (!v || cJSON_IsNull(v) || depth > JSON_MAX_DEPTH) {
+        buf_puts(b, "null");
+    } else if (cJSON_IsFalse(v) || cJSON_IsTrue(v)) {
+        buf_puts(b, cJSON_IsTrue(v) ? "true" : "false");
+    } else if (cJSON_IsNumber(v)) {
+        /* the fewest digits (15 to 17) that read back as the same double: 0.425, not
+         * 0.42499999999999999 */
+        int d = 15;
+        for (char t[32]; d < 17; d++) {
+            snprintf(t, sizeof t, "%.*g", d, v->valuedouble);
+            if (strtod(t, NULL) == v->valuedouble)
+                break;
+        }
+        buf_json_num(b, v->valuedouble, d);
+    } else if (cJSON_IsString(v)) {
+        buf_json_str(b, v->valuestring);
+    } else if (cJSON_IsArray(v) || cJSON_IsObject(v)) {
+        bool obj = cJSON_IsObject(v);
+        buf_putc(b, obj ? '{' : '[');
+        for (const cJSON *c = v->child; c; c = c->next) {
+            if (c != v->child)
+                buf_putc(b, ',');
+            if (obj) {
+                buf_json_str(b, c->string ? c->string : "");
+                buf_putc(b, ':');
+            }
+            buf_value(b, c, depth + 1);
+        }
+        buf_putc(b, obj ? '}' : ']');
+    } else { /* cJSON_Raw and invalid items have no JSON of their own here */
+        buf_puts(b, "null");
+    }
+}
+
+void json_buf_value(buf_t *b, const cJSON *v)
+{
+    buf_value(b, v, 0);
+}

@@ -12,6 +12,8 @@
 
 #include <cjson/cJSON.h>
 
+#include "common/buf.h"
+
 #define JSON_MAX_DEPTH      64 /* arrays and objects open at once */
 #define JSON_MAX_NUMBER_LEN 63 /* characters of one number (cJSON reads at most 63) */
 
@@ -44,5 +46,15 @@ cJSON *json_parse_strict(const char *text, size_t len, char *why, size_t why_len
  * "<name>: <msg>", into why[why_len]: "setpoints" and ".load.k: given twice"
  * give "setpoints.load.k: given twice". */
 void json_why_prefix(char *why, size_t why_len, const char *name, const char *msg);
+
+/* Sets every number in v (and below it) that is -0 or subnormal to 0, so
+ * that cJSON prints neither "-0" nor "7.4e-323": call it on a document
+ * before printing it. NULL is fine. */
+void json_tidy_numbers(cJSON *v);
+
+/* Appends v as compact JSON to b, numbers through buf_json_num with the
+ * fewest significant digits (15 to 17) that read back as the same double
+ * (-0 and subnormals as 0, non-finite as null). NULL appends null. */
+void json_buf_value(buf_t *b, const cJSON *v);
 
 #endif

@@ -25,6 +25,7 @@ static double wall_unix(void)
 
 static char *print(cJSON *o)
 {
+    json_tidy_numbers(o); /* no "-0", no subnormals */
     char *s = cJSON_PrintUnformatted(o);
     cJSON_Delete(o);
     return s;
@@ -849,6 +850,20 @@ static int event_row(void *ctx, const store_event_t *e)
     return 0;
 }
 
+/* An audit row's old or new value: stored as the JSON text of the value
+ * (persist_diff), given back as that JSON value; a text that is not JSON
+ * (rows written before values were stored as JSON) as a string. */
+static void audit_value(buf_t *o, const char *text)
+{
+    char why[8];
+    cJSON *v = text ? json_parse_strict(text, strlen(text), why, sizeof why) : NULL;
+    if (v)
+        json_buf_value(o, v);
+    else
+        buf_json_str(o, text);
+    cJSON_Delete(v);
+}
+
 static int audit_row(void *ctx, const store_audit_t *a)
 {
     rows_t *x = ctx;
@@ -859,7 +874,10 @@ static int audit_row(void *ctx, const store_audit_t *a)
     const char *vals[5] = {a->client, a->token, a->field, a->old_value, a->new_value};
     for (int k = 0; k < 5; k++) {
         buf_printf(o, ",\"%s\":", names[k]);
-        buf_json_str(o, vals[k]);
+        if (k < 3)
+            buf_json_str(o, vals[k]);
+        else
+            audit_value(o, vals[k]);
     }
     buf_putc(o, '}');
     return 0;

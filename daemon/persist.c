@@ -9,6 +9,7 @@
 #include <time.h>
 
 #include "common/err.h"
+#include "common/json.h"
 #include "daemon/backend.h"
 #include "daemon/writer.h"
 
@@ -31,6 +32,7 @@ static cJSON *setpoints_obj(const setpoints_t *sp)
     cJSON_AddStringToObject(l, "kind", load_kind_name(sp->load_kind));
     cJSON_AddNumberToObject(l, "seed", (double)sp->seed);
     cJSON_AddNumberToObject(o, "speed_factor", sp->speed_factor);
+    json_tidy_numbers(o); /* the file and the audit rows hold neither -0 nor subnormals */
     return o;
 }
 

@@ -545,6 +545,11 @@ int sim_step(sim_t *s, double c_cmd)
         if (!isfinite(cc))
             cc = g->c_min;
         s->c = cc + (s->c - cc) * exp(-h / g->lag);
+        /* within 1e-10 of the command the lag is over: the state takes the command
+         * exactly, instead of decaying towards 0 through the subnormals (7.4e-323
+         * N s/m in mode off), which are slow to compute with and unreadable out */
+        if (fabs(s->c - cc) <= 1e-10 * (1 + fabs(cc)))
+            s->c = cc;
     }
     /* predicted torques at t_n+1 */
     double t_el = s->steps > 0 ? 2.0 * s->T_el - s->T_el_prev : s->T_el;

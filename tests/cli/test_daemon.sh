@@ -87,9 +87,29 @@ req 400 POST /api/v1/scenario -H "$RW" -d '{"action": "explode"}'
 req 202 POST /api/v1/scenario -H "$RW" -d '{"action": "startup"}'
 sleep 1.2
 req 200 GET "/api/v1/audit"
-json "a=d['audit']; assert any(r['field']=='damping_Nspm' and r['new']=='777' and r['token']=='ops' for r in a), a"
+# old and new are JSON values: numbers, strings, the load object
+json "a=d['audit']; assert any(r['field']=='damping_Nspm' and r['new']==777 and r['token']=='ops' for r in a), a"
+json "a=d['audit']; assert any(r['field']=='damping_mode' and isinstance(r['old'],str) and r['new']=='constant' for r in a), a"
+json "a=d['audit']; assert any(r['field']=='load' and r['new']['k']==0.425 and isinstance(r['old'],dict) for r in a), a"
+json "a=d['audit']; assert any(r['field']=='scenario' and r['new']=='startup' for r in a), a"
 req 200 GET "/api/v1/events"
 json "assert any(e['kind']=='startup' for e in d['events'])"
+# newest first by default, the next page before the last id; kinds, times; the old cursor
+req 200 GET "/api/v1/events?limit=1"
+json "e=d['events']; assert d['order']=='desc' and len(e)==1 and d['next']=={'before':e[0]['id']}, d"
+first=$(python3 -c "import json; print(json.load(open('$tmp/body'))['events'][0]['id'])")
+req 200 GET "/api/v1/events?before=$first&limit=1000"
+json "e=d['events']; assert all(x['id']<$first for x in e) and [x['id'] for x in e]==sorted((x['id'] for x in e), reverse=True) and d['next'] is None, d"
+req 200 GET "/api/v1/events?kind=startup,mode&from=1970-01-01T00:00:00Z&to=now%2B1d"
+json "e=d['events']; assert e and all(x['kind'] in ('startup','mode') for x in e), d"
+req 200 GET "/api/v1/events?kind=startup&to=1970-01-02T00:00:00Z"
+json "assert d['events']==[] and d['next'] is None, d"
+req 200 GET "/api/v1/events?after=0&limit=1000"
+json "e=d['events']; assert d['order']=='asc' and e and [x['id'] for x in e]==sorted(x['id'] for x in e), d"
+req 400 GET "/api/v1/events?from=yesterday"
+body_has "from: 'yesterday' is not a time"
+req 400 GET "/api/v1/events?kind=a;b"
+body_has "kind: 'a;b' is not an event kind"
 
 # history: the damping channel shows the change; bad requests
 now=$(date +%s)
@@ -97,6 +117,15 @@ req 200 GET "/api/v1/history?channels=damping_cmd_Nspm,motor_speed_rpm&from=$((n
 json "c=d['channels']['damping_cmd_Nspm']['max']; assert any(v is not None and abs(v-777)<1e-3 for v in c), c"
 req 200 GET "/api/v1/history?channels=motor_speed_rpm&from=$((now-30))&to=$((now+60))&points=10&format=csv"
 head -1 "$tmp/body" | grep -q '^t,motor_speed_rpm_count' && ok || bad "history csv header: $(head -1 "$tmp/body")"
+grep -qi "^content-disposition: attachment; filename=\"torsiond-history-$(date -u -d @$((now-30)) +%Y%m%dT%H%M%SZ)-$(date -u -d @$((now+60)) +%Y%m%dT%H%M%SZ).csv\"" "$tmp/hdr" &&
+    ok || bad "history csv Content-Disposition: $(grep -i disposition "$tmp/hdr")"
+# what t means, the bucket width and the units; RFC 3339 and relative times
+req 200 GET "/api/v1/history?channels=damping_cmd_Nspm,motor_speed_rpm&from=$(date -u -d @$((now-30)) +%Y-%m-%dT%H:%M:%S.5Z)&to=now%2B60s&points=45"
+json "assert d['t_is']=='start' and d['units']=={'damping_cmd_Nspm':'N s/m','motor_speed_rpm':'rpm'} and d['from']==$now-29.5 and abs(d['bucket_s']*45-(d['to']-d['from']))<1e-6 and d['t'][0]==d['from'], d"
+req 400 GET "/api/v1/history?channels=motor_speed_rpm&from=now-1x&to=now"
+body_has "from: the unit after 1 must be one of s, m, h, d, got 'x'"
+req 400 GET "/api/v1/history?channels=motor_speed_rpm&from=2026-02-30T00:00:00Z&to=now"
+body_has "from: day 30 is not in 01..28 (2026-02)"
 req 400 GET "/api/v1/history?channels=nope&from=$((now-30))&to=$now"
 req 400 GET "/api/v1/history?channels=motor_speed_rpm&from=$now&to=$((now-30))"
 req 400 GET "/api/v1/history?channels=motor_speed_rpm&from=$((now-30))&to=$now&points=0"

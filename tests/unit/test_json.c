@@ -2,6 +2,7 @@
  * cJSON; everything it does not allow is refused with a message that says
  * what and where; duplicate keys are refused by path; random and mutated
  * input never crashes and never yields a tree cJSON would not agree on. */
+#include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stdbool.h>
@@ -463,6 +464,49 @@ static void test_random_bytes(void **state)
     assert_true(seed_accepted > 1000 && seed_accepted < 60000);
 }
 
+/* -0 and subnormals become 0 at every depth; other numbers are kept. */
+static void test_tidy_numbers(void **state)
+{
+    (void)state;
+    char why[128];
+    const char *text = "{\"a\":-0,\"b\":[7.4e-323,-0.0,1e-300,-2.5],\"c\":{\"d\":-4.9e-324,\"e\":\"-0\"}}";
+    cJSON *v = json_parse_strict(text, strlen(text), why, sizeof why);
+    assert_non_null(v);
+    cJSON *b = cJSON_GetObjectItem(v, "b");
+    assert_true(fpclassify(cJSON_GetArrayItem(b, 0)->valuedouble) == FP_SUBNORMAL);
+    json_tidy_numbers(v);
+    assert_true(cJSON_GetObjectItem(v, "a")->valuedouble == 0 &&
+                !signbit(cJSON_GetObjectItem(v, "a")->valuedouble));
+    assert_true(cJSON_GetArrayItem(b, 0)->valuedouble == 0);
+    assert_false(signbit(cJSON_GetArrayItem(b, 1)->valuedouble));
+    assert_true(cJSON_GetArrayItem(b, 2)->valuedouble == 1e-300);
+    assert_true(cJSON_GetArrayItem(b, 3)->valuedouble == -2.5);
+    char *out = cJSON_PrintUnformatted(v);
+    assert_string_equal(out, "{\"a\":0,\"b\":[0,0,1e-300,-2.5],\"c\":{\"d\":0,\"e\":\"-0\"}}");
+    free(out);
+    cJSON_Delete(v);
+    json_tidy_numbers(NULL);
+}
+
+/* A tree as compact JSON through buf_json_num. */
+static void test_buf_value(void **state)
+{
+    (void)state;
+    char why[128];
+    const char *text = "{\"s\":\"semi-active\",\"n\":1125,\"x\":0.425,\"y\":0.10000000000000002,\"z\":-0,\"sub\":7.4e-323,"
+                       "\"l\":[true,false,null,[],{}],\"q\":\"a\\\"b\"}";
+    cJSON *v = json_parse_strict(text, strlen(text), why, sizeof why);
+    assert_non_null(v);
+    buf_t b = BUF_INIT;
+    json_buf_value(&b, v);
+    json_buf_value(&b, NULL);
+    char *out = buf_finish(&b, NULL);
+    assert_string_equal(out, "{\"s\":\"semi-active\",\"n\":1125,\"x\":0.425,\"y\":0.10000000000000002,\"z\":0,"
+                             "\"sub\":0,\"l\":[true,false,null,[],{}],\"q\":\"a\\\"b\"}null");
+    free(out);
+    cJSON_Delete(v);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -470,7 +514,8 @@ int main(void)
         cmocka_unit_test(test_numbers),         cmocka_unit_test(test_strings),
         cmocka_unit_test(test_structure),       cmocka_unit_test(test_depth),
         cmocka_unit_test(test_duplicates),      cmocka_unit_test(test_why_prefix),
-        cmocka_unit_test(test_random_bytes),
+        cmocka_unit_test(test_random_bytes),    cmocka_unit_test(test_tidy_numbers),
+        cmocka_unit_test(test_buf_value),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

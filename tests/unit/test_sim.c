@@ -273,6 +273,17 @@ static void test_actuator_lag(void **state)
         sim_step(s, -50.0); /* clipped to c_min: never negative damping */
     sim_frame(s, &f);
     assert_true(f.damping_Nspm >= g->c_min && f.damping_Nspm < g->c_min + 1e-3);
+    /* after 40 lags (e^-40 of the step left) the damping is the command itself:
+     * no decay through the subnormals towards 0 */
+    for (long i = 0; i < 20 * n; i++)
+        sim_step(s, g->c_min);
+    sim_frame(s, &f);
+    assert_true(f.damping_Nspm == g->c_min);
+    assert_true(fpclassify(f.damping_Nspm) != FP_SUBNORMAL);
+    for (long i = 0; i < 20 * n; i++)
+        sim_step(s, 0.0); /* the command of mode off, clipped to c_min */
+    sim_frame(s, &f);
+    assert_true(f.damping_Nspm == g->c_min);
     /* the housing reaction the load cell sees is K0 phi + C0 phi' */
     double c0 = g->actuators * g->arm_radius * g->arm_radius * f.damping_Nspm;
     assert_true(fabs(f.housing_torque_Nm - (g->K0 * f.housing_angle_rad + c0 * f.housing_rate_rads)) <
