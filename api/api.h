@@ -51,6 +51,9 @@ typedef struct {
     char *(*status_json)(void *ctx);
     /* current setpoints as JSON, and their ETag (a quoted string) in etag */
     char *(*setpoints_json)(void *ctx, char *etag, size_t etag_len);
+    /* GET /api/v1/setpoints/schema: a JSON Schema of the PUT body, with the
+     * ranges the daemon checks (minimum, maximum, unit) */
+    char *(*setpoints_schema_json)(void *ctx);
     /* partial update (the request body, a JSON object); if_match is the
      * If-Match header or NULL. On success returns 0 and the new ETag; else a
      * negative td_err code with *err filled (TD_EINVAL a bad field, TD_ESTALE a

@@ -172,6 +172,7 @@ enum MHD_Result h_channels(req_t *r);
 enum MHD_Result h_eigen(req_t *r);
 enum MHD_Result h_setpoints_get(req_t *r);
 enum MHD_Result h_setpoints_put(req_t *r);
+enum MHD_Result h_setpoints_schema(req_t *r);
 enum MHD_Result h_scenario(req_t *r);
 enum MHD_Result h_history(req_t *r);
 enum MHD_Result h_events(req_t *r);

@@ -73,6 +73,13 @@ enum MHD_Result h_setpoints_get(req_t *r)
     return send_response(r, status, resp, status == 200 ? JSON_TYPE : NULL, CACHE_NO_STORE);
 }
 
+enum MHD_Result h_setpoints_schema(req_t *r)
+{
+    NOT_IMPLEMENTED(r, setpoints_schema_json);
+    return reply_doc(r, 200, r->a->be.setpoints_schema_json(r->a->be.ctx), JSON_TYPE,
+                     "setpoints/schema");
+}
+
 enum MHD_Result h_setpoints_put(req_t *r)
 {
     api_t *a = r->a;

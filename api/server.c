@@ -265,6 +265,7 @@ static const route_t routes[] = {
     {"/api/v1/status", M_GET, ALLOW_GET, true, h_status, NULL, 0},
     {"/api/v1/setpoints", M_GET | M_PUT, "GET, HEAD, PUT, OPTIONS", true, h_setpoints_get,
      h_setpoints_put, 0},
+    {"/api/v1/setpoints/schema", M_GET, ALLOW_GET, true, h_setpoints_schema, NULL, 0},
     {"/api/v1/scenario", M_POST, "POST, OPTIONS", true, NULL, h_scenario, 0},
     {"/api/v1/history", M_GET, ALLOW_GET, true, h_history, NULL, 0},
     {"/api/v1/channels", M_GET, ALLOW_GET, true, h_channels, NULL, 0},

@@ -419,6 +419,49 @@ static char *setpoints_json(void *ctx, char *etag, size_t etag_len)
     return doc;
 }
 
+/* GET /api/v1/setpoints/schema: a JSON Schema of PUT /api/v1/setpoints's
+ * body, its ranges from engine_setpoint_ranges (the table the PUT is checked
+ * against), with each number's unit. */
+static char *setpoints_schema_json(void *ctx)
+{
+    backend_t *b = ctx;
+    engine_range_t r[ENGINE_N_RANGES];
+    engine_setpoint_ranges(b->engine, r);
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddStringToObject(o, "type", "object");
+    cJSON_AddBoolToObject(o, "additionalProperties", false);
+    cJSON *props = cJSON_AddObjectToObject(o, "properties");
+    cJSON *mode = cJSON_AddObjectToObject(props, "damping_mode");
+    cJSON_AddStringToObject(mode, "type", "string");
+    cJSON *modes = cJSON_AddArrayToObject(mode, "enum");
+    const ctl_mode_t m[3] = {CTL_OFF, CTL_CONSTANT, CTL_SEMI_ACTIVE};
+    for (int i = 0; i < 3; i++)
+        cJSON_AddItemToArray(modes, cJSON_CreateString(ctl_mode_name(m[i])));
+    cJSON *load = cJSON_AddObjectToObject(props, "load");
+    cJSON_AddStringToObject(load, "type", "object");
+    cJSON_AddBoolToObject(load, "additionalProperties", false);
+    cJSON *lprops = cJSON_AddObjectToObject(load, "properties");
+    for (int i = 0; i < ENGINE_N_RANGES; i++) {
+        bool in_load = strncmp(r[i].name, "load.", 5) == 0;
+        cJSON *f = cJSON_AddObjectToObject(in_load ? lprops : props, r[i].name + (in_load ? 5 : 0));
+        cJSON_AddStringToObject(f, "type", "number");
+        cJSON_AddNumberToObject(f, "minimum", r[i].lo);
+        cJSON_AddNumberToObject(f, "maximum", r[i].hi);
+        cJSON_AddStringToObject(f, "unit", r[i].unit);
+        cJSON_AddStringToObject(f, "description", r[i].what);
+    }
+    cJSON *kind = cJSON_AddObjectToObject(lprops, "kind");
+    cJSON_AddStringToObject(kind, "type", "string");
+    cJSON *kinds = cJSON_AddArrayToObject(kind, "enum");
+    cJSON_AddItemToArray(kinds, cJSON_CreateString("square"));
+    cJSON_AddItemToArray(kinds, cJSON_CreateString("stochastic"));
+    cJSON *seed = cJSON_AddObjectToObject(lprops, "seed");
+    cJSON_AddStringToObject(seed, "type", "integer");
+    cJSON_AddNumberToObject(seed, "minimum", 0);
+    cJSON_AddNumberToObject(seed, "maximum", 9007199254740992.0); /* 2^53, backend_parse_load */
+    return print(o);
+}
+
 /* The answer to a change that storage did not record (nothing changed). */
 static int storage_refused(backend_t *b, int rc, api_error_t *err)
 {
@@ -1185,6 +1228,7 @@ void backend_bind(backend_t *b, api_backend_t *be)
     be->ctx = b;
     be->status_json = status_json;
     be->setpoints_json = setpoints_json;
+    be->setpoints_schema_json = setpoints_schema_json;
     be->setpoints_put = setpoints_put;
     be->scenario_post = scenario_post;
     be->channels_json = channels_json;

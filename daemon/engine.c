@@ -96,24 +96,57 @@ static double mono_s(const struct timespec *ts)
     return ts->tv_sec + 1e-9 * ts->tv_nsec;
 }
 
+/* The numeric setpoints' ranges: the one table that engine_check_setpoints
+ * checks and GET /api/v1/setpoints/schema shows (the actuator's from the
+ * plant's c_min..c_max). */
+static const struct {
+    const char *name; /* JSON path under "setpoints" */
+    size_t off;       /* of the double in setpoints_t */
+    double lo, hi;    /* inclusive; unused for the actuator's */
+    bool actuator;    /* lo, hi: the plant's c_min, c_max */
+    const char *unit, *what;
+} SP_RANGES[ENGINE_N_RANGES] = {
+    {"damping_Nspm", offsetof(setpoints_t, damping_Nspm), 0, 0, true, "N s/m",
+     "per-actuator damping c in constant mode"},
+    {"c_base_Nspm", offsetof(setpoints_t, c_base_Nspm), 0, 0, true, "N s/m",
+     "constant part of the semi-active law, eq. (9)"},
+    {"epsilon", offsetof(setpoints_t, epsilon), 1e-3, 100, false, "1",
+     "correction coefficient of the semi-active law, eq. (9)"},
+    {"smoothing_s", offsetof(setpoints_t, smoothing_s), 0, 1, false, "s",
+     "smoothing time of the semi-active law"},
+    {"load.k", offsetof(setpoints_t, k), 1e-3, 100, false, "1",
+     "frequency parameter of the retarding torque, eq. (8) (1 non-resonant, 0.425 resonant)"},
+    {"load.a", offsetof(setpoints_t, a), 0, 10, false, "1", "step amplitude ratio, eq. (8)"},
+    {"speed_factor", offsetof(setpoints_t, speed_factor), 0.01, 1000, false, "1",
+     "plant seconds per wall second (1: real time)"},
+};
+
+void engine_setpoint_ranges(const engine_t *e, engine_range_t out[ENGINE_N_RANGES])
+{
+    const plant_gear_t *g = e && e->plant.n_gears > 0 ? &e->plant.gears[0] : NULL;
+    for (int i = 0; i < ENGINE_N_RANGES; i++) {
+        out[i] = (engine_range_t){SP_RANGES[i].name, SP_RANGES[i].lo, SP_RANGES[i].hi,
+                                  SP_RANGES[i].unit, SP_RANGES[i].what};
+        if (SP_RANGES[i].actuator) {
+            out[i].lo = g ? g->c_min : 0;
+            out[i].hi = g ? g->c_max : 0;
+        }
+    }
+}
+
 int engine_check_setpoints(const engine_t *e, const setpoints_t *sp, char *why, size_t why_len)
 {
-    const plant_gear_t *g = e->plant.n_gears > 0 ? &e->plant.gears[0] : NULL;
-    double cmin = g ? g->c_min : 0, cmax = g ? g->c_max : 0;
-#define RANGE(field, name, lo, hi)                                                                 \
-    if (!(sp->field >= (lo) && sp->field <= (hi))) {                                               \
-        td_why(why, why_len, "setpoints.%s: must be in [%g, %g], got %g", name, (double)(lo),      \
-               (double)(hi), (double)sp->field);                                                   \
-        return TD_EINVAL;                                                                          \
+    engine_range_t r[ENGINE_N_RANGES];
+    engine_setpoint_ranges(e, r);
+    for (int i = 0; i < ENGINE_N_RANGES; i++) {
+        double v;
+        memcpy(&v, (const char *)sp + SP_RANGES[i].off, sizeof v);
+        if (!(v >= r[i].lo && v <= r[i].hi)) {
+            td_why(why, why_len, "setpoints.%s: must be in [%g, %g], got %g", r[i].name, r[i].lo,
+                   r[i].hi, v);
+            return TD_EINVAL;
+        }
     }
-    RANGE(damping_Nspm, "damping_Nspm", cmin, cmax);
-    RANGE(c_base_Nspm, "c_base_Nspm", cmin, cmax);
-    RANGE(epsilon, "epsilon", 1e-3, 100);
-    RANGE(smoothing_s, "smoothing_s", 0, 1);
-    RANGE(k, "load.k", 1e-3, 100);
-    RANGE(a, "load.a", 0, 10);
-    RANGE(speed_factor, "speed_factor", 0.01, 1000);
-#undef RANGE
     if (sp->mode != CTL_OFF && sp->mode != CTL_CONSTANT && sp->mode != CTL_SEMI_ACTIVE) {
         td_why(why, why_len, "setpoints.damping_mode: must be off, constant or semi-active");
         return TD_EINVAL;

@@ -155,6 +155,21 @@ ring_t *engine_monitor_ring(engine_t *e);
 /* Pops one pending event; false if none. For the storage writer. */
 bool engine_pop_event(engine_t *e, engine_event_t *ev);
 
+/* The allowed range of a numeric setpoint. */
+typedef struct {
+    const char *name; /* JSON path under "setpoints": "epsilon", "load.k" (static) */
+    double lo, hi;    /* inclusive bounds, in unit */
+    const char *unit; /* "N s/m", "s", "1" (dimensionless) (static) */
+    const char *what; /* one line for people (static) */
+} engine_range_t;
+
+#define ENGINE_N_RANGES 7
+
+/* The ranges engine_check_setpoints checks, in its order: damping_Nspm and
+ * c_base_Nspm from the plant's actuator limits (c_min..c_max of gears[0];
+ * [0, 0] without a gear), the others fixed. e may be NULL (no gear). */
+void engine_setpoint_ranges(const engine_t *e, engine_range_t out[ENGINE_N_RANGES]);
+
 /* Checks a setpoint set against the plant's actuator limits and sane ranges;
  * 0 or TD_EINVAL with "setpoints.FIELD: rule, got X" in why. */
 int engine_check_setpoints(const engine_t *e, const setpoints_t *sp, char *why, size_t why_len);

@@ -53,6 +53,14 @@ json "assert abs(d['elastic'][4]['frequency_hz']-92.248)<0.01"
 req 200 GET /api/v1/setpoints
 etag=$(sed -n 's/^[Ee][Tt]ag: *\(.*\)\r$/\1/p' "$tmp/hdr")
 [ -n "$etag" ] && ok || bad "no ETag on GET /api/v1/setpoints"
+# the ranges a PUT is checked against, discoverable; every setpoint has a schema
+req 200 GET /api/v1/setpoints/schema
+json "p=d['properties']; e=p['epsilon']; c=p['damping_Nspm']; k=p['load']['properties']['k']; assert (e['minimum'],e['maximum'],e['unit'])==(0.001,100,'1') and (c['minimum'],c['maximum'],c['unit'])==(0,5000,'N s/m') and (k['minimum'],k['maximum'])==(0.001,100) and p['damping_mode']['enum']==['off','constant','semi-active'], d"
+cp "$tmp/body" "$tmp/schema"
+req 200 GET /api/v1/setpoints
+python3 -c "import json; s=json.load(open('$tmp/schema'))['properties']; v=json.load(open('$tmp/body')); assert set(v)==set(s) and set(v['load'])==set(s['load']['properties']), (sorted(v), sorted(s))" && ok || bad "setpoints and their schema differ"
+req 400 PUT /api/v1/setpoints -H "$RW" -d '{"epsilon": 0.0009}'
+body_has "setpoints.epsilon: must be in [0.001, 100], got 0.0009"
 req 200 GET /metrics
 body_has "torsiond_engine_periods_total"
 body_has 'torsiond_engine_overruns_total{cause="wakeup"}'

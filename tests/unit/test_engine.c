@@ -7,6 +7,7 @@
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
+#include <stdio.h>
 #include <string.h>
 #include <time.h>
 
@@ -386,12 +387,68 @@ static void test_check_setpoints(void **state)
     engine_destroy(e);
 }
 
+/* The ranges shown to clients are those checked: each bound passes, a step
+ * beyond it is refused with the range in the message. */
+static void test_setpoint_ranges(void **state)
+{
+    (void)state;
+    plant_t p;
+    engine_t *e = make(&p);
+    engine_range_t r[ENGINE_N_RANGES];
+    engine_setpoint_ranges(e, r);
+    static const struct {
+        const char *name;
+        double lo, hi;
+        const char *unit;
+    } want[ENGINE_N_RANGES] = {
+        {"damping_Nspm", 0, 5000, "N s/m"}, /* the reference drive's c_min, c_max */
+        {"c_base_Nspm", 0, 5000, "N s/m"},  {"epsilon", 0.001, 100, "1"},
+        {"smoothing_s", 0, 1, "s"},         {"load.k", 0.001, 100, "1"},
+        {"load.a", 0, 10, "1"},             {"speed_factor", 0.01, 1000, "1"},
+    };
+    for (int i = 0; i < ENGINE_N_RANGES; i++) {
+        assert_string_equal(r[i].name, want[i].name);
+        assert_true(r[i].lo == want[i].lo && r[i].hi == want[i].hi);
+        assert_string_equal(r[i].unit, want[i].unit);
+        assert_true(r[i].what && r[i].what[0]);
+    }
+    double *field[ENGINE_N_RANGES];
+    setpoints_t sp = defaults();
+    double *const f0[ENGINE_N_RANGES] = {&sp.damping_Nspm, &sp.c_base_Nspm, &sp.epsilon,
+                                         &sp.smoothing_s,  &sp.k,           &sp.a,
+                                         &sp.speed_factor};
+    memcpy(field, f0, sizeof field);
+    char why[256], msg[160];
+    for (int i = 0; i < ENGINE_N_RANGES; i++) {
+        const double edge[4] = {r[i].lo, r[i].hi, r[i].lo - 1e-9 * (1 + fabs(r[i].lo)),
+                                r[i].hi * (1 + 1e-9) + 1e-12};
+        for (int k = 0; k < 4; k++) {
+            setpoints_t saved = sp;
+            *field[i] = edge[k];
+            int rc = engine_check_setpoints(e, &sp, why, sizeof why);
+            sp = saved;
+            if (k < 2) {
+                assert_int_equal(rc, 0);
+                continue;
+            }
+            assert_int_equal(rc, TD_EINVAL);
+            snprintf(msg, sizeof msg, "setpoints.%s: must be in [%g, %g], got ", want[i].name,
+                     want[i].lo, want[i].hi);
+            assert_true(strncmp(why, msg, strlen(msg)) == 0);
+        }
+    }
+    engine_range_t none[ENGINE_N_RANGES];
+    engine_setpoint_ranges(NULL, none); /* no plant: the actuator's range is empty */
+    assert_true(none[0].lo == 0 && none[0].hi == 0 && none[2].hi == 100);
+    engine_destroy(e);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_runs_paced),      cmocka_unit_test(test_commands),
         cmocka_unit_test(test_timing_window),   cmocka_unit_test(test_storage_backpressure),
-        cmocka_unit_test(test_check_setpoints), cmocka_unit_test(test_rig_mode), cmocka_unit_test(test_snapshot_while_commands),
+        cmocka_unit_test(test_check_setpoints), cmocka_unit_test(test_setpoint_ranges), cmocka_unit_test(test_rig_mode), cmocka_unit_test(test_snapshot_while_commands),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
