@@ -160,15 +160,20 @@ bench: $(BENCHES) $(BUILD)/torsiond $(BUILD)/torsion
 	sh bench/daemon.sh $(BUILD)/torsiond
 	sh bench/ingest.sh $(BUILD)/torsion $(BUILD)/torsiond
 
-# builds and starts torsiond on the reference drive (semi-active control,
-# ./var/torsiond.db, port 8080); the dashboard URL is logged at start
+# builds and starts torsiond on the reference drive (semi-active control) on
+# 127.0.0.1:$(PORT) with the database $(DB); creates var/tokens (one random rw
+# token, mode 0600) when it is missing and says how to use it. make run PORT=8081 DB=/tmp/t.db
+PORT ?= 8080
+DB   ?= var/torsiond.db
+RUN_TOKENS := var/tokens
 run:
 	@scripts/deps.sh build
 	@$(MAKE) --no-print-directory all
 	@if [ -x scripts/web.sh ]; then scripts/web.sh; fi
-	@mkdir -p var
-	@echo "torsiond: dashboard at http://127.0.0.1:8080/ (Ctrl-C stops)"
-	$(BUILD)/torsiond --db var/torsiond.db --port 8080 --damping semi-active $$([ -f $(BUILD)/web/index.html ] && echo --static-dir $(BUILD)/web)
+	@mkdir -p var $(dir $(DB))
+	@sh scripts/run-tokens.sh $(RUN_TOKENS) $(PORT)
+	@echo "torsiond: dashboard at http://127.0.0.1:$(PORT)/ (Ctrl-C stops)"
+	$(BUILD)/torsiond --db $(DB) --port $(PORT) --token-file $(RUN_TOKENS) --damping semi-active $$([ -f $(BUILD)/web/index.html ] && echo --static-dir $(BUILD)/web)
 
 # the whole validation table against the paper (make check runs its fast rows
 # through tests/cli/test_control.sh); exits non-zero while any row fails
