@@ -77,7 +77,8 @@ paths:
       summary: Change setpoints (partial update, audited)
       description: |
         Fields not given keep their values. Out-of-range or unknown fields are a
-        400 whose message names the field (`setpoints.epsilon: must be in [0, 10]`).
+        400 whose message names the field (`setpoints.epsilon: must be in [0.001, 100], got 200`);
+        the ranges are at GET /api/v1/setpoints/schema.
         With If-Match the update happens only if the setpoints are still those of
         that ETag (else 412). A 200 means the change and its audit rows are on disk;
         when storage cannot record it, it is not applied (507 disk full, 503 with
@@ -113,6 +114,33 @@ paths:
         "413": {$ref: "#/components/responses/PayloadTooLarge"}
         "503": {$ref: "#/components/responses/Unavailable"}
         "507": {$ref: "#/components/responses/InsufficientStorage"}
+
+  /api/v1/setpoints/schema:
+    get:
+      tags: [drive]
+      summary: The setpoints' JSON Schema with the ranges the daemon checks
+      description: |
+        A JSON Schema of PUT /api/v1/setpoints's body from the one table that validates
+        it: each number's `minimum`, `maximum` (inclusive) and `unit` ("1":
+        dimensionless), the actuator's from the running plant's c_min..c_max.
+      operationId: getSetpointsSchema
+      security: [{}, {bearerAuth: []}]
+      responses:
+        "200":
+          description: the schema
+          content:
+            application/json:
+              schema: {type: object, additionalProperties: true}
+              example:
+                type: object
+                additionalProperties: false
+                properties:
+                  damping_mode: {type: string, enum: ["off", constant, semi-active]}
+                  epsilon: {type: number, minimum: 0.001, maximum: 100, unit: "1", description: "correction coefficient of the semi-active law, eq. (9)"}
+                  damping_Nspm: {type: number, minimum: 0, maximum: 5000, unit: N s/m, description: per-actuator damping c in constant mode}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
 
   /api/v1/scenario:
     post:
@@ -259,13 +287,13 @@ paths:
         - name: from
           in: query
           required: true
-          description: start, Unix seconds (decimal; must be less than `to`)
-          schema: {type: number, example: 1765718400}
+          description: start (must be before `to`); a Time
+          schema: {$ref: "#/components/schemas/Time"}
         - name: to
           in: query
           required: true
-          description: end, Unix seconds (decimal)
-          schema: {type: number, example: 1765719000}
+          description: end; a Time
+          schema: {$ref: "#/components/schemas/Time"}
         - name: points
           in: query
           required: false
@@ -276,14 +304,18 @@ paths:
           schema: {type: string, enum: [json, csv], default: json}
       responses:
         "200":
-          description: the buckets
+          description: the buckets; a bucket's `t` is its start
+          headers:
+            Content-Disposition:
+              description: CSV only, a download with from and to (UTC) in its name
+              schema: {type: string, example: 'attachment; filename="torsiond-history-20261216T220000Z-20261216T230000Z.csv"'}
           content:
             application/json:
               schema: {$ref: "#/components/schemas/History"}
             text/csv:
               schema:
                 type: string
-                description: "header `t,<ch>_count,<ch>_min,<ch>_max,<ch>_mean,<ch>_rms,...`, then one line per bucket (empty fields for empty buckets)"
+                description: "header `t,<ch>_count,<ch>_min,<ch>_max,<ch>_mean,<ch>_rms,...` (the unit is in the channel's name), then one line per bucket, `t` its start in Unix s (empty fields for empty buckets)"
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/NotFound"}
@@ -311,22 +343,73 @@ paths:
     get:
       tags: [data]
       summary: Events (start-ups, mode changes, controller fallbacks, alarms)
+      description: |
+        Newest first by default (page with `before` = `next.before`); oldest first
+        when `after` is given alone or with `order=asc` (page with `after` =
+        `next.after`). Filters by kind and by time combine with both orders.
       operationId: getEvents
       security: [{}, {bearerAuth: []}]
       parameters:
         - {$ref: "#/components/parameters/after"}
+        - name: before
+          in: query
+          required: false
+          description: return rows with an id smaller than this (the newest-first cursor)
+          schema: {type: integer, format: int64, minimum: 1}
         - {$ref: "#/components/parameters/limit"}
+        - name: kind
+          in: query
+          required: false
+          description: one event kind or a comma list of up to 8
+          style: form
+          explode: false
+          schema:
+            type: array
+            minItems: 1
+            maxItems: 8
+            items: {type: string, pattern: '^[A-Za-z0-9_.-]{1,63}$'}
+          example: [startup, mode]
+        - name: from
+          in: query
+          required: false
+          description: only rows with t >= from; a Time
+          schema: {$ref: "#/components/schemas/Time"}
+        - name: to
+          in: query
+          required: false
+          description: only rows with t < to; a Time
+          schema: {$ref: "#/components/schemas/Time"}
+        - name: order
+          in: query
+          required: false
+          description: "desc: newest first; asc: oldest first. Default: asc when `after` is given alone, else desc"
+          schema: {type: string, enum: [asc, desc]}
       responses:
         "200":
-          description: a page of events, oldest first
+          description: a page of events
           content:
             application/json:
               schema:
                 type: object
+                required: [order, events, next]
                 properties:
+                  order: {type: string, enum: [asc, desc]}
                   events:
                     type: array
-                    items: {type: object, additionalProperties: true}
+                    items:
+                      type: object
+                      properties:
+                        id: {type: integer}
+                        t: {type: number, description: Unix s}
+                        kind: {type: string}
+                        message: {type: string, nullable: true}
+                  next:
+                    type: object
+                    nullable: true
+                    description: "null: the page is not full; else the cursor of the next page ({before: ID} or {after: ID})"
+                    properties:
+                      before: {type: integer}
+                      after: {type: integer}
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
         "405": {$ref: "#/components/responses/MethodNotAllowed"}
@@ -351,7 +434,16 @@ paths:
                 properties:
                   audit:
                     type: array
-                    items: {type: object, additionalProperties: true}
+                    items:
+                      type: object
+                      properties:
+                        id: {type: integer}
+                        t: {type: number, description: Unix s}
+                        client: {type: string, nullable: true}
+                        token: {type: string, nullable: true, description: the token's name}
+                        field: {type: string, example: damping_Nspm}
+                        old: {description: "the field's value before, as a JSON value (number, string, the load object); null if none", nullable: true}
+                        new: {description: the field's value after, as a JSON value, nullable: true}
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
         "405": {$ref: "#/components/responses/MethodNotAllowed"}
@@ -632,23 +724,28 @@ components:
       type: object
       additionalProperties: false
       properties:
-        k: {type: number, description: "frequency parameter of the retarding torque (1 non-resonant, 0.425 resonant)"}
-        a: {type: number, description: step amplitude ratio}
+        k: {type: number, minimum: 0.001, maximum: 100, x-unit: "1", description: "frequency parameter of the retarding torque, eq. (8) (1 non-resonant, 0.425 resonant)"}
+        a: {type: number, minimum: 0, maximum: 10, x-unit: "1", description: "step amplitude ratio, eq. (8)"}
         kind: {type: string, enum: [square, stochastic]}
-        seed: {type: integer, minimum: 0, description: seed of the stochastic load}
+        seed: {type: integer, minimum: 0, maximum: 9007199254740992, description: seed of the stochastic load}
 
     SetpointsPatch:
       type: object
       additionalProperties: false
-      description: any subset of the setpoints; the daemon checks the ranges and names the field it refuses
+      description: |
+        any subset of the setpoints; the daemon checks the ranges and names the field it
+        refuses. The ranges (inclusive) are those of the reference drive: the running
+        daemon's, from the same table that checks a PUT, are at GET /api/v1/setpoints/schema
+        (the damping ones are the plant's actuator limits c_min..c_max). x-unit: "1" is
+        dimensionless.
       properties:
         damping_mode: {type: string, enum: ['off', constant, semi-active]}
-        damping_Nspm: {type: number, description: "per-actuator damping in constant mode, N s/m"}
-        epsilon: {type: number, description: gain of the semi-active law}
-        c_base_Nspm: {type: number, description: "base damping of the semi-active law, N s/m"}
-        smoothing_s: {type: number, description: "smoothing time of the semi-active law, s"}
+        damping_Nspm: {type: number, minimum: 0, maximum: 5000, x-unit: N s/m, description: "per-actuator damping c in constant mode, N s/m (c_min..c_max)"}
+        epsilon: {type: number, minimum: 0.001, maximum: 100, x-unit: "1", description: "correction coefficient of the semi-active law, eq. (9)"}
+        c_base_Nspm: {type: number, minimum: 0, maximum: 5000, x-unit: N s/m, description: "constant part of the semi-active law, eq. (9), N s/m (c_min..c_max)"}
+        smoothing_s: {type: number, minimum: 0, maximum: 1, x-unit: s, description: "smoothing time of the semi-active law, s"}
         load: {$ref: "#/components/schemas/Load"}
-        speed_factor: {type: number, description: "1 = real time"}
+        speed_factor: {type: number, minimum: 0.01, maximum: 1000, x-unit: "1", description: "plant seconds per wall second (1 = real time)"}
 
     Setpoints:
       allOf:
@@ -829,16 +926,34 @@ components:
         mean: {type: array, items: {type: number, nullable: true}}
         rms: {type: array, items: {type: number, nullable: true}}
 
+    Time:
+      description: |
+        Unix seconds (`1797462000`, `1.797462e9`), an RFC 3339 date-time
+        (`2026-12-16T23:00:00Z`, `2026-12-17T00:00:00.5+01:00`, the `+` written `%2B`
+        in a URL) or a time relative to the daemon's clock (`now`, `now-1h`,
+        `now-15m`, `now-30s`, `now-2d`); within 1970..2200
+      oneOf:
+        - {type: number, minimum: 0, maximum: 7258118400}
+        - {type: string, format: date-time}
+        - {type: string, pattern: '^now([+-][0-9]+(\.[0-9]*)?[smhd])?$'}
+      example: now-1h
     History:
       type: object
       properties:
         from: {type: number}
         to: {type: number}
         points: {type: integer}
+        bucket_s: {type: number, description: "bucket width, (to - from) / points, s"}
+        t_is: {type: string, enum: [start], description: "what a bucket's t is: its start"}
         tier: {type: string, enum: [raw, 1s, 1m]}
+        units:
+          type: object
+          description: each channel's unit (as in /api/v1/channels; null if unknown)
+          additionalProperties: {type: string, nullable: true}
+          example: {shaft_in_torque_Nm: "N m", motor_speed_rpm: rpm}
         t:
           type: array
-          description: bucket times, Unix seconds
+          description: bucket starts, Unix seconds
           items: {type: number}
         channels:
           type: object
