@@ -304,6 +304,7 @@ static char *build_status(backend_t *b)
     for (int i = 0; i < FRAME_N_CHANNELS; i++)
         cJSON_AddNumberToObject(ch, frame_channel_names[i], s.frame.v[i]);
     cJSON *sh = cJSON_AddObjectToObject(o, "shaft_torque_1s");
+    cJSON_AddNumberToObject(sh, "Mn_Nm", b->Mn); /* the unit of the figures below, N m */
     cJSON_AddNumberToObject(sh, "input_pp_per_Mn", ms.pp_in);
     cJSON_AddNumberToObject(sh, "input_rms_per_Mn", ms.rms_in);
     cJSON_AddNumberToObject(sh, "output_pp_per_Mn", ms.pp_out);

@@ -811,6 +811,7 @@ components:
         shaft_torque_1s:
           type: object
           properties:
+            Mn_Nm: {type: number, description: "M_n, the rated torque the figures are per, N m"}
             input_pp_per_Mn: {type: number}
             input_rms_per_Mn: {type: number}
             output_pp_per_Mn: {type: number}

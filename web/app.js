@@ -329,6 +329,14 @@ function renderTorqueTile(prefix, sh, which) {
   setText(el[`${prefix}-level`], LEVEL_TEXT[l]);
 }
 
+// M_n, the unit of the tiles' figures, in N m (status.shaft_torque_1s.Mn_Nm)
+let shownMn = null;
+function renderMn(mn) {
+  if (mn === shownMn) return;
+  shownMn = mn;
+  for (const e of document.querySelectorAll('.mn-nm')) setText(e, fmt(mn, 0));
+}
+
 function renderStatus(s) {
   const running = s.mode === 'running';
   setText(el['drive-mode'], s.mode || '—');
@@ -346,6 +354,7 @@ function renderStatus(s) {
   setText(el['load-torque'], fmt(ch.load_torque_Nm, 0));
 
   const sh = s.shaft_torque_1s || {};
+  renderMn(sh.Mn_Nm);
   renderTorqueTile('in', sh, 'input');
   renderTorqueTile('out', sh, 'output');
 
@@ -785,7 +794,26 @@ function markChanged() {
   $('sp-apply').textContent = changed.size ? `Apply ${changed.size} change${changed.size > 1 ? 's' : ''}` : 'Apply changes';
 }
 
+// The ranges the daemon checks (GET /api/v1/setpoints/schema), shown beside the
+// fields: the damping ones are the plant's actuator limits c_min..c_max.
+async function loadSetpointRanges() {
+  const { json } = await request(`${API}/setpoints/schema`);
+  const props = (json && json.properties) || {};
+  for (const f of SP_FIELDS) {
+    const p = getPath(props, f.key.replace('.', '.properties.'));
+    if (!p || typeof p.minimum !== 'number' || typeof p.maximum !== 'number') continue;
+    const input = $(f.id);
+    input.min = String(p.minimum);
+    input.max = String(p.maximum);
+    const span = $('range-' + f.key.replace('.', '-'));
+    const num = (v) => (Number.isInteger(v) ? fmt(v, 0) : String(v));
+    if (span) setText(span, `${num(p.minimum)}..${num(p.maximum)}`);
+  }
+  sp.ranges = true;
+}
+
 async function loadSetpoints(note) {
+  if (!sp.ranges) loadSetpointRanges().catch(() => {}); // the static hints stay
   try {
     const { json, res } = await request(`${API}/setpoints`);
     sp.current = json;

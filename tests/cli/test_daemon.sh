@@ -45,6 +45,7 @@ fi
 req 200 GET /livez
 req 200 GET /api/v1/status
 json "assert d['source']=='simulation' and 'motor_speed_rpm' in d['channels'] and d['engine']['periods']>0"
+json "assert d['shaft_torque_1s']['Mn_Nm']==143, d['shaft_torque_1s']"
 json "e=d['engine']; assert e['spin_us']==100 and e['cpu'] is None and 0<e['window_s']<=20 and e['jitter_p50_us']<=e['jitter_p99_us']<=e['jitter_max_us']+1<=e['jitter_max_since_start_us']+1 and e['window_overruns']<=e['overruns'] and 0<=e['overruns_late']<=e['overruns'] and e['frames_dropped']==0 and e['storage_held_s']>=0, e"
 req 200 GET /api/v1/channels
 json "assert len(d['channels'])>=11 and all({'name','unit','rate_hz'}<=set(c) for c in d['channels'])"

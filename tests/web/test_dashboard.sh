@@ -81,6 +81,14 @@ wait_ready "$tmp/log" && ok || { bad "torsiond did not become ready: $not_ready"
 # ------------------------------------------------------------ the browser
 to=""
 command -v timeout >/dev/null 2>&1 && to="timeout 90"
+# the layout at 1400x1000 and 400x900 (screenshots build/dashboard-*.png), before
+# dashboard.mjs, which ends by killing the daemon
+( CHROMIUM=$CHROMIUM $to node tests/web/layout.mjs "$base" "$root/build/dashboard" 2>&1; echo "$?" >"$tmp/rc" ) | tee "$tmp/layout"
+n_ok=$(grep -c '^ok - ' "$tmp/layout")
+n_fail=$(grep -c '^FAIL - ' "$tmp/layout")
+pass=$((pass + n_ok))
+fail=$((fail + n_fail))
+grep -q '^# [0-9]* ok, [0-9]* failed' "$tmp/layout" || bad "layout.mjs did not finish (exit $(cat "$tmp/rc"))"
 ( TORSIOND_PID=$pid CHROMIUM=$CHROMIUM SCREENSHOT=$root/$shot \
     $to node tests/web/dashboard.mjs "$base" "$rw" "$ro" 2>&1; echo "$?" >"$tmp/rc" ) | tee "$tmp/out"
 rc=$(cat "$tmp/rc" 2>/dev/null || echo 1)
