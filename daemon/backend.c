@@ -927,26 +927,6 @@ static int audit_row(void *ctx, const store_audit_t *a)
     return 0;
 }
 
-/* {"events": [...]} or {"audit": [...]}, oldest first after id `after`. */
-static char *rows_json(backend_t *b, long after, int limit, bool audit)
-{
-    char why[256];
-    store_reader_t *r = thread_reader(b, why, sizeof why);
-    if (!r)
-        return NULL;
-    rows_t x = {BUF_INIT, 0};
-    buf_puts(&x.o, audit ? "{\"audit\":[" : "{\"events\":[");
-    int rc = audit ? store_audits(r, after, limit, audit_row, &x, why, sizeof why)
-                   : store_events(r, after, limit, event_row, &x, why, sizeof why);
-    buf_puts(&x.o, "]}");
-    if (rc < 0) {
-        drop_reader(b, rc);
-        buf_reset(&x.o);
-        return NULL;
-    }
-    return buf_finish(&x.o, NULL);
-}
-
 /* A page of events: the last id handed over is the next page's cursor. */
 typedef struct {
     rows_t rows;
@@ -987,9 +967,25 @@ static char *events_json(void *ctx, const api_events_req_t *q)
         buf_puts(&pg.rows.o, "],\"next\":null}");
     return buf_finish(&pg.rows.o, NULL);
 }
+
+/* {"audit": [...]}, oldest first after id `after`. */
 static char *audit_json(void *ctx, long after_id, int limit)
 {
-    return rows_json(ctx, after_id, limit, true);
+    backend_t *b = ctx;
+    char why[256];
+    store_reader_t *r = thread_reader(b, why, sizeof why);
+    if (!r)
+        return NULL;
+    rows_t x = {BUF_INIT, 0};
+    buf_puts(&x.o, "{\"audit\":[");
+    int rc = store_audits(r, after_id, limit, audit_row, &x, why, sizeof why);
+    buf_puts(&x.o, "]}");
+    if (rc < 0) {
+        drop_reader(b, rc);
+        buf_reset(&x.o);
+        return NULL;
+    }
+    return buf_finish(&x.o, NULL);
 }
 
 static char *eigen_json(void *ctx)
