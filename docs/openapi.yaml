@@ -712,7 +712,7 @@ components:
             message:
               type: string
               description: for people; names the parameter or field
-              example: "setpoints.epsilon: must be in [0, 10]"
+              example: "setpoints.epsilon: must be in [0.001, 100], got 200"
 
     Ok:
       type: object

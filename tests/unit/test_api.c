@@ -166,7 +166,7 @@ static int fake_put(void *ctx, const char *body, const char *if_match, const api
     if (if_match && strcmp(if_match, cur) != 0) {
         rc = set_err(err, TD_ESTALE, "setpoints: ETag is stale");
     } else if (strstr(body, "\"epsilon\": 99")) {
-        rc = set_err(err, TD_ERANGE, "setpoints.epsilon: must be in [0, 10]");
+        rc = set_err(err, TD_ERANGE, "setpoints.epsilon: must be in [0.001, 100], got 200");
     } else {
         F.version++;
         snprintf(etag, etag_len, "\"v%d\"", F.version);
@@ -1426,7 +1426,7 @@ static void test_setpoints_put(void **state)
     resp_free(&r);
     /* the backend's 400 names the field */
     http(port, "PUT", "/api/v1/setpoints", AUTH_RW, "{\"epsilon\": 99}", &r);
-    assert_error(&r, 400, "bad_request", "setpoints.epsilon: must be in [0, 10]");
+    assert_error(&r, 400, "bad_request", "setpoints.epsilon: must be in [0.001, 100], got 200");
     resp_free(&r);
     /* an empty body reaches the backend as "" */
     assert_int_equal(
