@@ -121,7 +121,8 @@ req 400 GET "/api/v1/events?kind=a;b"
 body_has "kind: 'a;b' is not an event kind"
 
 # history: the damping channel shows the change; bad requests
-now=$(date +%s)
+# the daemon's clock: at --speed 4 its frames run ahead of the wall clock
+now=$(curl -s "$base/api/v1/status" | python3 -c 'import json,sys; print(int(json.load(sys.stdin)["time"]))')
 req 200 GET "/api/v1/history?channels=damping_cmd_Nspm,motor_speed_rpm&from=$((now-30))&to=$((now+60))&points=50"
 json "c=d['channels']['damping_cmd_Nspm']['max']; assert any(v is not None and abs(v-777)<1e-3 for v in c), c"
 req 200 GET "/api/v1/history?channels=motor_speed_rpm&from=$((now-30))&to=$((now+60))&points=10&format=csv"
@@ -129,7 +130,7 @@ head -1 "$tmp/body" | grep -q '^t,motor_speed_rpm_count' && ok || bad "history c
 grep -qi "^content-disposition: attachment; filename=\"torsiond-history-$(date -u -d @$((now-30)) +%Y%m%dT%H%M%SZ)-$(date -u -d @$((now+60)) +%Y%m%dT%H%M%SZ).csv\"" "$tmp/hdr" &&
     ok || bad "history csv Content-Disposition: $(grep -i disposition "$tmp/hdr")"
 # what t means, the bucket width and the units; RFC 3339 and relative times
-req 200 GET "/api/v1/history?channels=damping_cmd_Nspm,motor_speed_rpm&from=$(date -u -d @$((now-30)) +%Y-%m-%dT%H:%M:%S.5Z)&to=now%2B60s&points=45"
+req 200 GET "/api/v1/history?channels=damping_cmd_Nspm,motor_speed_rpm&from=$(date -u -d @$((now-30)) +%Y-%m-%dT%H:%M:%S.5Z)&to=$(date -u -d @$((now+60)) +%Y-%m-%dT%H:%M:%S%%2B00:00)&points=45"
 json "assert d['t_is']=='start' and d['units']=={'damping_cmd_Nspm':'N s/m','motor_speed_rpm':'rpm'} and d['from']==$now-29.5 and abs(d['bucket_s']*45-(d['to']-d['from']))<1e-6 and d['t'][0]==d['from'], d"
 req 400 GET "/api/v1/history?channels=motor_speed_rpm&from=now-1x&to=now"
 body_has "from: the unit after 1 must be one of s, m, h, d, got 'x'"
