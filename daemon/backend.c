@@ -10,6 +10,7 @@
 
 #include "common/buf.h"
 #include "common/err.h"
+#include "common/frame.h"
 #include "common/json.h"
 #include "common/log.h"
 #include "model/hybrid.h"
@@ -24,6 +25,7 @@ static double wall_unix(void)
 
 static char *print(cJSON *o)
 {
+    json_tidy_numbers(o); /* no "-0", no subnormals */
     char *s = cJSON_PrintUnformatted(o);
     cJSON_Delete(o);
     return s;
@@ -302,6 +304,7 @@ static char *build_status(backend_t *b)
     for (int i = 0; i < FRAME_N_CHANNELS; i++)
         cJSON_AddNumberToObject(ch, frame_channel_names[i], s.frame.v[i]);
     cJSON *sh = cJSON_AddObjectToObject(o, "shaft_torque_1s");
+    cJSON_AddNumberToObject(sh, "Mn_Nm", b->Mn); /* the unit of the figures below, N m */
     cJSON_AddNumberToObject(sh, "input_pp_per_Mn", ms.pp_in);
     cJSON_AddNumberToObject(sh, "input_rms_per_Mn", ms.rms_in);
     cJSON_AddNumberToObject(sh, "output_pp_per_Mn", ms.pp_out);
@@ -415,6 +418,49 @@ static char *setpoints_json(void *ctx, char *etag, size_t etag_len)
     persist_etag(&b->ps, b->sp_version, etag, etag_len);
     pthread_mutex_unlock(&b->sp_mu);
     return doc;
+}
+
+/* GET /api/v1/setpoints/schema: a JSON Schema of PUT /api/v1/setpoints's
+ * body, its ranges from engine_setpoint_ranges (the table the PUT is checked
+ * against), with each number's unit. */
+static char *setpoints_schema_json(void *ctx)
+{
+    backend_t *b = ctx;
+    engine_range_t r[ENGINE_N_RANGES];
+    engine_setpoint_ranges(b->engine, r);
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddStringToObject(o, "type", "object");
+    cJSON_AddBoolToObject(o, "additionalProperties", false);
+    cJSON *props = cJSON_AddObjectToObject(o, "properties");
+    cJSON *mode = cJSON_AddObjectToObject(props, "damping_mode");
+    cJSON_AddStringToObject(mode, "type", "string");
+    cJSON *modes = cJSON_AddArrayToObject(mode, "enum");
+    const ctl_mode_t m[3] = {CTL_OFF, CTL_CONSTANT, CTL_SEMI_ACTIVE};
+    for (int i = 0; i < 3; i++)
+        cJSON_AddItemToArray(modes, cJSON_CreateString(ctl_mode_name(m[i])));
+    cJSON *load = cJSON_AddObjectToObject(props, "load");
+    cJSON_AddStringToObject(load, "type", "object");
+    cJSON_AddBoolToObject(load, "additionalProperties", false);
+    cJSON *lprops = cJSON_AddObjectToObject(load, "properties");
+    for (int i = 0; i < ENGINE_N_RANGES; i++) {
+        bool in_load = strncmp(r[i].name, "load.", 5) == 0;
+        cJSON *f = cJSON_AddObjectToObject(in_load ? lprops : props, r[i].name + (in_load ? 5 : 0));
+        cJSON_AddStringToObject(f, "type", "number");
+        cJSON_AddNumberToObject(f, "minimum", r[i].lo);
+        cJSON_AddNumberToObject(f, "maximum", r[i].hi);
+        cJSON_AddStringToObject(f, "unit", r[i].unit);
+        cJSON_AddStringToObject(f, "description", r[i].what);
+    }
+    cJSON *kind = cJSON_AddObjectToObject(lprops, "kind");
+    cJSON_AddStringToObject(kind, "type", "string");
+    cJSON *kinds = cJSON_AddArrayToObject(kind, "enum");
+    cJSON_AddItemToArray(kinds, cJSON_CreateString("square"));
+    cJSON_AddItemToArray(kinds, cJSON_CreateString("stochastic"));
+    cJSON *seed = cJSON_AddObjectToObject(lprops, "seed");
+    cJSON_AddStringToObject(seed, "type", "integer");
+    cJSON_AddNumberToObject(seed, "minimum", 0);
+    cJSON_AddNumberToObject(seed, "maximum", 9007199254740992.0); /* 2^53, backend_parse_load */
+    return print(o);
 }
 
 /* The answer to a change that storage did not record (nothing changed). */
@@ -763,10 +809,14 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
             buf_printf(&o, "%.3f", bk[i].t);
             for (int c = 0; c < q->n_channels; c++) {
                 const store_bucket_t *x = &bk[(size_t)c * q->points + i];
-                if (x->count)
-                    buf_printf(&o, ",%ld,%.6g,%.6g,%.6g,%.6g", x->count, x->min, x->max, x->mean,
-                               x->rms);
-                else
+                if (x->count) { /* buf_json_num: finite here, and never "-0" */
+                    buf_printf(&o, ",%ld", x->count);
+                    const double v[4] = {x->min, x->max, x->mean, x->rms};
+                    for (int k = 0; k < 4; k++) {
+                        buf_putc(&o, ',');
+                        buf_json_num(&o, v[k], 6);
+                    }
+                } else
                     buf_puts(&o, ",0,,,,");
             }
             buf_putc(&o, '\n');
@@ -776,7 +826,17 @@ static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
         buf_json_num(&o, q->from, 17);
         buf_puts(&o, ",\"to\":");
         buf_json_num(&o, q->to, 17);
-        buf_printf(&o, ",\"points\":%d,\"tier\":\"%s\",\"t\":[", q->points, tier_name(coarsest));
+        buf_printf(&o, ",\"points\":%d,\"bucket_s\":", q->points);
+        buf_json_num(&o, (q->to - q->from) / q->points, 17);
+        buf_printf(&o, ",\"t_is\":\"start\",\"tier\":\"%s\",\"units\":{", tier_name(coarsest));
+        for (int c = 0; c < q->n_channels; c++) {
+            int k = frame_channel_index(q->channels[c]);
+            buf_printf(&o, "%s", c ? "," : "");
+            buf_json_str(&o, q->channels[c]);
+            buf_putc(&o, ':');
+            buf_json_str(&o, k >= 0 ? frame_channel_units[k] : NULL);
+        }
+        buf_puts(&o, "},\"t\":[");
         for (int i = 0; i < q->points; i++)
             buf_printf(&o, "%s%.3f", i ? "," : "", bk[i].t);
         buf_puts(&o, "],\"channels\":{");
@@ -834,6 +894,20 @@ static int event_row(void *ctx, const store_event_t *e)
     return 0;
 }
 
+/* An audit row's old or new value: stored as the JSON text of the value
+ * (persist_diff), given back as that JSON value; a text that is not JSON
+ * (rows written before values were stored as JSON) as a string. */
+static void audit_value(buf_t *o, const char *text)
+{
+    char why[8];
+    cJSON *v = text ? json_parse_strict(text, strlen(text), why, sizeof why) : NULL;
+    if (v)
+        json_buf_value(o, v);
+    else
+        buf_json_str(o, text);
+    cJSON_Delete(v);
+}
+
 static int audit_row(void *ctx, const store_audit_t *a)
 {
     rows_t *x = ctx;
@@ -844,23 +918,67 @@ static int audit_row(void *ctx, const store_audit_t *a)
     const char *vals[5] = {a->client, a->token, a->field, a->old_value, a->new_value};
     for (int k = 0; k < 5; k++) {
         buf_printf(o, ",\"%s\":", names[k]);
-        buf_json_str(o, vals[k]);
+        if (k < 3)
+            buf_json_str(o, vals[k]);
+        else
+            audit_value(o, vals[k]);
     }
     buf_putc(o, '}');
     return 0;
 }
 
-/* {"events": [...]} or {"audit": [...]}, oldest first after id `after`. */
-static char *rows_json(backend_t *b, long after, int limit, bool audit)
+/* A page of events: the last id handed over is the next page's cursor. */
+typedef struct {
+    rows_t rows;
+    long last_id;
+} event_page_t;
+
+static int event_page_row(void *ctx, const store_event_t *e)
 {
+    event_page_t *pg = ctx;
+    pg->last_id = e->id;
+    return event_row(&pg->rows, e);
+}
+
+/* {"order": "desc", "events": [...], "next": {"before": ID} or null}: a full
+ * page names the cursor of the next one (before= newest first, after= oldest
+ * first). */
+static char *events_json(void *ctx, const api_events_req_t *q)
+{
+    backend_t *b = ctx;
+    char why[256];
+    store_reader_t *r = thread_reader(b, why, sizeof why);
+    if (!r)
+        return NULL;
+    store_events_query_t sq = {q->after, q->before, q->from, q->to, q->kinds, q->n_kinds,
+                               q->limit, q->newest_first};
+    event_page_t pg = {{BUF_INIT, 0}, 0};
+    buf_printf(&pg.rows.o, "{\"order\":\"%s\",\"events\":[", q->newest_first ? "desc" : "asc");
+    int rc = store_events_find(r, &sq, event_page_row, &pg, why, sizeof why);
+    if (rc < 0) {
+        drop_reader(b, rc);
+        buf_reset(&pg.rows.o);
+        return NULL;
+    }
+    if (rc == q->limit && rc > 0)
+        buf_printf(&pg.rows.o, "],\"next\":{\"%s\":%ld}}", q->newest_first ? "before" : "after",
+                   pg.last_id);
+    else
+        buf_puts(&pg.rows.o, "],\"next\":null}");
+    return buf_finish(&pg.rows.o, NULL);
+}
+
+/* {"audit": [...]}, oldest first after id `after`. */
+static char *audit_json(void *ctx, long after_id, int limit)
+{
+    backend_t *b = ctx;
     char why[256];
     store_reader_t *r = thread_reader(b, why, sizeof why);
     if (!r)
         return NULL;
     rows_t x = {BUF_INIT, 0};
-    buf_puts(&x.o, audit ? "{\"audit\":[" : "{\"events\":[");
-    int rc = audit ? store_audits(r, after, limit, audit_row, &x, why, sizeof why)
-                   : store_events(r, after, limit, event_row, &x, why, sizeof why);
+    buf_puts(&x.o, "{\"audit\":[");
+    int rc = store_audits(r, after_id, limit, audit_row, &x, why, sizeof why);
     buf_puts(&x.o, "]}");
     if (rc < 0) {
         drop_reader(b, rc);
@@ -868,15 +986,6 @@ static char *rows_json(backend_t *b, long after, int limit, bool audit)
         return NULL;
     }
     return buf_finish(&x.o, NULL);
-}
-
-static char *events_json(void *ctx, long after_id, int limit)
-{
-    return rows_json(ctx, after_id, limit, false);
-}
-static char *audit_json(void *ctx, long after_id, int limit)
-{
-    return rows_json(ctx, after_id, limit, true);
 }
 
 static char *eigen_json(void *ctx)
@@ -1121,6 +1230,7 @@ void backend_bind(backend_t *b, api_backend_t *be)
     be->ctx = b;
     be->status_json = status_json;
     be->setpoints_json = setpoints_json;
+    be->setpoints_schema_json = setpoints_schema_json;
     be->setpoints_put = setpoints_put;
     be->scenario_post = scenario_post;
     be->channels_json = channels_json;

@@ -45,6 +45,7 @@ fi
 req 200 GET /livez
 req 200 GET /api/v1/status
 json "assert d['source']=='simulation' and 'motor_speed_rpm' in d['channels'] and d['engine']['periods']>0"
+json "assert d['shaft_torque_1s']['Mn_Nm']==143, d['shaft_torque_1s']"
 json "e=d['engine']; assert e['spin_us']==100 and e['cpu'] is None and 0<e['window_s']<=20 and e['jitter_p50_us']<=e['jitter_p99_us']<=e['jitter_max_us']+1<=e['jitter_max_since_start_us']+1 and e['window_overruns']<=e['overruns'] and 0<=e['overruns_late']<=e['overruns'] and e['frames_dropped']==0 and e['storage_held_s']>=0, e"
 req 200 GET /api/v1/channels
 json "assert len(d['channels'])>=11 and all({'name','unit','rate_hz'}<=set(c) for c in d['channels'])"
@@ -53,6 +54,14 @@ json "assert abs(d['elastic'][4]['frequency_hz']-92.248)<0.01"
 req 200 GET /api/v1/setpoints
 etag=$(sed -n 's/^[Ee][Tt]ag: *\(.*\)\r$/\1/p' "$tmp/hdr")
 [ -n "$etag" ] && ok || bad "no ETag on GET /api/v1/setpoints"
+# the ranges a PUT is checked against, discoverable; every setpoint has a schema
+req 200 GET /api/v1/setpoints/schema
+json "p=d['properties']; e=p['epsilon']; c=p['damping_Nspm']; k=p['load']['properties']['k']; assert (e['minimum'],e['maximum'],e['unit'])==(0.001,100,'1') and (c['minimum'],c['maximum'],c['unit'])==(0,5000,'N s/m') and (k['minimum'],k['maximum'])==(0.001,100) and p['damping_mode']['enum']==['off','constant','semi-active'], d"
+cp "$tmp/body" "$tmp/schema"
+req 200 GET /api/v1/setpoints
+python3 -c "import json; s=json.load(open('$tmp/schema'))['properties']; v=json.load(open('$tmp/body')); assert set(v)==set(s) and set(v['load'])==set(s['load']['properties']), (sorted(v), sorted(s))" && ok || bad "setpoints and their schema differ"
+req 400 PUT /api/v1/setpoints -H "$RW" -d '{"epsilon": 0.0009}'
+body_has "setpoints.epsilon: must be in [0.001, 100], got 0.0009"
 req 200 GET /metrics
 body_has "torsiond_engine_periods_total"
 body_has 'torsiond_engine_overruns_total{cause="wakeup"}'
@@ -87,16 +96,46 @@ req 400 POST /api/v1/scenario -H "$RW" -d '{"action": "explode"}'
 req 202 POST /api/v1/scenario -H "$RW" -d '{"action": "startup"}'
 sleep 1.2
 req 200 GET "/api/v1/audit"
-json "a=d['audit']; assert any(r['field']=='damping_Nspm' and r['new']=='777' and r['token']=='ops' for r in a), a"
+# old and new are JSON values: numbers, strings, the load object
+json "a=d['audit']; assert any(r['field']=='damping_Nspm' and r['new']==777 and r['token']=='ops' for r in a), a"
+json "a=d['audit']; assert any(r['field']=='damping_mode' and isinstance(r['old'],str) and r['new']=='constant' for r in a), a"
+json "a=d['audit']; assert any(r['field']=='load' and r['new']['k']==0.425 and isinstance(r['old'],dict) for r in a), a"
+json "a=d['audit']; assert any(r['field']=='scenario' and r['new']=='startup' for r in a), a"
 req 200 GET "/api/v1/events"
 json "assert any(e['kind']=='startup' for e in d['events'])"
+# newest first by default, the next page before the last id; kinds, times; the old cursor
+req 200 GET "/api/v1/events?limit=1"
+json "e=d['events']; assert d['order']=='desc' and len(e)==1 and d['next']=={'before':e[0]['id']}, d"
+first=$(python3 -c "import json; print(json.load(open('$tmp/body'))['events'][0]['id'])")
+req 200 GET "/api/v1/events?before=$first&limit=1000"
+json "e=d['events']; assert all(x['id']<$first for x in e) and [x['id'] for x in e]==sorted((x['id'] for x in e), reverse=True) and d['next'] is None, d"
+req 200 GET "/api/v1/events?kind=startup,mode&from=1970-01-01T00:00:00Z&to=now%2B1d"
+json "e=d['events']; assert e and all(x['kind'] in ('startup','mode') for x in e), d"
+req 200 GET "/api/v1/events?kind=startup&to=1970-01-02T00:00:00Z"
+json "assert d['events']==[] and d['next'] is None, d"
+req 200 GET "/api/v1/events?after=0&limit=1000"
+json "e=d['events']; assert d['order']=='asc' and e and [x['id'] for x in e]==sorted(x['id'] for x in e), d"
+req 400 GET "/api/v1/events?from=yesterday"
+body_has "from: 'yesterday' is not a time"
+req 400 GET "/api/v1/events?kind=a;b"
+body_has "kind: 'a;b' is not an event kind"
 
 # history: the damping channel shows the change; bad requests
-now=$(date +%s)
+# the daemon's clock: at --speed 4 its frames run ahead of the wall clock
+now=$(curl -s "$base/api/v1/status" | python3 -c 'import json,sys; print(int(json.load(sys.stdin)["time"]))')
 req 200 GET "/api/v1/history?channels=damping_cmd_Nspm,motor_speed_rpm&from=$((now-30))&to=$((now+60))&points=50"
 json "c=d['channels']['damping_cmd_Nspm']['max']; assert any(v is not None and abs(v-777)<1e-3 for v in c), c"
 req 200 GET "/api/v1/history?channels=motor_speed_rpm&from=$((now-30))&to=$((now+60))&points=10&format=csv"
 head -1 "$tmp/body" | grep -q '^t,motor_speed_rpm_count' && ok || bad "history csv header: $(head -1 "$tmp/body")"
+grep -qi "^content-disposition: attachment; filename=\"torsiond-history-$(date -u -d @$((now-30)) +%Y%m%dT%H%M%SZ)-$(date -u -d @$((now+60)) +%Y%m%dT%H%M%SZ).csv\"" "$tmp/hdr" &&
+    ok || bad "history csv Content-Disposition: $(grep -i disposition "$tmp/hdr")"
+# what t means, the bucket width and the units; RFC 3339 and relative times
+req 200 GET "/api/v1/history?channels=damping_cmd_Nspm,motor_speed_rpm&from=$(date -u -d @$((now-30)) +%Y-%m-%dT%H:%M:%S.5Z)&to=$(date -u -d @$((now+60)) +%Y-%m-%dT%H:%M:%S%%2B00:00)&points=45"
+json "assert d['t_is']=='start' and d['units']=={'damping_cmd_Nspm':'N s/m','motor_speed_rpm':'rpm'} and d['from']==$now-29.5 and abs(d['bucket_s']*45-(d['to']-d['from']))<1e-6 and d['t'][0]==d['from'], d"
+req 400 GET "/api/v1/history?channels=motor_speed_rpm&from=now-1x&to=now"
+body_has "from: the unit after 1 must be one of s, m, h, d, got 'x'"
+req 400 GET "/api/v1/history?channels=motor_speed_rpm&from=2026-02-30T00:00:00Z&to=now"
+body_has "from: day 30 is not in 01..28 (2026-02)"
 req 400 GET "/api/v1/history?channels=nope&from=$((now-30))&to=$now"
 req 400 GET "/api/v1/history?channels=motor_speed_rpm&from=$now&to=$((now-30))"
 req 400 GET "/api/v1/history?channels=motor_speed_rpm&from=$((now-30))&to=$now&points=0"
