@@ -7,7 +7,9 @@ BUILD   := build
 WARN    := -Wall -Wextra -Wpedantic -Wshadow -Werror
 CFLAGS  ?= -O2 -g
 CFLAGS  += -std=c17 $(WARN) -D_XOPEN_SOURCE=700 -MMD -MP -I. -I$(BUILD)/gen
-LDLIBS  := -llapacke -llapack -lblas -lcjson -lsqlite3 -lmicrohttpd -lmosquitto -lpthread -lm
+# FFTW (monitor/spectrum.c): pkg-config's flags, -lfftw3 where pkg-config is missing
+FFTW_LIBS := $(shell pkg-config --libs fftw3 2>/dev/null || echo -lfftw3)
+LDLIBS  := -llapacke -llapack -lblas -lcjson -lsqlite3 -lmicrohttpd -lmosquitto $(FFTW_LIBS) -lpthread -lm
 SANFLAGS := -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
 TSANFLAGS := -O1 -g -fsanitize=thread
 # the tests of the modules that share state between threads, also run under ThreadSanitizer

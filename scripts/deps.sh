@@ -11,7 +11,7 @@
 #        neither started nor left enabled)
 set -eu
 
-want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev libmosquitto-dev"
+want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev libmosquitto-dev libfftw3-dev"
 case "${1:-build}" in
   build) ;;
   check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation mosquitto openssl prometheus" ;;

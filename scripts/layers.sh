@@ -27,6 +27,11 @@ forbidden() {
     ingest | monitor) echo "sqlite3.h microhttpd.h" ;;
     *) echo "" ;;
     esac
+    # FFTW is monitor/'s alone (spectra): everyone else asks monitor/
+    case "$1" in
+    monitor) ;;
+    *) echo "fftw3.h" ;;
+    esac
 }
 
 bad=0 files=0
