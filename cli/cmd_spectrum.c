@@ -18,6 +18,7 @@
 #include "replay.h"
 
 #define SPECTRUM_MAX_MODES 8
+#define SPECTRUM_MODEL_FMAX 200.0 /* Hz: the linearisation's modes, as torsion eigen's default */
 
 static const char *spectrum_help =
     "usage: torsion spectrum FILE.csv --channel NAME [--segment N] [--skip S] [--fmax HZ]\n"
@@ -30,7 +31,7 @@ static const char *spectrum_help =
     "  --fmax HZ        highest frequency printed (default: half the rate)\n"
     "  --plant FILE     track the modes of this plant's linearisation at the nominal\n"
     "                   operating point (torsion eigen --operating nominal): the N lowest\n"
-    "                   mechanical, lightly damped ones (damping ratio <= 0.1)\n"
+    "                   mechanical, lightly damped ones (damping ratio <= 0.1) below 200 Hz\n"
     "  --damping-c C    per-actuator damping for the linearisation, N s/m (default c_min)\n"
     "  --modes N        how many modes to track, 1..8 (default 2)\n"
     "  --band REL       search band f_model (1 +- REL), 0 < REL < 1 (default 0.1)\n"
@@ -79,7 +80,9 @@ static int model_targets(const arg_opt_t *opts, int n_modes, double band, double
     sim_config_default(&cfg);
     static lin_result_t r; /* about 20 kB: not on the stack */
     char why[640] = "";
-    int rc = lin_operating_modes(&p, &cfg, c, fmax_hz, &r, why, sizeof why);
+    /* the modes below 200 Hz, as torsion eigen --operating nominal gives them by default */
+    double lin_fmax = fmax_hz < SPECTRUM_MODEL_FMAX ? fmax_hz : SPECTRUM_MODEL_FMAX;
+    int rc = lin_operating_modes(&p, &cfg, c, lin_fmax, &r, why, sizeof why);
     if (rc) {
         fprintf(stderr, "torsion spectrum: %s: %s\n", args_get(opts, "plant"), why);
         return rc == TD_EINVAL || rc == TD_ERANGE ? 2 : 1;
