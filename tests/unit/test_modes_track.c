@@ -80,7 +80,7 @@ static void test_analytic_sdof(void **state)
  * 600 s (291 segments); the mode at f_n = 41.1 Hz, zeta = 0.02 (half-power
  * band 1.64 Hz = 6.7 bins) comes back within 0.5 % in frequency and 15 % in
  * damping ratio (the window's widening and the estimate's scatter: each bin
- * scatters by about 1 / sqrt(291 * 0.9) = 6 %). Over ten seeds: f_n within
+ * scatters by about 1.03 / sqrt(291) = 6 %). Over ten seeds: f_n within
  * -0.23 % .. +0.01 %, zeta within -7 % .. +12 %. */
 static void test_simulated_sdof(void **state)
 {

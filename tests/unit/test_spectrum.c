@@ -76,8 +76,9 @@ static void test_sine_peak(void **state)
 
 /* White noise of variance sigma^2: a flat one-sided density sigma^2 / (fs / 2).
  * About 780 segments: each bin's estimate has a relative standard deviation
- * near 1 / sqrt(780 * 0.9) = 3.8 % (Hann, 50 % overlap: Welch's variance
- * factor); every bin within 20 % (5 sigma), their mean within 1 %. */
+ * near 1.03 / sqrt(780) = 3.7 % (Hann, 50 % overlap: adjacent segments
+ * correlate by 0.167, Welch 1967); every bin within 20 % (5 sigma), their
+ * mean within 1 %. */
 static void test_white_noise(void **state)
 {
     (void)state;
