@@ -27,8 +27,8 @@ typedef struct {
 typedef struct spec spec_t;
 
 /* Creates an estimator with its working arrays and its FFTW plan (FFTW_ESTIMATE:
- * a few ms at most, the same plan every run, and the input arrays are never
- * overwritten). cfg is copied. Returns NULL on a bad configuration (why names
+ * about 1 ms for N = 4096, the same plan every run, no trial transforms on the
+ * arrays). cfg is copied. Returns NULL on a bad configuration (why names
  * the field and the allowed range) or when out of memory (why says so).
  * Threads: FFTW's planner is not thread-safe; spec_create and spec_destroy take
  * one process-wide lock around it, so any thread may call them, but they cost

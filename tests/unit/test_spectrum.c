@@ -2,6 +2,7 @@
  * its frequency, white noise's flat density, Parseval's identity, and the
  * independence of the result from the batches the stream is cut into. */
 #include <math.h>
+#include <pthread.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -262,12 +263,53 @@ static void test_bad_input_and_reset(void **state)
     spec_destroy(s);
 }
 
+/* Two threads creating, using and destroying estimators of different
+ * lengths at once: the planner lock keeps FFTW's planner consistent, and
+ * each thread's densities match those of its estimator made alone. */
+static void *churn(void *arg)
+{
+    int base = *(const int *)arg;
+    double x[700], p0[200], p1[200];
+    for (int i = 0; i < 700; i++)
+        x[i] = sin(0.1 * i * base) + cos(0.013 * i * i);
+    spec_config_t c = {.fs_hz = 100, .segment = base};
+    spec_t *ref = spec_create(&c, NULL, 0);
+    if (!ref || spec_feed(ref, x, 700) || spec_psd(ref, p0, 200) <= 0)
+        return (void *)1;
+    for (int r = 0; r < 150; r++) {
+        c.segment = base + r % 5;
+        spec_t *s = spec_create(&c, NULL, 0);
+        if (!s || spec_feed(s, x, 700) || spec_psd(s, p1, 200) <= 0)
+            return (void *)1;
+        if (r % 5 == 0 && memcmp(p0, p1, ((size_t)base / 2 + 1) * sizeof *p0) != 0)
+            return (void *)1;
+        spec_destroy(s);
+    }
+    spec_destroy(ref);
+    return NULL;
+}
+
+static void test_threads(void **state)
+{
+    (void)state;
+    int a = 96, b = 250;
+    pthread_t ta, tb;
+    assert_int_equal(pthread_create(&ta, NULL, churn, &a), 0);
+    assert_int_equal(pthread_create(&tb, NULL, churn, &b), 0);
+    void *ra, *rb;
+    assert_int_equal(pthread_join(ta, &ra), 0);
+    assert_int_equal(pthread_join(tb, &rb), 0);
+    assert_null(ra);
+    assert_null(rb);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_sine_peak),      cmocka_unit_test(test_white_noise),
         cmocka_unit_test(test_parseval),       cmocka_unit_test(test_batch_invariance),
         cmocka_unit_test(test_moving_average), cmocka_unit_test(test_bad_input_and_reset),
+        cmocka_unit_test(test_threads),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
