@@ -17,7 +17,7 @@
 #include "monitor/spectrum.h"
 #include "replay.h"
 
-#define SPECTRUM_MAX_MODES 8
+#define SPECTRUM_MAX_MODES  8
 #define SPECTRUM_MODEL_FMAX 200.0 /* Hz: the linearisation's modes, as torsion eigen's default */
 
 static const char *spectrum_help =
@@ -161,8 +161,8 @@ static void print_table(const char *channel, const rp_table_t *tab, int segment,
         printf("%12.4f %16.6e\n", k * spec_df(s), psd[k]);
     if (!tracking)
         return;
-    printf("\n%4s %10s %11s %17s %12s %10s %9s %8s\n", "mode", "model_Hz", "model_zeta",
-           "band_Hz", "tracked_Hz", "zeta", "shift_%", "bw_bins");
+    printf("\n%4s %10s %11s %17s %12s %10s %9s %8s\n", "mode", "model_Hz", "model_zeta", "band_Hz",
+           "tracked_Hz", "zeta", "shift_%", "bw_bins");
     for (int k = 0; k < n_tr; k++) {
         printf("%4d %10.3f %11.4f %8.2f..%-7.2f", k + 1, tr[k].model.freq_hz,
                tr[k].model.damping_ratio, tr[k].band_lo, tr[k].band_hi);
@@ -202,9 +202,8 @@ int cmd_spectrum(int argc, char **argv)
     }
     int segment = 4096, n_modes = 2;
     double skip = 0, band = MTRACK_BAND_REL, fmax = INFINITY;
-    if (args_get(opts, "segment") &&
-        positive_int("segment", args_get(opts, "segment"), SPEC_MIN_SEGMENT, SPEC_MAX_SEGMENT,
-                     &segment))
+    if (args_get(opts, "segment") && positive_int("segment", args_get(opts, "segment"),
+                                                  SPEC_MIN_SEGMENT, SPEC_MAX_SEGMENT, &segment))
         return 2;
     if (args_get(opts, "modes") &&
         positive_int("modes", args_get(opts, "modes"), 1, SPECTRUM_MAX_MODES, &n_modes))
@@ -228,8 +227,8 @@ int cmd_spectrum(int argc, char **argv)
         return 2;
     }
     bool tracking = args_get(opts, "plant") != NULL;
-    if (!tracking && (args_get(opts, "damping-c") || args_get(opts, "modes") ||
-                      args_get(opts, "band"))) {
+    if (!tracking &&
+        (args_get(opts, "damping-c") || args_get(opts, "modes") || args_get(opts, "band"))) {
         fprintf(stderr, "torsion spectrum: --damping-c, --modes and --band need --plant\n");
         return 2;
     }
@@ -252,8 +251,10 @@ int cmd_spectrum(int argc, char **argv)
         if (tab.n_rows < 2)
             fprintf(stderr, "torsion spectrum: %s: fewer than 2 rows\n", file);
         else
-            fprintf(stderr, "torsion spectrum: %s: rows not evenly spaced in t (data row %zu is off "
-                    "the grid): a spectrum needs a constant rate\n", file, tab.uneven_row + 1);
+            fprintf(stderr,
+                    "torsion spectrum: %s: rows not evenly spaced in t (data row %zu is off "
+                    "the grid): a spectrum needs a constant rate\n",
+                    file, tab.uneven_row + 1);
         goto out_free_table;
     }
     size_t first = (size_t)ceil(skip * tab.rate_hz - 1e-9);

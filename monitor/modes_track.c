@@ -60,8 +60,10 @@ int mtrack_peak(const double *psd, size_t bins, double df_hz, double f_lo_hz, do
     while (j > lo && psd[j] > half)
         j--;
     if (psd[j] > half) {
-        td_why(why, why_len, "no peak in [%g, %g] Hz: the density near %g Hz does not fall to half "
-               "of its peak below it", f_lo_hz, f_hi_hz, km * df_hz);
+        td_why(why, why_len,
+               "no peak in [%g, %g] Hz: the density near %g Hz does not fall to half "
+               "of its peak below it",
+               f_lo_hz, f_hi_hz, km * df_hz);
         return TD_ENOTFOUND;
     }
     double f1 = (j + (half - psd[j]) / (psd[j + 1] - psd[j])) * df_hz;
@@ -69,8 +71,10 @@ int mtrack_peak(const double *psd, size_t bins, double df_hz, double f_lo_hz, do
     while (j < hi && psd[j] > half)
         j++;
     if (psd[j] > half) {
-        td_why(why, why_len, "no peak in [%g, %g] Hz: the density near %g Hz does not fall to half "
-               "of its peak above it", f_lo_hz, f_hi_hz, km * df_hz);
+        td_why(why, why_len,
+               "no peak in [%g, %g] Hz: the density near %g Hz does not fall to half "
+               "of its peak above it",
+               f_lo_hz, f_hi_hz, km * df_hz);
         return TD_ENOTFOUND;
     }
     double f2 = (j - (half - psd[j]) / (psd[j - 1] - psd[j])) * df_hz;
@@ -84,8 +88,7 @@ int mtrack_peak(const double *psd, size_t bins, double df_hz, double f_lo_hz, do
     return 0;
 }
 
-int mtrack_targets(const lin_result_t *r, double fmin_hz, double fmax_hz, lin_mode_t *out,
-                   int max)
+int mtrack_targets(const lin_result_t *r, double fmin_hz, double fmax_hz, lin_mode_t *out, int max)
 {
     if (!r || !out || max < 0)
         return TD_EINVAL;

@@ -48,7 +48,6 @@ int mtrack_peak(const double *psd, size_t bins, double df_hz, double f_lo_hz, do
  * reference drive the two modes near 41 and 51 Hz that the housing and the
  * couplings carry. Returns how many (0..max); TD_EINVAL if r or out is NULL or
  * max < 0. */
-int mtrack_targets(const lin_result_t *r, double fmin_hz, double fmax_hz, lin_mode_t *out,
-                   int max);
+int mtrack_targets(const lin_result_t *r, double fmin_hz, double fmax_hz, lin_mode_t *out, int max);
 
 #endif

@@ -12,20 +12,20 @@
 
 struct spec {
     spec_config_t cfg;
-    int hop;          /* samples between segment starts: N / 2 */
-    size_t bins;      /* N / 2 + 1 */
-    double *win;      /* Hann window w[0..N) */
-    double s2;        /* sum of w^2 */
-    double *buf;      /* the open segment, fill samples of N */
+    int hop;     /* samples between segment starts: N / 2 */
+    size_t bins; /* N / 2 + 1 */
+    double *win; /* Hann window w[0..N) */
+    double s2;   /* sum of w^2 */
+    double *buf; /* the open segment, fill samples of N */
     int fill;
-    double *in;       /* windowed, detrended segment (FFTW's input) */
+    double *in;        /* windowed, detrended segment (FFTW's input) */
     fftw_complex *out; /* its transform, bins values */
     fftw_plan plan;
-    double *scale;    /* per-bin factor: 2 / (fs S2), 1 / (fs S2) at DC and Nyquist */
-    double *sum;      /* cumulative average: sum of the segment spectra */
-    double *ring;     /* moving average: the last M segment spectra, M x bins */
-    long segments;    /* segments in the average */
-    long total;       /* segments since reset (the ring's write position) */
+    double *scale; /* per-bin factor: 2 / (fs S2), 1 / (fs S2) at DC and Nyquist */
+    double *sum;   /* cumulative average: sum of the segment spectra */
+    double *ring;  /* moving average: the last M segment spectra, M x bins */
+    long segments; /* segments in the average */
+    long total;    /* segments since reset (the ring's write position) */
 };
 
 /* FFTW's planner and its plan destruction share global state. */

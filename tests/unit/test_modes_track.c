@@ -57,9 +57,8 @@ static void test_analytic_sdof(void **state)
         mtrack_peak_t pk;
         char why[200] = "";
         double fn = cases[c].fn, z = cases[c].zeta;
-        assert_int_equal(mtrack_peak(psd, BINS, cases[c].df, 0.85 * fn, 1.15 * fn, &pk, why,
-                                     sizeof why),
-                         0);
+        assert_int_equal(
+            mtrack_peak(psd, BINS, cases[c].df, 0.85 * fn, 1.15 * fn, &pk, why, sizeof why), 0);
         double fr = fn * sqrt(1 - 2 * z * z);
         assert_true(fabs(pk.peak_hz / fr - 1) < 5e-4);
         double b = 2 * z * sqrt(1 - z * z);
@@ -170,7 +169,7 @@ static void test_targets(void **state)
     memset(&r, 0, sizeof r);
     const struct {
         double f, z, el;
-    } m[] = {{0, 1, 0.9}, {2.1, 0.17, 0.02}, {15.8, 0.05, 0.8}, {41.1, 0.012, 0.2},
+    } m[] = {{0, 1, 0.9},       {2.1, 0.17, 0.02},  {15.8, 0.05, 0.8}, {41.1, 0.012, 0.2},
              {48.8, 0.2, 0.99}, {50.7, 0.016, 0.3}, {92.2, 0.007, 0.0}};
     r.n_modes = (int)(sizeof m / sizeof m[0]);
     for (int k = 0; k < r.n_modes; k++) {
