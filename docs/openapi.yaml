@@ -447,8 +447,8 @@ paths:
                         client: {type: string, nullable: true}
                         token: {type: string, nullable: true, description: the token's name}
                         field: {type: string, example: damping_Nspm}
-                        old: {description: "the field's value before, as a JSON value (number, string, the load object); null if none", nullable: true}
-                        new: {description: the field's value after, as a JSON value, nullable: true}
+                        old: {description: "the field's value before, as a JSON value (number, string, the load object); null if none", anyOf: [{type: number, nullable: true}, {type: string}, {type: object}]}
+                        new: {description: "the field's value after, as a JSON value", anyOf: [{type: number, nullable: true}, {type: string}, {type: object}]}
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
         "405": {$ref: "#/components/responses/MethodNotAllowed"}
