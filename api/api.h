@@ -29,6 +29,16 @@ typedef struct {
     bool csv;        /* format=csv */
 } api_history_req_t;
 
+/* GET /api/v1/raw: one channel's stored samples over [from, to), a page of
+ * at most limit starting at start (from, or just after the cursor's sample). */
+typedef struct {
+    const char *channel; /* points into the query string */
+    double from, to;     /* Unix seconds, as asked */
+    double start;        /* this page's first possible time stamp, in [from, to] */
+    long limit;          /* samples per page, [1, RAW_MAX_LIMIT] (api/query.h) */
+    bool csv;            /* format=csv */
+} api_raw_req_t;
+
 /* What the server asks of the daemon. Every char * returned is malloc'd and
  * freed by the server; NULL means an internal error (500). Calls may come
  * from several server threads at once: the backend synchronises. */
@@ -49,6 +59,12 @@ typedef struct {
     /* history in JSON or CSV (q->csv); NULL with *err on bad requests */
     char *(*history)(void *ctx, const api_history_req_t *q, api_error_t *err);
     char *(*events_json)(void *ctx, long after_id, int limit);
+    /* GET /api/v1/raw: the stored samples of channel in [from, to), at most
+     * max, into t[] (Unix s) and v[] (the stored value) in time order, and
+     * the channel's unit (a static string, NULL if none known). Returns how
+     * many, or a negative td_err code with *err (TD_EINVAL: unknown channel). */
+    long (*raw)(void *ctx, const char *channel, double from, double to, long max, double *t,
+                double *v, const char **unit, api_error_t *err);
     char *(*audit_json)(void *ctx, long after_id, int limit);
     char *(*eigen_json)(void *ctx);
     /* the daemon's part of /metrics (Prometheus text); the server appends

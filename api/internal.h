@@ -174,6 +174,7 @@ enum MHD_Result h_setpoints_get(req_t *r);
 enum MHD_Result h_setpoints_put(req_t *r);
 enum MHD_Result h_scenario(req_t *r);
 enum MHD_Result h_history(req_t *r);
+enum MHD_Result h_raw(req_t *r);
 enum MHD_Result h_events(req_t *r);
 enum MHD_Result h_audit(req_t *r);
 enum MHD_Result h_livez(req_t *r);

@@ -2,8 +2,11 @@
 #include "api/query.h"
 
 #include <errno.h>
+#include <inttypes.h>
 #include <limits.h>
 #include <math.h>
+#include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -210,5 +213,84 @@ int query_list(const query_t *q, long *after, int *limit, char *why, size_t why_
     }
     *after = a;
     *limit = (int)l;
+    return 0;
+}
+
+void query_raw_cursor(double t, char out[RAW_CURSOR_SIZE])
+{
+    uint64_t bits;
+    memcpy(&bits, &t, sizeof bits);
+    snprintf(out, RAW_CURSOR_SIZE, "r1%016" PRIx64, bits);
+}
+
+/* A cursor of query_raw_cursor back into its time stamp. */
+static bool parse_cursor(const char *s, double *t)
+{
+    if (strlen(s) != RAW_CURSOR_SIZE - 1 || s[0] != 'r' || s[1] != '1')
+        return false;
+    uint64_t bits = 0;
+    for (const char *p = s + 2; *p; p++) {
+        int d = (*p >= '0' && *p <= '9') ? *p - '0' : (*p >= 'a' && *p <= 'f') ? *p - 'a' + 10 : -1;
+        if (d < 0)
+            return false;
+        bits = bits << 4 | (uint64_t)d;
+    }
+    memcpy(t, &bits, sizeof *t);
+    return isfinite(*t);
+}
+
+int query_raw(const query_t *q, api_raw_req_t *r, char *why, size_t why_len)
+{
+    memset(r, 0, sizeof *r);
+    r->limit = RAW_DEFAULT_LIMIT;
+    const char *ch = query_get(q, "channel");
+    if (!ch || !*ch) {
+        td_why(why, why_len, "channel: required (one channel name)");
+        return TD_EINVAL;
+    }
+    size_t n = strlen(ch);
+    bool ok = n <= CHANNEL_NAME_MAX;
+    for (size_t i = 0; ok && i < n; i++)
+        ok = channel_char(ch[i]);
+    if (!ok) {
+        td_why(why, why_len, "channel: '%.64s' is not a channel name", ch);
+        return TD_EINVAL;
+    }
+    r->channel = ch;
+    int rc = parse_time(q, "from", &r->from, why, why_len);
+    if (!rc)
+        rc = parse_time(q, "to", &r->to, why, why_len);
+    if (rc)
+        return rc;
+    if (!(r->from < r->to)) {
+        td_why(why, why_len, "to: must be greater than from");
+        return TD_EINVAL;
+    }
+    const char *v;
+    if ((v = query_get(q, "limit")) && !query_parse_long(v, 1, RAW_MAX_LIMIT, &r->limit)) {
+        td_why(why, why_len, "limit: must be an integer in [1, %d]", RAW_MAX_LIMIT);
+        return TD_EINVAL;
+    }
+    r->start = r->from;
+    if ((v = query_get(q, "cursor"))) {
+        double t;
+        if (!parse_cursor(v, &t)) {
+            td_why(why, why_len, "cursor: not a cursor of this route (use next_cursor as given)");
+            return TD_EINVAL;
+        }
+        if (!(t >= r->from && t < r->to)) {
+            td_why(why, why_len, "cursor: points outside [from, to) (it belongs to another range)");
+            return TD_EINVAL;
+        }
+        r->start = nextafter(t, INFINITY);
+    }
+    if ((v = query_get(q, "format"))) {
+        if (strcmp(v, "csv") == 0)
+            r->csv = true;
+        else if (strcmp(v, "json") != 0) {
+            td_why(why, why_len, "format: must be json or csv");
+            return TD_EINVAL;
+        }
+    }
     return 0;
 }

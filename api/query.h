@@ -19,6 +19,9 @@
 #define LIST_MAX_LIMIT         1000
 #define LIST_DEFAULT_LIMIT     100
 #define CHANNEL_NAME_MAX       63
+#define RAW_DEFAULT_LIMIT      10000
+#define RAW_MAX_LIMIT          100000
+#define RAW_CURSOR_SIZE        19 /* "r1" + 16 hex digits + NUL */
 
 /* The query's keys and values: pointers into the caller's strings (not
  * copied), in the order given. */
@@ -54,5 +57,17 @@ int query_history(const query_t *q, api_history_req_t *h, char **names, char *wh
 /* The list routes' parameters: after (an id, default 0) and limit (default
  * LIST_DEFAULT_LIMIT). 0 or TD_EINVAL with why. */
 int query_list(const query_t *q, long *after, int *limit, char *why, size_t why_len);
+
+/* The raw route's parameters (channel, from, to, limit, cursor, format)
+ * into *r (r->channel points into q). from < to, both in 1970..2200; limit
+ * in [1, RAW_MAX_LIMIT] (default RAW_DEFAULT_LIMIT); a cursor must be one
+ * query_raw_cursor wrote for a time stamp in [from, to), and r->start is
+ * then the next double after it, else from. 0 or TD_EINVAL with why. */
+int query_raw(const query_t *q, api_raw_req_t *r, char *why, size_t why_len);
+
+/* The cursor that resumes a raw export just after the sample at t: "r1" and
+ * the 16 hex digits of t's bits, so that the next page starts exactly after
+ * it (clients treat it as opaque). */
+void query_raw_cursor(double t, char out[RAW_CURSOR_SIZE]);
 
 #endif

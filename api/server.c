@@ -267,6 +267,7 @@ static const route_t routes[] = {
      h_setpoints_put, 0},
     {"/api/v1/scenario", M_POST, "POST, OPTIONS", true, NULL, h_scenario, 0},
     {"/api/v1/history", M_GET, ALLOW_GET, true, h_history, NULL, 0},
+    {"/api/v1/raw", M_GET, ALLOW_GET, true, h_raw, NULL, 0},
     {"/api/v1/channels", M_GET, ALLOW_GET, true, h_channels, NULL, 0},
     {"/api/v1/events", M_GET, ALLOW_GET, true, h_events, NULL, 0},
     {"/api/v1/audit", M_GET, ALLOW_GET, true, h_audit, NULL, 0},

@@ -716,6 +716,26 @@ static void reader_destructor(void *r)
     store_reader_close(r);
 }
 
+/* GET /api/v1/raw: store_raw on this thread's reader. */
+static long raw(void *ctx, const char *channel, double from, double to, long max, double *t,
+                double *v, const char **unit, api_error_t *err)
+{
+    backend_t *b = ctx;
+    char why[256];
+    store_reader_t *r = thread_reader(b, why, sizeof why);
+    if (!r)
+        return fill_err(err, TD_EUNAVAIL, why);
+    long n = store_raw(r, channel, from, to, max, t, v, why, sizeof why);
+    if (n < 0) {
+        fill_err(err, (int)n, why);
+        drop_reader(b, (int)n);
+        return n;
+    }
+    int i = frame_channel_index(channel);
+    *unit = i >= 0 ? frame_channel_units[i] : NULL;
+    return n;
+}
+
 static char *history(void *ctx, const api_history_req_t *q, api_error_t *err)
 {
     backend_t *b = ctx;
@@ -1120,6 +1140,7 @@ void backend_bind(backend_t *b, api_backend_t *be)
     be->scenario_post = scenario_post;
     be->channels_json = channels_json;
     be->history = history;
+    be->raw = raw;
     be->events_json = events_json;
     be->audit_json = audit_json;
     be->eigen_json = eigen_json;

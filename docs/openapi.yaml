@@ -291,6 +291,71 @@ paths:
         "500": {$ref: "#/components/responses/Internal"}
         "503": {$ref: "#/components/responses/Unavailable"}
 
+  /api/v1/raw:
+    get:
+      tags: [data]
+      summary: One channel's stored samples, a page at a time
+      description: |
+        The stored samples of one channel in [from, to), oldest first, as
+        stored (float32, 9 significant digits; rig time stamps to the nearest
+        ms). Page with `next_cursor` (JSON) or the `X-Next-Cursor` header
+        (CSV) until it is null/absent: every sample exactly once. Every bad
+        parameter is a 400 naming it.
+      operationId: getRaw
+      security: [{}, {bearerAuth: []}]
+      parameters:
+        - name: channel
+          in: query
+          required: true
+          description: a stored channel's name (unknown is a 400)
+          schema: {type: string, pattern: '^[A-Za-z0-9_.-]{1,63}$', example: housing_torque_Nm}
+        - name: from
+          in: query
+          required: true
+          description: start, Unix seconds (decimal, 1970..2200; must be less than `to`)
+          schema: {type: number, example: 1765718400}
+        - name: to
+          in: query
+          required: true
+          description: end (excluded), Unix seconds (decimal, 1970..2200)
+          schema: {type: number, example: 1765718410}
+        - name: limit
+          in: query
+          required: false
+          schema: {type: integer, minimum: 1, maximum: 100000, default: 10000}
+        - name: cursor
+          in: query
+          required: false
+          description: the previous page's `next_cursor` for the same from/to (opaque)
+          schema: {type: string}
+        - name: format
+          in: query
+          required: false
+          schema: {type: string, enum: [json, csv], default: json}
+      responses:
+        "200":
+          description: a page of samples
+          headers:
+            Content-Disposition:
+              description: 'CSV only: attachment; filename="torsiond-raw-NAME-FROM-TO.csv"'
+              schema: {type: string}
+            X-Next-Cursor:
+              description: CSV only, when more samples follow
+              schema: {type: string}
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Raw"}
+            text/csv:
+              schema:
+                type: string
+                description: "header `t,NAME`, then one line `T,V` per sample"
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "404": {$ref: "#/components/responses/NotFound"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
   /api/v1/channels:
     get:
       tags: [data]
@@ -843,6 +908,19 @@ components:
         channels:
           type: object
           additionalProperties: {$ref: "#/components/schemas/Buckets"}
+
+    Raw:
+      type: object
+      required: [channel, unit, from, to, count, t, v, next_cursor]
+      properties:
+        channel: {type: string}
+        unit: {type: string, nullable: true, example: N m}
+        from: {type: number}
+        to: {type: number}
+        count: {type: integer, description: samples in this page}
+        t: {type: array, description: Unix seconds, items: {type: number}}
+        v: {type: array, description: the stored values (float32), items: {type: number}}
+        next_cursor: {type: string, nullable: true, description: null on the last page}
 
     Mode:
       type: object

@@ -1,7 +1,7 @@
 /* Fuzz target: query strings of the history and list routes (api/query.h),
  * split and percent-decoded as libmicrohttpd would hand them over. Whatever
- * the input, a refusal names a parameter, and an accepted history request
- * satisfies the route's invariants. */
+ * the input, a refusal names a parameter, and an accepted history or raw
+ * request satisfies the route's invariants. */
 #include <assert.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -67,6 +67,17 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         free(names);
     } else
         assert(why[0] != '\0');
+    static const char *const rkeys[] = {"channel", "from", "to", "limit", "cursor", "format", NULL};
+    if (query_check(&q, rkeys, why, sizeof why) == 0) {
+        api_raw_req_t r;
+        if (query_raw(&q, &r, why, sizeof why) == 0) {
+            assert(strlen(r.channel) >= 1 && strlen(r.channel) <= CHANNEL_NAME_MAX);
+            assert(r.from >= HISTORY_T_MIN && r.to <= HISTORY_T_MAX && r.from < r.to);
+            assert(r.start >= r.from && r.start <= r.to);
+            assert(r.limit >= 1 && r.limit <= RAW_MAX_LIMIT);
+        } else
+            assert(why[0] != '\0');
+    }
     static const char *const lkeys[] = {"after", "limit", NULL};
     if (query_check(&q, lkeys, why, sizeof why) == 0) {
         long after;
