@@ -89,6 +89,10 @@ $(BUILD)/torsion: $(CLI_SRC:%.c=$(BUILD)/obj/%.o) $(BUILD)/libtorsion.a
 $(BUILD)/torsiond: $(BUILD)/obj/daemon/main.o $(BUILD)/libtorsion.a
 	$(CC) $(CFLAGS) $^ $(LDLIBS) -o $@
 
+# the rig's controller offline, for tests/cli/test_rig_replay.sh
+$(BUILD)/tools/ctl_offline: $(BUILD)/obj/tests/tools/ctl_offline.o $(BUILD)/libtorsion.a
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $^ $(LDLIBS) -o $@
 $(BUILD)/tests/%: $(BUILD)/obj/tests/unit/%.o $(BUILD)/libtorsion.a
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS) $^ -lcmocka $(LDLIBS) -o $@
@@ -123,7 +127,7 @@ tsan-unit: $(TSAN_TESTS)
 asan-unit: $(ASAN_TESTS)
 	@set -e; for t in $(ASAN_TESTS); do echo "== $$t (asan+ubsan)"; \
 	  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 $$t; done
-cli-test: $(BUILD)/torsion
+cli-test: $(BUILD)/torsion $(BUILD)/tools/ctl_offline
 	@set -e; for t in tests/cli/test_*.sh; do echo "== $$t"; TORSION=$(BUILD)/torsion sh $$t; done
 # every seed input and every crash reproducer found so far, through each fuzz
 # target under ASan+UBSan (seconds; no clang needed)
