@@ -12,9 +12,15 @@
  * stamp - sample_t; it feeds control/ctl.c (configured as the engine does,
  * from the reference plant's gear and the given setpoints) every period in
  * seq order, and prints per datagram
- *     seq daemon_cmd offline_cmd daemon_fallback offline_fallback row gap
+ *     seq daemon_cmd offline_cmd daemon_fallback offline_fallback row gap resolved
  * (row: the CSV row matched, -1 none; gap: datagrams missing before this
- * one). Row time stamps are computed as the replay and the line-protocol
+ * one). The daemon's sender sends the newest command when it runs, so on a
+ * busy machine it skips periods; what the controller saw in them is found
+ * by trying the possible row sequences (each period sees a row at least as
+ * new as the period before) and keeping the one that reproduces the most
+ * datagrams after the gap, up to the next one or LOOKAHEAD; resolved is 1
+ * when it reproduces them all (0: the state from there on is uncertain; set
+ * CTL_OFFLINE_DEBUG for the details on stderr). Row time stamps are computed as the replay and the line-protocol
  * parser compute them: ns = the row's t (exact decimal) + --offset-ns (+
  * --pause-shift-ns from --pause-row on), then sec + rem / 1e9.
  *
@@ -24,6 +30,7 @@
  * Exit 0, 1 on unreadable input, 2 on bad usage. */
 #include <errno.h>
 #include <inttypes.h>
+#include <malloc.h>
 #include <math.h>
 #include <stdbool.h>
 #include <stdint.h>
@@ -220,78 +227,138 @@ static bool parse_cmd(const char *l, double *cmd, int *fb, double *st, double *c
     return true;
 }
 
-/* Every measurement fed so far, to rebuild the controller's state: a ctl_t
- * cannot be copied, but the same inputs give bit-identical outputs. */
-typedef struct {
-    ctl_meas_t *m;
-    size_t n, cap;
-} hist_t;
-
-static int hist_push(hist_t *h, const ctl_meas_t *m)
+/* A copy of a controller and its state, to try what skipped periods saw.
+ * control/ctl.h offers none; struct ctl (control/ctl.c) is plain data, no
+ * pointers, allocated whole by ctl_create: a byte copy of the allocation is
+ * a copy. (Replaying every measurement since the start into a new one
+ * gives the same, bit for bit, at a cost a search cannot pay.) */
+static ctl_t *ctl_clone(const ctl_t *src, const ctl_config_t *cc, char *why, size_t why_len)
 {
-    if (h->n == h->cap) {
-        size_t cap = h->cap ? 2 * h->cap : 8192;
-        ctl_meas_t *g = realloc(h->m, sizeof *g * cap);
-        if (!g)
-            return 1;
-        h->m = g;
-        h->cap = cap;
-    }
-    h->m[h->n++] = *m;
-    return 0;
+    ctl_t *c = ctl_create(cc, why, why_len);
+    if (!c)
+        return NULL;
+    size_t a = malloc_usable_size((void *)src), b = malloc_usable_size(c);
+    memcpy(c, src, a < b ? a : b);
+    return c;
 }
 
-#define GAP_MAX       32    /* skipped periods searched; more: one new row a period */
-#define SEARCH_BUDGET 2000  /* candidate sequences tried at one gap */
+#define GAP_MAX       32  /* skipped periods searched; more: one new row a period */
+#define SEARCH_BUDGET 400000 /* candidate sequences tried at one gap */
+#define LOOKAHEAD     200 /* datagrams a candidate must reproduce (to the next gap) */
+
+/* One command datagram. */
+typedef struct {
+    double cmd, st, ct, age;
+    long long ns; /* the datagram's stamp: the engine's period, ns */
+    int fb;
+    unsigned long long seq, gap;
+    long row;
+    ctl_meas_t m; /* what the engine fed the controller that period */
+} dgram_t;
 
 typedef struct {
-    ctl_t *ctl;
     const ctl_config_t *cc;
-    const hist_t *h;
+    const ctl_t *ctl; /* the state before the gap */
     const row_t *rows;
     double t0, age;
     int gap;
-    const ctl_meas_t *next; /* the datagram's own period */
-    double want;            /* its command */
+    const dgram_t *next; /* the datagrams from this one on, without a gap */
+    int n_next;
     int best[GAP_MAX];
-    double best_err;
+    int best_score;
     long budget;
 } search_t;
 
-/* The command of the datagram after the skipped periods saw rows pick[]. */
-static double try_pick(search_t *s, const int *pick)
+static bool same(double a, double b)
+{
+    return fabs(a - b) <= 1e-12 * fmax(1, fabs(a));
+}
+
+/* How many of the next datagrams come out as the daemon sent them (command
+ * and fallback) when the skipped periods saw rows pick[]. */
+static int try_pick(search_t *s, const int *pick)
 {
     char why[128];
-    ctl_t *c = ctl_create(s->cc, why, sizeof why);
+    ctl_t *c = ctl_clone(s->ctl, s->cc, why, sizeof why);
     if (!c)
-        return NAN;
-    for (size_t i = 0; i < s->h->n; i++)
-        ctl_update(c, &s->h->m[i]);
+        return -1;
     for (int k = 0; k < s->gap; k++) {
         ctl_meas_t g = meas_of(s->rows, pick[k], s->rows[pick[k]].t - s->t0, s->age);
         ctl_update(c, &g);
     }
-    double out = ctl_update(c, s->next);
+    int score = 0;
+    for (; score < s->n_next; score++) {
+        double out = ctl_update(c, &s->next[score].m);
+        ctl_status_t st;
+        ctl_status(c, &st);
+        if (!same(out, s->next[score].cmd) || st.fallback != (s->next[score].fb == 1))
+            break;
+    }
     ctl_destroy(c);
-    return out;
+    return score;
+}
+
+static void consider(search_t *s, const int *pick)
+{
+    if (s->best_score == s->n_next || s->budget <= 0)
+        return;
+    s->budget--;
+    int score = try_pick(s, pick);
+    if (score > s->best_score) {
+        s->best_score = score;
+        memcpy(s->best, pick, sizeof s->best);
+    }
+}
+
+/* The likely rows of the skipped periods: rows arrive at their own time
+ * stamps (the replay paces them), so period k (its stamp interpolated
+ * between the datagrams around the gap) saw the newest row older than its
+ * stamp by the latency, itself interpolated. */
+static void model_pick(const search_t *s, const dgram_t *a, const dgram_t *b, long lo, int *pick)
+{
+    long x = lo;
+    for (int k = 0; k < s->gap; k++) {
+        double f = (double)(k + 1) / (double)(s->gap + 1);
+        double stamp = ((double)a->ns + f * (double)(b->ns - a->ns)) * 1e-9;
+        double lat = a->age + f * (b->age - a->age);
+        while (x < b->row && s->rows[x + 1].t <= stamp - lat + 1e-4)
+            x++;
+        pick[k] = (int)x;
+    }
+}
+
+/* pick itself, then each one period seeing a row more or less */
+static void try_around(search_t *s, const int *pick, long lo, long hi)
+{
+    int p[GAP_MAX];
+    memcpy(p, pick, sizeof p);
+    consider(s, p);
+    for (int d = -1; d <= 1; d += 2)
+        for (int k = 0; k < s->gap; k++) {
+            memcpy(p, pick, sizeof p);
+            long x = p[k] + d;
+            if (x < lo || x > hi || (k > 0 && x < p[k - 1]) || (k + 1 < s->gap && x > p[k + 1]))
+                continue;
+            p[k] = (int)x;
+            consider(s, p);
+        }
 }
 
 /* Non-decreasing row sequences in [lo, hi] for the skipped periods k.. */
 static void search(search_t *s, int *pick, int k, long lo, long hi)
 {
-    if (s->best_err == 0 || s->budget <= 0)
+    if (s->best_score == s->n_next || s->budget <= 0)
         return;
     if (k == s->gap) {
-        s->budget--;
-        double err = fabs(try_pick(s, pick) - s->want);
-        if (err < s->best_err) {
-            s->best_err = err;
-            memcpy(s->best, pick, sizeof s->best);
-        }
+        consider(s, pick);
         return;
     }
-    for (long i = 0; i <= hi - lo; i++) { /* a new row first (the usual case), a repeat last */
-        long x = i < hi - lo ? lo + 1 + i : lo;
+    /* the period saw the next row (the usual case), the same as the one
+     * before (a repeat), or one further on */
+    for (long i = 0; i <= hi - lo; i++) {
+        long x = i == 0 ? (lo + 1 <= hi ? lo + 1 : lo) : i == 1 ? lo : lo + i;
+        if (x > hi || (i == 1 && lo + 1 > hi))
+            continue;
         pick[k] = (int)x;
         search(s, pick, k + 1, x, hi);
     }
@@ -362,67 +429,82 @@ int main(int argc, char **argv)
         ctl_destroy(ctl);
         return 1;
     }
-    hist_t h = {0};
-    if (hist_push(&h, &m0)) {
-        fclose(f);
-        free(rows);
-        ctl_destroy(ctl);
-        return 1;
-    }
+    /* every datagram first: a gap is resolved by the datagrams after it */
+    dgram_t *dg = NULL;
+    long nd = 0, capd = 0;
     char line[1024];
     unsigned long long prev_seq = 0;
-    long prev_row = -1;
-    double t0 = NAN; /* the engine's rig_t0, as sample_t - ctl_t */
     int status = 0;
     while (fgets(line, sizeof line, f)) {
-        double cmd, st, ct;
-        int fb;
-        unsigned long long seq;
+        dgram_t d = {0};
         long long ns;
-        if (!parse_cmd(line, &cmd, &fb, &st, &ct, &seq, &ns))
+        if (!parse_cmd(line, &d.cmd, &d.fb, &d.st, &d.ct, &d.seq, &ns))
             continue;
-        unsigned long long gap = prev_seq && seq > prev_seq + 1 ? seq - prev_seq - 1 : 0;
-        prev_seq = seq;
-        long r = isfinite(st) ? find_row(rows, n, st) : -1;
-        double age = (double)ns * 1e-9 - st;
-        ctl_meas_t m = {.t = NAN, .age_s = INFINITY};
-        if (isfinite(st))
-            m = meas_of(rows, r, ct, age);
-        int resolved = 1;
-        if (gap > 0 && r >= 0 && prev_row >= 0 && r >= prev_row && isfinite(t0)) {
-            /* periods whose datagram the daemon's sender skipped: which rows
-             * they saw is found by trying each possibility and keeping the
-             * one that gives this datagram's command */
-            search_t sr = {.ctl = ctl, .cc = &cc, .h = &h, .rows = rows, .t0 = t0, .age = age,
-                           .gap = (int)(gap < GAP_MAX ? gap : GAP_MAX), .next = &m, .want = cmd,
-                           .best_err = INFINITY, .budget = SEARCH_BUDGET};
-            int pick[GAP_MAX];
-            if (gap <= GAP_MAX)
-                search(&sr, pick, 0, prev_row, r);
-            if (!(sr.best_err < INFINITY)) { /* too many: one new row a period */
-                for (int k = 0; k < sr.gap; k++)
-                    sr.best[k] = prev_row + 1 + k < r ? prev_row + 1 + k : r;
-                sr.best_err = NAN;
+        d.gap = prev_seq && d.seq > prev_seq + 1 ? d.seq - prev_seq - 1 : 0;
+        prev_seq = d.seq;
+        d.row = isfinite(d.st) ? find_row(rows, n, d.st) : -1;
+        d.age = (double)ns * 1e-9 - d.st;
+        d.ns = ns;
+        d.m = (ctl_meas_t){.t = NAN, .age_s = INFINITY};
+        if (isfinite(d.st))
+            d.m = meas_of(rows, d.row, d.ct, d.age);
+        if (nd == capd) {
+            capd = capd ? 2 * capd : 8192;
+            dgram_t *g = realloc(dg, sizeof *g * (size_t)capd);
+            if (!g) {
+                status = 1;
+                break;
             }
-            resolved = sr.best_err <= 1e-12 * fmax(1, fabs(cmd)) ? 1 : 0;
+            dg = g;
+        }
+        dg[nd++] = d;
+    }
+    long prev_row = -1;
+    double t0 = NAN; /* the engine's rig_t0, as sample_t - ctl_t */
+    for (long i = 0; i < nd && !status; i++) {
+        dgram_t *d = &dg[i];
+        int resolved = 1;
+        if (d->gap > 0 && d->row >= 0 && prev_row >= 0 && d->row >= prev_row && isfinite(t0)) {
+            /* periods whose datagram the daemon's sender skipped: which rows
+             * they saw is found by trying the possibilities and keeping the
+             * one that reproduces the most datagrams after them */
+            int n_next = 1;
+            while (n_next < LOOKAHEAD && i + n_next < nd && dg[i + n_next].gap == 0)
+                n_next++;
+            search_t sr = {.cc = &cc, .ctl = ctl, .rows = rows, .t0 = t0, .age = d->age,
+                           .gap = (int)(d->gap < GAP_MAX ? d->gap : GAP_MAX), .next = d,
+                           .n_next = n_next, .best_score = -1, .budget = SEARCH_BUDGET};
+            int pick[GAP_MAX];
+            if (d->gap <= GAP_MAX) {
+                model_pick(&sr, &dg[i - 1], d, prev_row, pick);
+                try_around(&sr, pick, prev_row, d->row);
+                search(&sr, pick, 0, prev_row, d->row);
+            }
+            if (sr.best_score < 0) /* too many: one new row a period */
+                for (int k = 0; k < sr.gap; k++)
+                    sr.best[k] = (int)(prev_row + 1 + k < d->row ? prev_row + 1 + k : d->row);
+            resolved = sr.best_score == n_next;
+            if (!resolved && getenv("CTL_OFFLINE_DEBUG"))
+                fprintf(stderr, "seq %llu: %llu skipped, rows %ld..%ld: %d of %d datagrams "
+                                "reproduced, latency %.4g s then %.4g s\n",
+                        d->seq, d->gap, prev_row, d->row, sr.best_score, n_next, dg[i - 1].age,
+                        d->age);
             for (int k = 0; k < sr.gap; k++) {
-                ctl_meas_t g = meas_of(rows, sr.best[k], rows[sr.best[k]].t - t0, age);
+                ctl_meas_t g = meas_of(rows, sr.best[k], rows[sr.best[k]].t - t0, d->age);
                 ctl_update(ctl, &g);
-                status |= hist_push(&h, &g);
             }
         }
-        if (isfinite(st))
-            t0 = st - ct;
-        double mine = ctl_update(ctl, &m);
-        status |= hist_push(&h, &m);
+        if (isfinite(d->st))
+            t0 = d->st - d->ct;
+        double mine = ctl_update(ctl, &d->m);
         ctl_status_t s;
         ctl_status(ctl, &s);
-        printf("%llu %.17g %.17g %d %d %ld %llu %d\n", seq, cmd, mine, fb, s.fallback ? 1 : 0, r,
-               gap, resolved);
-        if (r >= 0)
-            prev_row = r;
+        printf("%llu %.17g %.17g %d %d %ld %llu %d\n", d->seq, d->cmd, mine, d->fb,
+               s.fallback ? 1 : 0, d->row, d->gap, resolved);
+        if (d->row >= 0)
+            prev_row = d->row;
     }
-    free(h.m);
+    free(dg);
     if (status)
         fprintf(stderr, "ctl_offline: out of memory\n");
     fclose(f);
