@@ -89,7 +89,10 @@ $(BUILD)/torsion: $(CLI_SRC:%.c=$(BUILD)/obj/%.o) $(BUILD)/libtorsion.a
 $(BUILD)/torsiond: $(BUILD)/obj/daemon/main.o $(BUILD)/libtorsion.a
 	$(CC) $(CFLAGS) $^ $(LDLIBS) -o $@
 
-# the rig's controller offline, for tests/cli/test_rig_replay.sh
+# the rig's controller offline, for tests/cli/test_rig_replay.sh; the rig's UDP loop, for bench/latency.sh
+$(BUILD)/tools/udp_latency: $(BUILD)/obj/bench/rig/udp_latency.o
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $^ -lpthread -lm -o $@
 $(BUILD)/tools/ctl_offline: $(BUILD)/obj/tests/tools/ctl_offline.o $(BUILD)/libtorsion.a
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS) $^ $(LDLIBS) -o $@
@@ -157,12 +160,13 @@ check:
 	@$(MAKE) --no-print-directory -j$$(nproc 2>/dev/null || echo 2) all $(TESTS) $(ASAN_TESTS) $(TSAN_TESTS) $(FUZZ_REPLAY)
 	@$(MAKE) --no-print-directory unit asan-unit tsan-unit fuzz-replay cli-test web-test
 
-bench: $(BENCHES) $(BUILD)/torsiond $(BUILD)/torsion
+bench: $(BENCHES) $(BUILD)/torsiond $(BUILD)/torsion $(BUILD)/tools/udp_latency
 	@scripts/deps.sh bench
 	@set -e; for b in $(BENCHES); do echo "== $$b"; $$b; done
 	sh bench/startup.sh $(BUILD)/torsiond
 	sh bench/daemon.sh $(BUILD)/torsiond
 	sh bench/ingest.sh $(BUILD)/torsion $(BUILD)/torsiond
+	sh bench/latency.sh $(BUILD)/torsion $(BUILD)/torsiond $(BUILD)/tools/udp_latency
 
 # builds and starts torsiond on the reference drive (semi-active control,
 # ./var/torsiond.db, port 8080); the dashboard URL is logged at start
