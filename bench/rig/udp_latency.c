@@ -1,10 +1,9 @@
 /* The rig's loop over UDP as a rig sees it (bench/latency.sh): a sample of
  * the controller's channels at 1 kHz to torsiond's udp_listen, each stamped
- * with its own 1 ms slot and sent at a random point of it, and the command datagrams (command_udp) received
- * meanwhile; the latency of a sample is from just before its send to the
- * arrival of the first command whose sample_t is its time stamp, both on
- * CLOCK_REALTIME of this machine. Samples no period used (a newer one was
- * there first) are counted apart.
+ * with its own 1 ms slot and sent at a random point of it, and the command datagrams (command_udp)
+ * received meanwhile; the latency of a sample is from just before its send to the arrival of the
+ * first command whose sample_t is its time stamp, both on CLOCK_REALTIME of this machine. Samples
+ * no period used (a newer one was there first) are counted apart.
  *
  * Usage: udp_latency RX_PORT_FILE TARGET_PORT_FILE SECONDS
  *   binds the receiver on a free loopback port and writes it to
@@ -31,8 +30,8 @@
 
 typedef struct {
     int fd;
-    long n;              /* samples planned */
-    int64_t first_ms;    /* the first sample's time stamp, Unix ms */
+    long n;                   /* samples planned */
+    int64_t first_ms;         /* the first sample's time stamp, Unix ms */
     _Atomic int64_t *sent_ns; /* per sample: CLOCK_REALTIME just before its send, 0: not yet */
     _Atomic int64_t *got_ns;  /* per sample: the first command naming it, 0: none */
     atomic_bool stop;
@@ -75,7 +74,8 @@ static int cmp64(const void *a, const void *b)
 int main(int argc, char **argv)
 {
     if (argc != 4 || atof(argv[3]) <= 0 || atof(argv[3]) > 600) {
-        fprintf(stderr, "usage: udp_latency RX_PORT_FILE TARGET_PORT_FILE SECONDS (0 < S <= 600)\n");
+        fprintf(stderr,
+                "usage: udp_latency RX_PORT_FILE TARGET_PORT_FILE SECONDS (0 < S <= 600)\n");
         return 2;
     }
     shared_t s = {0};
@@ -117,7 +117,8 @@ int main(int argc, char **argv)
         fprintf(stderr, "udp_latency: no port in %s after 10 s\n", argv[2]);
         return 1;
     }
-    struct sockaddr_in d = {.sin_family = AF_INET, .sin_port = htons((uint16_t)port),
+    struct sockaddr_in d = {.sin_family = AF_INET,
+                            .sin_port = htons((uint16_t)port),
                             .sin_addr.s_addr = htonl(INADDR_LOOPBACK)};
     if (connect(tx, (struct sockaddr *)&d, sizeof d)) {
         fprintf(stderr, "udp_latency: connect: %s\n", strerror(errno));
@@ -139,7 +140,8 @@ int main(int argc, char **argv)
     long late = 0;
     for (long i = 0; i < s.n; i++) {
         seed = seed * 1103515245u + 12345u;
-        int64_t due = mono0 + (s.first_ms + i) * 1000000 - real0 + (int64_t)((seed >> 8) % 1000000u);
+        int64_t due =
+            mono0 + (s.first_ms + i) * 1000000 - real0 + (int64_t)((seed >> 8) % 1000000u);
         struct timespec ts = {(time_t)(due / 1000000000), (long)(due % 1000000000)};
         while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR)
             ;
@@ -147,12 +149,13 @@ int main(int argc, char **argv)
             late++; /* more than a period late: this machine took the CPU away */
         char line[512];
         double angle = 1e-3 * sin(2 * M_PI * 12.0 * (double)i * 1e-3);
-        int len = snprintf(line, sizeof line,
-                           "torsion housing_torque_Nm=%.3f,housing_angle_rad=%.9f,motor_speed_rpm=1465,"
-                           "tool_speed_rpm=344.7,shaft_in_torque_Nm=143,shaft_out_torque_Nm=608,"
-                           "damping_Nspm=1125 %lld\n",
-                           120.0 + 50.0 * sin(2 * M_PI * 12.0 * (double)i * 1e-3), angle,
-                           (long long)(s.first_ms + i) * 1000000);
+        int len =
+            snprintf(line, sizeof line,
+                     "torsion housing_torque_Nm=%.3f,housing_angle_rad=%.9f,motor_speed_rpm=1465,"
+                     "tool_speed_rpm=344.7,shaft_in_torque_Nm=143,shaft_out_torque_Nm=608,"
+                     "damping_Nspm=1125 %lld\n",
+                     120.0 + 50.0 * sin(2 * M_PI * 12.0 * (double)i * 1e-3), angle,
+                     (long long)(s.first_ms + i) * 1000000);
         s.sent_ns[i] = now_ns(CLOCK_REALTIME);
         if (send(tx, line, (size_t)len, 0) < 0)
             s.sent_ns[i] = 0;

@@ -20,8 +20,8 @@
  * new as the period before) and keeping the one that reproduces the most
  * datagrams after the gap, up to the next one or LOOKAHEAD; resolved is 1
  * when it reproduces them all (0: the state from there on is uncertain; set
- * CTL_OFFLINE_DEBUG for the details on stderr). Row time stamps are computed as the replay and the line-protocol
- * parser compute them: ns = the row's t (exact decimal) + --offset-ns (+
+ * CTL_OFFLINE_DEBUG for the details on stderr). Row time stamps are computed as the replay and the
+ * line-protocol parser compute them: ns = the row's t (exact decimal) + --offset-ns (+
  * --pause-shift-ns from --pause-row on), then sec + rem / 1e9.
  *
  * Usage: ctl_offline --csv RUN.csv --commands CMDS --offset-ns N
@@ -43,10 +43,9 @@
 #include "model/plant.h"
 
 enum { C_TQ, C_ANG, C_MOT, C_TOOL, C_SIN, C_SOUT, C_DAMP, NCOL };
-static const char *const col_names[NCOL] = {"housing_torque_Nm", "housing_angle_rad",
-                                            "motor_speed_rpm",   "tool_speed_rpm",
-                                            "shaft_in_torque_Nm", "shaft_out_torque_Nm",
-                                            "damping_Nspm"};
+static const char *const col_names[NCOL] = {
+    "housing_torque_Nm",  "housing_angle_rad",   "motor_speed_rpm", "tool_speed_rpm",
+    "shaft_in_torque_Nm", "shaft_out_torque_Nm", "damping_Nspm"};
 
 typedef struct {
     double t; /* Unix s, as the daemon holds it */
@@ -192,7 +191,8 @@ static ctl_meas_t meas_of(const row_t *rows, long r, double t, double age)
     const row_t *x = &rows[r];
     m.housing_torque_Nm = x->v[C_TQ];
     m.housing_angle_rad = x->v[C_ANG];
-    m.housing_rate_rads = r > 0 ? (x->v[C_ANG] - rows[r - 1].v[C_ANG]) / (x->t - rows[r - 1].t) : NAN;
+    m.housing_rate_rads =
+        r > 0 ? (x->v[C_ANG] - rows[r - 1].v[C_ANG]) / (x->t - rows[r - 1].t) : NAN;
     m.motor_speed_rpm = x->v[C_MOT];
     m.tool_speed_rpm = x->v[C_TOOL];
     m.shaft_in_torque_Nm = x->v[C_SIN];
@@ -242,9 +242,9 @@ static ctl_t *ctl_clone(const ctl_t *src, const ctl_config_t *cc, char *why, siz
     return c;
 }
 
-#define GAP_MAX       32  /* skipped periods searched; more: one new row a period */
+#define GAP_MAX       32     /* skipped periods searched; more: one new row a period */
 #define SEARCH_BUDGET 400000 /* candidate sequences tried at one gap */
-#define LOOKAHEAD     200 /* datagrams a candidate must reproduce (to the next gap) */
+#define LOOKAHEAD     200    /* datagrams a candidate must reproduce (to the next gap) */
 
 /* One command datagram. */
 typedef struct {
@@ -375,8 +375,8 @@ static const char *opt(int argc, char **argv, const char *name)
 int main(int argc, char **argv)
 {
     const char *csv = opt(argc, argv, "--csv"), *cmds = opt(argc, argv, "--commands");
-    const char *need[] = {"--offset-ns", "--stale", "--mode", "--epsilon", "--c-base",
-                          "--smoothing", "--damping"};
+    const char *need[] = {"--offset-ns", "--stale",     "--mode",   "--epsilon",
+                          "--c-base",    "--smoothing", "--damping"};
     if (!csv || !cmds) {
         fprintf(stderr, "usage: ctl_offline --csv RUN.csv --commands CMDS --offset-ns N "
                         "[--pause-row R --pause-shift-ns S] --stale S --mode MODE --epsilon E "
@@ -390,8 +390,9 @@ int main(int argc, char **argv)
         }
     int64_t offset = strtoll(opt(argc, argv, "--offset-ns"), NULL, 10);
     long pause_row = opt(argc, argv, "--pause-row") ? atol(opt(argc, argv, "--pause-row")) : -1;
-    int64_t pause_shift =
-        opt(argc, argv, "--pause-shift-ns") ? strtoll(opt(argc, argv, "--pause-shift-ns"), NULL, 10) : 0;
+    int64_t pause_shift = opt(argc, argv, "--pause-shift-ns")
+                              ? strtoll(opt(argc, argv, "--pause-shift-ns"), NULL, 10)
+                              : 0;
 
     plant_t plant;
     if (plant_reference(&plant) != 0 || plant.n_gears < 1) {
@@ -471,9 +472,16 @@ int main(int argc, char **argv)
             int n_next = 1;
             while (n_next < LOOKAHEAD && i + n_next < nd && dg[i + n_next].gap == 0)
                 n_next++;
-            search_t sr = {.cc = &cc, .ctl = ctl, .rows = rows, .t0 = t0, .age = d->age,
-                           .gap = (int)(d->gap < GAP_MAX ? d->gap : GAP_MAX), .next = d,
-                           .n_next = n_next, .best_score = -1, .budget = SEARCH_BUDGET};
+            search_t sr = {.cc = &cc,
+                           .ctl = ctl,
+                           .rows = rows,
+                           .t0 = t0,
+                           .age = d->age,
+                           .gap = (int)(d->gap < GAP_MAX ? d->gap : GAP_MAX),
+                           .next = d,
+                           .n_next = n_next,
+                           .best_score = -1,
+                           .budget = SEARCH_BUDGET};
             int pick[GAP_MAX];
             if (d->gap <= GAP_MAX) {
                 model_pick(&sr, &dg[i - 1], d, prev_row, pick);
@@ -485,8 +493,9 @@ int main(int argc, char **argv)
                     sr.best[k] = (int)(prev_row + 1 + k < d->row ? prev_row + 1 + k : d->row);
             resolved = sr.best_score == n_next;
             if (!resolved && getenv("CTL_OFFLINE_DEBUG"))
-                fprintf(stderr, "seq %llu: %llu skipped, rows %ld..%ld: %d of %d datagrams "
-                                "reproduced, latency %.4g s then %.4g s\n",
+                fprintf(stderr,
+                        "seq %llu: %llu skipped, rows %ld..%ld: %d of %d datagrams "
+                        "reproduced, latency %.4g s then %.4g s\n",
                         d->seq, d->gap, prev_row, d->row, sr.best_score, n_next, dg[i - 1].age,
                         d->age);
             for (int k = 0; k < sr.gap; k++) {

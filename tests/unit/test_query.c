@@ -72,7 +72,8 @@ static void test_refusals(void **state)
     refused((const char *const[]){"channel=x", "to=2", NULL}, "from: required");
     refused((const char *const[]){"channel=x", "from=1", NULL}, "to: required");
     refused((const char *const[]){"channel=x", "from=nan", "to=2", NULL}, "from: must be a number");
-    refused((const char *const[]){"channel=x", "from=0x10", "to=2", NULL}, "from: must be a number");
+    refused((const char *const[]){"channel=x", "from=0x10", "to=2", NULL},
+            "from: must be a number");
     refused((const char *const[]){"channel=x", "from=-1", "to=2", NULL}, "from: must be in [0, ");
     refused((const char *const[]){"channel=x", "from=1", "to=7258118401", NULL},
             "to: must be in [0, 7258118400]");
@@ -96,8 +97,9 @@ static void test_refusals(void **state)
             "cursor: not a"); /* upper-case digits are not what query_raw_cursor writes */
     refused((const char *const[]){"channel=x", "from=1", "to=2", "cursor=r17ff0000000000000", NULL},
             "cursor: not a"); /* the bits of +inf */
-    refused((const char *const[]){"channel=x", "from=1", "to=2", "cursor=r13ff00000000000000", NULL},
-            "cursor: not a"); /* a digit too many */
+    refused(
+        (const char *const[]){"channel=x", "from=1", "to=2", "cursor=r13ff00000000000000", NULL},
+        "cursor: not a"); /* a digit too many */
 }
 
 static void test_cursor(void **state)
