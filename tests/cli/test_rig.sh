@@ -137,7 +137,7 @@ json "assert d['source'] == 'rig' and d['seq'] > 0 and d['fallback'] is True and
 
 # ---- POST /api/v1/ingest ----------------------------------------------------------------------
 now_ns=$(python3 -c "import time; print(time.time_ns())")
-now_s=$(python3 -c "import time; print('%.6f' % time.time())")
+now_s=$(python3 -c "print('%.6f' % ($now_ns / 1e9))") # the same instant: a python3 start can take over 1 s here
 lp="torsion,rig=r1 housing_torque_Nm=111.5,T_in_kNm=0.15,estop=false $now_ns"
 # who may
 req 401 POST /api/v1/ingest --data-binary "$lp"
