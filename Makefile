@@ -91,6 +91,13 @@ $(BUILD)/torsion: $(CLI_SRC:%.c=$(BUILD)/obj/%.o) $(BUILD)/libtorsion.a
 $(BUILD)/torsiond: $(BUILD)/obj/daemon/main.o $(BUILD)/libtorsion.a
 	$(CC) $(CFLAGS) $^ $(LDLIBS) -o $@
 
+# the rig's controller offline, for tests/cli/test_rig_replay.sh; the rig's UDP loop, for bench/latency.sh
+$(BUILD)/tools/udp_latency: $(BUILD)/obj/bench/rig/udp_latency.o
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $^ -lpthread -lm -o $@
+$(BUILD)/tools/ctl_offline: $(BUILD)/obj/tests/tools/ctl_offline.o $(BUILD)/libtorsion.a
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $^ $(LDLIBS) -o $@
 $(BUILD)/tests/%: $(BUILD)/obj/tests/unit/%.o $(BUILD)/libtorsion.a
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS) $^ -lcmocka $(LDLIBS) -o $@
@@ -125,7 +132,7 @@ tsan-unit: $(TSAN_TESTS)
 asan-unit: $(ASAN_TESTS)
 	@set -e; for t in $(ASAN_TESTS); do echo "== $$t (asan+ubsan)"; \
 	  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 $$t; done
-cli-test: $(BUILD)/torsion
+cli-test: $(BUILD)/torsion $(BUILD)/tools/ctl_offline
 	@set -e; for t in tests/cli/test_*.sh; do echo "== $$t"; TORSION=$(BUILD)/torsion sh $$t; done
 # every seed input and every crash reproducer found so far, through each fuzz
 # target under ASan+UBSan (seconds; no clang needed)
@@ -159,12 +166,13 @@ check:
 	@$(MAKE) --no-print-directory -j$$(nproc 2>/dev/null || echo 2) all $(TESTS) $(ASAN_TESTS) $(TSAN_TESTS) $(FUZZ_REPLAY)
 	@$(MAKE) --no-print-directory unit asan-unit tsan-unit fuzz-replay cli-test web-test api-test
 
-bench: $(BENCHES) $(BUILD)/torsiond $(BUILD)/torsion
+bench: $(BENCHES) $(BUILD)/torsiond $(BUILD)/torsion $(BUILD)/tools/udp_latency
 	@scripts/deps.sh bench
 	@set -e; for b in $(BENCHES); do echo "== $$b"; $$b; done
 	sh bench/startup.sh $(BUILD)/torsiond
 	sh bench/daemon.sh $(BUILD)/torsiond
 	sh bench/ingest.sh $(BUILD)/torsion $(BUILD)/torsiond
+	sh bench/latency.sh $(BUILD)/torsion $(BUILD)/torsiond $(BUILD)/tools/udp_latency
 
 # builds and starts torsiond on the reference drive (semi-active control) on
 # 127.0.0.1:$(PORT) with the database $(DB); creates var/tokens (one random rw
