@@ -52,6 +52,8 @@ typedef struct {
 #define BO(f) offsetof(plant_body_t, f)
 #define GE(f) offsetof(plant_gear_t, f)
 #define MO(f) offsetof(motor_params_t, f)
+#define MA(f) offsetof(plant_material_t, f)
+#define SE(f) offsetof(plant_section_t, f)
 
 static const field_t top_fields[] = {
     {"mesh_size", T_NUM, offsetof(plant_t, mesh_size), R_GT0, OPT, 0.01},
@@ -105,14 +107,41 @@ static const field_t motor_fields[] = {
     {"M", T_NUM, MO(M), R_GT0, REQ, 0},
 };
 
-static const char *const top_extra[] = {"name",          "elements", "bodies", "gears",
-                                        "torque_meters", "tool",     "motor",  NULL};
+static const field_t material_fields[] = {
+    {"ultimate_strength_Pa", T_NUM, MA(S_u), R_GT0, REQ, 0},
+    {"fatigue_strength_coefficient_Pa", T_NUM, MA(sigma_f), R_GT0, REQ, 0},
+    {"fatigue_strength_exponent", T_NUM, MA(b), R_ANY, REQ, 0}, /* in (-1, 0): check_material */
+    {"endurance_limit_Pa", T_NUM, MA(S_e), R_GT0, REQ, 0},      /* < S_u, < sigma_f */
+};
+static const field_t section_fields[] = {
+    {"outer_diameter", T_NUM, SE(d_o), R_GT0, CODE, 0}, /* default: the element's, from J_E */
+    {"inner_diameter", T_NUM, SE(d_i), R_GE0, OPT, 0},  /* < outer_diameter */
+    {"Kt", T_NUM, SE(Kt), R_GE1, OPT, 1},
+};
+
+/* Without "materials": 42CrMo4+QT, typical values for a machined shaft of
+ * 40-100 mm (EN 10083-3 R_m minimum; Shigley's estimates; docs/fatigue.md). */
+static const plant_material_t default_material = {
+    .name = "42CrMo4+QT",
+    .S_u = 900e6,
+    .sigma_f = 1245e6,
+    .b = -0.1082,
+    .S_e = 259e6,
+    .below = PLANT_BELOW_HAIBACH,
+};
+static const char *const below_names[] = {"haibach", "cutoff", "basquin"}; /* plant_below_t */
+static const char *const torque_names[] = {"shaft_in", "shaft_out"};       /* plant_torque_t */
+
+static const char *const top_extra[] = {"name",  "elements", "bodies",    "gears",    "torque_meters",
+                                        "tool",  "motor",    "materials", "sections", NULL};
 static const char *const shaft_extra[] = {"name", "type", "outer_diameter", "inner_diameter", NULL};
 static const char *const coupling_extra[] = {"name", "type", NULL};
 static const char *const body_extra[] = {"name", NULL};
 static const char *const gear_extra[] = {"housing", NULL};
 static const char *const housing_extra[] = {"support", NULL};
 static const char *const meters_extra[] = {"input", "output", NULL};
+static const char *const material_extra[] = {"name", "below_endurance_limit", NULL};
+static const char *const section_extra[] = {"name", "element", "torque", "material", NULL};
 static const char *const no_extra[] = {NULL};
 
 static const schema_t top_schema = {"plant", top_fields, LEN(top_fields), top_extra};
@@ -125,6 +154,10 @@ static const schema_t housing_schema = {"housing", housing_fields, LEN(housing_f
                                         housing_extra};
 static const schema_t meters_schema = {"torque_meters", NULL, 0, meters_extra};
 static const schema_t motor_schema = {"motor", motor_fields, LEN(motor_fields), no_extra};
+static const schema_t material_schema = {"material", material_fields, LEN(material_fields),
+                                         material_extra};
+static const schema_t section_schema = {"section", section_fields, LEN(section_fields),
+                                        section_extra};
 
 static const schema_t *kind_schema(plant_elem_kind_t kind)
 {
@@ -494,6 +527,172 @@ static int body_named(const plant_t *p, const char *name)
     return -1;
 }
 
+static int material_named(const plant_t *p, const char *name)
+{
+    for (int i = 0; i < p->n_materials; i++)
+        if (!strcmp(p->materials[i].name, name))
+            return i;
+    return -1;
+}
+
+/* An optional string that must be one of names[0..n); *out its index (kept
+ * when absent). */
+static int get_choice(const cJSON *obj, const char *path, const char *key,
+                      const char *const *names, int n, int *out, plant_error_t *err)
+{
+    const cJSON *it = cJSON_GetObjectItemCaseSensitive(obj, key);
+    const char *s = NULL;
+    int rc;
+
+    if (!it)
+        return 0;
+    if ((rc = get_string(it, path, key, &s, err)))
+        return rc;
+    for (int i = 0; i < n; i++)
+        if (!strcmp(s, names[i])) {
+            *out = i;
+            return 0;
+        }
+    if (n == 2)
+        return fail(err, path, key, "must be \"%s\" or \"%s\", got \"%s\"", names[0], names[1],
+                    s);
+    return fail(err, path, key, "must be \"%s\", \"%s\" or \"%s\", got \"%s\"", names[0],
+                names[1], names[2], s);
+}
+
+static int parse_material(const cJSON *obj, const char *path, plant_material_t *m,
+                          plant_error_t *err)
+{
+    int below = PLANT_BELOW_HAIBACH, rc;
+
+    if ((rc = open_object(obj, path, &material_schema, NULL, err)) ||
+        (rc = get_name(obj, path, "name", true, m->name, err)) ||
+        (rc = read_fields(obj, path, &material_schema, m, err)) ||
+        (rc = get_choice(obj, path, "below_endurance_limit", below_names, 3, &below, err)))
+        return rc;
+    m->below = (plant_below_t)below;
+    return 0;
+}
+
+/* The torque-meter side of shaft element i: before the first gear the input
+ * meter's torque, after the last the output's; -1 between two gears. */
+static int element_side(const plant_t *p, int i)
+{
+    int first = INT_MAX, last = INT_MIN;
+
+    for (int g = 0; g < p->n_gears; g++) {
+        first = p->gears[g].at < first ? p->gears[g].at : first;
+        last = p->gears[g].at > last ? p->gears[g].at : last;
+    }
+    if (p->n_gears == 0 || i < first)
+        return PLANT_TORQUE_IN;
+    return i >= last ? PLANT_TORQUE_OUT : -1;
+}
+
+/* "element" and "torque" (one at least; each gives the other), "material"
+ * (default materials[0]), the diameters (outer default: the element's,
+ * from J_E = pi (d_o^4 - d_i^4) / 32) and Kt. Needs the elements, the gears,
+ * the meters and the materials. */
+static int parse_section(const cJSON *obj, const char *path, const plant_t *p, plant_section_t *s,
+                         plant_error_t *err)
+{
+    const cJSON *el = cJSON_GetObjectItemCaseSensitive(obj, "element");
+    const cJSON *tq = cJSON_GetObjectItemCaseSensitive(obj, "torque");
+    const cJSON *od = cJSON_GetObjectItemCaseSensitive(obj, "outer_diameter");
+    const cJSON *mat = cJSON_GetObjectItemCaseSensitive(obj, "material");
+    const char *name = NULL;
+    int torque = -1, rc;
+
+    if ((rc = open_object(obj, path, &section_schema, NULL, err)) ||
+        (rc = get_name(obj, path, "name", true, s->name, err)) ||
+        (rc = read_fields(obj, path, &section_schema, s, err)) ||
+        (rc = get_choice(obj, path, "torque", torque_names, 2, &torque, err)))
+        return rc;
+    if (!el && !tq)
+        return fail(err, path, "element", "required (or \"torque\")");
+    if (el) {
+        if ((rc = get_string(el, path, "element", &name, err)))
+            return rc;
+        if ((s->element = element_named(p, name)) < 0)
+            return fail(err, path, "element", "no element named \"%s\"", name);
+        if (p->elements[s->element].kind != PLANT_SHAFT)
+            return fail(err, path, "element", "\"%s\" is a coupling; a section must be on a shaft",
+                        name);
+        if (torque < 0 && (torque = element_side(p, s->element)) < 0)
+            return fail(err, path, "element",
+                        "\"%s\" lies between two gears, where no torque-meter sees its torque",
+                        name);
+    } else {
+        s->element = torque == PLANT_TORQUE_IN ? p->tm_input : p->tm_output;
+    }
+    s->torque = (plant_torque_t)torque;
+    if (od) {
+        if ((rc = get_number(od, path, "outer_diameter", R_GT0, &s->d_o, err)))
+            return rc;
+    } else {
+        double d4 = s->d_i * s->d_i * s->d_i * s->d_i;
+        s->d_o = pow(32 * p->elements[s->element].J_E / PI + d4, 0.25);
+    }
+    s->material = 0;
+    if (mat) {
+        if ((rc = get_string(mat, path, "material", &name, err)))
+            return rc;
+        if ((s->material = material_named(p, name)) < 0)
+            return fail(err, path, "material", "no material named \"%s\"", name);
+    }
+    return 0;
+}
+
+/* "materials" (default: the built-in steel) and "sections" (default: one at
+ * each torque-meter, named after its channel). */
+static int parse_fatigue(const cJSON *root, plant_t *p, plant_error_t *err)
+{
+    const cJSON *arr, *it;
+    char path[32];
+    int rc, i;
+
+    if ((rc = get_list(root, "materials", 0, PLANT_MAX_MATERIALS, "material", "materials", &arr,
+                       &p->n_materials, err)))
+        return rc;
+    if (arr && p->n_materials == 0)
+        return fail(err, "", "materials", "must have at least 1 material");
+    if (!arr) {
+        p->materials[0] = default_material;
+        p->n_materials = 1;
+    }
+    i = 0;
+    cJSON_ArrayForEach(it, arr)
+    {
+        snprintf(path, sizeof path, "materials[%d]", i);
+        if ((rc = parse_material(it, path, &p->materials[i++], err)))
+            return rc;
+    }
+    if ((rc = get_list(root, "sections", 0, PLANT_MAX_SECTIONS, "section", "sections", &arr,
+                       &p->n_sections, err)))
+        return rc;
+    if (!arr) {
+        for (int k = 0; k < 2; k++) {
+            plant_section_t *s = &p->sections[k];
+            double J = p->elements[k ? p->tm_output : p->tm_input].J_E;
+            snprintf(s->name, sizeof s->name, "%s", torque_names[k]);
+            s->element = k ? p->tm_output : p->tm_input;
+            s->torque = (plant_torque_t)k;
+            s->d_o = pow(32 * J / PI, 0.25);
+            s->Kt = 1;
+        }
+        p->n_sections = 2;
+        return 0;
+    }
+    i = 0;
+    cJSON_ArrayForEach(it, arr)
+    {
+        snprintf(path, sizeof path, "sections[%d]", i);
+        if ((rc = parse_section(it, path, p, &p->sections[i++], err)))
+            return rc;
+    }
+    return 0;
+}
+
 static int parse_plant(const cJSON *root, plant_t *p, plant_error_t *err)
 {
     const cJSON *arr, *it, *tm;
@@ -558,12 +757,13 @@ static int parse_plant(const cJSON *root, plant_t *p, plant_error_t *err)
         return fail(err, "", "tool", "no body named \"%s\"", s);
 
     it = cJSON_GetObjectItemCaseSensitive(root, "motor");
-    if (!it)
-        return 0;
-    p->has_motor = true;
-    if ((rc = open_object(it, "motor", &motor_schema, NULL, err)))
-        return rc;
-    return read_fields(it, "motor", &motor_schema, &p->motor, err);
+    if (it) {
+        p->has_motor = true;
+        if ((rc = open_object(it, "motor", &motor_schema, NULL, err)) ||
+            (rc = read_fields(it, "motor", &motor_schema, &p->motor, err)))
+            return rc;
+    }
+    return parse_fatigue(root, p, err);
 }
 
 int plant_parse(const char *json, plant_t *out, plant_error_t *err)
@@ -837,6 +1037,72 @@ static int check_motor(const motor_params_t *m, plant_error_t *err)
     return 0;
 }
 
+static int check_material(const plant_t *p, int i, plant_error_t *err)
+{
+    const plant_material_t *m = &p->materials[i];
+    char path[32];
+    int rc;
+
+    snprintf(path, sizeof path, "materials[%d]", i);
+    if ((rc = check_name(m->name, path, true, err)))
+        return rc;
+    for (int j = 0; j < i; j++)
+        if (!strcmp(p->materials[j].name, m->name))
+            return fail(err, path, "name", "duplicate \"%s\" (also materials[%d])", m->name, j);
+    if ((rc = check_fields(&material_schema, m, path, err)))
+        return rc;
+    if (!(m->b > -1 && m->b < 0))
+        return fail(err, path, "fatigue_strength_exponent", "must be in (-1, 0), got %g", m->b);
+    if (!(m->S_e < m->sigma_f))
+        return fail(err, path, "endurance_limit_Pa",
+                    "must be < fatigue_strength_coefficient_Pa = %g, got %g", m->sigma_f, m->S_e);
+    if (!(m->S_e < m->S_u))
+        return fail(err, path, "endurance_limit_Pa", "must be < ultimate_strength_Pa = %g, got %g",
+                    m->S_u, m->S_e);
+    if (m->below < PLANT_BELOW_HAIBACH || m->below > PLANT_BELOW_BASQUIN)
+        return fail(err, path, "below_endurance_limit",
+                    "must be \"haibach\", \"cutoff\" or \"basquin\"");
+    return 0;
+}
+
+static int check_section(const plant_t *p, int i, plant_error_t *err)
+{
+    const plant_section_t *s = &p->sections[i];
+    char path[32];
+    int rc, side;
+
+    snprintf(path, sizeof path, "sections[%d]", i);
+    if ((rc = check_name(s->name, path, true, err)))
+        return rc;
+    for (int j = 0; j < i; j++)
+        if (!strcmp(p->sections[j].name, s->name))
+            return fail(err, path, "name", "duplicate \"%s\" (also sections[%d])", s->name, j);
+    if ((rc = check_fields(&section_schema, s, path, err)))
+        return rc;
+    if (!(s->d_i < s->d_o))
+        return fail(err, path, "inner_diameter", "must be < outer_diameter = %g, got %g", s->d_o,
+                    s->d_i);
+    if (s->element < 0 || s->element >= p->n_elements)
+        return fail(err, path, "element", "must be an element index 0..%d, got %d",
+                    p->n_elements - 1, s->element);
+    if (p->elements[s->element].kind != PLANT_SHAFT)
+        return fail(err, path, "element", "\"%s\" is a coupling; a section must be on a shaft",
+                    p->elements[s->element].name);
+    if (s->torque != PLANT_TORQUE_IN && s->torque != PLANT_TORQUE_OUT)
+        return fail(err, path, "torque", "must be \"shaft_in\" or \"shaft_out\"");
+    side = element_side(p, s->element);
+    if (p->n_gears > 0 && side != (int)s->torque)
+        return fail(err, path, "torque",
+                    "\"%s\" sees the torque of elements before the first gear, \"%s\" after "
+                    "the last; element \"%s\" (elements[%d]) is %s",
+                    torque_names[0], torque_names[1], p->elements[s->element].name, s->element,
+                    side < 0 ? "between two gears" : side == 0 ? "before the first" : "after the last");
+    if (s->material < 0 || s->material >= p->n_materials)
+        return fail(err, path, "material", "must be a material index 0..%d, got %d",
+                    p->n_materials - 1, s->material);
+    return 0;
+}
+
 /* The input meter lies before the first gear, the output after the last. */
 static int check_meter(const plant_t *p, const char *key, int i, bool input, int first, int last,
                        plant_error_t *err)
@@ -909,6 +1175,17 @@ int plant_validate(const plant_t *p, plant_error_t *err)
                     p->bodies[p->tool].name, p->bodies[p->tool].at, last);
     if (p->has_motor && (rc = check_motor(&p->motor, err)))
         return rc;
+    if ((rc = check_count(err, "materials", p->n_materials, 1, PLANT_MAX_MATERIALS, "material",
+                          "materials")) ||
+        (rc = check_count(err, "sections", p->n_sections, 0, PLANT_MAX_SECTIONS, "section",
+                          "sections")))
+        return rc;
+    for (int i = 0; i < p->n_materials; i++)
+        if ((rc = check_material(p, i, err)))
+            return rc;
+    for (int i = 0; i < p->n_sections; i++)
+        if ((rc = check_section(p, i, err)))
+            return rc;
     return 0;
 }
 
@@ -1017,6 +1294,23 @@ char *plant_to_json(const plant_t *p)
     if (p->has_motor) {
         o = attach(root, "motor", cJSON_CreateObject(), &ok);
         put_fields(o, &motor_schema, &p->motor, &ok);
+    }
+    arr = attach(root, "materials", cJSON_CreateArray(), &ok);
+    for (int i = 0; i < p->n_materials; i++) {
+        o = attach(arr, NULL, cJSON_CreateObject(), &ok);
+        put_str(o, "name", p->materials[i].name, &ok);
+        put_fields(o, &material_schema, &p->materials[i], &ok);
+        put_str(o, "below_endurance_limit", below_names[p->materials[i].below], &ok);
+    }
+    arr = attach(root, "sections", cJSON_CreateArray(), &ok);
+    for (int i = 0; i < p->n_sections; i++) {
+        const plant_section_t *s = &p->sections[i];
+        o = attach(arr, NULL, cJSON_CreateObject(), &ok);
+        put_str(o, "name", s->name, &ok);
+        put_str(o, "element", p->elements[s->element].name, &ok);
+        put_str(o, "torque", torque_names[s->torque], &ok);
+        put_fields(o, &section_schema, s, &ok);
+        put_str(o, "material", p->materials[s->material].name, &ok);
     }
     if (ok)
         text = cJSON_Print(root);

@@ -16,6 +16,8 @@
 #define PLANT_MAX_BODIES 64
 #define PLANT_MAX_GEARS 4
 #define PLANT_NAME_MAX 48
+#define PLANT_MAX_MATERIALS 8
+#define PLANT_MAX_SECTIONS 16
 
 typedef enum {
     PLANT_SHAFT = 0,    /* continuous visco-elastic macro-element */
@@ -63,6 +65,42 @@ typedef struct {
     double lag;            /* first-order lag of the MR fluid, s */
 } plant_gear_t;
 
+/* What a cycle whose equivalent amplitude is below the endurance limit does
+ * (docs/fatigue.md): Haibach's continuation of the S-N line at slope 2k - 1
+ * (k = -1/b), no damage at all, or the Basquin line continued (elementary Miner). */
+typedef enum {
+    PLANT_BELOW_HAIBACH = 0,
+    PLANT_BELOW_CUTOFF = 1,
+    PLANT_BELOW_BASQUIN = 2,
+} plant_below_t;
+
+/* A shaft material's fatigue properties, for the equivalent (von Mises)
+ * stress of a fully reversed cycle: sigma_a = sigma_f (2N)^b (Basquin),
+ * Goodman's mean-stress correction against S_u. */
+typedef struct {
+    char name[PLANT_NAME_MAX];
+    double S_u;          /* ultimate tensile strength, Pa */
+    double sigma_f;      /* fatigue strength coefficient sigma_f', Pa */
+    double b;            /* fatigue strength exponent, in (-1, 0) */
+    double S_e;          /* endurance limit of the part (Marin factors applied), Pa;
+                          * < sigma_f and < S_u; the knee N_e = (S_e/sigma_f)^(1/b) / 2 */
+    plant_below_t below; /* below S_e */
+} plant_material_t;
+
+/* The torque-meter channel whose torque a section sees. */
+typedef enum { PLANT_TORQUE_IN = 0, PLANT_TORQUE_OUT = 1 } plant_torque_t;
+
+/* A shaft section watched for fatigue: nominal shear stress
+ * tau = 16 T d_o / (pi (d_o^4 - d_i^4)) times Kt. */
+typedef struct {
+    char name[PLANT_NAME_MAX];
+    int element;           /* shaft element it lies on */
+    plant_torque_t torque; /* shaft_in before the first gear, shaft_out after the last */
+    double d_o, d_i;       /* outer and inner diameter, m (0 <= d_i < d_o) */
+    double Kt;             /* stress concentration factor in torsion, >= 1 */
+    int material;          /* index in plant_t.materials */
+} plant_section_t;
+
 typedef struct plant {
     char name[PLANT_NAME_MAX];
     plant_element_t elements[PLANT_MAX_ELEMENTS];
@@ -78,6 +116,10 @@ typedef struct plant {
     motor_params_t motor;  /* valid when has_motor: U peak phase voltage, V; f0, Hz;
                             * p pole pairs; R1, R2, ohm; L1, L2, M, H (motor.h) */
     double mesh_size;      /* default FEM element length, m */
+    plant_material_t materials[PLANT_MAX_MATERIALS];
+    int n_materials;       /* >= 1: without "materials", the built-in 42CrMo4+QT */
+    plant_section_t sections[PLANT_MAX_SECTIONS];
+    int n_sections;        /* without "sections", one at each torque-meter */
 } plant_t;
 
 /* Error report of the loader: the JSON path and the rule broken. */

@@ -321,7 +321,9 @@ static void test_round_trip_reference(void **state)
     json = plant_to_json(&p);
     assert_non_null(json);
     assert_non_null(strstr(json, "\"J_E\""));
-    assert_null(strstr(json, "outer_diameter"));
+    /* elements are written with J_E; only the sections have diameters */
+    assert_non_null(strstr(json, "\"sections\""));
+    assert_true(strstr(json, "outer_diameter") > strstr(json, "\"sections\""));
     assert_non_null(strstr(json, "\"lag_s\""));
     assert_null(strstr(json, "\"pole_pairs\"")); /* no motor, no "motor" object */
     free(json);
@@ -797,6 +799,7 @@ static void test_speed_ratio(void **state)
     p.gears[1].r_rs = 2;
     p.n_gears = 2;
     p.tm_output = 9;
+    p.sections[1].element = 9; /* the output meter's section moves with it */
     assert_int_equal(plant_validate(&p, NULL), 0);
     assert_close(plant_speed_ratio(&p, 7), 1 / 4.25, 1e-15);
     assert_close(plant_speed_ratio(&p, 8), 1 / 12.75, 1e-15);
@@ -869,6 +872,222 @@ static void test_load(void **state)
     unlink(path);
 }
 
+/* ---- fatigue: materials and sections ---------------------------------------- */
+
+#define STEEL                                                                                      \
+    "{'name': 'steel', 'ultimate_strength_Pa': 1e9, 'fatigue_strength_coefficient_Pa': 1.3e9,"    \
+    " 'fatigue_strength_exponent': -0.1, 'endurance_limit_Pa': 3e8}"
+
+/* Without "materials" and "sections": the built-in steel, and one section at
+ * each torque-meter with the meter's diameter (from J_E = pi d^4 / 32). */
+static void test_fatigue_defaults(void **state)
+{
+    plant_t p;
+    (void)state;
+
+    assert_int_equal(fixture_plant(&p), 0);
+    assert_int_equal(p.n_materials, 1);
+    assert_string_equal(p.materials[0].name, "42CrMo4+QT");
+    assert_close(p.materials[0].S_u, 900e6, 0);
+    assert_close(p.materials[0].sigma_f, 1245e6, 0);
+    assert_close(p.materials[0].b, -0.1082, 0);
+    assert_close(p.materials[0].S_e, 259e6, 0);
+    assert_int_equal(p.materials[0].below, PLANT_BELOW_HAIBACH);
+    assert_int_equal(p.n_sections, 2);
+    assert_string_equal(p.sections[0].name, "shaft_in");
+    assert_int_equal(p.sections[0].element, 3);
+    assert_int_equal(p.sections[0].torque, PLANT_TORQUE_IN);
+    assert_close(p.sections[0].d_o, 0.050, 1e-15);
+    assert_close(p.sections[0].d_i, 0, 0);
+    assert_close(p.sections[0].Kt, 1, 0);
+    assert_int_equal(p.sections[0].material, 0);
+    assert_string_equal(p.sections[1].name, "shaft_out");
+    assert_int_equal(p.sections[1].element, 7);
+    assert_int_equal(p.sections[1].torque, PLANT_TORQUE_OUT);
+    assert_close(p.sections[1].d_o, 0.080, 1e-15);
+    assert_round_trip(&p);
+
+    /* the reference drive: its meters are 55 and 70 mm */
+    assert_int_equal(plant_reference(&p), 0);
+    assert_int_equal(p.n_sections, 2);
+    assert_close(p.sections[0].d_o, 0.055, 1e-15);
+    assert_close(p.sections[1].d_o, 0.070, 1e-15);
+}
+
+static void test_fatigue_sections(void **state)
+{
+    plant_t p;
+    char *json;
+    (void)state;
+
+    json = edited("materials",
+                  "[" STEEL ", {'name': 'soft', 'ultimate_strength_Pa': 5e8,"
+                  " 'fatigue_strength_coefficient_Pa': 9e8, 'fatigue_strength_exponent': -0.09,"
+                  " 'endurance_limit_Pa': 2e8, 'below_endurance_limit': 'cutoff'}]",
+                  "sections",
+                  "[{'name': 'sun_groove', 'element': 'sun_shaft', 'Kt': 2.1,"
+                  "  'inner_diameter': 0.02},"
+                  " {'name': 'meter_2', 'torque': 'shaft_out', 'outer_diameter': 0.07,"
+                  "  'material': 'soft'},"
+                  " {'name': 'tool_end', 'element': 'tool_shaft', 'torque': 'shaft_out'}]",
+                  NULL);
+    parse_ok(json, &p);
+    free(json);
+    assert_int_equal(p.n_materials, 2);
+    assert_int_equal(p.materials[0].below, PLANT_BELOW_HAIBACH);
+    assert_int_equal(p.materials[1].below, PLANT_BELOW_CUTOFF);
+    assert_close(p.materials[1].S_e, 2e8, 0);
+    assert_int_equal(p.n_sections, 3);
+    /* hollow: d_o from the element's J_E with the bore, pi (d_o^4 - d_i^4) / 32 = J_E */
+    assert_int_equal(p.sections[0].element, 5);
+    assert_int_equal(p.sections[0].torque, PLANT_TORQUE_IN); /* before the gear */
+    assert_close(p.sections[0].d_o, pow(pow(0.05, 4) + pow(0.02, 4), 0.25), 1e-15);
+    assert_close(p.sections[0].d_i, 0.02, 0);
+    assert_close(p.sections[0].Kt, 2.1, 0);
+    assert_int_equal(p.sections[0].material, 0);
+    assert_int_equal(p.sections[1].element, 7); /* the output meter's element */
+    assert_close(p.sections[1].d_o, 0.07, 0);
+    assert_int_equal(p.sections[1].material, 1);
+    assert_int_equal(p.sections[2].element, 9);
+    assert_int_equal(p.sections[2].torque, PLANT_TORQUE_OUT);
+    assert_round_trip(&p);
+    json = plant_to_json(&p);
+    assert_non_null(strstr(json, "\"below_endurance_limit\":\t\"cutoff\""));
+    assert_non_null(strstr(json, "\"material\":\t\"soft\""));
+    free(json);
+
+    /* no sections at all: fatigue off */
+    json = edited("sections", "[]", NULL);
+    parse_ok(json, &p);
+    free(json);
+    assert_int_equal(p.n_sections, 0);
+    assert_int_equal(p.n_materials, 1);
+    assert_round_trip(&p);
+}
+
+static void test_fatigue_rules(void **state)
+{
+    cJSON *root, *arr;
+    (void)state;
+
+    EXPECT("materials: must have at least 1 material", "materials", "[]");
+    EXPECT("materials: must be an array, got object", "materials", "{}");
+    EXPECT("materials[0].ultimate_strength_Pa: required", "materials", "[" STEEL "]",
+           "materials/0/ultimate_strength_Pa", NULL);
+    EXPECT("materials[0].name: required", "materials", "[" STEEL "]", "materials/0/name", NULL);
+    EXPECT("materials[0].endurance_limit_Pa: must be > 0, got -1", "materials", "[" STEEL "]",
+           "materials/0/endurance_limit_Pa", "-1");
+    EXPECT("materials[0].fatigue_strength_exponent: must be in (-1, 0), got 0.1", "materials",
+           "[" STEEL "]", "materials/0/fatigue_strength_exponent", "0.1");
+    EXPECT("materials[0].fatigue_strength_exponent: must be in (-1, 0), got -1", "materials",
+           "[" STEEL "]", "materials/0/fatigue_strength_exponent", "-1");
+    EXPECT("materials[0].endurance_limit_Pa: must be < fatigue_strength_coefficient_Pa = 1.3e+09, "
+           "got 1.4e+09",
+           "materials", "[" STEEL "]", "materials/0/endurance_limit_Pa", "1.4e9");
+    EXPECT("materials[0].endurance_limit_Pa: must be < ultimate_strength_Pa = 1e+09, got 1e+09",
+           "materials", "[" STEEL "]", "materials/0/endurance_limit_Pa", "1e9");
+    EXPECT("materials[0].below_endurance_limit: must be \"haibach\", \"cutoff\" or \"basquin\", "
+           "got \"none\"",
+           "materials", "[" STEEL "]", "materials/0/below_endurance_limit", "'none'");
+    EXPECT("materials[0]: unknown key \"Su\"", "materials", "[" STEEL "]", "materials/0/Su", "1");
+    EXPECT("materials[1].name: duplicate \"steel\" (also materials[0])", "materials",
+           "[" STEEL ", " STEEL "]");
+
+    EXPECT("sections: must be an array, got number", "sections", "1");
+    EXPECT("sections[0].element: required (or \"torque\")", "sections", "[{'name': 'x'}]");
+    EXPECT("sections[0].name: required", "sections", "[{'torque': 'shaft_in'}]");
+    EXPECT("sections[0]: unknown key \"kt\"", "sections",
+           "[{'name': 'x', 'torque': 'shaft_in', 'kt': 2}]");
+    EXPECT("sections[0].element: no element named \"foo\"", "sections",
+           "[{'name': 'x', 'element': 'foo'}]");
+    EXPECT("sections[0].element: \"coupling_2\" is a coupling; a section must be on a shaft",
+           "sections", "[{'name': 'x', 'element': 'coupling_2'}]");
+    EXPECT("sections[0].torque: must be \"shaft_in\" or \"shaft_out\", got \"middle\"", "sections",
+           "[{'name': 'x', 'torque': 'middle'}]");
+    EXPECT("sections[0].torque: \"shaft_in\" sees the torque of elements before the first gear, "
+           "\"shaft_out\" after the last; element \"carrier_shaft\" (elements[6]) is after the "
+           "last",
+           "sections", "[{'name': 'x', 'element': 'carrier_shaft', 'torque': 'shaft_in'}]");
+    EXPECT("sections[0].Kt: must be >= 1, got 0.9", "sections",
+           "[{'name': 'x', 'torque': 'shaft_in', 'Kt': 0.9}]");
+    EXPECT("sections[0].outer_diameter: must be > 0, got 0", "sections",
+           "[{'name': 'x', 'torque': 'shaft_in', 'outer_diameter': 0}]");
+    EXPECT("sections[0].inner_diameter: must be < outer_diameter = 0.05, got 0.06", "sections",
+           "[{'name': 'x', 'torque': 'shaft_in', 'outer_diameter': 0.05, 'inner_diameter': 0.06}]");
+    EXPECT("sections[0].material: no material named \"steel\"", "sections",
+           "[{'name': 'x', 'torque': 'shaft_in', 'material': 'steel'}]");
+    EXPECT("sections[1].name: duplicate \"x\" (also sections[0])", "sections",
+           "[{'name': 'x', 'torque': 'shaft_in'}, {'name': 'x', 'torque': 'shaft_out'}]");
+    EXPECT("sections[0].element: \"torque_meter_2\" lies between two gears, where no "
+           "torque-meter sees its torque",
+           "gears/-",
+           "{'at': 8, 'ratio_rR_rS': 2, 'housing_inertia': 1, 'housing': {'support': 'rigid'}}",
+           "torque_meters/output", "'tool_shaft'", "sections",
+           "[{'name': 'x', 'element': 'torque_meter_2'}]");
+
+    root = cJSON_Parse(fixture_json);
+    assert_non_null(root);
+    arr = cJSON_AddArrayToObject(root, "sections");
+    for (int i = 0; i <= PLANT_MAX_SECTIONS; i++) {
+        char text[64];
+        snprintf(text, sizeof text, "{\"name\": \"s%d\", \"torque\": \"shaft_in\"}", i);
+        cJSON_AddItemToArray(arr, cJSON_Parse(text));
+    }
+    expect_fail(cJSON_Print(root), TD_EINVAL, "sections: must have at most 16 sections, got 17");
+    cJSON_Delete(root);
+}
+
+static void test_fatigue_in_code(void **state)
+{
+    plant_t ref, p;
+    (void)state;
+
+    assert_int_equal(fixture_plant(&ref), 0);
+    p = ref;
+    p.n_materials = 0;
+    expect_invalid(&p, "materials: must have at least 1 material");
+    p = ref;
+    p.sections[0].material = 3;
+    expect_invalid(&p, "sections[0].material: must be a material index 0..0, got 3");
+    p = ref;
+    p.sections[1].element = 8;
+    expect_invalid(&p, "sections[1].element: \"coupling_3\" is a coupling; a section must be on a "
+                       "shaft");
+    p = ref;
+    p.sections[1].element = 10;
+    expect_invalid(&p, "sections[1].element: must be an element index 0..9, got 10");
+    p = ref;
+    p.sections[0].d_i = 0.05;
+    expect_invalid(&p, "sections[0].inner_diameter: must be < outer_diameter = 0.05, got 0.05");
+    p = ref;
+    p.sections[0].Kt = NAN;
+    expect_invalid(&p, "sections[0].Kt: must be finite, got nan");
+    p = ref;
+    p.sections[0].torque = (plant_torque_t)2;
+    expect_invalid(&p, "sections[0].torque: must be \"shaft_in\" or \"shaft_out\"");
+    p = ref;
+    p.materials[0].below = (plant_below_t)3;
+    expect_invalid(&p, "materials[0].below_endurance_limit: must be \"haibach\", \"cutoff\" or "
+                       "\"basquin\"");
+    p = ref;
+    p.materials[0].b = -0.0;
+    expect_invalid(&p, "materials[0].fatigue_strength_exponent: must be in (-1, 0), got -0");
+    p = ref;
+    p.n_sections = PLANT_MAX_SECTIONS + 1;
+    expect_invalid(&p, "sections: must have at most 16 sections, got 17");
+    /* a second gear at junction 8 puts torque_meter_2 between two gears */
+    p = ref;
+    p.gears[1] = p.gears[0];
+    p.gears[1].at = 8;
+    p.n_gears = 2;
+    p.tm_output = 9;
+    expect_invalid(&p, "sections[1].torque: \"shaft_in\" sees the torque of elements before the "
+                       "first gear, \"shaft_out\" after the last; element \"torque_meter_2\" "
+                       "(elements[7]) is between two gears");
+    p.sections[1].element = 9;
+    assert_int_equal(plant_validate(&p, NULL), 0);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -897,6 +1116,10 @@ int main(void)
         cmocka_unit_test(test_reduced_inertia),
         cmocka_unit_test(test_geometry),
         cmocka_unit_test(test_load),
+        cmocka_unit_test(test_fatigue_defaults),
+        cmocka_unit_test(test_fatigue_sections),
+        cmocka_unit_test(test_fatigue_rules),
+        cmocka_unit_test(test_fatigue_in_code),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
