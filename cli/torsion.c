@@ -21,6 +21,7 @@ static void usage(FILE *f)
           "  sensitivity derivatives of the shaft torques w.r.t. the damping characteristics\n"
           "  validate    the model against the paper's published figures\n"
           "  replay      stream a recorded run (CSV) to torsiond's ingest or InfluxDB (a fake rig)\n"
+          "  fatigue     fatigue consumed per shaft section by a recorded run (rainflow, Miner)\n"
           "\n"
           "Run 'torsion COMMAND --help' for a command's options.\n",
           f);
@@ -118,6 +119,8 @@ int main(int argc, char **argv)
         return cmd_sensitivity(argc - 2, argv + 2);
     if (strcmp(cmd, "replay") == 0)
         return cmd_replay(argc - 2, argv + 2);
+    if (strcmp(cmd, "fatigue") == 0)
+        return cmd_fatigue(argc - 2, argv + 2);
     fprintf(stderr, "torsion: unknown command '%s'\n", cmd);
     usage(stderr);
     return 2;
