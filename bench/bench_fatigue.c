@@ -126,12 +126,12 @@ int main(void)
         size_t batch;
         double gate;
     } rf_cases[] = {
-        {"rainflow, resonant signal, batch 1", 1, 18.9},
-        {"rainflow, resonant signal, batch 1000", 1000, 18.9},
+        {"rainflow, resonant signal, batch 1", 1, 38.9},
+        {"rainflow, resonant signal, batch 1000", 1000, 38.9},
         {"rainflow, white noise, batch 1", 1, 0},
         {"rainflow, white noise, batch 1000", 1000, 0},
     };
-    /* 18.9 N m: the default 1 MPa gate on the 70 mm output section */
+    /* 38.9 N m: the default 1 MPa gate on the 70 mm output section */
     for (size_t k = 0; k < sizeof rf_cases / sizeof rf_cases[0]; k++) {
         const double *x = k < 2 ? res : wn;
         ns = bench_rf(x, rf_cases[k].batch, rf_cases[k].gate, &cyc);
