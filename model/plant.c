@@ -589,6 +589,15 @@ static int element_side(const plant_t *p, int i)
     return i >= last ? PLANT_TORQUE_OUT : -1;
 }
 
+/* The outer diameter of a section of polar moment J_E with bore d_i:
+ * J_E = pi (d_o^4 - d_i^4) / 32, in fourth roots so that no J_E overflows. */
+static double section_diameter(double J_E, double d_i)
+{
+    double r = sqrt(sqrt(32 / PI)) * sqrt(sqrt(J_E));
+
+    return d_i > 0 ? r * sqrt(sqrt(1 + (d_i / r) * (d_i / r) * (d_i / r) * (d_i / r))) : r;
+}
+
 /* "element" and "torque" (one at least; each gives the other), "material"
  * (default materials[0]), the diameters (outer default: the element's,
  * from J_E = pi (d_o^4 - d_i^4) / 32) and Kt. Needs the elements, the gears,
@@ -630,8 +639,7 @@ static int parse_section(const cJSON *obj, const char *path, const plant_t *p, p
         if ((rc = get_number(od, path, "outer_diameter", R_GT0, &s->d_o, err)))
             return rc;
     } else {
-        double d4 = s->d_i * s->d_i * s->d_i * s->d_i;
-        s->d_o = pow(32 * p->elements[s->element].J_E / PI + d4, 0.25);
+        s->d_o = section_diameter(p->elements[s->element].J_E, s->d_i);
     }
     s->material = 0;
     if (mat) {
@@ -677,7 +685,7 @@ static int parse_fatigue(const cJSON *root, plant_t *p, plant_error_t *err)
             snprintf(s->name, sizeof s->name, "%s", torque_names[k]);
             s->element = k ? p->tm_output : p->tm_input;
             s->torque = (plant_torque_t)k;
-            s->d_o = pow(32 * J / PI, 0.25);
+            s->d_o = section_diameter(J, 0);
             s->Kt = 1;
         }
         p->n_sections = 2;

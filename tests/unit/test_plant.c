@@ -883,6 +883,7 @@ static void test_load(void **state)
 static void test_fatigue_defaults(void **state)
 {
     plant_t p;
+    char *json;
     (void)state;
 
     assert_int_equal(fixture_plant(&p), 0);
@@ -906,6 +907,12 @@ static void test_fatigue_defaults(void **state)
     assert_int_equal(p.sections[1].torque, PLANT_TORQUE_OUT);
     assert_close(p.sections[1].d_o, 0.080, 1e-15);
     assert_round_trip(&p);
+
+    /* a huge J_E (stiffness only) still gives a finite diameter: 32 J_E / pi would overflow */
+    json = edited("elements/3/outer_diameter", NULL, "elements/3/J_E", "1e307", NULL);
+    parse_ok(json, &p);
+    free(json);
+    assert_close(p.sections[0].d_o / (pow(32 / M_PI, 0.25) * pow(1e307, 0.25)), 1, 1e-14);
 
     /* the reference drive: its meters are 55 and 70 mm */
     assert_int_equal(plant_reference(&p), 0);
