@@ -28,7 +28,8 @@ typedef struct rf rf_t;
  * gate: the hysteresis gate, in the signal's units (>= 0, finite): a turning
  *   point is confirmed only once the signal has come back from it by more
  *   than gate; smaller reversals are ignored (noise, a plateau's ripple).
- *   0 keeps every strict reversal.
+ *   0 keeps every strict reversal. The record's first sample is its first
+ *   turning point (as in the standard's examples).
  * residue_cap: points the residue may hold (0: RF_RESIDUE_DEFAULT; at least 3).
  *   The residue's ranges decrease strictly, so it is short for any real
  *   signal; should it fill, its oldest range is counted as a half cycle and
