@@ -22,6 +22,7 @@ static void usage(FILE *f)
           "  validate    the model against the paper's published figures\n"
           "  replay      stream a recorded run (CSV) to torsiond's ingest or InfluxDB (a fake rig)\n"
           "  spectrum    Welch PSD of a recorded run's channel, and the model's modes tracked in it\n"
+          "  fatigue     fatigue consumed per shaft section by a recorded run (rainflow, Miner)\n"
           "\n"
           "Run 'torsion COMMAND --help' for a command's options.\n",
           f);
@@ -121,6 +122,8 @@ int main(int argc, char **argv)
         return cmd_replay(argc - 2, argv + 2);
     if (strcmp(cmd, "spectrum") == 0)
         return cmd_spectrum(argc - 2, argv + 2);
+    if (strcmp(cmd, "fatigue") == 0)
+        return cmd_fatigue(argc - 2, argv + 2);
     fprintf(stderr, "torsion: unknown command '%s'\n", cmd);
     usage(stderr);
     return 2;
