@@ -542,6 +542,14 @@ static void put_num(buf_t *b, double v)
     buf_puts(b, s);
 }
 
+static void put_num_or_null(buf_t *b, double v)
+{
+    if (isnan(v))
+        buf_puts(b, "null");
+    else
+        put_num(b, v);
+}
+
 static void format_command(buf_t *b, mqtt_format_t f, const mqtt_command_t *c)
 {
     buf_reset(b);
@@ -552,18 +560,23 @@ static void format_command(buf_t *b, mqtt_format_t f, const mqtt_command_t *c)
         buf_printf(b, ",\"t_ns\":%lld,\"damping_Nspm\":", (long long)c->t_ns);
         put_num(b, c->damping_Nspm);
         buf_printf(b, ",\"fallback\":%s,\"sample_t\":", c->fallback ? "true" : "false");
-        put_num(b, c->sample_t);
+        put_num_or_null(b, c->sample_t);
         buf_puts(b, ",\"ctl_t\":");
-        put_num(b, c->ctl_t);
+        put_num_or_null(b, c->ctl_t);
         buf_putc(b, '}');
         return;
     }
     buf_puts(b, "torsion_command damping_Nspm=");
     put_num(b, c->damping_Nspm);
-    buf_printf(b, ",fallback=%di,sample_t=", c->fallback ? 1 : 0);
-    put_num(b, c->sample_t);
-    buf_puts(b, ",ctl_t=");
-    put_num(b, c->ctl_t);
+    buf_printf(b, ",fallback=%di", c->fallback ? 1 : 0);
+    if (!isnan(c->sample_t)) { /* NaN: no sample yet, the field left out as in the datagram */
+        buf_puts(b, ",sample_t=");
+        put_num(b, c->sample_t);
+    }
+    if (!isnan(c->ctl_t)) {
+        buf_puts(b, ",ctl_t=");
+        put_num(b, c->ctl_t);
+    }
     buf_printf(b, " %lld", (long long)c->t_ns);
 }
 
@@ -969,6 +982,35 @@ static int make_pipe(int fd[2])
     return 0;
 }
 
+static int ignore_ingest(void *ctx, const char *topic, const char *payload, size_t len,
+                         mqtt_format_t format, char *why, size_t why_len)
+{
+    (void)ctx, (void)topic, (void)payload, (void)len, (void)format, (void)why, (void)why_len;
+    return 0;
+}
+
+int mqtt_check(const mqtt_config_t *c, bool ingest, char *why, size_t why_len)
+{
+    if (!c) {
+        td_why(why, why_len, "mqtt: no configuration");
+        return TD_EINVAL;
+    }
+    const mqtt_handlers_t h = {.ingest = ingest ? ignore_ingest : NULL};
+    int rc = check_config(c, &h, why, why_len);
+    if (rc || !c->credentials_file || !c->credentials_file[0])
+        return rc;
+    mqtt_t *m = calloc(1, sizeof *m); /* only its username and password are used */
+    if (!m) {
+        td_why(why, why_len, "mqtt_credentials_file: out of memory");
+        return TD_ENOMEM;
+    }
+    rc = read_credentials(m, c->credentials_file, why, why_len);
+    free_secret(m->username);
+    free_secret(m->password);
+    free(m);
+    return rc;
+}
+
 mqtt_t *mqtt_start(const mqtt_config_t *c, const mqtt_handlers_t *h, char *why, size_t why_len)
 {
     if (!c) {
@@ -1049,8 +1091,7 @@ out_free:
 
 int mqtt_publish_command(mqtt_t *m, const mqtt_command_t *cmd)
 {
-    if (!m || !cmd || !isfinite(cmd->damping_Nspm) || !isfinite(cmd->sample_t) ||
-        !isfinite(cmd->ctl_t))
+    if (!m || !cmd || !isfinite(cmd->damping_Nspm) || isinf(cmd->sample_t) || isinf(cmd->ctl_t))
         return TD_EINVAL;
     if (!m->command_topic)
         return TD_ENOTSUP;

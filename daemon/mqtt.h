@@ -96,12 +96,21 @@ typedef struct {
  * ...") or when out of memory or threads. */
 mqtt_t *mqtt_start(const mqtt_config_t *c, const mqtt_handlers_t *h, char *why, size_t why_len);
 
+/* What mqtt_start would refuse of c, without connecting or starting a
+ * thread (a start's preflight and --check-config): the fields, the TLS files
+ * and the credentials file (opened, its mode and owner checked, read and
+ * parsed, the secret wiped at once). ingest: whether mqtt_start will be given
+ * an ingest handler. Returns 0, or TD_EINVAL (or TD_ENOMEM) with why naming
+ * the key as mqtt_start does. */
+int mqtt_check(const mqtt_config_t *c, bool ingest, char *why, size_t why_len);
+
 /* One damping command (RIG_DESIGN.md's command datagram). */
 typedef struct {
     double damping_Nspm; /* per-actuator damping command, N s/m */
     bool fallback;       /* the controller fell back to its safe constant damping */
-    double sample_t;     /* Unix s of the newest housing sample the controller used */
-    double ctl_t;        /* the controller's time of this command, s */
+    double sample_t;     /* Unix s of the newest housing sample the controller used; NaN:
+                          * none yet (left out of line protocol, null in JSON) */
+    double ctl_t;        /* the controller's time of this command, s; NaN: none, as sample_t */
     int64_t t_ns;        /* Unix ns of the command; 0: now (the time of the call) */
 } mqtt_command_t;
 
@@ -116,8 +125,8 @@ typedef struct {
  * 1734000000002000000 or JSON: {"t":1734000000.002,"t_ns":1734000000002000000,"damping_Nspm":1125,
  *   "fallback":false,"sample_t":1734000000.001,"ctl_t":12.5}
  * (numbers in the fewest digits that read back to the same double). Returns 0,
- * TD_EINVAL (m or cmd NULL, a value not finite) or TD_ENOTSUP (no command
- * topic). */
+ * TD_EINVAL (m or cmd NULL, damping_Nspm not finite, an infinite time) or
+ * TD_ENOTSUP (no command topic). */
 int mqtt_publish_command(mqtt_t *m, const mqtt_command_t *cmd);
 
 /* Hands a status document (json, NUL-terminated, copied: at most

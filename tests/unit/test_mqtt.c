@@ -589,10 +589,22 @@ static void test_bad_config(void **state)
             fail_msg("%s: expected a refusal with \"%s\", got %s \"%s\"", bad[i].what,
                      bad[i].expect, m ? "a client" : "", why);
         }
+        /* the preflight's check refuses it with the same words, without a client */
+        char pre[512] = "";
+        if (mqtt_check(&c, false, pre, sizeof pre) != TD_EINVAL || strcmp(pre, why))
+            fail_msg("%s: mqtt_check said \"%s\", mqtt_start \"%s\"", bad[i].what, pre, why);
     }
     char why[512] = "";
     assert_null(mqtt_start(NULL, NULL, why, sizeof why));
     assert_non_null(strstr(why, "no configuration"));
+    assert_int_equal(mqtt_check(NULL, false, why, sizeof why), TD_EINVAL);
+    /* a good configuration passes; a subscription passes once a handler will be given */
+    mqtt_config_t c = base_config(1883);
+    assert_int_equal(mqtt_check(&c, false, why, sizeof why), 0);
+    c.ingest_topic = "rig/r1/#";
+    assert_int_equal(mqtt_check(&c, true, why, sizeof why), 0);
+    assert_int_equal(mqtt_check(&c, false, why, sizeof why), TD_EINVAL);
+    assert_non_null(strstr(why, "mqtt_ingest_topic: set, but no ingest handler"));
 }
 
 static void test_bad_credentials_file(void **state)
@@ -643,7 +655,17 @@ static void test_bad_credentials_file(void **state)
             fail_msg("credentials \"%s\": expected \"%s\", got \"%s\"", bad[i].text, bad[i].expect,
                      why);
         }
+        char pre[512] = "";
+        if (mqtt_check(&c, false, pre, sizeof pre) != TD_EINVAL || strcmp(pre, why))
+            fail_msg("credentials \"%s\": mqtt_check said \"%s\"", bad[i].text, pre);
     }
+    /* the preflight reads a good file and refuses one too open, as the start does */
+    unlink(path);
+    write_file(path, "torsiond:pa:ss\n", 0600);
+    assert_int_equal(mqtt_check(&c, false, why, sizeof why), 0);
+    chmod(path, 0644);
+    assert_int_equal(mqtt_check(&c, false, why, sizeof why), TD_EINVAL);
+    assert_non_null(strstr(why, "permissions 0644 are too open"));
     /* a key file readable by others is refused like the credentials */
     mqtt_config_t t = base_config(1883);
     char key[256];
@@ -794,6 +816,13 @@ static void test_command_and_status(void **state)
     assert_true(late.rx[0].retain);
     peer_close(&late);
 
+    /* no housing sample yet (NaN): sample_t and ctl_t left out, as in the command datagram */
+    cmd = (mqtt_command_t){1125, true, NAN, NAN, 1734000000002000000};
+    assert_int_equal(mqtt_publish_command(m, &cmd), 0);
+    assert_true(peer_wait_rx(&p, 4, 5));
+    assert_string_equal(p.rx[3].payload,
+                        "torsion_command damping_Nspm=1125,fallback=1i 1734000000002000000");
+
     /* refused input */
     cmd.damping_Nspm = NAN;
     assert_int_equal(mqtt_publish_command(m, &cmd), TD_EINVAL);
@@ -818,14 +847,18 @@ static void test_command_and_status(void **state)
     assert_int_equal(mqtt_publish_status(m, "{}"), TD_ENOTSUP);
     cmd = (mqtt_command_t){1125, false, 1734000000.001, 12.5, 1734000000002000000};
     assert_int_equal(mqtt_publish_command(m, &cmd), 0); /* waits for the connection */
-    assert_true(peer_wait_rx(&p, 4, 5));
-    assert_string_equal(p.rx[3].payload,
+    assert_true(peer_wait_rx(&p, 5, 5));
+    assert_string_equal(p.rx[4].payload,
                         "{\"t\":1734000000.002,\"t_ns\":1734000000002000000,\"damping_Nspm\":1125,"
                         "\"fallback\":false,\"sample_t\":1734000000.001,\"ctl_t\":12.5}");
-    cJSON *doc = cJSON_Parse(p.rx[3].payload);
+    cJSON *doc = cJSON_Parse(p.rx[4].payload);
     assert_non_null(doc);
     assert_true(cJSON_GetObjectItem(doc, "damping_Nspm")->valuedouble == 1125);
     cJSON_Delete(doc);
+    cmd.sample_t = NAN;
+    assert_int_equal(mqtt_publish_command(m, &cmd), 0);
+    assert_true(peer_wait_rx(&p, 6, 5));
+    assert_non_null(strstr(p.rx[5].payload, "\"fallback\":false,\"sample_t\":null,\"ctl_t\":12.5}"));
     mqtt_stop(m);
 
     /* no command topic */
