@@ -283,6 +283,54 @@ static void add_rig(backend_t *b, cJSON *o, const engine_snapshot_t *s)
     }
 }
 
+/* status.mqtt: the MQTT client's state and counters (null when MQTT is off) */
+static void add_mqtt(backend_t *b, cJSON *o)
+{
+    if (!b->mqtt) {
+        cJSON_AddNullToObject(o, "mqtt");
+        return;
+    }
+    mqtt_stats_t m;
+    char broker[300];
+    mqttd_stats(b->mqtt, &m, broker, sizeof broker);
+    cJSON *q = cJSON_AddObjectToObject(o, "mqtt");
+    cJSON_AddStringToObject(q, "broker", broker);
+    cJSON_AddStringToObject(q, "state", mqtt_state_name(m.state));
+    cJSON_AddNumberToObject(q, "since", m.since);
+    if (m.down_since > 0)
+        cJSON_AddNumberToObject(q, "down_since", m.down_since);
+    else
+        cJSON_AddNullToObject(q, "down_since");
+    cJSON_AddNumberToObject(q, "retry_in_s", m.retry_in_s);
+    cJSON_AddBoolToObject(q, "subscribed", m.subscribed);
+    if (m.last_error[0]) {
+        cJSON_AddStringToObject(q, "last_error", m.last_error);
+        cJSON_AddNumberToObject(q, "last_error_t", m.last_error_t);
+    } else {
+        cJSON_AddNullToObject(q, "last_error");
+        cJSON_AddNullToObject(q, "last_error_t");
+    }
+    static const char *const topic[] = {"ingest_topic", "command_topic", "status_topic"};
+    for (int i = 0; i < 3; i++) {
+        const char *t = mqttd_topic(b->mqtt, i);
+        if (t[0])
+            cJSON_AddStringToObject(q, topic[i], t);
+        else
+            cJSON_AddNullToObject(q, topic[i]);
+    }
+    cJSON_AddNumberToObject(q, "attempts", (double)m.attempts);
+    cJSON_AddNumberToObject(q, "connects", (double)m.connects);
+    cJSON_AddNumberToObject(q, "reconnects", (double)m.reconnects);
+    cJSON_AddNumberToObject(q, "disconnects", (double)m.disconnects);
+    cJSON_AddNumberToObject(q, "msgs_in", (double)m.msgs_in);
+    cJSON_AddNumberToObject(q, "msgs_refused", (double)m.msgs_refused);
+    cJSON_AddNumberToObject(q, "cmds_out", (double)m.cmds_out);
+    cJSON_AddNumberToObject(q, "cmds_dropped", (double)m.cmds_dropped);
+    cJSON_AddNumberToObject(q, "cmds_inflight", (double)m.cmds_inflight);
+    cJSON_AddNumberToObject(q, "status_out", (double)m.status_out);
+    cJSON_AddNumberToObject(q, "status_dropped", (double)m.status_dropped);
+}
+
 static char *build_status(backend_t *b)
 {
     engine_snapshot_t s;
@@ -317,6 +365,7 @@ static char *build_status(backend_t *b)
     add_command(o, &s);
     if (b->rig)
         add_rig(b, o, &s);
+    add_mqtt(b, o);
     cJSON *e = cJSON_AddObjectToObject(o, "engine");
     cJSON_AddNumberToObject(e, "speed_factor", s.sp.speed_factor);
     cJSON_AddBoolToObject(e, "realtime_priority", s.realtime);
@@ -955,6 +1004,53 @@ static void metrics_rig(backend_t *b, const engine_snapshot_t *s, buf_t *o)
 #undef M
 }
 
+/* MQTT's part of /metrics (when it is on). */
+static void metrics_mqtt(backend_t *b, buf_t *o)
+{
+    mqtt_stats_t m;
+    mqttd_stats(b->mqtt, &m, NULL, 0);
+#define M(...) buf_printf(o, __VA_ARGS__)
+    M("# HELP torsiond_mqtt_connected 1 while the broker has accepted the MQTT client's "
+      "connection.\n"
+      "# TYPE torsiond_mqtt_connected gauge\ntorsiond_mqtt_connected %d\n",
+      m.state == MQTT_CONNECTED ? 1 : 0);
+    M("# HELP torsiond_mqtt_subscribed 1 while the broker grants the ingest subscription.\n"
+      "# TYPE torsiond_mqtt_subscribed gauge\ntorsiond_mqtt_subscribed %d\n",
+      m.subscribed ? 1 : 0);
+    M("# HELP torsiond_mqtt_connection_attempts_total Connection attempts to the broker.\n"
+      "# TYPE torsiond_mqtt_connection_attempts_total counter\n"
+      "torsiond_mqtt_connection_attempts_total %lu\n",
+      m.attempts);
+    M("# HELP torsiond_mqtt_reconnects_total Connections the broker accepted after the first.\n"
+      "# TYPE torsiond_mqtt_reconnects_total counter\ntorsiond_mqtt_reconnects_total %lu\n",
+      m.reconnects);
+    M("# HELP torsiond_mqtt_disconnects_total Accepted connections lost.\n"
+      "# TYPE torsiond_mqtt_disconnects_total counter\ntorsiond_mqtt_disconnects_total %lu\n",
+      m.disconnects);
+    M("# HELP torsiond_mqtt_messages_total Ingest messages received, by result (refused: by the "
+      "parser or storage).\n"
+      "# TYPE torsiond_mqtt_messages_total counter\n"
+      "torsiond_mqtt_messages_total{result=\"accepted\"} %lu\n"
+      "torsiond_mqtt_messages_total{result=\"refused\"} %lu\n",
+      m.msgs_in - m.msgs_refused, m.msgs_refused);
+    M("# HELP torsiond_mqtt_commands_total Commands to the command topic, by result (out: "
+      "acknowledged by the broker; dropped: replaced before they were sent, or lost "
+      "unacknowledged with their connection).\n"
+      "# TYPE torsiond_mqtt_commands_total counter\n"
+      "torsiond_mqtt_commands_total{result=\"out\"} %lu\n"
+      "torsiond_mqtt_commands_total{result=\"dropped\"} %lu\n",
+      m.cmds_out, m.cmds_dropped);
+    M("# HELP torsiond_mqtt_commands_inflight Commands sent and not yet acknowledged.\n"
+      "# TYPE torsiond_mqtt_commands_inflight gauge\ntorsiond_mqtt_commands_inflight %u\n",
+      m.cmds_inflight);
+    M("# HELP torsiond_mqtt_status_total Status documents to the status topic, by result.\n"
+      "# TYPE torsiond_mqtt_status_total counter\n"
+      "torsiond_mqtt_status_total{result=\"out\"} %lu\n"
+      "torsiond_mqtt_status_total{result=\"dropped\"} %lu\n",
+      m.status_out, m.status_dropped);
+#undef M
+}
+
 static char *metrics_text(void *ctx)
 {
     backend_t *b = ctx;
@@ -1096,6 +1192,8 @@ static char *metrics_text(void *ctx)
 #undef M
     if (b->rig)
         metrics_rig(b, &s, &o);
+    if (b->mqtt)
+        metrics_mqtt(b, &o);
     return buf_finish(&o, NULL);
 }
 

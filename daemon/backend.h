@@ -12,6 +12,7 @@
 #include "api/api.h"
 #include "daemon/cmdout.h"
 #include "daemon/engine.h"
+#include "daemon/mqttd.h"
 #include "daemon/persist.h"
 #include "daemon/rig.h"
 #include "daemon/udp.h"
@@ -30,6 +31,7 @@ typedef struct {
     rig_t *rig;
     udp_t *udp;
     cmdout_t *cmdout;
+    mqttd_t *mqtt; /* MQTT (either mode; borrowed): NULL when off */
     api_t *api; /* set once listening (for its stats) */
     char db_path[256];
     bool crashed;          /* the previous run did not shut down cleanly */

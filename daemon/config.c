@@ -16,6 +16,7 @@
 #include "common/buf.h"
 #include "common/err.h"
 #include "common/frame.h"
+#include "daemon/mqtt.h"
 #include "ingest/chanmap.h"
 
 const char config_usage[] =
@@ -53,6 +54,26 @@ void config_default(config_t *c)
     c->rig_max_age_s = 0.05;
     c->ingest_max_future_s = 60;
     c->ingest_max_body_mb = 16;
+    mqtt_config_t m; /* MQTT's defaults are the client's */
+    mqtt_config_default(&m);
+    snprintf(c->mqtt_host, sizeof c->mqtt_host, "%s", m.host);
+    c->mqtt_port = m.port;
+    c->mqtt_keepalive_s = m.keepalive_s;
+    c->mqtt_connect_timeout_s = m.connect_timeout_s;
+    c->mqtt_ingest_qos = m.ingest_qos;
+    snprintf(c->mqtt_ingest_format, sizeof c->mqtt_ingest_format, "%s",
+             mqtt_format_name(m.ingest_format));
+    snprintf(c->mqtt_command_format, sizeof c->mqtt_command_format, "%s",
+             mqtt_format_name(m.command_format));
+    c->mqtt_max_inflight = m.max_inflight;
+    c->mqtt_status_qos = m.status_qos;
+    c->mqtt_backoff_min_s = m.backoff_min_s;
+    c->mqtt_backoff_max_s = m.backoff_max_s;
+}
+
+bool config_mqtt_on(const config_t *c)
+{
+    return c->mqtt_ingest_topic[0] || c->mqtt_command_topic[0] || c->mqtt_status_topic[0];
 }
 
 typedef enum { K_STR, K_NUM, K_INT, K_BOOL } kind_t;
@@ -92,6 +113,25 @@ static const struct key {
     {"ingest_max_body_mb", NULL, K_INT, FIELD(ingest_max_body_mb)},
     {"udp_listen", "--udp-listen", K_STR, FIELD(udp_listen)},
     {"command_udp", "--command-udp", K_STR, FIELD(command_udp)},
+    {"mqtt_host", NULL, K_STR, FIELD(mqtt_host)},
+    {"mqtt_port", NULL, K_INT, FIELD(mqtt_port)},
+    {"mqtt_client_id", NULL, K_STR, FIELD(mqtt_client_id)},
+    {"mqtt_credentials_file", NULL, K_STR, FIELD(mqtt_credentials_file)},
+    {"mqtt_keepalive_s", NULL, K_INT, FIELD(mqtt_keepalive_s)},
+    {"mqtt_connect_timeout_s", NULL, K_NUM, FIELD(mqtt_connect_timeout_s)},
+    {"mqtt_ingest_topic", NULL, K_STR, FIELD(mqtt_ingest_topic)},
+    {"mqtt_ingest_qos", NULL, K_INT, FIELD(mqtt_ingest_qos)},
+    {"mqtt_ingest_format", NULL, K_STR, FIELD(mqtt_ingest_format)},
+    {"mqtt_command_topic", NULL, K_STR, FIELD(mqtt_command_topic)},
+    {"mqtt_command_format", NULL, K_STR, FIELD(mqtt_command_format)},
+    {"mqtt_max_inflight", NULL, K_INT, FIELD(mqtt_max_inflight)},
+    {"mqtt_status_topic", NULL, K_STR, FIELD(mqtt_status_topic)},
+    {"mqtt_status_qos", NULL, K_INT, FIELD(mqtt_status_qos)},
+    {"mqtt_backoff_min_s", NULL, K_NUM, FIELD(mqtt_backoff_min_s)},
+    {"mqtt_backoff_max_s", NULL, K_NUM, FIELD(mqtt_backoff_max_s)},
+    {"mqtt_tls_ca_file", NULL, K_STR, FIELD(mqtt_tls_ca_file)},
+    {"mqtt_tls_cert_file", NULL, K_STR, FIELD(mqtt_tls_cert_file)},
+    {"mqtt_tls_key_file", NULL, K_STR, FIELD(mqtt_tls_key_file)},
 };
 #define N_KEYS (sizeof keys / sizeof keys[0])
 
@@ -491,6 +531,16 @@ int config_check(const config_t *c, char *why, size_t why_len)
     else if (c->command_udp[0] && !strcmp(c->source, "simulation"))
         td_why(why, why_len, "command_udp: only with source = rig (the simulation's actuators "
                              "are simulated)");
+    else if (mqtt_format_parse(c->mqtt_ingest_format, &(mqtt_format_t){0}))
+        td_why(why, why_len, "mqtt_ingest_format: expected auto, lp or json, got '%s'",
+               c->mqtt_ingest_format);
+    else if (strcmp(c->mqtt_command_format, "lp") && strcmp(c->mqtt_command_format, "json"))
+        td_why(why, why_len, "mqtt_command_format: expected lp or json, got '%s'",
+               c->mqtt_command_format);
+    else if (c->mqtt_ingest_topic[0] && !strcmp(c->source, "simulation"))
+        td_why(why, why_len, "mqtt_ingest_topic: only with source = rig (the simulation takes "
+                             "no measurements); mqtt_command_topic and mqtt_status_topic work "
+                             "in both");
     else
         return 0;
     return TD_EINVAL;

@@ -50,6 +50,24 @@ typedef struct {
     int ingest_max_body_mb;      /* a POST /api/v1/ingest body may have this many MiB */
     char udp_listen[80];  /* "ADDR:PORT" for line-protocol datagrams in; "" = off */
     char command_udp[80]; /* "HOST:PORT" the command goes to, a datagram a period; "" = off */
+    /* MQTT (daemon/mqtt.h, docs/rig.md "MQTT"): on when one of the three topics is set;
+     * the defaults are mqtt_config_default's, "" = none */
+    char mqtt_host[254];
+    int mqtt_port;
+    char mqtt_client_id[129];
+    char mqtt_credentials_file[CFG_STR];
+    int mqtt_keepalive_s;
+    double mqtt_connect_timeout_s; /* s */
+    char mqtt_ingest_topic[CFG_STR];
+    int mqtt_ingest_qos;
+    char mqtt_ingest_format[8]; /* auto | lp | json */
+    char mqtt_command_topic[CFG_STR];
+    char mqtt_command_format[8]; /* lp | json */
+    int mqtt_max_inflight;
+    char mqtt_status_topic[CFG_STR];
+    int mqtt_status_qos;
+    double mqtt_backoff_min_s, mqtt_backoff_max_s; /* s */
+    char mqtt_tls_ca_file[CFG_STR], mqtt_tls_cert_file[CFG_STR], mqtt_tls_key_file[CFG_STR];
 } config_t;
 
 void config_default(config_t *c);
@@ -89,6 +107,10 @@ int config_args(config_t *c, int argc, char **argv, const char **config_path, bo
 /* Checks ranges and combinations; 0 or TD_EINVAL with why naming the key
  * ("spin_us: must be in [0, 500], got 900"). */
 int config_check(const config_t *c, char *why, size_t why_len);
+
+/* Whether MQTT is on: one of mqtt_ingest_topic, mqtt_command_topic and
+ * mqtt_status_topic is set. */
+bool config_mqtt_on(const config_t *c);
 
 /* The name of the housing's angular velocity, a channel the controller
  * needs that frames do not store (rig mode; the simulation computes it). */

@@ -4,8 +4,10 @@
  * Lifecycle: configuration, every check a start can fail (preflight.h; in
  * rig mode also the UDP socket and the command's target) before the
  * database is opened, then storage, engine, storage writer, the rig's hub
- * and UDP listener, HTTP server, signals (SIGTERM/SIGINT: clean shutdown),
- * sd_notify. */
+ * and UDP listener, the MQTT client (either mode: the ingest topic in rig
+ * mode only), HTTP server, signals (SIGTERM/SIGINT: clean shutdown),
+ * sd_notify; the status document goes to MQTT's status topic from this
+ * thread once a second. */
 #define _GNU_SOURCE /* sched_getaffinity, CPU_SET */
 #include <errno.h>
 #include <sched.h>
@@ -25,6 +27,7 @@
 #include "daemon/cmdout.h"
 #include "daemon/config.h"
 #include "daemon/engine.h"
+#include "daemon/mqttd.h"
 #include "daemon/preflight.h"
 #include "daemon/rig.h"
 #include "daemon/udp.h"
@@ -224,37 +227,50 @@ int main(int argc, char **argv)
     chanmap_t *map = NULL;
     int udp_fd = -1;
     cmdout_t *cmdout = NULL;
-    if (rig_mode) {
+    /* MQTT (either mode): its client starts once the hub exists; the command out
+     * hands it the commands from its sender thread */
+    mqttd_t *mq = NULL;
+    if (config_mqtt_on(&cfg) && !(mq = mqttd_create(&cfg))) {
+        td_why(why, sizeof why, "mqtt: out of memory");
+        rc = TD_ENOMEM;
+    }
+    if (rc == 0 && rig_mode) {
         char bound[96] = "";
         if ((rc = config_channel_map(&cfg, &map, why, sizeof why)) == 0 && cfg.udp_listen[0])
             rc = udp_open(cfg.udp_listen, &udp_fd, bound, sizeof bound, why, sizeof why);
-        cmdout_config_t oc = {.target = cfg.command_udp};
-        if (rc == 0 && cfg.command_udp[0]) /* the MQTT publisher's hook goes in oc too */
-            cmdout = cmdout_start(&oc, &rc, why, sizeof why);
-        if (rc < 0) {
-            fprintf(stderr, "torsiond: %s\n", why);
-            chanmap_destroy(map);
-            if (udp_fd >= 0)
-                close(udp_fd);
-            api_stop(api);
-            return preflight_exit_status(rc);
-        }
-        if (udp_fd >= 0 && !check)
+        if (rc == 0 && udp_fd >= 0 && !check)
             log_msg(LOG_NOTICE, "udp", "listening on %s (line protocol)", bound);
-        if (cmdout) {
-            cmdout_stats_t cs;
-            cmdout_stats(cmdout, &cs);
-            if (!check)
-                log_msg(LOG_NOTICE, "cmdout", "the damping command goes to %s, a datagram a period",
-                        cs.target);
-            ec.on_command = cmdout_on_command;
-            ec.command_ctx = cmdout;
-        }
+    }
+    cmdout_config_t oc = {.target = rig_mode ? cfg.command_udp : NULL};
+    if (mq && cfg.mqtt_command_topic[0]) {
+        oc.hook = mqttd_on_command;
+        oc.hook_ctx = mq;
+    }
+    if (rc == 0 && ((oc.target && oc.target[0]) || oc.hook))
+        cmdout = cmdout_start(&oc, &rc, why, sizeof why);
+    if (rc < 0) {
+        fprintf(stderr, "torsiond: %s\n", why);
+        mqttd_destroy(mq);
+        chanmap_destroy(map);
+        if (udp_fd >= 0)
+            close(udp_fd);
+        api_stop(api);
+        return preflight_exit_status(rc);
+    }
+    if (cmdout) {
+        cmdout_stats_t cs;
+        cmdout_stats(cmdout, &cs);
+        if (!check && cs.target[0])
+            log_msg(LOG_NOTICE, "cmdout", "the damping command goes to %s, a datagram a period",
+                    cs.target);
+        ec.on_command = cmdout_on_command;
+        ec.command_ctx = cmdout;
     }
     if (check) {
         printf("torsiond: configuration ok (plant \"%s\", db %s, %s:%d%s)\n", plant.name, cfg.db,
                cfg.bind, cfg.port, rig_mode ? ", source rig" : "");
         cmdout_stop(cmdout);
+        mqttd_destroy(mq);
         if (udp_fd >= 0)
             close(udp_fd);
         chanmap_destroy(map);
@@ -269,6 +285,7 @@ int main(int argc, char **argv)
     if (!st) {
         log_msg(LOG_ERR, "storage", "%s", why);
         cmdout_stop(cmdout);
+        mqttd_destroy(mq);
         if (udp_fd >= 0)
             close(udp_fd);
         chanmap_destroy(map);
@@ -360,12 +377,17 @@ int main(int argc, char **argv)
             }
         }
     }
+    if (mq && wr && mqttd_start(mq, hub, why, sizeof why) < 0) {
+        log_msg(LOG_ERR, "mqtt", "%s", why);
+        goto out_stop_writer;
+    }
     be.engine = eng;
     be.writer = wr;
     be.monitor = mon;
     be.rig = hub;
     be.udp = udp;
     be.cmdout = cmdout;
+    be.mqtt = mq;
     snprintf(be.db_path, sizeof be.db_path, "%s", cfg.db);
     if (!wr || !(backend_ready = backend_init(&be, &ps) == 0)) {
         log_msg(LOG_ERR, "torsiond", "%s",
@@ -419,6 +441,11 @@ int main(int argc, char **argv)
         bool advancing = s.timing.periods > last_periods;
         bool healthy = advancing && mono() - ws.alive_mono < 5.0;
         last_periods = s.timing.periods;
+        if (mqttd_has_status(mq)) { /* the status summary, retained, about once a second */
+            char *doc = ab.status_json(ab.ctx);
+            mqttd_publish_status(mq, doc);
+            free(doc);
+        }
         if (healthy)
             notify("WATCHDOG=1");
         else
@@ -433,10 +460,12 @@ out_shutdown:
     api = NULL;
     udp_stop(udp); /* no batch arrives from here on */
     udp = NULL;
+    mqttd_stop(mq); /* nor a message */
     engine_stop(eng);
 out_stop_writer:
     watch_stop(watch);
     udp_stop(udp);
+    mqttd_stop(mq);
     rig_destroy(hub); /* before the writer it stores through and the source the engine frees */
     writer_stop(wr);
     if (backend_ready)
@@ -444,7 +473,8 @@ out_stop_writer:
     monitor_destroy(mon);
     engine_destroy(eng); /* its thread stopped: no cmdout_post from here on */
 out_close_store:
-    cmdout_stop(cmdout);
+    cmdout_stop(cmdout); /* its hook is mq's */
+    mqttd_destroy(mq);
     if (udp_fd >= 0)
         close(udp_fd);
     chanmap_destroy(map);

@@ -19,6 +19,7 @@
 #include "common/err.h"
 #include "common/log.h"
 #include "daemon/backend.h"
+#include "daemon/mqttd.h"
 #include "daemon/persist.h"
 
 int preflight_cpu(int cpu, char *why, size_t why_len)
@@ -175,6 +176,8 @@ int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, c
                "measurements)");
         return TD_EINVAL;
     }
+    if ((rc = mqttd_check(cfg, why, why_len)) < 0) /* MQTT's keys and files, no connection */
+        return rc;
     engine_config_t pc = *ec; /* the probe's: a source of its own */
     if (rig && !(pc.source = source_rig_create(why, why_len)))
         return TD_ENOMEM;

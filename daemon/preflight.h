@@ -50,7 +50,8 @@ int preflight_database(const store_config_t *sc, double speed_factor, double now
 
 /* Everything a start can refuse, in the start's order: the engine's CPU
  * (preflight_cpu), rig mode's rules (source = rig runs at speed 1;
- * udp_listen only with source = rig), the engine configuration (an engine
+ * udp_listen only with source = rig), MQTT's keys and files when it is on
+ * (mqttd_check: no connection), the engine configuration (an engine
  * is built from ec, on a rig source of its own in rig mode, and freed), the plant's modes the API
  * lists (backend_eigen_json), the API (api_open: token file, static_dir, bind address, the port
  * bound and listening), the database path (preflight_db) and, when the
