@@ -4,18 +4,19 @@
 #        needs, docs what scripts/figures.sh needs: gnuplot and python3; check installs
 #        Chromium, a font and Node.js for the dashboard test in tests/web; fuzz installs
 #        clang and its libFuzzer runtime for make fuzz; check installs the mosquitto broker
-#        and openssl for tests/unit/test_mqtt.c and tests/cli/test_replay.sh, without leaving
-#        Debian's mosquitto service running; bench installs what make bench runs: InfluxDB
+#        and its clients (mosquitto_sub, mosquitto_pub) and openssl for tests/unit/test_mqtt.c,
+#        tests/cli/test_replay.sh and tests/cli/test_rig_mqtt.sh, without leaving Debian's
+#        mosquitto service running; bench installs what make bench runs: InfluxDB
 #        1.x, the anchor of bench/ingest.sh, and wrk for bench/daemon.sh)
 set -eu
 
 want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev libmosquitto-dev"
 case "${1:-build}" in
   build) ;;
-  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation mosquitto openssl" ;;
+  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation mosquitto mosquitto-clients openssl" ;;
   docs) ;;
   fuzz) want="$want clang libclang-rt-14-dev" ;;
-  bench) want="$want curl influxdb wrk mosquitto" ;;
+  bench) want="$want curl influxdb wrk mosquitto mosquitto-clients" ;;
   *) echo "deps.sh: unknown target '$1' (build|check|docs|fuzz|bench)" >&2; exit 2 ;;
 esac
 
