@@ -14,6 +14,7 @@
 
 #include "common/err.h"
 #include "daemon/config.h"
+#include "daemon/mqtt.h"
 #include "ingest/chanmap.h"
 
 static int parse(config_t *c, const char *text, char *why, size_t len)
@@ -442,9 +443,100 @@ static void test_channel_entries(void **state)
     assert_int_equal(config_check(&d, why, sizeof why), TD_EINVAL); /* simulation: no command out */
 }
 
+/* The mqtt_* keys: defaults are the client's, each key parses strictly,
+ * MQTT is on only with a topic, format names and the simulation's refusal of
+ * the ingest topic are config_check's. */
+static void test_mqtt_keys(void **state)
+{
+    (void)state;
+    config_t c;
+    config_default(&c);
+    mqtt_config_t m;
+    mqtt_config_default(&m);
+    assert_string_equal(c.mqtt_host, m.host);
+    assert_int_equal(c.mqtt_port, m.port);
+    assert_int_equal(c.mqtt_keepalive_s, m.keepalive_s);
+    assert_true(c.mqtt_connect_timeout_s == m.connect_timeout_s);
+    assert_string_equal(c.mqtt_ingest_format, "auto");
+    assert_string_equal(c.mqtt_command_format, "lp");
+    assert_int_equal(c.mqtt_max_inflight, m.max_inflight);
+    assert_true(c.mqtt_backoff_min_s == m.backoff_min_s && c.mqtt_backoff_max_s == m.backoff_max_s);
+    assert_false(config_mqtt_on(&c));
+    char why[512] = "";
+    const char *text = "source = rig\n"
+                       "mqtt_host = broker.example\n"
+                       "mqtt_port = 8883\n"
+                       "mqtt_client_id = torsiond-r1\n"
+                       "mqtt_credentials_file = /etc/torsiond/mqtt\n"
+                       "mqtt_keepalive_s = 60\n"
+                       "mqtt_connect_timeout_s = 2.5\n"
+                       "mqtt_ingest_topic = rig/r1/#\n"
+                       "mqtt_ingest_qos = 1\n"
+                       "mqtt_ingest_format = json\n"
+                       "mqtt_command_topic = torsiond/r1/command\n"
+                       "mqtt_command_format = json\n"
+                       "mqtt_max_inflight = 100\n"
+                       "mqtt_status_topic = torsiond/r1/status\n"
+                       "mqtt_status_qos = 1\n"
+                       "mqtt_backoff_min_s = 0.1\n"
+                       "mqtt_backoff_max_s = 5\n"
+                       "mqtt_tls_ca_file = /etc/ssl/ca.pem\n"
+                       "mqtt_tls_cert_file = /etc/torsiond/c.pem\n"
+                       "mqtt_tls_key_file = /etc/torsiond/k.pem\n";
+    assert_int_equal(parse(&c, text, why, sizeof why), 0);
+    assert_int_equal(config_check(&c, why, sizeof why), 0);
+    assert_true(config_mqtt_on(&c));
+    assert_string_equal(c.mqtt_host, "broker.example");
+    assert_int_equal(c.mqtt_port, 8883);
+    assert_true(c.mqtt_connect_timeout_s == 2.5 && c.mqtt_backoff_max_s == 5);
+    assert_int_equal(c.mqtt_max_inflight, 100);
+    assert_string_equal(c.mqtt_tls_key_file, "/etc/torsiond/k.pem");
+    /* any one topic turns it on */
+    static const char *const one[] = {"mqtt_ingest_topic = a", "mqtt_command_topic = a",
+                                      "mqtt_status_topic = a"};
+    for (int i = 0; i < 3; i++) {
+        config_default(&c);
+        assert_int_equal(parse(&c, one[i], why, sizeof why), 0);
+        assert_true(config_mqtt_on(&c));
+    }
+    static const struct {
+        const char *text, *why;
+    } bad[] = {
+        {"mqtt_port = 18x", "t.conf:1: mqtt_port: expected a whole number in decimal digits, got '18x'"},
+        {"mqtt_connect_timeout_s = inf", "t.conf:1: mqtt_connect_timeout_s: expected a number, got 'inf'"},
+        {"mqtt_hots = x", "t.conf:1: unknown key 'mqtt_hots'"},
+        {"mqtt_port = 1\nmqtt_port = 2", "t.conf:2: key 'mqtt_port' given twice (first at line 1)"},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        config_default(&c);
+        assert_true(parse(&c, bad[i].text, why, sizeof why) < 0);
+        assert_string_equal(why, bad[i].why);
+    }
+    static const struct {
+        const char *text, *why;
+    } check[] = {
+        {"mqtt_ingest_format = xml", "mqtt_ingest_format: expected auto, lp or json, got 'xml'"},
+        {"mqtt_command_format = auto", "mqtt_command_format: expected lp or json, got 'auto'"},
+        {"mqtt_ingest_topic = rig/#",
+         "mqtt_ingest_topic: only with source = rig (the simulation takes no measurements); "
+         "mqtt_command_topic and mqtt_status_topic work in both"},
+    };
+    for (size_t i = 0; i < sizeof check / sizeof check[0]; i++) {
+        config_default(&c);
+        assert_int_equal(parse(&c, check[i].text, why, sizeof why), 0);
+        assert_int_equal(config_check(&c, why, sizeof why), TD_EINVAL);
+        assert_string_equal(why, check[i].why);
+    }
+    /* the simulation may publish its command and status */
+    config_default(&c);
+    assert_int_equal(parse(&c, "mqtt_command_topic = t/c\nmqtt_status_topic = t/s", why, sizeof why), 0);
+    assert_int_equal(config_check(&c, why, sizeof why), 0);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_mqtt_keys),
         cmocka_unit_test(test_channel_entries), cmocka_unit_test(test_defaults),
         cmocka_unit_test(test_parse_syntax),
         cmocka_unit_test(test_parse_numbers),
