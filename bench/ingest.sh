@@ -6,15 +6,24 @@
 #   1. InfluxDB 1.x from Debian (package influxdb; scripts/deps.sh bench), the
 #      anchor: line protocol over HTTP (/write), and over its UDP listener.
 #   2. torsiond in rig mode: each format over HTTP (/api/v1/ingest), then UDP
-#      and MQTT (through a mosquitto broker started here); each section is
+#      and MQTT (through a mosquitto broker started here: QoS 1 messages of
+#      BENCH_MQTT_LINES lines, default "1000 10000", onto torsiond's ingest
+#      topic, its controller running every period; 3 runs each, the median
+#      and the range of what torsiond stored per second); each section is
 #      skipped, saying why, while torsiond refuses the flags it needs.
+#   BENCH_ONLY=mqtt runs the MQTT section alone (and BENCH_ONLY=http, udp,
+#   influx theirs).
 # Everything runs on free loopback ports in a temp dir with a generated
 # configuration, and what was started is stopped by PID.
-# Usage: [BENCH_ROWS=N] bench/ingest.sh [build/torsion] [build/torsiond]
+# Usage: [BENCH_ROWS=N] [BENCH_ONLY=influx|http|udp|mqtt] [BENCH_MQTT_LINES="N ..."]
+#        bench/ingest.sh [build/torsion] [build/torsiond]
 set -eu
 T=${1:-build/torsion}
 D=${2:-build/torsiond}
 ROWS=${BENCH_ROWS:-1000000}
+ONLY=${BENCH_ONLY:-}
+MQTT_LINES=${BENCH_MQTT_LINES:-1000 10000}
+want() { [ -z "$ONLY" ] || [ "$ONLY" = "$1" ]; }
 BATCH=10000
 CHANNELS=motor_speed_rpm,tool_speed_rpm,shaft_in_torque_Nm,shaft_out_torque_Nm,housing_angle_rad,housing_torque_Nm
 # torsiond in rig mode: --source rig; UDP: --udp-listen ADDR:PORT (docs/operations.md); MQTT:
@@ -69,7 +78,9 @@ replays() {
 }
 
 # --- 1. InfluxDB 1.x ---
-if command -v influxd >/dev/null 2>&1; then
+if ! want influx; then
+    :
+elif command -v influxd >/dev/null 2>&1; then
     ip=$(free_port) rp=$(free_port) up=$(free_port)
     mkdir -p "$tmp/influx"
     cat >"$tmp/influx/influxdb.conf" <<EOF
@@ -181,15 +192,19 @@ settle() {
     echo "$1 $s1 $2 $t1 $3" | awk '{printf "%.2f M samples/s stored; %d of %d samples stored", ($2 - $1) / ($4 - $3) / 1e6, $2 - $1, $5}'
 }
 
-start_torsiond || exit 0
-echo "== torsiond ($RIG_FLAGS), $base, database in $tmp"
-for f in lp csv json json-list; do
-    replays "torsiond: $f over HTTP (/api/v1/ingest)" --format "$f" --to "$base/api/v1/ingest" --token-file "$tmp/tokens"
-done
-stop "$tpid"
+if want http; then
+    start_torsiond || exit 0
+    echo "== torsiond ($RIG_FLAGS), $base, database in $tmp"
+    for f in lp csv json json-list; do
+        replays "torsiond: $f over HTTP (/api/v1/ingest)" --format "$f" --to "$base/api/v1/ingest" --token-file "$tmp/tokens"
+    done
+    stop "$tpid"
+fi
 
 uport=$(free_port)
-if probe --udp-listen "127.0.0.1:$uport"; then
+if ! want udp; then
+    :
+elif probe --udp-listen "127.0.0.1:$uport"; then
     start_torsiond --udp-listen "127.0.0.1:$uport" || exit 0
     s0=$(stored) t0=$(date +%s.%N)
     run_no=$((run_no + 1))
@@ -202,29 +217,53 @@ else
     echo "torsiond: UDP skipped: torsiond refuses '--udp-listen 127.0.0.1:$uport' ($why)"
 fi
 
-if ! command -v mosquitto >/dev/null 2>&1; then
+want mqtt || exit 0
+MOSQ=$(command -v mosquitto || echo /usr/sbin/mosquitto)
+if [ ! -x "$MOSQ" ]; then
     echo "torsiond: MQTT skipped: no mosquitto binary (scripts/deps.sh bench installs it)"
     exit 0
 fi
 mport=$(free_port)
 # the format by the topic's last level (mqtt_ingest_format auto: .../json is JSON)
-printf 'mqtt_host = 127.0.0.1\nmqtt_port = %s\nmqtt_ingest_topic = bench/torsion/#\n' "$mport" >"$tmp/mqtt.conf"
+printf 'mqtt_host = 127.0.0.1\nmqtt_port = %s\nmqtt_ingest_topic = bench/torsion/#\nmqtt_ingest_qos = 1\n' "$mport" >"$tmp/mqtt.conf"
+# settled NAME S0 T0 SENT: after a run (S0 stored at T0, its start), waits until the stored
+# count stops growing; appends "rate stored" to $tmp/NAME.rates and prints the run's line
+settled() {
+    out=$(settle "$2" "$3" "$4")
+    echo "$out" | awk '{print $1 * 1e6}' >>"$tmp/$1.rates"
+    echo "$out"
+}
 if probe --config "$tmp/mqtt.conf"; then
     printf 'listener %s 127.0.0.1\nallow_anonymous true\npersistence false\n' "$mport" >"$tmp/mosquitto.conf"
-    mosquitto -c "$tmp/mosquitto.conf" >"$tmp/mosquitto.log" 2>&1 &
+    "$MOSQ" -c "$tmp/mosquitto.conf" >"$tmp/mosquitto.log" 2>&1 &
     mpid=$!; pids="$pids $mpid"
     sleep 0.5
     start_torsiond --config "$tmp/mqtt.conf" || exit 0
-    sleep 1 # its subscription
-    for f in lp json; do
-        s0=$(stored) t0=$(date +%s.%N)
-        run_no=$((run_no + 1))
-        "$T" replay "$tmp/run.csv" --no-pace --loop --rows "$ROWS" --batch "$BATCH" --channels "$CHANNELS" \
-            --mqtt "127.0.0.1:$mport" --topic "bench/torsion/$f" --format "$f" --timeout 60 \
-            --t0 $((now - 86400 + 600 + run_no * 1100)) --json >"$tmp/mqtt.json" 2>/dev/null || true
-        printf '%-58s %6.2f M samples/s published (PUBACK); %s\n' "torsiond: $f over MQTT (QoS 1, $BATCH lines a message)" \
-            "$(jfield "$tmp/mqtt.json" "d['samples_per_s'] / 1e6")" "$(settle "$s0" "$t0" $((ROWS * 6)))"
+    for _ in $(seq 100); do # its subscription
+        curl -s "$base/api/v1/status" | grep -q '"subscribed":true' && break
+        sleep 0.05
     done
+    echo "== torsiond ($RIG_FLAGS) over MQTT: $("$MOSQ" -h 2>/dev/null | head -1 | cut -d' ' -f1-3), 127.0.0.1:$mport, QoS 1; torsiond $base"
+    for case in $(for n in $MQTT_LINES; do echo "lp:$n"; done) json:10000; do
+        f=${case%%:*} n=${case#*:}
+        : >"$tmp/$f$n.rates"
+        for k in 1 2 3; do
+            s0=$(stored) t0=$(date +%s.%N)
+            run_no=$((run_no + 1))
+            "$T" replay "$tmp/run.csv" --no-pace --loop --rows "$ROWS" --batch "$n" --channels "$CHANNELS" \
+                --mqtt "127.0.0.1:$mport" --topic "bench/torsion/$f" --format "$f" --timeout 60 \
+                --t0 $((now - 86400 + 600 + run_no * 1100)) --json >"$tmp/mqtt.json" 2>/dev/null || true
+            printf '    run %d: %.2f M samples/s published (PUBACK); %s\n' "$k" \
+                "$(jfield "$tmp/mqtt.json" "d['samples_per_s'] / 1e6")" "$(settled "$f$n" "$s0" "$t0" $((ROWS * 6)))"
+        done
+        sort -g "$tmp/$f$n.rates" | awk -v name="torsiond: $f over MQTT (QoS 1, $n $([ "$f" = lp ] && echo lines || echo rows) a message)" \
+            '{a[NR] = $1} END {printf "%-58s %6.2f M samples/s stored  (median of 3; range %.2f-%.2f)\n", name, a[2] / 1e6, a[1] / 1e6, a[3] / 1e6}'
+    done
+    curl -s "$base/api/v1/status" | "$PY" -c "
+import json, sys
+d = json.load(sys.stdin)
+m, r = d['mqtt'], d['rig']['ingest']
+print('    torsiond: %d messages in, %d refused; %d samples stored, %d dropped (queue full)' % (m['msgs_in'], m['msgs_refused'], r['stored'], r['dropped_samples']))"
     stop "$tpid"
     stop "$mpid"
 else
