@@ -868,6 +868,33 @@ components:
           type: object
           description: rig mode only (docs/rig.md, "Counters")
           additionalProperties: true
+        mqtt:
+          type: object
+          nullable: true
+          description: the MQTT client (docs/rig.md, "MQTT in the daemon"); null when no mqtt_*_topic is set
+          properties:
+            broker: {type: string, example: "127.0.0.1:1883"}
+            state: {type: string, enum: [connecting, connected, disconnected]}
+            since: {type: number, description: Unix s when the state was entered}
+            down_since: {type: number, nullable: true, description: Unix s since when there has been no connection; null while connected}
+            retry_in_s: {type: number, description: "disconnected: s until the next attempt; else 0"}
+            subscribed: {type: boolean, description: the broker granted the ingest subscription}
+            last_error: {type: string, nullable: true, example: "127.0.0.1:1883: connection lost: the broker closed the connection"}
+            last_error_t: {type: number, nullable: true}
+            ingest_topic: {type: string, nullable: true}
+            command_topic: {type: string, nullable: true}
+            status_topic: {type: string, nullable: true}
+            attempts: {type: number, description: connection attempts}
+            connects: {type: number, description: attempts the broker accepted}
+            reconnects: {type: number, description: connects after the first}
+            disconnects: {type: number, description: accepted connections lost}
+            msgs_in: {type: number, description: ingest messages handed to the hub}
+            msgs_refused: {type: number, description: of those, the ones refused (parser or storage)}
+            cmds_out: {type: number, description: commands the broker acknowledged (PUBACK)}
+            cmds_dropped: {type: number, description: commands replaced before they were sent, or lost unacknowledged with their connection}
+            cmds_inflight: {type: number}
+            status_out: {type: number}
+            status_dropped: {type: number}
         alarms:
           type: array
           items: {type: string}
