@@ -269,9 +269,10 @@ static void add_rig(backend_t *b, cJSON *o, const engine_snapshot_t *s)
     } else {
         cJSON_AddNullToObject(r, "udp");
     }
-    if (b->cmdout) {
-        cmdout_stats_t cs;
+    cmdout_stats_t cs = {0};
+    if (b->cmdout) /* also runs, with no target, for MQTT's command topic alone */
         cmdout_stats(b->cmdout, &cs);
+    if (cs.target[0]) {
         cJSON *c = cJSON_AddObjectToObject(r, "command_out");
         cJSON_AddStringToObject(c, "target", cs.target);
         cJSON_AddNumberToObject(c, "sent", (double)cs.sent);
@@ -1010,9 +1011,10 @@ static void metrics_rig(backend_t *b, const engine_snapshot_t *s, buf_t *o)
           "torsiond_udp_datagrams_total{result=\"dropped\"} %lu\n",
           us.accepted, us.bad, us.dropped);
     }
-    if (b->cmdout) {
-        cmdout_stats_t cs;
+    cmdout_stats_t cs = {0};
+    if (b->cmdout)
         cmdout_stats(b->cmdout, &cs);
+    if (cs.target[0]) {
         M("# HELP torsiond_command_datagrams_total Command datagrams to the actuator driver, by "
           "result (skipped: periods the sender was behind).\n"
           "# TYPE torsiond_command_datagrams_total counter\n"

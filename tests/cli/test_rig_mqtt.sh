@@ -103,6 +103,7 @@ dpid=$!; pids="$pids $dpid"
 wait_ready "$tmp/rig.log" && ok || bad "torsiond (rig, MQTT) not ready: $not_ready"
 wait_status 5 "d['mqtt']['state']=='connected' and d['mqtt']['subscribed']"
 json "d['mqtt']['broker']=='127.0.0.1:$mport' and d['mqtt']['ingest_topic']=='rig/r1/#' and d['mqtt']['last_error'] is None"
+json "d['rig']['command_out'] is None" # the command sender runs for MQTT, no datagrams (no command_udp)
 
 # a 2 s run at 1 kHz onto the ingest topic, paced and stamped from now: the controller runs on
 # it as it arrives
