@@ -441,7 +441,7 @@ int main(int argc, char **argv)
         bool advancing = s.timing.periods > last_periods;
         bool healthy = advancing && mono() - ws.alive_mono < 5.0;
         last_periods = s.timing.periods;
-        if (mqttd_has_status(mq)) { /* the status summary, retained, about once a second */
+        if (mqttd_has_status(mq)) { /* the status document, retained, about once a second */
             char *doc = ab.status_json(ab.ctx);
             mqttd_publish_status(mq, doc);
             free(doc);
