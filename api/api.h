@@ -119,6 +119,14 @@ api_t *api_start(const api_config_t *cfg, const api_backend_t *be, char *why, si
 /* The port actually bound (useful with port 0), from api_open on. */
 int api_port(const api_t *a);
 
+/* Replaces the tokens with those of token_file (auth_load's checks; NULL:
+ * no tokens, every write refused) without touching a connection: a request
+ * is checked against the old set or the new one, never a mix, and an open
+ * event stream stays open. Returns the number of tokens now in force
+ * (>= 0), or TD_EINVAL with why (auth_load's message) and the old tokens
+ * kept. Any thread; not concurrently with api_stop. */
+int api_reload_tokens(api_t *a, const char *token_file, char *why, size_t why_len);
+
 /* Stops accepting, ends streams, waits for handlers, closes the socket,
  * frees. Accepts an api that was opened and never served, and NULL. */
 void api_stop(api_t *a);

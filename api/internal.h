@@ -34,6 +34,7 @@ typedef struct conn_track conn_track_t;
 struct api {
     struct MHD_Daemon *d;
     api_backend_t be;
+    pthread_rwlock_t auth_mu; /* guards auth: handlers read it, api_reload_tokens swaps it */
     auth_t *auth;
     bool protect_reads;
     size_t max_body;

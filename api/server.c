@@ -79,11 +79,9 @@ bool query_read(req_t *r, query_t *q, const char *const *allowed, enum MHD_Resul
  * Reads of unguarded routes (probes, the dashboard's files) ignore any
  * Authorization header: a probe must answer whatever credentials a proxy
  * or a browser attaches. */
-static bool authorize(req_t *r, bool write, enum MHD_Result *ret)
+static bool authorize_locked(req_t *r, bool write, enum MHD_Result *ret)
 {
     api_t *a = r->a;
-    if (!write && !r->route->guarded)
-        return true;
     const char *h =
         MHD_lookup_connection_value(r->conn, MHD_HEADER_KIND, MHD_HTTP_HEADER_AUTHORIZATION);
     bool needed = write || (a->protect_reads && r->route->guarded);
@@ -124,6 +122,29 @@ static bool authorize(req_t *r, bool write, enum MHD_Result *ret)
         return false;
     }
     return true;
+}
+
+static bool authorize(req_t *r, bool write, enum MHD_Result *ret)
+{
+    if (!write && !r->route->guarded)
+        return true;
+    pthread_rwlock_rdlock(&r->a->auth_mu); /* a reload swaps the tokens between requests */
+    bool may = authorize_locked(r, write, ret);
+    pthread_rwlock_unlock(&r->a->auth_mu);
+    return may;
+}
+
+int api_reload_tokens(api_t *a, const char *token_file, char *why, size_t why_len)
+{
+    auth_t *next = NULL;
+    if (token_file && !(next = auth_load(token_file, why, why_len)))
+        return TD_EINVAL;
+    pthread_rwlock_wrlock(&a->auth_mu);
+    auth_t *old = a->auth;
+    a->auth = next;
+    pthread_rwlock_unlock(&a->auth_mu);
+    auth_destroy(old);
+    return auth_count(next);
 }
 
 static void client_address(struct MHD_Connection *conn, char *out, size_t len)
@@ -484,6 +505,7 @@ static void api_free(api_t *a)
     }
     pthread_mutex_destroy(&a->conn_mu);
     auth_destroy(a->auth);
+    pthread_rwlock_destroy(&a->auth_mu);
     free(a->static_root);
     free(a->event);
     pthread_cond_destroy(&a->cond);
@@ -525,6 +547,7 @@ int api_open(const api_config_t *cfg, api_t **out, char *why, size_t why_len)
     atomic_init(&a->starting, true);
     pthread_mutex_init(&a->mu, NULL);
     pthread_mutex_init(&a->conn_mu, NULL);
+    pthread_rwlock_init(&a->auth_mu, NULL);
     pthread_condattr_t ca;
     pthread_condattr_init(&ca);
     pthread_condattr_setclock(&ca, CLOCK_MONOTONIC);

@@ -681,6 +681,47 @@ static void test_bad_token_file(void **state)
     assert_string_equal(why, "tokens: /nonexistent/tokens: No such file or directory");
 }
 
+/* api_reload_tokens: the new set replaces the old at once, a bad file keeps
+ * the old one and says why, NULL leaves no tokens */
+static void test_reload_tokens(void **state)
+{
+    (void)state;
+    api_t *a = start_default();
+    int port = api_port(a);
+    const char *body = "{\"damping_mode\": \"off\"}";
+    resp_t r;
+    assert_int_equal(http(port, "PUT", "/api/v1/setpoints", AUTH_RW, body, &r), 200);
+    resp_free(&r);
+    char path[160], why[256] = "";
+    snprintf(path, sizeof path, "%s/reload_tokens", g_dir);
+    write_file(path, "carol new-rw-token-0123456789 rw\n");
+    chmod(path, 0600);
+    assert_int_equal(api_reload_tokens(a, path, why, sizeof why), 1);
+    http(port, "PUT", "/api/v1/setpoints", AUTH_RW, body, &r);
+    assert_error(&r, 401, "unauthorized", "unknown token");
+    resp_free(&r);
+    assert_int_equal(http(port, "PUT", "/api/v1/setpoints",
+                          "Authorization: Bearer new-rw-token-0123456789\r\n", body, &r),
+                     200);
+    resp_free(&r);
+    /* a file others may read is refused: the set in force stays */
+    chmod(path, 0644);
+    assert_int_equal(api_reload_tokens(a, path, why, sizeof why), TD_EINVAL);
+    assert_non_null(strstr(why, "too open"));
+    assert_int_equal(http(port, "PUT", "/api/v1/setpoints",
+                          "Authorization: Bearer new-rw-token-0123456789\r\n", body, &r),
+                     200);
+    resp_free(&r);
+    /* no token file: every write refused */
+    assert_int_equal(api_reload_tokens(a, NULL, why, sizeof why), 0);
+    http(port, "PUT", "/api/v1/setpoints", "Authorization: Bearer new-rw-token-0123456789\r\n",
+         body, &r);
+    assert_error(&r, 401, "unauthorized", "no tokens are configured");
+    resp_free(&r);
+    api_stop(a);
+    unlink(path);
+}
+
 /* api_open finds every refusal and holds the port, serving nothing until api_serve */
 static void test_open_then_serve(void **state)
 {
@@ -2196,6 +2237,7 @@ int main(void)
         cmocka_unit_test(test_not_found_and_methods),
         cmocka_unit_test(test_history),
         cmocka_unit_test(test_auth_matrix),
+        cmocka_unit_test(test_reload_tokens),
         cmocka_unit_test(test_ingest_route),
         cmocka_unit_test(test_protect_reads_and_no_tokens),
         cmocka_unit_test(test_open_routes_ignore_credentials),
