@@ -8,6 +8,7 @@
 
 #include "cmds.h"
 #include "common/err.h"
+#include "common/version.h"
 
 static void usage(FILE *f)
 {
@@ -22,7 +23,8 @@ static void usage(FILE *f)
           "  validate    the model against the paper's published figures\n"
           "  replay      stream a recorded run (CSV) to torsiond's ingest or InfluxDB (a fake rig)\n"
           "\n"
-          "Run 'torsion COMMAND --help' for a command's options.\n",
+          "Run 'torsion COMMAND --help' for a command's options; 'torsion --version' prints\n"
+          "the release.\n",
           f);
 }
 
@@ -102,6 +104,10 @@ int main(int argc, char **argv)
     const char *cmd = argv[1];
     if (strcmp(cmd, "--help") == 0 || strcmp(cmd, "-h") == 0 || strcmp(cmd, "help") == 0) {
         usage(stdout);
+        return 0;
+    }
+    if (strcmp(cmd, "--version") == 0) {
+        printf("torsion %s\n", TD_VERSION);
         return 0;
     }
     if (strcmp(cmd, "eigen") == 0)

@@ -23,12 +23,14 @@ const char config_usage[] =
     "                [--plant FILE] [--speed X] [--static-dir DIR] [--model hybrid|fem]\n"
     "                [--damping off|constant|semi-active] [--spin-us N] [--engine-cpu N]\n"
     "                [--source simulation|rig] [--udp-listen ADDR:PORT] [--command-udp HOST:PORT]\n"
-    "                [--check-config] [--help]\n"
+    "                [--check-config] [--list-config-keys] [--version] [--help]\n"
     "  Runs the drive-train model and its MR damping controller in real time, stores the\n"
     "  time series in SQLite and serves REST/JSON (docs/api.md) and the dashboard.\n"
     "  --port 0 picks a free port and logs it. Flags override the config file\n"
     "  (docs/operations.md, example: systemd/torsiond.conf). --check-config runs every\n"
-    "  check of a start (files, address, port, database path) and exits 0 if it would pass.\n";
+    "  check of a start (files, address, port, database path) and exits 0 if it would pass.\n"
+    "  --list-config-keys prints every key of the file, one a line. SIGHUP reloads the\n"
+    "  token file (torsiond(8), RELOAD).\n";
 
 void config_default(config_t *c)
 {
@@ -101,6 +103,23 @@ static const struct key *key_named(const char *name)
         if (!strcmp(name, keys[i].name))
             return &keys[i];
     return NULL;
+}
+
+const char *config_key_name(size_t i)
+{
+    return i < N_KEYS ? keys[i].name : NULL;
+}
+
+size_t config_diff(const config_t *a, const config_t *b, const char **names, size_t max)
+{
+    size_t n = 0;
+    for (size_t i = 0; i < N_KEYS; i++) {
+        const char *x = (const char *)a + keys[i].off, *y = (const char *)b + keys[i].off;
+        bool same = keys[i].kind == K_STR ? strcmp(x, y) == 0 : memcmp(x, y, keys[i].size) == 0;
+        if (!same && n++ < max)
+            names[n - 1] = keys[i].name;
+    }
+    return n;
 }
 
 static const char digits[] = "0123456789";

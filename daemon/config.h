@@ -105,6 +105,17 @@ int config_channel_map(const config_t *c, struct chanmap **out, char *why, size_
  * port may be NULL. 0 or TD_EINVAL. */
 int config_host_port(const char *s, char *host, size_t host_len, int *port);
 
+/* The name of the i-th key of the table every file and flag goes through
+ * (i from 0), NULL past the last; for torsiond --list-config-keys, which
+ * the manual's test compares with torsiond.conf(5). Entries of the
+ * channel map are keys CHANMAP_KEY_PREFIX + rig name, not in the table. */
+const char *config_key_name(size_t i);
+
+/* Names of the keys whose values differ between a and b, in the table's
+ * order, into names[max]; returns how many differ (may exceed max). For a
+ * reload: what changed in the file, and so what a restart would apply. */
+size_t config_diff(const config_t *a, const config_t *b, const char **names, size_t max);
+
 /* The flags, for --help. */
 extern const char config_usage[];
 

@@ -4,8 +4,8 @@
  * Lifecycle: configuration, every check a start can fail (preflight.h; in
  * rig mode also the UDP socket and the command's target) before the
  * database is opened, then storage, engine, storage writer, the rig's hub
- * and UDP listener, HTTP server, signals (SIGTERM/SIGINT: clean shutdown),
- * sd_notify. */
+ * and UDP listener, HTTP server, signals (SIGTERM/SIGINT: clean shutdown,
+ * SIGHUP: reload), sd_notify (daemon/notify.h). */
 #define _GNU_SOURCE /* sched_getaffinity, CPU_SET */
 #include <errno.h>
 #include <sched.h>
@@ -14,9 +14,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/socket.h>
 #include <sys/stat.h>
-#include <sys/un.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -25,11 +23,14 @@
 #include "daemon/cmdout.h"
 #include "daemon/config.h"
 #include "daemon/engine.h"
+#include "daemon/notify.h"
 #include "daemon/preflight.h"
 #include "daemon/rig.h"
 #include "daemon/udp.h"
 #include "ingest/chanmap.h"
+#include "common/buf.h"
 #include "common/log.h"
+#include "common/version.h"
 #include "daemon/persist.h"
 #include "daemon/watch.h"
 #include "daemon/writer.h"
@@ -53,25 +54,61 @@ static void keep_off_cpu(int cpu)
                 "pinned to CPU %d, the only CPU allowed; the other threads share it", cpu);
 }
 
-/* sd_notify(3) without libsystemd: one datagram to $NOTIFY_SOCKET. */
-static void notify(const char *msg)
+/* Tells the service manager (daemon/notify.h); a failure is logged, never fatal. */
+static void tell(const char *msg)
 {
-    const char *path = getenv("NOTIFY_SOCKET");
-    if (!path || !*path || (path[0] != '/' && path[0] != '@'))
+    char why[256];
+    if (notify_send(msg, why, sizeof why) < 0)
+        LOG_RATELIMITED(LOG_WARNING, "torsiond", "%s", why);
+}
+
+/* SIGHUP (docs/operations.md, "Reload"): the configuration file is read again
+ * with the flags over it, as at the start. A file that is refused changes
+ * nothing. Otherwise the token file is loaded again: a refused one keeps the
+ * tokens in force. Keys whose new values only a start applies are named.
+ * Connections and event streams stay open throughout. *running follows what
+ * was applied. */
+static void reload(config_t *running, const char *cfg_path, int argc, char **argv, api_t *api)
+{
+    struct timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    char msg[96], why[1024];
+    snprintf(msg, sizeof msg, "RELOADING=1\nMONOTONIC_USEC=%llu",
+             (unsigned long long)now.tv_sec * 1000000ull + (unsigned long long)now.tv_nsec / 1000);
+    tell(msg);
+    config_t next;
+    config_default(&next);
+    const char *path = NULL;
+    bool check, help;
+    if ((cfg_path && config_load(&next, cfg_path, why, sizeof why)) ||
+        config_args(&next, argc, argv, &path, &check, &help, why, sizeof why) ||
+        config_check(&next, why, sizeof why)) {
+        log_msg(LOG_ERR, "reload", "%s: nothing changed", why);
+        tell("READY=1");
         return;
-    int fd = socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
-    if (fd < 0)
-        return;
-    struct sockaddr_un sa = {.sun_family = AF_UNIX};
-    size_t n = strlen(path);
-    if (n < sizeof sa.sun_path) {
-        memcpy(sa.sun_path, path, n);
-        if (sa.sun_path[0] == '@')
-            sa.sun_path[0] = '\0'; /* abstract socket */
-        (void)sendto(fd, msg, strlen(msg), 0, (struct sockaddr *)&sa,
-                     (socklen_t)(offsetof(struct sockaddr_un, sun_path) + n));
     }
-    close(fd);
+    int n = api_reload_tokens(api, next.token_file[0] ? next.token_file : NULL, why, sizeof why);
+    if (n < 0) {
+        log_msg(LOG_ERR, "reload", "%s: the tokens in force are kept", why);
+        snprintf(next.token_file, sizeof next.token_file, "%s", running->token_file);
+    } else if (next.token_file[0]) {
+        log_msg(LOG_NOTICE, "reload", "%d token(s) from %s", n, next.token_file);
+    } else {
+        log_msg(LOG_WARNING, "reload", "no token_file: every write is refused (401)");
+    }
+    /* the token file is what a reload applies; alarm thresholds join it here
+     * once the configuration has them */
+    const char *changed[64];
+    size_t nc = config_diff(running, &next, changed, 64);
+    buf_t list = BUF_INIT;
+    for (size_t i = 0; i < nc && i < 64; i++)
+        if (strcmp(changed[i], "token_file"))
+            buf_printf(&list, "%s%s", list.len ? ", " : "", changed[i]);
+    if (list.len)
+        log_msg(LOG_NOTICE, "reload", "changed, applied at the next start: %s", buf_str(&list));
+    buf_reset(&list);
+    snprintf(running->token_file, sizeof running->token_file, "%s", next.token_file);
+    tell("READY=1");
 }
 
 static double mono(void)
@@ -149,6 +186,18 @@ int main(int argc, char **argv)
     const char *cfg_path = NULL;
     bool check = false, help = false;
     /* flags are applied twice: first to find --config, then over the file */
+    for (int i = 1; i < argc; i++) {
+        if (!strcmp(argv[i], "--version")) {
+            printf("torsiond %s\n", TD_VERSION);
+            return 0;
+        }
+        if (!strcmp(argv[i], "--list-config-keys")) {
+            for (size_t k = 0; config_key_name(k); k++)
+                printf("%s\n", config_key_name(k));
+            printf("%s<rig name>\n", CHANMAP_KEY_PREFIX);
+            return 0;
+        }
+    }
     config_t scratch = cfg;
     if (config_args(&scratch, argc, argv, &cfg_path, &check, &help, why, sizeof why)) {
         fprintf(stderr, "torsiond: %s\n", why);
@@ -210,6 +259,7 @@ int main(int argc, char **argv)
     sigemptyset(&sigs);
     sigaddset(&sigs, SIGTERM);
     sigaddset(&sigs, SIGINT);
+    sigaddset(&sigs, SIGHUP);
     pthread_sigmask(SIG_BLOCK, &sigs, NULL);
     signal(SIGPIPE, SIG_IGN);
 
@@ -401,15 +451,22 @@ int main(int argc, char **argv)
         struct timespec ts = {0, 2000000};
         nanosleep(&ts, NULL);
     }
-    notify("READY=1");
+    tell("READY=1");
+    /* the health check and WATCHDOG=1 every second, or at half the manager's
+     * watchdog interval when that is shorter */
+    double wd = notify_watchdog_s(), every = wd > 0 && wd / 2 < 1 ? wd / 2 : 1;
+    if (every < 0.05)
+        every = 0.05;
     for (;;) {
-        struct timespec wait = {1, 0};
+        struct timespec wait = {(time_t)every, (long)((every - (time_t)every) * 1e9)};
         int sig = sigtimedwait(&sigs, NULL, &wait);
         if (sig == SIGTERM || sig == SIGINT) {
             log_msg(LOG_NOTICE, "torsiond", "%s: shutting down",
                     sig == SIGTERM ? "SIGTERM" : "SIGINT");
             break;
         }
+        if (sig == SIGHUP)
+            reload(&cfg, cfg_path, argc, argv, api);
         /* watchdog: engine advancing, writer running (also while storage fails), listener up */
         engine_snapshot_t s;
         engine_snapshot(eng, &s);
@@ -420,7 +477,7 @@ int main(int argc, char **argv)
         bool healthy = advancing && mono() - ws.alive_mono < 5.0;
         last_periods = s.timing.periods;
         if (healthy)
-            notify("WATCHDOG=1");
+            tell("WATCHDOG=1");
         else
             LOG_RATELIMITED(LOG_WARNING, "torsiond",
                             "unhealthy: engine %s, storage writer %.1f s "
@@ -428,7 +485,7 @@ int main(int argc, char **argv)
                             advancing ? "running" : "stalled", mono() - ws.alive_mono);
     }
 out_shutdown:
-    notify("STOPPING=1");
+    tell("STOPPING=1");
     api_stop(api);
     api = NULL;
     udp_stop(udp); /* no batch arrives from here on */

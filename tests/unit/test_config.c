@@ -378,6 +378,43 @@ static void test_check(void **state)
 
 /* channel.<rig> entries: kept in order, checked against the map as they
  * come (the message names the line and the entry), duplicates refused. */
+/* config_key_name lists the table: every name is a key the parser knows,
+ * each once; config_diff names what differs in the table's order */
+static void test_key_names_and_diff(void **state)
+{
+    (void)state;
+    size_t n = 0;
+    for (; config_key_name(n); n++) {
+        const char *k = config_key_name(n);
+        for (size_t j = 0; j < n; j++)
+            assert_string_not_equal(config_key_name(j), k);
+        config_t c;
+        config_default(&c);
+        char line[128], why[256] = "";
+        snprintf(line, sizeof line, "%s = @\n", k);
+        config_parse(&c, line, strlen(line), "t.conf", why, sizeof why);
+        assert_null(strstr(why, "unknown key")); /* refused for its value, if at all */
+    }
+    assert_true(n >= 27);
+    assert_string_equal(config_key_name(0), "bind");
+    assert_null(config_key_name(n + 5));
+
+    config_t a, b;
+    config_default(&a);
+    config_default(&b);
+    const char *names[4];
+    assert_int_equal(config_diff(&a, &b, names, 4), 0);
+    b.port = 9000;
+    snprintf(b.token_file, sizeof b.token_file, "/etc/torsiond/tokens");
+    b.protect_reads = true;
+    assert_int_equal(config_diff(&a, &b, names, 4), 3);
+    assert_string_equal(names[0], "port");
+    assert_string_equal(names[1], "token_file");
+    assert_string_equal(names[2], "protect_reads");
+    assert_int_equal(config_diff(&a, &b, names, 1), 3); /* counted beyond max */
+    assert_string_equal(names[0], "port");
+}
+
 static void test_channel_entries(void **state)
 {
     (void)state;
@@ -453,6 +490,7 @@ int main(void)
         cmocka_unit_test(test_load),
         cmocka_unit_test(test_args),
         cmocka_unit_test(test_check),
+        cmocka_unit_test(test_key_names_and_diff),
     };
     return cmocka_run_group_tests(tests, group_setup, group_teardown);
 }
