@@ -23,7 +23,7 @@ const char config_usage[] =
     "                [--plant FILE] [--speed X] [--static-dir DIR] [--model hybrid|fem]\n"
     "                [--damping off|constant|semi-active] [--spin-us N] [--engine-cpu N]\n"
     "                [--source simulation|rig] [--udp-listen ADDR:PORT] [--command-udp HOST:PORT]\n"
-    "                [--check-config] [--list-config-keys] [--version] [--help]\n"
+    "                [--check-config] [--list-config-keys] [--version] [-h|--help]\n"
     "  Runs the drive-train model and its MR damping controller in real time, stores the\n"
     "  time series in SQLite and serves REST/JSON (docs/api.md) and the dashboard.\n"
     "  --port 0 picks a free port and logs it. Flags override the config file\n"
