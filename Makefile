@@ -35,7 +35,7 @@ FUZZ_CFLAGS := -O1 -g -std=c17 $(WARN) -D_XOPEN_SOURCE=700 -MMD -MP -I. -I$(BUIL
                -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
 FUZZ_OBJ := $(LIB_SRC:%.c=$(BUILD)/fuzz/obj/%.o) $(BUILD)/fuzz/obj/gen/plant_reference_json.o
 
-.PHONY: all check layers unit asan-unit tsan-unit cli-test web-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
+.PHONY: all install uninstall web check layers unit asan-unit tsan-unit cli-test web-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
 all: $(BUILD)/torsion $(if $(wildcard daemon/main.c),$(BUILD)/torsiond)
 
 deps:
@@ -159,6 +159,79 @@ bench: $(BENCHES) $(BUILD)/torsiond $(BUILD)/torsion
 	sh bench/startup.sh $(BUILD)/torsiond
 	sh bench/daemon.sh $(BUILD)/torsiond
 	sh bench/ingest.sh $(BUILD)/torsion $(BUILD)/torsiond
+
+# make install: PREFIX (default /usr/local) and DESTDIR (a staging root, as packagers use);
+# make uninstall removes exactly the files install put (docs/operations.md, "Install").
+# The configuration goes to $(SYSCONFDIR)/torsiond (default /etc, where the units look)
+# unless one is there already; the example is always in $(DOCDIR)/examples.
+PREFIX      ?= /usr/local
+BINDIR      ?= $(PREFIX)/bin
+SBINDIR     ?= $(PREFIX)/sbin
+DATADIR     ?= $(PREFIX)/share
+MANDIR      ?= $(DATADIR)/man
+DOCDIR      ?= $(DATADIR)/doc/torsiond
+WEBDIR      ?= $(DATADIR)/torsiond/web
+SYSCONFDIR  ?= /etc
+UNITDIR     ?= $(PREFIX)/lib/systemd/system
+SYSUSERSDIR ?= $(PREFIX)/lib/sysusers.d
+TMPFILESDIR ?= $(PREFIX)/lib/tmpfiles.d
+INSTALL     ?= install
+WEB_FILES := index.html app.js style.css uPlot.iife.min.js uPlot.min.css
+DOC_FILES := README.md $(wildcard docs/*.md) docs/openapi.yaml
+FIG_FILES := $(wildcard docs/figures/*.png)
+MAN_PAGES := man/torsion.1 man/torsiond.conf.5 man/torsiond.8
+UNITS     := systemd/torsiond.service systemd/torsiond@.service
+# the sources name the default paths; an install names its own
+SUBST := s|/usr/local/sbin|$(SBINDIR)|g; s|/usr/local/bin|$(BINDIR)|g; \
+         s|/usr/local/share/torsiond/web|$(WEBDIR)|g; s|/usr/local/share/doc/torsiond|$(DOCDIR)|g; \
+         s|/usr/local/lib/systemd/system|$(UNITDIR)|g; s|/usr/local/lib/sysusers.d|$(SYSUSERSDIR)|g; \
+         s|/usr/local/lib/tmpfiles.d|$(TMPFILESDIR)|g; s|/etc/torsiond|$(SYSCONFDIR)/torsiond|g
+# sub SRC DEST MODE: SRC with the paths of this install
+sub = echo "install $(1) -> $(2)" && sed -e '$(SUBST)' $(1) >$(2).tmp && chmod $(3) $(2).tmp && \
+      mv -f $(2).tmp $(2)
+
+# the dashboard's files (uPlot from npm, scripts/web.sh)
+web: $(BUILD)/web/index.html
+$(BUILD)/web/index.html: web/index.html web/app.js web/style.css web/package-lock.json scripts/web.sh
+	sh scripts/web.sh $(BUILD)/web
+
+install: all $(BUILD)/web/index.html
+	$(INSTALL) -d $(DESTDIR)$(BINDIR) $(DESTDIR)$(SBINDIR) $(DESTDIR)$(WEBDIR) \
+	  $(DESTDIR)$(MANDIR)/man1 $(DESTDIR)$(MANDIR)/man5 $(DESTDIR)$(MANDIR)/man8 \
+	  $(DESTDIR)$(DOCDIR)/examples $(DESTDIR)$(DOCDIR)/figures $(DESTDIR)$(SYSCONFDIR)/torsiond \
+	  $(DESTDIR)$(UNITDIR) $(DESTDIR)$(SYSUSERSDIR) $(DESTDIR)$(TMPFILESDIR)
+	$(INSTALL) -m 755 $(BUILD)/torsion $(DESTDIR)$(BINDIR)/torsion
+	$(INSTALL) -m 755 $(BUILD)/torsiond $(DESTDIR)$(SBINDIR)/torsiond
+	$(INSTALL) -m 644 $(WEB_FILES:%=$(BUILD)/web/%) $(DESTDIR)$(WEBDIR)/
+	@set -e; for m in $(MAN_PAGES); do s=$${m##*.}; \
+	  $(call sub,$$m,$(DESTDIR)$(MANDIR)/man$$s/$${m#man/},644); done
+	$(INSTALL) -m 644 $(DOC_FILES) $(DESTDIR)$(DOCDIR)/
+	$(if $(FIG_FILES),$(INSTALL) -m 644 $(FIG_FILES) $(DESTDIR)$(DOCDIR)/figures/)
+	@$(call sub,systemd/torsiond.conf,$(DESTDIR)$(DOCDIR)/examples/torsiond.conf,644)
+	@if [ -e $(DESTDIR)$(SYSCONFDIR)/torsiond/torsiond.conf ]; then \
+	  echo "install: $(DESTDIR)$(SYSCONFDIR)/torsiond/torsiond.conf exists: kept (the example is $(DOCDIR)/examples/torsiond.conf)"; \
+	else $(call sub,systemd/torsiond.conf,$(DESTDIR)$(SYSCONFDIR)/torsiond/torsiond.conf,644); fi
+	@set -e; for u in $(UNITS); do $(call sub,$$u,$(DESTDIR)$(UNITDIR)/$${u#systemd/},644); done
+	@$(call sub,systemd/torsiond.sysusers,$(DESTDIR)$(SYSUSERSDIR)/torsiond.conf,644)
+	@$(call sub,systemd/torsiond.tmpfiles,$(DESTDIR)$(TMPFILESDIR)/torsiond.conf,644)
+	@echo "installed; on the target: systemd-sysusers; systemd-tmpfiles --create; systemctl daemon-reload"
+
+# the configuration only while it is the one install put (unchanged); the directories
+# install made only once empty
+uninstall:
+	rm -f $(DESTDIR)$(BINDIR)/torsion $(DESTDIR)$(SBINDIR)/torsiond
+	rm -f $(WEB_FILES:%=$(DESTDIR)$(WEBDIR)/%)
+	rm -f $(DESTDIR)$(MANDIR)/man1/torsion.1 $(DESTDIR)$(MANDIR)/man5/torsiond.conf.5 $(DESTDIR)$(MANDIR)/man8/torsiond.8
+	rm -f $(addprefix $(DESTDIR)$(DOCDIR)/,$(notdir $(DOC_FILES))) $(addprefix $(DESTDIR)$(DOCDIR)/figures/,$(notdir $(FIG_FILES)))
+	@f=$(DESTDIR)$(SYSCONFDIR)/torsiond/torsiond.conf; \
+	if [ -e $$f ]; then if sed -e '$(SUBST)' systemd/torsiond.conf | cmp -s - $$f; then rm -f $$f; \
+	  else echo "uninstall: $$f was changed: kept"; fi; fi
+	rm -f $(DESTDIR)$(DOCDIR)/examples/torsiond.conf
+	rm -f $(addprefix $(DESTDIR)$(UNITDIR)/,$(notdir $(UNITS)))
+	rm -f $(DESTDIR)$(SYSUSERSDIR)/torsiond.conf $(DESTDIR)$(TMPFILESDIR)/torsiond.conf
+	@for d in $(DESTDIR)$(WEBDIR) $(DESTDIR)$(DATADIR)/torsiond $(DESTDIR)$(DOCDIR)/examples \
+	  $(DESTDIR)$(DOCDIR)/figures $(DESTDIR)$(DOCDIR) $(DESTDIR)$(SYSCONFDIR)/torsiond; do \
+	  [ ! -d $$d ] || rmdir $$d 2>/dev/null || echo "uninstall: $$d is not empty: kept"; done
 
 # builds and starts torsiond on the reference drive (semi-active control,
 # ./var/torsiond.db, port 8080); the dashboard URL is logged at start
