@@ -6,13 +6,15 @@
 #        clang and its libFuzzer runtime for make fuzz; check installs the mosquitto broker
 #        and openssl for tests/unit/test_mqtt.c and tests/cli/test_replay.sh, without leaving
 #        Debian's mosquitto service running; bench installs what make bench runs: InfluxDB
-#        1.x, the anchor of bench/ingest.sh, and wrk for bench/daemon.sh)
+#        1.x, the anchor of bench/ingest.sh, and wrk for bench/daemon.sh; check installs
+#        groff-base and systemd for the manuals' and the units' tests: groff -ww renders the
+#        pages, systemd-analyze verifies and scores the units)
 set -eu
 
 want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev libmosquitto-dev"
 case "${1:-build}" in
   build) ;;
-  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation mosquitto openssl" ;;
+  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation mosquitto openssl groff-base systemd" ;;
   docs) ;;
   fuzz) want="$want clang libclang-rt-14-dev" ;;
   bench) want="$want curl influxdb wrk mosquitto" ;;
