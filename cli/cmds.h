@@ -15,6 +15,7 @@ int cmd_optimize(int argc, char **argv);
 int cmd_validate(int argc, char **argv);
 int cmd_sensitivity(int argc, char **argv);
 int cmd_replay(int argc, char **argv);
+int cmd_backup(int argc, char **argv);
 
 /* Loads the plant at path, or the built-in reference drive if path is NULL.
  * Prints "torsion CMD: PATH: reason" and returns 2 on a bad file. */

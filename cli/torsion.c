@@ -22,6 +22,7 @@ static void usage(FILE *f)
           "  sensitivity derivatives of the shaft torques w.r.t. the damping characteristics\n"
           "  validate    the model against the paper's published figures\n"
           "  replay      stream a recorded run (CSV) to torsiond's ingest or InfluxDB (a fake rig)\n"
+          "  backup      a consistent copy of a torsiond database, also while the daemon runs\n"
           "\n"
           "Run 'torsion COMMAND --help' for a command's options; 'torsion --version' prints\n"
           "the release.\n",
@@ -124,6 +125,8 @@ int main(int argc, char **argv)
         return cmd_sensitivity(argc - 2, argv + 2);
     if (strcmp(cmd, "replay") == 0)
         return cmd_replay(argc - 2, argv + 2);
+    if (strcmp(cmd, "backup") == 0)
+        return cmd_backup(argc - 2, argv + 2);
     fprintf(stderr, "torsion: unknown command '%s'\n", cmd);
     usage(stderr);
     return 2;
