@@ -91,8 +91,11 @@ json "a=d['audit']; assert any(r['field']=='damping_Nspm' and r['new']=='777' an
 req 200 GET "/api/v1/events"
 json "assert any(e['kind']=='startup' for e in d['events'])"
 
-# history: the damping channel shows the change; bad requests
-now=$(date +%s)
+# history: the damping channel shows the change; bad requests. At --speed 4 the frames' time
+# runs ahead of the wall clock, the further the longer the test has taken (a loaded machine):
+# the window is around the newest frame's time, not the wall clock's
+req 200 GET /api/v1/status
+now=$(python3 -c "import json; print(int(json.load(open('$tmp/body'))['time']))")
 req 200 GET "/api/v1/history?channels=damping_cmd_Nspm,motor_speed_rpm&from=$((now-30))&to=$((now+60))&points=50"
 json "c=d['channels']['damping_cmd_Nspm']['max']; assert any(v is not None and abs(v-777)<1e-3 for v in c), c"
 req 200 GET "/api/v1/history?channels=motor_speed_rpm&from=$((now-30))&to=$((now+60))&points=10&format=csv"
