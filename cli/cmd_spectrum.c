@@ -30,7 +30,7 @@ static const char *spectrum_help =
     "  --skip S         leave out the first S seconds (the start-up), default 0\n"
     "  --fmax HZ        highest frequency printed (default: half the rate)\n"
     "  --plant FILE     track the modes of this plant's linearisation at the nominal\n"
-    "                   operating point (torsion eigen --operating nominal): the N lowest\n"
+    "                   operating point (what torsion eigen prints there): the N lowest\n"
     "                   mechanical, lightly damped ones (damping ratio <= 0.1) below 200 Hz\n"
     "  --damping-c C    per-actuator damping for the linearisation, N s/m (default c_min)\n"
     "  --modes N        how many modes to track, 1..8 (default 2)\n"

@@ -8,6 +8,7 @@
 
 #include "cmds.h"
 #include "common/err.h"
+#include "common/version.h"
 
 static void usage(FILE *f)
 {
@@ -23,8 +24,10 @@ static void usage(FILE *f)
           "  replay      stream a recorded run (CSV) to torsiond's ingest or InfluxDB (a fake rig)\n"
           "  spectrum    Welch PSD of a recorded run's channel, and the model's modes tracked in it\n"
           "  fatigue     fatigue consumed per shaft section by a recorded run (rainflow, Miner)\n"
+          "  backup      a consistent copy of a torsiond database, also while the daemon runs\n"
           "\n"
-          "Run 'torsion COMMAND --help' for a command's options.\n",
+          "Run 'torsion COMMAND --help' for a command's options; 'torsion --version' prints\n"
+          "the release.\n",
           f);
 }
 
@@ -106,6 +109,10 @@ int main(int argc, char **argv)
         usage(stdout);
         return 0;
     }
+    if (strcmp(cmd, "--version") == 0) {
+        printf("torsion %s\n", TD_VERSION);
+        return 0;
+    }
     if (strcmp(cmd, "eigen") == 0)
         return cmd_eigen(argc - 2, argv + 2);
     if (strcmp(cmd, "calibrate") == 0)
@@ -124,6 +131,8 @@ int main(int argc, char **argv)
         return cmd_spectrum(argc - 2, argv + 2);
     if (strcmp(cmd, "fatigue") == 0)
         return cmd_fatigue(argc - 2, argv + 2);
+    if (strcmp(cmd, "backup") == 0)
+        return cmd_backup(argc - 2, argv + 2);
     fprintf(stderr, "torsion: unknown command '%s'\n", cmd);
     usage(stderr);
     return 2;

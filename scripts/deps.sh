@@ -9,13 +9,15 @@
 #        mosquitto service running; bench installs what make bench runs: InfluxDB
 #        1.x, the anchor of bench/ingest.sh, and wrk for bench/daemon.sh; check installs
 #        prometheus (the server and promtool) for tests/cli/test_fleet.sh, its service
-#        neither started nor left enabled)
+#        neither started nor left enabled, and groff-base and systemd for the manuals' and
+#        the units' tests: groff -ww renders the pages, systemd-analyze verifies and scores
+#        the units)
 set -eu
 
 want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev libmosquitto-dev libfftw3-dev"
 case "${1:-build}" in
   build) ;;
-  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation mosquitto mosquitto-clients openssl prometheus" ;;
+  check) want="$want libcmocka-dev curl sqlite3 chromium fonts-liberation mosquitto mosquitto-clients openssl prometheus groff-base systemd" ;;
   docs) ;;
   fuzz) want="$want clang libclang-rt-14-dev" ;;
   bench) want="$want curl influxdb wrk mosquitto mosquitto-clients" ;;
