@@ -66,6 +66,25 @@ typedef struct {
                   const char *precision, const api_client_t *who, char **doc, api_error_t *err);
     /* GET /api/v1/command: the damping command of the latest period */
     char *(*command_json)(void *ctx);
+    /* GET /api/v1/alarms (the alarms and their states) and
+     * GET /api/v1/alarms/config (their definitions) */
+    char *(*alarms_json)(void *ctx);
+    char *(*alarms_config_json)(void *ctx);
+    /* POST /api/v1/alarms/{id}/ack: acknowledges alarm id (a NUL-terminated
+     * name from the path, not checked) for who, answering only once the
+     * audit row is committed: 0 with *doc (the alarm, malloc'd), or a
+     * negative td_err code with *err (TD_ENOTFOUND no such alarm,
+     * TD_ECONFLICT nothing to acknowledge, storage's codes as for setpoints) */
+    int (*alarm_ack)(void *ctx, const char *id, const api_client_t *who, char **doc,
+                     api_error_t *err);
+    /* POST /api/v1/alarms/{id}/shelve with body {"duration_s": N}: the same
+     * answers, and TD_EINVAL / TD_EPARSE for a bad body */
+    int (*alarm_shelve)(void *ctx, const char *id, const char *body, const api_client_t *who,
+                        char **doc, api_error_t *err);
+    /* The event stream's alarm events after *after (updated to the newest),
+     * as SSE text ("event: alarm\ndata: {...}\n\n" each; "" none); NULL when
+     * out of memory. */
+    char *(*alarm_events_sse)(void *ctx, unsigned long *after);
 } api_backend_t;
 
 typedef struct {

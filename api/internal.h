@@ -83,7 +83,10 @@ typedef enum MHD_Result (*handler_fn)(req_t *r);
 /* R_INGEST: a rig's measurements in. The ingest role may write it, its body
  * may hold max_ingest_body bytes (not max_body), and a NUL byte in it is
  * left to the handler (the parser names its line). */
-enum { R_INGEST = 1 };
+enum { R_INGEST = 1, R_PREFIX = 2 };
+/* R_PREFIX: the route's path ends in '/' and matches every longer path;
+ * the rest of it (at most SUB_MAX - 1 bytes, else 404) is the request's sub. */
+#define SUB_MAX 96
 
 typedef struct {
     const char *path;
@@ -106,6 +109,7 @@ struct req {
     buf_t body;       /* limited to the route's limit: TD_ETOOBIG past it */
     size_t max_body;  /* the route's limit, bytes */
     size_t discarded; /* body bytes dropped after it grew too large */
+    char sub[SUB_MAX]; /* R_PREFIX routes: the path after the route's ("" otherwise) */
 };
 
 static inline double api_mono_now(void)
@@ -183,6 +187,9 @@ enum MHD_Result h_stream(req_t *r);
 enum MHD_Result h_static(req_t *r);
 enum MHD_Result h_ingest(req_t *r);
 enum MHD_Result h_command(req_t *r);
+enum MHD_Result h_alarms(req_t *r);
+enum MHD_Result h_alarms_config(req_t *r);
+enum MHD_Result h_alarm_action(req_t *r); /* POST /api/v1/alarms/{id}/ack and .../shelve */
 
 /* ---- the listening socket (listen.c) ---- */
 

@@ -274,6 +274,9 @@ static const route_t routes[] = {
     {"/api/v1/stream", M_GET, ALLOW_GET, true, h_stream, NULL, 0},
     {"/api/v1/ingest", M_POST, "POST, OPTIONS", true, NULL, h_ingest, R_INGEST},
     {"/api/v1/command", M_GET, ALLOW_GET, true, h_command, NULL, 0},
+    {"/api/v1/alarms", M_GET, ALLOW_GET, true, h_alarms, NULL, 0},
+    {"/api/v1/alarms/config", M_GET, ALLOW_GET, true, h_alarms_config, NULL, 0},
+    {"/api/v1/alarms/", M_POST, "POST, OPTIONS", true, NULL, h_alarm_action, R_PREFIX},
     {"/metrics", M_GET, ALLOW_GET, true, h_metrics, NULL, 0},
     {"/livez", M_GET, ALLOW_GET, false, h_livez, NULL, 0},
     {"/readyz", M_GET, ALLOW_GET, false, h_readyz, NULL, 0},
@@ -300,8 +303,14 @@ static unsigned method_of(const char *m)
 static const route_t *route_of(const char *url)
 {
     for (size_t i = 0; i < sizeof routes / sizeof routes[0]; i++)
-        if (strcmp(url, routes[i].path) == 0)
+        if (strcmp(url, routes[i].path) == 0 && !(routes[i].flags & R_PREFIX))
             return &routes[i];
+    for (size_t i = 0; i < sizeof routes / sizeof routes[0]; i++) {
+        size_t pl = strlen(routes[i].path);
+        if ((routes[i].flags & R_PREFIX) && strncmp(url, routes[i].path, pl) == 0 && url[pl] &&
+            strlen(url + pl) < SUB_MAX)
+            return &routes[i];
+    }
     if (strcmp(url, "/api") == 0 || strncmp(url, "/api/", 5) == 0)
         return NULL;
     return &static_route;
@@ -385,6 +394,8 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const 
     if (!r.route)
         return reply_error(&r, 404, "%.200s: no such route", url);
     const route_t *rt = r.route;
+    if (rt->flags & R_PREFIX)
+        snprintf(r.sub, sizeof r.sub, "%s", url + strlen(rt->path));
     if (r.method == M_OPTIONS) {
         struct MHD_Response *resp = static_response("");
         if (resp)

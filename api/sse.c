@@ -250,7 +250,9 @@ void *sse_ticker_main(void *arg)
     api_t *a = arg;
     struct timespec next, now;
     clock_gettime(CLOCK_MONOTONIC, &next);
-    unsigned long tick = 0;
+    unsigned long tick = 0, alarm_seq = 0;
+    if (a->be.alarm_events_sse) /* from the transitions after the ticker's start */
+        free(a->be.alarm_events_sse(a->be.ctx, &alarm_seq));
     pthread_mutex_lock(&a->mu);
     while (!a->stopping) {
         ts_add_ns(&next, STREAM_PERIOD_NS);
@@ -272,13 +274,24 @@ void *sse_ticker_main(void *arg)
             LOG_RATELIMITED(LOG_NOTICE, "api",
                             "closed stream(s) whose client took no data for timeout_s = %d s",
                             a->timeout_s);
-        if (!a->streams)
-            continue;
+        bool any = a->streams != NULL;
         pthread_mutex_unlock(&a->mu);
+        if (!any) { /* no stream: the alarm transitions of now are nobody's */
+            if (a->be.alarm_events_sse)
+                free(a->be.alarm_events_sse(a->be.ctx, &alarm_seq));
+            pthread_mutex_lock(&a->mu);
+            continue;
+        }
         buf_t b = BUF_INIT;
         char *doc = a->be.status_json(a->be.ctx);
         event_status(&b, doc);
         free(doc);
+        if (a->be.alarm_events_sse) { /* this tick's alarm transitions, after its status */
+            char *al = a->be.alarm_events_sse(a->be.ctx, &alarm_seq);
+            if (al)
+                buf_puts(&b, al);
+            free(al);
+        }
         if (++tick % STREAM_HEARTBEAT_TICKS == 0)
             buf_printf(&b, ": heartbeat %ld\n\n", (long)time(NULL));
         size_t ev_len = b.len;

@@ -393,17 +393,7 @@ static char *build_status(backend_t *b)
         cJSON_AddNumberToObject(ig, "last_commit_t", g->last_commit_t);
     else
         cJSON_AddNullToObject(ig, "last_commit_t");
-    cJSON *al = cJSON_AddArrayToObject(o, "alarms");
-    for (int i = 0; i < ms.n_alarms; i++)
-        cJSON_AddItemToArray(al, cJSON_CreateString(ms.alarms[i]));
-    if (s.ctl.fallback)
-        cJSON_AddItemToArray(al, cJSON_CreateString("controller in fallback"));
-    if (s.rig && s.meas_stale)
-        cJSON_AddItemToArray(al, cJSON_CreateString("measurements stale"));
-    if (ws.state != WRITER_OK) /* until the alarm subsystem exists: a string like the engine's */
-        cJSON_AddItemToArray(al, cJSON_CreateString(ws.state == WRITER_DISK_FULL
-                                                        ? "storage: disk full, frames are lost"
-                                                        : "storage: writes fail, frames are lost"));
+    backend_alarms_status(b, o); /* the alarms of monitor/ (daemon/backend_alarms.c) */
     return print(o);
 }
 
@@ -434,6 +424,11 @@ static int storage_refused(backend_t *b, int rc, api_error_t *err)
     snprintf(m, sizeof m, "%.190s; the change was not recorded, so it was not applied",
              ws.last_error[0] ? ws.last_error : td_strerror(rc));
     return fill_err(err, rc == TD_EFULL ? TD_EFULL : TD_ESTORAGE, m);
+}
+
+int backend_storage_refused(backend_t *b, int rc, api_error_t *err)
+{
+    return storage_refused(b, rc, err);
 }
 
 /* Hands a command to the engine, which drains its queue every period: only
@@ -1094,6 +1089,7 @@ static char *metrics_text(void *ctx)
       "# TYPE torsiond_controller_fallback gauge\ntorsiond_controller_fallback %d\n",
       s.ctl.fallback ? 1 : 0);
 #undef M
+    backend_alarms_metrics(b, &o);
     if (b->rig)
         metrics_rig(b, &s, &o);
     return buf_finish(&o, NULL);
@@ -1127,6 +1123,7 @@ void backend_bind(backend_t *b, api_backend_t *be)
     be->ready = ready;
     be->ingest = ingest;
     be->command_json = command_json;
+    backend_bind_alarms(b, be);
 }
 
 /* The running plant's natural modes (hybrid model, both supports). */

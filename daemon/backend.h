@@ -10,6 +10,7 @@
 #include <stdbool.h>
 
 #include "api/api.h"
+#include "common/buf.h"
 #include "daemon/cmdout.h"
 #include "daemon/engine.h"
 #include "daemon/persist.h"
@@ -49,6 +50,19 @@ typedef struct {
 
 /* Fills *be with the callbacks over b (which must outlive the server). */
 void backend_bind(backend_t *b, api_backend_t *be);
+
+/* The alarms' part (daemon/backend_alarms.c): its callbacks into *be;
+ * status.alarms (the ids of the raised alarms) and
+ * status.alarms_unacknowledged (those waiting for an acknowledgement) into
+ * the status object o; the torsiond_alarm_* families into the metrics text. */
+struct cJSON;
+void backend_bind_alarms(backend_t *b, api_backend_t *be);
+void backend_alarms_status(backend_t *b, struct cJSON *o);
+void backend_alarms_metrics(backend_t *b, buf_t *o);
+
+/* The answer to a recorded change that storage refused (writer_commit_sync's
+ * code rc): *err filled, its code returned. */
+int backend_storage_refused(backend_t *b, int rc, api_error_t *err);
 
 /* The natural modes of plant p below 200 Hz, hybrid model, rigid and elastic
  * housing, as the JSON of GET /api/v1/model/eigen into *out (malloc'd, the

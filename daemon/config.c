@@ -17,6 +17,7 @@
 #include "common/err.h"
 #include "common/frame.h"
 #include "ingest/chanmap.h"
+#include "monitor/monitor.h"
 
 const char config_usage[] =
     "usage: torsiond [--config FILE] [--bind ADDR] [--port N] [--db FILE] [--token-file FILE]\n"
@@ -246,6 +247,79 @@ static int add_channel(config_t *c, const char *rig, const char *spec, int line,
     return 0;
 }
 
+int config_alarm_defs(const config_t *c, alarm_def_t *out, int max, int *n, char *why,
+                      size_t why_len)
+{
+    int nd;
+    const alarm_def_t *defs = monitor_default_alarms(&nd);
+    int k = 0;
+    for (int i = 0; i < nd && k < max; i++)
+        out[k++] = defs[i];
+    for (int i = 0; i < c->n_alarms; i++) {
+        const config_alarm_t *e = &c->alarms[i];
+        int at = -1;
+        for (int j = 0; j < k; j++)
+            if (!strcmp(out[j].id, e->id))
+                at = j;
+        if (!strcmp(e->spec, "off")) {
+            if (at < 0) {
+                td_why(why, why_len, "%s%s = off: no default alarm %s", CONFIG_ALARM_PREFIX,
+                       e->id, e->id);
+                return TD_EINVAL;
+            }
+            memmove(&out[at], &out[at + 1], (size_t)(k - at - 1) * sizeof *out);
+            k--;
+            continue;
+        }
+        alarm_def_t d;
+        char msg[200];
+        if (alarm_def_parse(e->id, e->spec, &d, msg, sizeof msg)) {
+            td_why(why, why_len, "%s%s: %s", CONFIG_ALARM_PREFIX, e->id, msg);
+            return TD_EINVAL;
+        }
+        if (at < 0 && (k == max || k == MONITOR_MAX_ALARMS)) {
+            td_why(why, why_len, "%s%s: more than %d alarms", CONFIG_ALARM_PREFIX, e->id,
+                   MONITOR_MAX_ALARMS);
+            return TD_EINVAL;
+        }
+        out[at < 0 ? k++ : at] = d;
+    }
+    *n = k;
+    return 0;
+}
+
+/* An alarm.<id> = spec entry: given once, and checked with the entries so far. */
+static int add_alarm(config_t *c, const char *id, const char *spec, int line, char *why,
+                     size_t wl)
+{
+    for (int i = 0; i < c->n_alarms; i++)
+        if (!strcmp(c->alarms[i].id, id)) {
+            td_why(why, wl, "%s%s given twice (first at line %d)", CONFIG_ALARM_PREFIX, id,
+                   c->alarms[i].line);
+            return TD_EPARSE;
+        }
+    if (c->n_alarms == CONFIG_ALARMS_MAX) {
+        td_why(why, wl, "%s%.40s: at most %d alarm entries", CONFIG_ALARM_PREFIX, id,
+               CONFIG_ALARMS_MAX);
+        return TD_EINVAL;
+    }
+    config_alarm_t *e = &c->alarms[c->n_alarms];
+    if (strlen(id) >= sizeof e->id || strlen(spec) >= sizeof e->spec) {
+        td_why(why, wl, "%s%.40s: id or definition too long", CONFIG_ALARM_PREFIX, id);
+        return TD_EINVAL;
+    }
+    snprintf(e->id, sizeof e->id, "%s", id);
+    snprintf(e->spec, sizeof e->spec, "%s", spec);
+    e->line = line;
+    c->n_alarms++;
+    alarm_def_t defs[MONITOR_MAX_ALARMS];
+    int n;
+    int rc = config_alarm_defs(c, defs, MONITOR_MAX_ALARMS, &n, why, wl);
+    if (rc)
+        c->n_alarms--;
+    return rc;
+}
+
 static bool is_blank(char ch)
 {
     return ch == ' ' || ch == '\t';
@@ -317,6 +391,15 @@ int config_parse(config_t *c, const char *text, size_t len, const char *name, ch
         if (!strncmp(key, CHANMAP_KEY_PREFIX, strlen(CHANMAP_KEY_PREFIX))) {
             int rc = add_channel(&next, key + strlen(CHANMAP_KEY_PREFIX), value, lineno, msg,
                                  sizeof msg);
+            if (rc) {
+                td_why(why, why_len, "%s:%d: %s", name, lineno, msg);
+                return rc;
+            }
+            continue;
+        }
+        if (!strncmp(key, CONFIG_ALARM_PREFIX, strlen(CONFIG_ALARM_PREFIX))) {
+            int rc = add_alarm(&next, key + strlen(CONFIG_ALARM_PREFIX), value, lineno, msg,
+                               sizeof msg);
             if (rc) {
                 td_why(why, why_len, "%s:%d: %s", name, lineno, msg);
                 return rc;

@@ -8,11 +8,15 @@
 #include <stdbool.h>
 #include <stddef.h>
 
+#include "monitor/alarm.h"
+
 #define CFG_STR         256
 #define SPIN_US_DEFAULT 100.0
 #define CONFIG_LINE_MAX 1023          /* characters of a line, without its newline */
 #define CONFIG_FILE_MAX (1024 * 1024) /* bytes of a configuration file */
 #define CONFIG_CHANNELS_MAX 128        /* channel.<rig name> entries */
+#define CONFIG_ALARMS_MAX   32         /* alarm.<id> entries */
+#define CONFIG_ALARM_PREFIX "alarm."
 
 /* One channel-map entry: key channel.<rig> = spec (ingest/chanmap.h). */
 typedef struct {
@@ -20,6 +24,14 @@ typedef struct {
     char spec[192]; /* "<our channel> [scale=] [offset=] [min=] [max=]" or "ignore" */
     int line;       /* where the file gave it (0: a flag) */
 } config_channel_t;
+
+/* One alarm entry: key alarm.<id> = definition (monitor/alarm.h's
+ * alarm_def_parse) or "off" (drops the default of that id). */
+typedef struct {
+    char id[32];
+    char spec[224];
+    int line; /* where the file gave it */
+} config_alarm_t;
 
 typedef struct {
     char bind[64];            /* 127.0.0.1 */
@@ -50,6 +62,8 @@ typedef struct {
     int ingest_max_body_mb;      /* a POST /api/v1/ingest body may have this many MiB */
     char udp_listen[80];  /* "ADDR:PORT" for line-protocol datagrams in; "" = off */
     char command_udp[80]; /* "HOST:PORT" the command goes to, a datagram a period; "" = off */
+    int n_alarms;         /* alarm.<id> entries, over the defaults (docs/operations.md, "Alarms") */
+    config_alarm_t alarms[CONFIG_ALARMS_MAX];
 } config_t;
 
 void config_default(config_t *c);
@@ -104,6 +118,15 @@ int config_channel_map(const config_t *c, struct chanmap **out, char *why, size_
 /* Splits "HOST:PORT" or "[V6]:PORT" (PORT in 0..65535, decimal); host and
  * port may be NULL. 0 or TD_EINVAL. */
 int config_host_port(const char *s, char *host, size_t host_len, int *port);
+
+/* The alarm definitions in force: monitor_default_alarms, each replaced by
+ * an alarm.<id> entry of its id or dropped by alarm.<id> = off, then the
+ * entries of new ids in file order. Fills out[max] (max >=
+ * MONITOR_MAX_ALARMS) and *n; 0, or TD_EINVAL with why naming the key
+ * ("alarm.x: threshold: expected a number, got 'y'", "alarm.x = off: no
+ * default alarm x", "alarm.x: more than 32 alarms"). */
+int config_alarm_defs(const config_t *c, alarm_def_t *out, int max, int *n, char *why,
+                      size_t why_len);
 
 /* The flags, for --help. */
 extern const char config_usage[];

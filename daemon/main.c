@@ -128,6 +128,17 @@ static void rig_event(void *ctx, double t, const char *kind, const char *message
     writer_event(ctx, t, kind, message);
 }
 
+/* Alarm transitions (monitor thread, a rig's ingest threads, an HTTP
+ * worker's acknowledgement) go to the record as events and to the log. */
+static void alarm_event(void *ctx, const monitor_alarm_event_t *ev)
+{
+    if (ctx)
+        writer_event(ctx, ev->t, ev->kind, ev->message);
+    bool raise = !strcmp(ev->kind, "alarm_raise");
+    log_msg(raise ? (ev->sev == ALARM_CRITICAL ? LOG_ERR : LOG_WARNING) : LOG_NOTICE, "alarm",
+            "%s", ev->message);
+}
+
 /* Creates the database's directory if it is missing (one level). */
 static void ensure_dir(const char *db)
 {
@@ -168,6 +179,12 @@ int main(int argc, char **argv)
         return 2;
     }
     log_set_level(cfg.log_level);
+    alarm_def_t alarm_defs[MONITOR_MAX_ALARMS];
+    int n_alarm_defs = 0;
+    if (config_alarm_defs(&cfg, alarm_defs, MONITOR_MAX_ALARMS, &n_alarm_defs, why, sizeof why)) {
+        fprintf(stderr, "torsiond: %s\n", why);
+        return 2;
+    }
     plant_t plant;
     plant_error_t perr = {{0}};
     int prc = cfg.plant[0] ? plant_load(cfg.plant, &plant, &perr) : plant_reference(&plant);
@@ -330,9 +347,19 @@ int main(int argc, char **argv)
      * measured channels come from the hub at the rig's time stamps */
     writer_config_t wc = {.db_path = cfg.db, .rig = rig_mode};
     wr = writer_start(st, eng, &wc);
-    monitor_config_t mc = {.Mn = ec.sim.load.Mn, .window_s = 1.0};
+    monitor_config_t mc = {.Mn = ec.sim.load.Mn,
+                           .window_s = 1.0,
+                           .speed_n_rpm = ec.sim.load.speed_n,
+                           .alarms = alarm_defs,
+                           .n_alarms = n_alarm_defs,
+                           .on_event = alarm_event,
+                           .event_ctx = wr};
+    /* the watch thread feeds the simulation's frames and, in both modes, the facts */
+    watch_config_t wtc = {.ring = rig_mode ? NULL : engine_monitor_ring(eng),
+                          .engine = eng,
+                          .writer = wr};
     if (!(mon = monitor_create(&mc, why, sizeof why)) ||
-        (!rig_mode && !(watch = watch_start(mon, engine_monitor_ring(eng))))) {
+        !(wtc.monitor = mon, watch = watch_start(&wtc))) {
         log_msg(LOG_ERR, "torsiond", "cannot start the monitor: %s", mon ? "no thread" : why);
         goto out_stop_writer;
     }

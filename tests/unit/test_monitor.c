@@ -9,6 +9,8 @@
 
 #include <cmocka.h>
 
+#include "common/err.h"
+
 #include "monitor/monitor.h"
 #include "monitor/window.h"
 
@@ -56,21 +58,38 @@ static frame_t frame(double t, double plant_t, double tin, double tout)
     return f;
 }
 
+static monitor_config_t config(const alarm_def_t *defs, int n)
+{
+    monitor_config_t c = {.Mn = 143, .window_s = 1, .speed_n_rpm = 1465, .alarms = defs,
+                          .n_alarms = n};
+    return c;
+}
+
 static void test_monitor_figures(void **state)
 {
     (void)state;
-    monitor_config_t c = {.Mn = 143, .window_s = 1};
+    monitor_config_t c = config(NULL, 0);
     char why[100];
-    assert_null(monitor_create(&(monitor_config_t){.Mn = 0, .window_s = 1}, why, sizeof why));
+    assert_null(monitor_create(&(monitor_config_t){.Mn = 0, .window_s = 1, .speed_n_rpm = 1},
+                               why, sizeof why));
+    assert_non_null(strstr(why, "must be > 0"));
+    alarm_def_t twice[2] = {{.id = "a", .threshold = 1}, {.id = "a", .threshold = 2}};
+    monitor_config_t ct = config(twice, 2);
+    assert_null(monitor_create(&ct, why, sizeof why));
+    assert_string_equal(why, "monitor: alarm a defined twice");
     monitor_t *m = monitor_create(&c, why, sizeof why);
     assert_non_null(m);
     monitor_snapshot_t s;
     monitor_snapshot(m, &s);
     assert_int_equal(s.frames, 0);
-    /* input: 143 + 286 sin (pp 4 M_n), output: 4.25 times it */
+    assert_true(isnan(s.speed_dev_pct));
+    /* input: 143 + 286 sin (pp 4 M_n), output: 4.25 times it; housing angle
+     * 0.01 sin; motor speed 1465 * 0.9 (-10 %) */
     for (int i = 0; i <= 2000; i++) {
         double x = 143 + 286 * sin(2 * M_PI * 5 * i * 1e-3);
         frame_t f = frame(1e9 + i * 1e-3, i * 1e-3, x, 4.25 * x);
+        f.v[FRAME_CH_housing_angle_rad] = -0.01 * sin(2 * M_PI * 5 * i * 1e-3);
+        f.v[FRAME_CH_motor_speed_rpm] = 1465 * 0.9;
         monitor_feed(m, &f, 1);
     }
     monitor_snapshot(m, &s);
@@ -79,14 +98,9 @@ static void test_monitor_figures(void **state)
     assert_true(fabs(s.pp_out - 17.0) < 1e-9);
     assert_true(fabs(s.rms_in - sqrt(1 + 2.0)) < 1e-9); /* (1 + (2)^2 / 2) per M_n^2 */
     assert_true(fabs(s.window_t0 - (1e9 + 1.0)) < 1e-6);
-    /* the newest sample: input 143 (1 M_n), output 4.25 M_n: no alarm */
-    assert_int_equal(s.n_alarms, 0);
-    frame_t hot = frame(1e9 + 2.001, 2.001, 500, 1500);
-    monitor_feed(m, &hot, 1);
-    monitor_snapshot(m, &s);
-    assert_int_equal(s.n_alarms, 2);
-    assert_string_equal(s.alarms[0], "output shaft torque above 10 M_n");
-    assert_string_equal(s.alarms[1], "input shaft torque above 3 M_n");
+    assert_true(fabs(s.housing_peak_rad - 0.01) < 1e-9);
+    assert_true(fabs(s.speed_dev_pct + 10) < 1e-9);
+    assert_int_equal(s.n_active, 0);
     /* a new start-up (plant time back to 0) starts new windows: the old window's
      * figures stay until a new one completes */
     frame_t again = frame(1e9 + 2.002, 0.001, 143, 143 * 4.25);
@@ -95,6 +109,143 @@ static void test_monitor_figures(void **state)
     assert_true(fabs(s.pp_in - 4.0) < 1e-9);
     monitor_destroy(m);
     monitor_destroy(NULL);
+}
+
+/* what on_event heard */
+typedef struct {
+    int n;
+    monitor_alarm_event_t ev[16];
+} sink_t;
+
+static void sink(void *ctx, const monitor_alarm_event_t *ev)
+{
+    sink_t *k = ctx;
+    if (k->n < 16)
+        k->ev[k->n++] = *ev;
+}
+
+/* Feeds seconds [from, to) of a 5 Hz input torque of peak-to-peak pp M_n. */
+static void feed_pp(monitor_t *m, double from, double to, double pp)
+{
+    frame_t b[100];
+    for (long i = lround(from * 1000); i < lround(to * 1000);) {
+        size_t n = 0;
+        for (; n < 100 && i < lround(to * 1000); n++, i++) {
+            double x = 143 * (1 + pp / 2 * sin(2 * M_PI * 5 * i * 1e-3));
+            b[n] = frame(1e9 + i * 1e-3, i * 1e-3, x, 4.25 * x);
+            b[n].v[FRAME_CH_motor_speed_rpm] = 1465;
+        }
+        monitor_feed(m, b, n);
+    }
+}
+
+/* The defaults against a resonance: the input peak-to-peak alarm raises at
+ * its on-delay, stays raised, clears after the off-delay, is acknowledged;
+ * every transition reaches on_event and the ring with value and threshold. */
+static void test_monitor_alarms(void **state)
+{
+    (void)state;
+    int nd;
+    const alarm_def_t *defs = monitor_default_alarms(&nd);
+    assert_true(nd >= 8 && nd <= MONITOR_MAX_ALARMS);
+    sink_t k = {0};
+    monitor_config_t c = config(defs, nd);
+    c.on_event = sink;
+    c.event_ctx = &k;
+    monitor_t *m = monitor_create(&c, NULL, 0);
+    alarm_t a;
+    assert_int_equal(monitor_alarm(m, "nope", &a), TD_ENOTFOUND);
+    assert_int_equal(monitor_alarm(m, "shaft_in_pp_high", &a), 0);
+    const double thr = a.def.threshold, on = a.def.on_delay_s, off = a.def.off_delay_s;
+    feed_pp(m, 0, 5, 0.4); /* nominal: windows close at 1..4 s */
+    assert_int_equal(monitor_alarm(m, "shaft_in_pp_high", &a), 0);
+    assert_int_equal(alarm_state(&a), ALARM_NORMAL);
+    assert_int_equal(k.n, 0);
+    /* resonance from 5 s: first window beyond closes at 6 s, the raise at 6 + on */
+    feed_pp(m, 5, 6 + on, thr + 1);
+    monitor_alarm(m, "shaft_in_pp_high", &a);
+    assert_int_equal(alarm_state(&a), ALARM_NORMAL);
+    feed_pp(m, 6 + on, 7 + on, thr + 1);
+    monitor_alarm(m, "shaft_in_pp_high", &a);
+    assert_int_equal(alarm_state(&a), ALARM_ACTIVE_UNACKED);
+    assert_int_equal(k.n, 1);
+    assert_string_equal(k.ev[0].kind, "alarm_raise");
+    assert_string_equal(k.ev[0].id, "shaft_in_pp_high");
+    assert_true(fabs(k.ev[0].value - (thr + 1)) < 1e-6 && k.ev[0].threshold == thr);
+    assert_true(fabs(k.ev[0].t - (1e9 + 6 + on)) < 1e-6);
+    assert_non_null(strstr(k.ev[0].message, "shaft_in_pp_high raised (warning): shaft_in_pp"));
+    assert_non_null(strstr(k.ev[0].message, "N m)"));
+    monitor_snapshot_t s;
+    monitor_snapshot(m, &s);
+    assert_int_equal(s.n_active, 1);
+    assert_int_equal(s.n_unacked, 1);
+    /* held for 20 s: no flicker */
+    feed_pp(m, 7 + on, 27 + on, thr + 0.2);
+    assert_int_equal(k.n, 1);
+    /* back to nominal: windows back close from 28 + on; clear at 28 + on + off */
+    feed_pp(m, 27 + on, 28 + on + off, 0.4);
+    monitor_alarm(m, "shaft_in_pp_high", &a);
+    assert_int_equal(alarm_state(&a), ALARM_ACTIVE_UNACKED);
+    feed_pp(m, 28 + on + off, 29 + on + off, 0.4);
+    monitor_alarm(m, "shaft_in_pp_high", &a);
+    assert_int_equal(alarm_state(&a), ALARM_CLEARED_UNACKED);
+    assert_int_equal(k.n, 2);
+    assert_string_equal(k.ev[1].kind, "alarm_clear");
+    /* the acknowledgement */
+    assert_int_equal(monitor_ack(m, "nope", 2e9, "ops"), TD_ENOTFOUND);
+    assert_int_equal(monitor_ack(m, "speed_low", 2e9, "ops"), TD_ECONFLICT);
+    assert_int_equal(monitor_ack(m, "shaft_in_pp_high", 2e9, "ops"), 0);
+    monitor_alarm(m, "shaft_in_pp_high", &a);
+    assert_int_equal(alarm_state(&a), ALARM_NORMAL);
+    assert_string_equal(a.acked_by, "ops");
+    assert_int_equal(k.n, 3);
+    assert_string_equal(k.ev[2].kind, "alarm_ack");
+    assert_string_equal(k.ev[2].who, "ops");
+    assert_non_null(strstr(k.ev[2].message, "acknowledged by ops"));
+    /* the ring has them, in order */
+    monitor_alarm_event_t r[8];
+    unsigned long newest = 0;
+    assert_int_equal(monitor_events_since(m, 0, r, 8, &newest), 3);
+    assert_int_equal(newest, 3);
+    assert_true(r[0].seq == 1 && r[2].seq == 3);
+    assert_int_equal(monitor_events_since(m, 2, r, 8, NULL), 1);
+    assert_string_equal(r[0].kind, "alarm_ack");
+    /* facts: storage error raises at once (on-delay 0), shelving */
+    monitor_facts(m, &(monitor_facts_t){.t = 2e9 + 1, .storage_error = true});
+    monitor_alarm(m, "storage_error", &a);
+    assert_int_equal(alarm_state(&a), ALARM_ACTIVE_UNACKED);
+    assert_int_equal(a.def.sev, ALARM_CRITICAL);
+    assert_int_equal(monitor_shelve(m, "storage_error", 2e9 + 2, 0, "ops"), TD_EINVAL);
+    assert_int_equal(monitor_shelve(m, "storage_error", 2e9 + 2, 60, "ops"), 0);
+    monitor_alarm(m, "storage_error", &a);
+    assert_int_equal(alarm_state(&a), ALARM_SHELVED);
+    alarm_t all[MONITOR_MAX_ALARMS];
+    assert_int_equal(monitor_alarms(m, all, MONITOR_MAX_ALARMS), nd);
+    assert_string_equal(all[0].def.id, defs[0].id);
+    assert_true(monitor_Mn(m) == 143);
+    monitor_destroy(m);
+}
+
+/* Transitions beyond the ring's room before a consumer asks: the oldest
+ * are gone, the rest come in order. */
+static void test_monitor_ring(void **state)
+{
+    (void)state;
+    alarm_def_t d = {.id = "st", .qty = ALARM_Q_storage_error, .threshold = 0.5, .latched = false};
+    monitor_config_t c = config(&d, 1);
+    monitor_t *m = monitor_create(&c, NULL, 0);
+    for (int i = 0; i < MONITOR_EVENTS; i++) /* 2 * MONITOR_EVENTS transitions */
+        for (int e = 0; e < 2; e++)
+            monitor_facts(m, &(monitor_facts_t){.t = 1 + 2 * i + e, .storage_error = e == 0});
+    monitor_alarm_event_t r[MONITOR_EVENTS + 4];
+    unsigned long newest;
+    size_t n = monitor_events_since(m, 0, r, MONITOR_EVENTS + 4, &newest);
+    assert_int_equal(n, MONITOR_EVENTS);
+    assert_int_equal(newest, 2 * MONITOR_EVENTS);
+    assert_int_equal(r[0].seq, MONITOR_EVENTS + 1);
+    assert_int_equal(r[n - 1].seq, 2 * MONITOR_EVENTS);
+    assert_string_equal(r[n - 1].kind, "alarm_clear");
+    monitor_destroy(m);
 }
 
 static void *feeder(void *arg)
@@ -114,7 +265,7 @@ static void *feeder(void *arg)
 static void test_monitor_threads(void **state)
 {
     (void)state;
-    monitor_config_t c = {.Mn = 143, .window_s = 1};
+    monitor_config_t c = config(NULL, 0);
     monitor_t *m = monitor_create(&c, NULL, 0);
     pthread_t th;
     assert_int_equal(pthread_create(&th, NULL, feeder, m), 0);
@@ -137,6 +288,8 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {cmocka_unit_test(test_window_sine),
                                        cmocka_unit_test(test_monitor_figures),
+                                       cmocka_unit_test(test_monitor_alarms),
+                                       cmocka_unit_test(test_monitor_ring),
                                        cmocka_unit_test(test_monitor_threads)};
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -104,7 +104,7 @@ static void hub_open(hub_t *h, bool with_store)
     if (config_channel_map(&c, &h->map, why, sizeof why))
         fail_msg("config_channel_map: %s", why);
     h->src = source_rig_create(why, sizeof why);
-    monitor_config_t mc = {.Mn = 100, .window_s = 0.5};
+    monitor_config_t mc = {.Mn = 100, .window_s = 0.5, .speed_n_rpm = 1465};
     h->mon = monitor_create(&mc, why, sizeof why);
     assert_non_null(h->src);
     assert_non_null(h->mon);
