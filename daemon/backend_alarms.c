@@ -193,6 +193,9 @@ static int alarm_change(backend_t *b, const char *id, op_t op, double duration_s
                           newv};
     double t = wall_unix();
     int wrc = writer_commit_sync(b->writer, t, &row, 1, NULL, 0, BACKEND_SYNC_TIMEOUT_S);
+    /* on the alarm's own clock, which runs ahead of the wall clock faster than real time */
+    if (a.value_t > t)
+        t = a.value_t;
     if (wrc) {
         rc = backend_storage_refused(b, wrc, err);
         goto out;
