@@ -35,7 +35,7 @@ FUZZ_CFLAGS := -O1 -g -std=c17 $(WARN) -D_XOPEN_SOURCE=700 -MMD -MP -I. -I$(BUIL
                -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
 FUZZ_OBJ := $(LIB_SRC:%.c=$(BUILD)/fuzz/obj/%.o) $(BUILD)/fuzz/obj/gen/plant_reference_json.o
 
-.PHONY: all check layers unit asan-unit tsan-unit cli-test web-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
+.PHONY: rules-test all check layers unit asan-unit tsan-unit cli-test web-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
 all: $(BUILD)/torsion $(if $(wildcard daemon/main.c),$(BUILD)/torsiond)
 
 deps:
@@ -151,7 +151,15 @@ check:
 	@scripts/deps.sh check
 	@sh scripts/layers.sh
 	@$(MAKE) --no-print-directory -j$$(nproc 2>/dev/null || echo 2) all $(TESTS) $(ASAN_TESTS) $(TSAN_TESTS) $(FUZZ_REPLAY)
-	@$(MAKE) --no-print-directory unit asan-unit tsan-unit fuzz-replay cli-test web-test
+	@$(MAKE) --no-print-directory unit asan-unit tsan-unit fuzz-replay rules-test cli-test web-test
+
+# the alerting rules shipped for Prometheus, against their unit tests (promtool:
+# Debian's prometheus package, which deps.sh check installs)
+rules-test:
+	@if command -v promtool >/dev/null 2>&1; then echo "== docs/prometheus (promtool)"; \
+	  promtool check rules docs/prometheus/torsiond.rules.yml && \
+	  promtool test rules docs/prometheus/torsiond.rules.test.yml; \
+	else echo "rules-test: promtool missing (scripts/deps.sh check installs it)"; fi
 
 bench: $(BENCHES) $(BUILD)/torsiond $(BUILD)/torsion
 	@scripts/deps.sh bench

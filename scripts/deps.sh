@@ -6,7 +6,9 @@
 #        clang and its libFuzzer runtime for make fuzz; check installs the mosquitto broker
 #        and openssl for tests/unit/test_mqtt.c and tests/cli/test_replay.sh, without leaving
 #        Debian's mosquitto service running; bench installs what make bench runs: InfluxDB
-#        1.x, the anchor of bench/ingest.sh, and wrk for bench/daemon.sh)
+#        1.x, the anchor of bench/ingest.sh, and wrk for bench/daemon.sh; check installs
+#        prometheus for its promtool, which tests docs/prometheus's rules, without leaving
+#        its service running)
 set -eu
 
 want="build-essential pkg-config liblapacke-dev libcjson-dev libsqlite3-dev libmicrohttpd-dev libmosquitto-dev"
@@ -34,6 +36,11 @@ esac
 if [ "${1:-build}" = check ] && { ! command -v node >/dev/null 2>&1 || ! command -v npm >/dev/null 2>&1; }; then
   missing="$missing nodejs npm"
 fi
+# make check tests docs/prometheus's alerting rules with promtool (Debian's prometheus
+# package provides it; any promtool on PATH will do)
+if [ "${1:-build}" = check ] && ! command -v promtool >/dev/null 2>&1; then
+  missing="$missing prometheus"
+fi
 # scripts/figures.sh plots with gnuplot; any gnuplot on PATH will do
 if [ "${1:-build}" = docs ] && ! command -v gnuplot >/dev/null 2>&1; then
   missing="$missing gnuplot-nox"
@@ -48,11 +55,11 @@ fi
 echo "deps.sh: installing$missing" >&2
 export DEBIAN_FRONTEND=noninteractive
 apt-get update -qq >&2 || apt-get update >&2
-# mosquitto's and influxdb's packages would start (and enable) their system-wide servers on
-# ports 1883 and 8086: the tests and benchmarks start their own on free loopback ports, so no
+# mosquitto's, influxdb's and prometheus' packages would start (and enable) their system-wide
+# servers on ports 1883, 8086 and 9090: the tests and benchmarks start their own on free loopback ports, so no
 # service is started during the install (policy-rc.d, honoured by invoke-rc.d and
 # deb-systemd-invoke) nor left enabled after it
-case " $missing " in *" mosquitto "* | *" influxdb "*)
+case " $missing " in *" mosquitto "* | *" influxdb "* | *" prometheus "*)
   if [ ! -e /usr/sbin/policy-rc.d ]; then
     printf '#!/bin/sh\n# deps.sh: no service starts while it installs packages\nexit 101\n' >/usr/sbin/policy-rc.d
     chmod 755 /usr/sbin/policy-rc.d
@@ -61,7 +68,7 @@ case " $missing " in *" mosquitto "* | *" influxdb "*)
 esac
 # shellcheck disable=SC2086
 apt-get install -y -qq --no-install-recommends $missing >&2
-for svc in mosquitto influxdb; do
+for svc in mosquitto influxdb prometheus; do
   case " $missing " in *" $svc "*)
     if command -v systemctl >/dev/null 2>&1; then
       systemctl disable --now "$svc.service" >/dev/null 2>&1 || true

@@ -164,6 +164,9 @@ grep -q '^torsiond_alarm_active{alarm="shaft_in_pp_high",severity="warning"} 0$'
     grep -q '^torsiond_alarm_unacknowledged{alarm="shaft_in_pp_high",severity="warning"} 0$' "$tmp/body" &&
     grep -q '^torsiond_alarm_raises_total{alarm="shaft_in_pp_high",severity="warning"} 1$' "$tmp/body" && ok ||
     bad "metrics after the ack: $(grep 'shaft_in_pp_high' "$tmp/body")"
+if command -v promtool >/dev/null 2>&1; then
+    promtool check metrics <"$tmp/body" >"$tmp/pt" 2>&1 && ok || bad "promtool check metrics: $(cat "$tmp/pt")"
+fi
 
 # ---- shelving -----------------------------------------------------------------------------------
 req 400 POST /api/v1/alarms/shaft_out_pp_high/shelve -H "$RW" -d '{"duration_s": 0}'

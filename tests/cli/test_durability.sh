@@ -164,7 +164,7 @@ locker=$!
 until_ok 40 '[ "$(ready_code)" = 503 ]' && ok || bad "/readyz stays 200 while storage fails"
 status
 json "s=d['storage']; assert s['state']=='error' and 'locked' in s['last_error'] and s['since']>0, s"
-json "assert any(a.startswith('storage:') for a in d['alarms']), d['alarms']"
+json "assert 'storage_error' in d['alarms'], d['alarms']"
 req 503 PUT /api/v1/setpoints -H "$RW" -d '{"epsilon": 3}'
 grep -qi '^retry-after: 1' "$tmp/hdr" && ok || bad "503 without Retry-After: $(cat "$tmp/hdr")"
 json "assert d['error']['code']=='storage_failed' and 'not applied' in d['error']['message'], d"
@@ -218,7 +218,7 @@ else
     until_ok 50 '[ "$(ready_code)" = 503 ]' && ok || bad "/readyz stays 200 on a full disk"
     status
     json "s=d['storage']; assert s['state']=='disk_full' and s['last_error'].startswith('disk full: $mnt/t.db'), s"
-    json "assert 'storage: disk full, frames are lost' in d['alarms'], d['alarms']"
+    json "assert 'storage_error' in d['alarms'] and d['storage']['state'] == 'disk_full', d['alarms']"
     grep -q "<3>storage: disk full: $mnt/t.db: database or disk is full" "$tmp/log" && ok || bad "log: $(tail -3 "$tmp/log")"
     req 507 PUT /api/v1/setpoints -H "$RW" -d '{"epsilon": 5}'
     json "assert d['error']['code']=='insufficient_storage' and 'disk full' in d['error']['message'], d"

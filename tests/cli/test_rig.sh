@@ -122,7 +122,7 @@ udp=$(sed -n 's|.*udp: listening on 127.0.0.1:\([0-9]*\) .*|\1|p' "$tmp/log" | h
 [ -n "$udp" ] && ok || bad "no 'udp: listening on' line: $(head -5 "$tmp/log")"
 
 req 200 GET /api/v1/status
-json "assert d['source'] == 'rig' and d['rig']['stale'] is True and 'measurements stale' in d['alarms']"
+json "assert d['source'] == 'rig' and d['rig']['stale'] is True and 'measurements_stale' in d['alarms']"
 json "assert d['controller']['fallback'] is True and d['controller']['reason'] == 't: no sample yet'"
 json "assert d['rig']['udp']['datagrams'] == 0 and d['rig']['command_out']['target'] == '127.0.0.1:$rx'"
 req 200 GET /metrics
@@ -240,7 +240,7 @@ pids="$pids $sender"
 wait_status 3 "d['rig']['stale'] is False and d['controller']['fallback'] is False" && ok ||
     bad "UDP samples did not bring the controller out of fallback: $(head -c 600 "$tmp/body")"
 json "c=d['channels']; assert c['housing_torque_Nm'] == 120 and c['shaft_in_torque_Nm'] == 143 and c['tool_speed_rpm'] == 344.7, c"
-json "assert 'measurements stale' not in d['alarms'] and 0 <= d['rig']['housing_age_s'] < 0.1, d['alarms']"
+json "assert 'measurements_stale' not in d['alarms'] and 0 <= d['rig']['housing_age_s'] < 0.1, d['alarms']"
 json "u=d['rig']['udp']; assert u['datagrams'] > 50 and u['bad'] == 0 and u['dropped'] == u['datagrams'] - u['accepted'], u"
 json "assert 'oil_temp_C' in d['rig']['unknown_channels'], d['rig']"
 json "c=d['command']; assert c['fallback'] is False and c['sample_t'] > $now_s and c['seq'] > 0, c"
@@ -286,7 +286,7 @@ n=$(grep -c "unknown channel 'oil_temp_C'" "$tmp/log")
 
 # ---- the watchdog: samples stop, the controller falls back; they flow again, it recovers -----------
 # the poller runs before the samples stop (a python3 start-up can take 0.5 s here)
-wait_status 5 "d['controller']['fallback'] is True and 'measurements stale' in d['alarms']" &
+wait_status 5 "d['controller']['fallback'] is True and 'measurements_stale' in d['alarms']" &
 poller=$!
 sleep 1 # the poller is polling: the controller is not in fallback yet
 touch "$tmp/pause_a"
@@ -301,7 +301,7 @@ json "assert d['fallback'] is True and d['reason'].startswith('t: the sample is'
 python3 "$tmp/sender.py" "$udp" "$tmp" b &
 sender=$!
 pids="$pids $sender"
-wait_status 3 "d['controller']['fallback'] is False and 'measurements stale' not in d['alarms']" && ok ||
+wait_status 3 "d['controller']['fallback'] is False and 'measurements_stale' not in d['alarms']" && ok ||
     bad "no recovery once samples flowed again: $(head -c 600 "$tmp/body")"
 touch "$tmp/pause_b"
 wait "$sender" 2>/dev/null
