@@ -24,6 +24,7 @@ servers:
 tags:
   - name: drive
   - name: rig
+  - name: alarms
   - name: data
   - name: operations
   - name: dashboard
@@ -231,6 +232,96 @@ paths:
         "401": {$ref: "#/components/responses/Unauthorized"}
         "405": {$ref: "#/components/responses/MethodNotAllowed"}
         "500": {$ref: "#/components/responses/Internal"}
+
+  /api/v1/alarms:
+    get:
+      tags: [alarms]
+      summary: The alarms, their states, since when, the value that tripped each and the threshold
+      operationId: getAlarms
+      security: [{}, {bearerAuth: []}]
+      responses:
+        "200":
+          description: every configured alarm, in definition order (docs/api.md, "Alarms")
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Alarms"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+
+  /api/v1/alarms/config:
+    get:
+      tags: [alarms]
+      summary: The alarm definitions (the configuration's), thresholds per M_n and in N m
+      operationId: getAlarmsConfig
+      security: [{}, {bearerAuth: []}]
+      responses:
+        "200":
+          description: M_n and the definitions
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/AlarmsConfig"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+
+  /api/v1/alarms/{id}/ack:
+    post:
+      tags: [alarms]
+      summary: Acknowledge an alarm (audited; answered once the audit row is committed)
+      operationId: ackAlarm
+      security: [{bearerAuth: []}]
+      parameters:
+        - {name: id, in: path, required: true, schema: {type: string, pattern: '^[a-z0-9_]{1,31}$'}}
+      responses:
+        "200":
+          description: acknowledged; the alarm after it
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Alarm"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Forbidden"}
+        "404": {$ref: "#/components/responses/NotFound"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "409":
+          description: nothing to acknowledge (normal, active_acked or shelved)
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+              example: {error: {code: conflict, message: "alarms.shaft_in_pp_high: nothing to acknowledge (state normal)"}}
+        "503": {$ref: "#/components/responses/Unavailable"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
+
+  /api/v1/alarms/{id}/shelve:
+    post:
+      tags: [alarms]
+      summary: Shelve an alarm for a stated time (audited)
+      operationId: shelveAlarm
+      security: [{bearerAuth: []}]
+      parameters:
+        - {name: id, in: path, required: true, schema: {type: string, pattern: '^[a-z0-9_]{1,31}$'}}
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [duration_s]
+              properties:
+                duration_s: {type: number, exclusiveMinimum: 0, maximum: 86400}
+      responses:
+        "200":
+          description: shelved; the alarm after it
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Alarm"}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Forbidden"}
+        "404": {$ref: "#/components/responses/NotFound"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
 
   /api/v1/history:
     get:
@@ -805,7 +896,75 @@ components:
           additionalProperties: true
         alarms:
           type: array
+          description: ids of the alarms raised now (active_unacked or active_acked)
           items: {type: string}
+          example: [shaft_in_pp_high]
+        alarms_unacknowledged:
+          type: array
+          description: ids of the alarms waiting for an acknowledgement (active_unacked or cleared_unacked)
+          items: {type: string}
+
+    Alarm:
+      type: object
+      properties:
+        id: {type: string}
+        state: {type: string, enum: [normal, active_unacked, active_acked, cleared_unacked, shelved]}
+        active: {type: boolean}
+        unacknowledged: {type: boolean}
+        severity: {type: string, enum: [warning, critical]}
+        quantity: {type: string}
+        unit: {type: string, enum: [Mn, rad, pct, bool, count]}
+        since: {type: number, nullable: true, description: "last change of state, Unix s"}
+        value: {type: number, nullable: true, description: the value that raised it last}
+        value_Nm: {type: number, nullable: true, description: torques only}
+        threshold: {type: number}
+        threshold_Nm: {type: number, description: torques only}
+        direction: {type: string, enum: [high, low]}
+        current: {type: number, nullable: true}
+        current_Nm: {type: number, nullable: true}
+        current_t: {type: number, nullable: true}
+        raised_t: {type: number, nullable: true}
+        cleared_t: {type: number, nullable: true}
+        acked_t: {type: number, nullable: true}
+        acked_by: {type: string, nullable: true, description: the token name}
+        shelved_until: {type: number, nullable: true}
+        shelved_by: {type: string, nullable: true}
+        raises: {type: integer}
+
+    Alarms:
+      type: object
+      properties:
+        time: {type: number}
+        active: {type: integer}
+        unacknowledged: {type: integer}
+        alarms:
+          type: array
+          items: {$ref: "#/components/schemas/Alarm"}
+
+    AlarmsConfig:
+      type: object
+      properties:
+        Mn_Nm: {type: number, example: 143}
+        window_s: {type: number}
+        alarms:
+          type: array
+          items:
+            type: object
+            properties:
+              id: {type: string}
+              quantity: {type: string}
+              description: {type: string}
+              unit: {type: string}
+              severity: {type: string, enum: [warning, critical]}
+              direction: {type: string, enum: [high, low]}
+              threshold: {type: number}
+              deadband: {type: number}
+              threshold_Mn: {type: number}
+              threshold_Nm: {type: number}
+              deadband_Nm: {type: number}
+              on_delay_s: {type: number}
+              off_delay_s: {type: number}
+              latched: {type: boolean}
 
     Channels:
       type: object

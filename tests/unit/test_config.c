@@ -14,6 +14,7 @@
 
 #include "common/err.h"
 #include "daemon/config.h"
+#include "monitor/monitor.h"
 #include "ingest/chanmap.h"
 
 static int parse(config_t *c, const char *text, char *why, size_t len)
@@ -442,10 +443,75 @@ static void test_channel_entries(void **state)
     assert_int_equal(config_check(&d, why, sizeof why), TD_EINVAL); /* simulation: no command out */
 }
 
+/* alarm.<id> entries over the defaults: a default replaced in place, one
+ * dropped, one added at the end; refusals name the line and the key. */
+static void test_alarm_entries(void **state)
+{
+    (void)state;
+    int nd;
+    const alarm_def_t *defs = monitor_default_alarms(&nd);
+    config_t c;
+    config_default(&c);
+    char why[512] = "";
+    alarm_def_t out[MONITOR_MAX_ALARMS];
+    int n = -1;
+    assert_int_equal(config_alarm_defs(&c, out, MONITOR_MAX_ALARMS, &n, why, sizeof why), 0);
+    assert_int_equal(n, nd);
+    assert_string_equal(out[0].id, defs[0].id);
+    const char *text = "alarm.shaft_in_pp_high = quantity=shaft_in_pp threshold=8.5 unit=Mn "
+                       "severity=critical deadband=0.5 on_delay_s=2 off_delay_s=5\n"
+                       "alarm.speed_low = off   # not on this drive\n"
+                       "alarm.tool_rms = quantity=shaft_out_rms threshold=10\n";
+    assert_int_equal(config_parse(&c, text, strlen(text), "a.conf", why, sizeof why), 0);
+    assert_int_equal(c.n_alarms, 3);
+    assert_int_equal(c.alarms[2].line, 3);
+    assert_int_equal(config_alarm_defs(&c, out, MONITOR_MAX_ALARMS, &n, why, sizeof why), 0);
+    assert_int_equal(n, nd); /* one dropped, one added */
+    assert_string_equal(out[0].id, "shaft_in_pp_high");
+    assert_true(out[0].threshold == 8.5);
+    assert_int_equal(out[0].sev, ALARM_CRITICAL);
+    assert_string_equal(out[n - 1].id, "tool_rms");
+    for (int i = 0; i < n; i++)
+        assert_string_not_equal(out[i].id, "speed_low");
+    static const struct {
+        const char *text, *why;
+    } bad[] = {
+        {"alarm.a = quantity=shaft_in_pp threshold=abc\n",
+         "b.conf:1: alarm.a: threshold: expected a number, got 'abc'"},
+        {"port = 1\nalarm.a = quantity=x threshold=1\n", "b.conf:2: alarm.a: quantity: unknown 'x'"},
+        {"alarm.zzz = off\n", "b.conf:1: alarm.zzz = off: no default alarm zzz"},
+        {"alarm.A = quantity=shaft_in_pp threshold=1\n", "b.conf:1: alarm.A: id 'A'"},
+        {"alarm. = quantity=shaft_in_pp threshold=1\n", "b.conf:1: alarm.: id ''"},
+        {"alarm.a = quantity=shaft_in_pp threshold=1\nalarm.a = off\n",
+         "b.conf:2: alarm.a given twice (first at line 1)"},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        config_t d;
+        config_default(&d);
+        int rc = config_parse(&d, bad[i].text, strlen(bad[i].text), "b.conf", why, sizeof why);
+        assert_true(rc < 0);
+        if (!strstr(why, bad[i].why))
+            fail_msg("got '%s', expected '%s'", why, bad[i].why);
+        assert_int_equal(d.n_alarms, 0); /* a refused file changes nothing */
+    }
+    /* more than MONITOR_MAX_ALARMS in all */
+    config_t d;
+    config_default(&d);
+    int rc = 0;
+    for (int i = 0; i < CONFIG_ALARMS_MAX && !rc; i++) {
+        char line[128];
+        snprintf(line, sizeof line, "alarm.extra%d = quantity=shaft_in_rms threshold=%d\n", i, i);
+        rc = config_parse(&d, line, strlen(line), "m.conf", why, sizeof why);
+    }
+    assert_int_equal(rc, TD_EINVAL);
+    assert_non_null(strstr(why, "more than 32 alarms"));
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_channel_entries), cmocka_unit_test(test_defaults),
+        cmocka_unit_test(test_channel_entries), cmocka_unit_test(test_alarm_entries),
+        cmocka_unit_test(test_defaults),
         cmocka_unit_test(test_parse_syntax),
         cmocka_unit_test(test_parse_numbers),
         cmocka_unit_test(test_parse_errors),

@@ -124,7 +124,8 @@ static void sink(void *ctx, const monitor_alarm_event_t *ev)
         k->ev[k->n++] = *ev;
 }
 
-/* Feeds seconds [from, to) of a 5 Hz input torque of peak-to-peak pp M_n. */
+/* Feeds seconds [from, to) of a 5 Hz input torque of peak-to-peak pp M_n
+ * (the output torque steady at 4.25 M_n: only the input's alarms see it). */
 static void feed_pp(monitor_t *m, double from, double to, double pp)
 {
     frame_t b[100];
@@ -132,7 +133,7 @@ static void feed_pp(monitor_t *m, double from, double to, double pp)
         size_t n = 0;
         for (; n < 100 && i < lround(to * 1000); n++, i++) {
             double x = 143 * (1 + pp / 2 * sin(2 * M_PI * 5 * i * 1e-3));
-            b[n] = frame(1e9 + i * 1e-3, i * 1e-3, x, 4.25 * x);
+            b[n] = frame(1e9 + i * 1e-3, i * 1e-3, x, 4.25 * 143);
             b[n].v[FRAME_CH_motor_speed_rpm] = 1465;
         }
         monitor_feed(m, b, n);
