@@ -261,12 +261,33 @@ static void *feeder(void *arg)
     return NULL;
 }
 
-/* A thread feeds while another takes snapshots (ThreadSanitizer runs this
- * in make check): every snapshot is one the feeder published. */
+/* what the threads test's on_event saw: seqs strictly increasing */
+typedef struct {
+    unsigned long last, n;
+    int out_of_order;
+} order_t;
+
+static void in_order(void *ctx, const monitor_alarm_event_t *ev)
+{
+    order_t *o = ctx;
+    o->out_of_order += ev->seq <= o->last;
+    o->last = ev->seq;
+    o->n++;
+}
+
+/* A thread feeds while another takes snapshots, tells facts and
+ * acknowledges (ThreadSanitizer runs this in make check): every snapshot is
+ * one the feeder published, and on_event hears every transition once, in
+ * order, whichever thread caused it. */
 static void test_monitor_threads(void **state)
 {
     (void)state;
-    monitor_config_t c = config(NULL, 0);
+    int nd;
+    const alarm_def_t *defs = monitor_default_alarms(&nd);
+    order_t o = {0};
+    monitor_config_t c = config(defs, nd);
+    c.on_event = in_order;
+    c.event_ctx = &o;
     monitor_t *m = monitor_create(&c, NULL, 0);
     pthread_t th;
     assert_int_equal(pthread_create(&th, NULL, feeder, m), 0);
@@ -276,12 +297,16 @@ static void test_monitor_threads(void **state)
         monitor_snapshot(m, &s);
         assert_true(s.frames % 100 == 0 && s.frames >= last);
         last = s.frames;
+        monitor_facts(m, &(monitor_facts_t){.t = 2e9 + i, .storage_error = i % 2 == 0});
+        monitor_ack(m, "storage_error", 2e9 + i + 0.5, "ops");
     }
     pthread_join(th, NULL);
     monitor_snapshot_t s;
     monitor_snapshot(m, &s);
     assert_int_equal(s.frames, 5000);
     assert_true(fabs(s.pp_in) < 1e-12); /* a constant torque */
+    assert_true(s.events >= 2000 && o.n == s.events && s.events_lost == 0);
+    assert_int_equal(o.out_of_order, 0);
     monitor_destroy(m);
 }
 
