@@ -61,6 +61,9 @@ static struct fake {
     char ingest_ctype[128];    /* Content-Type ("(none)" when absent) */
     char ingest_precision[16]; /* ?precision= ("(none)" when absent) */
     int history_delay_ms; /* the history call takes this long */
+    char alarm_id[96];    /* the id the last ack or shelve was given */
+    int alarm_calls;
+    atomic_int alarm_seq; /* the fake's alarm transitions so far */
     atomic_int status_calls;
 } F;
 
@@ -100,7 +103,10 @@ static void fake_reset(void)
     F.ingest_len = 0;
     F.ingest_has_nul = false;
     F.ingest_ctype[0] = F.ingest_precision[0] = '\0';
+    F.alarm_id[0] = '\0';
+    F.alarm_calls = 0;
     pthread_mutex_unlock(&F.mu);
+    atomic_store(&F.alarm_seq, 0);
     atomic_store(&F.status_calls, 0);
 }
 
@@ -284,6 +290,66 @@ static char *fake_command(void *ctx)
     return strdup("{\"seq\":7,\"damping_Nspm\":1125}");
 }
 
+static char *fake_alarms(void *ctx)
+{
+    (void)ctx;
+    return strdup("{\"alarms\":[{\"id\":\"pp\",\"state\":\"active_unacked\"}]}");
+}
+
+static char *fake_alarms_config(void *ctx)
+{
+    (void)ctx;
+    return strdup("{\"Mn_Nm\":143,\"alarms\":[]}");
+}
+
+/* known: "pp" (ackable once) and "st" (nothing to ack) */
+static int fake_alarm_ack(void *ctx, const char *id, const api_client_t *who, char **doc,
+                          api_error_t *err)
+{
+    (void)ctx;
+    pthread_mutex_lock(&F.mu);
+    snprintf(F.alarm_id, sizeof F.alarm_id, "%s", id);
+    F.alarm_calls++;
+    F.who = *who;
+    pthread_mutex_unlock(&F.mu);
+    if (!strcmp(id, "st"))
+        return set_err(err, TD_ECONFLICT, "alarms.st: nothing to acknowledge (state normal)");
+    if (strcmp(id, "pp"))
+        return set_err(err, TD_ENOTFOUND, "alarms.x: no such alarm");
+    atomic_fetch_add(&F.alarm_seq, 1);
+    *doc = strdup("{\"id\":\"pp\",\"state\":\"active_acked\"}");
+    return 0;
+}
+
+static int fake_alarm_shelve(void *ctx, const char *id, const char *body, const api_client_t *who,
+                             char **doc, api_error_t *err)
+{
+    (void)ctx;
+    (void)who;
+    pthread_mutex_lock(&F.mu);
+    snprintf(F.alarm_id, sizeof F.alarm_id, "%s", id);
+    snprintf(F.body, sizeof F.body, "%s", body);
+    F.alarm_calls++;
+    pthread_mutex_unlock(&F.mu);
+    if (!strstr(body, "duration_s"))
+        return set_err(err, TD_EINVAL, "shelve.duration_s: required");
+    *doc = strdup("{\"id\":\"pp\",\"state\":\"shelved\"}");
+    return 0;
+}
+
+/* one "event: alarm" per ack since *after */
+static char *fake_alarm_events(void *ctx, unsigned long *after)
+{
+    (void)ctx;
+    buf_t o = BUF_INIT;
+    buf_puts(&o, "");
+    unsigned long now = (unsigned long)atomic_load(&F.alarm_seq);
+    for (; *after < now; (*after)++)
+        buf_printf(&o, "event: alarm\ndata: {\"seq\":%lu,\"kind\":\"alarm_ack\"}\n\n",
+                   *after + 1);
+    return buf_finish(&o, NULL);
+}
+
 static bool fake_ready(void *ctx)
 {
     (void)ctx;
@@ -308,6 +374,11 @@ static const api_backend_t fake_be = {
     .ready = fake_ready,
     .ingest = fake_ingest,
     .command_json = fake_command,
+    .alarms_json = fake_alarms,
+    .alarms_config_json = fake_alarms_config,
+    .alarm_ack = fake_alarm_ack,
+    .alarm_shelve = fake_alarm_shelve,
+    .alarm_events_sse = fake_alarm_events,
 };
 
 /* ---- files ------------------------------------------------------------------ */
@@ -2071,6 +2142,84 @@ static void test_stalled_streams(void **state)
     api_stop(a);
 }
 
+/* The alarm routes: reads, the id taken from the path of an ack or a
+ * shelve, rw only, the backend's refusals mapped, unknown actions and
+ * methods refused; an ack's transition on the stream after the status. */
+static void test_alarm_routes(void **state)
+{
+    (void)state;
+    api_t *a = start_default();
+    int port = api_port(a);
+    resp_t r;
+    assert_int_equal(GET(port, "/api/v1/alarms", &r), 200);
+    assert_non_null(strstr(r.body, "active_unacked"));
+    resp_free(&r);
+    assert_int_equal(GET(port, "/api/v1/alarms/config", &r), 200);
+    assert_non_null(strstr(r.body, "Mn_Nm"));
+    resp_free(&r);
+    /* open a stream before the ack: its alarm event follows a status */
+    sse_t s;
+    sse_open(&s, port);
+    assert_true(sse_wait(&s, 1, now_s() + 1.0) >= 1);
+    /* who may */
+    http(port, "POST", "/api/v1/alarms/pp/ack", NULL, NULL, &r);
+    assert_error(&r, 401, "unauthorized", NULL);
+    resp_free(&r);
+    http(port, "POST", "/api/v1/alarms/pp/ack", AUTH_RO, NULL, &r);
+    assert_error(&r, 403, "forbidden", "read-only");
+    resp_free(&r);
+    assert_int_equal(snap()->alarm_calls, 0);
+    assert_int_equal(http(port, "POST", "/api/v1/alarms/pp/ack", AUTH_RW, NULL, &r), 200);
+    assert_string_equal(r.body, "{\"id\":\"pp\",\"state\":\"active_acked\"}");
+    assert_string_equal(snap()->alarm_id, "pp");
+    assert_string_equal(snap()->who.token_id, "alice");
+    resp_free(&r);
+    http(port, "POST", "/api/v1/alarms/st/ack", AUTH_RW, NULL, &r);
+    assert_error(&r, 409, "conflict", "alarms.st: nothing to acknowledge");
+    resp_free(&r);
+    http(port, "POST", "/api/v1/alarms/zz/ack", AUTH_RW, NULL, &r);
+    assert_error(&r, 404, "not_found", "no such alarm");
+    assert_string_equal(snap()->alarm_id, "zz");
+    resp_free(&r);
+    /* shelve takes a body */
+    assert_int_equal(
+        http(port, "POST", "/api/v1/alarms/pp/shelve", AUTH_RW, "{\"duration_s\": 60}", &r), 200);
+    assert_non_null(strstr(snap()->body, "duration_s"));
+    resp_free(&r);
+    http(port, "POST", "/api/v1/alarms/pp/shelve", AUTH_RW, "{}", &r);
+    assert_error(&r, 400, "bad_request", "shelve.duration_s: required");
+    resp_free(&r);
+    /* not an action: 404 before the backend; other methods: 405 */
+    int calls = snap()->alarm_calls;
+    static const char *const bad_paths[] = {"/api/v1/alarms/pp/frob", "/api/v1/alarms/pp",
+                                            "/api/v1/alarms//ack", "/api/v1/alarms/pp/ack/x"};
+    for (size_t i = 0; i < sizeof bad_paths / sizeof bad_paths[0]; i++) {
+        http(port, "POST", bad_paths[i], AUTH_RW, NULL, &r);
+        assert_error(&r, 404, "not_found", "no such route");
+        resp_free(&r);
+    }
+    assert_int_equal(snap()->alarm_calls, calls);
+    http(port, "GET", "/api/v1/alarms/pp/ack", NULL, NULL, &r);
+    assert_error(&r, 405, "method_not_allowed", NULL);
+    assert_string_equal(header(&r, "Allow"), "POST, OPTIONS");
+    resp_free(&r);
+    http(port, "POST", "/api/v1/alarms", AUTH_RW, "{}", &r);
+    assert_int_equal(r.status, 405);
+    resp_free(&r);
+    /* the ack went out on the stream, after a status event */
+    double end = now_s() + 1.5;
+    while (!s.eof && now_s() < end && !strstr(s.buf, "event: alarm\n"))
+        recv_some(s.fd, &s.buf, &s.len, &s.cap, end - now_s(), &s.eof);
+    const char *one = "event: alarm\ndata: {\"seq\":1,\"kind\":\"alarm_ack\"}\n\n";
+    const char *al = strstr(s.buf, one);
+    assert_non_null(al);
+    assert_null(strstr(al + strlen(one), "\"seq\":1,")); /* once */
+    assert_true(strstr(s.buf, "event: status\n") < al);
+    close(s.fd);
+    free(s.buf);
+    api_stop(a);
+}
+
 static void test_stream(void **state)
 {
     (void)state;
@@ -2210,6 +2359,7 @@ int main(void)
         cmocka_unit_test(test_request_deadline_spares),
         cmocka_unit_test(test_stalled_streams),
         cmocka_unit_test(test_stream),
+        cmocka_unit_test(test_alarm_routes),
         cmocka_unit_test(test_stop_with_streams),
         cmocka_unit_test(test_stream_http10_and_head),
     };
