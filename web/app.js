@@ -13,15 +13,18 @@ const EVENTS_PAGE = 1000;       // the API's largest page
 const EVENTS_POLL_MS = 5000;
 const TOKEN_KEY = 'torsiond.token';
 
+const ALARMS_POLL_MS = 5000;
+
 // Colour thresholds of the 1-s shaft torque figures, in multiples of M_n:
-// [amber from, red from]. The engine alarms at |T_in| > 3 M_n and
-// |T_out| > 10 M_n; the output shaft carries about kappa = 4.25 times the
-// input's torque, so the output limits are the input's scaled by kappa.
-// At nominal load RMS is about 1 (input) and 4.25 (output).
+// [amber from, red from], taken from the daemon's alarm definitions
+// (GET /api/v1/alarms/config: the lowest warning and the lowest critical
+// threshold on each figure). null until they are loaded, or where no alarm
+// watches the figure: it is then shown without a colour.
 const LIMITS = {
-  in: { pp: [2, 4], rms: [1.5, 2.5] },
-  out: { pp: [8.5, 17], rms: [6.4, 10.6] },
+  in: { pp: null, rms: null },
+  out: { pp: null, rms: null },
 };
+const alarmCfg = { Mn: null, defs: [], ppBand: { in: null, out: null } }; // ppBand: N m
 
 const $ = (id) => document.getElementById(id);
 
@@ -73,8 +76,9 @@ function setLevel(el, level) {
   if (el && el.dataset.level !== level) el.dataset.level = level;
 }
 
-function levelOf(v, [warn, bad]) {
-  if (typeof v !== 'number' || !Number.isFinite(v)) return 'none';
+function levelOf(v, lim) {
+  if (!lim || typeof v !== 'number' || !Number.isFinite(v)) return 'none';
+  const [warn, bad] = lim;
   return v >= bad ? 'bad' : v >= warn ? 'warn' : 'ok';
 }
 
@@ -222,6 +226,22 @@ function liveRange(u, min, max) {
   return [end - LIVE_WINDOW_S, end];
 }
 
+// The torque axis holds the traces and the alarm bands around their means.
+function torqueRange(u, min, max) {
+  let lo = Number.isFinite(min) ? min : 0;
+  let hi = Number.isFinite(max) ? max : 1;
+  for (const [i, k] of [[1, 'in'], [2, 'out']]) {
+    const h = alarmCfg.ppBand[k];
+    const d = u.data[i] ? u.data[i].filter((v) => v != null) : [];
+    if (!h || !d.length) continue;
+    const mean = d.reduce((a, b) => a + b, 0) / d.length;
+    lo = Math.min(lo, mean - h / 2);
+    hi = Math.max(hi, mean + h / 2);
+  }
+  const pad = (hi - lo) * 0.05 || 1;
+  return [lo - pad, hi + pad];
+}
+
 function initLiveCharts() {
   const common = {
     cursor: { drag: { x: false, y: false } },
@@ -231,7 +251,8 @@ function initLiveCharts() {
   // torque, so the traces sit apart instead of on top of each other
   const torque = makeChart($('chart-torque'), {
     ...common,
-    scales: { x: { time: true, range: liveRange } },
+    hooks: { draw: [drawBands] },
+    scales: { x: { time: true, range: liveRange }, y: { range: torqueRange } },
     series: [
       { value: (u, v) => (v == null ? '—' : fmtClock(v)) },
       { label: 'shaft in', stroke: C.in, width: 1.5, value: valueFmt(0, 'N m') },
@@ -361,24 +382,13 @@ function renderStatus(s) {
   setText(el['ctl-reason'], c.reason ? c.reason : fb ? '(none given)' : '—');
   setText(el['ctl-fallbacks'], fmt(c.fallbacks, 0));
 
-  const alarms = Array.isArray(s.alarms) ? s.alarms.map(String) : [];
-  const key = JSON.stringify(alarms);
+  // status.alarms: the raised alarms' ids; alarms_unacknowledged: those to acknowledge.
+  // A change of either refreshes the list from GET /api/v1/alarms.
+  const ids = (a) => (Array.isArray(a) ? a.map(String) : []);
+  const key = JSON.stringify([ids(s.alarms), ids(s.alarms_unacknowledged)]);
   if (key !== lastAlarms) {
     lastAlarms = key;
-    const items = alarms.map((a) => {
-      const li = document.createElement('li');
-      li.textContent = a;
-      return li;
-    });
-    if (!items.length) {
-      const li = document.createElement('li');
-      li.className = 'none';
-      li.textContent = 'No active alarms';
-      items.push(li);
-    }
-    el.alarms.replaceChildren(...items);
-    setText(el['alarm-count'], alarms.length ? String(alarms.length) : '');
-    setLevel(el['alarm-count'], alarms.length ? 'bad' : 'none');
+    refreshAlarms();
   }
 
   const e = s.engine || {};
@@ -497,6 +507,7 @@ async function fetchStream() {
         buf = buf.slice(nl + 1);
         if (line === '') {
           if (data.length && (event === '' || event === 'status')) onStreamData(data.join('\n'));
+          else if (data.length && event === 'alarm') refreshAlarms();
           event = '';
           data = [];
         } else if (line.startsWith(':')) {
@@ -534,6 +545,7 @@ function connect() {
   stream.es = es;
   const handler = (ev) => onStreamData(ev.data);
   es.addEventListener('status', handler);
+  es.addEventListener('alarm', () => refreshAlarms());
   es.onmessage = handler; // a stream without "event:" lines
   es.onopen = () => { stream.lastMsg = performance.now(); };
   // EventSource retries by itself at a fixed rate; we close it and back off.
@@ -997,7 +1009,10 @@ async function pollEvents() {
   }
 }
 
-const EVENT_LEVEL = { fallback: 'bad', error: 'bad', overrun: 'warn', alarm: 'bad', recovered: 'ok', startup: 'none', mode: 'none', load: 'none' };
+const EVENT_LEVEL = {
+  fallback: 'bad', error: 'bad', overrun: 'warn', alarm: 'bad', recovered: 'ok', startup: 'none', mode: 'none', load: 'none',
+  alarm_raise: 'bad', alarm_clear: 'ok', alarm_ack: 'none', alarm_shelve: 'warn', alarm_unshelve: 'none',
+};
 let lastEventsKey = '';
 
 function renderEvents(list) {
@@ -1033,8 +1048,186 @@ function renderEvents(list) {
 // -------------------------------------------------------------------- start
 
 function hints() {
-  setText(el['in-hint'], `amber ≥ ${LIMITS.in.pp[0]}, red ≥ ${LIMITS.in.pp[1]} (p-p)`);
-  setText(el['out-hint'], `amber ≥ ${LIMITS.out.pp[0]}, red ≥ ${LIMITS.out.pp[1]} (p-p)`);
+  for (const k of ['in', 'out']) {
+    const l = LIMITS[k].pp;
+    const mn = alarmCfg.Mn ? ` · M<sub>n</sub> = ${fmt(alarmCfg.Mn, 0)} N m` : '';
+    const txt = !l ? 'no alarm on the p-p' : Number.isFinite(l[1])
+      ? `p-p alarms: warning > ${fmt(l[0], 2)}, critical > ${fmt(l[1], 2)}` : `p-p alarm: warning > ${fmt(l[0], 2)}`;
+    const h = el[`${k}-hint`];
+    if (h) h.innerHTML = `${txt}${mn}`; // our own text: numbers and M_n only
+  }
+}
+
+// ------------------------------------------------------------------ alarms
+
+// The definitions: colours of the torque tiles, the bands on the torque chart.
+async function loadAlarmConfig() {
+  try {
+    const { json } = await request(`${API}/alarms/config`);
+    const defs = json && Array.isArray(json.alarms) ? json.alarms : [];
+    alarmCfg.Mn = typeof json.Mn_Nm === 'number' ? json.Mn_Nm : null;
+    alarmCfg.defs = defs;
+    const lowest = (q, sev) => {
+      const t = defs.filter((d) => d.quantity === q && d.severity === sev && d.direction === 'high')
+        .map((d) => d.threshold).filter(Number.isFinite);
+      return t.length ? Math.min(...t) : null;
+    };
+    for (const [k, shaft] of [['in', 'shaft_in'], ['out', 'shaft_out']]) {
+      for (const fig of ['pp', 'rms']) {
+        const w = lowest(`${shaft}_${fig}`, 'warning');
+        const c = lowest(`${shaft}_${fig}`, 'critical');
+        LIMITS[k][fig] = w == null && c == null ? null : [w ?? c, c ?? Infinity];
+      }
+      const band = LIMITS[k].pp;
+      alarmCfg.ppBand[k] = band && alarmCfg.Mn ? band[0] * alarmCfg.Mn : null;
+    }
+  } catch (e) {
+    setText($('alarms-status'), `alarm definitions: ${e.message}`);
+  }
+  hints();
+  if (latest) renderStatus(latest);
+  for (const { u } of live.charts) u.redraw();
+}
+
+const STATE_TEXT = {
+  active_unacked: 'active, unacknowledged', active_acked: 'active, acknowledged',
+  cleared_unacked: 'cleared, unacknowledged', shelved: 'shelved', normal: 'normal',
+};
+const als = { busy: false, again: false, list: [] };
+
+function alarmValue(a) {
+  const unit = a.unit === 'Mn' ? ' M<sub>n</sub>' : a.unit === 'pct' ? ' %' : a.unit === 'rad' ? ' rad' : '';
+  const nm = (v) => (typeof v === 'number' && a.unit === 'Mn' ? ` (${fmt(v, 0)} N m)` : '');
+  const cmp = a.direction === 'low' ? '<' : '>';
+  return `${fmt(a.value, 2)}${unit}${nm(a.value_Nm)} ${cmp} ${fmt(a.threshold, 2)}${unit}${nm(a.threshold_Nm)}`;
+}
+
+function renderAlarms() {
+  const shown = als.list.filter((a) => a.state !== 'normal');
+  const items = shown.map((a) => {
+    const li = document.createElement('li');
+    li.dataset.alarm = a.id;
+    li.dataset.state = a.state;
+    li.dataset.level = a.state === 'shelved' ? 'none'
+      : a.state === 'cleared_unacked' ? 'ok' : a.severity === 'critical' ? 'bad' : 'warn';
+    const head = document.createElement('div');
+    head.className = 'alarm-head';
+    const name = document.createElement('strong');
+    name.textContent = a.id;
+    const sev = document.createElement('span');
+    sev.className = 'badge';
+    sev.dataset.level = a.severity === 'critical' ? 'bad' : 'warn';
+    sev.textContent = a.severity;
+    head.append(name, sev);
+    const st = document.createElement('p');
+    st.className = 'alarm-state';
+    const when = a.state === 'cleared_unacked' ? a.cleared_t : a.state === 'shelved' ? a.since : a.raised_t;
+    st.textContent = `${STATE_TEXT[a.state] || a.state} · since ${fmtClock(when ?? a.since)}`;
+    const val = document.createElement('p');
+    val.className = 'alarm-value';
+    if (a.state === 'shelved') val.textContent = `until ${fmtClock(a.shelved_until)} by ${a.shelved_by || '—'}`;
+    else val.innerHTML = `${a.quantity}: ${alarmValue(a)}`; // numbers and our unit markup only
+    li.append(head, st, val);
+    if (a.acked_by && a.state === 'active_acked') {
+      const by = document.createElement('p');
+      by.className = 'hint';
+      by.textContent = `acknowledged by ${a.acked_by} at ${fmtClock(a.acked_t)}`;
+      li.append(by);
+    }
+    if (a.unacknowledged) {
+      const b = document.createElement('button');
+      b.type = 'button';
+      b.className = 'ack';
+      b.textContent = 'Acknowledge';
+      b.setAttribute('aria-label', `Acknowledge ${a.id}`);
+      b.addEventListener('click', () => ackAlarm(a.id, b));
+      head.append(b);
+    }
+    return li;
+  });
+  if (!items.length) {
+    const li = document.createElement('li');
+    li.className = 'none';
+    li.textContent = als.list.length ? 'No active alarms' : '—';
+    items.push(li);
+  }
+  $('alarms').replaceChildren(...items);
+  const active = shown.filter((a) => a.active);
+  const unacked = shown.filter((a) => a.unacknowledged).length;
+  setText(el['alarm-count'], shown.length ? `${active.length} active · ${unacked} to acknowledge` : '');
+  setLevel(el['alarm-count'], active.some((a) => a.severity === 'critical') ? 'bad'
+    : active.length ? 'warn' : unacked ? 'ok' : 'none');
+}
+
+async function refreshAlarms() {
+  if (als.busy) { als.again = true; return; }
+  als.busy = true;
+  try {
+    do {
+      als.again = false;
+      const { json } = await request(`${API}/alarms`);
+      als.list = json && Array.isArray(json.alarms) ? json.alarms : [];
+      renderAlarms();
+    } while (als.again);
+  } catch (e) {
+    setText($('alarms-status'), `alarms: ${e.message}`);
+  } finally {
+    als.busy = false;
+  }
+}
+
+async function ackAlarm(id, button) {
+  const status = $('alarms-status');
+  if (!token()) {
+    setText(status, 'type a token (rw) under Setpoints › Bearer token to acknowledge');
+    $('token').focus();
+    return;
+  }
+  button.disabled = true;
+  try {
+    await request(`${API}/alarms/${encodeURIComponent(id)}/ack`, {
+      method: 'POST', headers: { Authorization: `Bearer ${token()}` },
+    });
+    setText(status, `${id} acknowledged`);
+  } catch (e) {
+    setText(status, e.status === 401 ? `${e.message} (401: missing or unknown token)`
+      : e.status === 403 ? `${e.message} (403: this token may only read)` : e.message);
+    button.disabled = false;
+  }
+  refreshAlarms();
+  pollEvents();
+}
+
+// The p-p warning threshold drawn on the torque chart: a band of that height
+// centred on each trace's mean over the window (a trace that leaves its band
+// on both sides within a second has a p-p above the threshold).
+function drawBands(u) {
+  const ctx = u.ctx;
+  ctx.save();
+  ctx.setLineDash([6, 4]);
+  ctx.lineWidth = 1;
+  ctx.font = `${Math.round(11 * devicePixelRatio)}px system-ui, sans-serif`;
+  ctx.textAlign = 'left'; // uPlot leaves its axis labels' alignment set
+  ctx.textBaseline = 'bottom';
+  for (const [i, k] of [[1, 'in'], [2, 'out']]) {
+    const h = alarmCfg.ppBand[k];
+    const d = u.data[i] ? u.data[i].filter((v) => v != null) : [];
+    if (!h || !d.length || !u.series[i].show) continue;
+    const mean = d.reduce((a, b) => a + b, 0) / d.length;
+    ctx.strokeStyle = k === 'in' ? C.in : C.out;
+    ctx.fillStyle = ctx.strokeStyle;
+    for (const y of [mean - h / 2, mean + h / 2]) {
+      const py = u.valToPos(y, 'y', true);
+      if (py < u.bbox.top || py > u.bbox.top + u.bbox.height) continue;
+      ctx.beginPath();
+      ctx.moveTo(u.bbox.left, py);
+      ctx.lineTo(u.bbox.left + u.bbox.width, py);
+      ctx.stroke();
+    }
+    const top = u.valToPos(mean + h / 2, 'y', true);
+    if (top >= u.bbox.top + 12) ctx.fillText(`${k} p-p alarm > ${fmt(h, 0)} N m`, u.bbox.left + 6, top - 4);
+  }
+  ctx.restore();
 }
 
 async function main() {
@@ -1057,6 +1250,9 @@ async function main() {
   connect();
   setInterval(watchdog, 1000);
   loadSetpoints();
+  loadAlarmConfig();
+  refreshAlarms();
+  setInterval(() => { if (!document.hidden) refreshAlarms(); }, ALARMS_POLL_MS);
   pollEvents();
   setInterval(() => { if (!document.hidden) pollEvents(); }, EVENTS_POLL_MS);
   await loadChannels();

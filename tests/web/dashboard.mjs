@@ -42,10 +42,18 @@ function check(name, cond, detail = '') {
 // the whole run must stay short: a hang is a failure, not a stuck CI job
 const watchdog = setTimeout(() => {
   failed++;
-  console.log(`FAIL - the browser test did not finish within 60 s`);
+  console.log(`FAIL - the browser test did not finish within 85 s`);
   console.log(`# ${passed} ok, ${failed} failed`);
   process.exit(1);
-}, 60000);
+}, 85000);
+
+// POST from node with the rw token (a scenario), not through the browser
+async function apiPost(path, body) {
+  const res = await fetch(base + path, {
+    method: 'POST', body: JSON.stringify(body), headers: { Authorization: `Bearer ${rwToken}`, 'Content-Type': 'application/json' },
+  });
+  return res.status;
+}
 
 // GET from node (not through the browser)
 async function apiGet(path) {
@@ -298,6 +306,68 @@ async function main() {
     `${csv} -> ${csvRes?.status} "${csvText.slice(0, 80)}"`);
 
   check('no console errors or uncaught page errors while the daemon runs',
+    !consoleErrors.length && !pageErrors.length, [...consoleErrors, ...pageErrors].join(' | '));
+
+  // ------------------------------------------------ 9. alarms: raise, list, acknowledge
+  const cfg = await apiGet('/api/v1/alarms/config');
+  const ppDef = (cfg.json?.alarms || []).find((a) => a.id === 'shaft_in_pp_high');
+  check('GET /api/v1/alarms/config has shaft_in_pp_high', !!ppDef, cfg.text.slice(0, 200));
+  const hint = await text('#in-hint');
+  check('input tile hint shows the configured p-p thresholds and M_n',
+    ppDef && hint.includes(`warning > ${ppDef.threshold.toFixed(2)}`) && /Mn = 143 N m/.test(hint), `"${hint}"`);
+  check('resonance scenario accepted', (await apiPost('/api/v1/scenario', { load: { k: 0.425 } })) === 202);
+  const sel = 'li[data-alarm="shaft_in_pp_high"]';
+  const raisedUi = await until((q) => document.querySelector(`#alarms ${q}[data-state="active_unacked"] button.ack`), sel, 10000);
+  check('alarm list shows shaft_in_pp_high active, unacknowledged, with an Acknowledge button', raisedUi,
+    `alarms: "${(await text('#alarms')).slice(0, 300)}"`);
+  const item = raisedUi ? await text(`#alarms ${sel}`) : '';
+  check('the alarm item says warning, since when, and the value against the threshold (N m too)',
+    /warning/.test(item) && /since/.test(item) && /> 3\.00/.test(item) && /429 N m/.test(item), `"${item}"`);
+  check('alarm count says active', /active/.test(await text('#alarm-count')), `"${await text('#alarm-count')}"`);
+  check('input torque tile is amber or red', ['warn', 'bad'].includes(await page.getAttribute('#tile-in', 'data-level')),
+    await page.getAttribute('#tile-in', 'data-level'));
+  const bands = await page.evaluate(() => {
+    const cv = document.querySelector('#chart-torque .uplot canvas');
+    return !!cv; // the bands are drawn by the chart's draw hook (the screenshots show them)
+  });
+  check('torque chart present for the alarm bands', bands);
+  await page.waitForTimeout(600); // a few stream ticks with the alarm
+  for (const [w, h] of [[1400, 1000], [400, 900]]) {
+    await page.setViewportSize({ width: w, height: h });
+    await page.waitForTimeout(400);
+    const file = `build/dashboard-alarm-${w}x${h}.png`;
+    await page.screenshot({ path: file, fullPage: true });
+    console.log(`# screenshot: ${file}`);
+  }
+  await page.setViewportSize({ width: 1280, height: 900 });
+  check('nominal load again accepted', (await apiPost('/api/v1/scenario', { load: { k: 1 } })) === 202);
+  const clearedUi = await until((q) => document.querySelector(`#alarms ${q}[data-state="cleared_unacked"] button.ack`), sel, 10000);
+  check('alarm list shows shaft_in_pp_high cleared, still to acknowledge', clearedUi,
+    `alarms: "${(await text('#alarms')).slice(0, 300)}"`);
+  phase = 'auth';
+  await page.fill('#token', roToken);
+  await page.click(`#alarms ${sel} button.ack`);
+  const refusedAck = await until(() => /403/.test(document.getElementById('alarms-status').textContent), null, 4000);
+  check('acknowledge with the read-only token: refused, 403 shown', refusedAck, `"${await text('#alarms-status')}"`);
+  check('the alarm is still to acknowledge', !!(await page.$(`#alarms ${sel}[data-state="cleared_unacked"]`)));
+  phase = 'run';
+  await page.fill('#token', rwToken);
+  await page.click(`#alarms ${sel} button.ack`);
+  const ackedUi = await until((q) => !document.querySelector(`#alarms ${q}`)
+    && /acknowledged/.test(document.getElementById('alarms-status').textContent), sel, 4000);
+  check('acknowledge with the rw token: the alarm leaves the list', ackedUi,
+    `alarms: "${(await text('#alarms')).slice(0, 300)}", status "${await text('#alarms-status')}"`);
+  const al = await apiGet('/api/v1/alarms');
+  const a = (al.json?.alarms || []).find((x) => x.id === 'shaft_in_pp_high');
+  check('GET /api/v1/alarms: shaft_in_pp_high normal, acknowledged by ops', a && a.state === 'normal' && a.acked_by === 'ops',
+    JSON.stringify(a));
+  const ackAudit = await apiGet('/api/v1/audit');
+  check('the acknowledgement is audited under the token\'s name',
+    (ackAudit.json?.audit || []).some((r) => r.field === 'alarm.shaft_in_pp_high' && r.token === 'ops'), ackAudit.text.slice(-300));
+  const ackEvent = await until(() => [...document.querySelectorAll('#events li')]
+    .some((li) => li.querySelector('.kind')?.textContent === 'alarm_ack'), null, 7000);
+  check('event log shows the alarm_ack event', ackEvent, `events: "${(await text('#events')).slice(0, 300)}"`);
+  check('no console errors or uncaught page errors in the alarm flow',
     !consoleErrors.length && !pageErrors.length, [...consoleErrors, ...pageErrors].join(' | '));
 
   // ------------------------------------------------ 8. stalled and gone daemon
