@@ -37,6 +37,8 @@ static const alarm_def_t default_alarms[] = {
     {"shaft_out_pp_high", ALARM_Q_shaft_out_pp, 12.75, ALARM_HIGH, ALARM_WARNING, 2.0, 2, 5, true},
     {"shaft_in_pp_critical", ALARM_Q_shaft_in_pp, 6.0, ALARM_HIGH, ALARM_CRITICAL, 0.5, 2, 5,
      true},
+    {"shaft_out_pp_critical", ALARM_Q_shaft_out_pp, 25.5, ALARM_HIGH, ALARM_CRITICAL, 2.0, 2, 5,
+     true},
     {"housing_angle_high", ALARM_Q_housing_angle, 0.13, ALARM_HIGH, ALARM_WARNING, 0.01, 2, 5,
      true},
     {"speed_low", ALARM_Q_speed_dev, -10.0, ALARM_LOW, ALARM_WARNING, 2.0, 5, 2, true},
