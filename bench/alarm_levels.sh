@@ -5,7 +5,9 @@
 # with semi-active damping on that resonance. Prints, per case, the 1 s
 # windows' peak-to-peak and RMS torque of both shafts per M_n (status
 # shaft_torque_1s), min / median / max over the windows after a settling
-# time. Usage: bench/alarm_levels.sh [SECONDS_PER_CASE] (default 20).
+# time, and the 1 s windows' largest |housing angle| (the current value of
+# the housing_angle_high alarm in GET /api/v1/alarms).
+# Usage: bench/alarm_levels.sh [SECONDS_PER_CASE] (default 20).
 # Needs build/torsiond, curl, python3. Loopback only; stops what it starts.
 set -u
 D=${TORSIOND:-build/torsiond}
@@ -30,8 +32,10 @@ auth="Authorization: Bearer rw-secret-bench-token"
 # samples the status once a second for $secs seconds into $tmp/$1
 sample() {
     : >"$tmp/$1"
+    : >"$tmp/$1.alarms"
     for _ in $(seq "$secs"); do
         curl -s "$base/api/v1/status" >>"$tmp/$1" && echo >>"$tmp/$1"
+        curl -s "$base/api/v1/alarms" >>"$tmp/$1.alarms" && echo >>"$tmp/$1.alarms"
         sleep 1
     done
 }
@@ -44,6 +48,15 @@ print(sys.argv[2])
 for k in ("input_pp_per_Mn", "output_pp_per_Mn", "input_rms_per_Mn", "output_rms_per_Mn"):
     v = sorted(r[k] for r in rows)
     print("  %-18s min %6.2f  median %6.2f  max %6.2f  (%d windows)" % (k, v[0], statistics.median(v), v[-1], len(v)))
+h = []
+for l in list(open(sys.argv[1] + ".alarms"))[5:]:
+    if l.strip():
+        a = [x for x in json.loads(l)["alarms"] if x["quantity"] == "housing_angle"]
+        if a and a[0]["current"] is not None:
+            h.append(a[0]["current"])
+if h:
+    h.sort()
+    print("  %-18s min %6.3f  median %6.3f  max %6.3f  rad" % ("housing_peak", h[0], statistics.median(h), h[-1]))
 PY
 }
 sleep 3 # start-up from standstill takes about 1 s
