@@ -6,11 +6,11 @@
 # keeps it raised, no flicker, while it lasts (polled every 100 ms); back to
 # the nominal load it clears after the off-delay and stays
 # cleared-unacknowledged until an acknowledgement, refused without a token
-# The raise comes at most 3 s after its on-delay (1 s windows: the first window wholly
-# beyond the threshold ends up to 2 s after the change), the clear likewise after its off-delay.
 # (401) and with a read-only one (403), audited with the token's name; the
 # raise, clear and ack are events (SQLite, GET /api/v1/events, the stream)
-# and /metrics gauges.
+# and /metrics gauges. The raise comes at most 3 s after its on-delay (1 s
+# windows: the first window wholly beyond the threshold ends up to 2 s after
+# the change), the clear likewise after its off-delay.
 set -u
 . "$(dirname "$0")/lib.sh"
 D=${TORSIOND:-build/torsiond}
