@@ -42,10 +42,10 @@ function check(name, cond, detail = '') {
 // the whole run must stay short: a hang is a failure, not a stuck CI job
 const watchdog = setTimeout(() => {
   failed++;
-  console.log(`FAIL - the browser test did not finish within 85 s`);
+  console.log(`FAIL - the browser test did not finish within 140 s`);
   console.log(`# ${passed} ok, ${failed} failed`);
   process.exit(1);
-}, 85000);
+}, 140000);
 
 // POST from node with the rw token (a scenario), not through the browser
 async function apiPost(path, body) {

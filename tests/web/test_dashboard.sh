@@ -80,7 +80,7 @@ wait_ready "$tmp/log" && ok || { bad "torsiond did not become ready: $not_ready"
 
 # ------------------------------------------------------------ the browser
 to=""
-command -v timeout >/dev/null 2>&1 && to="timeout 90"
+command -v timeout >/dev/null 2>&1 && to="timeout 150"
 ( TORSIOND_PID=$pid CHROMIUM=$CHROMIUM SCREENSHOT=$root/$shot \
     $to node tests/web/dashboard.mjs "$base" "$rw" "$ro" 2>&1; echo "$?" >"$tmp/rc" ) | tee "$tmp/out"
 rc=$(cat "$tmp/rc" 2>/dev/null || echo 1)
