@@ -136,8 +136,10 @@ req 200 GET /api/v1/command
 json "assert d['source'] == 'rig' and d['seq'] > 0 and d['fallback'] is True and d['sample_t'] is None and d['mode'] == 'semi-active' and d['damping_Nspm'] > 0"
 
 # ---- POST /api/v1/ingest ----------------------------------------------------------------------
+# one clock reading for both (two python3 start-ups can be seconds apart on a loaded machine,
+# and the "older" sample below must be older than this one)
 now_ns=$(python3 -c "import time; print(time.time_ns())")
-now_s=$(python3 -c "import time; print('%.6f' % time.time())")
+now_s=$(python3 -c "print('%.6f' % ($now_ns / 1e9))")
 lp="torsion,rig=r1 housing_torque_Nm=111.5,T_in_kNm=0.15,estop=false $now_ns"
 # who may
 req 401 POST /api/v1/ingest --data-binary "$lp"
