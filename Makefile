@@ -13,7 +13,7 @@ LDLIBS  := -llapacke -llapack -lblas -lcjson -lsqlite3 -lmicrohttpd -lmosquitto 
 SANFLAGS := -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
 TSANFLAGS := -O1 -g -fsanitize=thread
 # the tests of the modules that share state between threads, also run under ThreadSanitizer
-TSAN_TESTS := $(addprefix $(BUILD)/tsan/tests/,test_engine test_source test_source_rig test_rig test_udp test_cmdout test_writer test_monitor test_mqtt test_mqttd)
+TSAN_TESTS := $(addprefix $(BUILD)/tsan/tests/,test_engine test_source test_source_rig test_rig test_udp test_cmdout test_writer test_monitor test_watch test_mqtt test_mqttd)
 
 LIB_SRC  := $(wildcard common/*.c model/*.c control/*.c storage/*.c api/*.c ingest/*.c monitor/*.c) $(filter-out daemon/main.c,$(wildcard daemon/*.c))
 GEN_SRC  := $(BUILD)/gen/plant_reference_json.c
@@ -37,7 +37,7 @@ FUZZ_CFLAGS := -O1 -g -std=c17 $(WARN) -D_XOPEN_SOURCE=700 -MMD -MP -I. -I$(BUIL
                -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
 FUZZ_OBJ := $(LIB_SRC:%.c=$(BUILD)/fuzz/obj/%.o) $(BUILD)/fuzz/obj/gen/plant_reference_json.o
 
-.PHONY: all install uninstall web check layers unit asan-unit tsan-unit cli-test web-test api-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
+.PHONY: all install uninstall web check layers unit asan-unit tsan-unit cli-test web-test api-test rules-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
 all: $(BUILD)/torsion $(if $(wildcard daemon/main.c),$(BUILD)/torsiond)
 
 deps:
@@ -164,7 +164,15 @@ check:
 	@scripts/deps.sh check
 	@sh scripts/layers.sh
 	@$(MAKE) --no-print-directory -j$$(nproc 2>/dev/null || echo 2) all $(TESTS) $(ASAN_TESTS) $(TSAN_TESTS) $(FUZZ_REPLAY)
-	@$(MAKE) --no-print-directory unit asan-unit tsan-unit fuzz-replay cli-test web-test api-test
+	@$(MAKE) --no-print-directory unit asan-unit tsan-unit fuzz-replay rules-test cli-test web-test api-test
+
+# the alerting rules shipped for Prometheus, against their unit tests (promtool:
+# Debian's prometheus package, which deps.sh check installs)
+rules-test:
+	@if command -v promtool >/dev/null 2>&1; then echo "== docs/prometheus (promtool)"; \
+	  promtool check rules docs/prometheus/torsiond.rules.yml && \
+	  promtool test rules docs/prometheus/torsiond.rules.test.yml; \
+	else echo "rules-test: promtool missing (scripts/deps.sh check installs it)"; fi
 
 bench: $(BENCHES) $(BUILD)/torsiond $(BUILD)/torsion $(BUILD)/tools/udp_latency
 	@scripts/deps.sh bench

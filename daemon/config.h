@@ -8,11 +8,15 @@
 #include <stdbool.h>
 #include <stddef.h>
 
+#include "monitor/alarm.h"
+
 #define CFG_STR         256
 #define SPIN_US_DEFAULT 100.0
 #define CONFIG_LINE_MAX 1023          /* characters of a line, without its newline */
 #define CONFIG_FILE_MAX (1024 * 1024) /* bytes of a configuration file */
 #define CONFIG_CHANNELS_MAX 128        /* channel.<rig name> entries */
+#define CONFIG_ALARMS_MAX   32         /* alarm.<id> entries */
+#define CONFIG_ALARM_PREFIX "alarm."
 
 /* One channel-map entry: key channel.<rig> = spec (ingest/chanmap.h). */
 typedef struct {
@@ -20,6 +24,14 @@ typedef struct {
     char spec[192]; /* "<our channel> [scale=] [offset=] [min=] [max=]" or "ignore" */
     int line;       /* where the file gave it (0: a flag) */
 } config_channel_t;
+
+/* One alarm entry: key alarm.<id> = definition (monitor/alarm.h's
+ * alarm_def_parse) or "off" (drops the default of that id). */
+typedef struct {
+    char id[32];
+    char spec[224];
+    int line; /* where the file gave it */
+} config_alarm_t;
 
 typedef struct {
     char bind[64];            /* 127.0.0.1 */
@@ -68,6 +80,8 @@ typedef struct {
     int mqtt_status_qos;
     double mqtt_backoff_min_s, mqtt_backoff_max_s; /* s */
     char mqtt_tls_ca_file[CFG_STR], mqtt_tls_cert_file[CFG_STR], mqtt_tls_key_file[CFG_STR];
+    int n_alarms;         /* alarm.<id> entries, over the defaults (docs/operations.md, "Alarms") */
+    config_alarm_t alarms[CONFIG_ALARMS_MAX];
 } config_t;
 
 void config_default(config_t *c);
@@ -137,6 +151,14 @@ const char *config_key_name(size_t i);
  * order, into names[max]; returns how many differ (may exceed max). For a
  * reload: what changed in the file, and so what a restart would apply. */
 size_t config_diff(const config_t *a, const config_t *b, const char **names, size_t max);
+/* The alarm definitions in force: monitor_default_alarms, each replaced by
+ * an alarm.<id> entry of its id or dropped by alarm.<id> = off, then the
+ * entries of new ids in file order. Fills out[max] (max >=
+ * MONITOR_MAX_ALARMS) and *n; 0, or TD_EINVAL with why naming the key
+ * ("alarm.x: threshold: expected a number, got 'y'", "alarm.x = off: no
+ * default alarm x", "alarm.x: more than 32 alarms"). */
+int config_alarm_defs(const config_t *c, alarm_def_t *out, int max, int *n, char *why,
+                      size_t why_len);
 
 /* The flags, for --help. */
 extern const char config_usage[];

@@ -71,7 +71,8 @@ static void tell(const char *msg)
  * tokens in force. Keys whose new values only a start applies are named.
  * Connections and event streams stay open throughout. *running follows what
  * was applied. */
-static void reload(config_t *running, const char *cfg_path, int argc, char **argv, api_t *api)
+static void reload(config_t *running, const char *cfg_path, int argc, char **argv, api_t *api,
+                   monitor_t *mon)
 {
     struct timespec now;
     clock_gettime(CLOCK_MONOTONIC, &now);
@@ -99,8 +100,19 @@ static void reload(config_t *running, const char *cfg_path, int argc, char **arg
     } else {
         log_msg(LOG_WARNING, "reload", "no token_file: every write is refused (401)");
     }
-    /* the token file is what a reload applies; alarm thresholds join it here
-     * once the configuration has them */
+    /* the alarm definitions: a raised alarm whose id stays keeps its state */
+    alarm_def_t defs[MONITOR_MAX_ALARMS];
+    int nd = 0, kept = 0;
+    if (config_alarm_defs(&next, defs, MONITOR_MAX_ALARMS, &nd, why, sizeof why) ||
+        monitor_set_alarms(mon, defs, nd, &kept, why, sizeof why)) {
+        log_msg(LOG_ERR, "reload", "%s: the alarms in force are kept", why);
+    } else {
+        log_msg(LOG_NOTICE, "reload", "%d alarm definition(s), %d of them kept their state", nd,
+                kept);
+        running->n_alarms = next.n_alarms;
+        memcpy(running->alarms, next.alarms, sizeof running->alarms);
+    }
+    /* the token file and the alarms are what a reload applies */
     const char *changed[64];
     size_t nc = config_diff(running, &next, changed, 64);
     buf_t list = BUF_INIT;
@@ -168,6 +180,17 @@ static void rig_event(void *ctx, double t, const char *kind, const char *message
     writer_event(ctx, t, kind, message);
 }
 
+/* Alarm transitions (monitor thread, a rig's ingest threads, an HTTP
+ * worker's acknowledgement) go to the record as events and to the log. */
+static void alarm_event(void *ctx, const monitor_alarm_event_t *ev)
+{
+    if (ctx)
+        writer_event(ctx, ev->t, ev->kind, ev->message);
+    bool raise = !strcmp(ev->kind, "alarm_raise");
+    log_msg(raise ? (ev->sev == ALARM_CRITICAL ? LOG_ERR : LOG_WARNING) : LOG_NOTICE, "alarm",
+            "%s", ev->message);
+}
+
 /* Creates the database's directory if it is missing (one level). */
 static void ensure_dir(const char *db)
 {
@@ -198,6 +221,7 @@ int main(int argc, char **argv)
             for (size_t k = 0; config_key_name(k); k++)
                 printf("%s\n", config_key_name(k));
             printf("%s<rig name>\n", CHANMAP_KEY_PREFIX);
+            printf("alarm.<id>\n");
             return 0;
         }
     }
@@ -220,6 +244,12 @@ int main(int argc, char **argv)
         return 2;
     }
     log_set_level(cfg.log_level);
+    alarm_def_t alarm_defs[MONITOR_MAX_ALARMS];
+    int n_alarm_defs = 0;
+    if (config_alarm_defs(&cfg, alarm_defs, MONITOR_MAX_ALARMS, &n_alarm_defs, why, sizeof why)) {
+        fprintf(stderr, "torsiond: %s\n", why);
+        return 2;
+    }
     plant_t plant;
     plant_error_t perr = {{0}};
     int prc = cfg.plant[0] ? plant_load(cfg.plant, &plant, &perr) : plant_reference(&plant);
@@ -397,9 +427,19 @@ int main(int argc, char **argv)
      * measured channels come from the hub at the rig's time stamps */
     writer_config_t wc = {.db_path = cfg.db, .rig = rig_mode};
     wr = writer_start(st, eng, &wc);
-    monitor_config_t mc = {.Mn = ec.sim.load.Mn, .window_s = 1.0};
+    monitor_config_t mc = {.Mn = ec.sim.load.Mn,
+                           .window_s = 1.0,
+                           .speed_n_rpm = ec.sim.load.speed_n,
+                           .alarms = alarm_defs,
+                           .n_alarms = n_alarm_defs,
+                           .on_event = alarm_event,
+                           .event_ctx = wr};
+    /* the watch thread feeds the simulation's frames and, in both modes, the facts */
+    watch_config_t wtc = {.ring = rig_mode ? NULL : engine_monitor_ring(eng),
+                          .engine = eng,
+                          .writer = wr};
     if (!(mon = monitor_create(&mc, why, sizeof why)) ||
-        (!rig_mode && !(watch = watch_start(mon, engine_monitor_ring(eng))))) {
+        !(wtc.monitor = mon, watch = watch_start(&wtc))) {
         log_msg(LOG_ERR, "torsiond", "cannot start the monitor: %s", mon ? "no thread" : why);
         goto out_stop_writer;
     }
@@ -488,7 +528,7 @@ int main(int argc, char **argv)
             break;
         }
         if (sig == SIGHUP)
-            reload(&cfg, cfg_path, argc, argv, api);
+            reload(&cfg, cfg_path, argc, argv, api, mon);
         /* watchdog: engine advancing, writer running (also while storage fails), listener up */
         engine_snapshot_t s;
         engine_snapshot(eng, &s);

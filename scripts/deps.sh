@@ -39,6 +39,11 @@ esac
 if [ "${1:-build}" = check ] && { ! command -v node >/dev/null 2>&1 || ! command -v npm >/dev/null 2>&1; }; then
   missing="$missing nodejs npm"
 fi
+# make check tests docs/prometheus's alerting rules with promtool (Debian's prometheus
+# package provides it; any promtool on PATH will do)
+if [ "${1:-build}" = check ] && ! command -v promtool >/dev/null 2>&1; then
+  missing="$missing prometheus"
+fi
 # scripts/figures.sh plots with gnuplot; any gnuplot on PATH will do
 if [ "${1:-build}" = docs ] && ! command -v gnuplot >/dev/null 2>&1; then
   missing="$missing gnuplot-nox"

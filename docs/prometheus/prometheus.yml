@@ -6,6 +6,9 @@ global:
   scrape_interval: 5s       # the figures of /metrics are 1 s windows: 5 s keeps every fifth
   evaluation_interval: 5s
 
+rule_files:
+  - torsiond.rules.yml      # the alerting rules (docs/prometheus/torsiond.rules.yml)
+
 scrape_configs:
   - job_name: torsiond
     metrics_path: /metrics

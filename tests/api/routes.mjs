@@ -1,6 +1,7 @@
 // Checks docs/openapi.yaml against the server, both ways:
 //  - every route in api/server.c's route table is a path of the spec, with the
-//    same methods (the table's Allow string);
+//    same methods (the table's Allow string); a route ending in / is a prefix:
+//    the spec's paths under it ({id} ones) have its methods together;
 //  - every path of the spec is answered by the running daemon at BASE: its
 //    OPTIONS answer is not 404 and its Allow header lists exactly the spec's
 //    methods (plus HEAD with GET, and OPTIONS).
@@ -49,6 +50,13 @@ const concrete = (p, item) => p.replace(/\{([^}]+)\}/g, (_, name) => {
 
 const paths = spec.paths || {};
 for (const r of rows) {
+    if (r.path.endsWith('/')) { // a prefix route: the spec's paths under it, their methods together
+        const under = Object.keys(paths).filter((p) => p.startsWith(r.path) && !rows.some((x) => x.path === p));
+        if (!under.length) { problems.push(`prefix route ${r.path} (${r.allow}) has no path under it in ${specPath}`); continue; }
+        const want = norm(under.flatMap((p) => specMethods(paths[p]).split(', ')));
+        if (want !== r.allow) problems.push(`prefix route ${r.path}: the server allows ${r.allow}, ${specPath}'s paths under it have ${want}`);
+        continue;
+    }
     const hit = Object.keys(paths).find((p) => p === r.path) || Object.keys(paths).find((p) => pattern(p).test(r.path));
     if (!hit) { problems.push(`route ${r.path} (${r.allow}) is not in ${specPath}`); continue; }
     const want = specMethods(paths[hit]);

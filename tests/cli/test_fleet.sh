@@ -3,7 +3,8 @@
 # free loopback ports (three damping modes), a Prometheus server (Debian's
 # `prometheus`) started here with a generated config scraping them every
 # second, and PromQL through its HTTP API: each instance's shaft-torque
-# peak-to-peak, damping mode and alarm state; then every query of the Grafana
+# peak-to-peak, damping mode and alarm state (one drive is driven into the
+# resonance and its torque alarm raises); then every query of the Grafana
 # dashboard (docs/grafana/torsiond.json) run against the same Prometheus;
 # `promtool check config` on docs/prometheus/prometheus.yml and `promtool check
 # metrics` on each instance's /metrics. Stops exactly what it started.
@@ -20,9 +21,12 @@ done
 
 # ---- the fleet ----------------------------------------------------------------------------
 targets=""
+rw=$(head -c 18 /dev/urandom | base64 | tr '+/' '-_')
+printf 'ops %s rw\n' "$rw" >"$tmp/tokens"
+chmod 600 "$tmp/tokens"
 for drive in mill-a:semi-active mill-b:constant mill-c:off; do
     name=${drive%%:*} mode=${drive#*:}
-    "$D" --port 0 --db "$tmp/$name.db" --damping "$mode" 2>"$tmp/$name.log" &
+    "$D" --port 0 --db "$tmp/$name.db" --damping "$mode" --token-file "$tmp/tokens" 2>"$tmp/$name.log" &
     pids="$pids $!"
     if wait_ready "$tmp/$name.log"; then ok; else bad "$name did not become ready: $not_ready"; finish; exit 1; fi
     targets="$targets      - targets: [\"127.0.0.1:$port\"]
@@ -30,6 +34,11 @@ for drive in mill-a:semi-active mill-b:constant mill-c:off; do
 "
     echo "$name $port $mode" >>"$tmp/fleet"
 done
+
+# mill-c, undamped, into the sub-harmonic resonance (k = 0.425): its torque alarm raises
+curl -s -o "$tmp/out" -w '%{http_code}' --max-time 5 -X POST -H "Authorization: Bearer $rw" \
+    -d '{"load":{"k":0.425}}' "http://127.0.0.1:$port/api/v1/scenario" | grep -q '^2' && ok ||
+    bad "mill-c: scenario: $(cat "$tmp/out")"
 
 # ---- Prometheus, scraping every second ------------------------------------------------------
 pport=$("$PY" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
@@ -91,6 +100,18 @@ done <"$tmp/fleet"
 # alarm state: one series per drive for the controller's fallback (0 here)
 q 'torsiond_controller_fallback'
 [ "$(wc -l <"$tmp/q")" -eq 3 ] && ! grep -qv ' 0$' "$tmp/q" && ok || bad "fallback: $(cat "$tmp/q")"
+# every drive exports every alarm; the resonating mill-c's input-shaft alarm is raised (at most
+# 30 s: the resonance builds up, then the 1 s windows and the 2 s on-delay), the others' are not
+q 'count by (drive) (torsiond_alarm_active)'
+[ "$(wc -l <"$tmp/q")" -eq 3 ] && ok || bad "alarm series per drive: $(cat "$tmp/q")"
+raised=""
+for _ in $(seq 60); do
+    q 'torsiond_alarm_active{alarm="shaft_in_pp_high"} == 1'
+    grep -q '^mill-c ' "$tmp/q" && { raised=1; break; }
+    sleep 0.5
+done
+[ -n "$raised" ] && ok || bad "mill-c's shaft_in_pp_high not raised in 30 s: $(cat "$tmp/q"); pp: $(q 'torsiond_shaft_torque_pp_ratio{shaft="input"}'; cat "$tmp/q")"
+grep -qE '^mill-(a|b) ' "$tmp/q" && bad "an alarm raised on a healthy drive: $(cat "$tmp/q")" || ok
 
 # ---- the Grafana dashboard: valid JSON, every panel's query answers ------------------------------
 "$PY" - docs/grafana/torsiond.json >"$tmp/exprs" <<'EOP' && ok || bad "docs/grafana/torsiond.json: $(cat "$tmp/exprs")"
@@ -107,10 +128,7 @@ panels=0
 while IFS="	" read -r title expr; do
     panels=$((panels + 1))
     if ! q "$expr"; then bad "dashboard panel '$title': $expr: $(cat "$tmp/q")"; continue; fi
-    case "$expr" in
-        *alarm_active*"== 1"*) ok ;; # no alarm is active in a healthy fleet: an empty answer is right
-        *) [ -s "$tmp/q" ] && ok || bad "dashboard panel '$title': $expr answered no series" ;;
-    esac
+    [ -s "$tmp/q" ] && ok || bad "dashboard panel '$title': $expr answered no series" 
 done <"$tmp/exprs"
 echo "grafana: $panels panel queries run against Prometheus"
 

@@ -3,7 +3,8 @@
 # token file replaces the old tokens (the old one refused, the new accepted)
 # while an open event stream stays open; a refused token file or a refused
 # configuration file keeps what is in force and the log says why; a changed
-# key that only a start applies is named.
+# key that only a start applies is named; alarm definitions changed, added and
+# dropped are in force at once.
 set -u
 . "$(dirname "$0")/lib.sh"
 D=${TORSIOND:-build/torsiond}
@@ -75,6 +76,32 @@ logged "reload: 1 token(s) from $tmp/tokens" 2
 put 200 "$NEW"
 s1=$(stream_size); sleep 0.3; s2=$(stream_size)
 [ "$s2" -gt "$s1" ] && ok || bad "the event stream stopped after the reloads"
+
+# alarm thresholds: a changed definition, a new one and a dropped default, in force at once
+thr() { # thr ID: the threshold of alarm ID in GET /api/v1/alarms/config ("none" if absent)
+    curl -s --max-time 5 "$base/api/v1/alarms/config" | python3 -c "
+import json, sys
+d = json.load(sys.stdin)
+a = [x for x in d['alarms'] if x['id'] == '$1']
+print(a[0]['threshold'] if a else 'none')"
+}
+[ "$(thr shaft_in_pp_high)" = 3.0 ] || [ "$(thr shaft_in_pp_high)" = 3 ] && ok || bad "default threshold: $(thr shaft_in_pp_high)"
+conf 'retention_raw_s = 3600
+alarm.shaft_in_pp_high = quantity=shaft_in_pp threshold=4.5 unit=Mn severity=warning deadband=0.5 on_delay_s=2 off_delay_s=5
+alarm.shaft_in_rms_extra = quantity=shaft_in_rms threshold=9 unit=Mn severity=critical
+alarm.speed_low = off
+'
+kill -HUP "$pid"
+logged "alarm definition(s)" 1
+t=$(thr shaft_in_pp_high); [ "$t" = 4.5 ] && ok || bad "reloaded threshold: $t, want 4.5"
+t=$(thr shaft_in_rms_extra); [ "$t" = 9 ] || [ "$t" = 9.0 ] && ok || bad "added alarm: $t"
+t=$(thr speed_low); [ "$t" = none ] && ok || bad "dropped alarm still there: $t"
+# a bad alarm entry: the file is refused as a whole, the alarms in force kept
+conf 'alarm.shaft_in_pp_high = quantity=nope threshold=1
+'
+kill -HUP "$pid"
+logged "nothing changed" 2
+t=$(thr shaft_in_pp_high); [ "$t" = 4.5 ] && ok || bad "after a refused reload: $t, want 4.5"
 
 kill "$spid" 2>/dev/null; wait "$spid" 2>/dev/null
 kill -TERM "$pid"; wait "$pid"; rc=$?

@@ -89,6 +89,7 @@ n_fail=$(grep -c '^FAIL - ' "$tmp/layout")
 pass=$((pass + n_ok))
 fail=$((fail + n_fail))
 grep -q '^# [0-9]* ok, [0-9]* failed' "$tmp/layout" || bad "layout.mjs did not finish (exit $(cat "$tmp/rc"))"
+command -v timeout >/dev/null 2>&1 && to="timeout 150"
 ( TORSIOND_PID=$pid CHROMIUM=$CHROMIUM SCREENSHOT=$root/$shot \
     $to node tests/web/dashboard.mjs "$base" "$rw" "$ro" 2>&1; echo "$?" >"$tmp/rc" ) | tee "$tmp/out"
 rc=$(cat "$tmp/rc" 2>/dev/null || echo 1)
