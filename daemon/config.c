@@ -44,6 +44,8 @@ void config_default(config_t *c)
     snprintf(c->damping, sizeof c->damping, "semi-active");
     c->speed = 1.0;
     c->damping_Nspm = 1125.0;
+    c->damping_min_Nspm = NAN; /* the plant's c_min */
+    c->damping_max_Nspm = NAN; /* the plant's c_max */
     c->epsilon = 3.947;
     c->retention_raw_s = 86400.0;
     c->retention_1s_s = 30 * 86400.0;
@@ -99,6 +101,8 @@ static const struct key {
     {"model", "--model", K_STR, FIELD(model)},
     {"damping", "--damping", K_STR, FIELD(damping)},
     {"damping_Nspm", NULL, K_NUM, FIELD(damping_Nspm)},
+    {"damping_min_Nspm", NULL, K_NUM, FIELD(damping_min_Nspm)},
+    {"damping_max_Nspm", NULL, K_NUM, FIELD(damping_max_Nspm)},
     {"epsilon", NULL, K_NUM, FIELD(epsilon)},
     {"protect_reads", NULL, K_BOOL, FIELD(protect_reads)},
     {"retention_raw_s", NULL, K_NUM, FIELD(retention_raw_s)},
@@ -616,6 +620,16 @@ int config_check(const config_t *c, char *why, size_t why_len)
                c->http_request_timeout_s);
     else if (strcmp(c->source, "simulation") && strcmp(c->source, "rig"))
         td_why(why, why_len, "source: expected simulation or rig, got '%s'", c->source);
+    else if (!isnan(c->damping_min_Nspm) && !(c->damping_min_Nspm >= 0 && c->damping_min_Nspm < 1e9))
+        td_why(why, why_len, "damping_min_Nspm: must be in [0, 1e9) N s/m, got %g",
+               c->damping_min_Nspm);
+    else if (!isnan(c->damping_max_Nspm) && !(c->damping_max_Nspm >= 0 && c->damping_max_Nspm < 1e9))
+        td_why(why, why_len, "damping_max_Nspm: must be in [0, 1e9) N s/m, got %g",
+               c->damping_max_Nspm);
+    else if (!(c->damping_min_Nspm <= c->damping_max_Nspm) && !isnan(c->damping_min_Nspm) &&
+             !isnan(c->damping_max_Nspm))
+        td_why(why, why_len, "damping_min_Nspm: %g is above damping_max_Nspm %g",
+               c->damping_min_Nspm, c->damping_max_Nspm);
     else if (!(c->rig_max_age_s >= 0.002 && c->rig_max_age_s <= 60))
         td_why(why, why_len, "rig_max_age_s: must be in [0.002, 60], got %g", c->rig_max_age_s);
     else if (!(c->ingest_max_future_s >= 0 && c->ingest_max_future_s <= 86400))

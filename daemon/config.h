@@ -44,6 +44,9 @@ typedef struct {
     char model[16];           /* hybrid | fem */
     char damping[16];         /* initial damping mode: off | constant | semi-active */
     double damping_Nspm;      /* initial constant damping, N s/m */
+    double damping_min_Nspm, damping_max_Nspm; /* the site's limits on the damping setpoints
+                                                * inside the plant's c_min..c_max, N s/m;
+                                                * NaN: the plant's (engine_set_site_limits) */
     double epsilon;           /* initial semi-active epsilon */
     bool protect_reads;
     double retention_raw_s, retention_1s_s, retention_1m_s; /* s */

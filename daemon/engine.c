@@ -75,6 +75,11 @@ struct engine {
     engine_cmd_t cmds[CMD_MAX];
     int n_cmds;
     pthread_mutex_t ev_mu;
+    /* the site's limits on the actuator's setpoints (engine_set_site_limits),
+     * read by the HTTP threads' checks; NaN: the plant's. Each is atomic; a
+     * check between a reload's two stores sees one old and one new bound,
+     * both valid against the plant */
+    _Atomic double site_lo, site_hi;
     engine_event_t evs[EVENT_MAX];
     int ev_head, ev_n;
     engine_event_t pending_ev[8];
@@ -124,14 +129,47 @@ static const struct {
 void engine_setpoint_ranges(const engine_t *e, engine_range_t out[ENGINE_N_RANGES])
 {
     const plant_gear_t *g = e && e->plant.n_gears > 0 ? &e->plant.gears[0] : NULL;
+    double lo = NAN, hi = NAN;
+    if (e) {
+        lo = e->site_lo;
+        hi = e->site_hi;
+    }
     for (int i = 0; i < ENGINE_N_RANGES; i++) {
         out[i] = (engine_range_t){SP_RANGES[i].name, SP_RANGES[i].lo, SP_RANGES[i].hi,
                                   SP_RANGES[i].unit, SP_RANGES[i].what};
         if (SP_RANGES[i].actuator) {
             out[i].lo = g ? g->c_min : 0;
             out[i].hi = g ? g->c_max : 0;
+            if (isfinite(lo))
+                out[i].lo = lo;
+            if (isfinite(hi))
+                out[i].hi = hi;
         }
     }
+}
+
+int engine_set_site_limits(engine_t *e, double lo, double hi, char *why, size_t why_len)
+{
+    const plant_gear_t *g = e->plant.n_gears > 0 ? &e->plant.gears[0] : NULL;
+    double c_min = g ? g->c_min : 0, c_max = g ? g->c_max : 0;
+    if (!isnan(lo) && !(lo >= c_min && lo <= c_max)) {
+        td_why(why, why_len, "damping_min_Nspm: %g is outside the plant's actuator range [%g, %g]",
+               lo, c_min, c_max);
+        return TD_EINVAL;
+    }
+    if (!isnan(hi) && !(hi >= c_min && hi <= c_max)) {
+        td_why(why, why_len, "damping_max_Nspm: %g is outside the plant's actuator range [%g, %g]",
+               hi, c_min, c_max);
+        return TD_EINVAL;
+    }
+    if ((isnan(lo) ? c_min : lo) > (isnan(hi) ? c_max : hi)) {
+        td_why(why, why_len, "damping_min_Nspm: %g is above damping_max_Nspm %g",
+               isnan(lo) ? c_min : lo, isnan(hi) ? c_max : hi);
+        return TD_EINVAL;
+    }
+    e->site_lo = lo;
+    e->site_hi = hi;
+    return 0;
 }
 
 int engine_check_setpoints(const engine_t *e, const setpoints_t *sp, char *why, size_t why_len)
@@ -576,6 +614,8 @@ engine_t *engine_create(const engine_config_t *cfg, char *why, size_t why_len)
     e->sp = cfg->initial;
     pthread_mutex_init(&e->latest_mu, NULL);
     pthread_mutex_init(&e->cmd_mu, NULL);
+    e->site_lo = NAN;
+    e->site_hi = NAN;
     pthread_mutex_init(&e->ev_mu, NULL);
     e->src = cfg->source; /* ours from here, also on failure */
     e->cfg.source = NULL;

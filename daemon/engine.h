@@ -167,8 +167,17 @@ typedef struct {
 
 /* The ranges engine_check_setpoints checks, in its order: damping_Nspm and
  * c_base_Nspm from the plant's actuator limits (c_min..c_max of gears[0];
- * [0, 0] without a gear), the others fixed. e may be NULL (no gear). */
+ * [0, 0] without a gear) narrowed by the site's (engine_set_site_limits),
+ * the others fixed. e may be NULL (no gear). */
 void engine_setpoint_ranges(const engine_t *e, engine_range_t out[ENGINE_N_RANGES]);
+
+/* The site's limits on the actuator's setpoints (damping_Nspm, c_base_Nspm),
+ * inside the plant's c_min..c_max (config damping_min_Nspm, damping_max_Nspm;
+ * NaN: the plant's bound). Checked against the plant: 0, or TD_EINVAL with why
+ * naming the key (nothing changed). They bound later changes; setpoints in
+ * force are kept. Any thread but the engine's; set at the start and by a
+ * reload. */
+int engine_set_site_limits(engine_t *e, double lo, double hi, char *why, size_t why_len);
 
 /* Checks a setpoint set against the plant's actuator limits and sane ranges;
  * 0 or TD_EINVAL with "setpoints.FIELD: rule, got X" in why. */

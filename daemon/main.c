@@ -72,7 +72,7 @@ static void tell(const char *msg)
  * Connections and event streams stay open throughout. *running follows what
  * was applied. */
 static void reload(config_t *running, const char *cfg_path, int argc, char **argv, api_t *api,
-                   monitor_t *mon)
+                   monitor_t *mon, engine_t *eng)
 {
     struct timespec now;
     clock_gettime(CLOCK_MONOTONIC, &now);
@@ -112,7 +112,15 @@ static void reload(config_t *running, const char *cfg_path, int argc, char **arg
         running->n_alarms = next.n_alarms;
         memcpy(running->alarms, next.alarms, sizeof running->alarms);
     }
-    /* the token file and the alarms are what a reload applies */
+    /* the site's damping limits: later setpoint changes are checked against them */
+    if (engine_set_site_limits(eng, next.damping_min_Nspm, next.damping_max_Nspm, why,
+                               sizeof why)) {
+        log_msg(LOG_ERR, "reload", "%s: the setpoint limits in force are kept", why);
+    } else {
+        running->damping_min_Nspm = next.damping_min_Nspm;
+        running->damping_max_Nspm = next.damping_max_Nspm;
+    }
+    /* the token file, the alarms and the setpoint limits are what a reload applies */
     const char *changed[64];
     size_t nc = config_diff(running, &next, changed, 64);
     buf_t list = BUF_INIT;
@@ -415,6 +423,10 @@ int main(int argc, char **argv)
         log_msg(LOG_ERR, "engine", "%s", why);
         goto out_close_store;
     }
+    if (engine_set_site_limits(eng, cfg.damping_min_Nspm, cfg.damping_max_Nspm, why, sizeof why)) {
+        log_msg(LOG_ERR, "engine", "%s", why); /* preflight checked it: not reached */
+        goto out_stop_writer;
+    }
     if (ps.note[0])
         log_msg(LOG_WARNING, "torsiond", "%s", ps.note);
     if (persist_save(&ps, st, why, sizeof why)) {
@@ -528,7 +540,7 @@ int main(int argc, char **argv)
             break;
         }
         if (sig == SIGHUP)
-            reload(&cfg, cfg_path, argc, argv, api, mon);
+            reload(&cfg, cfg_path, argc, argv, api, mon, eng);
         /* watchdog: engine advancing, writer running (also while storage fails), listener up */
         engine_snapshot_t s;
         engine_snapshot(eng, &s);

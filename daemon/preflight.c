@@ -185,7 +185,11 @@ int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, c
     engine_t *probe = engine_create(&pc, why, why_len);
     if (!probe)
         return TD_EINVAL;
+    /* the site's damping limits against this plant's actuator */
+    rc = engine_set_site_limits(probe, cfg->damping_min_Nspm, cfg->damping_max_Nspm, why, why_len);
     engine_destroy(probe);
+    if (rc < 0)
+        return rc;
     char *eigen = NULL; /* the API's list of modes, which the start computes too */
     rc = backend_eigen_json(ec->plant, &eigen, why, why_len);
     free(eigen);

@@ -4,7 +4,7 @@
 # while an open event stream stays open; a refused token file or a refused
 # configuration file keeps what is in force and the log says why; a changed
 # key that only a start applies is named; alarm definitions changed, added and
-# dropped are in force at once.
+# dropped are in force at once, and so are the site's limits on the damping setpoints.
 set -u
 . "$(dirname "$0")/lib.sh"
 D=${TORSIOND:-build/torsiond}
@@ -14,6 +14,14 @@ chmod 600 "$tmp/tokens"
 conf() { # conf [extra lines]: the configuration file
     printf 'db = %s/t.db\ntoken_file = %s/tokens\nspeed = 4\n%s' "$tmp" "$tmp" "${1:-}" >"$tmp/c.conf"
 }
+# the site's damping limits are checked against the plant before anything starts
+printf 'damping_max_Nspm = 900000\n' >"$tmp/bad.conf"
+expect 2 "damping_max_Nspm: 900000 is outside the plant's actuator range [0, 5000]" \
+    "$D" --config "$tmp/bad.conf" --check-config --port 0 --db "$tmp/x.db"
+printf 'damping_min_Nspm = 3000\ndamping_max_Nspm = 2000\n' >"$tmp/bad.conf"
+expect 2 "damping_min_Nspm: 3000 is above damping_max_Nspm 2000" \
+    "$D" --config "$tmp/bad.conf" --check-config --port 0 --db "$tmp/x.db"
+[ ! -e "$tmp/x.db" ] && ok || bad "--check-config with bad limits wrote $tmp/x.db"
 conf
 "$D" --config "$tmp/c.conf" --port 0 2>"$tmp/log" &
 pid=$!
@@ -102,6 +110,31 @@ conf 'alarm.shaft_in_pp_high = quantity=nope threshold=1
 kill -HUP "$pid"
 logged "nothing changed" 2
 t=$(thr shaft_in_pp_high); [ "$t" = 4.5 ] && ok || bad "after a refused reload: $t, want 4.5"
+
+# the site's setpoint limits: a narrower damping range bounds later PUTs at once, the
+# schema route shows it; one outside the plant's actuator range is refused and the old kept
+putc() { # putc WANT C: a constant-damping PUT of C N s/m with the new token
+    got=$(curl -s -o "$tmp/body" -w '%{http_code}' --max-time 5 -X PUT "$base/api/v1/setpoints" \
+        -H "Authorization: Bearer $NEW" -d "{\"damping_mode\":\"constant\",\"damping_Nspm\":$2}")
+    [ "$got" = "$1" ] && ok || bad "PUT damping_Nspm $2 -> $got, want $1: $(head -c 200 "$tmp/body")"
+}
+putc 200 2500
+conf 'retention_raw_s = 3600
+damping_max_Nspm = 2000
+'
+kill -HUP "$pid"
+logged "alarm definition(s)" 3
+putc 400 2500
+grep -qF "setpoints.damping_Nspm: must be in [0, 2000], got 2500" "$tmp/body" && ok || bad "site limit message: $(cat "$tmp/body")"
+putc 200 1500
+curl -s --max-time 5 "$base/api/v1/setpoints/schema" | grep -q '"maximum":2000' && ok || bad "schema lacks the site limit: $(curl -s "$base/api/v1/setpoints/schema" | head -c 300)"
+conf 'retention_raw_s = 3600
+damping_max_Nspm = 900000
+'
+kill -HUP "$pid"
+logged "damping_max_Nspm: 900000 is outside the plant's actuator range" 1
+logged "the setpoint limits in force are kept" 1
+putc 400 2500
 
 kill "$spid" 2>/dev/null; wait "$spid" 2>/dev/null
 kill -TERM "$pid"; wait "$pid"; rc=$?

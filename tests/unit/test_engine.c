@@ -443,12 +443,48 @@ static void test_setpoint_ranges(void **state)
     engine_destroy(e);
 }
 
+/* The site's limits narrow the actuator's ranges (both damping fields), are
+ * checked against the plant's c_min..c_max (nothing changed on a refusal),
+ * NaN gives the plant's bound back, and the other ranges are untouched. */
+static void test_site_limits(void **state)
+{
+    (void)state;
+    plant_t p;
+    engine_t *e = make(&p);
+    char why[256];
+    assert_int_equal(engine_set_site_limits(e, 100, 2000, why, sizeof why), 0);
+    engine_range_t r[ENGINE_N_RANGES];
+    engine_setpoint_ranges(e, r);
+    assert_true(r[0].lo == 100 && r[0].hi == 2000 && r[1].lo == 100 && r[1].hi == 2000);
+    assert_true(r[2].lo == 0.001 && r[2].hi == 100);
+    setpoints_t sp = defaults();
+    sp.damping_Nspm = 2000;
+    assert_int_equal(engine_check_setpoints(e, &sp, why, sizeof why), 0);
+    sp.damping_Nspm = 2000.5;
+    assert_int_equal(engine_check_setpoints(e, &sp, why, sizeof why), TD_EINVAL);
+    assert_string_equal(why, "setpoints.damping_Nspm: must be in [100, 2000], got 2000.5");
+    /* refused: outside the plant's [0, 5000], or crossed; the limits in force stay */
+    assert_int_equal(engine_set_site_limits(e, NAN, 6000, why, sizeof why), TD_EINVAL);
+    assert_string_equal(why, "damping_max_Nspm: 6000 is outside the plant's actuator range [0, 5000]");
+    assert_int_equal(engine_set_site_limits(e, -1, NAN, why, sizeof why), TD_EINVAL);
+    assert_non_null(strstr(why, "damping_min_Nspm: -1 is outside"));
+    assert_int_equal(engine_set_site_limits(e, 3000, 2000, why, sizeof why), TD_EINVAL);
+    assert_string_equal(why, "damping_min_Nspm: 3000 is above damping_max_Nspm 2000");
+    assert_int_equal(engine_set_site_limits(e, 4000, NAN, why, sizeof why), 0); /* up to c_max */
+    engine_setpoint_ranges(e, r);
+    assert_true(r[0].lo == 4000 && r[0].hi == 5000);
+    assert_int_equal(engine_set_site_limits(e, NAN, NAN, why, sizeof why), 0);
+    engine_setpoint_ranges(e, r);
+    assert_true(r[0].lo == 0 && r[0].hi == 5000);
+    engine_destroy(e);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_runs_paced),      cmocka_unit_test(test_commands),
         cmocka_unit_test(test_timing_window),   cmocka_unit_test(test_storage_backpressure),
-        cmocka_unit_test(test_check_setpoints), cmocka_unit_test(test_setpoint_ranges), cmocka_unit_test(test_rig_mode), cmocka_unit_test(test_snapshot_while_commands),
+        cmocka_unit_test(test_check_setpoints), cmocka_unit_test(test_setpoint_ranges), cmocka_unit_test(test_site_limits), cmocka_unit_test(test_rig_mode), cmocka_unit_test(test_snapshot_while_commands),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
