@@ -164,6 +164,8 @@ locker=$!
 until_ok 40 '[ "$(ready_code)" = 503 ]' && ok || bad "/readyz stays 200 while storage fails"
 status
 json "s=d['storage']; assert s['state']=='error' and 'locked' in s['last_error'] and s['since']>0, s"
+# the alarm follows the writer's state within the monitor's 100 ms poll of it
+until_ok 20 'status; grep -q "\"alarms\":\[[^]]*\"storage_error\"" "$tmp/body"'
 json "assert 'storage_error' in d['alarms'], d['alarms']"
 req 503 PUT /api/v1/setpoints -H "$RW" -d '{"epsilon": 3}'
 grep -qi '^retry-after: 1' "$tmp/hdr" && ok || bad "503 without Retry-After: $(cat "$tmp/hdr")"
@@ -218,6 +220,7 @@ else
     until_ok 50 '[ "$(ready_code)" = 503 ]' && ok || bad "/readyz stays 200 on a full disk"
     status
     json "s=d['storage']; assert s['state']=='disk_full' and s['last_error'].startswith('disk full: $mnt/t.db'), s"
+    until_ok 20 'status; grep -q "\"alarms\":\[[^]]*\"storage_error\"" "$tmp/body"'
     json "assert 'storage_error' in d['alarms'] and d['storage']['state'] == 'disk_full', d['alarms']"
     grep -q "<3>storage: disk full: $mnt/t.db: database or disk is full" "$tmp/log" && ok || bad "log: $(tail -3 "$tmp/log")"
     req 507 PUT /api/v1/setpoints -H "$RW" -d '{"epsilon": 5}'
