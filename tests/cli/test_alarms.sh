@@ -154,7 +154,7 @@ assert len(r) == 1 and r[0]['token'] == 'ops' and 'cleared_unacked' in r[0]['old
 
 # ---- events: raise, clear, ack with the value and the threshold ---------------------------------
 sleep 0.5 # the writer commits every 200 ms
-req 200 GET "/api/v1/events?limit=1000"
+req 200 GET "/api/v1/events?limit=1000&order=asc"
 json "e = [x for x in d['events'] if x['kind'].startswith('alarm_') and 'shaft_in_pp_high' in x['message']]; \
 k = [x['kind'] for x in e]; assert k == ['alarm_raise', 'alarm_clear', 'alarm_ack'], k; \
 assert 'Mn' in e[0]['message'] and 'N m' in e[0]['message'] and '> 3 Mn' in e[0]['message'], e[0]; \
