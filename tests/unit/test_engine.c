@@ -357,10 +357,13 @@ static void test_rig_mode(void **state)
         refused += !strcmp(ev.kind, "error") && strstr(ev.message, "start-up refused");
         startups += !strcmp(ev.kind, "startup");
     }
-    assert_int_equal(alarms, 2); /* at start (no sample) and when the data stopped */
-    assert_int_equal(fresh, 2);
-    assert_int_equal(fallbacks, 2);
-    assert_int_equal(recovered, 4); /* measurements fresh, and the controller, twice each */
+    /* at start (no sample) and when the data stopped: 2 episodes, each recovered. A
+     * machine that holds up this test's feeding thread for over stale_s (20 ms) adds
+     * an episode, which is right; so each count is at least its 2, and every stale
+     * episode but possibly one at the very end (the stop) recovered */
+    assert_true(alarms >= 2 && fresh >= 2 && (alarms == fresh || alarms == fresh + 1));
+    assert_true(fallbacks >= 2 && fallbacks <= alarms);
+    assert_true(recovered >= 4); /* measurements fresh, and the controller, each episode */
     assert_int_equal(refused, 1);
     assert_int_equal(startups, 0);
     engine_destroy(e); /* frees the source */
