@@ -15,6 +15,7 @@
 
 #include "common/buf.h"
 #include "common/err.h"
+#include "common/num.h"
 #include "common/frame.h"
 #include "daemon/mqtt.h"
 #include "ingest/chanmap.h"
@@ -184,36 +185,6 @@ static int parse_whole(const char *v, int *out)
     return 0;
 }
 
-/* [+-](digits[.[digits]] | .digits)[(e|E)[+-]digits], finite */
-static bool parse_decimal(const char *v, double *out)
-{
-    const char *p = v + (*v == '-' || *v == '+');
-    size_t ip = strspn(p, digits), fp = 0;
-    p += ip;
-    if (*p == '.') {
-        fp = strspn(++p, digits);
-        p += fp;
-    }
-    if (ip + fp == 0)
-        return false;
-    if (*p == 'e' || *p == 'E') {
-        p++;
-        p += *p == '+' || *p == '-';
-        size_t ep = strspn(p, digits);
-        if (ep == 0)
-            return false;
-        p += ep;
-    }
-    if (*p)
-        return false;
-    errno = 0;
-    double d = strtod(v, NULL);
-    if (errno || !isfinite(d))
-        return false;
-    *out = d;
-    return true;
-}
-
 /* Sets k's field from text v; 0, or TD_EINVAL with why naming the key. */
 static int set(config_t *c, const struct key *k, const char *v, char *why, size_t wl)
 {
@@ -227,7 +198,7 @@ static int set(config_t *c, const struct key *k, const char *v, char *why, size_
         memcpy(dst, v, strlen(v) + 1);
         return 0;
     case K_NUM:
-        if (!parse_decimal(v, dst)) {
+        if (!num_decimal(v, dst)) {
             td_why(why, wl, "%s: expected a number, got '%s'", k->name, v);
             return TD_EINVAL;
         }

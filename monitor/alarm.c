@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "common/err.h"
+#include "common/num.h"
 
 const char *const alarm_qty_names[ALARM_N_QUANTITIES] = {
 #define XX(name, unit, what) #name,
@@ -60,36 +61,6 @@ int alarm_qty_parse(const char *name, alarm_qty_t *q)
             return 0;
         }
     return TD_EINVAL;
-}
-
-/* [+-]digits[.digits][e[+-]digits], finite; the config file's rule */
-static bool decimal(const char *v, double *out)
-{
-    const char *p = v + (*v == '-' || *v == '+');
-    size_t ip = strspn(p, "0123456789"), fp = 0;
-    p += ip;
-    if (*p == '.') {
-        fp = strspn(++p, "0123456789");
-        p += fp;
-    }
-    if (ip + fp == 0)
-        return false;
-    if (*p == 'e' || *p == 'E') {
-        p++;
-        p += *p == '+' || *p == '-';
-        size_t ep = strspn(p, "0123456789");
-        if (!ep)
-            return false;
-        p += ep;
-    }
-    if (*p)
-        return false;
-    errno = 0;
-    double d = strtod(v, NULL);
-    if (errno || !isfinite(d))
-        return false;
-    *out = d;
-    return true;
 }
 
 enum { W_QUANTITY, W_THRESHOLD, W_UNIT, W_SEVERITY, W_DIRECTION, W_DEADBAND, W_ON, W_OFF,
@@ -151,7 +122,7 @@ static int parse_word(const char *key, const char *v, alarm_def_t *d, bool *seen
     default:
         break;
     }
-    if (!decimal(v, &x)) {
+    if (!num_decimal(v, &x)) {
         td_why(why, wl, "%s: expected a number, got '%.40s'", key, v);
         return TD_EINVAL;
     }
