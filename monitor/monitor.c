@@ -24,6 +24,7 @@ struct monitor {
     monitor_snapshot_t snap;
     alarm_t alarms[MONITOR_MAX_ALARMS];
     monitor_alarm_event_t ring[MONITOR_EVENTS];
+    envelope_t *env; /* the frames' envelope for the live charts */
     unsigned long seq; /* the newest transition's */
     pthread_mutex_t emu; /* serialises the delivery to on_event (taken before mu) */
     unsigned long delivered; /* the newest seq on_event has had */
@@ -85,6 +86,11 @@ monitor_t *monitor_create(const monitor_config_t *cfg, char *why, size_t why_len
         td_why(why, why_len, "monitor: out of memory");
         return NULL;
     }
+    m->env = envelope_create(MONITOR_ENVELOPE_BUCKET_S, MONITOR_ENVELOPE_KEEP, why, why_len);
+    if (!m->env) {
+        free(m);
+        return NULL;
+    }
     m->cfg = *cfg;
     for (int i = 0; i < cfg->n_alarms; i++) {
         m->defs[i] = cfg->alarms[i];
@@ -141,7 +147,16 @@ void monitor_destroy(monitor_t *m)
         return;
     pthread_mutex_destroy(&m->mu);
     pthread_mutex_destroy(&m->emu);
+    envelope_destroy(m->env);
     free(m);
+}
+
+size_t monitor_envelope_since(monitor_t *m, double after_t0, envelope_bucket_t *out, size_t max)
+{
+    pthread_mutex_lock(&m->mu);
+    size_t n = envelope_since(m->env, after_t0, out, max);
+    pthread_mutex_unlock(&m->mu);
+    return n;
 }
 
 double monitor_Mn(const monitor_t *m)
@@ -332,6 +347,7 @@ void monitor_feed(monitor_t *m, const frame_t *f, size_t n)
         }
     }
     pthread_mutex_lock(&m->mu);
+    envelope_feed(m->env, f, n); /* O(n), no allocation */
     m->snap.t = f[n - 1].t;
     m->snap.frames += n;
     if (closed)

@@ -25,10 +25,13 @@
 
 #include "common/frame.h"
 #include "monitor/alarm.h"
+#include "monitor/envelope.h"
 
 #define MONITOR_MAX_ALARMS 32  /* definitions */
 #define MONITOR_EVENTS     128 /* transitions kept for monitor_events_since */
 #define MONITOR_MSG_MAX    240 /* bytes of an event's message with its NUL */
+#define MONITOR_ENVELOPE_BUCKET_S 0.1 /* the live charts' envelope: bucket length, s */
+#define MONITOR_ENVELOPE_KEEP     64  /* closed buckets kept (6.4 s) */
 
 /* One alarm transition, as it is stored and streamed. */
 typedef struct {
@@ -132,6 +135,14 @@ size_t monitor_events_since(monitor_t *m, unsigned long after, monitor_alarm_eve
  * ids stayed. 0, or TD_EINVAL with why (nothing changed). Any thread. */
 int monitor_set_alarms(monitor_t *m, const alarm_def_t *defs, int n, int *kept, char *why,
                        size_t why_len);
+
+/* The envelope of the frames fed (monitor/envelope.h: buckets of
+ * MONITOR_ENVELOPE_BUCKET_S aligned to Unix time, the newest
+ * MONITOR_ENVELOPE_KEEP closed ones kept) for the live charts: copies the
+ * closed buckets whose t0 is later than after_t0, oldest first, into
+ * out[max] (the newest max when there are more); returns how many. Any
+ * thread (a brief lock). */
+size_t monitor_envelope_since(monitor_t *m, double after_t0, envelope_bucket_t *out, size_t max);
 
 /* The configuration's Mn (N m). */
 double monitor_Mn(const monitor_t *m);

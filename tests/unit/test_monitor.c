@@ -328,6 +328,54 @@ static void in_order(void *ctx, const monitor_alarm_event_t *ev)
     o->n++;
 }
 
+/* The envelope of what was fed: a 50 Hz sine of amplitude A in the input
+ * torque at 1 kHz, from a whole second of Unix time. 10 Hz point samples of
+ * it read sin(2 pi 50 k / 10) = 0 (aliased flat); the 100 ms buckets hold 5
+ * whole periods each, 100 frames that hit both peaks, so min = -A, max = A
+ * and mean = 0 to rounding. The cursor, the bound of `max` and the ring's
+ * MONITOR_ENVELOPE_KEEP hold through the monitor. */
+static void test_monitor_envelope(void **state)
+{
+    (void)state;
+    monitor_config_t c = config(NULL, 0);
+    monitor_t *m = monitor_create(&c, NULL, 0);
+    assert_non_null(m);
+    envelope_bucket_t b[MONITOR_ENVELOPE_KEEP + 8];
+    assert_int_equal(monitor_envelope_since(m, -INFINITY, b, 8), 0); /* nothing fed */
+    const double A = 700, t0 = 1765000000.0;
+    enum { N = 10001 }; /* 10 s and the frame that closes the 100th bucket */
+    static frame_t f[N];
+    for (int i = 0; i < N; i++)
+        f[i] = frame(t0 + i * 1e-3, i * 1e-3, A * sin(2 * M_PI * 50.0 * i * 1e-3), 5.0);
+    for (int i = 0; i < N; i += 997) /* batches that do not line up with the buckets */
+        monitor_feed(m, f + i, i + 997 > N ? (size_t)(N - i) : 997);
+    size_t n = monitor_envelope_since(m, -INFINITY, b, MONITOR_ENVELOPE_KEEP + 8);
+    assert_int_equal(n, MONITOR_ENVELOPE_KEEP); /* 100 closed, the newest kept */
+    for (size_t k = 0; k < n; k++) {
+        double want_t0 = t0 + (100 - MONITOR_ENVELOPE_KEEP + (double)k) * 0.1;
+        assert_true(fabs(b[k].t0 - want_t0) < 1e-6);
+        assert_true(fabs(b[k].t1 - b[k].t0 - MONITOR_ENVELOPE_BUCKET_S) < 1e-6);
+        assert_true(b[k].frames >= 99 && b[k].frames <= 101); /* 1 ms steps in floating point */
+        const int in = FRAME_CH_shaft_in_torque_Nm, out = FRAME_CH_shaft_out_torque_Nm;
+        if (b[k].frames == 100) {
+            assert_true(fabs(b[k].max[in] - A) < 1e-9 && fabs(b[k].min[in] + A) < 1e-9);
+            assert_true(fabs(b[k].mean[in]) < 1e-9);
+        }
+        assert_true(b[k].min[in] <= b[k].mean[in] && b[k].mean[in] <= b[k].max[in]);
+        assert_true(b[k].max[in] - b[k].min[in] > 1.99 * A); /* the full swing, not aliased */
+        assert_true(b[k].min[out] == 5.0 && b[k].max[out] == 5.0 && b[k].mean[out] == 5.0);
+    }
+    /* the cursor: a client that has the buckets to b[n-4] gets the last 3 */
+    size_t m3 = monitor_envelope_since(m, b[n - 4].t0, b, 8);
+    assert_int_equal(m3, 3);
+    assert_true(fabs(b[2].t0 - (t0 + 9.9)) < 1e-6);
+    assert_int_equal(monitor_envelope_since(m, b[2].t0, b, 8), 0);
+    /* max takes the newest */
+    assert_int_equal(monitor_envelope_since(m, -INFINITY, b, 5), 5);
+    assert_true(fabs(b[0].t0 - (t0 + 9.5)) < 1e-6 && fabs(b[4].t0 - (t0 + 9.9)) < 1e-6);
+    monitor_destroy(m);
+}
+
 /* A thread feeds while another takes snapshots, tells facts and
  * acknowledges (ThreadSanitizer runs this in make check): every snapshot is
  * one the feeder published, and on_event hears every transition once, in
@@ -352,6 +400,11 @@ static void test_monitor_threads(void **state)
         last = s.frames;
         monitor_facts(m, &(monitor_facts_t){.t = 2e9 + i, .storage_error = i % 2 == 0});
         monitor_ack(m, "storage_error", 2e9 + i + 0.5, "ops");
+        envelope_bucket_t b[8]; /* the envelope read while it is fed */
+        size_t nb = monitor_envelope_since(m, -INFINITY, b, 8);
+        for (size_t k = 0; k < nb; k++)
+            assert_true(b[k].min[FRAME_CH_shaft_in_torque_Nm] == 143 &&
+                        b[k].max[FRAME_CH_shaft_in_torque_Nm] == 143);
     }
     pthread_join(th, NULL);
     monitor_snapshot_t s;
@@ -370,6 +423,7 @@ int main(void)
                                        cmocka_unit_test(test_monitor_alarms),
                                        cmocka_unit_test(test_monitor_set_alarms),
                                        cmocka_unit_test(test_monitor_ring),
+                                       cmocka_unit_test(test_monitor_envelope),
                                        cmocka_unit_test(test_monitor_threads)};
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
