@@ -193,6 +193,51 @@ static int fill_err(api_error_t *err, int rc, const char *msg)
 
 /* ---- callbacks ---- */
 
+/* The live charts' envelope (monitor_envelope_since): the newest
+ * STATUS_ENVELOPE_BUCKETS closed 100 ms buckets of the charted channels, so
+ * that a client that misses a tick of the 10 Hz stream loses no bucket
+ * (clients skip the t0 they have). Built as text with the buffer's JSON
+ * numbers (non-finite -> null, no -0) and attached raw: about 0.6 KB. */
+#define STATUS_ENVELOPE_BUCKETS 5
+static void add_envelope(backend_t *b, cJSON *o)
+{
+    static const int chans[] = {FRAME_CH_shaft_in_torque_Nm, FRAME_CH_shaft_out_torque_Nm,
+                                FRAME_CH_motor_speed_rpm, FRAME_CH_tool_speed_rpm};
+    static const char *const stat[] = {"min", "max", "mean"};
+    envelope_bucket_t e[STATUS_ENVELOPE_BUCKETS];
+    size_t n = monitor_envelope_since(b->monitor, -INFINITY, e, STATUS_ENVELOPE_BUCKETS);
+    buf_t t;
+    buf_init(&t, 16384);
+    buf_puts(&t, "{\"bucket_s\":");
+    buf_json_num(&t, MONITOR_ENVELOPE_BUCKET_S, 6);
+    buf_puts(&t, ",\"t0\":[");
+    for (size_t k = 0; k < n; k++) {
+        if (k)
+            buf_putc(&t, ',');
+        buf_json_num(&t, e[k].t0, 15); /* to the 0.1 ms at Unix times of today */
+    }
+    buf_puts(&t, "],\"channels\":{");
+    for (size_t c = 0; c < sizeof chans / sizeof chans[0]; c++) {
+        buf_printf(&t, "%s\"%s\":{", c ? "," : "", frame_channel_names[chans[c]]);
+        for (int s = 0; s < 3; s++) {
+            buf_printf(&t, "%s\"%s\":[", s ? "," : "", stat[s]);
+            for (size_t k = 0; k < n; k++) {
+                const double *v = s == 0 ? e[k].min : s == 1 ? e[k].max : e[k].mean;
+                if (k)
+                    buf_putc(&t, ',');
+                buf_json_num(&t, v[chans[c]], 7);
+            }
+            buf_putc(&t, ']');
+        }
+        buf_putc(&t, '}');
+    }
+    buf_puts(&t, "}}");
+    char *text = buf_finish(&t, NULL);
+    if (text) /* else (out of memory) the document goes without it */
+        cJSON_AddItemToObject(o, "envelope", cJSON_CreateRaw(text));
+    free(text);
+}
+
 static char *build_status(backend_t *b);
 
 /* The status document, rebuilt at most every 5 ms: the API may be asked for
@@ -358,6 +403,7 @@ static char *build_status(backend_t *b)
     cJSON_AddNumberToObject(sh, "input_rms_per_Mn", ms.rms_in);
     cJSON_AddNumberToObject(sh, "output_pp_per_Mn", ms.pp_out);
     cJSON_AddNumberToObject(sh, "output_rms_per_Mn", ms.rms_out);
+    add_envelope(b, o);
     cJSON *d = cJSON_AddObjectToObject(o, "damping");
     cJSON_AddStringToObject(d, "mode", ctl_mode_name(s.sp.mode));
     cJSON_AddNumberToObject(d, "command_Nspm", s.ctl.command_Nspm);
