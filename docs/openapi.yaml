@@ -978,6 +978,38 @@ components:
             input_rms_per_Mn: {type: number}
             output_pp_per_Mn: {type: number}
             output_rms_per_Mn: {type: number}
+        envelope:
+          type: object
+          description: >-
+            The live charts' envelope: the newest 5 closed buckets of the 1 kHz frames
+            (buckets of bucket_s aligned to Unix time, [t0, t0 + bucket_s)), oldest
+            first, with the minimum, maximum and mean of each charted channel; null
+            where a bucket had no finite value of the channel. Consecutive documents
+            overlap: a client skips the t0 it has, and starts over when the newest t0
+            is earlier than one it has (a restart or a clock step).
+          required: [bucket_s, t0, channels]
+          properties:
+            bucket_s: {type: number, description: "bucket length, s (0.1)", example: 0.1}
+            t0:
+              type: array
+              description: each bucket's start, Unix s
+              maxItems: 5
+              items: {type: number}
+              example: [1797469622.6, 1797469622.7]
+            channels:
+              type: object
+              description: >-
+                shaft_in_torque_Nm, shaft_out_torque_Nm, motor_speed_rpm,
+                tool_speed_rpm: per bucket, in the channel's unit
+              additionalProperties:
+                type: object
+                required: [min, max, mean]
+                properties:
+                  min: {type: array, items: {type: number, nullable: true}}
+                  max: {type: array, items: {type: number, nullable: true}}
+                  mean: {type: array, items: {type: number, nullable: true}}
+              example:
+                shaft_in_torque_Nm: {min: [104.5, 110.1], max: [175.5, 177.8], mean: [131.0, 145.9]}
         damping:
           type: object
           properties:
