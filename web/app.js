@@ -217,22 +217,33 @@ function makeChart(el, opts, data) {
   return u;
 }
 
-// Live charts: a 30-s window of the stream's samples, fixed to end at the
-// newest sample so the traces scroll.
-const live = { t: [], in: [], out: [], motor: [], tool: [], dirty: false, charts: [] };
+// Live charts: the last 30 s as an envelope, per 100-ms bucket the minimum,
+// maximum and mean of the 1 kHz frames (the status's `envelope`, docs/api.md),
+// drawn as a min-max band and the mean line per series, so the 40-50 Hz
+// torsional oscillation shows its full swing instead of aliased 10 Hz samples.
+// On open the window is backfilled from GET /api/v1/history in buckets of the
+// same width; the stream's buckets continue it (de-duplicated by t0).
+const LIVE_KEYS = ['in', 'out', 'motor', 'tool'];
+const LIVE_CH = { in: 'shaft_in_torque_Nm', out: 'shaft_out_torque_Nm', motor: 'motor_speed_rpm', tool: 'tool_speed_rpm' };
+const ENV_BUCKET_S = 0.1; // the daemon's envelope.bucket_s
+const live = { t: [], dirty: false, charts: [], gen: 0, backfill: 'no' }; // backfill: no | busy | done
+for (const k of LIVE_KEYS) live[k] = { min: [], max: [], mean: [] };
+// the uPlot series of one key: max, min (the band's edges, not in the legend) and mean
+const liveData = (keys) => [live.t, ...keys.flatMap((k) => [live[k].max, live[k].min, live[k].mean])];
+const MEAN_IDX = { in: 3, out: 6 }; // the torque chart's mean series
 
 function liveRange(u, min, max) {
-  const end = live.t.length ? live.t[live.t.length - 1] : (Number.isFinite(max) ? max : Date.now() / 1000);
+  const end = live.t.length ? live.t[live.t.length - 1] + ENV_BUCKET_S : (Number.isFinite(max) ? max : Date.now() / 1000);
   return [end - LIVE_WINDOW_S, end];
 }
 
-// The torque axis holds the traces and the alarm bands around their means.
+// The torque axis holds the bands and the alarm bands around their means.
 function torqueRange(u, min, max) {
   let lo = Number.isFinite(min) ? min : 0;
   let hi = Number.isFinite(max) ? max : 1;
-  for (const [i, k] of [[1, 'in'], [2, 'out']]) {
+  for (const k of ['in', 'out']) {
     const h = alarmCfg.ppBand[k];
-    const d = u.data[i] ? u.data[i].filter((v) => v != null) : [];
+    const d = u.data[MEAN_IDX[k]] ? u.data[MEAN_IDX[k]].filter((v) => v != null) : [];
     if (!h || !d.length) continue;
     const mean = d.reduce((a, b) => a + b, 0) / d.length;
     lo = Math.min(lo, mean - h / 2);
@@ -240,6 +251,28 @@ function torqueRange(u, min, max) {
   }
   const pad = (hi - lo) * 0.05 || 1;
   return [lo - pad, hi + pad];
+}
+
+const alpha = (hexColour, a) => {
+  const [r, g, b] = [1, 3, 5].map((i) => parseInt(hexColour.slice(i, i + 2), 16));
+  return `rgba(${r}, ${g}, ${b}, ${a})`;
+};
+
+// max, min and mean series of one trace; the band fills between max and min
+function envSeries(label, colour, fmtValue, extra = {}) {
+  const edge = { stroke: alpha(colour, 0.45), width: 1, class: 'env-edge', value: fmtValue, ...extra };
+  return [
+    { ...edge, label: `${label} max` },
+    { ...edge, label: `${label} min` },
+    { label, stroke: colour, width: 1.5, value: fmtValue, ...extra },
+  ];
+}
+
+// the legend toggles a trace's mean: its band edges follow it
+function followMean(u, i) {
+  if (i == null || i % 3 !== 0) return;
+  const show = u.series[i].show;
+  for (const j of [i - 2, i - 1]) if (u.series[j].show !== show) u.setSeries(j, { show });
 }
 
 function initLiveCharts() {
@@ -251,69 +284,151 @@ function initLiveCharts() {
   // torque, so the traces sit apart instead of on top of each other
   const torque = makeChart($('chart-torque'), {
     ...common,
-    hooks: { draw: [drawBands] },
+    hooks: { draw: [drawBands], setSeries: [followMean] },
     scales: { x: { time: true, range: liveRange }, y: { range: torqueRange } },
     series: [
       { value: (u, v) => (v == null ? '—' : fmtClock(v)) },
-      { label: 'shaft in', stroke: C.in, width: 1.5, value: valueFmt(0, 'N m') },
-      { label: 'shaft out', stroke: C.out, width: 1.5, value: valueFmt(0, 'N m') },
+      ...envSeries('shaft in', C.in, valueFmt(0, 'N m')),
+      ...envSeries('shaft out', C.out, valueFmt(0, 'N m')),
     ],
+    bands: [{ series: [1, 2], fill: alpha(C.in, 0.3) }, { series: [4, 5], fill: alpha(C.out, 0.3) }],
     axes: [axis({ values: timeValues, space: 80 }), axis({ label: 'N m' })],
-  }, [[], [], []]);
+  }, liveData(['in', 'out']));
   const speed = makeChart($('chart-speed'), {
     ...common,
+    hooks: { setSeries: [followMean] },
     scales: { x: { time: true, range: liveRange }, motor: {}, tool: {} },
     series: [
       { value: (u, v) => (v == null ? '—' : fmtClock(v)) },
-      { label: 'motor', scale: 'motor', stroke: C.motor, width: 1.5, value: valueFmt(1, 'rpm') },
-      { label: 'tool', scale: 'tool', stroke: C.tool, width: 1.5, value: valueFmt(1, 'rpm') },
+      ...envSeries('motor', C.motor, valueFmt(1, 'rpm'), { scale: 'motor' }),
+      ...envSeries('tool', C.tool, valueFmt(1, 'rpm'), { scale: 'tool' }),
     ],
+    bands: [{ series: [1, 2], fill: alpha(C.motor, 0.3) }, { series: [4, 5], fill: alpha(C.tool, 0.3) }],
     axes: [
       axis({ values: timeValues, space: 80 }),
       axis({ scale: 'motor', stroke: C.motor, label: 'motor, rpm' }),
       axis({ scale: 'tool', side: 1, stroke: C.tool, label: 'tool, rpm', grid: { show: false } }),
     ],
-  }, [[], [], []]);
+  }, liveData(['motor', 'tool']));
   live.charts = [
     { u: torque, keys: ['in', 'out'] },
     { u: speed, keys: ['motor', 'tool'] },
   ];
 }
 
-function livePush(s) {
-  const t = s.time;
-  const ch = s.channels || {};
-  if (typeof t !== 'number' || !Number.isFinite(t)) return;
+const liveNum = (v) => (typeof v === 'number' && Number.isFinite(v) ? v : null);
+
+// one bucket at t (later than every one held); stat(k, 'min'|'max'|'mean') its values
+function liveAppend(t, stat) {
+  const last = live.t.length ? live.t[live.t.length - 1] : null;
+  if (last != null && t - last > 1) { // a gap in the data: a null point breaks the traces
+    live.t.push(last + ENV_BUCKET_S);
+    for (const k of LIVE_KEYS) for (const st of ['min', 'max', 'mean']) live[k][st].push(null);
+  }
+  live.t.push(t);
+  for (const k of LIVE_KEYS) for (const st of ['min', 'max', 'mean']) live[k][st].push(liveNum(stat(k, st)));
+}
+
+function liveTrim() {
+  const end = live.t[live.t.length - 1];
+  let drop = 0;
+  while (drop < live.t.length && live.t[drop] < end - LIVE_WINDOW_S - 1) drop++;
+  if (!drop) return;
+  live.t.splice(0, drop);
+  for (const k of LIVE_KEYS) for (const st of ['min', 'max', 'mean']) live[k][st].splice(0, drop);
+}
+
+// The status's envelope: its buckets overlap the previous document's, so only
+// those after the newest held are taken; a newest t0 behind the newest held
+// means the daemon restarted or its clock stepped back: start over.
+function pushEnvelope(env) {
+  const t0 = env.t0.map(liveNum);
+  const newest = t0.length ? t0[t0.length - 1] : null;
+  if (newest == null) return;
+  if (live.t.length && newest < live.t[live.t.length - 1] - ENV_BUCKET_S / 10) clearLive();
+  const ch = env.channels || {};
+  for (let i = 0; i < t0.length; i++) {
+    const last = live.t.length ? live.t[live.t.length - 1] : -Infinity;
+    if (t0[i] == null || t0[i] <= last + ENV_BUCKET_S / 10) continue;
+    liveAppend(t0[i], (k, st) => (Array.isArray(ch[LIVE_CH[k]]?.[st]) ? ch[LIVE_CH[k]][st][i] : null));
+  }
+}
+
+// A daemon without the envelope: the status's point samples (min = max = mean).
+function pushPoint(s) {
+  const t = liveNum(s.time);
+  if (t == null) return;
   const last = live.t.length ? live.t[live.t.length - 1] : -Infinity;
   if (t <= last) {
     if (last - t > 5) clearLive(); // time went back (daemon restarted): start over
     else return;
-  } else if (live.t.length && t - last > 1) {
-    // a gap in the stream: a null point breaks the traces instead of joining them
-    live.t.push(last + 0.05);
-    for (const k of ['in', 'out', 'motor', 'tool']) live[k].push(null);
   }
-  const num = (v) => (typeof v === 'number' && Number.isFinite(v) ? v : null);
-  live.t.push(t);
-  live.in.push(num(ch.shaft_in_torque_Nm));
-  live.out.push(num(ch.shaft_out_torque_Nm));
-  live.motor.push(num(ch.motor_speed_rpm));
-  live.tool.push(num(ch.tool_speed_rpm));
-  let drop = 0;
-  while (drop < live.t.length && live.t[drop] < t - LIVE_WINDOW_S - 1) drop++;
-  if (drop) for (const k of ['t', 'in', 'out', 'motor', 'tool']) live[k].splice(0, drop);
+  const ch = s.channels || {};
+  liveAppend(t, (k) => ch[LIVE_CH[k]]);
+}
+
+function livePush(s) {
+  const env = s.envelope;
+  if (env && typeof env === 'object' && Array.isArray(env.t0)) pushEnvelope(env);
+  else pushPoint(s);
+  if (!live.t.length) return;
+  liveTrim();
   live.dirty = true;
+  if (live.backfill === 'no') backfillLive();
+}
+
+// The window before the first bucket held, from history: buckets of 0.1 s
+// (points = LIVE_WINDOW_S / 0.1) ending where the stream's begin. Empty
+// buckets (not stored yet, or no data) are left out. One attempt per start.
+async function backfillLive() {
+  live.backfill = 'busy';
+  const gen = live.gen;
+  const to = live.t[0];
+  const q = new URLSearchParams({
+    channels: LIVE_KEYS.map((k) => LIVE_CH[k]).join(','),
+    from: (to - LIVE_WINDOW_S).toFixed(3), to: to.toFixed(3), points: String(Math.round(LIVE_WINDOW_S / ENV_BUCKET_S)),
+  });
+  const box = $('chart-torque');
+  try {
+    const { json } = await request(`${API}/history?${q}`);
+    if (gen !== live.gen) return; // started over meanwhile
+    const t = Array.isArray(json?.t) ? json.t : [];
+    const ch = json?.channels || {};
+    const first = live.t.length ? live.t[0] : Infinity;
+    const bt = [];
+    const bv = {};
+    for (const k of LIVE_KEYS) bv[k] = { min: [], max: [], mean: [] };
+    for (let i = 0; i < t.length; i++) {
+      const ti = liveNum(t[i]);
+      if (ti == null || ti >= first - ENV_BUCKET_S / 10) continue;
+      if (!LIVE_KEYS.some((k) => (ch[LIVE_CH[k]]?.count?.[i] ?? 0) > 0)) continue;
+      bt.push(ti);
+      for (const k of LIVE_KEYS) for (const st of ['min', 'max', 'mean']) bv[k][st].push(liveNum(ch[LIVE_CH[k]]?.[st]?.[i]));
+    }
+    live.t.unshift(...bt);
+    for (const k of LIVE_KEYS) for (const st of ['min', 'max', 'mean']) live[k][st].unshift(...bv[k][st]);
+    liveTrim();
+    live.dirty = true;
+    box.dataset.backfill = String(bt.length);
+  } catch (e) {
+    if (gen === live.gen) box.dataset.backfill = `error: ${e.message}`;
+  } finally {
+    if (gen === live.gen) live.backfill = 'done';
+  }
 }
 
 function clearLive() {
-  for (const k of ['t', 'in', 'out', 'motor', 'tool']) live[k].length = 0;
+  live.t.length = 0;
+  for (const k of LIVE_KEYS) for (const st of ['min', 'max', 'mean']) live[k][st].length = 0;
+  live.gen++;
+  live.backfill = 'no';
   live.dirty = true;
 }
 
 function drawLive() {
   if (!live.dirty) return;
   live.dirty = false;
-  for (const { u, keys } of live.charts) u.setData([live.t, live[keys[0]], live[keys[1]]]);
+  for (const { u, keys } of live.charts) u.setData(liveData(keys));
 }
 
 // ------------------------------------------------------------------ status
@@ -610,7 +725,7 @@ function watchdog() {
 
 // ----------------------------------------------------------------- history
 
-const hist = { range: 600, chart: null, seq: 0, channels: null };
+const hist = { range: 600, chart: null, seq: 0, channels: null, events: [], tip: null };
 
 async function loadChannels() {
   try {
@@ -636,16 +751,120 @@ function unitOf(name) {
   return m ? { rpm: 'rpm', Nm: 'N m', Nspm: 'N s/m', rad: 'rad', A: 'A' }[m[1]] : '';
 }
 
-function historyQuery(channel, format) {
-  const box = $('chart-history');
+// the history chart's range, Unix s: the last hist.range seconds of the daemon's clock
+function historyRange() {
   const to = latest && Number.isFinite(latest.time) ? latest.time : Date.now() / 1000;
-  const from = to - hist.range;
+  return { from: to - hist.range, to };
+}
+
+function historyQuery(channel, format, range = historyRange()) {
+  const box = $('chart-history');
   const points = Math.max(60, Math.min(2000, Math.round(box.clientWidth || 800)));
   const q = new URLSearchParams({
-    channels: channel, from: from.toFixed(3), to: to.toFixed(3), points: String(points),
+    channels: channel, from: range.from.toFixed(3), to: range.to.toFixed(3), points: String(points),
   });
   if (format) q.set('format', format);
   return `${API}/history?${q}`;
+}
+
+// The events of the shown range, for the chart's markers: newest first, at
+// most one page (EVENTS_PAGE); { list, more } (more: older ones not fetched).
+async function historyEvents(range) {
+  const q = new URLSearchParams({ from: range.from.toFixed(3), to: range.to.toFixed(3), limit: String(EVENTS_PAGE) });
+  const { json } = await request(`${API}/events?${q}`);
+  const list = json && Array.isArray(json.events) ? json.events.filter((e) => Number.isFinite(Number(e.t))) : [];
+  return { list, more: !!(json && json.next) };
+}
+
+const SEV_COLOUR = { warning: css.getPropertyValue('--warn').trim() || '#d29922', critical: css.getPropertyValue('--bad').trim() || '#f85149' };
+
+// an alarm raise's severity: its definition's (the message starts with the id), else the message's "(warning)"
+function raiseSeverity(e) {
+  const id = String(e.message ?? '').split(' ')[0];
+  const def = alarmCfg.defs.find((d) => d.id === id);
+  if (def && SEV_COLOUR[def.severity]) return def.severity;
+  const m = /\((warning|critical)\)/.exec(String(e.message ?? ''));
+  return m ? m[1] : 'warning';
+}
+
+function markerColour(e) {
+  return e.kind === 'alarm_raise' ? SEV_COLOUR[raiseSeverity(e)] : C.muted;
+}
+
+// uPlot draw hook: a vertical line per event of the range (alarm raises in
+// their severity's colour and wider, the others grey, dashed)
+function drawMarkers(u) {
+  const list = hist.events;
+  if (!list.length) return;
+  const ctx = u.ctx;
+  const { left, top, width, height } = u.bbox;
+  ctx.save();
+  for (const e of list) {
+    const x = Math.round(u.valToPos(Number(e.t), 'x', true));
+    if (x < left || x > left + width) continue;
+    const raise = e.kind === 'alarm_raise';
+    ctx.strokeStyle = markerColour(e);
+    ctx.lineWidth = (raise ? 2 : 1) * devicePixelRatio;
+    ctx.setLineDash(raise ? [] : [4 * devicePixelRatio, 3 * devicePixelRatio]);
+    ctx.beginPath();
+    ctx.moveTo(x + 0.5, top);
+    ctx.lineTo(x + 0.5, top + height);
+    ctx.stroke();
+  }
+  ctx.restore();
+}
+
+// uPlot setCursor hook: the message of the marker under the pointer (within 5 px)
+function markerTip(u) {
+  const tip = hist.tip;
+  if (!tip) return;
+  const cx = u.cursor.left;
+  let best = null;
+  let bestD = 6;
+  if (cx != null && cx >= 0) {
+    for (const e of hist.events) {
+      const d = Math.abs(u.valToPos(Number(e.t), 'x') - cx);
+      if (d < bestD) { bestD = d; best = e; }
+    }
+  }
+  for (const li of document.querySelectorAll('#hist-events li.hover')) li.classList.remove('hover');
+  if (!best) { tip.hidden = true; return; }
+  tip.textContent = `${fmtClock(Number(best.t))} ${best.kind}: ${best.message ?? ''}`;
+  tip.style.borderColor = markerColour(best);
+  tip.hidden = false;
+  const x = u.valToPos(Number(best.t), 'x');
+  const w = u.over.clientWidth;
+  tip.style.left = `${Math.max(0, Math.min(x + 8, w - tip.offsetWidth))}px`;
+  const li = document.querySelector(`#hist-events li[data-id="${CSS.escape(String(best.id))}"]`);
+  if (li) li.classList.add('hover');
+}
+
+// the list of the markers under the chart, newest first
+function renderHistEvents(more) {
+  const ol = $('hist-events');
+  const note = $('hist-events-note');
+  setText(note, hist.events.length
+    ? `${hist.events.length} event${hist.events.length === 1 ? '' : 's'} in the range${more ? ` (the newest ${EVENTS_PAGE})` : ''}: markers on the chart, alarm raises in their severity's colour`
+    : 'no events in the range');
+  ol.replaceChildren(...hist.events.map((e) => {
+    const li = document.createElement('li');
+    li.dataset.id = String(e.id);
+    const sw = document.createElement('span');
+    sw.className = 'swatch';
+    sw.style.background = markerColour(e);
+    const time = document.createElement('time');
+    time.dateTime = new Date(Number(e.t) * 1000).toISOString();
+    time.textContent = fmtClock(Number(e.t));
+    const kind = document.createElement('span');
+    kind.className = 'badge kind';
+    kind.textContent = String(e.kind ?? '');
+    kind.dataset.level = e.kind === 'alarm_raise' ? (raiseSeverity(e) === 'critical' ? 'bad' : 'warn') : (EVENT_LEVEL[e.kind] || 'none');
+    const msg = document.createElement('span');
+    msg.className = 'msg';
+    msg.textContent = String(e.message ?? '');
+    li.append(sw, time, kind, msg);
+    return li;
+  }));
 }
 
 function drawHistory(json, channel) {
@@ -660,6 +879,7 @@ function drawHistory(json, channel) {
   box.replaceChildren();
   hist.chart = makeChart(box, {
     cursor: { drag: { x: true, y: false } },
+    hooks: { draw: [drawMarkers], setCursor: [markerTip] },
     scales: { x: { time: true, range: [json.from ?? t[0], json.to ?? t[t.length - 1]] } },
     series: [
       { value: (u, v) => (v == null ? '—' : fmtClock(v)) },
@@ -670,7 +890,13 @@ function drawHistory(json, channel) {
     bands: [{ series: [1, 2], fill: C.band }],
     axes: [axis({ values: timeValues, space: 80 }), axis({ label: unit || channel })],
   }, data);
-  box.setAttribute('aria-label', `History of ${channel} over the last ${rangeName(hist.range)}: minimum to maximum band and mean`);
+  hist.tip = document.createElement('div');
+  hist.tip.className = 'marker-tip';
+  hist.tip.hidden = true;
+  hist.chart.over.append(hist.tip);
+  box.dataset.markers = String(hist.events.length);
+  box.setAttribute('aria-label', `History of ${channel} over the last ${rangeName(hist.range)}: minimum to maximum band and mean` +
+    `, ${hist.events.length} event markers (listed below the chart)`);
 }
 
 function rangeName(s) {
@@ -682,11 +908,18 @@ async function loadHistory() {
   const channel = $('hist-channel').value;
   const status = $('hist-status');
   setText(status, `loading ${channel}, last ${rangeName(hist.range)}…`);
-  $('hist-csv').href = historyQuery(channel, 'csv');
+  const range = historyRange();
+  $('hist-csv').href = historyQuery(channel, 'csv', range);
   const t0 = performance.now();
+  // the events of the range for the markers; the chart does not wait on a failure
+  const evq = historyEvents(range).catch((e) => ({ list: [], more: false, error: e }));
   try {
-    const { json } = await request(historyQuery(channel));
+    const { json } = await request(historyQuery(channel, undefined, range));
+    const ev = await evq;
     if (seq !== hist.seq) return;
+    hist.events = ev.list;
+    renderHistEvents(ev.more);
+    if (ev.error) setText($('hist-events-note'), `events: ${ev.error.message}`);
     if (!json || !Array.isArray(json.t)) throw new ApiError(0, 'bad_response', 'unexpected history response');
     const n = json.t.length;
     if (!globalThis.uPlot) { // the banner says why; the numbers are still worth a line
@@ -1237,7 +1470,8 @@ function drawBands(u) {
   ctx.font = `${Math.round(11 * devicePixelRatio)}px system-ui, sans-serif`;
   ctx.textAlign = 'left'; // uPlot leaves its axis labels' alignment set
   ctx.textBaseline = 'bottom';
-  for (const [i, k] of [[1, 'in'], [2, 'out']]) {
+  for (const k of ['in', 'out']) {
+    const i = MEAN_IDX[k];
     const h = alarmCfg.ppBand[k];
     const d = u.data[i] ? u.data[i].filter((v) => v != null) : [];
     if (!h || !d.length || !u.series[i].show) continue;
