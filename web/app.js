@@ -228,9 +228,11 @@ const LIVE_CH = { in: 'shaft_in_torque_Nm', out: 'shaft_out_torque_Nm', motor: '
 const ENV_BUCKET_S = 0.1; // the daemon's envelope.bucket_s
 const live = { t: [], dirty: false, charts: [], gen: 0, backfill: 'no' }; // backfill: no | busy | done
 for (const k of LIVE_KEYS) live[k] = { min: [], max: [], mean: [] };
-// the uPlot series of one key: max, min (the band's edges, not in the legend) and mean
-const liveData = (keys) => [live.t, ...keys.flatMap((k) => [live[k].max, live[k].min, live[k].mean])];
-const MEAN_IDX = { in: 3, out: 6 }; // the torque chart's mean series
+// A chart's uPlot series for its two keys a, b: a max, a min, b max, b min
+// (the bands' edges, not in the legend), then a mean, b mean, so that the
+// means are drawn over both bands.
+const liveData = ([a, b]) => [live.t, live[a].max, live[a].min, live[b].max, live[b].min, live[a].mean, live[b].mean];
+const MEAN_IDX = { in: 5, out: 6 }; // the torque chart's mean series
 
 function liveRange(u, min, max) {
   const end = live.t.length ? live.t[live.t.length - 1] + ENV_BUCKET_S : (Number.isFinite(max) ? max : Date.now() / 1000);
@@ -258,21 +260,22 @@ const alpha = (hexColour, a) => {
   return `rgba(${r}, ${g}, ${b}, ${a})`;
 };
 
-// max, min and mean series of one trace; the band fills between max and min
-function envSeries(label, colour, fmtValue, extra = {}) {
-  const edge = { stroke: alpha(colour, 0.45), width: 1, class: 'env-edge', value: fmtValue, ...extra };
-  return [
-    { ...edge, label: `${label} max` },
-    { ...edge, label: `${label} min` },
-    { label, stroke: colour, width: 1.5, value: fmtValue, ...extra },
-  ];
+// the series of two traces in liveData's order; the bands fill between each max and min
+function envSeries(traces) {
+  const edges = traces.flatMap(({ label, colour, value, extra = {} }) => {
+    const edge = { stroke: alpha(colour, 0.45), width: 1, class: 'env-edge', value, ...extra };
+    return [{ ...edge, label: `${label} max` }, { ...edge, label: `${label} min` }];
+  });
+  const means = traces.map(({ label, colour, value, extra = {} }) => ({ label, stroke: colour, width: 1.5, value, ...extra }));
+  return [...edges, ...means];
 }
 
-// the legend toggles a trace's mean: its band edges follow it
+// the legend toggles a trace's mean (series 5 or 6): its band's edges follow it
 function followMean(u, i) {
-  if (i == null || i % 3 !== 0) return;
+  if (i !== 5 && i !== 6) return;
   const show = u.series[i].show;
-  for (const j of [i - 2, i - 1]) if (u.series[j].show !== show) u.setSeries(j, { show });
+  const j = 2 * (i - 4) - 1;
+  for (const k of [j, j + 1]) if (u.series[k].show !== show) u.setSeries(k, { show });
 }
 
 function initLiveCharts() {
@@ -288,10 +291,10 @@ function initLiveCharts() {
     scales: { x: { time: true, range: liveRange }, y: { range: torqueRange } },
     series: [
       { value: (u, v) => (v == null ? '—' : fmtClock(v)) },
-      ...envSeries('shaft in', C.in, valueFmt(0, 'N m')),
-      ...envSeries('shaft out', C.out, valueFmt(0, 'N m')),
+      ...envSeries([{ label: 'shaft in', colour: C.in, value: valueFmt(0, 'N m') },
+        { label: 'shaft out', colour: C.out, value: valueFmt(0, 'N m') }]),
     ],
-    bands: [{ series: [1, 2], fill: alpha(C.in, 0.3) }, { series: [4, 5], fill: alpha(C.out, 0.3) }],
+    bands: [{ series: [1, 2], fill: alpha(C.in, 0.3) }, { series: [3, 4], fill: alpha(C.out, 0.3) }],
     axes: [axis({ values: timeValues, space: 80 }), axis({ label: 'N m' })],
   }, liveData(['in', 'out']));
   const speed = makeChart($('chart-speed'), {
@@ -300,10 +303,10 @@ function initLiveCharts() {
     scales: { x: { time: true, range: liveRange }, motor: {}, tool: {} },
     series: [
       { value: (u, v) => (v == null ? '—' : fmtClock(v)) },
-      ...envSeries('motor', C.motor, valueFmt(1, 'rpm'), { scale: 'motor' }),
-      ...envSeries('tool', C.tool, valueFmt(1, 'rpm'), { scale: 'tool' }),
+      ...envSeries([{ label: 'motor', colour: C.motor, value: valueFmt(1, 'rpm'), extra: { scale: 'motor' } },
+        { label: 'tool', colour: C.tool, value: valueFmt(1, 'rpm'), extra: { scale: 'tool' } }]),
     ],
-    bands: [{ series: [1, 2], fill: alpha(C.motor, 0.3) }, { series: [4, 5], fill: alpha(C.tool, 0.3) }],
+    bands: [{ series: [1, 2], fill: alpha(C.motor, 0.3) }, { series: [3, 4], fill: alpha(C.tool, 0.3) }],
     axes: [
       axis({ values: timeValues, space: 80 }),
       axis({ scale: 'motor', stroke: C.motor, label: 'motor, rpm' }),

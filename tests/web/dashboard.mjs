@@ -156,6 +156,113 @@ function seriesPixels(boxId, colours) {
 }
 
 const hex = (s) => [1, 3, 5].map((i) => parseInt(s.slice(i, i + 2), 16));
+
+// Pixels of the given colours in a chart's plotting area with alpha in
+// [aMin, aMax] (a band's translucent fill: 0.3 -> 77). Per colour: the count;
+// `columns`, the columns holding at least minPerCol of them; `extent`, the
+// share of the columns in [span[0], span[1]] of the width that are such
+// columns (how much of that part of the time axis a band covers); and the
+// first such column (CSS px from the area's left edge).
+function colourStats(boxId, colours, aMin, aMax, minPerCol = 1, span = [0, 1]) {
+  return page.evaluate(([id, cols, lo, hi, per, sp]) => {
+    const box = document.getElementById(id);
+    const cv = box && box.querySelector('.uplot canvas');
+    const over = box && box.querySelector('.uplot .u-over');
+    if (!cv || !over) return { error: `no uPlot canvas in #${id}` };
+    const cr = cv.getBoundingClientRect();
+    const or = over.getBoundingClientRect();
+    const sx = cv.width / cr.width;
+    const x0 = Math.max(0, Math.round((or.left - cr.left) * sx));
+    const y0 = Math.max(0, Math.round((or.top - cr.top) * (cv.height / cr.height)));
+    const w = Math.min(cv.width - x0, Math.round(or.width * sx));
+    const h = Math.min(cv.height - y0, Math.round(or.height * (cv.height / cr.height)));
+    if (w <= 0 || h <= 0) return { error: `empty plotting area ${w}x${h}` };
+    const d = cv.getContext('2d').getImageData(x0, y0, w, h).data;
+    const hit = cols.map(() => new Uint8Array(w * h));
+    const counts = cols.map(() => 0);
+    for (let i = 0, p = 0; i < d.length; i += 4, p++) {
+      if (d[i + 3] < lo || d[i + 3] > hi) continue;
+      for (let k = 0; k < cols.length; k++) {
+        const [r, g, b] = cols[k];
+        if (Math.abs(d[i] - r) + Math.abs(d[i + 1] - g) + Math.abs(d[i + 2] - b) < 60) {
+          counts[k]++;
+          hit[k][p] = 1;
+        }
+      }
+    }
+    const [c0, c1] = [Math.floor(sp[0] * w), Math.ceil(sp[1] * w)];
+    const columns = [];
+    const extent = [];
+    const first = [];
+    for (let k = 0; k < cols.length; k++) {
+      const colN = new Uint32Array(w);
+      for (let y = 0; y < h; y++) for (let x = 0; x < w; x++) colN[x] += hit[k][y * w + x];
+      let n = 0;
+      let inSpan = 0;
+      let f = null;
+      for (let x = 0; x < w; x++) {
+        if (colN[x] < per) continue;
+        n++;
+        if (x >= c0 && x < c1) inSpan++;
+        if (f == null) f = x / sx;
+      }
+      columns.push(n);
+      extent.push(Math.round((inSpan / Math.max(1, c1 - c0)) * 100) / 100);
+      first.push(f);
+    }
+    return { counts, columns, extent, first, w, h };
+  }, [boxId, colours, aMin, aMax, minPerCol, span]);
+}
+
+// The first status event of the stream, read from node (bounded: 4 s).
+async function streamStatus() {
+  const ac = new AbortController();
+  const timer = setTimeout(() => ac.abort(), 4000);
+  try {
+    const res = await fetch(base + '/api/v1/stream', { signal: ac.signal });
+    const dec = new TextDecoder();
+    let text = '';
+    for await (const chunk of res.body) {
+      text += dec.decode(chunk, { stream: true });
+      const m = /event: status\n((?:data: .*\n)+)\n/.exec(text);
+      if (m) return JSON.parse(m[1].split('\n').filter(Boolean).map((l) => l.slice(6)).join('\n'));
+      if (text.length > 1 << 20) break;
+    }
+    return null;
+  } catch {
+    return null;
+  } finally {
+    clearTimeout(timer);
+    ac.abort();
+  }
+}
+
+// What is wrong with an envelope (docs/api.md), or '' when nothing.
+function envelopeProblem(env) {
+  if (!env || typeof env !== 'object') return 'no envelope';
+  if (env.bucket_s !== 0.1) return `bucket_s ${env.bucket_s}`;
+  const t0 = env.t0;
+  if (!Array.isArray(t0) || t0.length < 1 || t0.length > 5) return `t0 has ${t0 && t0.length} entries`;
+  for (let i = 1; i < t0.length; i++) {
+    const steps = (t0[i] - t0[i - 1]) / 0.1;
+    if (!(steps > 0.99) || Math.abs(steps - Math.round(steps)) > 0.01) return `t0 not on the 0.1 s grid: ${t0}`;
+  }
+  const names = ['shaft_in_torque_Nm', 'shaft_out_torque_Nm', 'motor_speed_rpm', 'tool_speed_rpm'];
+  let swing = 0;
+  for (const n of names) {
+    const c = env.channels && env.channels[n];
+    if (!c) return `no channel ${n}`;
+    for (const st of ['min', 'max', 'mean']) if (!Array.isArray(c[st]) || c[st].length !== t0.length) return `${n}.${st} is not ${t0.length} long`;
+    for (let i = 0; i < t0.length; i++) {
+      const [lo, mid, hi] = [c.min[i], c.mean[i], c.max[i]];
+      if ([lo, mid, hi].some((v) => typeof v !== 'number')) return `${n} bucket ${i}: not numbers (${lo}, ${mid}, ${hi})`;
+      if (!(lo <= mid && mid <= hi)) return `${n} bucket ${i}: min ${lo} <= mean ${mid} <= max ${hi} fails`;
+      if (n === 'shaft_in_torque_Nm') swing = Math.max(swing, hi - lo);
+    }
+  }
+  if (!(swing > 1)) return `shaft_in_torque_Nm swings ${swing} N m in its buckets: a 1 kHz envelope of the running drive swings`;
+  return '';
+}
 const NUM = /^-?[\d,]+(\.\d+)?$/;                      // fmt(): en-US digits
 const DURATION = /^(\d+(\.\d)? s|(\d+ d )?\d\d:\d\d:\d\d)$/; // fmtDuration()
 
@@ -163,6 +270,25 @@ async function main() {
   // ------------------------------------------------ 1. load, assets, errors
   const res = await page.goto(base + '/', { waitUntil: 'load', timeout: 10000 });
   check('GET / answers 200', res && res.status() === 200, `status ${res && res.status()}`);
+  // the live charts backfill the last 30 s from history: within 2 s of the
+  // load a band covers most of the time axis (the stream alone would give
+  // 2 s x speed 4 = 8 s of 30), before the checks below take their time
+  const tLoad = Date.now();
+  const filled = await until(() => /^\d+$/.test(document.getElementById('chart-torque').dataset.backfill || ''), null, 2000);
+  const tFilled = (Date.now() - tLoad) / 1000;
+  await page.waitForTimeout(Math.max(0, 2000 - (Date.now() - tLoad) - 300)); // a frame or two to draw it
+  const bandCols = [hex('#6cb6ff'), hex('#f0883e')];
+  // the bands' fill alone (alpha 0.3; the edges over it are 0.6), in the
+  // middle of the axis (35-60 % of the width): left of what 2 s of the stream
+  // can fill, right of the alarm bands' labels; the dashed alarm lines cover
+  // at most 60 % of a row
+  const band = await colourStats('chart-torque', bandCols, 60, 95, 1, [0.35, 0.6]);
+  const backfilled = await page.getAttribute('#chart-torque', 'data-backfill');
+  check(`live torque chart backfilled from history within 2 s of the load (${backfilled} buckets, after ${tFilled.toFixed(1)} s)`,
+    filled && Number(backfilled) > 0, `data-backfill "${backfilled}"`);
+  check(`live torque chart draws both min-max bands within 2 s, in the middle of the window too (${band.counts?.join(' / ')} px, ` +
+    `covering ${band.extent?.join(' / ')} of 35-60 % of the axis)`,
+  band.counts && band.counts.every((n) => n >= 100) && band.extent.every((e) => e >= 0.7), JSON.stringify(band));
   await until(() => document.getElementById('conn').textContent === 'live', null, 5000);
   for (const f of ['/', '/app.js', '/style.css', '/uPlot.iife.min.js', '/uPlot.min.css']) {
     check(`static ${f} loaded with 200`, assets.get(f) === 200, `status ${assets.get(f) ?? 'not requested'}`);
@@ -192,6 +318,13 @@ async function main() {
   check('drive mode is running or starting', mode === 'running' || mode === 'starting', `"${mode}"`);
 
   // ------------------------------------------------ 3. live charts draw
+  const st = await streamStatus();
+  const envBad = st ? envelopeProblem(st.envelope) : 'no status event within 4 s';
+  check('the stream\'s status carries an envelope: 1-5 buckets of 0.1 s, min <= mean <= max, the torque swinging', !envBad,
+    `${envBad}: ${JSON.stringify(st && st.envelope).slice(0, 400)}`);
+  const spBand = await colourStats('chart-speed', [hex('#d2a8ff'), hex('#56d364')], 40, 190);
+  check(`speed chart draws the motor and tool bands (${spBand.counts?.join(' / ')} px)`,
+    spBand.counts && spBand.counts.every((n) => n >= 50), JSON.stringify(spBand));
   const torque = await seriesPixels('chart-torque', [hex('#6cb6ff'), hex('#f0883e')]);
   check(`torque chart draws both shaft traces (${torque.counts?.join(' / ')} px)`, torque.counts && torque.counts.every((n) => n >= 20),
     JSON.stringify(torque));
@@ -299,6 +432,14 @@ async function main() {
     tenMin && h2 && Number(h2[1]) > 0 && Number(h2[2]) > 0, `"${await text('#hist-status')}"`);
   const hist = await seriesPixels('chart-history', [hex('#6cb6ff')]);
   check(`history chart draws the mean trace (${hist.counts?.[0]} px)`, hist.counts && hist.counts[0] >= 10, JSON.stringify(hist));
+  // markers: the start-up and the damping mode change above are events of the range
+  const markers = Number(await page.getAttribute('#chart-history', 'data-markers'));
+  const listed = await page.$$eval('#hist-events li', (lis) => lis.map((li) => li.querySelector('.kind')?.textContent));
+  check(`history chart has event markers, listed under it (${markers}: ${listed.join(', ')})`,
+    markers >= 2 && listed.length === markers && listed.includes('mode') && listed.includes('startup'), `"${await text('#hist-events-note')}"`);
+  const grey = await colourStats('chart-history', [hex('#9da7b3')], 200, 255);
+  check(`history chart draws the markers in grey (${grey.counts?.[0]} px in ${grey.columns?.[0]} columns)`,
+    grey.counts && grey.counts[0] >= 60, JSON.stringify(grey));
   const csv = await page.getAttribute('#hist-csv', 'href');
   const csvRes = csv ? await fetch(new URL(csv, base + '/')) : null;
   const csvText = csvRes ? await csvRes.text() : '';
@@ -367,6 +508,29 @@ async function main() {
   const ackEvent = await until(() => [...document.querySelectorAll('#events li')]
     .some((li) => li.querySelector('.kind')?.textContent === 'alarm_ack'), null, 7000);
   check('event log shows the alarm_ack event', ackEvent, `events: "${(await text('#events')).slice(0, 300)}"`);
+  // the raise is an event: on the history chart a marker in the warning colour, its message on hover
+  await page.click('#hist-reload');
+  const raiseListed = await until(() => [...document.querySelectorAll('#hist-events li')]
+    .some((li) => li.querySelector('.kind')?.textContent === 'alarm_raise' && /shaft_in_pp_high raised \(warning\)/.test(li.textContent)), null, 5000);
+  check('history lists the alarm raise under the chart', raiseListed, `"${(await text('#hist-events')).slice(0, 300)}"`);
+  await page.waitForTimeout(200);
+  const amber = await colourStats('chart-history', [hex('#d29922')], 200, 255);
+  check(`history chart marks the raise in the warning colour (${amber.counts?.[0]} px)`,
+    amber.counts && amber.counts[0] >= 60, JSON.stringify(amber));
+  if (amber.first && amber.first[0] != null) {
+    const ob = await page.$eval('#chart-history .u-over', (o) => { const r = o.getBoundingClientRect(); return { x: r.left, y: r.top, h: r.height }; });
+    await page.mouse.move(ob.x + amber.first[0] + 1, ob.y + ob.h / 2);
+    const tip = await until(() => {
+      const t = document.querySelector('#chart-history .marker-tip');
+      return t && !t.hidden && /alarm_raise: \w+ raised \((warning|critical)\)/.test(t.textContent);
+    }, null, 2000);
+    check('hovering a raise marker shows its message', tip, `tip "${await page.$eval('#chart-history .marker-tip', (t) => `${t.hidden} ${t.textContent}`).catch(() => 'none')}"`);
+    await page.screenshot({ path: 'build/dashboard-history-markers.png', clip: await page.$eval('#chart-history', (b) => {
+      const r = b.closest('section').getBoundingClientRect(); return { x: r.left, y: r.top + window.scrollY, width: r.width, height: r.height };
+    }), fullPage: true });
+    console.log('# screenshot: build/dashboard-history-markers.png');
+    await page.mouse.move(0, 0);
+  }
   check('no console errors or uncaught page errors in the alarm flow',
     !consoleErrors.length && !pageErrors.length, [...consoleErrors, ...pageErrors].join(' | '));
 
