@@ -479,6 +479,10 @@ async function main() {
     const file = `build/dashboard-alarm-${w}x${h}.png`;
     await page.screenshot({ path: file, fullPage: true });
     console.log(`# screenshot: ${file}`);
+    // the live card alone, at the device's pixels: the bands through the resonance
+    const card = `build/dashboard-live-${w}x${h}.png`;
+    await page.locator('section[aria-labelledby="h-live"]').screenshot({ path: card });
+    console.log(`# screenshot: ${card}`);
   }
   await page.setViewportSize({ width: 1280, height: 900 });
   check('nominal load again accepted', (await apiPost('/api/v1/scenario', { load: { k: 1 } })) === 202);
@@ -525,9 +529,7 @@ async function main() {
       return t && !t.hidden && /alarm_raise: \w+ raised \((warning|critical)\)/.test(t.textContent);
     }, null, 2000);
     check('hovering a raise marker shows its message', tip, `tip "${await page.$eval('#chart-history .marker-tip', (t) => `${t.hidden} ${t.textContent}`).catch(() => 'none')}"`);
-    await page.screenshot({ path: 'build/dashboard-history-markers.png', clip: await page.$eval('#chart-history', (b) => {
-      const r = b.closest('section').getBoundingClientRect(); return { x: r.left, y: r.top + window.scrollY, width: r.width, height: r.height };
-    }), fullPage: true });
+    await page.locator('section[aria-labelledby="h-history"]').screenshot({ path: 'build/dashboard-history-markers.png' });
     console.log('# screenshot: build/dashboard-history-markers.png');
     await page.mouse.move(0, 0);
   }
