@@ -193,19 +193,25 @@ static int fill_err(api_error_t *err, int rc, const char *msg)
 
 /* ---- callbacks ---- */
 
-/* The live charts' envelope (monitor_envelope_since): the newest
- * STATUS_ENVELOPE_BUCKETS closed 100 ms buckets of the charted channels, so
- * that a client that misses a tick of the 10 Hz stream loses no bucket
- * (clients skip the t0 they have). Built as text with the buffer's JSON
- * numbers (non-finite -> null, no -0) and attached raw: about 0.6 KB. */
-#define STATUS_ENVELOPE_BUCKETS 5
-static void add_envelope(backend_t *b, cJSON *o)
+/* The live charts' envelope (monitor_envelope_since): the newest closed
+ * 100 ms buckets of the charted channels, 5 at speed 1 (a tick of the 10 Hz
+ * stream spans one; a client that misses up to 4 ticks loses no bucket, and
+ * skips the t0 it has) and 5 per tick's worth faster than real time (a tick
+ * spans speed_factor of them), at most STATUS_ENVELOPE_MAX. Built as text
+ * with the buffer's JSON numbers (non-finite -> null, no -0) and attached
+ * raw: about 0.12 KB a bucket. */
+#define STATUS_ENVELOPE_MIN 5
+#define STATUS_ENVELOPE_MAX 20
+static void add_envelope(backend_t *b, cJSON *o, double speed_factor)
 {
     static const int chans[] = {FRAME_CH_shaft_in_torque_Nm, FRAME_CH_shaft_out_torque_Nm,
                                 FRAME_CH_motor_speed_rpm, FRAME_CH_tool_speed_rpm};
     static const char *const stat[] = {"min", "max", "mean"};
-    envelope_bucket_t e[STATUS_ENVELOPE_BUCKETS];
-    size_t n = monitor_envelope_since(b->monitor, -INFINITY, e, STATUS_ENVELOPE_BUCKETS);
+    envelope_bucket_t e[STATUS_ENVELOPE_MAX];
+    double want = STATUS_ENVELOPE_MIN * (speed_factor > 1 ? ceil(speed_factor) : 1);
+    size_t n = monitor_envelope_since(b->monitor, -INFINITY, e,
+                                      want < STATUS_ENVELOPE_MAX ? (size_t)want
+                                                                 : STATUS_ENVELOPE_MAX);
     buf_t t;
     buf_init(&t, 16384);
     buf_puts(&t, "{\"bucket_s\":");
@@ -403,7 +409,7 @@ static char *build_status(backend_t *b)
     cJSON_AddNumberToObject(sh, "input_rms_per_Mn", ms.rms_in);
     cJSON_AddNumberToObject(sh, "output_pp_per_Mn", ms.pp_out);
     cJSON_AddNumberToObject(sh, "output_rms_per_Mn", ms.rms_out);
-    add_envelope(b, o);
+    add_envelope(b, o, s.sp.speed_factor);
     cJSON *d = cJSON_AddObjectToObject(o, "damping");
     cJSON_AddStringToObject(d, "mode", ctl_mode_name(s.sp.mode));
     cJSON_AddNumberToObject(d, "command_Nspm", s.ctl.command_Nspm);

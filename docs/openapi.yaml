@@ -981,7 +981,8 @@ components:
         envelope:
           type: object
           description: >-
-            The live charts' envelope: the newest 5 closed buckets of the 1 kHz frames
+            The live charts' envelope: the newest closed buckets of the 1 kHz frames
+            (5 at speed 1; 5 times the speed factor, rounded up, faster, at most 20)
             (buckets of bucket_s aligned to Unix time, [t0, t0 + bucket_s)), oldest
             first, with the minimum, maximum and mean of each charted channel; null
             where a bucket had no finite value of the channel. Consecutive documents
@@ -993,7 +994,7 @@ components:
             t0:
               type: array
               description: each bucket's start, Unix s
-              maxItems: 5
+              maxItems: 20
               items: {type: number}
               example: [1797469622.6, 1797469622.7]
             channels:

@@ -11,7 +11,9 @@
  * clock faster); the facts' alarms at each monitor_facts, at its time.
  * Every alarm transition becomes a monitor_alarm_event_t, kept in a ring of
  * the last MONITOR_EVENTS (monitor_events_since) and handed, in order and
- * outside the monitor's lock, to cfg.on_event.
+ * outside the monitor's lock, to cfg.on_event. The frames' envelope for
+ * live charts (monitor/envelope.h, 100 ms buckets) is kept beside them
+ * (monitor_envelope_since).
  *
  * Threads: one thread at a time feeds frames (monitor_feed); any thread may
  * call monitor_facts, take snapshots and acknowledge (a brief lock). On_event

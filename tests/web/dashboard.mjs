@@ -242,7 +242,8 @@ function envelopeProblem(env) {
   if (!env || typeof env !== 'object') return 'no envelope';
   if (env.bucket_s !== 0.1) return `bucket_s ${env.bucket_s}`;
   const t0 = env.t0;
-  if (!Array.isArray(t0) || t0.length < 1 || t0.length > 5) return `t0 has ${t0 && t0.length} entries`;
+  // at speed 4 (the test's daemon): 5 x 4 = 20 of 0.1 s
+  if (!Array.isArray(t0) || t0.length < 1 || t0.length > 20) return `t0 has ${t0 && t0.length} entries`;
   for (let i = 1; i < t0.length; i++) {
     const steps = (t0[i] - t0[i - 1]) / 0.1;
     if (!(steps > 0.99) || Math.abs(steps - Math.round(steps)) > 0.01) return `t0 not on the 0.1 s grid: ${t0}`;
@@ -320,7 +321,7 @@ async function main() {
   // ------------------------------------------------ 3. live charts draw
   const st = await streamStatus();
   const envBad = st ? envelopeProblem(st.envelope) : 'no status event within 4 s';
-  check('the stream\'s status carries an envelope: 1-5 buckets of 0.1 s, min <= mean <= max, the torque swinging', !envBad,
+  check(`the stream's status carries an envelope: ${st?.envelope?.t0?.length} buckets of 0.1 s, min <= mean <= max, the torque swinging`, !envBad,
     `${envBad}: ${JSON.stringify(st && st.envelope).slice(0, 400)}`);
   const spBand = await colourStats('chart-speed', [hex('#d2a8ff'), hex('#56d364')], 40, 190);
   check(`speed chart draws the motor and tool bands (${spBand.counts?.join(' / ')} px)`,
