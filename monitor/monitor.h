@@ -11,7 +11,9 @@
  * clock faster); the facts' alarms at each monitor_facts, at its time.
  * Every alarm transition becomes a monitor_alarm_event_t, kept in a ring of
  * the last MONITOR_EVENTS (monitor_events_since) and handed, in order and
- * outside the monitor's lock, to cfg.on_event.
+ * outside the monitor's lock, to cfg.on_event. The frames' envelope for
+ * live charts (monitor/envelope.h, 100 ms buckets) is kept beside them
+ * (monitor_envelope_since).
  *
  * Threads: one thread at a time feeds frames (monitor_feed); any thread may
  * call monitor_facts, take snapshots and acknowledge (a brief lock). On_event
@@ -25,10 +27,13 @@
 
 #include "common/frame.h"
 #include "monitor/alarm.h"
+#include "monitor/envelope.h"
 
 #define MONITOR_MAX_ALARMS 32  /* definitions */
 #define MONITOR_EVENTS     128 /* transitions kept for monitor_events_since */
 #define MONITOR_MSG_MAX    240 /* bytes of an event's message with its NUL */
+#define MONITOR_ENVELOPE_BUCKET_S 0.1 /* the live charts' envelope: bucket length, s */
+#define MONITOR_ENVELOPE_KEEP     64  /* closed buckets kept (6.4 s) */
 
 /* One alarm transition, as it is stored and streamed. */
 typedef struct {
@@ -132,6 +137,14 @@ size_t monitor_events_since(monitor_t *m, unsigned long after, monitor_alarm_eve
  * ids stayed. 0, or TD_EINVAL with why (nothing changed). Any thread. */
 int monitor_set_alarms(monitor_t *m, const alarm_def_t *defs, int n, int *kept, char *why,
                        size_t why_len);
+
+/* The envelope of the frames fed (monitor/envelope.h: buckets of
+ * MONITOR_ENVELOPE_BUCKET_S aligned to Unix time, the newest
+ * MONITOR_ENVELOPE_KEEP closed ones kept) for the live charts: copies the
+ * closed buckets whose t0 is later than after_t0, oldest first, into
+ * out[max] (the newest max when there are more); returns how many. Any
+ * thread (a brief lock). */
+size_t monitor_envelope_since(monitor_t *m, double after_t0, envelope_bucket_t *out, size_t max);
 
 /* The configuration's Mn (N m). */
 double monitor_Mn(const monitor_t *m);
