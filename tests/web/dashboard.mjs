@@ -478,6 +478,9 @@ async function main() {
     await page.setViewportSize({ width: w, height: h });
     await page.waitForTimeout(400);
     const file = `build/dashboard-alarm-${w}x${h}.png`;
+    // from the top: a page scrolled by the acknowledgement would show its sticky
+    // header in the middle of a full-page capture
+    await page.evaluate(() => window.scrollTo(0, 0));
     await page.screenshot({ path: file, fullPage: true });
     console.log(`# screenshot: ${file}`);
     // the live card alone, at the device's pixels: the bands through the resonance
