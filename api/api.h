@@ -117,6 +117,15 @@ typedef struct {
      * as SSE text ("event: alarm\ndata: {...}\n\n" each; "" none); NULL when
      * out of memory. */
     char *(*alarm_events_sse)(void *ctx, unsigned long *after);
+    /* GET /api/v1/fatigue: 0 with *doc (malloc'd), or TD_EUNAVAIL with *err
+     * (condition monitoring off) */
+    int (*fatigue)(void *ctx, char **doc, api_error_t *err);
+    /* GET /api/v1/spectrum?channel=&fmax=: channel (NUL-terminated, not
+     * checked), fmax_hz (> 0; INFINITY: every bin): 0 with *doc (malloc'd), or
+     * TD_EINVAL (unknown channel: *err names the known ones), TD_EUNAVAIL
+     * (condition monitoring off, or no density yet) */
+    int (*spectrum)(void *ctx, const char *channel, double fmax_hz, char **doc,
+                    api_error_t *err);
 } api_backend_t;
 
 typedef struct {

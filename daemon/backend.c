@@ -447,6 +447,7 @@ static char *build_status(backend_t *b)
     else
         cJSON_AddNullToObject(ig, "last_commit_t");
     backend_alarms_status(b, o); /* the alarms of monitor/ (daemon/backend_alarms.c) */
+    backend_cm_status(b, o);     /* condition monitoring (daemon/backend_cm.c) */
     return print(o);
 }
 
@@ -1322,6 +1323,7 @@ static char *metrics_text(void *ctx)
       s.ctl.fallback ? 1 : 0);
 #undef M
     backend_alarms_metrics(b, &o);
+    backend_cm_metrics(b, &o);
     if (b->rig)
         metrics_rig(b, &s, &o);
     if (b->mqtt)
@@ -1360,6 +1362,7 @@ void backend_bind(backend_t *b, api_backend_t *be)
     be->ingest = ingest;
     be->command_json = command_json;
     backend_bind_alarms(b, be);
+    backend_bind_cm(b, be);
 }
 
 /* The running plant's natural modes (hybrid model, both supports). */

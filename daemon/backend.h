@@ -18,6 +18,7 @@
 #include "daemon/rig.h"
 #include "daemon/udp.h"
 #include "daemon/writer.h"
+#include "monitor/cm.h"
 #include "monitor/monitor.h"
 
 #define BACKEND_SYNC_TIMEOUT_S 5.0 /* a change waits this long for storage to take it */
@@ -27,6 +28,8 @@ typedef struct {
     engine_t *engine;
     writer_t *writer;
     monitor_t *monitor; /* the figures derived from the frames (borrowed) */
+    cm_t *cm;           /* condition monitoring (borrowed; NULL: off) */
+    const lin_result_t *cm_modes; /* the model's linearised modes (borrowed; NULL: none) */
     /* rig mode (borrowed; NULL in the simulation): the hub, its UDP listener and the
      * command out (each NULL when not configured) */
     rig_t *rig;
@@ -61,6 +64,25 @@ struct cJSON;
 void backend_bind_alarms(backend_t *b, api_backend_t *be);
 void backend_alarms_status(backend_t *b, struct cJSON *o);
 void backend_alarms_metrics(backend_t *b, buf_t *o);
+
+/* Condition monitoring's part (daemon/backend_cm.c): GET /api/v1/fatigue and
+ * /api/v1/spectrum into *be; status.fatigue (compact: the largest damage and
+ * rate and their sections; null when off) into o; the torsiond_fatigue_* and
+ * torsiond_mode_* families into the metrics text. */
+void backend_bind_cm(backend_t *b, api_backend_t *be);
+void backend_cm_status(backend_t *b, struct cJSON *o);
+void backend_cm_metrics(backend_t *b, buf_t *o);
+
+/* Starts condition monitoring for plant p as simulated with sim, frames at
+ * fs_hz: the linearised modes at the nominal operating point (per-actuator
+ * damping c_min; LAPACK: off the engine thread) into *modes (malloc'd, the
+ * caller frees; NULL when the model refuses the plant: then nothing is
+ * tracked, and why says so in *note), the first CM_MAX_TRACK of them worth
+ * tracking as targets, densities over window_s with segment samples. The
+ * cm_t or NULL with why (a bad window or segment, out of memory). */
+cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz, double window_s,
+                        int segment, lin_result_t **modes, char *note, size_t note_len, char *why,
+                        size_t why_len);
 
 /* The answer to a recorded change that storage refused (writer_commit_sync's
  * code rc): *err filled, its code returned. */

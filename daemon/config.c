@@ -72,6 +72,9 @@ void config_default(config_t *c)
     c->mqtt_status_qos = m.status_qos;
     c->mqtt_backoff_min_s = m.backoff_min_s;
     c->mqtt_backoff_max_s = m.backoff_max_s;
+    c->condition_monitoring = true;
+    c->spectrum_window_s = 60;
+    c->spectrum_segment = 4096;
 }
 
 bool config_mqtt_on(const config_t *c)
@@ -133,6 +136,9 @@ static const struct key {
     {"mqtt_backoff_min_s", NULL, K_NUM, FIELD(mqtt_backoff_min_s)},
     {"mqtt_backoff_max_s", NULL, K_NUM, FIELD(mqtt_backoff_max_s)},
     {"mqtt_tls_ca_file", NULL, K_STR, FIELD(mqtt_tls_ca_file)},
+    {"condition_monitoring", NULL, K_BOOL, FIELD(condition_monitoring)},
+    {"spectrum_window_s", NULL, K_NUM, FIELD(spectrum_window_s)},
+    {"spectrum_segment", NULL, K_INT, FIELD(spectrum_segment)},
     {"mqtt_tls_cert_file", NULL, K_STR, FIELD(mqtt_tls_cert_file)},
     {"mqtt_tls_key_file", NULL, K_STR, FIELD(mqtt_tls_key_file)},
 };
@@ -616,6 +622,13 @@ int config_check(const config_t *c, char *why, size_t why_len)
                c->http_request_timeout_s);
     else if (strcmp(c->source, "simulation") && strcmp(c->source, "rig"))
         td_why(why, why_len, "source: expected simulation or rig, got '%s'", c->source);
+    else if (!(c->spectrum_window_s >= 1 && c->spectrum_window_s <= 3600))
+        td_why(why, why_len, "spectrum_window_s: must be in [1, 3600], got %g",
+               c->spectrum_window_s);
+    else if (c->spectrum_segment < 256 || c->spectrum_segment > 65536 ||
+             (c->spectrum_segment & (c->spectrum_segment - 1)))
+        td_why(why, why_len, "spectrum_segment: must be a power of two in [256, 65536], got %d",
+               c->spectrum_segment);
     else if (!(c->rig_max_age_s >= 0.002 && c->rig_max_age_s <= 60))
         td_why(why, why_len, "rig_max_age_s: must be in [0.002, 60], got %g", c->rig_max_age_s);
     else if (!(c->ingest_max_future_s >= 0 && c->ingest_max_future_s <= 86400))

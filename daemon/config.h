@@ -80,6 +80,10 @@ typedef struct {
     int mqtt_status_qos;
     double mqtt_backoff_min_s, mqtt_backoff_max_s; /* s */
     char mqtt_tls_ca_file[CFG_STR], mqtt_tls_cert_file[CFG_STR], mqtt_tls_key_file[CFG_STR];
+    /* condition monitoring (monitor/cm.h, docs/operations.md) */
+    bool condition_monitoring; /* fatigue, spectra, tracked modes (true) */
+    double spectrum_window_s;  /* the densities' moving window, s (60) */
+    int spectrum_segment;      /* Welch segment, samples (4096) */
     int n_alarms;         /* alarm.<id> entries, over the defaults (docs/operations.md, "Alarms") */
     config_alarm_t alarms[CONFIG_ALARMS_MAX];
 } config_t;

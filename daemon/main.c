@@ -384,6 +384,8 @@ int main(int argc, char **argv)
     writer_t *wr = NULL;
     engine_t *eng = NULL;
     monitor_t *mon = NULL;
+    cm_t *cm = NULL;              /* condition monitoring: NULL when off */
+    lin_result_t *cm_modes = NULL; /* its model modes */
     watch_t *watch = NULL;
     rig_t *hub = NULL;
     udp_t *udp = NULL;
@@ -438,6 +440,19 @@ int main(int argc, char **argv)
     watch_config_t wtc = {.ring = rig_mode ? NULL : engine_monitor_ring(eng),
                           .engine = eng,
                           .writer = wr};
+    if (cfg.condition_monitoring) { /* FFTW's planning and LAPACK: here, not on the engine */
+        char note[700];
+        cm = backend_cm_create(&plant, &ec.sim, 1.0 / ec.period_s, cfg.spectrum_window_s,
+                               cfg.spectrum_segment, &cm_modes, note, sizeof note, why,
+                               sizeof why);
+        if (!cm) {
+            log_msg(LOG_ERR, "monitor", "%s", why);
+            goto out_stop_writer;
+        }
+        if (note[0])
+            log_msg(LOG_WARNING, "monitor", "%s", note);
+    }
+    wtc.cm = cm;
     if (!(mon = monitor_create(&mc, why, sizeof why)) ||
         !(wtc.monitor = mon, watch = watch_start(&wtc))) {
         log_msg(LOG_ERR, "torsiond", "cannot start the monitor: %s", mon ? "no thread" : why);
@@ -446,6 +461,7 @@ int main(int argc, char **argv)
     if (rig_mode && wr) {
         rig_config_t hc = {.source = rig_src,
                            .monitor = mon,
+                           .cm = cm,
                            .map = map,
                            .store = rig_store,
                            .store_ctx = wr,
@@ -474,6 +490,8 @@ int main(int argc, char **argv)
     be.engine = eng;
     be.writer = wr;
     be.monitor = mon;
+    be.cm = cm;
+    be.cm_modes = cm_modes;
     be.rig = hub;
     be.udp = udp;
     be.cmdout = cmdout;
@@ -568,6 +586,8 @@ out_stop_writer:
     if (backend_ready)
         backend_free(&be);
     monitor_destroy(mon);
+    cm_destroy(cm); /* its feeders (watch, hub) stopped */
+    free(cm_modes);
     engine_destroy(eng); /* its thread stopped: no cmdout_post from here on */
 out_close_store:
     cmdout_stop(cmdout); /* its hook is mq's */

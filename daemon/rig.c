@@ -130,6 +130,14 @@ static int by_time(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
+/* The monitor's frames to the monitor and condition monitoring (mmu held). */
+static void feed_frames(rig_t *r, const frame_t *f, size_t n)
+{
+    monitor_feed(r->cfg.monitor, f, n);
+    if (r->cfg.cm)
+        cm_feed(r->cfg.cm, f, n, r->cfg.monitor);
+}
+
 /* The batch's samples later than the newest fed so far, as frames in time
  * order, one per time stamp (channels not given at it NaN): the monitor
  * sees what a frame-by-frame source would have given it. */
@@ -165,7 +173,7 @@ static void feed_monitor(rig_t *r, const ingest_batch_t *b)
         const ingest_sample_t *s = &r->ms[i];
         if (nf == 0 || r->frames[nf - 1].t != s->t) {
             if (nf == FEED_FRAMES) { /* every frame held is complete */
-                monitor_feed(r->cfg.monitor, r->frames, nf);
+                feed_frames(r, r->frames, nf);
                 nf = 0;
             }
             frame_t *f = &r->frames[nf++];
@@ -176,7 +184,7 @@ static void feed_monitor(rig_t *r, const ingest_batch_t *b)
         }
         r->frames[nf - 1].v[s->ch] = s->v;
     }
-    monitor_feed(r->cfg.monitor, r->frames, nf);
+    feed_frames(r, r->frames, nf);
     if (n > 0)
         r->mon_t = r->ms[n - 1].t;
     pthread_mutex_unlock(&r->mmu);

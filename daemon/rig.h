@@ -27,6 +27,7 @@
 
 #include "daemon/source.h"
 #include "ingest/ingest.h"
+#include "monitor/cm.h"
 #include "monitor/monitor.h"
 
 /* What storage did with a batch. */
@@ -57,6 +58,7 @@ typedef void (*rig_event_fn)(void *ctx, double t, const char *kind, const char *
 typedef struct {
     source_t *source;     /* from source_rig_create (borrowed); NULL: no newest values */
     monitor_t *monitor;   /* borrowed; NULL: none */
+    cm_t *cm;             /* condition monitoring, fed the monitor's frames (borrowed; NULL: none) */
     const chanmap_t *map; /* borrowed: our channels as above (config_channel_map) */
     rig_store_fn store;   /* NULL: every batch answers TD_ENOTSUP */
     void *store_ctx;

@@ -25,6 +25,8 @@ static void drain(watch_t *w)
         while (n < BATCH && ring_pop(w->c.ring, &w->batch[n]))
             n++;
         monitor_feed(w->c.monitor, w->batch, n);
+        if (w->c.cm)
+            cm_feed(w->c.cm, w->batch, n, w->c.monitor);
     } while (n == BATCH);
 }
 

@@ -12,6 +12,7 @@
 #include "daemon/engine.h"
 #include "daemon/ring.h"
 #include "daemon/writer.h"
+#include "monitor/cm.h"
 #include "monitor/monitor.h"
 
 #define WATCH_POLL_S  0.01 /* the thread drains the ring this often */
@@ -19,6 +20,7 @@
 
 typedef struct {
     monitor_t *monitor; /* fed */
+    cm_t *cm;           /* condition monitoring, fed the same frames after it (NULL: none) */
     ring_t *ring;       /* its consumer side; NULL: none (rig mode) */
     engine_t *engine;   /* fallback, staleness, overruns (NULL: not told) */
     writer_t *writer;   /* storage state (NULL: not told) */

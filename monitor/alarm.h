@@ -44,7 +44,9 @@
     XX(controller_fallback, "bool", "1 while the controller runs on its safe fallback")            \
     XX(measurements_stale, "bool", "1 while the rig's housing samples are older than allowed")     \
     XX(storage_error, "bool", "1 while storage fails (disk full, write errors)")                   \
-    XX(engine_overruns, "count", "engine period overruns in the engine's timing window")
+    XX(engine_overruns, "count", "engine period overruns in the engine's timing window")          \
+    XX(fatigue_rate, "per_h", "largest shaft section's fatigue damage rate, Miner damage per hour") \
+    XX(mode_drift_pct, "pct", "largest |tracked - model| / model of the coupled modes, per cent")
 
 typedef enum {
 #define XX(name, unit, what) ALARM_Q_##name,

@@ -48,6 +48,13 @@ static const alarm_def_t default_alarms[] = {
      true},
     {"storage_error", ALARM_Q_storage_error, 0.5, ALARM_HIGH, ALARM_CRITICAL, 0, 0, 0, true},
     {"engine_overruns", ALARM_Q_engine_overruns, 100, ALARM_HIGH, ALARM_WARNING, 50, 0, 10, true},
+    /* docs/fatigue.md: nominal running ~1e-35 /h, resonance ~1e-17 /h; 1e-26 /h sits nine
+     * decades from each, so neither the scatter of a state nor a trend inside it trips it */
+    {"fatigue_rate_high", ALARM_Q_fatigue_rate, 1e-26, ALARM_HIGH, ALARM_WARNING, 0, 30, 60, true},
+    /* docs/spectrum.md: the tracked frequencies sit within 0.7 % of the model's, and a coupling
+     * 10 % softer moves mode 1 by 3.2 % (41.12 -> 39.82 Hz); 2 % lies between, and a drift
+     * must last five minutes (a start-up's sweep, a load change pass) */
+    {"mode_drift", ALARM_Q_mode_drift_pct, 2.0, ALARM_HIGH, ALARM_WARNING, 0.5, 300, 60, true},
 };
 
 const alarm_def_t *monitor_default_alarms(int *n)
@@ -348,6 +355,17 @@ void monitor_facts(monitor_t *m, const monitor_facts_t *f)
     eval_qty(m, ALARM_Q_measurements_stale, f->stale ? 1 : 0, f->t);
     eval_qty(m, ALARM_Q_storage_error, f->storage_error ? 1 : 0, f->t);
     eval_qty(m, ALARM_Q_engine_overruns, f->overruns, f->t);
+    count_states(m);
+    pthread_mutex_unlock(&m->mu);
+    deliver(m);
+}
+
+void monitor_quantity(monitor_t *m, alarm_qty_t q, double v, double t)
+{
+    if (!isfinite(v) || (int)q < 0 || q >= ALARM_N_QUANTITIES)
+        return;
+    pthread_mutex_lock(&m->mu);
+    eval_qty(m, q, v, t);
     count_states(m);
     pthread_mutex_unlock(&m->mu);
     deliver(m);

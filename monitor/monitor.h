@@ -100,6 +100,11 @@ void monitor_feed(monitor_t *m, const frame_t *f, size_t n);
 /* Evaluates the facts' alarms at f->t. */
 void monitor_facts(monitor_t *m, const monitor_facts_t *f);
 
+/* Evaluates the alarms on quantity q at value v, time t (Unix s): for the
+ * quantities derived elsewhere on the feeding thread (monitor/cm.h:
+ * fatigue_rate, mode_drift_pct). Non-finite v is ignored. */
+void monitor_quantity(monitor_t *m, alarm_qty_t q, double v, double t);
+
 /* A consistent copy of the latest figures. */
 void monitor_snapshot(monitor_t *m, monitor_snapshot_t *out);
 

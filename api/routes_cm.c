@@ -1,0 +1,52 @@
+/* Routes of condition monitoring: the fatigue consumed at the shaft sections
+ * and a channel's density with the model's and the tracked modes
+ * (docs/api.md). */
+#include "api/internal.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "api/query.h"
+
+enum MHD_Result h_fatigue(req_t *r)
+{
+    static const char *const keys[] = {NULL};
+    query_t q;
+    enum MHD_Result ret;
+    if (!query_read(r, &q, keys, &ret))
+        return ret;
+    NOT_IMPLEMENTED(r, fatigue);
+    api_error_t err;
+    memset(&err, 0, sizeof err);
+    char *doc = NULL;
+    int rc = r->a->be.fatigue(r->a->be.ctx, &doc, &err);
+    if (rc < 0)
+        return reply_backend_error(r, rc, &err, "fatigue");
+    return reply_doc(r, 200, doc, JSON_TYPE, "fatigue");
+}
+
+enum MHD_Result h_spectrum(req_t *r)
+{
+    static const char *const keys[] = {"channel", "fmax", NULL};
+    query_t q;
+    enum MHD_Result ret;
+    if (!query_read(r, &q, keys, &ret))
+        return ret;
+    const char *channel = query_get(&q, "channel");
+    if (!channel || !channel[0])
+        return reply_error(r, 400,
+                           "channel: required (shaft_in_torque_Nm, shaft_out_torque_Nm or "
+                           "housing_angle_rad)");
+    double fmax = INFINITY;
+    const char *fs = query_get(&q, "fmax");
+    if (fs && (!query_parse_number(fs, &fmax) || !(fmax > 0) || !isfinite(fmax)))
+        return reply_error(r, 400, "fmax: must be a number of Hz > 0, got '%.40s'", fs);
+    NOT_IMPLEMENTED(r, spectrum);
+    api_error_t err;
+    memset(&err, 0, sizeof err);
+    char *doc = NULL;
+    int rc = r->a->be.spectrum(r->a->be.ctx, channel, fmax, &doc, &err);
+    if (rc < 0)
+        return reply_backend_error(r, rc, &err, "spectrum");
+    return reply_doc(r, 200, doc, JSON_TYPE, "spectrum");
+}

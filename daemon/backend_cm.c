@@ -1,0 +1,342 @@
+/* Condition monitoring's part of the API backend (daemon/backend.h): GET
+ * /api/v1/fatigue and /api/v1/spectrum, status.fatigue and the /metrics
+ * families, from monitor/cm.h's published figures; and its start (the model's
+ * linearised modes, the tracking targets). */
+#include "daemon/backend.h"
+
+#include <cjson/cJSON.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "common/buf.h"
+#include "common/err.h"
+#include "monitor/modes_track.h"
+
+#define CM_MODEL_FMAX_HZ 200.0 /* the modes torsion eigen --operating nominal lists by default */
+#define CM_EVAL_S        1.0   /* figures recomputed every second of frame time */
+#define CM_RATE_WINDOW_S 60.0  /* damage rate over the last minute of frame time */
+
+cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz, double window_s,
+                        int segment, lin_result_t **modes, char *note, size_t note_len, char *why,
+                        size_t why_len)
+{
+    *modes = NULL;
+    if (note_len)
+        note[0] = '\0';
+    lin_result_t *r = malloc(sizeof *r);
+    if (!r) {
+        td_why(why, why_len, "condition monitoring: out of memory");
+        return NULL;
+    }
+    lin_mode_t targets[CM_MAX_TRACK];
+    int n = 0;
+    char lwhy[640] = "";
+    double c = p->n_gears > 0 ? p->gears[0].c_min : 0.0;
+    if (lin_operating_modes(p, sim, c, CM_MODEL_FMAX_HZ, r, lwhy, sizeof lwhy) == 0) {
+        /* the bands must fit below the Nyquist frequency */
+        n = mtrack_targets(r, 0.0, 0.5 * fs_hz / (1 + MTRACK_BAND_REL), targets, CM_MAX_TRACK);
+        if (n < 0)
+            n = 0;
+    } else {
+        td_why(note, note_len, "condition monitoring: no model modes, nothing tracked: %s", lwhy);
+        free(r);
+        r = NULL;
+    }
+    cm_config_t cc = {.plant = p,
+                      .fs_hz = fs_hz,
+                      .spectrum_window_s = window_s,
+                      .spectrum_segment = segment,
+                      .eval_s = CM_EVAL_S,
+                      .rate_window_s = CM_RATE_WINDOW_S,
+                      .modes = targets,
+                      .n_modes = n};
+    cm_t *cm = cm_create(&cc, why, why_len);
+    if (!cm) {
+        free(r);
+        return NULL;
+    }
+    *modes = r;
+    return cm;
+}
+
+static int off(api_error_t *err)
+{
+    err->rc = TD_EUNAVAIL;
+    snprintf(err->message, sizeof err->message,
+             "condition monitoring is off (condition_monitoring = false)");
+    return TD_EUNAVAIL;
+}
+
+static void num(buf_t *o, const char *key, double v)
+{
+    buf_printf(o, ",\"%s\":", key);
+    buf_json_num(o, v, 10);
+}
+
+static int fatigue_doc(void *ctx, char **doc, api_error_t *err)
+{
+    backend_t *b = ctx;
+    if (!b->cm)
+        return off(err);
+    cm_fatigue_t *fp = malloc(sizeof *fp); /* about 5 kB: not on an HTTP thread's stack */
+    if (!fp) {
+        err->rc = TD_ENOMEM;
+        snprintf(err->message, sizeof err->message, "fatigue: out of memory");
+        return TD_ENOMEM;
+    }
+    cm_fatigue(b->cm, fp);
+    buf_t o = BUF_INIT;
+    buf_puts(&o, "{\"t\":");
+    buf_json_num(&o, fp->t > 0 ? fp->t : NAN, 17);
+    num(&o, "rate_window_s", CM_RATE_WINDOW_S);
+    num(&o, "damage_rate_max_per_h", fp->rate_max_per_h);
+    buf_puts(&o, ",\"sections\":[");
+    for (int i = 0; i < fp->n_sections; i++) {
+        const cm_section_t *s = &fp->s[i];
+        buf_puts(&o, i ? ",{\"name\":" : "{\"name\":");
+        buf_json_str(&o, s->name);
+        buf_puts(&o, ",\"channel\":");
+        buf_json_str(&o, cm_channel_names[s->channel]);
+        buf_puts(&o, ",\"material\":");
+        buf_json_str(&o, s->material);
+        num(&o, "cycles", s->cycles);
+        num(&o, "damage", s->damage);
+        num(&o, "damage_closed", s->damage_closed);
+        num(&o, "damage_rate_per_h", s->rate_per_h);
+        num(&o, "life_h", s->life_h);
+        num(&o, "max_amplitude_Pa", s->max_amplitude_Pa);
+        buf_putc(&o, '}');
+    }
+    buf_puts(&o, "]}");
+    free(fp);
+    int e = 0;
+    *doc = buf_finish(&o, &e);
+    if (!*doc) {
+        err->rc = TD_ENOMEM;
+        snprintf(err->message, sizeof err->message, "fatigue: out of memory");
+        return TD_ENOMEM;
+    }
+    return 0;
+}
+
+static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **doc,
+                        api_error_t *err)
+{
+    backend_t *b = ctx;
+    if (!b->cm)
+        return off(err);
+    int ch = cm_channel_find(channel);
+    if (ch < 0) {
+        err->rc = TD_EINVAL;
+        snprintf(err->message, sizeof err->message,
+                 "channel: expected %s, %s or %s, got '%.64s'", cm_channel_names[0],
+                 cm_channel_names[1], cm_channel_names[2], channel ? channel : "");
+        return TD_EINVAL;
+    }
+    size_t bins = cm_bins(b->cm);
+    double *psd = malloc(bins * sizeof *psd);
+    if (!psd) {
+        err->rc = TD_ENOMEM;
+        snprintf(err->message, sizeof err->message, "spectrum: out of memory");
+        return TD_ENOMEM;
+    }
+    cm_spectrum_info_t si;
+    if (cm_spectrum(b->cm, (cm_channel_t)ch, psd, bins, &si)) {
+        free(psd);
+        err->rc = TD_EUNAVAIL;
+        snprintf(err->message, sizeof err->message,
+                 "spectrum: no density of %s yet (the first segment takes %d samples)",
+                 cm_channel_names[ch], si.segment);
+        return TD_EUNAVAIL;
+    }
+    size_t n = bins;
+    if (fmax_hz < (bins - 1) * si.df_hz)
+        n = (size_t)floor(fmax_hz / si.df_hz) + 1;
+    buf_t o = BUF_INIT;
+    buf_puts(&o, "{\"channel\":");
+    buf_json_str(&o, cm_channel_names[ch]);
+    buf_printf(&o, ",\"unit\":\"%s\",\"psd_unit\":\"(%s)^2/Hz\"", cm_channel_units[ch],
+               cm_channel_units[ch]);
+    num(&o, "t", si.t);
+    num(&o, "window_s", si.window_s);
+    buf_printf(&o, ",\"segment\":%d,\"segments\":%ld", si.segment, si.segments);
+    num(&o, "df_hz", si.df_hz);
+    num(&o, "fmax_hz", (double)(n - 1) * si.df_hz);
+    buf_puts(&o, ",\"f\":[");
+    for (size_t k = 0; k < n; k++) {
+        if (k)
+            buf_putc(&o, ',');
+        buf_json_num(&o, (double)k * si.df_hz, 10);
+    }
+    buf_puts(&o, "],\"psd\":[");
+    for (size_t k = 0; k < n; k++) {
+        if (k)
+            buf_putc(&o, ',');
+        buf_json_num(&o, psd[k], 6);
+    }
+    free(psd);
+    buf_puts(&o, "],\"model_modes\":[");
+    const lin_result_t *r = b->cm_modes;
+    int nm = 0;
+    for (int k = 0; r && k < r->n_modes; k++) {
+        if (!(r->modes[k].freq_hz > 0))
+            continue;
+        buf_puts(&o, nm++ ? ",{\"freq_hz\":" : "{\"freq_hz\":");
+        buf_json_num(&o, r->modes[k].freq_hz, 8);
+        num(&o, "damping_ratio", r->modes[k].damping_ratio);
+        num(&o, "housing", r->modes[k].housing);
+        num(&o, "electrical", r->modes[k].electrical);
+        buf_putc(&o, '}');
+    }
+    buf_puts(&o, "],\"tracked\":[");
+    for (int k = 0; k < si.n_track; k++) {
+        const cm_track_t *tr = &si.track[k];
+        bool found = tr->rc == 0;
+        buf_printf(&o, "%s{\"mode\":%d", k ? "," : "", k + 1);
+        num(&o, "model_hz", tr->model_hz);
+        num(&o, "model_damping_ratio", tr->model_zeta);
+        buf_printf(&o, ",\"found\":%s", found ? "true" : "false");
+        num(&o, "freq_hz", found ? tr->pk.freq_hz : NAN);
+        num(&o, "damping_ratio", found ? tr->pk.damping_ratio : NAN);
+        num(&o, "peak_hz", found ? tr->pk.peak_hz : NAN);
+        num(&o, "drift_pct", tr->drift_pct);
+        buf_puts(&o, ",\"why\":");
+        buf_json_str(&o, tr->why);
+        buf_putc(&o, '}');
+    }
+    buf_puts(&o, "]}");
+    int e = 0;
+    *doc = buf_finish(&o, &e);
+    if (!*doc) {
+        err->rc = TD_ENOMEM;
+        snprintf(err->message, sizeof err->message, "spectrum: out of memory");
+        return TD_ENOMEM;
+    }
+    return 0;
+}
+
+void backend_bind_cm(backend_t *b, api_backend_t *be)
+{
+    (void)b;
+    be->fatigue = fatigue_doc;
+    be->spectrum = spectrum_doc;
+}
+
+/* a number, or null (NaN, infinite) */
+static void add_num(cJSON *o, const char *k, double v)
+{
+    if (isfinite(v))
+        cJSON_AddNumberToObject(o, k, v == 0 ? 0 : v);
+    else
+        cJSON_AddNullToObject(o, k);
+}
+
+void backend_cm_status(backend_t *b, cJSON *o)
+{
+    if (!b->cm) {
+        cJSON_AddNullToObject(o, "fatigue");
+        return;
+    }
+    cm_fatigue_t *f = malloc(sizeof *f);
+    cJSON *fo = cJSON_AddObjectToObject(o, "fatigue");
+    if (!f || !fo) {
+        free(f);
+        return;
+    }
+    cm_fatigue(b->cm, f);
+    int imax = -1, irate = -1;
+    for (int i = 0; i < f->n_sections; i++) {
+        if (imax < 0 || f->s[i].damage > f->s[imax].damage)
+            imax = i;
+        if (isfinite(f->s[i].rate_per_h) &&
+            (irate < 0 || f->s[i].rate_per_h > f->s[irate].rate_per_h))
+            irate = i;
+    }
+    add_num(fo, "damage_max", imax >= 0 ? f->s[imax].damage : NAN);
+    if (imax >= 0)
+        cJSON_AddStringToObject(fo, "damage_max_section", f->s[imax].name);
+    else
+        cJSON_AddNullToObject(fo, "damage_max_section");
+    add_num(fo, "damage_rate_max_per_h", irate >= 0 ? f->s[irate].rate_per_h : NAN);
+    if (irate >= 0)
+        cJSON_AddStringToObject(fo, "damage_rate_max_section", f->s[irate].name);
+    else
+        cJSON_AddNullToObject(fo, "damage_rate_max_section");
+    add_num(fo, "mode_drift_max_pct", f->drift_max_pct);
+    free(f);
+}
+
+/* a label value, escaped as the exposition format wants */
+static void prom_label(buf_t *o, const char *s)
+{
+    for (; *s; s++) {
+        if (*s == '\\' || *s == '"')
+            buf_putc(o, '\\');
+        if (*s == '\n')
+            buf_puts(o, "\\n");
+        else
+            buf_putc(o, *s);
+    }
+}
+
+/* a Prometheus sample value: NaN for unknown */
+static void prom_num(buf_t *o, double v)
+{
+    if (isnan(v))
+        buf_puts(o, "NaN");
+    else if (isinf(v))
+        buf_puts(o, v > 0 ? "+Inf" : "-Inf");
+    else
+        buf_printf(o, "%.9g", v);
+}
+
+void backend_cm_metrics(backend_t *b, buf_t *o)
+{
+    if (!b->cm)
+        return;
+    cm_fatigue_t *f = malloc(sizeof *f);
+    if (!f)
+        return;
+    cm_fatigue(b->cm, f);
+    buf_puts(o, "# HELP torsiond_fatigue_damage Palmgren-Miner damage of the shaft section since "
+                "start (1 = its life used up; the rainflow residue counted as half cycles).\n"
+                "# TYPE torsiond_fatigue_damage gauge\n");
+    for (int i = 0; i < f->n_sections; i++) {
+        buf_puts(o, "torsiond_fatigue_damage{section=\"");
+        prom_label(o, f->s[i].name);
+        buf_puts(o, "\"} ");
+        prom_num(o, f->s[i].damage);
+        buf_putc(o, '\n');
+    }
+    buf_puts(o, "# HELP torsiond_fatigue_damage_rate_per_hour Damage per hour of operation over "
+                "the last minute (NaN before two evaluations).\n"
+                "# TYPE torsiond_fatigue_damage_rate_per_hour gauge\n");
+    for (int i = 0; i < f->n_sections; i++) {
+        buf_puts(o, "torsiond_fatigue_damage_rate_per_hour{section=\"");
+        prom_label(o, f->s[i].name);
+        buf_puts(o, "\"} ");
+        prom_num(o, f->s[i].rate_per_h);
+        buf_putc(o, '\n');
+    }
+    free(f);
+    cm_spectrum_info_t si;
+    cm_spectrum(b->cm, CM_HOUSING, NULL, 0, &si);
+    buf_puts(o, "# HELP torsiond_mode_frequency_hz Frequency of a coupled mode tracked on the "
+                "housing angle's density (NaN: not found).\n"
+                "# TYPE torsiond_mode_frequency_hz gauge\n");
+    for (int k = 0; k < si.n_track; k++) {
+        buf_printf(o, "torsiond_mode_frequency_hz{mode=\"%d\"} ", k + 1);
+        prom_num(o, si.track[k].rc == 0 ? si.track[k].pk.freq_hz : NAN);
+        buf_putc(o, '\n');
+    }
+    buf_puts(o, "# HELP torsiond_mode_drift_pct (tracked - model) / model of a coupled mode on "
+                "the housing angle, per cent (NaN: not found).\n"
+                "# TYPE torsiond_mode_drift_pct gauge\n");
+    for (int k = 0; k < si.n_track; k++) {
+        buf_printf(o, "torsiond_mode_drift_pct{mode=\"%d\"} ", k + 1);
+        prom_num(o, si.track[k].drift_pct);
+        buf_putc(o, '\n');
+    }
+}
