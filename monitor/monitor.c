@@ -51,10 +51,11 @@ static const alarm_def_t default_alarms[] = {
     /* docs/fatigue.md: nominal running ~1e-35 /h, resonance ~1e-17 /h; 1e-26 /h sits nine
      * decades from each, so neither the scatter of a state nor a trend inside it trips it */
     {"fatigue_rate_high", ALARM_Q_fatigue_rate, 1e-26, ALARM_HIGH, ALARM_WARNING, 0, 30, 60, true},
-    /* docs/spectrum.md: the tracked frequencies sit within 0.7 % of the model's, and a coupling
-     * 10 % softer moves mode 1 by 3.2 % (41.12 -> 39.82 Hz); 2 % lies between, and a drift
-     * must last five minutes (a start-up's sweep, a load change pass) */
-    {"mode_drift", ALARM_Q_mode_drift_pct, 2.0, ALARM_HIGH, ALARM_WARNING, 0.5, 300, 60, true},
+    /* docs/operations.md ("Condition monitoring"): in the daemon's nominal running (square-wave
+     * load) the modes tracked on the housing angle sit 2.2 % (mode 1) and, under semi-active
+     * damping, 9.4 % (mode 2) off the model linearised at c_min; 12 % flags only a gross
+     * change, lasting five minutes */
+    {"mode_drift", ALARM_Q_mode_drift_pct, 12.0, ALARM_HIGH, ALARM_WARNING, 1.0, 300, 60, true},
 };
 
 const alarm_def_t *monitor_default_alarms(int *n)

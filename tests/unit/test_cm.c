@@ -463,8 +463,9 @@ static void test_default_alarms(void **state)
     assert_true(fr >= 0 && md >= 0);
     /* between nominal (~1e-35 /h) and resonance (~1e-17 /h), docs/fatigue.md */
     assert_true(d[fr].threshold > 1e-33 && d[fr].threshold < 1e-19);
-    /* above the tracking's scatter (0.7 %), below a 10 % softer coupling's 3.2 % */
-    assert_true(d[md].threshold > 0.7 && d[md].threshold < 3.2);
+    /* above the offsets of nominal running (2.2 %, 9.4 % under semi-active damping) */
+    assert_true(d[md].threshold > 9.4 && d[md].threshold < 20);
+    assert_true(d[md].on_delay_s >= 60);
 }
 
 int main(void)
