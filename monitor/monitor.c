@@ -49,8 +49,9 @@ static const alarm_def_t default_alarms[] = {
     {"storage_error", ALARM_Q_storage_error, 0.5, ALARM_HIGH, ALARM_CRITICAL, 0, 0, 0, true},
     {"engine_overruns", ALARM_Q_engine_overruns, 100, ALARM_HIGH, ALARM_WARNING, 50, 0, 10, true},
     /* docs/fatigue.md: nominal running ~1e-35 /h, resonance ~1e-17 /h; 1e-26 /h sits nine
-     * decades from each, so neither the scatter of a state nor a trend inside it trips it */
-    {"fatigue_rate_high", ALARM_Q_fatigue_rate, 1e-26, ALARM_HIGH, ALARM_WARNING, 0, 30, 60, true},
+     * decades from each. A start-up's damage stays in the rate's 60 s window for 60 s: the
+     * 90 s on-delay lets a start pass and raises on a resonance that lasts */
+    {"fatigue_rate_high", ALARM_Q_fatigue_rate, 1e-26, ALARM_HIGH, ALARM_WARNING, 0, 90, 60, true},
     /* docs/operations.md ("Condition monitoring"): in the daemon's nominal running (square-wave
      * load) the modes tracked on the housing angle sit 2.2 % (mode 1) and, under semi-active
      * damping, 9.4 % (mode 2) off the model linearised at c_min; 12 % flags only a gross
