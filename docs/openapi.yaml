@@ -267,6 +267,51 @@ paths:
         "405": {$ref: "#/components/responses/MethodNotAllowed"}
         "500": {$ref: "#/components/responses/Internal"}
 
+  /api/v1/fatigue:
+    get:
+      tags: [drive]
+      summary: Fatigue consumed at each shaft section (rainflow, S-N, Miner) since start
+      operationId: getFatigue
+      security: [{}, {bearerAuth: []}]
+      responses:
+        "200":
+          description: per section the cycles, damage, damage rate per hour and life at that rate (docs/api.md)
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Fatigue"}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/spectrum:
+    get:
+      tags: [drive]
+      summary: A channel's Welch density over the moving window, with the model's and the tracked modes
+      operationId: getSpectrum
+      security: [{}, {bearerAuth: []}]
+      parameters:
+        - name: channel
+          in: query
+          required: true
+          schema: {type: string, enum: [shaft_in_torque_Nm, shaft_out_torque_Nm, housing_angle_rad]}
+        - name: fmax
+          in: query
+          description: the highest frequency returned, Hz (> 0; default every bin up to Nyquist)
+          schema: {type: number, minimum: 0, exclusiveMinimum: true}
+      responses:
+        "200":
+          description: the density (unit^2/Hz) on the bins f, and the modes
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Spectrum"}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
   /api/v1/alarms:
     get:
       tags: [alarms]
@@ -1099,6 +1144,16 @@ components:
           type: array
           description: ids of the alarms waiting for an acknowledgement (active_unacked or cleared_unacked)
           items: {type: string}
+        fatigue:
+          type: object
+          nullable: true
+          description: condition monitoring, compact (null when off); GET /api/v1/fatigue has the whole
+          properties:
+            damage_max: {type: number, nullable: true}
+            damage_max_section: {type: string, nullable: true}
+            damage_rate_max_per_h: {type: number, nullable: true}
+            damage_rate_max_section: {type: string, nullable: true}
+            mode_drift_max_pct: {type: number, nullable: true}
 
     Alarm:
       type: object
@@ -1236,6 +1291,63 @@ components:
         frequency_hz: {type: number}
         housing_displacement: {type: number}
 
+    Fatigue:
+      type: object
+      properties:
+        t: {type: number, nullable: true, description: "frame time of the last evaluation, Unix s"}
+        rate_window_s: {type: number}
+        damage_rate_max_per_h: {type: number, nullable: true}
+        sections:
+          type: array
+          items:
+            type: object
+            properties:
+              name: {type: string}
+              channel: {type: string, enum: [shaft_in_torque_Nm, shaft_out_torque_Nm]}
+              material: {type: string}
+              cycles: {type: number}
+              damage: {type: number, description: Miner sum with the rainflow residue as half cycles}
+              damage_closed: {type: number}
+              damage_rate_per_h: {type: number, nullable: true}
+              life_h: {type: number, nullable: true, description: "(1 - damage) / rate; null when the rate is 0 or unknown"}
+              max_amplitude_Pa: {type: number, nullable: true}
+    Spectrum:
+      type: object
+      properties:
+        channel: {type: string}
+        unit: {type: string}
+        psd_unit: {type: string, example: "(rad)^2/Hz"}
+        t: {type: number}
+        window_s: {type: number}
+        segment: {type: integer}
+        segments: {type: integer}
+        df_hz: {type: number}
+        fmax_hz: {type: number}
+        f: {type: array, items: {type: number}}
+        psd: {type: array, items: {type: number}}
+        model_modes:
+          type: array
+          items:
+            type: object
+            properties:
+              freq_hz: {type: number}
+              damping_ratio: {type: number}
+              housing: {type: number}
+              electrical: {type: number}
+        tracked:
+          type: array
+          items:
+            type: object
+            properties:
+              mode: {type: integer}
+              model_hz: {type: number}
+              model_damping_ratio: {type: number}
+              found: {type: boolean}
+              freq_hz: {type: number, nullable: true}
+              damping_ratio: {type: number, nullable: true}
+              peak_hz: {type: number, nullable: true}
+              drift_pct: {type: number, nullable: true}
+              why: {type: string}
     Eigen:
       type: object
       properties:
