@@ -179,6 +179,7 @@ bench: $(BENCHES) $(BUILD)/torsiond $(BUILD)/torsion $(BUILD)/tools/udp_latency
 	@set -e; for b in $(BENCHES); do echo "== $$b"; $$b; done
 	sh bench/startup.sh $(BUILD)/torsiond
 	sh bench/daemon.sh $(BUILD)/torsiond
+	sh bench/cm.sh $(BUILD)/torsiond
 	sh bench/ingest.sh $(BUILD)/torsion $(BUILD)/torsiond
 	sh bench/latency.sh $(BUILD)/torsion $(BUILD)/torsiond $(BUILD)/tools/udp_latency
 
