@@ -44,8 +44,14 @@ int main(void)
         return 1;
     lin_mode_t m[2] = {{.freq_hz = 41.12, .damping_ratio = 0.0118},
                        {.freq_hz = 50.69, .damping_ratio = 0.0158}};
-    cm_config_t c = {.plant = &p, .fs_hz = FS, .spectrum_window_s = 60, .spectrum_segment = 4096,
-                     .eval_s = 1, .rate_window_s = 60, .modes = m, .n_modes = 2};
+    cm_config_t c = {.plant = &p,
+                     .fs_hz = FS,
+                     .spectrum_window_s = 60,
+                     .spectrum_segment = 4096,
+                     .eval_s = 1,
+                     .rate_window_s = 60,
+                     .modes = m,
+                     .n_modes = 2};
     const long n = (long)(SECS * FS);
     frame_t *fr = malloc((size_t)n * sizeof *fr);
     if (!fr)
@@ -68,8 +74,8 @@ int main(void)
             cm_destroy(cm);
         }
         qsort(t, RUNS, sizeof t[0], cmp);
-        printf("%-44s %12.1f   (%.3f %% of a core)\n", noise ? "white noise" : "resonant (41.1 Hz sine)",
-               t[RUNS / 2], t[RUNS / 2] / 1e4);
+        printf("%-44s %12.1f   (%.3f %% of a core)\n",
+               noise ? "white noise" : "resonant (41.1 Hz sine)", t[RUNS / 2], t[RUNS / 2] / 1e4);
     }
     free(fr);
     return 0;

@@ -130,9 +130,9 @@ static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **d
     int ch = cm_channel_find(channel);
     if (ch < 0) {
         err->rc = TD_EINVAL;
-        snprintf(err->message, sizeof err->message,
-                 "channel: expected %s, %s or %s, got '%.64s'", cm_channel_names[0],
-                 cm_channel_names[1], cm_channel_names[2], channel ? channel : "");
+        snprintf(err->message, sizeof err->message, "channel: expected %s, %s or %s, got '%.64s'",
+                 cm_channel_names[0], cm_channel_names[1], cm_channel_names[2],
+                 channel ? channel : "");
         return TD_EINVAL;
     }
     size_t bins = cm_bins(b->cm);

@@ -17,9 +17,8 @@ const char *const cm_channel_names[CM_N_CHANNELS] = {"shaft_in_torque_Nm", "shaf
                                                      "housing_angle_rad"};
 const char *const cm_channel_units[CM_N_CHANNELS] = {"N m", "N m", "rad"};
 
-static const int frame_ch[CM_N_CHANNELS] = {FRAME_CH_shaft_in_torque_Nm,
-                                            FRAME_CH_shaft_out_torque_Nm,
-                                            FRAME_CH_housing_angle_rad};
+static const int frame_ch[CM_N_CHANNELS] = {
+    FRAME_CH_shaft_in_torque_Nm, FRAME_CH_shaft_out_torque_Nm, FRAME_CH_housing_angle_rad};
 
 struct cm {
     cm_config_t cfg;
@@ -31,7 +30,7 @@ struct cm {
     double chunk[CM_N_CHANNELS][CHUNK];
     size_t n_chunk[CM_N_CHANNELS];
     double last_plant_t;
-    double next_eval; /* NaN: no frame yet */
+    double next_eval;               /* NaN: no frame yet */
     int n_slots, slot_head, slot_n; /* the rate's ring of evaluations */
     double slot_t[CM_RATE_SLOTS];
     double slot_d[CM_RATE_SLOTS][PLANT_MAX_SECTIONS];
@@ -111,7 +110,9 @@ cm_t *cm_create(const cm_config_t *cfg, char *why, size_t why_len)
     double m = half > 0 ? round(cfg->spectrum_window_s * cfg->fs_hz / half) - 1 : 1;
     spec_config_t sc = {.fs_hz = cfg->fs_hz,
                         .segment = cfg->spectrum_segment,
-                        .average = m < 1 ? 1 : m > SPEC_MAX_AVERAGE ? SPEC_MAX_AVERAGE : (int)m};
+                        .average = m < 1                  ? 1
+                                   : m > SPEC_MAX_AVERAGE ? SPEC_MAX_AVERAGE
+                                                          : (int)m};
     for (int i = 0; i < CM_N_CHANNELS; i++)
         if (!(c->spec[i] = spec_create(&sc, why, why_len)))
             goto out_destroy;
@@ -133,7 +134,8 @@ cm_t *cm_create(const cm_config_t *cfg, char *why, size_t why_len)
     for (int i = 0; i < fw->n_sections; i++) {
         const plant_section_t *s = fatigue_section(c->fat, i);
         memcpy(fw->s[i].name, s->name, sizeof fw->s[i].name);
-        memcpy(fw->s[i].material, fatigue_material(c->fat, s->material)->name, sizeof fw->s[i].material);
+        memcpy(fw->s[i].material, fatigue_material(c->fat, s->material)->name,
+               sizeof fw->s[i].material);
         fw->s[i].channel = s->torque == PLANT_TORQUE_IN ? CM_SHAFT_IN : CM_SHAFT_OUT;
         fw->s[i].damage = fw->s[i].damage_closed = c->offset[i];
         fw->s[i].rate_per_h = fw->s[i].life_h = NAN;
@@ -233,12 +235,11 @@ static void evaluate(cm_t *c, double t, monitor_t *tell)
         s->max_amplitude_Pa = acc.max_amplitude_Pa;
         c->slot_d[slot][i] = s->damage_closed;
         double dt = t - c->slot_t[base];
-        s->rate_per_h = c->slot_n > 1 && dt > 0
-                            ? (s->damage_closed - c->slot_d[base][i]) / dt * 3600.0
-                            : NAN;
+        s->rate_per_h =
+            c->slot_n > 1 && dt > 0 ? (s->damage_closed - c->slot_d[base][i]) / dt * 3600.0 : NAN;
         s->life_h = !isfinite(s->rate_per_h) ? NAN
-                    : s->rate_per_h > 0     ? fmax(0.0, 1.0 - s->damage) / s->rate_per_h
-                                            : INFINITY;
+                    : s->rate_per_h > 0      ? fmax(0.0, 1.0 - s->damage) / s->rate_per_h
+                                             : INFINITY;
         if (isfinite(s->rate_per_h) && !(s->rate_per_h <= fw->rate_max_per_h))
             fw->rate_max_per_h = s->rate_per_h;
     }

@@ -34,8 +34,8 @@
 #include "monitor/modes_track.h"
 #include "monitor/monitor.h"
 
-#define CM_MAX_TRACK   2   /* modes tracked per channel */
-#define CM_RATE_SLOTS  600 /* evaluations kept for the damage rate */
+#define CM_MAX_TRACK  2   /* modes tracked per channel */
+#define CM_RATE_SLOTS 600 /* evaluations kept for the damage rate */
 
 typedef enum { CM_SHAFT_IN, CM_SHAFT_OUT, CM_HOUSING, CM_N_CHANNELS } cm_channel_t;
 
@@ -48,16 +48,16 @@ extern const char *const cm_channel_units[CM_N_CHANNELS];
 int cm_channel_find(const char *name);
 
 typedef struct {
-    const plant_t *plant;      /* sections and materials (copied) */
-    double fs_hz;              /* frame rate, Hz (> 0; 1 / the engine's period) */
-    double spectrum_window_s;  /* moving window of the densities, s (> 0) */
-    int spectrum_segment;      /* Welch segment, samples (SPEC_MIN_SEGMENT..; 4096) */
-    double eval_s;             /* figures recomputed every this much frame time (> 0; 1) */
-    double rate_window_s;      /* damage rate over this much frame time (>= eval_s, at most
-                                  CM_RATE_SLOTS evaluations; 60) */
-    const lin_mode_t *modes;   /* the model's modes to track (copied; NULL: none) */
-    int n_modes;               /* 0..CM_MAX_TRACK */
-    double band_rel;           /* half-width of a search band / model frequency (0: MTRACK_BAND_REL) */
+    const plant_t *plant;     /* sections and materials (copied) */
+    double fs_hz;             /* frame rate, Hz (> 0; 1 / the engine's period) */
+    double spectrum_window_s; /* moving window of the densities, s (> 0) */
+    int spectrum_segment;     /* Welch segment, samples (SPEC_MIN_SEGMENT..; 4096) */
+    double eval_s;            /* figures recomputed every this much frame time (> 0; 1) */
+    double rate_window_s;     /* damage rate over this much frame time (>= eval_s, at most
+                                 CM_RATE_SLOTS evaluations; 60) */
+    const lin_mode_t *modes;  /* the model's modes to track (copied; NULL: none) */
+    int n_modes;              /* 0..CM_MAX_TRACK */
+    double band_rel; /* half-width of a search band / model frequency (0: MTRACK_BAND_REL) */
     const double *damage_offset; /* per section, added to the damage (NULL: 0) */
 } cm_config_t;
 
@@ -65,40 +65,40 @@ typedef struct {
 typedef struct {
     char name[PLANT_NAME_MAX];
     char material[PLANT_NAME_MAX];
-    cm_channel_t channel;     /* CM_SHAFT_IN or CM_SHAFT_OUT */
-    double cycles;            /* rainflow cycles counted (the residue's as halves) */
-    double damage;            /* offset + Miner sum with the residue (conservative) */
-    double damage_closed;     /* offset + Miner sum of the closed cycles (never decreases) */
-    double rate_per_h;        /* change of damage_closed over the rate window, per hour of
-                                 frame time (NaN before two evaluations) */
-    double life_h;            /* (1 - damage) / rate_per_h (INFINITY at rate 0, NaN unknown) */
-    double max_amplitude_Pa;  /* largest Goodman amplitude counted */
+    cm_channel_t channel;    /* CM_SHAFT_IN or CM_SHAFT_OUT */
+    double cycles;           /* rainflow cycles counted (the residue's as halves) */
+    double damage;           /* offset + Miner sum with the residue (conservative) */
+    double damage_closed;    /* offset + Miner sum of the closed cycles (never decreases) */
+    double rate_per_h;       /* change of damage_closed over the rate window, per hour of
+                                frame time (NaN before two evaluations) */
+    double life_h;           /* (1 - damage) / rate_per_h (INFINITY at rate 0, NaN unknown) */
+    double max_amplitude_Pa; /* largest Goodman amplitude counted */
 } cm_section_t;
 
 typedef struct {
-    double t;                 /* frame time of the last evaluation (0: none yet) */
+    double t; /* frame time of the last evaluation (0: none yet) */
     int n_sections;
     cm_section_t s[PLANT_MAX_SECTIONS];
-    double rate_max_per_h;    /* the largest section's rate (NaN: unknown) */
-    double drift_max_pct;     /* the largest mode drift on the housing angle (NaN: none found) */
+    double rate_max_per_h; /* the largest section's rate (NaN: unknown) */
+    double drift_max_pct;  /* the largest mode drift on the housing angle (NaN: none found) */
 } cm_fatigue_t;
 
 /* A mode tracked on one channel's density. */
 typedef struct {
     double model_hz, model_zeta; /* the model's */
-    int rc;                   /* mtrack_peak's: 0 found (pk valid), else not */
+    int rc;                      /* mtrack_peak's: 0 found (pk valid), else not */
     mtrack_peak_t pk;
-    double drift_pct;         /* 100 (pk.freq_hz - model_hz) / model_hz (NaN: not found) */
-    char why[120];            /* why not found ("" when found) */
+    double drift_pct; /* 100 (pk.freq_hz - model_hz) / model_hz (NaN: not found) */
+    char why[120];    /* why not found ("" when found) */
 } cm_track_t;
 
 typedef struct {
-    double t;                 /* frame time of the density (0: none yet) */
-    double df_hz;             /* bin width */
-    size_t bins;              /* N/2 + 1 */
-    long segments;            /* segments averaged (0: no density yet) */
-    double window_s;          /* the configured window */
-    int segment;              /* N */
+    double t;        /* frame time of the density (0: none yet) */
+    double df_hz;    /* bin width */
+    size_t bins;     /* N/2 + 1 */
+    long segments;   /* segments averaged (0: no density yet) */
+    double window_s; /* the configured window */
+    int segment;     /* N */
     int n_track;
     cm_track_t track[CM_MAX_TRACK];
 } cm_spectrum_info_t;

@@ -53,8 +53,8 @@ static void test_create(void **state)
     (void)state;
     lin_result_t *modes = NULL;
     char note[700], why[300];
-    cm_t *cm = backend_cm_create(&plant, &sim, 1000, 60, 4096, &modes, note, sizeof note, why,
-                                 sizeof why);
+    cm_t *cm =
+        backend_cm_create(&plant, &sim, 1000, 60, 4096, &modes, note, sizeof note, why, sizeof why);
     assert_non_null(cm);
     assert_non_null(modes);
     assert_string_equal(note, "");
@@ -80,8 +80,8 @@ static void test_documents(void **state)
     memset(&b, 0, sizeof b);
     lin_result_t *modes = NULL;
     char note[700], why[300];
-    b.cm = backend_cm_create(&plant, &sim, 1000, 10, 1024, &modes, note, sizeof note, why,
-                             sizeof why);
+    b.cm =
+        backend_cm_create(&plant, &sim, 1000, 10, 1024, &modes, note, sizeof note, why, sizeof why);
     assert_non_null(b.cm);
     b.cm_modes = modes;
     api_backend_t be;

@@ -23,7 +23,7 @@
 #define assert_rel(a, b, tol)                                                                      \
     do {                                                                                           \
         double a_ = (a), b_ = (b);                                                                 \
-        if (!(fabs(a_ - b_) <= (tol) * fabs(b_)))                                                  \
+        if (!(fabs(a_ - b_) <= (tol)*fabs(b_)))                                                    \
             fail_msg("%s = %.17g, expected %.17g (rel tol %g)", #a, a_, b_, (double)(tol));        \
     } while (0)
 
@@ -178,8 +178,8 @@ static void test_fatigue_sine(void **state)
     double Sa = 300e6, Ta = Sa / fatigue_section_stress(sec, 1.0);
     alarm_def_t def = {"fat", ALARM_Q_fatigue_rate, 0, ALARM_HIGH, ALARM_WARNING, 0, 0, 0, false};
     def.threshold = 0.5 * fatigue_cycle_damage(mat, 2 * Sa, 0, 1) * 36000;
-    monitor_config_t mc = {.Mn = 143, .window_s = 1, .speed_n_rpm = 1480, .alarms = &def,
-                           .n_alarms = 1};
+    monitor_config_t mc = {
+        .Mn = 143, .window_s = 1, .speed_n_rpm = 1480, .alarms = &def, .n_alarms = 1};
     monitor_t *mon = monitor_create(&mc, why, sizeof why);
     assert_non_null(mon);
     enum { N = 30001 };
@@ -305,10 +305,10 @@ static void test_tracking(void **state)
         cm_config_t c = config(4096, 200);
         c.modes = &m;
         c.n_modes = 1;
-        alarm_def_t def = {"drift", ALARM_Q_mode_drift_pct, 5, ALARM_HIGH, ALARM_WARNING, 0.5, 0,
-                           0, false};
-        monitor_config_t mc = {.Mn = 143, .window_s = 1, .speed_n_rpm = 1480, .alarms = &def,
-                               .n_alarms = 1};
+        alarm_def_t def = {"drift", ALARM_Q_mode_drift_pct, 5, ALARM_HIGH, ALARM_WARNING, 0.5, 0, 0,
+                           false};
+        monitor_config_t mc = {
+            .Mn = 143, .window_s = 1, .speed_n_rpm = 1480, .alarms = &def, .n_alarms = 1};
         char why[200];
         monitor_t *mon = monitor_create(&mc, why, sizeof why);
         cm_t *cm = cm_create(&c, why, sizeof why);
@@ -424,8 +424,8 @@ static void test_monitor_quantity(void **state)
     (void)state;
     alarm_def_t def = {"fr", ALARM_Q_fatigue_rate, 1e-20, ALARM_HIGH, ALARM_WARNING, 0, 0, 0,
                        false};
-    monitor_config_t mc = {.Mn = 143, .window_s = 1, .speed_n_rpm = 1480, .alarms = &def,
-                           .n_alarms = 1};
+    monitor_config_t mc = {
+        .Mn = 143, .window_s = 1, .speed_n_rpm = 1480, .alarms = &def, .n_alarms = 1};
     char why[200];
     monitor_t *mon = monitor_create(&mc, why, sizeof why);
     assert_non_null(mon);
@@ -471,10 +471,10 @@ static void test_default_alarms(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_channels),       cmocka_unit_test(test_bad_config),
-        cmocka_unit_test(test_initial),        cmocka_unit_test(test_fatigue_sine),
-        cmocka_unit_test(test_spectrum_sine),  cmocka_unit_test(test_tracking),
-        cmocka_unit_test(test_nan_skipped),    cmocka_unit_test(test_new_startup),
+        cmocka_unit_test(test_channels),         cmocka_unit_test(test_bad_config),
+        cmocka_unit_test(test_initial),          cmocka_unit_test(test_fatigue_sine),
+        cmocka_unit_test(test_spectrum_sine),    cmocka_unit_test(test_tracking),
+        cmocka_unit_test(test_nan_skipped),      cmocka_unit_test(test_new_startup),
         cmocka_unit_test(test_monitor_quantity), cmocka_unit_test(test_default_alarms),
     };
     return cmocka_run_group_tests(tests, setup, NULL);
