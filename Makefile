@@ -13,7 +13,7 @@ LDLIBS  := -llapacke -llapack -lblas -lcjson -lsqlite3 -lmicrohttpd -lmosquitto 
 SANFLAGS := -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
 TSANFLAGS := -O1 -g -fsanitize=thread
 # the tests of the modules that share state between threads, also run under ThreadSanitizer
-TSAN_TESTS := $(addprefix $(BUILD)/tsan/tests/,test_engine test_source test_source_rig test_rig test_udp test_cmdout test_writer test_monitor test_watch test_mqtt test_mqttd)
+TSAN_TESTS := $(addprefix $(BUILD)/tsan/tests/,test_engine test_source test_source_rig test_rig test_udp test_cmdout test_writer test_monitor test_watch test_mqtt test_mqttd test_cm)
 
 LIB_SRC  := $(wildcard common/*.c model/*.c control/*.c storage/*.c api/*.c ingest/*.c monitor/*.c) $(filter-out daemon/main.c,$(wildcard daemon/*.c))
 GEN_SRC  := $(BUILD)/gen/plant_reference_json.c

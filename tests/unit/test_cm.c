@@ -5,6 +5,8 @@
  * skipped non-finite samples, a new start-up, the offset, and bad
  * configurations named. */
 #include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -418,6 +420,64 @@ static void test_new_startup(void **state)
     cm_destroy(cm);
 }
 
+/* Readers on another thread while the feeder evaluates (the published copies
+ * under the lock; run under TSan by make tsan-unit): every copy they take is
+ * consistent, its damage never decreasing. */
+typedef struct {
+    cm_t *cm;
+    atomic_bool stop;
+    long reads;
+    bool ok;
+} reader_t;
+
+static void *reader(void *arg)
+{
+    reader_t *r = arg;
+    double last = 0;
+    static double psd[513];
+    while (!atomic_load(&r->stop)) {
+        cm_fatigue_t f;
+        cm_fatigue(r->cm, &f);
+        int s = section_on(&f, CM_SHAFT_IN);
+        if (s < 0 || f.s[s].damage_closed < last)
+            r->ok = false;
+        else
+            last = f.s[s].damage_closed;
+        cm_spectrum_info_t si;
+        int rc = cm_spectrum(r->cm, CM_HOUSING, psd, 513, &si);
+        if (rc != 0 && rc != TD_EUNAVAIL)
+            r->ok = false;
+        r->reads++;
+    }
+    return NULL;
+}
+
+static void test_concurrent_readers(void **state)
+{
+    (void)state;
+    char why[200];
+    cm_config_t c = config(1024, 10);
+    reader_t r = {.cm = cm_create(&c, why, sizeof why), .ok = true};
+    assert_non_null(r.cm);
+    atomic_init(&r.stop, false);
+    pthread_t th;
+    assert_int_equal(pthread_create(&th, NULL, reader, &r), 0);
+    enum { N = 1000 };
+    frame_t fr[N];
+    for (int b = 0; b < 30; b++) {
+        for (long k = 0; k < N; k++) {
+            long j = b * N + k;
+            fr[k] = frame(j, 0, 3000 * sin(2 * M_PI * j / 40.0), 0, 1e-3 * sin(j * 0.25));
+        }
+        cm_feed(r.cm, fr, N, NULL);
+    }
+    atomic_store(&r.stop, true);
+    pthread_join(th, NULL);
+    assert_true(r.ok);
+    assert_true(r.reads > 0);
+    cm_destroy(r.cm);
+}
+
 /* monitor_quantity: a finite value is evaluated, a non-finite one ignored. */
 static void test_monitor_quantity(void **state)
 {
@@ -471,11 +531,17 @@ static void test_default_alarms(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_channels),         cmocka_unit_test(test_bad_config),
-        cmocka_unit_test(test_initial),          cmocka_unit_test(test_fatigue_sine),
-        cmocka_unit_test(test_spectrum_sine),    cmocka_unit_test(test_tracking),
-        cmocka_unit_test(test_nan_skipped),      cmocka_unit_test(test_new_startup),
-        cmocka_unit_test(test_monitor_quantity), cmocka_unit_test(test_default_alarms),
+        cmocka_unit_test(test_channels),
+        cmocka_unit_test(test_bad_config),
+        cmocka_unit_test(test_initial),
+        cmocka_unit_test(test_fatigue_sine),
+        cmocka_unit_test(test_spectrum_sine),
+        cmocka_unit_test(test_tracking),
+        cmocka_unit_test(test_nan_skipped),
+        cmocka_unit_test(test_new_startup),
+        cmocka_unit_test(test_concurrent_readers),
+        cmocka_unit_test(test_monitor_quantity),
+        cmocka_unit_test(test_default_alarms),
     };
     return cmocka_run_group_tests(tests, setup, NULL);
 }
