@@ -49,6 +49,15 @@ static const alarm_def_t default_alarms[] = {
      true},
     {"storage_error", ALARM_Q_storage_error, 0.5, ALARM_HIGH, ALARM_CRITICAL, 0, 0, 0, true},
     {"engine_overruns", ALARM_Q_engine_overruns, 100, ALARM_HIGH, ALARM_WARNING, 50, 0, 10, true},
+    /* docs/fatigue.md: nominal running ~1e-35 /h, resonance ~1e-17 /h; 1e-26 /h sits nine
+     * decades from each. A start-up's damage stays in the rate's 60 s window for 60 s: the
+     * 90 s on-delay lets a start pass and raises on a resonance that lasts */
+    {"fatigue_rate_high", ALARM_Q_fatigue_rate, 1e-26, ALARM_HIGH, ALARM_WARNING, 0, 90, 60, true},
+    /* docs/operations.md ("Condition monitoring"): in the daemon's nominal running (square-wave
+     * load) the modes tracked on the housing angle sit 2.2 % (mode 1) and, under semi-active
+     * damping, 9.4 % (mode 2) off the model linearised at c_min; 12 % flags only a gross
+     * change, lasting five minutes */
+    {"mode_drift", ALARM_Q_mode_drift_pct, 12.0, ALARM_HIGH, ALARM_WARNING, 1.0, 300, 60, true},
 };
 
 const alarm_def_t *monitor_default_alarms(int *n)
@@ -364,6 +373,17 @@ void monitor_facts(monitor_t *m, const monitor_facts_t *f)
     eval_qty(m, ALARM_Q_measurements_stale, f->stale ? 1 : 0, f->t);
     eval_qty(m, ALARM_Q_storage_error, f->storage_error ? 1 : 0, f->t);
     eval_qty(m, ALARM_Q_engine_overruns, f->overruns, f->t);
+    count_states(m);
+    pthread_mutex_unlock(&m->mu);
+    deliver(m);
+}
+
+void monitor_quantity(monitor_t *m, alarm_qty_t q, double v, double t)
+{
+    if (!isfinite(v) || (int)q < 0 || q >= ALARM_N_QUANTITIES)
+        return;
+    pthread_mutex_lock(&m->mu);
+    eval_qty(m, q, v, t);
     count_states(m);
     pthread_mutex_unlock(&m->mu);
     deliver(m);
