@@ -179,7 +179,21 @@ struct conn_track {
     bool reached; /* the current request has reached its handler */
     bool shut;    /* shut down by conns_sweep */
     char address[64];
+    struct sockaddr_storage peer; /* the fd's peer at the start: conns_sweep shuts fd down only
+                                   * while it still has this peer (an fd number closed and
+                                   * taken again by another socket of the process is spared) */
+    socklen_t peer_len;
 };
+
+/* Whether fd is still connected to the peer recorded at the start. */
+static bool same_peer(const conn_track_t *t)
+{
+    struct sockaddr_storage now;
+    socklen_t len = sizeof now;
+    if (getpeername(t->fd, (struct sockaddr *)&now, &len) != 0)
+        return false;
+    return len == t->peer_len && memcmp(&now, &t->peer, len) == 0;
+}
 
 static conn_track_t *track_of(struct MHD_Connection *conn)
 {
@@ -206,6 +220,9 @@ static void on_connection(void *cls, struct MHD_Connection *conn, void **socket_
             return;
         }
         t->fd = ci->connect_fd;
+        t->peer_len = sizeof t->peer;
+        if (getpeername(t->fd, (struct sockaddr *)&t->peer, &t->peer_len) != 0)
+            t->peer_len = 0;
         t->since = api_mono_now();
         client_address(conn, t->address, sizeof t->address);
         pthread_mutex_lock(&a->conn_mu);
@@ -264,6 +281,10 @@ void conns_sweep(api_t *a, double now)
     for (conn_track_t *t = a->conns; t; t = t->next) {
         if (t->reached || t->shut || now - t->since <= (t->kept ? kept : first))
             continue;
+        if (!same_peer(t)) { /* not the socket it was: never shut another one down */
+            t->shut = true;
+            continue;
+        }
         /* ends both directions: MHD's next read sees the end and closes */
         shutdown(t->fd, SHUT_RDWR);
         t->shut = true;
