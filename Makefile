@@ -133,7 +133,8 @@ asan-unit: $(ASAN_TESTS)
 	@set -e; for t in $(ASAN_TESTS); do echo "== $$t (asan+ubsan)"; \
 	  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 $$t; done
 cli-test: $(BUILD)/torsion $(BUILD)/tools/ctl_offline
-	@set -e; for t in tests/cli/test_*.sh; do echo "== $$t"; TORSION=$(BUILD)/torsion sh $$t; done
+	@set -e; for t in tests/cli/test_*.sh; do echo "== $$t"; s=$$(date +%s); \
+	  TORSION=$(BUILD)/torsion sh $$t; echo "== $$t: $$(( $$(date +%s) - s )) s"; done
 # every seed input and every crash reproducer found so far, through each fuzz
 # target under ASan+UBSan (seconds; no clang needed)
 fuzz-replay: $(FUZZ_REPLAY)
@@ -163,7 +164,9 @@ api-test: $(BUILD)/torsiond
 check:
 	@scripts/deps.sh check
 	@sh scripts/layers.sh
-	@$(MAKE) --no-print-directory -j$$(nproc 2>/dev/null || echo 2) all $(TESTS) $(ASAN_TESTS) $(TSAN_TESTS) $(FUZZ_REPLAY)
+	@mkdir -p $(BUILD); sh scripts/npm-ci.sh >$(BUILD)/npm-ci.log 2>&1 & npm=$$!; \
+	  $(MAKE) --no-print-directory -j$$(nproc 2>/dev/null || echo 2) all $(TESTS) $(ASAN_TESTS) $(TSAN_TESTS) $(FUZZ_REPLAY); \
+	  rc=$$?; wait $$npm || { echo "npm-ci failed (the tests that need it retry):"; cat $(BUILD)/npm-ci.log; }; exit $$rc
 	@$(MAKE) --no-print-directory unit asan-unit tsan-unit fuzz-replay rules-test cli-test web-test api-test
 
 # the alerting rules shipped for Prometheus, against their unit tests (promtool:
