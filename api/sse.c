@@ -17,6 +17,7 @@
 #include <sys/types.h>
 
 #include "common/log.h"
+#include "common/thread.h"
 
 struct stream {
     api_t *a;
@@ -248,6 +249,7 @@ static unsigned long streams_close_stalled(api_t *a)
 void *sse_ticker_main(void *arg)
 {
     api_t *a = arg;
+    thread_name("td-sse");
     struct timespec next, now;
     clock_gettime(CLOCK_MONOTONIC, &next);
     unsigned long tick = 0, alarm_seq = 0;

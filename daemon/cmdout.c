@@ -19,6 +19,7 @@
 
 #include "common/err.h"
 #include "common/log.h"
+#include "common/thread.h"
 #include "daemon/config.h"
 
 #define WORDS     7 /* the command as 64-bit words in the slot */
@@ -113,6 +114,7 @@ void cmdout_format(const engine_command_t *cmd, buf_t *b)
 static void *sender_main(void *arg)
 {
     cmdout_t *c = arg;
+    thread_name("td-cmdout");
     uint64_t last = 0;
     buf_t line = BUF_INIT;
     for (;;) {

@@ -16,6 +16,7 @@
 #include <time.h>
 
 #include "common/err.h"
+#include "common/thread.h"
 
 #define CMD_MAX     16
 #define EVENT_MAX   64
@@ -515,6 +516,7 @@ static void wait_until(const struct timespec *at, long spin_ns)
 static void *engine_main(void *arg)
 {
     engine_t *e = arg;
+    thread_name("td-engine");
     /* real-time priority when allowed (root or CAP_SYS_NICE); else best effort */
     struct sched_param prio = {.sched_priority = 20};
     e->realtime = pthread_setschedparam(pthread_self(), SCHED_FIFO, &prio) == 0;

@@ -22,6 +22,7 @@
 #include "common/buf.h"
 #include "common/err.h"
 #include "common/log.h"
+#include "common/thread.h"
 
 #define MOD               "mqtt"
 #define STOP_DISCONNECT_S 1.0 /* mqtt_stop waits at most this for DISCONNECT to be written */
@@ -942,6 +943,7 @@ static void wait_until(mqtt_t *m, double until)
 static void *mqtt_main(void *arg)
 {
     mqtt_t *m = arg;
+    thread_name("td-mqtt");
     double delay = m->backoff_min_s;
     while (!is_stopping(m)) {
         if (session(m))

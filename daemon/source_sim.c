@@ -19,6 +19,7 @@
 #include <time.h>
 
 #include "common/err.h"
+#include "common/thread.h"
 #include "daemon/source.h"
 
 typedef struct {
@@ -69,6 +70,7 @@ static sim_t *build(sim_source_t *s, char *why, size_t why_len)
 static void *builder_main(void *arg)
 {
     sim_source_t *s = arg;
+    thread_name("td-builder");
     for (;;) {
         while (sem_wait(&s->wake) != 0 && errno == EINTR)
             ;

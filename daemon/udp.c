@@ -17,6 +17,7 @@
 
 #include "common/err.h"
 #include "common/log.h"
+#include "common/thread.h"
 #include "daemon/config.h"
 
 #define POLL_MS 100
@@ -139,6 +140,7 @@ static void take(udp_t *u, size_t n, bool truncated, const struct sockaddr *from
 static void *udp_main(void *arg)
 {
     udp_t *u = arg;
+    thread_name("td-udp");
     while (!atomic_load(&u->stop)) {
         struct pollfd p = {.fd = u->fd, .events = POLLIN};
         if (poll(&p, 1, POLL_MS) <= 0)

@@ -1,4 +1,5 @@
 /* The monitor thread (daemon/watch.h). */
+#include "common/thread.h"
 #include "daemon/watch.h"
 
 #include <pthread.h>
@@ -63,6 +64,7 @@ static void tell_facts(watch_t *w)
 static void *watch_main(void *arg)
 {
     watch_t *w = arg;
+    thread_name("td-watch");
     const int facts_every = (int)(WATCH_FACTS_S / WATCH_POLL_S + 0.5);
     for (int tick = 0; !atomic_load(&w->stop); tick++) {
         struct timespec ts = {0, (long)(WATCH_POLL_S * 1e9)};

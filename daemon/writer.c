@@ -14,6 +14,7 @@
 
 #include "common/err.h"
 #include "common/log.h"
+#include "common/thread.h"
 
 #define DRAIN_CHECK  1024 /* frames appended between looks at the clock */
 #define DRAIN_MAX_S  0.05 /* a pass appends frames for at most this long, then commits if due */
@@ -801,6 +802,7 @@ static void pass(writer_t *w, bool final)
 static void *writer_main(void *arg)
 {
     writer_t *w = arg;
+    thread_name("td-writer");
     w->last_commit = w->last_retention = mono();
     pthread_mutex_lock(&w->mu);
     while (!w->stop) {
