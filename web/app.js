@@ -205,6 +205,7 @@ function axis(extra = {}) {
 const valueFmt = (digits, unit) => (u, v) => (v == null ? '—' : `${fmt(v, digits)} ${unit}`);
 
 function chartHeight(el) {
+  if (el.id === 'chart-spectrum') return window.innerWidth < 640 ? 240 : 300;
   return window.innerWidth < 640 ? 180 : el.id === 'chart-history' ? 280 : 220;
 }
 
@@ -1309,6 +1310,397 @@ function renderEvents(list) {
   }));
 }
 
+// ---------------------------------------------------- condition monitoring
+
+// Scientific notation for the tiny fatigue figures: 4.86 × 10⁻²⁴ (text only).
+const SUP = { '-': '⁻', 0: '⁰', 1: '¹', 2: '²', 3: '³', 4: '⁴', 5: '⁵', 6: '⁶', 7: '⁷', 8: '⁸', 9: '⁹' };
+function fmtSci(v, digits = 3) {
+  if (typeof v !== 'number' || !Number.isFinite(v)) return '—';
+  if (v === 0) return '0';
+  const [m, e] = v.toExponential(digits - 1).split('e');
+  const exp = Number(e);
+  if (exp === 0) return m;
+  return `${m} × 10${String(exp).replace(/./g, (c) => SUP[c] ?? c)}`;
+}
+
+// Two significant digits (damping ratios): 0.0118 -> 0.012
+const fmtSig = (v, n = 2) => (typeof v === 'number' && Number.isFinite(v) ? String(Number(v.toPrecision(n))) : '—');
+
+const HOURS_PER_YEAR = 8766; // 365.25 d
+
+// A life in hours in the unit a person reads: h below two days, d below two
+// years, then years (scientific beyond 10 000); ∞ when the rate is 0.
+function fmtLife(lifeH, rate) {
+  if (rate === 0) return '∞';
+  if (typeof lifeH !== 'number' || !Number.isFinite(lifeH) || lifeH < 0) return '—';
+  if (lifeH < 48) return `${fmt(lifeH, 1)} h`;
+  if (lifeH < 2 * HOURS_PER_YEAR) return `${fmt(lifeH / 24, 0)} d`;
+  const y = lifeH / HOURS_PER_YEAR;
+  return y < 1e4 ? `${fmt(y, 0)} years` : `${fmtSci(y, 2)} years`;
+}
+
+// A 503 of the condition-monitoring routes in words: off by configuration, or
+// not computed yet.
+function cmUnavailable(e, what) {
+  if (/condition_monitoring = false/.test(e.message)) {
+    return { off: true, text: `Condition monitoring is off on this daemon (condition_monitoring = false in its configuration): no ${what}.` };
+  }
+  return { off: false, text: `Not available yet: ${e.message}.` };
+}
+
+function alarmThreshold(quantity) {
+  const d = alarmCfg.defs.find((x) => x.quantity === quantity && x.direction === 'high' && Number.isFinite(x.threshold));
+  return d ? d.threshold : null;
+}
+
+const SPEC_POLL_MS = 3000;    // the densities are recomputed once a second of frame time
+const FATIGUE_POLL_MS = 5000;
+const SPEC_COL = { psd: '#6cb6ff', mech: '#e3b341', elec: '#d2a8ff', track: '#56d364' };
+const ELECTRICAL_SHARE = 0.5; // a mode at least this electrical is drawn as electrical
+
+const spec = { chart: null, key: '', busy: false, seq: 0, json: null, tags: null, lastT: null };
+
+const psdOf = (json) => (Array.isArray(json.psd) ? json.psd.map((v) => (typeof v === 'number' && v > 0 ? v : null)) : []);
+const isElectrical = (m) => typeof m.electrical === 'number' && m.electrical >= ELECTRICAL_SHARE;
+const unitText = (u) => String(u || '').replace(/\^2/g, '²');
+
+// the markers: the model's modes and the tracked ones found, with their labels
+function specMarkers(json) {
+  const out = [];
+  for (const m of Array.isArray(json.model_modes) ? json.model_modes : []) {
+    if (!Number.isFinite(m.freq_hz)) continue;
+    const el = isElectrical(m);
+    out.push({ kind: el ? 'elec' : 'mech', f: m.freq_hz,
+      text: `${fmt(m.freq_hz, 1)} Hz · ζ ${fmtSig(m.damping_ratio)}${el ? ' · el.' : ''}` });
+  }
+  for (const t of Array.isArray(json.tracked) ? json.tracked : []) {
+    if (!t.found || !Number.isFinite(t.freq_hz)) continue;
+    const d = Number.isFinite(t.drift_pct) ? ` ${t.drift_pct >= 0 ? '+' : '−'}${fmt(Math.abs(t.drift_pct), 1)} %` : '';
+    out.push({ kind: 'track', f: t.freq_hz, mode: t.mode, text: `${fmt(t.freq_hz, 2)} Hz${d}` });
+  }
+  return out;
+}
+
+// uPlot draw hook: a vertical line per marker (model: mechanical solid,
+// electrical dashed; tracked: green, wider), and the labels placed as HTML
+// over the plot in rows so that none covers another
+function drawSpecMarkers(u) {
+  const json = spec.json;
+  if (!json) return;
+  const ms = specMarkers(json);
+  const ctx = u.ctx;
+  const { left, top, width, height } = u.bbox;
+  const dpr = devicePixelRatio;
+  ctx.save();
+  for (const m of ms) {
+    const x = Math.round(u.valToPos(m.f, 'x', true));
+    if (x < left || x > left + width) continue;
+    ctx.strokeStyle = SPEC_COL[m.kind];
+    ctx.lineWidth = (m.kind === 'track' ? 2 : 1.25) * dpr;
+    ctx.setLineDash(m.kind === 'elec' ? [5 * dpr, 4 * dpr] : m.kind === 'track' ? [2 * dpr, 2 * dpr] : []);
+    ctx.beginPath();
+    ctx.moveTo(x + 0.5, top);
+    ctx.lineTo(x + 0.5, top + height);
+    ctx.stroke();
+  }
+  ctx.restore();
+  placeSpecTags(u, ms);
+}
+
+function placeSpecTags(u, ms) {
+  if (!spec.tags) {
+    spec.tags = document.createElement('div');
+    spec.tags.className = 'spec-tags';
+    u.over.append(spec.tags);
+  }
+  const w = u.over.clientWidth;
+  const shown = ms.map((m) => ({ ...m, x: u.valToPos(m.f, 'x') })).filter((m) => m.x >= 0 && m.x <= w)
+    .sort((a, b) => a.x - b.x);
+  spec.tags.replaceChildren(...shown.map((m) => {
+    const s = document.createElement('span');
+    s.className = `spec-tag tag-${m.kind}`;
+    s.dataset.kind = m.kind;
+    s.dataset.freq = String(m.f);
+    if (m.mode != null) s.dataset.mode = String(m.mode);
+    s.textContent = m.text;
+    return s;
+  }));
+  const rowEnd = [];
+  const ROW = 17;
+  [...spec.tags.children].forEach((s, i) => {
+    const x = shown[i].x;
+    const tw = s.offsetWidth;
+    let l = x + 3;
+    if (l + tw > w) l = Math.max(0, x - 3 - tw);
+    let r = rowEnd.findIndex((end) => end + 6 <= l);
+    if (r < 0) { r = rowEnd.length; rowEnd.push(0); }
+    rowEnd[r] = l + tw;
+    s.style.left = `${l}px`;
+    s.style.top = `${2 + r * ROW}px`;
+  });
+}
+
+// log ticks at whole decades only, every one while they are 28 px apart, else
+// every second, third, ... (uPlot's default adds 2..9 between decades)
+function logSplits(u, axisIdx, min, max) {
+  if (!(min > 0) || !(max > min)) return [];
+  const lo = Math.ceil(Math.log10(min) - 1e-9);
+  const hi = Math.floor(Math.log10(max) + 1e-9);
+  const fit = Math.max(2, Math.floor((u.height - 60) / 28)); // the plot's height less the x axis, CSS px
+  const step = Math.max(1, Math.ceil((hi - lo + 1) / fit));
+  const out = [];
+  for (let e = hi; e >= lo; e -= step) out.unshift(10 ** e);
+  return out;
+}
+
+// log ticks as powers of ten: 10⁻³
+function logValues(u, splits) {
+  return splits.map((v) => {
+    if (!(v > 0)) return '';
+    const e = Math.log10(v);
+    return Math.abs(e - Math.round(e)) < 1e-9 ? `10${String(Math.round(e)).replace(/./g, (c) => SUP[c] ?? c)}` : '';
+  });
+}
+
+function drawSpectrum(json) {
+  const key = `${json.channel}|${$('spec-fmax').value}`;
+  const data = [Array.isArray(json.f) ? json.f : [], psdOf(json)];
+  spec.json = json;
+  if (spec.chart && spec.key === key) {
+    spec.chart.setData(data);
+    return;
+  }
+  if (spec.chart) spec.chart.destroy();
+  spec.tags = null;
+  spec.key = key;
+  const box = $('chart-spectrum');
+  box.replaceChildren();
+  const pu = unitText(json.psd_unit);
+  const fmax = Number($('spec-fmax').value);
+  spec.chart = makeChart(box, {
+    cursor: { drag: { x: true, y: false } },
+    hooks: { draw: [drawSpecMarkers] },
+    scales: { x: { time: false, range: (u, lo, hi) => [0, Math.min(fmax, Number.isFinite(hi) ? hi : fmax)] }, y: { distr: 3, log: 10 } },
+    series: [
+      { label: 'f', value: (u, v) => (v == null ? '—' : `${fmt(v, 2)} Hz`) },
+      { label: 'density', stroke: SPEC_COL.psd, width: 1.5, value: (u, v) => (v == null ? '—' : `${fmtSci(v, 3)} ${pu}`) },
+    ],
+    axes: [axis({ label: 'Hz', space: 60 }), axis({ label: pu, values: logValues, splits: logSplits, filter: (u, splits) => splits })],
+  }, data);
+}
+
+function specStatus(json) {
+  const segS = json.segment / 1000;
+  return `${fmt(json.segments, 0)} segment${json.segments === 1 ? '' : 's'} of ${fmt(json.segment, 0)} samples (${fmt(segS, 1)} s, Hann, 50 % overlap)` +
+    ` in the ${fmt(json.window_s, 0)} s window · df ${fmt(json.df_hz, 3)} Hz · up to ${fmt(json.fmax_hz, 1)} Hz` +
+    ` · computed ${fmtClock(json.t)} · refreshed every ${SPEC_POLL_MS / 1000} s (drag to zoom, double-click to reset)`;
+}
+
+function renderModesTable(json) {
+  const tracked = Array.isArray(json.tracked) ? json.tracked : [];
+  const drift = alarmThreshold('mode_drift_pct');
+  const rows = (Array.isArray(json.model_modes) ? json.model_modes : []).map((m, i) => {
+    const tr = document.createElement('tr');
+    const t = tracked.find((x) => Number.isFinite(x.model_hz) && Math.abs(x.model_hz - m.freq_hz) < 1e-3 * Math.max(1, m.freq_hz));
+    const el = isElectrical(m);
+    tr.dataset.kind = el ? 'elec' : 'mech';
+    tr.dataset.freq = String(m.freq_hz);
+    const cells = [
+      [String(i + 1)],
+      [`${fmt(m.freq_hz, 2)} Hz`, 'num'],
+      [fmtSig(m.damping_ratio), 'num'],
+      [el ? `electrical (${fmt(100 * m.electrical, 0)} %)` : `mechanical (el. ${fmt(100 * (m.electrical ?? 0), 0)} %)`],
+      [`${fmt(100 * (m.housing ?? 0), 0)} %`, 'num'],
+    ];
+    if (t && t.found) {
+      const lvl = drift != null && Math.abs(t.drift_pct) >= drift ? 'bad' : 'none';
+      cells.push([`${fmt(t.freq_hz, 2)} Hz`, 'num'], [fmtSig(t.damping_ratio), 'num'],
+        [`${t.drift_pct >= 0 ? '+' : '−'}${fmt(Math.abs(t.drift_pct), 1)} %`, 'num', lvl]);
+      tr.dataset.tracked = 'found';
+    } else if (t) {
+      cells.push([`not found: ${t.why || 'no peak'}`, 'why', 'none', 3]);
+      tr.dataset.tracked = 'missing';
+    } else {
+      cells.push(['not tracked', 'muted', 'none', 3]);
+    }
+    const heads = ['Mode', 'Model f', 'Model ζ', 'Kind', 'Housing', 'Tracked f', 'Tracked ζ', 'Drift'];
+    let col = 0;
+    for (const [text, cls, lvl, span] of cells) {
+      const td = document.createElement('td');
+      td.textContent = text;
+      td.dataset.label = heads[col];
+      if (cls) td.className = cls;
+      if (lvl) td.dataset.level = lvl;
+      if (span) td.colSpan = span;
+      col += span || 1;
+      tr.append(td);
+    }
+    const sw = document.createElement('span');
+    sw.className = `key key-${tr.dataset.kind}`;
+    tr.firstChild.prepend(sw);
+    return tr;
+  });
+  if (!rows.length) {
+    const tr = document.createElement('tr');
+    tr.className = 'none';
+    tr.innerHTML = '<td colspan="8">no model modes</td>';
+    rows.push(tr);
+  }
+  $('spec-modes-body').replaceChildren(...rows);
+}
+
+function specMessage(text) {
+  const msg = $('spec-msg');
+  const box = $('chart-spectrum');
+  msg.hidden = !text;
+  setText(msg, text || '');
+  box.hidden = !!text;
+  $('spec-key').hidden = !!text;
+  $('spec-modes').closest('.table-wrap').hidden = !!text;
+  $('spectrum').dataset.state = text ? (spec.off ? 'off' : 'waiting') : 'drawn';
+}
+
+async function loadSpectrum(force = false) {
+  if (spec.busy && !force) return;
+  spec.busy = true;
+  const seq = ++spec.seq;
+  const channel = $('spec-channel').value;
+  const fmaxHz = $('spec-fmax').value;
+  try {
+    const { json } = await request(`${API}/spectrum?${new URLSearchParams({ channel, fmax: fmaxHz })}`);
+    if (seq !== spec.seq) return;
+    if (!json || !Array.isArray(json.f)) throw new ApiError(0, 'bad_response', 'unexpected spectrum response');
+    spec.off = false;
+    if (!globalThis.uPlot) {
+      specMessage(`${json.channel}: density of ${json.f.length} bins loaded, not drawn (uPlot did not load)`);
+      return;
+    }
+    specMessage('');
+    const sameKey = spec.key === `${json.channel}|${fmaxHz}`;
+    if (!sameKey || json.t !== spec.lastT) {
+      drawSpectrum(json);
+      renderModesTable(json);
+      spec.lastT = json.t;
+    }
+    setText($('spec-status'), specStatus(json));
+  } catch (e) {
+    if (seq !== spec.seq) return;
+    if (e.status === 503) {
+      const u = cmUnavailable(e, 'spectra are computed');
+      spec.off = u.off;
+      specMessage(u.off ? u.text : `${u.text} Retrying every ${SPEC_POLL_MS / 1000} s.`);
+      setText($('spec-status'), u.off ? 'off' : 'waiting for the first density');
+    } else {
+      setText($('spec-status'), `spectrum: ${e.message}`);
+    }
+  } finally {
+    if (seq === spec.seq) spec.busy = false;
+  }
+}
+
+function initSpectrum() {
+  const reload = () => { spec.lastT = null; loadSpectrum(true); };
+  $('spec-channel').addEventListener('change', reload);
+  $('spec-fmax').addEventListener('change', reload);
+  loadSpectrum();
+  setInterval(() => { if (!document.hidden) loadSpectrum(); }, SPEC_POLL_MS);
+}
+
+// The fatigue table: one row per section; the one with the largest rate
+// marked; rates at or above the fatigue_rate alarm's threshold in red.
+const fat = { busy: false };
+
+function renderFatigue(json) {
+  const list = Array.isArray(json.sections) ? json.sections : [];
+  const rates = list.map((s) => s.damage_rate_per_h).filter((r) => typeof r === 'number' && Number.isFinite(r));
+  const top = rates.length ? Math.max(...rates) : null;
+  const limit = alarmThreshold('fatigue_rate');
+  const rows = list.map((s) => {
+    const tr = document.createElement('tr');
+    tr.dataset.section = String(s.name);
+    const isTop = top != null && top > 0 && s.damage_rate_per_h === top;
+    if (isTop) tr.classList.add('worst-rate');
+    const rate = s.damage_rate_per_h;
+    const cells = [
+      ['Section', String(s.name), 'name'],
+      ['Material', String(s.material ?? '—')],
+      ['Damage', fmtSci(s.damage), 'num', s.damage],
+      ['Rate per hour', rate == null ? 'not yet known' : fmtSci(rate), 'num', rate],
+      ['Life left at this rate', fmtLife(s.life_h, rate), 'num', s.life_h],
+      ['Cycles', fmt(s.cycles, Number.isInteger(s.cycles) ? 0 : 1), 'num', s.cycles],
+      ['Largest amplitude', Number.isFinite(s.max_amplitude_Pa) ? `${fmt(s.max_amplitude_Pa / 1e6, 1)} MPa` : '—', 'num', s.max_amplitude_Pa],
+    ];
+    for (const [label, text, cls, raw] of cells) {
+      const td = document.createElement('td');
+      td.dataset.label = label;
+      if (cls) td.className = cls;
+      if (typeof raw === 'number') td.dataset.value = String(raw);
+      td.textContent = text;
+      tr.append(td);
+    }
+    const rateTd = tr.children[3];
+    if (limit != null && typeof rate === 'number' && rate >= limit) {
+      rateTd.dataset.level = 'bad';
+      rateTd.title = `at or above the fatigue_rate alarm's ${fmtSci(limit, 1)} per hour`;
+    }
+    if (Number.isFinite(s.life_h)) tr.children[4].title = `${fmtSci(s.life_h, 3)} h`;
+    if (isTop) {
+      const b = document.createElement('span');
+      b.className = 'badge';
+      b.dataset.level = rateTd.dataset.level === 'bad' ? 'bad' : 'none';
+      b.textContent = 'largest rate';
+      tr.children[0].append(' ', b);
+    }
+    if (s.channel) tr.children[0].title = `counted from ${s.channel}`;
+    return tr;
+  });
+  if (!rows.length) {
+    const tr = document.createElement('tr');
+    tr.className = 'none';
+    tr.innerHTML = '<td colspan="7">no shaft sections</td>';
+    rows.push(tr);
+  }
+  $('fat-rows').replaceChildren(...rows);
+  setText($('fat-window'), fmt(json.rate_window_s, 0));
+  setText($('fat-status'), json.t == null ? 'not evaluated yet'
+    : `evaluated ${fmtClock(json.t)} · refreshed every ${FATIGUE_POLL_MS / 1000} s` +
+      (limit != null ? ` · rate alarm at ${fmtSci(limit, 1)} per hour` : ''));
+}
+
+function fatigueMessage(text, off) {
+  const msg = $('fat-msg');
+  msg.hidden = !text;
+  setText(msg, text || '');
+  $('fat-body').hidden = !!text;
+  $('fatigue').dataset.state = text ? (off ? 'off' : 'waiting') : 'shown';
+}
+
+async function loadFatigue() {
+  if (fat.busy) return;
+  fat.busy = true;
+  try {
+    const { json } = await request(`${API}/fatigue`);
+    if (!json || !Array.isArray(json.sections)) throw new ApiError(0, 'bad_response', 'unexpected fatigue response');
+    fatigueMessage('');
+    renderFatigue(json);
+  } catch (e) {
+    if (e.status === 503) {
+      const u = cmUnavailable(e, 'fatigue is counted');
+      fatigueMessage(u.text, u.off);
+      setText($('fat-status'), u.off ? 'off' : 'waiting');
+    } else {
+      setText($('fat-status'), `fatigue: ${e.message}`);
+    }
+  } finally {
+    fat.busy = false;
+  }
+}
+
+function initFatigue() {
+  loadFatigue();
+  setInterval(() => { if (!document.hidden) loadFatigue(); }, FATIGUE_POLL_MS);
+}
+
 // -------------------------------------------------------------------- start
 
 function hints() {
@@ -1363,6 +1755,7 @@ function alarmValue(a) {
   const unit = a.unit === 'Mn' ? ' M<sub>n</sub>' : a.unit === 'pct' ? ' %' : a.unit === 'rad' ? ' rad' : '';
   const nm = (v) => (typeof v === 'number' && a.unit === 'Mn' ? ` (${fmt(v, 0)} N m)` : '');
   const cmp = a.direction === 'low' ? '<' : '>';
+  if (a.unit === 'per_h') return `${fmtSci(a.value, 3)} per hour ${cmp} ${fmtSci(a.threshold, 3)} per hour`; // Miner damage rates: ~1e-35
   return `${fmt(a.value, 2)}${unit}${nm(a.value_Nm)} ${cmp} ${fmt(a.threshold, 2)}${unit}${nm(a.threshold_Nm)}`;
 }
 
@@ -1506,6 +1899,8 @@ async function main() {
   hints();
   if (globalThis.uPlot) initLiveCharts();
   initHistory();
+  initSpectrum();
+  initFatigue();
   initSetpoints();
   $('reconnect').addEventListener('click', () => { stream.attempt = 0; connect(); });
   requestAnimationFrame(frame);
