@@ -1477,6 +1477,10 @@ function drawSpectrum(json) {
   box.replaceChildren();
   const pu = unitText(json.psd_unit);
   const fmax = Number($('spec-fmax').value);
+  box.dataset.channel = String(json.channel);
+  box.dataset.unit = pu;
+  box.setAttribute('aria-label', `Spectrum of ${json.channel} up to ${fmax} Hz: density in ${pu} on a log scale, ` +
+    'the model\'s modes and the tracked modes marked with vertical lines (listed in the table below)');
   spec.chart = makeChart(box, {
     cursor: { drag: { x: true, y: false } },
     hooks: { draw: [drawSpecMarkers] },
@@ -1589,7 +1593,7 @@ async function loadSpectrum(force = false) {
       const u = cmUnavailable(e, 'spectra are computed');
       spec.off = u.off;
       specMessage(u.off ? u.text : `${u.text} Retrying every ${SPEC_POLL_MS / 1000} s.`);
-      setText($('spec-status'), u.off ? 'off' : 'waiting for the first density');
+      setText($('spec-status'), u.off ? '' : 'waiting for the first density');
     } else {
       setText($('spec-status'), `spectrum: ${e.message}`);
     }
@@ -1687,7 +1691,7 @@ async function loadFatigue() {
     if (e.status === 503) {
       const u = cmUnavailable(e, 'fatigue is counted');
       fatigueMessage(u.text, u.off);
-      setText($('fat-status'), u.off ? 'off' : 'waiting');
+      setText($('fat-status'), u.off ? '' : 'waiting');
     } else {
       setText($('fat-status'), `fatigue: ${e.message}`);
     }

@@ -94,6 +94,8 @@ page.on('console', (msg) => {
   const text = msg.text();
   const loc = msg.location();
   const where = loc && loc.url ? ` [${loc.url.replace(base, '')}:${loc.lineNumber}]` : '';
+  // the spectrum answers 503 until its first density (4.1 s of frame time after a start-up)
+  if (/status of 503/.test(text) && /\/api\/v1\/spectrum\?/.test(loc?.url || '')) return;
   if (!(allowed[phase] || []).some((re) => re.test(text))) consoleErrors.push(`(${phase}) ${text}${where}`);
 });
 page.on('pageerror', (err) => pageErrors.push(`(${phase}) ${err.message}`));

@@ -5,7 +5,9 @@
 # playwright-core (tests/web/dashboard.mjs): load without errors, live status
 # from the stream, live charts, setpoints with good, read-only and unknown
 # tokens and an out-of-range value, history, the event log, and the
-# stalled/disconnected states when the daemon stops and dies.
+# stalled/disconnected states when the daemon stops and dies; the Spectrum and
+# Fatigue panels (tests/web/cm.mjs), with a second daemon started with
+# condition_monitoring = false for their "off" state.
 #
 # Needs node + npm (playwright-core is installed from tests/web/package-lock.json
 # with `npm ci` when missing) and Chromium (CHROMIUM, default /usr/bin/chromium,
@@ -20,8 +22,13 @@ CHROMIUM=${CHROMIUM:-/usr/bin/chromium}
 web=build/web
 shot=build/web-test-failure.png
 pid=""
+pid_off=""
 
 cleanup() {
+    if [ -n "$pid_off" ]; then
+        kill -TERM "$pid_off" 2>/dev/null
+        wait "$pid_off" 2>/dev/null
+    fi
     if [ -n "$pid" ]; then
         kill -CONT "$pid" 2>/dev/null
         kill -TERM "$pid" 2>/dev/null
@@ -89,6 +96,30 @@ n_fail=$(grep -c '^FAIL - ' "$tmp/layout")
 pass=$((pass + n_ok))
 fail=$((fail + n_fail))
 grep -q '^# [0-9]* ok, [0-9]* failed' "$tmp/layout" || bad "layout.mjs did not finish (exit $(cat "$tmp/rc"))"
+# the condition-monitoring panels (build/dashboard-spectrum.png, -fatigue.png), and a
+# second daemon with condition_monitoring = false for the panels' "off" state
+printf 'condition_monitoring = false\n' >"$tmp/off.conf"
+"$D" --config "$tmp/off.conf" --port 0 --db "$tmp/off.db" --speed 4 --static-dir "$web" 2>"$tmp/log-off" &
+pid_off=$!
+on_base=$base
+if wait_ready "$tmp/log-off"; then
+    ok
+    off_base=$base
+    base=$on_base
+    command -v timeout >/dev/null 2>&1 && to="timeout 70"
+    ( CHROMIUM=$CHROMIUM $to node tests/web/cm.mjs "$base" "$off_base" "$root/build" 2>&1; echo "$?" >"$tmp/rc" ) | tee "$tmp/cm"
+    n_ok=$(grep -c '^ok - ' "$tmp/cm")
+    n_fail=$(grep -c '^FAIL - ' "$tmp/cm")
+    pass=$((pass + n_ok))
+    fail=$((fail + n_fail))
+    grep -q '^# [0-9]* ok, [0-9]* failed' "$tmp/cm" || bad "cm.mjs did not finish (exit $(cat "$tmp/rc"))"
+else
+    bad "torsiond with condition_monitoring = false did not become ready: $not_ready"
+    base=$on_base
+fi
+kill -TERM "$pid_off" 2>/dev/null
+wait "$pid_off" 2>/dev/null
+pid_off=""
 command -v timeout >/dev/null 2>&1 && to="timeout 150"
 ( TORSIOND_PID=$pid CHROMIUM=$CHROMIUM SCREENSHOT=$root/$shot \
     $to node tests/web/dashboard.mjs "$base" "$rw" "$ro" 2>&1; echo "$?" >"$tmp/rc" ) | tee "$tmp/out"
