@@ -1364,19 +1364,21 @@ const psdOf = (json) => (Array.isArray(json.psd) ? json.psd.map((v) => (typeof v
 const isElectrical = (m) => typeof m.electrical === 'number' && m.electrical >= ELECTRICAL_SHARE;
 const unitText = (u) => String(u || '').replace(/\^2/g, '²');
 
-// the markers: the model's modes and the tracked ones found, with their labels
-function specMarkers(json) {
+// the markers: the model's modes and the tracked ones found, with their
+// labels; short ones (the frequency, the drift) on a narrow plot, where the
+// table under the chart holds the rest
+function specMarkers(json, short) {
   const out = [];
   for (const m of Array.isArray(json.model_modes) ? json.model_modes : []) {
     if (!Number.isFinite(m.freq_hz)) continue;
     const el = isElectrical(m);
     out.push({ kind: el ? 'elec' : 'mech', f: m.freq_hz,
-      text: `${fmt(m.freq_hz, 1)} Hz · ζ ${fmtSig(m.damping_ratio)}${el ? ' · el.' : ''}` });
+      text: short ? fmt(m.freq_hz, 1) : `${fmt(m.freq_hz, 1)} Hz · ζ ${fmtSig(m.damping_ratio)}${el ? ' · el.' : ''}` });
   }
   for (const t of Array.isArray(json.tracked) ? json.tracked : []) {
     if (!t.found || !Number.isFinite(t.freq_hz)) continue;
     const d = Number.isFinite(t.drift_pct) ? ` ${t.drift_pct >= 0 ? '+' : '−'}${fmt(Math.abs(t.drift_pct), 1)} %` : '';
-    out.push({ kind: 'track', f: t.freq_hz, mode: t.mode, text: `${fmt(t.freq_hz, 2)} Hz${d}` });
+    out.push({ kind: 'track', f: t.freq_hz, mode: t.mode, text: short ? d.trim() : `${fmt(t.freq_hz, 2)} Hz${d}` });
   }
   return out;
 }
@@ -1387,7 +1389,7 @@ function specMarkers(json) {
 function drawSpecMarkers(u) {
   const json = spec.json;
   if (!json) return;
-  const ms = specMarkers(json);
+  const ms = specMarkers(json, u.over.clientWidth < 560);
   const ctx = u.ctx;
   const { left, top, width, height } = u.bbox;
   const dpr = devicePixelRatio;
@@ -1467,7 +1469,12 @@ function drawSpectrum(json) {
   const data = [Array.isArray(json.f) ? json.f : [], psdOf(json)];
   spec.json = json;
   if (spec.chart && spec.key === key) {
-    spec.chart.setData(data);
+    // a zoom (drag) outlives the refresh; the y axis follows the new density
+    const u = spec.chart;
+    const { min, max } = u.scales.x;
+    const zoomed = Number.isFinite(min) && Number.isFinite(max) && (min > 0 || max < Math.min(Number($('spec-fmax').value), json.fmax_hz));
+    u.setData(data);
+    if (zoomed) u.setScale('x', { min, max });
     return;
   }
   if (spec.chart) spec.chart.destroy();
@@ -1484,7 +1491,7 @@ function drawSpectrum(json) {
   spec.chart = makeChart(box, {
     cursor: { drag: { x: true, y: false } },
     hooks: { draw: [drawSpecMarkers] },
-    scales: { x: { time: false, range: (u, lo, hi) => [0, Math.min(fmax, Number.isFinite(hi) ? hi : fmax)] }, y: { distr: 3, log: 10 } },
+    scales: { x: { time: false }, y: { distr: 3, log: 10 } },
     series: [
       { label: 'f', value: (u, v) => (v == null ? '—' : `${fmt(v, 2)} Hz`) },
       { label: 'density', stroke: SPEC_COL.psd, width: 1.5, value: (u, v) => (v == null ? '—' : `${fmtSci(v, 3)} ${pu}`) },
