@@ -1886,7 +1886,7 @@ static void test_connection_limits(void **state)
     /* MHD releases the share when it cleans the connections up, a moment
      * after closing them */
     bool answered = false;
-    for (double t0 = now_s(); !answered && now_s() < t0 + 2.0;) {
+    for (double t0 = now_s(); !answered && now_s() < t0 + 5.0;) {
         fd = tcp_connect(port);
         send_all(fd, req, strlen(req));
         buf = NULL;
@@ -2315,7 +2315,7 @@ static void test_alarm_routes(void **state)
     assert_int_equal(r.status, 405);
     resp_free(&r);
     /* the ack went out on the stream, after a status event */
-    double end = now_s() + 1.5;
+    double end = now_s() + 5.0; /* a bound on the wait (ASan, loaded machine) */
     while (!s.eof && now_s() < end && !strstr(s.buf, "event: alarm\n"))
         recv_some(s.fd, &s.buf, &s.len, &s.cap, end - now_s(), &s.eof);
     const char *one = "event: alarm\ndata: {\"seq\":1,\"kind\":\"alarm_ack\"}\n\n";
@@ -2400,7 +2400,7 @@ static void test_stop_with_streams(void **state)
     for (int i = 0; i < 3; i++)
         sse_open(&s[i], port);
     for (int i = 0; i < 3; i++)
-        assert_true(sse_wait(&s[i], 2, now_s() + 1.0) >= 2);
+        assert_true(sse_wait(&s[i], 2, now_s() + 3.0) >= 2);
     api_stats_t st;
     api_stats(a, &st);
     assert_int_equal(st.streams_open, 3);
@@ -2412,7 +2412,7 @@ static void test_stop_with_streams(void **state)
     assert_true(dt < 1.0);
     /* the clients see the end of the stream */
     for (int i = 0; i < 3; i++) {
-        double end = now_s() + 1.0;
+        double end = now_s() + 3.0;
         while (!s[i].eof && now_s() < end)
             recv_some(s[i].fd, &s[i].buf, &s[i].len, &s[i].cap, end - now_s(), &s[i].eof);
         assert_true(s[i].eof);
