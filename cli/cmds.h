@@ -12,6 +12,7 @@ int cmd_eigen(int argc, char **argv);
 int cmd_calibrate(int argc, char **argv);
 int cmd_simulate(int argc, char **argv);
 int cmd_optimize(int argc, char **argv);
+int cmd_design(int argc, char **argv);
 int cmd_validate(int argc, char **argv);
 int cmd_sensitivity(int argc, char **argv);
 int cmd_replay(int argc, char **argv);

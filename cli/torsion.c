@@ -19,6 +19,7 @@ static void usage(FILE *f)
           "  calibrate   recompute the reference drive's calibration\n"
           "  simulate    start-up and nominal operation, time series as CSV\n"
           "  optimize    optimal constant damping / semi-active epsilon over simulated runs\n"
+          "  design      housing-support design study: K0 and damping, Pareto front\n"
           "  sensitivity derivatives of the shaft torques w.r.t. the damping characteristics\n"
           "  validate    the model against the paper's published figures\n"
           "  replay      stream a recorded run (CSV) to torsiond's ingest or InfluxDB (a fake rig)\n"
@@ -121,6 +122,8 @@ int main(int argc, char **argv)
         return cmd_simulate(argc - 2, argv + 2);
     if (strcmp(cmd, "optimize") == 0)
         return cmd_optimize(argc - 2, argv + 2);
+    if (strcmp(cmd, "design") == 0)
+        return cmd_design(argc - 2, argv + 2);
     if (strcmp(cmd, "validate") == 0)
         return cmd_validate(argc - 2, argv + 2);
     if (strcmp(cmd, "sensitivity") == 0)
