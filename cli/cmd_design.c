@@ -122,9 +122,9 @@ static void print_row(const design_eval_t *e)
     char eps[16] = "-";
     if (e->at.law == DESIGN_SEMI_ACTIVE)
         snprintf(eps, sizeof eps, "%.3g", e->at.epsilon);
-    printf("%-11s %8.0f %7.2f %7.1f %7s %7.1f %7.1f %8.1f %8.1f %8.0f %s%s\n",
+    printf("%-11s %8.0f %7.2f %7.1f %7s %7.1f %7.1f %8.1f %8.1f %8.1f %8.0f %s%s\n",
            design_law_name(e->at.law), e->at.K0, e->f_housing_hz, e->at.c, eps, 100 * e->red_res,
-           100 * e->red_start, 1e3 * e->angle_rad, e->stroke_mm, e->force_N,
+           100 * e->red_start, 1e3 * e->angle_rad, 1e3 * e->angle_pp_rad, e->stroke_mm, e->force_N,
            e->infeasible ? "infeasible:" : (e->pareto ? "front" : "-"), reasons(e->infeasible));
 }
 
@@ -207,13 +207,9 @@ static void add_pick(cJSON *o, const char *name, long i)
         cJSON_AddNumberToObject(o, name, (double)i);
 }
 
-static int write_csv(const char *path, const design_eval_t *e, size_t n)
+/* writes and closes f */
+static int write_csv(FILE *f, const char *path, const design_eval_t *e, size_t n)
 {
-    FILE *f = fopen(path, "w");
-    if (!f) {
-        fprintf(stderr, "torsion design: --csv: %s: %s\n", path, strerror(errno));
-        return 2;
-    }
     fputs("law,K0_Nmprad,f_housing_hz,c_Nspm,epsilon,reduction_resonant,reduction_startup,"
           "housing_angle_rad,housing_angle_pp_rad,stroke_mm,damper_force_N,feasible,pareto\n",
           f);
@@ -330,6 +326,12 @@ int cmd_design(int argc, char **argv)
         return 2;
     }
     char why[320] = "";
+    /* opened before the scan: a bad path costs no runs */
+    FILE *csv = NULL;
+    if (args_get(opts, "csv") && !(csv = fopen(args_get(opts, "csv"), "w"))) {
+        fprintf(stderr, "torsion design: --csv: %s: %s\n", args_get(opts, "csv"), strerror(errno));
+        return 2;
+    }
     design_t *d = malloc(sizeof *d);
     design_eval_t *e = calloc(n_max, sizeof *e);
     const design_eval_t **order = calloc(n_max, sizeof *order);
@@ -386,8 +388,12 @@ int cmd_design(int argc, char **argv)
     long b_both = design_best(e, n, PAPER_RES, PAPER_START);
     double secs = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
 
-    if (args_get(opts, "csv") && (status = write_csv(args_get(opts, "csv"), e, n)) != 0)
-        goto out_free;
+    if (csv) {
+        status = write_csv(csv, args_get(opts, "csv"), e, n);
+        csv = NULL;
+        if (status)
+            goto out_free;
+    }
     if (args_get(opts, "json")) {
         cJSON *root = cJSON_CreateObject(), *in = cJSON_AddObjectToObject(root, "inputs");
         cJSON_AddStringToObject(in, "model", model);
@@ -434,12 +440,13 @@ int cmd_design(int argc, char **argv)
         printf("limit: housing angle <= %.4g rad (stroke <= %.1f mm at R = %g m)\n",
                cfg.max_angle_rad, 1e3 * cfg.max_angle_rad * p.gears[0].arm_radius,
                p.gears[0].arm_radius);
-    printf("f_h: the housing mode at that K0 (largest housing share of modal mass); "
-           "angle: peak |phi_R| over both runs\n\n");
-    printf("%-11s %8s %7s %7s %7s %7s %7s %8s %8s %8s %s\n", "law", "K0", "f_h", "c", "eps",
-           "res", "start", "angle", "stroke", "force", "");
-    printf("%-11s %8s %7s %7s %7s %7s %7s %8s %8s %8s %s\n", "", "N m/rad", "Hz", "N s/m", "",
-           "%", "%", "mrad", "mm", "N", "");
+    printf("f_h: the housing mode at that K0 (largest housing share of modal mass); angle: peak\n"
+           "|phi_R| over both runs; swing: its peak-to-peak in the resonant window; stroke: R angle;\n"
+           "force: peak per-actuator damper force c R |phi_R'|; c is c_base for semi-active\n\n");
+    printf("%-11s %8s %7s %7s %7s %7s %7s %8s %8s %8s %8s %s\n", "law", "K0", "f_h", "c", "eps",
+           "res", "start", "angle", "swing", "stroke", "force", "");
+    printf("%-11s %8s %7s %7s %7s %7s %7s %8s %8s %8s %8s %s\n", "", "N m/rad", "Hz", "N s/m", "",
+           "%", "%", "mrad", "mrad", "mm", "N", "");
     size_t shown = 0;
     for (size_t i = 0; i < n; i++)
         if (e[i].pareto || args_get(opts, "all"))
@@ -458,6 +465,8 @@ out_run_failed:
     fprintf(stderr, "torsion design: %s\n", why[0] ? why : td_strerror(rcode));
     status = rcode == TD_EINVAL ? 2 : 1;
 out_free:
+    if (csv)
+        fclose(csv);
     free(fh);
     free(order);
     free(e);
