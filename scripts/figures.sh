@@ -1,6 +1,7 @@
 #!/bin/sh
-# The analogues of the paper's figures 6-10 (section 4) and a damping sweep of the first
-# coupled mode, for the reference drive (the built-in plant), as PNGs in docs/figures/.
+# The analogues of the paper's figures 6-10 (section 4), a damping sweep of the first
+# coupled mode and the support design study's front (torsion design), for the reference
+# drive (the built-in plant), as PNGs in docs/figures/.
 # Every curve comes from a `torsion simulate` run at --rate 1000 (default step 5e-4 s) or
 # from `torsion eigen --operating nominal --json`; the data are kept as CSVs in build/figures/.
 #
@@ -77,6 +78,10 @@ with open(out_rigid, "w") as f:
 EOF
 echo "$DATA/damping_sweep.csv"
 echo "$DATA/damping_sweep_rigid.csv"
+# the support design study (docs/design.md, docs/validation.md section 6): every point as CSV
+"$TORSION" design --law both --k0 1000:7900:10 --csv "$DATA/design.csv" >"$DATA/design.txt"
+echo "$DATA/design.csv"
+
 RIGID_ZETA=$(sed -n 2p "$DATA/damping_sweep_rigid.csv" | cut -d, -f2)
 RIGID_F=$(sed -n 2p "$DATA/damping_sweep_rigid.csv" | cut -d, -f1)
 
@@ -221,4 +226,36 @@ set label "c = $CBEST N s/m\n(paper's optimum)" at $CBEST, graph 0.5 offset 0.8,
 plot "$D/damping_sweep.csv" using "c_Nspm":"damping_ratio" axes x1y1 with linespoints ls 1 pt 7 ps 0.6 title "damping ratio, elastic housing (left axis)", \
      "" using "c_Nspm":"housing_participation" axes x1y2 with linespoints ls 3 pt 5 ps 0.6 title "housing participation (right axis)", \
      $RIGID_ZETA axes x1y1 with lines ls 1 dt 2 title sprintf("damping ratio, rigid housing (%.3f at %.2f Hz; participation 0)", $RIGID_ZETA, $RIGID_F)
+EOF
+
+# design study: both reductions against the stroke, coloured by K0; the front ringed
+# (the front is over three objectives, so a ringed point may sit below another in one panel)
+design_panel() {  # design_panel TITLE COLUMN PAPER_PERCENT
+  cat <<EOF
+set title "$1"
+set ylabel "reduction of J against the passive drive [%]"
+set arrow from graph 0, first $3 to graph 1, first $3 nohead dt 2 lw 1.5 lc rgb "#d62728" front
+set label "paper: $3 %" at graph 0.02, first $3 offset 0,0.7 tc rgb "#d62728" front
+plot "$D/design.csv" using "stroke_mm":((strcol("law") eq "constant" && column("feasible")) ? 100*column("$2") : NaN):"K0_Nmprad" \\
+       with points pt 7 ps 0.8 lc palette title "constant c", \\
+     "" using "stroke_mm":((strcol("law") eq "semi-active" && column("feasible")) ? 100*column("$2") : NaN):"K0_Nmprad" \\
+       with points pt 5 ps 0.8 lc palette title "semi-active (c_{base} 1125 N s/m, ε 0.5…8)", \\
+     "" using "stroke_mm":(column("pareto") ? 100*column("$2") : NaN) \\
+       with points pt 6 ps 1.4 lc rgb "#000000" title "Pareto front (resonant, start-up, stroke)"
+unset arrow; unset label
+EOF
+}
+plot fig_design_front.png 2 <<EOF
+set multiplot layout 2,1 title "Housing-support design: torsion design --law both --k0 1000:7900:10 (colour: K0)" font ",12"
+set xlabel "actuator stroke R |φ_R|_{max} over the start-up and the steady run [mm]"
+set logscale cb
+set cbrange [1000:7900]
+set cbtics (1000, 2000, 4000, 7900)
+set cblabel "K0 [N m/rad]"
+set palette defined (0 "#2c7bb6", 1 "#abd9e9", 2 "#fdae61", 3 "#d7191c")
+set key bottom right box opaque
+set offsets 0, 0, 0, 0
+$(design_panel "(a) resonant operation, k = 0.425 (steady state, 3..8 s)" reduction_resonant 41)
+$(design_panel "(b) start-up, k = 1 (0..2 s)" reduction_startup 47)
+unset multiplot
 EOF
