@@ -69,7 +69,11 @@ with open(out, "w") as f:
     f.write("c_Nspm,frequency_hz,damping_ratio,housing_participation\n")
     for i in range(41):
         c = 125.0 * i
-        cc, m = first_mode("--damping-c", repr(c))
+        try:
+            cc, m = first_mode("--damping-c", repr(c))
+        except subprocess.CalledProcessError as e:  # eigen refuses an unconverged basis
+            print(f"figures.sh: damping sweep: c = {c:g} left out: {e.stderr.strip()}", file=sys.stderr)
+            continue
         f.write(f"{cc:g},{m['frequency_hz']:.6f},{m['damping_ratio']:.6f},{m['housing_participation']:.6f}\n")
 with open(out_rigid, "w") as f:
     _, m = first_mode("--housing", "rigid")
@@ -236,11 +240,11 @@ set title "$1"
 set ylabel "reduction of J against the passive drive [%]"
 set arrow from graph 0, first $3 to graph 1, first $3 nohead dt 2 lw 1.5 lc rgb "#d62728" front
 set label "paper: $3 %" at graph 0.02, first $3 offset 0,0.7 tc rgb "#d62728" front
-plot "$D/design.csv" using "stroke_mm":((strcol("law") eq "constant" && column("feasible")) ? 100*column("$2") : NaN):"K0_Nmprad" \\
+plot "$D/design.csv" using "stroke_mm":((strcol("law") eq "constant" && column("feasible") > 0) ? 100*column("$2") : NaN):"K0_Nmprad" \\
        with points pt 7 ps 0.8 lc palette title "constant c", \\
-     "" using "stroke_mm":((strcol("law") eq "semi-active" && column("feasible")) ? 100*column("$2") : NaN):"K0_Nmprad" \\
+     "" using "stroke_mm":((strcol("law") eq "semi-active" && column("feasible") > 0) ? 100*column("$2") : NaN):"K0_Nmprad" \\
        with points pt 5 ps 0.8 lc palette title "semi-active (c_{base} 1125 N s/m, ε 0.5…8)", \\
-     "" using "stroke_mm":(column("pareto") ? 100*column("$2") : NaN) \\
+     "" using "stroke_mm":(column("pareto") > 0 ? 100*column("$2") : NaN) \\
        with points pt 6 ps 1.4 lc rgb "#000000" title "Pareto front (resonant, start-up, stroke)"
 unset arrow; unset label
 EOF
