@@ -386,6 +386,7 @@ int cmd_design(int argc, char **argv)
     long b_res = design_best(e, n, PAPER_RES, -INFINITY);
     long b_start = design_best(e, n, -INFINITY, PAPER_START);
     long b_both = design_best(e, n, PAPER_RES, PAPER_START);
+    long top_res = design_top(e, n, DESIGN_RESONANT), top_start = design_top(e, n, DESIGN_STARTUP);
     double secs = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
 
     if (csv) {
@@ -423,6 +424,9 @@ int cmd_design(int argc, char **argv)
         add_pick(pp, "least_stroke_resonant", b_res);
         add_pick(pp, "least_stroke_startup", b_start);
         add_pick(pp, "least_stroke_both", b_both);
+        cJSON *tp = cJSON_AddObjectToObject(root, "best");
+        add_pick(tp, "resonant", top_res);
+        add_pick(tp, "startup", top_start);
         char *s = cJSON_Print(root);
         if (s)
             puts(s);
@@ -455,6 +459,8 @@ int cmd_design(int argc, char **argv)
     for (size_t i = 0; i < shown; i++)
         print_row(order[i]);
     printf("\n");
+    print_pick("best feasible resonant", e, top_res);
+    print_pick("best feasible start-up", e, top_start);
     print_pick("nearest to the paper's 41 % / 47 %", e, near);
     print_pick("least stroke with >= 41 % resonant", e, b_res);
     print_pick("least stroke with >= 47 % start-up", e, b_start);

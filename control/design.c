@@ -332,6 +332,21 @@ long design_best(const design_eval_t *e, size_t n, double min_res, double min_st
     return best;
 }
 
+long design_top(const design_eval_t *e, size_t n, design_case_t which)
+{
+    long best = -1;
+    for (size_t i = 0; i < n; i++) {
+        if (e[i].infeasible)
+            continue;
+        double r = which == DESIGN_RESONANT ? e[i].red_res : e[i].red_start;
+        double rb = best < 0 ? -INFINITY
+                             : (which == DESIGN_RESONANT ? e[best].red_res : e[best].red_start);
+        if (best < 0 || r > rb || (r == rb && e[i].stroke_mm < e[best].stroke_mm))
+            best = (long)i;
+    }
+    return best;
+}
+
 long design_nearest(const design_eval_t *e, size_t n, double res, double start)
 {
     long best = -1;

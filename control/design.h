@@ -119,6 +119,10 @@ size_t design_pareto(design_eval_t *e, size_t n);
  * condition), the higher red_res + red_start on equal strokes; -1 if none. */
 long design_best(const design_eval_t *e, size_t n, double min_res, double min_start);
 
+/* Index of the feasible point with the highest reduction of case `which`
+ * (red_res or red_start), the smaller stroke on ties; -1 if none. */
+long design_top(const design_eval_t *e, size_t n, design_case_t which);
+
 /* Index of the feasible point nearest to (res, start) in the plane of the
  * two reductions (Euclidean), the smaller stroke on ties; -1 if none. */
 long design_nearest(const design_eval_t *e, size_t n, double res, double start);

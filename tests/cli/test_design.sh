@@ -12,6 +12,7 @@ grep -q '^6 points (constant law), 6 feasible, ' "$tmp/out" && ok || bad "design
 grep -qE '^constant +7900 +92\.2[45] ' "$tmp/out" && ok || bad "design: K0 7900 row with f_h 92.25 Hz"
 grep -qE '^constant +1000 +58\.6[0-9] ' "$tmp/out" && ok || bad "design: K0 1000 row with f_h 58.7 Hz"
 grep -q '^nearest to the paper' "$tmp/out" && ok || bad "design: no nearest-to-paper line"
+grep -qE '^best feasible resonant: constant K0 = 1000 .*c = 0 N s/m: resonant 67\.[0-9] %' "$tmp/out" && ok || bad "design: best resonant pick: $(grep '^best feasible resonant' "$tmp/out")"
 grep -q '^least stroke with >= 41 % resonant: constant K0 = 1000 ' "$tmp/out" && ok || bad "design: 41 % pick"
 # rows are sorted by stroke
 awk '$NF ~ /^front/ {print $(NF-2)}' "$tmp/out" >"$tmp/strokes"

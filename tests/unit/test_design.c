@@ -93,10 +93,17 @@ static void test_best_and_nearest(void **state)
     assert_int_equal(design_best(e, n, -INFINITY, -INFINITY), 3);
     assert_int_equal(design_nearest(e, n, 0.41, 0.47), 5); /* ties with 1: less stroke */
     assert_int_equal(design_nearest(e, n, 0.0, 0.5), 3);
+    assert_int_equal(design_top(e, n, DESIGN_RESONANT), 0); /* 2 is higher but infeasible */
+    assert_int_equal(design_top(e, n, DESIGN_STARTUP), 3);
+    e[3].red_start = 0.48; /* ties with 1 and 5: the least stroke of the three */
+    assert_int_equal(design_top(e, n, DESIGN_STARTUP), 3);
+    e[3].stroke_mm = 85;
+    assert_int_equal(design_top(e, n, DESIGN_STARTUP), 5);
     for (size_t i = 0; i < n; i++)
         e[i].infeasible = DESIGN_BAD_C;
     assert_int_equal(design_nearest(e, n, 0.41, 0.47), -1);
     assert_int_equal(design_best(e, n, -INFINITY, -INFINITY), -1);
+    assert_int_equal(design_top(e, n, DESIGN_RESONANT), -1);
 }
 
 static void test_check(void **state)
