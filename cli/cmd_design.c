@@ -16,10 +16,10 @@
 #include "common/err.h"
 #include "control/design.h"
 
-#define RANGE_MAX_N     200   /* points of one axis */
-#define DESIGN_MAX_PTS  20000 /* points of a whole scan (about 4 minutes) */
-#define PAPER_RES       0.41  /* the paper's constant-damping reductions (section 4) */
-#define PAPER_START     0.47
+#define RANGE_MAX_N    200   /* points of one axis */
+#define DESIGN_MAX_PTS 20000 /* points of a whole scan (about 4 minutes) */
+#define PAPER_RES      0.41  /* the paper's constant-damping reductions (section 4) */
+#define PAPER_START    0.47
 
 static const char *design_help =
     "usage: torsion design [--plant FILE] [--model hybrid|fem] [--no-static-correction]\n"
@@ -65,8 +65,7 @@ static double range_at(const range_t *r, int i)
 }
 
 /* "LO:HI:N": N >= 1 (N = 1 needs LO = HI), LO < HI otherwise; log needs LO > 0 */
-static int parse_range(const char *name, const char *text, bool log, double min_lo,
-                       range_t *r)
+static int parse_range(const char *name, const char *text, bool log, double min_lo, range_t *r)
 {
     if (!text)
         return 0;
@@ -88,13 +87,14 @@ static int parse_range(const char *name, const char *text, bool log, double min_
         return 2;
     }
     if (n < 1 || n > RANGE_MAX_N) {
-        fprintf(stderr, "torsion design: --%s: N must be in [1, %d], got %ld\n", name,
-                RANGE_MAX_N, n);
+        fprintf(stderr, "torsion design: --%s: N must be in [1, %d], got %ld\n", name, RANGE_MAX_N,
+                n);
         return 2;
     }
     if (n == 1 ? lo != hi : !(lo < hi)) {
-        fprintf(stderr, "torsion design: --%s: need LO < HI (or LO = HI with N = 1), got %g:%g:%ld\n",
-                name, lo, hi, n);
+        fprintf(stderr,
+                "torsion design: --%s: need LO < HI (or LO = HI with N = 1), got %g:%g:%ld\n", name,
+                lo, hi, n);
         return 2;
     }
     if (log ? !(lo > 0) : !(lo >= min_lo)) {
@@ -112,8 +112,8 @@ out_bad_form:
 
 static const char *reasons(unsigned bad)
 {
-    static const char *names[] = {"", "c", "angle", "c,angle", "result", "c,result",
-                                  "angle,result", "c,angle,result"};
+    static const char *names[] = {"",       "c",        "angle",        "c,angle",
+                                  "result", "c,result", "angle,result", "c,angle,result"};
     return names[bad & 7u];
 }
 
@@ -146,7 +146,8 @@ static void print_pick(const char *what, const design_eval_t *e, long i)
 
 static int by_stroke(const void *a, const void *b)
 {
-    const design_eval_t *x = *(const design_eval_t *const *)a, *y = *(const design_eval_t *const *)b;
+    const design_eval_t *x = *(const design_eval_t *const *)a,
+                        *y = *(const design_eval_t *const *)b;
     if (x->stroke_mm != y->stroke_mm)
         return x->stroke_mm < y->stroke_mm ? -1 : 1;
     return (x->at.K0 > y->at.K0) - (x->at.K0 < y->at.K0);
@@ -313,7 +314,8 @@ int cmd_design(int argc, char **argv)
         args_double("design", "refine-scan", args_get(opts, "refine-scan"), &rscan))
         return 2;
     if (!(rscan >= 3 && rscan <= 64 && floor(rscan) == rscan)) {
-        fprintf(stderr, "torsion design: --refine-scan: must be a whole number in [3, 64], got %g\n",
+        fprintf(stderr,
+                "torsion design: --refine-scan: must be a whole number in [3, 64], got %g\n",
                 rscan);
         return 2;
     }
@@ -365,12 +367,14 @@ int cmd_design(int argc, char **argv)
                 goto out_run_failed;
         }
         for (int w = 0; refine && w < 2; w++)
-            if ((rcode = design_refine(d, K0, w == 0 ? DESIGN_RESONANT : DESIGN_STARTUP,
-                                       (int)rscan, 1.0, &e[n++], why, sizeof why)) != 0)
+            if ((rcode = design_refine(d, K0, w == 0 ? DESIGN_RESONANT : DESIGN_STARTUP, (int)rscan,
+                                       1.0, &e[n++], why, sizeof why)) != 0)
                 goto out_run_failed;
         for (int ib = 0; use_sa && ib < rb.n; ib++)
             for (int ie = 0; ie < re.n; ie++) {
-                design_point_t pt = {.K0 = K0, .law = DESIGN_SEMI_ACTIVE, .c = range_at(&rb, ib),
+                design_point_t pt = {.K0 = K0,
+                                     .law = DESIGN_SEMI_ACTIVE,
+                                     .c = range_at(&rb, ib),
                                      .epsilon = range_at(&re, ie)};
                 if ((rcode = design_eval(d, &pt, &e[n++], why, sizeof why)) != 0)
                     goto out_run_failed;
@@ -438,15 +442,16 @@ int cmd_design(int argc, char **argv)
     }
     printf("passive drive (rigid housing, damping off): J resonant %.4f, start-up %.4f\n",
            d->J_passive_res, d->J_passive_start);
-    printf("%zu points (%s law%s), %zu feasible, %zu on the front; %.1f s of simulation\n", n,
-           law, refine ? ", optimal c per K0 and case added" : "", feasible, front, secs);
+    printf("%zu points (%s law%s), %zu feasible, %zu on the front; %.1f s of simulation\n", n, law,
+           refine ? ", optimal c per K0 and case added" : "", feasible, front, secs);
     if (isfinite(cfg.max_angle_rad))
         printf("limit: housing angle <= %.4g rad (stroke <= %.1f mm at R = %g m)\n",
                cfg.max_angle_rad, 1e3 * cfg.max_angle_rad * p.gears[0].arm_radius,
                p.gears[0].arm_radius);
-    printf("f_h: the housing mode at that K0 (largest housing share of modal mass); angle: peak\n"
-           "|phi_R| over both runs; swing: its peak-to-peak in the resonant window; stroke: R angle;\n"
-           "force: peak per-actuator damper force c R |phi_R'|; c is c_base for semi-active\n\n");
+    printf(
+        "f_h: the housing mode at that K0 (largest housing share of modal mass); angle: peak\n"
+        "|phi_R| over both runs; swing: its peak-to-peak in the resonant window; stroke: R angle;\n"
+        "force: peak per-actuator damper force c R |phi_R'|; c is c_base for semi-active\n\n");
     printf("%-11s %8s %7s %7s %7s %7s %7s %8s %8s %8s %8s %s\n", "law", "K0", "f_h", "c", "eps",
            "res", "start", "angle", "swing", "stroke", "force", "");
     printf("%-11s %8s %7s %7s %7s %7s %7s %8s %8s %8s %8s %s\n", "", "N m/rad", "Hz", "N s/m", "",

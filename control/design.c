@@ -56,7 +56,8 @@ int design_init(design_t *d, const plant_t *p, const design_config_t *cfg, char 
 {
     memset(d, 0, sizeof *d);
     if (p->n_gears < 1 || p->gears[0].actuators < 1 || !(p->gears[0].arm_radius > 0)) {
-        td_why(why, why_len, "plant: gear 0 needs housing actuators (actuators >= 1, arm_radius > 0)");
+        td_why(why, why_len,
+               "plant: gear 0 needs housing actuators (actuators >= 1, arm_radius > 0)");
         return TD_EINVAL;
     }
     if (!p->has_motor) {
@@ -178,8 +179,11 @@ int design_eval(const design_t *d, const design_point_t *pt, design_eval_t *out,
         cc.epsilon = pt->epsilon;
         cc.fallback_Nspm = pt->c;
     }
-    track_t t = {.R = q.gears[0].arm_radius, .from = d->resonant.from, .to = d->resonant.to,
-                 .lo = INFINITY, .hi = -INFINITY};
+    track_t t = {.R = q.gears[0].arm_radius,
+                 .from = d->resonant.from,
+                 .to = d->resonant.to,
+                 .lo = INFINITY,
+                 .hi = -INFINITY};
     scenario_metrics_t mr, ms;
     int rc = scenario_run(&q, &d->resonant, &cc, &mr, track, &t, why, why_len);
     if (rc)
@@ -295,10 +299,9 @@ out_destroy_hybrid:
 /* a dominates b: at least as good in every objective, strictly better in one */
 static bool dominates(const design_eval_t *a, const design_eval_t *b)
 {
-    bool ge = a->red_res >= b->red_res && a->red_start >= b->red_start &&
-              a->stroke_mm <= b->stroke_mm;
-    bool gt = a->red_res > b->red_res || a->red_start > b->red_start ||
-              a->stroke_mm < b->stroke_mm;
+    bool ge =
+        a->red_res >= b->red_res && a->red_start >= b->red_start && a->stroke_mm <= b->stroke_mm;
+    bool gt = a->red_res > b->red_res || a->red_start > b->red_start || a->stroke_mm < b->stroke_mm;
     return ge && gt;
 }
 
@@ -339,8 +342,8 @@ long design_top(const design_eval_t *e, size_t n, design_case_t which)
         if (e[i].infeasible)
             continue;
         double r = which == DESIGN_RESONANT ? e[i].red_res : e[i].red_start;
-        double rb = best < 0 ? -INFINITY
-                             : (which == DESIGN_RESONANT ? e[best].red_res : e[best].red_start);
+        double rb =
+            best < 0 ? -INFINITY : (which == DESIGN_RESONANT ? e[best].red_res : e[best].red_start);
         if (best < 0 || r > rb || (r == rb && e[i].stroke_mm < e[best].stroke_mm))
             best = (long)i;
     }

@@ -26,28 +26,28 @@ typedef enum { DESIGN_CONSTANT = 0, DESIGN_SEMI_ACTIVE = 1 } design_law_t;
 #define DESIGN_BAD_RESULT 4u /* a figure is not finite (the run diverged) */
 
 typedef struct {
-    double K0;          /* housing support stiffness, N m/rad (> 0) */
+    double K0; /* housing support stiffness, N m/rad (> 0) */
     design_law_t law;
-    double c;           /* constant: per-actuator damping; semi-active: c_base; N s/m */
-    double epsilon;     /* semi-active: the law's epsilon (> 0); ignored for constant */
+    double c;       /* constant: per-actuator damping; semi-active: c_base; N s/m */
+    double epsilon; /* semi-active: the law's epsilon (> 0); ignored for constant */
 } design_point_t;
 
 typedef struct {
-    sim_model_t model;          /* SIM_HYBRID or SIM_FEM */
-    bool no_static_correction;  /* as sim_config_t's (a diagnostic) */
-    double c_min, c_max;        /* actuator range, N s/m; the plant's copy gets c_max */
-    double max_angle_rad;       /* limit of the peak |phi_R|, rad (INFINITY: none) */
+    sim_model_t model;         /* SIM_HYBRID or SIM_FEM */
+    bool no_static_correction; /* as sim_config_t's (a diagnostic) */
+    double c_min, c_max;       /* actuator range, N s/m; the plant's copy gets c_max */
+    double max_angle_rad;      /* limit of the peak |phi_R|, rad (INFINITY: none) */
 } design_config_t;
 
 typedef struct {
-    plant_t plant;             /* copy of the caller's plant, gear 0 elastic */
+    plant_t plant; /* copy of the caller's plant, gear 0 elastic */
     design_config_t cfg;
-    scenario_t resonant;       /* k = 0.425, window 3..8 s */
-    scenario_t startup;        /* k = 1, window 0..2 s */
-    double Mn;                 /* rated torque, N m */
-    double ratio;              /* speed ratio motor / tool (kappa) */
-    double J_passive_res;      /* J of the passive drive (rigid housing, off), resonant */
-    double J_passive_start;    /* the same, start-up */
+    scenario_t resonant;    /* k = 0.425, window 3..8 s */
+    scenario_t startup;     /* k = 1, window 0..2 s */
+    double Mn;              /* rated torque, N m */
+    double ratio;           /* speed ratio motor / tool (kappa) */
+    double J_passive_res;   /* J of the passive drive (rigid housing, off), resonant */
+    double J_passive_start; /* the same, start-up */
 } design_t;
 
 typedef struct {

@@ -78,12 +78,12 @@ static void test_best_and_nearest(void **state)
 {
     (void)state;
     design_eval_t e[] = {
-        pt(0.45, 0.30, 50, 0),             /* 0 */
-        pt(0.42, 0.48, 90, 0),             /* 1 meets both */
+        pt(0.45, 0.30, 50, 0),                /* 0 */
+        pt(0.42, 0.48, 90, 0),                /* 1 meets both */
         pt(0.41, 0.47, 40, DESIGN_BAD_ANGLE), /* 2 exact but infeasible */
-        pt(0.20, 0.50, 30, 0),             /* 3 */
-        pt(0.43, 0.20, 50, 0),             /* 4 same stroke as 0, smaller sum */
-        pt(0.42, 0.48, 80, 0),             /* 5 the same as 1 with less stroke */
+        pt(0.20, 0.50, 30, 0),                /* 3 */
+        pt(0.43, 0.20, 50, 0),                /* 4 same stroke as 0, smaller sum */
+        pt(0.42, 0.48, 80, 0),                /* 5 the same as 1 with less stroke */
     };
     size_t n = sizeof e / sizeof e[0];
     assert_int_equal(design_best(e, n, 0.41, -INFINITY), 0); /* 0 beats 4 on the sum */
