@@ -144,11 +144,15 @@ static void print_pick(const char *what, const design_eval_t *e, long i)
            100 * p->red_res, 100 * p->red_start, 1e3 * p->angle_rad, p->stroke_mm);
 }
 
+/* by stroke, points not run (NAN stroke) last, then by K0 */
 static int by_stroke(const void *a, const void *b)
 {
     const design_eval_t *x = *(const design_eval_t *const *)a,
                         *y = *(const design_eval_t *const *)b;
-    if (x->stroke_mm != y->stroke_mm)
+    if (isnan(x->stroke_mm) || isnan(y->stroke_mm)) {
+        if (isnan(x->stroke_mm) != isnan(y->stroke_mm))
+            return isnan(x->stroke_mm) ? 1 : -1;
+    } else if (x->stroke_mm != y->stroke_mm)
         return x->stroke_mm < y->stroke_mm ? -1 : 1;
     return (x->at.K0 > y->at.K0) - (x->at.K0 < y->at.K0);
 }
@@ -279,6 +283,23 @@ int cmd_design(int argc, char **argv)
                 law);
         return 2;
     }
+    /* an axis of a law that is not scanned would be ignored: refuse it */
+    const char *only_c[] = {"c", "no-refine", "refine-scan"}, *only_sa[] = {"c-base", "epsilon"};
+    for (int i = 0; i < 3; i++)
+        if (!use_c && args_get(opts, only_c[i])) {
+            fprintf(stderr,
+                    "torsion design: --%s: applies to the constant law (--law constant or both)\n",
+                    only_c[i]);
+            return 2;
+        }
+    for (int i = 0; i < 2; i++)
+        if (!use_sa && args_get(opts, only_sa[i])) {
+            fprintf(stderr,
+                    "torsion design: --%s: applies to the semi-active law (--law semi-active or "
+                    "both)\n",
+                    only_sa[i]);
+            return 2;
+        }
     if (args_get(opts, "c-max")) {
         if (args_double("design", "c-max", args_get(opts, "c-max"), &cfg.c_max))
             return 2;

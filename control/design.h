@@ -7,9 +7,9 @@
  * Constraints (a housing-angle limit, the actuators' c range) mark points
  * infeasible; the Pareto front is taken over the feasible ones.
  *
- * Plain data and pure functions; no globals, no I/O. A design_t is read-only
- * after design_init(), so evaluations on one design_t may run on several
- * threads. Nothing here keeps a pointer to the caller's data. */
+ * Plain data; no globals, no I/O. design_eval() and design_refine() only
+ * read the design_t that design_init() filled. Nothing here keeps a pointer
+ * to the caller's data. */
 #ifndef TORSION_DESIGN_H
 #define TORSION_DESIGN_H
 

@@ -66,6 +66,7 @@ grep -q '^nearest to the paper.*: none among the feasible points' "$tmp/out" && 
 # a c grid beyond --c-max: reported infeasible, not run
 expect 0 "" "$T" design --k0 7900:7900:1 --c 0:2000:2 --no-refine --c-max 1500 --all
 grep -qE '^constant +7900 .* 2000\.0 .*infeasible:c$' "$tmp/out" && ok || bad "design: c above c-max row: $(cat "$tmp/out")"
+grep -E '^constant ' "$tmp/out" | tail -1 | grep -q 'infeasible:c$' && ok || bad "design --all: the point not run is listed last"
 
 # the semi-active law
 expect 0 "" "$T" design --law semi-active --k0 7900:7900:1 --epsilon 3.947:3.947:1 --json
@@ -85,7 +86,10 @@ expect 2 "--c: need LO < HI" "$T" design --c 500:100:3
 expect 2 "--c: need LO < HI (or LO = HI with N = 1)" "$T" design --c 100:500:1
 expect 2 "--c: LO must be >= 0" "$T" design --c -100:500:3
 expect 2 "--epsilon: LO must be > 0" "$T" design --law both --epsilon 0:5:3
-expect 2 "--epsilon: expected LO:HI:N" "$T" design --epsilon 1:5:x
+expect 2 "--epsilon: applies to the semi-active law" "$T" design --epsilon 1:5:3
+expect 2 "--c: applies to the constant law" "$T" design --law semi-active --c 0:100:3
+expect 2 "--no-refine: applies to the constant law" "$T" design --law semi-active --no-refine
+expect 2 "--epsilon: expected LO:HI:N" "$T" design --law both --epsilon 1:5:x
 expect 2 "--law: expected constant, semi-active or both" "$T" design --law pid
 expect 2 "--model: expected hybrid or fem" "$T" design --model modal
 expect 2 "--max-stroke-mm: must be > 0" "$T" design --max-stroke-mm 0
