@@ -430,6 +430,8 @@ int cmd_design(int argc, char **argv)
         add_range(in, "c_base", &rb, use_sa);
         add_range(in, "epsilon", &re, use_sa);
         cJSON_AddBoolToObject(in, "refine", refine);
+        if (refine)
+            cJSON_AddNumberToObject(in, "refine_scan", rscan);
         cJSON_AddNumberToObject(in, "c_min_Nspm", cfg.c_min);
         cJSON_AddNumberToObject(in, "c_max_Nspm", cfg.c_max);
         cJSON_AddItemToObject(in, "max_housing_angle_rad", num_or_null(cfg.max_angle_rad));

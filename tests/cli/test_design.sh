@@ -27,7 +27,8 @@ import json, sys
 o = json.load(open(sys.argv[1]))
 i = o["inputs"]
 assert i["k0"] == {"lo": 7900, "hi": 7900, "n": 1, "spacing": "log"}, i
-assert i["c"]["n"] == 3 and i["refine"] is True and i["max_housing_angle_rad"] is None
+assert i["c"]["n"] == 3 and i["refine"] is True and i["refine_scan"] == 5
+assert i["max_housing_angle_rad"] is None
 pts = o["points"]
 assert len(pts) == 5, len(pts)                      # 3 grid points + 2 refined
 assert sum(p["pareto"] for p in pts) == o["front"] > 0
