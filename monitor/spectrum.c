@@ -209,3 +209,26 @@ int spec_psd(const spec_t *s, double *psd, size_t n)
     }
     return s->segments > 0x7fffffffL ? 0x7fffffff : (int)s->segments;
 }
+
+int spec_psd_recent(const spec_t *s, long k, double *psd, size_t n)
+{
+    if (!s || !psd || n < s->bins || k < 1)
+        return TD_EINVAL;
+    if (s->segments == 0)
+        return TD_EUNAVAIL;
+    if (k > s->segments || (!s->ring && k != s->segments))
+        return TD_EINVAL;
+    if (!s->ring)
+        return spec_psd(s, psd, n);
+    for (size_t j = 0; j < s->bins; j++)
+        psd[j] = 0;
+    /* the newest segment is at (total - 1) mod M, the k-th newest at (total - k) mod M */
+    for (long m = 1; m <= k; m++) {
+        const double *row = s->ring + (size_t)((s->total - m) % s->cfg.average) * s->bins;
+        for (size_t j = 0; j < s->bins; j++)
+            psd[j] += row[j];
+    }
+    for (size_t j = 0; j < s->bins; j++)
+        psd[j] /= (double)k;
+    return k > 0x7fffffffL ? 0x7fffffff : (int)k;
+}

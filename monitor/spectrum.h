@@ -71,4 +71,14 @@ long spec_segments(const spec_t *s);
  * as spec_feed. */
 int spec_psd(const spec_t *s, double *psd, size_t n);
 
+/* As spec_psd, over the newest k segments only (a shorter window of about
+ * (k + 1) N / (2 fs) seconds): psd[j] is the mean of the last k segment
+ * spectra. k = spec_segments(s) gives spec_psd's result. Needs a moving
+ * average (cfg.average > 0), except for k = spec_segments(s). Costs O(k bins).
+ * Returns k; TD_EINVAL if psd is NULL, n < spec_bins(s), k < 1, k >
+ * spec_segments(s) while some segment has completed, or k < spec_segments(s)
+ * on a cumulative average; TD_EUNAVAIL (psd untouched) while no segment has
+ * completed. Same thread rule as spec_feed. */
+int spec_psd_recent(const spec_t *s, long k, double *psd, size_t n);
+
 #endif

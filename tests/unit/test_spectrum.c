@@ -199,6 +199,59 @@ static void test_moving_average(void **state)
     spec_destroy(ref);
 }
 
+/* spec_psd_recent: a sine whose amplitude steps from A1 to A2. The newest k
+ * segments, all after the step, integrate to A2^2 / 2 (Parseval on a sine,
+ * 0.5 % for the off-bin leakage beyond the band) and equal, to rounding, a
+ * fresh estimator fed only their samples; the whole moving window mixes both
+ * amplitudes; k = segments is spec_psd; the ring has wrapped (total > M). */
+static void test_psd_recent(void **state)
+{
+    (void)state;
+    enum { N = 256, HOP = N / 2, M = 12, LEN = 40 * HOP, K = 4 };
+    const double fs = 1000, f0 = 62.7, A1 = 1.0, A2 = 3.0;
+    static double x[LEN];
+    size_t step = (size_t)(LEN - 8 * HOP); /* the last 7 segments lie wholly after it */
+    for (size_t i = 0; i < LEN; i++)
+        x[i] = (i < step ? A1 : A2) * sin(2 * M_PI * f0 * (double)i / fs);
+    spec_t *mov = make(fs, N, M), *ref = make(fs, N, 0);
+    assert_int_equal(spec_feed(mov, x, LEN), 0);
+    long total = (LEN - N) / HOP + 1;
+    assert_true(total > M);
+    assert_int_equal(spec_segments(mov), M);
+    double pk[N / 2 + 1], pf[N / 2 + 1], pr[N / 2 + 1];
+    assert_int_equal(spec_psd_recent(mov, K, pk, N / 2 + 1), K);
+    size_t from = (size_t)(total - K) * HOP;
+    assert_int_equal(spec_feed(ref, x + from, (size_t)(K - 1) * HOP + N), 0);
+    assert_int_equal(spec_psd(ref, pr, N / 2 + 1), K);
+    double ik = 0, ifull = 0;
+    assert_int_equal(spec_psd(mov, pf, N / 2 + 1), M);
+    for (int j = 0; j < N / 2 + 1; j++) {
+        assert_true(fabs(pk[j] - pr[j]) <= 1e-12 * fabs(pr[j]) + 1e-300);
+        ik += pk[j] * spec_df(mov);
+        ifull += pf[j] * spec_df(mov);
+    }
+    assert_true(fabs(ik - A2 * A2 / 2) < 0.005 * A2 * A2 / 2);
+    /* the full window: at least 4 segments wholly before the step (A1) */
+    assert_true(ifull < ik - 4.0 / M * (A2 * A2 - A1 * A1) / 2 * 0.9);
+    /* k = all: spec_psd (summed in another order) */
+    assert_int_equal(spec_psd_recent(mov, M, pk, N / 2 + 1), M);
+    for (int j = 0; j < N / 2 + 1; j++)
+        assert_true(fabs(pk[j] - pf[j]) <= 1e-12 * fabs(pf[j]) + 1e-300);
+    /* refusals */
+    assert_int_equal(spec_psd_recent(mov, 0, pk, N / 2 + 1), TD_EINVAL);
+    assert_int_equal(spec_psd_recent(mov, M + 1, pk, N / 2 + 1), TD_EINVAL);
+    assert_int_equal(spec_psd_recent(mov, 1, NULL, N / 2 + 1), TD_EINVAL);
+    assert_int_equal(spec_psd_recent(mov, 1, pk, N / 2), TD_EINVAL);
+    assert_int_equal(spec_psd_recent(ref, K - 1, pk, N / 2 + 1), TD_EINVAL); /* cumulative */
+    assert_int_equal(spec_psd_recent(ref, K, pk, N / 2 + 1), K);
+    spec_reset(mov);
+    pk[0] = -1;
+    assert_int_equal(spec_psd_recent(mov, 1, pk, N / 2 + 1), TD_EUNAVAIL);
+    assert_true(pk[0] == -1);
+    spec_destroy(mov);
+    spec_destroy(ref);
+}
+
 /* Bad configurations are refused with the field named; a non-finite sample
  * refuses its batch and leaves the state as it was; no density before the
  * first segment; reset forgets everything. */
@@ -308,7 +361,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_sine_peak),      cmocka_unit_test(test_white_noise),
         cmocka_unit_test(test_parseval),       cmocka_unit_test(test_batch_invariance),
-        cmocka_unit_test(test_moving_average), cmocka_unit_test(test_bad_input_and_reset),
+        cmocka_unit_test(test_moving_average), cmocka_unit_test(test_psd_recent), cmocka_unit_test(test_bad_input_and_reset),
         cmocka_unit_test(test_threads),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
