@@ -101,3 +101,66 @@ int mtrack_targets(const lin_result_t *r, double fmin_hz, double fmax_hz, lin_mo
     }
     return n;
 }
+
+int mtrack_base_learn(mtrack_base_t *b, int n_modes, double learn_s)
+{
+    if (!b || n_modes < 0 || n_modes > MTRACK_BASE_MODES || !(learn_s > 0) || !isfinite(learn_s))
+        return TD_EINVAL;
+    b->learn_s = learn_s;
+    b->t0 = NAN;
+    b->learning = true;
+    b->n_modes = n_modes;
+    b->t_set = NAN;
+    for (int k = 0; k < MTRACK_BASE_MODES; k++) {
+        b->n[k] = 0;
+        b->sum[k] = 0;
+        b->freq_hz[k] = NAN;
+    }
+    return 0;
+}
+
+int mtrack_base_set(mtrack_base_t *b, int n_modes, const double *freq_hz, double t)
+{
+    if (!b || n_modes < 0 || n_modes > MTRACK_BASE_MODES || (n_modes > 0 && !freq_hz))
+        return TD_EINVAL;
+    for (int k = 0; k < n_modes; k++)
+        if (!isnan(freq_hz[k]) && !(freq_hz[k] > 0 && isfinite(freq_hz[k])))
+            return TD_EINVAL;
+    b->learning = false;
+    b->n_modes = n_modes;
+    b->t0 = NAN;
+    b->t_set = t;
+    for (int k = 0; k < MTRACK_BASE_MODES; k++) {
+        b->n[k] = 0;
+        b->sum[k] = 0;
+        b->freq_hz[k] = k < n_modes ? freq_hz[k] : NAN;
+    }
+    return 0;
+}
+
+int mtrack_base_add(mtrack_base_t *b, double t, const double *freq_hz)
+{
+    if (!b || !b->learning || !freq_hz || !isfinite(t))
+        return 0;
+    if (isnan(b->t0))
+        b->t0 = t;
+    for (int k = 0; k < b->n_modes; k++)
+        if (isfinite(freq_hz[k])) {
+            b->sum[k] += freq_hz[k];
+            b->n[k]++;
+        }
+    if (t - b->t0 < b->learn_s)
+        return 0;
+    for (int k = 0; k < b->n_modes; k++)
+        b->freq_hz[k] = b->n[k] > 0 ? b->sum[k] / (double)b->n[k] : NAN;
+    b->learning = false;
+    b->t_set = t;
+    return 1;
+}
+
+double mtrack_base_shift_pct(const mtrack_base_t *b, int k, double f_hz)
+{
+    if (!b || k < 0 || k >= b->n_modes || !isfinite(f_hz) || !(b->freq_hz[k] > 0))
+        return NAN;
+    return 100.0 * (f_hz - b->freq_hz[k]) / b->freq_hz[k];
+}

@@ -6,6 +6,7 @@
 #ifndef TORSION_MODES_TRACK_H
 #define TORSION_MODES_TRACK_H
 
+#include <stdbool.h>
 #include <stddef.h>
 
 #include "model/linear.h"
@@ -49,5 +50,46 @@ int mtrack_peak(const double *psd, size_t bins, double df_hz, double f_lo_hz, do
  * couplings carry. Returns how many (0..max); TD_EINVAL if r or out is NULL or
  * max < 0. */
 int mtrack_targets(const lin_result_t *r, double fmin_hz, double fmax_hz, lin_mode_t *out, int max);
+
+/* A baseline of the tracked frequencies: the drive's own settled figures,
+ * against which a change (a softened coupling) is measured better than
+ * against the model (docs/spectrum.md §6). Learning averages each mode's
+ * tracked frequency over learn_s of frame time from the first sample given;
+ * then the baseline is fixed until restarted or set. Pure data, no lock: the
+ * owner's thread. */
+#define MTRACK_BASE_MODES 4
+
+typedef struct {
+    double learn_s;                    /* frame time averaged over, s (> 0) */
+    double t0;                         /* frame time of the first sample (NaN: none yet) */
+    bool learning;                     /* samples are being averaged */
+    int n_modes;                       /* 0..MTRACK_BASE_MODES */
+    long n[MTRACK_BASE_MODES];         /* samples averaged per mode */
+    double sum[MTRACK_BASE_MODES];     /* their sum, Hz */
+    double freq_hz[MTRACK_BASE_MODES]; /* the baseline (NaN: none; a mode never found
+                                          while learning stays NaN) */
+    double t_set;                      /* frame time the baseline was fixed (NaN: not yet) */
+} mtrack_base_t;
+
+/* Starts learning anew for n_modes modes over learn_s: the baseline is
+ * forgotten. TD_EINVAL (b untouched) if b is NULL, n_modes is outside
+ * 0..MTRACK_BASE_MODES or learn_s is not a finite number > 0. */
+int mtrack_base_learn(mtrack_base_t *b, int n_modes, double learn_s);
+
+/* Sets the baseline to freq_hz[0..n_modes) (NaN: none for that mode) at
+ * frame time t, learning stopped. TD_EINVAL (b untouched) on a bad n_modes,
+ * freq_hz NULL, or a frequency that is neither NaN nor finite and > 0. */
+int mtrack_base_set(mtrack_base_t *b, int n_modes, const double *freq_hz, double t);
+
+/* Gives the tracked frequencies at frame time t (freq_hz[k] NaN: mode k not
+ * found; the first b->n_modes are read). While learning, adds them; once t
+ * is learn_s after the first sample, fixes the baseline (the mean per mode)
+ * and returns 1; otherwise 0 (also when not learning). */
+int mtrack_base_add(mtrack_base_t *b, double t, const double *freq_hz);
+
+/* 100 (f_hz - baseline) / baseline for mode k; NaN when mode k has no
+ * baseline (none yet, or never found while learning), f_hz is not finite or
+ * k is out of range. */
+double mtrack_base_shift_pct(const mtrack_base_t *b, int k, double f_hz);
 
 #endif

@@ -200,6 +200,70 @@ static void test_targets(void **state)
     assert_true(fabs(out[1].freq_hz - 50.69) < 0.05);
 }
 
+/* The baseline: learning averages each mode over learn_s of frame time from
+ * the first sample (a mode not found is left out of its mean, one never found
+ * has no baseline), then stays fixed; the shift is relative to it; set and
+ * relearn replace it; bad arguments are refused with the state untouched. */
+static void test_baseline(void **state)
+{
+    (void)state;
+    mtrack_base_t b;
+    assert_int_equal(mtrack_base_learn(&b, 3, 10.0), 0);
+    assert_true(isnan(mtrack_base_shift_pct(&b, 0, 41.0)));
+    /* 11 samples at t = 100..110: mode 0 alternates 41 +- 0.1, mode 1 found every other
+     * time at 50, mode 2 never */
+    for (int i = 0; i <= 10; i++) {
+        double f[3] = {41.0 + (i % 2 ? 0.1 : -0.1), i % 2 ? NAN : 50.0, NAN};
+        int done = mtrack_base_add(&b, 100.0 + i, f);
+        assert_int_equal(done, i == 10);
+        assert_true(b.learning == (i < 10));
+    }
+    double mean0 = (6 * 40.9 + 5 * 41.1) / 11;
+    assert_true(fabs(b.freq_hz[0] - mean0) < 1e-12);
+    assert_true(fabs(b.freq_hz[1] - 50.0) < 1e-12);
+    assert_true(isnan(b.freq_hz[2]));
+    assert_true(b.t_set == 110.0);
+    /* fixed: later samples change nothing */
+    double far[3] = {30, 30, 30};
+    assert_int_equal(mtrack_base_add(&b, 200, far), 0);
+    assert_true(fabs(b.freq_hz[0] - mean0) < 1e-12);
+    /* the shift: a mode 3 % lower reads -3 % */
+    assert_true(fabs(mtrack_base_shift_pct(&b, 0, 0.97 * mean0) + 3.0) < 1e-9);
+    assert_true(fabs(mtrack_base_shift_pct(&b, 1, 51.0) - 2.0) < 1e-9);
+    assert_true(isnan(mtrack_base_shift_pct(&b, 2, 41.0)));  /* never found */
+    assert_true(isnan(mtrack_base_shift_pct(&b, 1, NAN)));   /* not found now */
+    assert_true(isnan(mtrack_base_shift_pct(&b, 3, 41.0)));  /* out of range */
+    assert_true(isnan(mtrack_base_shift_pct(&b, -1, 41.0)));
+    /* set */
+    double set[2] = {40.0, NAN};
+    assert_int_equal(mtrack_base_set(&b, 2, set, 300), 0);
+    assert_false(b.learning);
+    assert_true(fabs(mtrack_base_shift_pct(&b, 0, 41.0) - 2.5) < 1e-9);
+    assert_true(isnan(mtrack_base_shift_pct(&b, 1, 50.0)));
+    assert_true(b.t_set == 300.0);
+    /* refusals leave the state */
+    double badf[2] = {-1, 40};
+    assert_int_equal(mtrack_base_set(&b, 2, badf, 1), TD_EINVAL);
+    badf[0] = INFINITY;
+    assert_int_equal(mtrack_base_set(&b, 2, badf, 1), TD_EINVAL);
+    assert_int_equal(mtrack_base_set(&b, MTRACK_BASE_MODES + 1, set, 1), TD_EINVAL);
+    assert_int_equal(mtrack_base_set(&b, 2, NULL, 1), TD_EINVAL);
+    assert_int_equal(mtrack_base_learn(&b, 2, 0), TD_EINVAL);
+    assert_int_equal(mtrack_base_learn(&b, 2, NAN), TD_EINVAL);
+    assert_int_equal(mtrack_base_learn(&b, -1, 5), TD_EINVAL);
+    assert_int_equal(mtrack_base_learn(NULL, 2, 5), TD_EINVAL);
+    assert_true(fabs(b.freq_hz[0] - 40.0) < 1e-12 && b.t_set == 300.0);
+    /* relearn: the baseline is forgotten; the first sample starts the clock */
+    assert_int_equal(mtrack_base_learn(&b, 1, 5), 0);
+    assert_true(isnan(mtrack_base_shift_pct(&b, 0, 41.0)));
+    double one[1] = {42.0};
+    assert_int_equal(mtrack_base_add(&b, 1000, one), 0);
+    assert_int_equal(mtrack_base_add(&b, 1004.9, one), 0);
+    assert_int_equal(mtrack_base_add(&b, 1005, one), 1);
+    assert_true(fabs(b.freq_hz[0] - 42.0) < 1e-12);
+    assert_int_equal(mtrack_base_add(NULL, 1, one), 0);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -207,6 +271,7 @@ int main(void)
         cmocka_unit_test(test_simulated_sdof),
         cmocka_unit_test(test_no_peak_and_bad_input),
         cmocka_unit_test(test_targets),
+        cmocka_unit_test(test_baseline),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
