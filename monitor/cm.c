@@ -12,6 +12,7 @@
 #include "monitor/spectrum.h"
 
 #define CHUNK 512 /* samples gathered per channel before they are fed */
+#define CM_BASE_DEFAULT_S 60.0 /* cm_baseline_learn's stretch when baseline_s is 0 */
 
 const char *const cm_channel_names[CM_N_CHANNELS] = {"shaft_in_torque_Nm", "shaft_out_torque_Nm",
                                                      "housing_angle_rad"};
@@ -35,12 +36,17 @@ struct cm {
     double slot_t[CM_RATE_SLOTS];
     double slot_d[CM_RATE_SLOTS][PLANT_MAX_SECTIONS];
     double *work; /* bins */
+    long full;    /* segments of a full window */
+    mtrack_base_t base[CM_N_CHANNELS];
+    bool base_wait; /* learning asked for: starts at the first full window */
+    pthread_mutex_t spec_mu; /* the estimators: the feeder's use and cm_spectrum_recent's */
     cm_fatigue_t fwork;
     cm_spectrum_info_t swork[CM_N_CHANNELS];
     pthread_mutex_t mu; /* guards what follows */
     cm_fatigue_t fpub;
     cm_spectrum_info_t spub[CM_N_CHANNELS];
     double *psd[CM_N_CHANNELS]; /* bins each */
+    bool relearn;               /* cm_baseline_learn asked */
 };
 
 int cm_channel_find(const char *name)
@@ -76,6 +82,10 @@ static int check_config(const cm_config_t *c, char *why, size_t why_len)
     }
     if (c->n_modes < 0 || c->n_modes > CM_MAX_TRACK || (c->n_modes > 0 && !c->modes)) {
         td_why(why, why_len, "cm: n_modes must be in [0, %d], got %d", CM_MAX_TRACK, c->n_modes);
+        return TD_EINVAL;
+    }
+    if (!(c->baseline_s >= 0) || !isfinite(c->baseline_s)) {
+        td_why(why, why_len, "cm: baseline_s must be a number of s >= 0, got %g", c->baseline_s);
         return TD_EINVAL;
     }
     if (!(c->band_rel >= 0 && c->band_rel < 1)) {
@@ -116,6 +126,7 @@ cm_t *cm_create(const cm_config_t *cfg, char *why, size_t why_len)
     for (int i = 0; i < CM_N_CHANNELS; i++)
         if (!(c->spec[i] = spec_create(&sc, why, why_len)))
             goto out_destroy;
+    c->full = sc.average;
     size_t bins = spec_bins(c->spec[0]);
     if (!(c->work = malloc(bins * sizeof *c->work))) {
         td_why(why, why_len, "cm: out of memory");
@@ -140,7 +151,13 @@ cm_t *cm_create(const cm_config_t *cfg, char *why, size_t why_len)
         fw->s[i].damage = fw->s[i].damage_closed = c->offset[i];
         fw->s[i].rate_per_h = fw->s[i].life_h = NAN;
     }
-    fw->rate_max_per_h = fw->drift_max_pct = NAN;
+    fw->rate_max_per_h = fw->drift_max_pct = fw->shift_max_pct = NAN;
+    double learn_s = cfg->baseline_s > 0 ? cfg->baseline_s : CM_BASE_DEFAULT_S;
+    for (int i = 0; i < CM_N_CHANNELS; i++)
+        mtrack_base_learn(&c->base[i], cfg->n_modes, learn_s); /* valid: checked above */
+    c->base_wait = cfg->baseline_s > 0;
+    for (int i = 0; i < CM_N_CHANNELS; i++)
+        c->base[i].learning = false; /* until the window is full */
     for (int i = 0; i < CM_N_CHANNELS; i++) {
         cm_spectrum_info_t *si = &c->swork[i];
         si->df_hz = spec_df(c->spec[i]);
@@ -148,7 +165,11 @@ cm_t *cm_create(const cm_config_t *cfg, char *why, size_t why_len)
         si->window_s = cfg->spectrum_window_s;
         si->segment = cfg->spectrum_segment;
         si->n_track = cfg->n_modes;
+        si->full = c->full;
+        si->base_learning = c->base_wait;
+        si->base_t = NAN;
         for (int k = 0; k < cfg->n_modes; k++) {
+            si->track[k].base_hz = si->track[k].shift_pct = NAN;
             si->track[k].model_hz = c->modes[k].freq_hz;
             si->track[k].model_zeta = c->modes[k].damping_ratio;
             si->track[k].rc = TD_EUNAVAIL;
@@ -158,6 +179,7 @@ cm_t *cm_create(const cm_config_t *cfg, char *why, size_t why_len)
     }
     c->fpub = *fw;
     pthread_mutex_init(&c->mu, NULL);
+    pthread_mutex_init(&c->spec_mu, NULL);
     return c;
 
 out_destroy:
@@ -183,6 +205,7 @@ void cm_destroy(cm_t *c)
     free(c->work);
     fatigue_destroy(c->fat);
     pthread_mutex_destroy(&c->mu);
+    pthread_mutex_destroy(&c->spec_mu);
     free(c);
 }
 
@@ -194,6 +217,7 @@ size_t cm_bins(const cm_t *c)
 /* Feeds what each channel has gathered. */
 static void flush(cm_t *c)
 {
+    pthread_mutex_lock(&c->spec_mu);
     for (int i = 0; i < CM_N_CHANNELS; i++) {
         size_t n = c->n_chunk[i];
         if (!n)
@@ -205,6 +229,7 @@ static void flush(cm_t *c)
         spec_feed(c->spec[i], c->chunk[i], n); /* finite: gathered so */
         c->n_chunk[i] = 0;
     }
+    pthread_mutex_unlock(&c->spec_mu);
 }
 
 /* The figures at frame time t, published; the alarms told. */
@@ -243,10 +268,31 @@ static void evaluate(cm_t *c, double t, monitor_t *tell)
         if (isfinite(s->rate_per_h) && !(s->rate_per_h <= fw->rate_max_per_h))
             fw->rate_max_per_h = s->rate_per_h;
     }
-    fw->drift_max_pct = NAN;
+    fw->drift_max_pct = fw->shift_max_pct = NAN;
+    pthread_mutex_lock(&c->mu);
+    bool relearn = c->relearn;
+    c->relearn = false;
+    pthread_mutex_unlock(&c->mu);
+    if (relearn) {
+        double learn_s = c->cfg.baseline_s > 0 ? c->cfg.baseline_s : CM_BASE_DEFAULT_S;
+        for (int ch = 0; ch < CM_N_CHANNELS; ch++) {
+            mtrack_base_learn(&c->base[ch], c->cfg.n_modes, learn_s);
+            c->base[ch].learning = false; /* until the window is full */
+        }
+        c->base_wait = true;
+    }
+    /* learning starts at the first full window of the housing angle, on every channel (the
+     * estimators' counts: this thread is their only writer) */
+    if (c->base_wait && spec_segments(c->spec[CM_HOUSING]) >= c->full) {
+        for (int ch = 0; ch < CM_N_CHANNELS; ch++)
+            c->base[ch].learning = true;
+        c->base_wait = false;
+    }
     for (int ch = 0; ch < CM_N_CHANNELS; ch++) {
         cm_spectrum_info_t *si = &c->swork[ch];
+        pthread_mutex_lock(&c->spec_mu);
         int segs = spec_psd(c->spec[ch], c->work, si->bins);
+        pthread_mutex_unlock(&c->spec_mu);
         si->t = t;
         si->segments = segs > 0 ? segs : 0;
         for (int k = 0; k < si->n_track; k++) {
@@ -267,6 +313,27 @@ static void evaluate(cm_t *c, double t, monitor_t *tell)
                     fw->drift_max_pct = fabs(tr->drift_pct);
             }
         }
+        /* the baseline: learned on full windows only (a start-up's refill is left out) */
+        mtrack_base_t *bs = &c->base[ch];
+        if (bs->learning && segs >= c->full) {
+            double f[CM_MAX_TRACK];
+            for (int k = 0; k < si->n_track; k++)
+                f[k] = si->track[k].rc == 0 ? si->track[k].pk.freq_hz : NAN;
+            mtrack_base_add(bs, t, f);
+        }
+        si->base_learning = bs->learning || c->base_wait;
+        si->base_t = bs->t_set;
+        for (int k = 0; k < si->n_track; k++) {
+            cm_track_t *tr = &si->track[k];
+            tr->base_hz = bs->learning ? NAN : bs->freq_hz[k];
+            tr->shift_pct =
+                tr->rc == 0 ? mtrack_base_shift_pct(bs, k, tr->pk.freq_hz) : NAN;
+            if (bs->learning)
+                tr->shift_pct = NAN;
+            if (ch == CM_HOUSING && isfinite(tr->shift_pct) &&
+                !(fabs(tr->shift_pct) <= fw->shift_max_pct))
+                fw->shift_max_pct = fabs(tr->shift_pct);
+        }
         pthread_mutex_lock(&c->mu);
         if (segs > 0)
             memcpy(c->psd[ch], c->work, si->bins * sizeof *c->work);
@@ -281,6 +348,8 @@ static void evaluate(cm_t *c, double t, monitor_t *tell)
             monitor_quantity(tell, ALARM_Q_fatigue_rate, fw->rate_max_per_h, t);
         if (isfinite(fw->drift_max_pct))
             monitor_quantity(tell, ALARM_Q_mode_drift_pct, fw->drift_max_pct, t);
+        if (isfinite(fw->shift_max_pct))
+            monitor_quantity(tell, ALARM_Q_mode_shift_pct, fw->shift_max_pct, t);
     }
 }
 
@@ -289,8 +358,10 @@ void cm_feed(cm_t *c, const frame_t *f, size_t n, monitor_t *tell)
     for (size_t i = 0; i < n; i++) {
         if (f[i].plant_t < c->last_plant_t) { /* a new start-up: new densities */
             flush(c);
+            pthread_mutex_lock(&c->spec_mu);
             for (int ch = 0; ch < CM_N_CHANNELS; ch++)
                 spec_reset(c->spec[ch]);
+            pthread_mutex_unlock(&c->spec_mu);
         }
         c->last_plant_t = f[i].plant_t;
         if (isnan(c->next_eval))
@@ -331,4 +402,45 @@ int cm_spectrum(cm_t *c, cm_channel_t ch, double *psd, size_t max, cm_spectrum_i
         memcpy(psd, c->psd[ch], (max < info->bins ? max : info->bins) * sizeof *psd);
     pthread_mutex_unlock(&c->mu);
     return rc;
+}
+
+double cm_window_min_s(const cm_t *c)
+{
+    return c->cfg.spectrum_segment / c->cfg.fs_hz;
+}
+
+int cm_spectrum_recent(cm_t *c, cm_channel_t ch, double window_s, double *psd, size_t max,
+                       cm_spectrum_info_t *info)
+{
+    if ((int)ch < 0 || ch >= CM_N_CHANNELS)
+        return TD_EINVAL;
+    if (!(window_s >= cm_window_min_s(c) * (1 - 1e-9)) ||
+        !(window_s <= c->cfg.spectrum_window_s * (1 + 1e-9)))
+        return TD_EINVAL;
+    pthread_mutex_lock(&c->mu);
+    *info = c->spub[ch];
+    pthread_mutex_unlock(&c->mu);
+    double half = 0.5 * c->cfg.spectrum_segment;
+    long k = lround(window_s * c->cfg.fs_hz / half) - 1;
+    if (k < 1)
+        k = 1;
+    pthread_mutex_lock(&c->spec_mu);
+    long have = spec_segments(c->spec[ch]);
+    if (k > have)
+        k = have;
+    int rc = k > 0 ? spec_psd_recent(c->spec[ch], k, psd, max) : TD_EUNAVAIL;
+    pthread_mutex_unlock(&c->spec_mu);
+    if (rc < 0)
+        return rc;
+    info->segments = k;
+    info->window_s = (double)(k + 1) * half / c->cfg.fs_hz;
+    return 0;
+}
+
+int cm_baseline_learn(cm_t *c)
+{
+    pthread_mutex_lock(&c->mu);
+    c->relearn = true;
+    pthread_mutex_unlock(&c->mu);
+    return 0;
 }

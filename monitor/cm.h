@@ -10,8 +10,16 @@
  * rate_window_s, the life left at that rate; per channel the density and the
  * tracked modes. With a monitor to tell, the quantities fatigue_rate (the
  * largest section's rate, 1/h) and mode_drift_pct (the largest |tracked -
- * model| / model of the modes found on the housing angle, %) are evaluated
- * against its alarms at that time (monitor_quantity).
+ * model| / model of the modes found on the housing angle, %) and
+ * mode_shift_pct (the largest |tracked - baseline| / baseline there, %) are
+ * evaluated against its alarms at that time (monitor_quantity).
+ *
+ * The baseline (monitor/modes_track.h, mtrack_base_t; one per channel) is the
+ * drive's own settled tracked frequencies: learned over baseline_s of frame
+ * time from the first evaluation whose density window is full (after the
+ * creation, or after cm_baseline_learn), then fixed; a new start-up of the
+ * plant does not touch it (it is the healthy drive's, which a later run is
+ * compared with).
  *
  * Non-finite samples (a rig's channel not given at a time stamp) are skipped:
  * the density joins the samples on either side. A new start-up (plant_t goes
@@ -59,6 +67,8 @@ typedef struct {
     int n_modes;              /* 0..CM_MAX_TRACK */
     double band_rel; /* half-width of a search band / model frequency (0: MTRACK_BAND_REL) */
     const double *damage_offset; /* per section, added to the damage (NULL: 0) */
+    double baseline_s; /* learn the baseline over this much frame time once the window is
+                          full (> 0), or not before cm_baseline_learn asks (0) */
 } cm_config_t;
 
 /* One section's figures. */
@@ -81,6 +91,7 @@ typedef struct {
     cm_section_t s[PLANT_MAX_SECTIONS];
     double rate_max_per_h; /* the largest section's rate (NaN: unknown) */
     double drift_max_pct;  /* the largest mode drift on the housing angle (NaN: none found) */
+    double shift_max_pct;  /* the largest |shift| from the baseline there (NaN: none) */
 } cm_fatigue_t;
 
 /* A mode tracked on one channel's density. */
@@ -89,6 +100,8 @@ typedef struct {
     int rc;                      /* mtrack_peak's: 0 found (pk valid), else not */
     mtrack_peak_t pk;
     double drift_pct; /* 100 (pk.freq_hz - model_hz) / model_hz (NaN: not found) */
+    double base_hz;   /* the baseline (NaN: none: learning, or never found while learning) */
+    double shift_pct; /* 100 (pk.freq_hz - base_hz) / base_hz (NaN: not found or no baseline) */
     char why[120];    /* why not found ("" when found) */
 } cm_track_t;
 
@@ -99,6 +112,9 @@ typedef struct {
     long segments;   /* segments averaged (0: no density yet) */
     double window_s; /* the configured window */
     int segment;     /* N */
+    long full;       /* segments of a full window (the moving average's M) */
+    bool base_learning; /* the baseline is being learned (or waits for a full window) */
+    double base_t;      /* frame time the baseline was fixed (NaN: none yet) */
     int n_track;
     cm_track_t track[CM_MAX_TRACK];
 } cm_spectrum_info_t;
@@ -120,6 +136,27 @@ void cm_fatigue(cm_t *c, cm_fatigue_t *out);
  * bins) and *info. 0; TD_EINVAL (bad channel); TD_EUNAVAIL (no density yet:
  * *info filled, psd untouched). */
 int cm_spectrum(cm_t *c, cm_channel_t ch, double *psd, size_t max, cm_spectrum_info_t *info);
+
+/* Channel ch's density over the newest window_s seconds of its moving window
+ * (spec_psd_recent over k = round(window_s fs / (N/2)) - 1 segments, at least
+ * 1, at most those averaged now), read now from the feeder's estimator under
+ * a lock: psd[0..bins) (max >= cm_bins(c)) and *info as cm_spectrum gives them
+ * (the tracked modes those of the last evaluation, on the configured window), with
+ * info->segments = k and info->window_s = (k + 1) N / (2 fs), the window
+ * used. 0; TD_EINVAL (bad channel, window_s outside [cm_window_min_s,
+ * configured window], psd NULL or max < cm_bins(c)); TD_EUNAVAIL (no density
+ * yet). Cost O(k bins). */
+int cm_spectrum_recent(cm_t *c, cm_channel_t ch, double window_s, double *psd, size_t max,
+                       cm_spectrum_info_t *info);
+
+/* The shortest window cm_spectrum_recent takes: one segment, N / fs s. */
+double cm_window_min_s(const cm_t *c);
+
+/* Forgets the baseline of every channel and learns it anew over baseline_s
+ * (the configured one; at least 60 s when that is 0) from the next
+ * evaluation with a full window. Any thread (the request is taken at the
+ * feeder's next evaluation). 0. */
+int cm_baseline_learn(cm_t *c);
 
 /* Bins of each density (for the caller's buffer). */
 size_t cm_bins(const cm_t *c);

@@ -507,14 +507,153 @@ static void test_monitor_quantity(void **state)
     monitor_destroy(mon);
 }
 
+/* Resonators on the housing angle: f_n = f1 before frame k_switch, f2 from
+ * it on (zeta = 0.02 both; deterministic noise). */
+static void resonance_step(frame_t *fr, long n, double f1, double f2, long k_switch)
+{
+    const double zeta = 0.02;
+    double y1 = 0, y2 = 0;
+    uint64_t s = 777;
+    for (long k = 0; k < n; k++) {
+        double w = 2 * M_PI * (k < k_switch ? f1 : f2) / FS;
+        double r = exp(-zeta * w), a1 = 2 * r * cos(w * sqrt(1 - zeta * zeta)), a2 = -r * r;
+        s = s * 6364136223846793005ULL + 1442695040888963407ULL;
+        double u = (double)(s >> 11) / 9007199254740992.0 - 0.5;
+        double y = a1 * y1 + a2 * y2 + u;
+        y2 = y1;
+        y1 = y;
+        fr[k] = frame(k, 1000.0, 0, 0, 1e-3 * y);
+    }
+}
+
+/* The baseline: none while the first window fills, learned over baseline_s
+ * once it is full (the tracked 41 Hz), no shift while the drive stays; a
+ * resonance 3 % lower shifts the mode by -3 % against the baseline (within
+ * 0.5 %) and raises a mode_shift_pct alarm at 1.5 %, which stayed quiet
+ * before; cm_baseline_learn relearns on the new drive, whose shift is then
+ * about 0. */
+static void test_baseline(void **state)
+{
+    (void)state;
+    enum { N = 140001, SWITCH = 80000 };
+    frame_t *fr = malloc(N * sizeof *fr);
+    assert_non_null(fr);
+    resonance_step(fr, N, 41.0, 41.0 * 0.97, SWITCH);
+    lin_mode_t m = {.freq_hz = 41.0, .damping_ratio = 0.02};
+    cm_config_t c = config(4096, 20);
+    c.modes = &m;
+    c.n_modes = 1;
+    c.baseline_s = 30;
+    alarm_def_t def = {"shift", ALARM_Q_mode_shift_pct, 1.5, ALARM_HIGH, ALARM_WARNING, 0.5, 0, 0,
+                       false};
+    monitor_config_t mc = {
+        .Mn = 143, .window_s = 1, .speed_n_rpm = 1480, .alarms = &def, .n_alarms = 1};
+    char why[200];
+    monitor_t *mon = monitor_create(&mc, why, sizeof why);
+    cm_t *cm = cm_create(&c, why, sizeof why);
+    assert_non_null(cm);
+    assert_non_null(mon);
+    cm_spectrum_info_t si;
+    cm_fatigue_t f;
+    alarm_t a;
+    /* 15 s: the 20 s window is not full, nothing learned */
+    cm_feed(cm, fr, 15000, mon);
+    cm_spectrum(cm, CM_HOUSING, NULL, 0, &si);
+    assert_true(si.base_learning && isnan(si.base_t) && isnan(si.track[0].base_hz));
+    assert_true(isnan(si.track[0].shift_pct));
+    /* to 70 s: full at about 20 s, learned over 30 s from then */
+    cm_feed(cm, fr + 15000, 55000, mon);
+    cm_spectrum(cm, CM_HOUSING, NULL, 0, &si);
+    assert_false(si.base_learning);
+    assert_true(si.base_t > 1000 + 49 && si.base_t < 1000 + 52);
+    assert_rel(si.track[0].base_hz, 41.0, 0.005);
+    assert_true(fabs(si.track[0].shift_pct) < 0.5);
+    cm_fatigue(cm, &f);
+    assert_rel(f.shift_max_pct, fabs(si.track[0].shift_pct), 1e-12);
+    assert_int_equal(monitor_alarm(mon, "shift", &a), 0);
+    assert_false(a.active);
+    /* to the end: 40 s of the lower resonance fill the window */
+    cm_feed(cm, fr + 70000, N - 70000, mon);
+    cm_spectrum(cm, CM_HOUSING, NULL, 0, &si);
+    double base = si.track[0].base_hz;
+    assert_true(fabs(si.track[0].shift_pct + 3.0) < 0.5);
+    assert_rel(si.track[0].shift_pct, 100 * (si.track[0].pk.freq_hz - base) / base, 1e-12);
+    assert_int_equal(monitor_alarm(mon, "shift", &a), 0);
+    assert_true(a.active);
+    /* relearn on the new drive: 20 s of it more (the window is full already) */
+    assert_int_equal(cm_baseline_learn(cm), 0);
+    resonance_step(fr, 40001, 41.0 * 0.97, 41.0 * 0.97, 0);
+    for (long k = 0; k < 40001; k++)
+        fr[k].t += (N + 1) / FS, fr[k].plant_t += (N + 1) / FS;
+    cm_feed(cm, fr, 2000, mon);
+    cm_spectrum(cm, CM_HOUSING, NULL, 0, &si);
+    assert_true(si.base_learning && isnan(si.track[0].shift_pct));
+    cm_feed(cm, fr + 2000, 38001, mon);
+    cm_spectrum(cm, CM_HOUSING, NULL, 0, &si);
+    assert_false(si.base_learning);
+    assert_rel(si.track[0].base_hz, 41.0 * 0.97, 0.005);
+    assert_true(fabs(si.track[0].shift_pct) < 0.5);
+    assert_int_equal(monitor_alarm(mon, "shift", &a), 0);
+    assert_false(a.active);
+    free(fr);
+    cm_destroy(cm);
+    monitor_destroy(mon);
+}
+
+/* cm_spectrum_recent: the full window is cm_spectrum's density; a shorter one
+ * averages fewer segments (k = round(2 W fs / N) - 1) and says the window it
+ * used; windows outside [N / fs, configured] and bad channels are refused. */
+static void test_spectrum_recent(void **state)
+{
+    (void)state;
+    cm_config_t c = config(1024, 10);
+    char why[200];
+    cm_t *cm = cm_create(&c, why, sizeof why);
+    assert_non_null(cm);
+    enum { N = 20001 };
+    frame_t *fr = malloc(N * sizeof *fr);
+    assert_non_null(fr);
+    resonance_step(fr, N, 41.0, 41.0, 0);
+    double psd[513], full[513];
+    cm_spectrum_info_t si, sf;
+    assert_int_equal(cm_spectrum_recent(cm, CM_HOUSING, 10, psd, 513, &si), TD_EUNAVAIL);
+    cm_feed(cm, fr, N, NULL);
+    assert_true(fabs(cm_window_min_s(cm) - 1.024) < 1e-12);
+    assert_int_equal(cm_spectrum(cm, CM_HOUSING, full, 513, &sf), 0);
+    assert_int_equal(cm_spectrum_recent(cm, CM_HOUSING, 10, psd, 513, &si), 0);
+    assert_int_equal(si.segments, 19);
+    assert_rel(si.window_s, 20 * 512 / FS, 1e-12);
+    for (int k = 0; k < 513; k++)
+        assert_rel(psd[k], full[k], 1e-12);
+    assert_int_equal(cm_spectrum_recent(cm, CM_HOUSING, 3, psd, 513, &si), 0);
+    assert_int_equal(si.segments, 5); /* round(3000 / 512) - 1 */
+    assert_rel(si.window_s, 6 * 512 / FS, 1e-12);
+    double sum = 0, sumf = 0;
+    for (int k = 0; k < 513; k++)
+        sum += psd[k], sumf += full[k];
+    assert_true(sum > 0 && fabs(sum - sumf) < 0.5 * sumf); /* the same signal's power */
+    assert_int_equal(cm_spectrum_recent(cm, CM_HOUSING, 1.024, psd, 513, &si), 0);
+    assert_int_equal(si.segments, 1);
+    assert_int_equal(cm_spectrum_recent(cm, CM_HOUSING, 1.0, psd, 513, &si), TD_EINVAL);
+    assert_int_equal(cm_spectrum_recent(cm, CM_HOUSING, 10.5, psd, 513, &si), TD_EINVAL);
+    assert_int_equal(cm_spectrum_recent(cm, CM_HOUSING, NAN, psd, 513, &si), TD_EINVAL);
+    assert_int_equal(cm_spectrum_recent(cm, CM_N_CHANNELS, 5, psd, 513, &si), TD_EINVAL);
+    assert_int_equal(cm_spectrum_recent(cm, CM_HOUSING, 5, psd, 512, &si), TD_EINVAL);
+    assert_int_equal(cm_spectrum_recent(cm, CM_HOUSING, 5, NULL, 513, &si), TD_EINVAL);
+    free(fr);
+    cm_destroy(cm);
+}
+
 /* The defaults hold an alarm on each new quantity (docs/operations.md). */
 static void test_default_alarms(void **state)
 {
     (void)state;
     int n;
     const alarm_def_t *d = monitor_default_alarms(&n);
-    int fr = -1, md = -1;
+    int fr = -1, md = -1, ms = -1;
     for (int i = 0; i < n; i++) {
+        if (d[i].qty == ALARM_Q_mode_shift_pct)
+            ms = i;
         if (d[i].qty == ALARM_Q_fatigue_rate)
             fr = i;
         if (d[i].qty == ALARM_Q_mode_drift_pct)
@@ -526,6 +665,10 @@ static void test_default_alarms(void **state)
     /* above the offsets of nominal running (2.2 %, 9.4 % under semi-active damping) */
     assert_true(d[md].threshold > 9.4 && d[md].threshold < 20);
     assert_true(d[md].on_delay_s >= 60);
+    /* docs/spectrum.md §6: above the scatter against the baseline (0.6 %), below the shift of
+     * a 10 % softer coupling_3 (2.4 % semi-active, 3.0 % damping off) */
+    assert_true(ms >= 0 && d[ms].threshold > 0.6 && d[ms].threshold < 2.4);
+    assert_true(d[ms].threshold - d[ms].deadband > 0.6);
 }
 
 int main(void)
@@ -542,6 +685,8 @@ int main(void)
         cmocka_unit_test(test_concurrent_readers),
         cmocka_unit_test(test_monitor_quantity),
         cmocka_unit_test(test_default_alarms),
+        cmocka_unit_test(test_baseline),
+        cmocka_unit_test(test_spectrum_recent),
     };
     return cmocka_run_group_tests(tests, setup, NULL);
 }
