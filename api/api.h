@@ -120,12 +120,20 @@ typedef struct {
     /* GET /api/v1/fatigue: 0 with *doc (malloc'd), or TD_EUNAVAIL with *err
      * (condition monitoring off) */
     int (*fatigue)(void *ctx, char **doc, api_error_t *err);
-    /* GET /api/v1/spectrum?channel=&fmax=: channel (NUL-terminated, not
-     * checked), fmax_hz (> 0; INFINITY: every bin): 0 with *doc (malloc'd), or
-     * TD_EINVAL (unknown channel: *err names the known ones), TD_EUNAVAIL
+    /* GET /api/v1/spectrum?channel=&fmax=&window=: channel (NUL-terminated,
+     * not checked), fmax_hz (> 0; INFINITY: every bin), window_s (> 0, not
+     * checked against the configured window; NAN: the configured window): 0
+     * with *doc (malloc'd), or TD_EINVAL (unknown channel: *err names the
+     * known ones; a window outside the limits: *err names them), TD_EUNAVAIL
      * (condition monitoring off, or no density yet) */
-    int (*spectrum)(void *ctx, const char *channel, double fmax_hz, char **doc,
+    int (*spectrum)(void *ctx, const char *channel, double fmax_hz, double window_s, char **doc,
                     api_error_t *err);
+    /* POST /api/v1/modes/baseline (rw): forgets the tracked modes' baseline
+     * and learns it anew, for who; body (NUL-terminated) empty or "{}": 0 with
+     * *doc (malloc'd), TD_EINVAL (another body), TD_EUNAVAIL (condition
+     * monitoring off) */
+    int (*modes_baseline)(void *ctx, const char *body, const api_client_t *who, char **doc,
+                          api_error_t *err);
 } api_backend_t;
 
 typedef struct {

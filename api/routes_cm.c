@@ -27,7 +27,7 @@ enum MHD_Result h_fatigue(req_t *r)
 
 enum MHD_Result h_spectrum(req_t *r)
 {
-    static const char *const keys[] = {"channel", "fmax", NULL};
+    static const char *const keys[] = {"channel", "fmax", "window", NULL};
     query_t q;
     enum MHD_Result ret;
     if (!query_read(r, &q, keys, &ret))
@@ -41,12 +41,28 @@ enum MHD_Result h_spectrum(req_t *r)
     const char *fs = query_get(&q, "fmax");
     if (fs && (!query_parse_number(fs, &fmax) || !(fmax > 0) || !isfinite(fmax)))
         return reply_error(r, 400, "fmax: must be a number of Hz > 0, got '%.40s'", fs);
+    double window = NAN;
+    const char *ws = query_get(&q, "window");
+    if (ws && (!query_parse_number(ws, &window) || !(window > 0) || !isfinite(window)))
+        return reply_error(r, 400, "window: must be a number of seconds > 0, got '%.40s'", ws);
     NOT_IMPLEMENTED(r, spectrum);
     api_error_t err;
     memset(&err, 0, sizeof err);
     char *doc = NULL;
-    int rc = r->a->be.spectrum(r->a->be.ctx, channel, fmax, &doc, &err);
+    int rc = r->a->be.spectrum(r->a->be.ctx, channel, fmax, window, &doc, &err);
     if (rc < 0)
         return reply_backend_error(r, rc, &err, "spectrum");
     return reply_doc(r, 200, doc, JSON_TYPE, "spectrum");
+}
+
+enum MHD_Result h_modes_baseline(req_t *r)
+{
+    NOT_IMPLEMENTED(r, modes_baseline);
+    api_error_t err;
+    memset(&err, 0, sizeof err);
+    char *doc = NULL;
+    int rc = r->a->be.modes_baseline(r->a->be.ctx, buf_str(&r->body), &r->who, &doc, &err);
+    if (rc < 0)
+        return reply_backend_error(r, rc, &err, "baseline");
+    return reply_doc(r, 200, doc, JSON_TYPE, "baseline");
 }

@@ -81,7 +81,7 @@ void backend_cm_metrics(backend_t *b, buf_t *o);
  * tracking as targets, densities over window_s with segment samples. The
  * cm_t or NULL with why (a bad window or segment, out of memory). */
 cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz, double window_s,
-                        int segment, lin_result_t **modes, char *note, size_t note_len, char *why,
+                        int segment, double baseline_s, lin_result_t **modes, char *note, size_t note_len, char *why,
                         size_t why_len);
 
 /* The answer to a recorded change that storage refused (writer_commit_sync's

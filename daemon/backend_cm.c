@@ -12,6 +12,7 @@
 
 #include "common/buf.h"
 #include "common/err.h"
+#include "common/log.h"
 #include "monitor/modes_track.h"
 
 #define CM_MODEL_FMAX_HZ 200.0 /* the modes torsion eigen --operating nominal lists by default */
@@ -19,7 +20,7 @@
 #define CM_RATE_WINDOW_S 60.0  /* damage rate over the last minute of frame time */
 
 cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz, double window_s,
-                        int segment, lin_result_t **modes, char *note, size_t note_len, char *why,
+                        int segment, double baseline_s, lin_result_t **modes, char *note, size_t note_len, char *why,
                         size_t why_len)
 {
     *modes = NULL;
@@ -51,7 +52,8 @@ cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz,
                       .eval_s = CM_EVAL_S,
                       .rate_window_s = CM_RATE_WINDOW_S,
                       .modes = targets,
-                      .n_modes = n};
+                      .n_modes = n,
+                      .baseline_s = baseline_s};
     cm_t *cm = cm_create(&cc, why, why_len);
     if (!cm) {
         free(r);
@@ -121,8 +123,8 @@ static int fatigue_doc(void *ctx, char **doc, api_error_t *err)
     return 0;
 }
 
-static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **doc,
-                        api_error_t *err)
+static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, double window_s,
+                        char **doc, api_error_t *err)
 {
     backend_t *b = ctx;
     if (!b->cm)
@@ -143,7 +145,19 @@ static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **d
         return TD_ENOMEM;
     }
     cm_spectrum_info_t si;
-    if (cm_spectrum(b->cm, (cm_channel_t)ch, psd, bins, &si)) {
+    int rc = isnan(window_s) ? cm_spectrum(b->cm, (cm_channel_t)ch, psd, bins, &si)
+                             : cm_spectrum_recent(b->cm, (cm_channel_t)ch, window_s, psd, bins, &si);
+    if (rc == TD_EINVAL) {
+        free(psd);
+        cm_spectrum(b->cm, (cm_channel_t)ch, NULL, 0, &si);
+        err->rc = TD_EINVAL;
+        snprintf(err->message, sizeof err->message,
+                 "window: must be in [%g, %g] s (one %d-sample segment to the configured "
+                 "spectrum_window_s), got %g",
+                 cm_window_min_s(b->cm), si.window_s, si.segment, window_s);
+        return TD_EINVAL;
+    }
+    if (rc) {
         free(psd);
         err->rc = TD_EUNAVAIL;
         snprintf(err->message, sizeof err->message,
@@ -161,7 +175,8 @@ static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **d
                cm_channel_units[ch]);
     num(&o, "t", si.t);
     num(&o, "window_s", si.window_s);
-    buf_printf(&o, ",\"segment\":%d,\"segments\":%ld", si.segment, si.segments);
+    buf_printf(&o, ",\"segment\":%d,\"segments\":%ld,\"segments_full\":%ld", si.segment,
+               si.segments, si.full);
     num(&o, "df_hz", si.df_hz);
     num(&o, "fmax_hz", (double)(n - 1) * si.df_hz);
     buf_puts(&o, ",\"f\":[");
@@ -190,7 +205,9 @@ static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **d
         num(&o, "electrical", r->modes[k].electrical);
         buf_putc(&o, '}');
     }
-    buf_puts(&o, "],\"tracked\":[");
+    buf_printf(&o, "],\"baseline\":{\"learning\":%s", si.base_learning ? "true" : "false");
+    num(&o, "t", si.base_t);
+    buf_puts(&o, "},\"tracked\":[");
     for (int k = 0; k < si.n_track; k++) {
         const cm_track_t *tr = &si.track[k];
         bool found = tr->rc == 0;
@@ -202,6 +219,8 @@ static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **d
         num(&o, "damping_ratio", found ? tr->pk.damping_ratio : NAN);
         num(&o, "peak_hz", found ? tr->pk.peak_hz : NAN);
         num(&o, "drift_pct", tr->drift_pct);
+        num(&o, "baseline_hz", tr->base_hz);
+        num(&o, "shift_pct", tr->shift_pct);
         buf_puts(&o, ",\"why\":");
         buf_json_str(&o, tr->why);
         buf_putc(&o, '}');
@@ -217,11 +236,50 @@ static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **d
     return 0;
 }
 
+static int baseline_doc(void *ctx, const char *body, const api_client_t *who, char **doc,
+                        api_error_t *err)
+{
+    backend_t *b = ctx;
+    if (!b->cm)
+        return off(err);
+    const char *s = body ? body : "";
+    s += strspn(s, " \t\r\n");
+    if (*s) {
+        cJSON *j = cJSON_Parse(s);
+        bool empty = j && cJSON_IsObject(j) && !j->child;
+        cJSON_Delete(j);
+        if (!empty) {
+            err->rc = TD_EINVAL;
+            snprintf(err->message, sizeof err->message,
+                     "body: expected nothing or {} (the baseline is relearned from the live data)");
+            return TD_EINVAL;
+        }
+    }
+    cm_baseline_learn(b->cm);
+    log_msg(LOG_NOTICE, "cm", "the tracked modes' baseline is relearned (asked by %s from %s)",
+            who && who->token_id[0] ? who->token_id : "?", who ? who->address : "?");
+    cm_spectrum_info_t si;
+    cm_spectrum(b->cm, CM_HOUSING, NULL, 0, &si);
+    buf_t o = BUF_INIT;
+    buf_puts(&o, "{\"learning\":true");
+    num(&o, "window_s", si.window_s);
+    buf_putc(&o, '}');
+    int e = 0;
+    *doc = buf_finish(&o, &e);
+    if (!*doc) {
+        err->rc = TD_ENOMEM;
+        snprintf(err->message, sizeof err->message, "baseline: out of memory");
+        return TD_ENOMEM;
+    }
+    return 0;
+}
+
 void backend_bind_cm(backend_t *b, api_backend_t *be)
 {
     (void)b;
     be->fatigue = fatigue_doc;
     be->spectrum = spectrum_doc;
+    be->modes_baseline = baseline_doc;
 }
 
 /* a number, or null (NaN, infinite) */
@@ -265,6 +323,7 @@ void backend_cm_status(backend_t *b, cJSON *o)
     else
         cJSON_AddNullToObject(fo, "damage_rate_max_section");
     add_num(fo, "mode_drift_max_pct", f->drift_max_pct);
+    add_num(fo, "mode_shift_max_pct", f->shift_max_pct);
     free(f);
 }
 
@@ -337,6 +396,22 @@ void backend_cm_metrics(backend_t *b, buf_t *o)
     for (int k = 0; k < si.n_track; k++) {
         buf_printf(o, "torsiond_mode_drift_pct{mode=\"%d\"} ", k + 1);
         prom_num(o, si.track[k].drift_pct);
+        buf_putc(o, '\n');
+    }
+    buf_puts(o, "# HELP torsiond_mode_baseline_hz The drive's own settled frequency of a coupled "
+                "mode on the housing angle (NaN: not learned yet).\n"
+                "# TYPE torsiond_mode_baseline_hz gauge\n");
+    for (int k = 0; k < si.n_track; k++) {
+        buf_printf(o, "torsiond_mode_baseline_hz{mode=\"%d\"} ", k + 1);
+        prom_num(o, si.track[k].base_hz);
+        buf_putc(o, '\n');
+    }
+    buf_puts(o, "# HELP torsiond_mode_shift_pct (tracked - baseline) / baseline of a coupled "
+                "mode on the housing angle, per cent (NaN: not found or no baseline).\n"
+                "# TYPE torsiond_mode_shift_pct gauge\n");
+    for (int k = 0; k < si.n_track; k++) {
+        buf_printf(o, "torsiond_mode_shift_pct{mode=\"%d\"} ", k + 1);
+        prom_num(o, si.track[k].shift_pct);
         buf_putc(o, '\n');
     }
 }

@@ -78,6 +78,7 @@ void config_default(config_t *c)
     c->condition_monitoring = true;
     c->spectrum_window_s = 60;
     c->spectrum_segment = 4096;
+    c->mode_baseline_s = 600;
 }
 
 bool config_mqtt_on(const config_t *c)
@@ -144,6 +145,7 @@ static const struct key {
     {"condition_monitoring", NULL, K_BOOL, FIELD(condition_monitoring)},
     {"spectrum_window_s", NULL, K_NUM, FIELD(spectrum_window_s)},
     {"spectrum_segment", NULL, K_INT, FIELD(spectrum_segment)},
+    {"mode_baseline_s", NULL, K_NUM, FIELD(mode_baseline_s)},
     {"mqtt_tls_cert_file", NULL, K_STR, FIELD(mqtt_tls_cert_file)},
     {"mqtt_tls_key_file", NULL, K_STR, FIELD(mqtt_tls_key_file)},
 };
@@ -614,6 +616,9 @@ int config_check(const config_t *c, char *why, size_t why_len)
              (c->spectrum_segment & (c->spectrum_segment - 1)))
         td_why(why, why_len, "spectrum_segment: must be a power of two in [256, 65536], got %d",
                c->spectrum_segment);
+    else if (!(c->mode_baseline_s >= 0 && c->mode_baseline_s <= 86400))
+        td_why(why, why_len, "mode_baseline_s: must be in [0, 86400] s (0: learned on request only), got %g",
+               c->mode_baseline_s);
     else if (!(c->rig_max_age_s >= 0.002 && c->rig_max_age_s <= 60))
         td_why(why, why_len, "rig_max_age_s: must be in [0.002, 60], got %g", c->rig_max_age_s);
     else if (!(c->ingest_max_future_s >= 0 && c->ingest_max_future_s <= 86400))

@@ -87,6 +87,8 @@ typedef struct {
     bool condition_monitoring; /* fatigue, spectra, tracked modes (true) */
     double spectrum_window_s;  /* the densities' moving window, s (60) */
     int spectrum_segment;      /* Welch segment, samples (4096) */
+    double mode_baseline_s;    /* the tracked modes' baseline learned over this, s (600; 0: on
+                                  request only) */
     int n_alarms;         /* alarm.<id> entries, over the defaults (docs/operations.md, "Alarms") */
     config_alarm_t alarms[CONFIG_ALARMS_MAX];
 } config_t;

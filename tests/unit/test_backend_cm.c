@@ -54,7 +54,7 @@ static void test_create(void **state)
     lin_result_t *modes = NULL;
     char note[700], why[300];
     cm_t *cm =
-        backend_cm_create(&plant, &sim, 1000, 60, 4096, &modes, note, sizeof note, why, sizeof why);
+        backend_cm_create(&plant, &sim, 1000, 60, 4096, 0, &modes, note, sizeof note, why, sizeof why);
     assert_non_null(cm);
     assert_non_null(modes);
     assert_string_equal(note, "");
@@ -67,7 +67,7 @@ static void test_create(void **state)
     cm_destroy(cm);
     free(modes);
     /* a bad segment: NULL, why names it, nothing to free */
-    cm = backend_cm_create(&plant, &sim, 1000, 60, 3, &modes, note, sizeof note, why, sizeof why);
+    cm = backend_cm_create(&plant, &sim, 1000, 60, 3, 0, &modes, note, sizeof note, why, sizeof why);
     assert_null(cm);
     assert_null(modes);
     assert_non_null(strstr(why, "segment"));
@@ -81,7 +81,7 @@ static void test_documents(void **state)
     lin_result_t *modes = NULL;
     char note[700], why[300];
     b.cm =
-        backend_cm_create(&plant, &sim, 1000, 10, 1024, &modes, note, sizeof note, why, sizeof why);
+        backend_cm_create(&plant, &sim, 1000, 10, 1024, 0, &modes, note, sizeof note, why, sizeof why);
     assert_non_null(b.cm);
     b.cm_modes = modes;
     api_backend_t be;
@@ -93,15 +93,15 @@ static void test_documents(void **state)
     memset(&err, 0, sizeof err);
     char *doc = NULL;
     /* no density before the first segment */
-    assert_int_equal(be.spectrum(&b, "housing_angle_rad", INFINITY, &doc, &err), TD_EUNAVAIL);
+    assert_int_equal(be.spectrum(&b, "housing_angle_rad", INFINITY, NAN, &doc, &err), TD_EUNAVAIL);
     assert_non_null(strstr(err.message, "no density of housing_angle_rad yet"));
     feed(b.cm);
-    assert_int_equal(be.spectrum(&b, "motor_speed_rpm", INFINITY, &doc, &err), TD_EINVAL);
+    assert_int_equal(be.spectrum(&b, "motor_speed_rpm", INFINITY, NAN, &doc, &err), TD_EINVAL);
     assert_int_equal(err.rc, TD_EINVAL);
     assert_non_null(strstr(err.message, "channel: expected shaft_in_torque_Nm"));
     assert_non_null(strstr(err.message, "got 'motor_speed_rpm'"));
 
-    assert_int_equal(be.spectrum(&b, "housing_angle_rad", 60, &doc, &err), 0);
+    assert_int_equal(be.spectrum(&b, "housing_angle_rad", 60, NAN, &doc, &err), 0);
     cJSON *o = cJSON_Parse(doc);
     free(doc);
     assert_non_null(o);
@@ -125,7 +125,50 @@ static void test_documents(void **state)
     /* a pure 41 Hz line: -0.3 % from the model's 41.12 */
     assert_true(fabs(cJSON_GetObjectItem(t0, "drift_pct")->valuedouble -
                      100 * (41.0 - 41.12) / 41.12) < 0.2);
+    /* baseline_s = 0: none learned, none asked */
+    assert_true(cJSON_IsNull(cJSON_GetObjectItem(t0, "baseline_hz")));
+    assert_true(cJSON_IsNull(cJSON_GetObjectItem(t0, "shift_pct")));
+    cJSON *bl = cJSON_GetObjectItem(o, "baseline");
+    assert_true(cJSON_IsFalse(cJSON_GetObjectItem(bl, "learning")));
+    assert_true(cJSON_IsNull(cJSON_GetObjectItem(bl, "t")));
+    assert_int_equal(cJSON_GetObjectItem(o, "segments_full")->valueint, 19);
     cJSON_Delete(o);
+
+    /* window: the newest 5 segments of 512-sample hops (3.072 s); the peak stays at 41 Hz */
+    assert_int_equal(be.spectrum(&b, "housing_angle_rad", 60, 3, &doc, &err), 0);
+    o = cJSON_Parse(doc);
+    free(doc);
+    assert_non_null(o);
+    assert_int_equal(cJSON_GetObjectItem(o, "segments")->valueint, 5);
+    assert_true(fabs(cJSON_GetObjectItem(o, "window_s")->valuedouble - 3.072) < 1e-9);
+    psd = cJSON_GetObjectItem(o, "psd");
+    f = cJSON_GetObjectItem(o, "f");
+    kmax = 0;
+    for (int k = 0; k < cJSON_GetArraySize(psd); k++)
+        if (cJSON_GetArrayItem(psd, k)->valuedouble > cJSON_GetArrayItem(psd, kmax)->valuedouble)
+            kmax = k;
+    assert_true(fabs(cJSON_GetArrayItem(f, kmax)->valuedouble - 41.0) <= df);
+    cJSON_Delete(o);
+    assert_int_equal(be.spectrum(&b, "housing_angle_rad", 60, 0.5, &doc, &err), TD_EINVAL);
+    assert_non_null(strstr(err.message, "window: must be in [1.024, 10] s"));
+    assert_non_null(strstr(err.message, "got 0.5"));
+    assert_int_equal(be.spectrum(&b, "housing_angle_rad", 60, 11, &doc, &err), TD_EINVAL);
+    assert_non_null(strstr(err.message, "got 11"));
+
+    /* POST /api/v1/modes/baseline: nothing or {} only */
+    assert_non_null(be.modes_baseline);
+    api_client_t who = {"127.0.0.1", "ops"};
+    assert_int_equal(be.modes_baseline(&b, "{\"x\": 1}", &who, &doc, &err), TD_EINVAL);
+    assert_non_null(strstr(err.message, "body: expected nothing or {}"));
+    assert_int_equal(be.modes_baseline(&b, "[]", &who, &doc, &err), TD_EINVAL);
+    assert_int_equal(be.modes_baseline(&b, "{", &who, &doc, &err), TD_EINVAL);
+    assert_int_equal(be.modes_baseline(&b, " {} ", &who, &doc, &err), 0);
+    o = cJSON_Parse(doc);
+    free(doc);
+    assert_true(cJSON_IsTrue(cJSON_GetObjectItem(o, "learning")));
+    cJSON_Delete(o);
+    assert_int_equal(be.modes_baseline(&b, "", &who, &doc, &err), 0);
+    free(doc);
 
     assert_int_equal(be.fatigue(&b, &doc, &err), 0);
     o = cJSON_Parse(doc);
@@ -161,6 +204,8 @@ static void test_documents(void **state)
     assert_non_null(strstr(txt, "# TYPE torsiond_fatigue_damage_rate_per_hour gauge\n"));
     assert_non_null(strstr(txt, "torsiond_mode_frequency_hz{mode=\"1\"} 4"));
     assert_non_null(strstr(txt, "torsiond_mode_drift_pct{mode=\"2\"} "));
+    assert_non_null(strstr(txt, "torsiond_mode_shift_pct{mode=\"1\"} NaN\n"));
+    assert_non_null(strstr(txt, "torsiond_mode_baseline_hz{mode=\"2\"} NaN\n"));
     free(txt);
     cm_destroy(b.cm);
     free(modes);
@@ -179,7 +224,9 @@ static void test_off(void **state)
     char *doc = NULL;
     assert_int_equal(be.fatigue(&b, &doc, &err), TD_EUNAVAIL);
     assert_non_null(strstr(err.message, "condition_monitoring = false"));
-    assert_int_equal(be.spectrum(&b, "housing_angle_rad", 10, &doc, &err), TD_EUNAVAIL);
+    assert_int_equal(be.spectrum(&b, "housing_angle_rad", 10, NAN, &doc, &err), TD_EUNAVAIL);
+    assert_null(doc);
+    assert_int_equal(be.modes_baseline(&b, "", NULL, &doc, &err), TD_EUNAVAIL);
     assert_null(doc);
     cJSON *o = cJSON_CreateObject();
     backend_cm_status(&b, o);
