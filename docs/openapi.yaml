@@ -300,6 +300,15 @@ paths:
           in: query
           description: the highest frequency returned, Hz (> 0; default every bin up to Nyquist)
           schema: {type: number, minimum: 0, exclusiveMinimum: true}
+        - name: window
+          in: query
+          description: >-
+            the density over the newest this many seconds of the moving window: the mean of the
+            newest k = round(2 window fs / segment) - 1 segments (at least 1), window in
+            [segment / fs, spectrum_window_s] (else 400 naming the limits); default the whole
+            configured window. The answer's window_s and segments say what was used; tracked[]
+            is always the last evaluation's, on the whole window
+          schema: {type: number, minimum: 0, exclusiveMinimum: true}
       responses:
         "200":
           description: the density (unit^2/Hz) on the bins f, and the modes
@@ -308,6 +317,39 @@ paths:
               schema: {$ref: "#/components/schemas/Spectrum"}
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/modes/baseline:
+    post:
+      tags: [drive]
+      summary: Relearn the tracked modes' baseline from the live data (the drive's own settled frequencies)
+      description: >-
+        Forgets the baseline of every channel; from the next evaluation whose density window is
+        full, it is learned anew over mode_baseline_s (60 s when that is 0). Needs an rw token.
+        Logged with the token's name. mode_shift_pct is measured against the baseline
+        (docs/spectrum.md §6).
+      operationId: relearnModesBaseline
+      security: [{bearerAuth: []}]
+      requestBody:
+        required: false
+        content:
+          application/json:
+            schema: {type: object, additionalProperties: false, maxProperties: 0}
+      responses:
+        "200":
+          description: learning
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  learning: {type: boolean}
+                  window_s: {type: number}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Forbidden"}
         "405": {$ref: "#/components/responses/MethodNotAllowed"}
         "500": {$ref: "#/components/responses/Internal"}
         "503": {$ref: "#/components/responses/Unavailable"}
@@ -1187,6 +1229,7 @@ components:
             damage_rate_max_per_h: {type: number, nullable: true}
             damage_rate_max_section: {type: string, nullable: true}
             mode_drift_max_pct: {type: number, nullable: true}
+            mode_shift_max_pct: {type: number, nullable: true}
 
     Alarm:
       type: object
@@ -1353,7 +1396,8 @@ components:
         t: {type: number}
         window_s: {type: number}
         segment: {type: integer}
-        segments: {type: integer}
+        segments: {type: integer, description: "segments averaged (with window: those used)"}
+        segments_full: {type: integer, description: segments of the whole configured window}
         df_hz: {type: number}
         fmax_hz: {type: number}
         f: {type: array, items: {type: number}}
@@ -1367,6 +1411,11 @@ components:
               damping_ratio: {type: number}
               housing: {type: number}
               electrical: {type: number}
+        baseline:
+          type: object
+          properties:
+            learning: {type: boolean, description: being learned (or waiting for a full window)}
+            t: {type: number, nullable: true, description: Unix s it was fixed}
         tracked:
           type: array
           items:
@@ -1380,6 +1429,8 @@ components:
               damping_ratio: {type: number, nullable: true}
               peak_hz: {type: number, nullable: true}
               drift_pct: {type: number, nullable: true}
+              baseline_hz: {type: number, nullable: true}
+              shift_pct: {type: number, nullable: true}
               why: {type: string}
     Eigen:
       type: object
