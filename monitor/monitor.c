@@ -58,10 +58,11 @@ static const alarm_def_t default_alarms[] = {
      * damping, 9.4 % (mode 2) off the model linearised at c_min; 12 % flags only a gross
      * change, lasting five minutes */
     {"mode_drift", ALARM_Q_mode_drift_pct, 12.0, ALARM_HIGH, ALARM_WARNING, 1.0, 300, 60, true},
-    /* docs/spectrum.md §6: against the drive's own baseline, mode 1 on the housing angle
-     * scatters by at most 0.6 % over 60 s windows (damping off or semi-active, five seeds);
-     * coupling_3 10 % softer shifts it by 3.0 % (off) and 2.4 % (semi-active). 1.5 % sits
-     * between, held 60 s */
+    /* docs/spectrum.md §6 (scripts/mode_shift_scatter.py): against the drive's own baseline,
+     * mode 1 on the housing angle reads at most 0.81 % off it (one reading 1.44 %), and at most
+     * 0.41 % held for 60 s, over five seeds each of damping off and semi-active; coupling_3 10 %
+     * softer shifts it by at least 2.55 % (off) and 1.93 % (semi-active). 1.5 % held 60 s sits
+     * between; it clears below 1 % */
     {"mode_shift", ALARM_Q_mode_shift_pct, 1.5, ALARM_HIGH, ALARM_WARNING, 0.5, 60, 60, true},
 };
 

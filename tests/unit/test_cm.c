@@ -665,10 +665,12 @@ static void test_default_alarms(void **state)
     /* above the offsets of nominal running (2.2 %, 9.4 % under semi-active damping) */
     assert_true(d[md].threshold > 9.4 && d[md].threshold < 20);
     assert_true(d[md].on_delay_s >= 60);
-    /* docs/spectrum.md §6: above the scatter against the baseline (0.6 %), below the shift of
-     * a 10 % softer coupling_3 (2.4 % semi-active, 3.0 % damping off) */
-    assert_true(ms >= 0 && d[ms].threshold > 0.6 && d[ms].threshold < 2.4);
-    assert_true(d[ms].threshold - d[ms].deadband > 0.6);
+    /* docs/spectrum.md §6: above the scatter against the baseline (0.81 % at most, 0.41 % held
+     * 60 s), below the smallest shift of a 10 % softer coupling_3 (1.93 %, semi-active); it
+     * clears above the held scatter, and holds longer than one stray reading */
+    assert_true(ms >= 0 && d[ms].threshold > 0.81 && d[ms].threshold < 1.93);
+    assert_true(d[ms].threshold - d[ms].deadband > 0.41);
+    assert_true(d[ms].on_delay_s >= 30);
 }
 
 int main(void)
