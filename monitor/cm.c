@@ -47,6 +47,10 @@ struct cm {
     cm_spectrum_info_t spub[CM_N_CHANNELS];
     double *psd[CM_N_CHANNELS]; /* bins each */
     bool relearn;               /* cm_baseline_learn asked */
+    cm_baseline_t bpub;         /* the baseline as fixed */
+    /* set before feeding */
+    cm_baseline_hook_t hook;
+    void *hook_ctx;
 };
 
 int cm_channel_find(const char *name)
@@ -178,6 +182,13 @@ cm_t *cm_create(const cm_config_t *cfg, char *why, size_t why_len)
         c->spub[i] = *si;
     }
     c->fpub = *fw;
+    c->bpub.t = NAN;
+    c->bpub.n_modes = cfg->n_modes;
+    for (int k = 0; k < CM_MAX_TRACK; k++) {
+        c->bpub.model_hz[k] = k < cfg->n_modes ? c->modes[k].freq_hz : NAN;
+        for (int i = 0; i < CM_N_CHANNELS; i++)
+            c->bpub.freq_hz[i][k] = NAN;
+    }
     pthread_mutex_init(&c->mu, NULL);
     pthread_mutex_init(&c->spec_mu, NULL);
     return c;
@@ -288,6 +299,7 @@ static void evaluate(cm_t *c, double t, monitor_t *tell)
             c->base[ch].learning = true;
         c->base_wait = false;
     }
+    bool fixed = false;
     for (int ch = 0; ch < CM_N_CHANNELS; ch++) {
         cm_spectrum_info_t *si = &c->swork[ch];
         pthread_mutex_lock(&c->spec_mu);
@@ -319,7 +331,8 @@ static void evaluate(cm_t *c, double t, monitor_t *tell)
             double f[CM_MAX_TRACK];
             for (int k = 0; k < si->n_track; k++)
                 f[k] = si->track[k].rc == 0 ? si->track[k].pk.freq_hz : NAN;
-            mtrack_base_add(bs, t, f);
+            if (mtrack_base_add(bs, t, f) == 1 && ch == CM_HOUSING)
+                fixed = true;
         }
         si->base_learning = bs->learning || c->base_wait;
         si->base_t = bs->t_set;
@@ -340,9 +353,20 @@ static void evaluate(cm_t *c, double t, monitor_t *tell)
         c->spub[ch] = *si;
         pthread_mutex_unlock(&c->mu);
     }
+    cm_baseline_t bl = {.t = NAN, .n_modes = c->cfg.n_modes};
+    for (int k = 0; k < c->cfg.n_modes; k++)
+        bl.model_hz[k] = c->modes[k].freq_hz;
+    for (int ch = 0; ch < CM_N_CHANNELS; ch++)
+        for (int k = 0; k < CM_MAX_TRACK; k++)
+            bl.freq_hz[ch][k] = c->base[ch].learning ? NAN : c->base[ch].freq_hz[k];
+    if (!c->base[CM_HOUSING].learning && !c->base_wait)
+        bl.t = c->base[CM_HOUSING].t_set;
     pthread_mutex_lock(&c->mu);
     c->fpub = *fw;
+    c->bpub = bl;
     pthread_mutex_unlock(&c->mu);
+    if (fixed && c->hook)
+        c->hook(c->hook_ctx, &bl);
     if (tell) {
         if (isfinite(fw->rate_max_per_h))
             monitor_quantity(tell, ALARM_Q_fatigue_rate, fw->rate_max_per_h, t);
@@ -443,4 +467,48 @@ int cm_baseline_learn(cm_t *c)
     c->relearn = true;
     pthread_mutex_unlock(&c->mu);
     return 0;
+}
+
+void cm_set_baseline_hook(cm_t *c, cm_baseline_hook_t hook, void *ctx)
+{
+    c->hook = hook;
+    c->hook_ctx = ctx;
+}
+
+int cm_baseline_set(cm_t *c, const cm_baseline_t *b)
+{
+    if (!b || b->n_modes != c->cfg.n_modes)
+        return TD_EINVAL;
+    for (int k = 0; k < b->n_modes; k++) {
+        double m = c->modes[k].freq_hz;
+        if (!(fabs(b->model_hz[k] - m) <= 1e-9 * m))
+            return TD_EINVAL;
+        for (int ch = 0; ch < CM_N_CHANNELS; ch++) {
+            double f = b->freq_hz[ch][k];
+            if (!isnan(f) && !(f > 0 && isfinite(f)))
+                return TD_EINVAL;
+        }
+    }
+    for (int ch = 0; ch < CM_N_CHANNELS; ch++)
+        mtrack_base_set(&c->base[ch], b->n_modes, b->freq_hz[ch], b->t); /* checked above */
+    c->base_wait = false;
+    pthread_mutex_lock(&c->mu);
+    c->bpub = *b;
+    for (int ch = 0; ch < CM_N_CHANNELS; ch++) {
+        cm_spectrum_info_t *si = &c->spub[ch];
+        si->base_learning = false;
+        si->base_t = b->t;
+        for (int k = 0; k < si->n_track; k++)
+            si->track[k].base_hz = b->freq_hz[ch][k];
+        c->swork[ch] = *si;
+    }
+    pthread_mutex_unlock(&c->mu);
+    return 0;
+}
+
+void cm_baseline_get(cm_t *c, cm_baseline_t *out)
+{
+    pthread_mutex_lock(&c->mu);
+    *out = c->bpub;
+    pthread_mutex_unlock(&c->mu);
 }

@@ -158,6 +158,33 @@ double cm_window_min_s(const cm_t *c);
  * feeder's next evaluation). 0. */
 int cm_baseline_learn(cm_t *c);
 
+/* A fixed baseline: what cm_baseline_hook_t is told and cm_baseline_set takes. */
+typedef struct {
+    double t;                                  /* frame time it was fixed */
+    int n_modes;                               /* 0..CM_MAX_TRACK */
+    double model_hz[CM_MAX_TRACK];             /* the model's frequencies it belongs to */
+    double freq_hz[CM_N_CHANNELS][CM_MAX_TRACK]; /* per channel and mode (NaN: none) */
+} cm_baseline_t;
+
+/* Called on the feeder's thread, outside the cm's locks, when the housing
+ * angle's baseline has just been fixed by learning (not by cm_baseline_set):
+ * for the caller to keep it (the daemon stores it in its file). It may block
+ * briefly (a commit); it must not call back into c. */
+typedef void (*cm_baseline_hook_t)(void *ctx, const cm_baseline_t *b);
+
+/* Sets the hook (NULL: none). Before the first cm_feed only. */
+void cm_set_baseline_hook(cm_t *c, cm_baseline_hook_t hook, void *ctx);
+
+/* Takes b as the baseline of every channel (a stored one, at a restart),
+ * learning stopped. Before the first cm_feed only. 0; TD_EINVAL (b NULL,
+ * b->n_modes not the cm's, b->model_hz not the cm's modes to 1e-9, or a
+ * frequency neither NaN nor finite and > 0): nothing changed. */
+int cm_baseline_set(cm_t *c, const cm_baseline_t *b);
+
+/* The current baseline (t NaN and every frequency NaN while none is fixed).
+ * Any thread. */
+void cm_baseline_get(cm_t *c, cm_baseline_t *out);
+
 /* Bins of each density (for the caller's buffer). */
 size_t cm_bins(const cm_t *c);
 

@@ -526,6 +526,16 @@ static void resonance_step(frame_t *fr, long n, double f1, double f2, long k_swi
     }
 }
 
+/* What the baseline hook was told. */
+static int hook_calls;
+static cm_baseline_t hook_last;
+static void hook(void *ctx, const cm_baseline_t *b)
+{
+    assert_true(ctx == &hook_calls);
+    hook_calls++;
+    hook_last = *b;
+}
+
 /* The baseline: none while the first window fills, learned over baseline_s
  * once it is full (the tracked 41 Hz), no shift while the drive stays; a
  * resonance 3 % lower shifts the mode by -3 % against the baseline (within
@@ -553,9 +563,14 @@ static void test_baseline(void **state)
     cm_t *cm = cm_create(&c, why, sizeof why);
     assert_non_null(cm);
     assert_non_null(mon);
+    hook_calls = 0;
+    cm_set_baseline_hook(cm, hook, &hook_calls);
     cm_spectrum_info_t si;
     cm_fatigue_t f;
     alarm_t a;
+    cm_baseline_t bg;
+    cm_baseline_get(cm, &bg);
+    assert_true(isnan(bg.t) && isnan(bg.freq_hz[CM_HOUSING][0]) && bg.n_modes == 1);
     /* 15 s: the 20 s window is not full, nothing learned */
     cm_feed(cm, fr, 15000, mon);
     cm_spectrum(cm, CM_HOUSING, NULL, 0, &si);
@@ -568,6 +583,13 @@ static void test_baseline(void **state)
     assert_true(si.base_t > 1000 + 49 && si.base_t < 1000 + 52);
     assert_rel(si.track[0].base_hz, 41.0, 0.005);
     assert_true(fabs(si.track[0].shift_pct) < 0.5);
+    /* the hook: told once, with what the spectrum says */
+    assert_int_equal(hook_calls, 1);
+    assert_true(hook_last.t == si.base_t && hook_last.n_modes == 1);
+    assert_true(hook_last.freq_hz[CM_HOUSING][0] == si.track[0].base_hz);
+    assert_true(hook_last.model_hz[0] == 41.0);
+    cm_baseline_get(cm, &bg);
+    assert_true(bg.t == si.base_t && bg.freq_hz[CM_HOUSING][0] == si.track[0].base_hz);
     cm_fatigue(cm, &f);
     assert_rel(f.shift_max_pct, fabs(si.track[0].shift_pct), 1e-12);
     assert_int_equal(monitor_alarm(mon, "shift", &a), 0);
@@ -595,6 +617,44 @@ static void test_baseline(void **state)
     assert_true(fabs(si.track[0].shift_pct) < 0.5);
     assert_int_equal(monitor_alarm(mon, "shift", &a), 0);
     assert_false(a.active);
+    assert_int_equal(hook_calls, 2);
+    assert_rel(hook_last.freq_hz[CM_HOUSING][0], 41.0 * 0.97, 0.005);
+    cm_destroy(cm);
+
+    /* a stored baseline: taken at once, no learning, no hook; the lower resonance then reads
+     * -3 % as soon as its window is full */
+    cm = cm_create(&c, why, sizeof why);
+    assert_non_null(cm);
+    hook_calls = 0;
+    cm_set_baseline_hook(cm, hook, &hook_calls);
+    cm_baseline_t set = {.t = 500, .n_modes = 1, .model_hz = {41.0}};
+    for (int ch = 0; ch < CM_N_CHANNELS; ch++)
+        set.freq_hz[ch][0] = ch == CM_HOUSING ? 41.0 : NAN;
+    cm_baseline_t badb = set;
+    badb.n_modes = 2;
+    assert_int_equal(cm_baseline_set(cm, &badb), TD_EINVAL);
+    badb = set;
+    badb.model_hz[0] = 41.5; /* another model's */
+    assert_int_equal(cm_baseline_set(cm, &badb), TD_EINVAL);
+    badb = set;
+    badb.freq_hz[CM_SHAFT_IN][0] = -1;
+    assert_int_equal(cm_baseline_set(cm, &badb), TD_EINVAL);
+    assert_int_equal(cm_baseline_set(cm, NULL), TD_EINVAL);
+    cm_baseline_get(cm, &bg);
+    assert_true(isnan(bg.t));
+    assert_int_equal(cm_baseline_set(cm, &set), 0);
+    cm_spectrum(cm, CM_HOUSING, NULL, 0, &si);
+    assert_false(si.base_learning);
+    assert_true(si.base_t == 500 && si.track[0].base_hz == 41.0);
+    resonance_step(fr, 40001, 41.0 * 0.97, 41.0 * 0.97, 0);
+    cm_feed(cm, fr, 40001, NULL);
+    cm_spectrum(cm, CM_HOUSING, NULL, 0, &si);
+    assert_true(si.track[0].base_hz == 41.0 && fabs(si.track[0].shift_pct + 3.0) < 0.5);
+    cm_spectrum(cm, CM_SHAFT_IN, NULL, 0, &si);
+    assert_true(isnan(si.track[0].base_hz) && isnan(si.track[0].shift_pct));
+    assert_int_equal(hook_calls, 0);
+    cm_baseline_get(cm, &bg);
+    assert_true(bg.t == 500 && bg.freq_hz[CM_HOUSING][0] == 41.0);
     free(fr);
     cm_destroy(cm);
     monitor_destroy(mon);
