@@ -84,6 +84,25 @@ cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz,
                         int segment, double baseline_s, lin_result_t **modes, char *note, size_t note_len, char *why,
                         size_t why_len);
 
+/* The tracked modes' baseline in the file (docs/spectrum.md §6): the value
+ * BACKEND_CM_BASELINE_KEY holds JSON {"t": frame time, "model_hz": [...],
+ * "freq_hz": {"<channel>": [per mode, null: none], ...}}.
+ * backend_cm_baseline_json: that text of b (malloc'd; NULL out of memory).
+ * backend_cm_baseline_parse: text into *out, 0; TD_EPARSE or TD_EINVAL with
+ * why (not JSON, a field missing or of the wrong type, more modes than
+ * CM_MAX_TRACK). Pure, any thread. */
+#define BACKEND_CM_BASELINE_KEY "mode_baseline"
+char *backend_cm_baseline_json(const cm_baseline_t *b);
+int backend_cm_baseline_parse(const char *text, cm_baseline_t *out, char *why, size_t why_len);
+
+/* Before the first frame is fed: takes stored (the file's value, "" when it
+ * has none) as cm's baseline when it belongs to cm's modes (note says what
+ * happened: restored, or why it is learned anew), and has every baseline
+ * that learning fixes from now on stored with writer_commit_sync on w (the
+ * feeder's thread; a failure is logged, the baseline kept in memory). */
+void backend_cm_baseline_keep(cm_t *cm, writer_t *w, const char *stored, char *note,
+                              size_t note_len);
+
 /* The answer to a recorded change that storage refused (writer_commit_sync's
  * code rc): *err filled, its code returned. */
 int backend_storage_refused(backend_t *b, int rc, api_error_t *err);

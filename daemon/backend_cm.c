@@ -63,6 +63,143 @@ cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz,
     return cm;
 }
 
+char *backend_cm_baseline_json(const cm_baseline_t *b)
+{
+    buf_t o = BUF_INIT;
+    buf_puts(&o, "{\"t\":");
+    buf_json_num(&o, b->t, 17);
+    buf_puts(&o, ",\"model_hz\":[");
+    for (int k = 0; k < b->n_modes; k++) {
+        if (k)
+            buf_putc(&o, ',');
+        buf_json_num(&o, b->model_hz[k], 17);
+    }
+    buf_puts(&o, "],\"freq_hz\":{");
+    for (int ch = 0; ch < CM_N_CHANNELS; ch++) {
+        buf_printf(&o, "%s\"%s\":[", ch ? "," : "", cm_channel_names[ch]);
+        for (int k = 0; k < b->n_modes; k++) {
+            if (k)
+                buf_putc(&o, ',');
+            buf_json_num(&o, b->freq_hz[ch][k], 17);
+        }
+        buf_putc(&o, ']');
+    }
+    buf_puts(&o, "}}");
+    int e = 0;
+    return buf_finish(&o, &e);
+}
+
+/* a number or null (NaN) from a JSON item; false when it is neither */
+static bool num_or_null(const cJSON *j, double *v)
+{
+    if (cJSON_IsNull(j))
+        *v = NAN;
+    else if (cJSON_IsNumber(j))
+        *v = j->valuedouble;
+    else
+        return false;
+    return true;
+}
+
+int backend_cm_baseline_parse(const char *text, cm_baseline_t *out, char *why, size_t why_len)
+{
+    cJSON *j = cJSON_Parse(text ? text : "");
+    if (!j) {
+        td_why(why, why_len, "%s: not JSON", BACKEND_CM_BASELINE_KEY);
+        return TD_EPARSE;
+    }
+    int rc = TD_EINVAL;
+    cm_baseline_t b = {.t = NAN};
+    const cJSON *t = cJSON_GetObjectItemCaseSensitive(j, "t");
+    const cJSON *m = cJSON_GetObjectItemCaseSensitive(j, "model_hz");
+    const cJSON *f = cJSON_GetObjectItemCaseSensitive(j, "freq_hz");
+    if (!t || !num_or_null(t, &b.t) || !cJSON_IsArray(m) || !cJSON_IsObject(f)) {
+        td_why(why, why_len, "%s: expected {\"t\": s, \"model_hz\": [...], \"freq_hz\": {...}}",
+               BACKEND_CM_BASELINE_KEY);
+        goto out_delete;
+    }
+    b.n_modes = cJSON_GetArraySize(m);
+    if (b.n_modes > CM_MAX_TRACK) {
+        td_why(why, why_len, "%s: %d modes, at most %d", BACKEND_CM_BASELINE_KEY, b.n_modes,
+               CM_MAX_TRACK);
+        goto out_delete;
+    }
+    for (int k = 0; k < b.n_modes; k++)
+        if (!cJSON_IsNumber(cJSON_GetArrayItem(m, k))) {
+            td_why(why, why_len, "%s: model_hz[%d]: not a number", BACKEND_CM_BASELINE_KEY, k);
+            goto out_delete;
+        } else {
+            b.model_hz[k] = cJSON_GetArrayItem(m, k)->valuedouble;
+        }
+    for (int ch = 0; ch < CM_N_CHANNELS; ch++) {
+        const cJSON *a = cJSON_GetObjectItemCaseSensitive(f, cm_channel_names[ch]);
+        if (!cJSON_IsArray(a) || cJSON_GetArraySize(a) != b.n_modes) {
+            td_why(why, why_len, "%s: freq_hz.%s: expected %d numbers or nulls",
+                   BACKEND_CM_BASELINE_KEY, cm_channel_names[ch], b.n_modes);
+            goto out_delete;
+        }
+        for (int k = 0; k < b.n_modes; k++)
+            if (!num_or_null(cJSON_GetArrayItem(a, k), &b.freq_hz[ch][k])) {
+                td_why(why, why_len, "%s: freq_hz.%s[%d]: not a number or null",
+                       BACKEND_CM_BASELINE_KEY, cm_channel_names[ch], k);
+                goto out_delete;
+            }
+    }
+    *out = b;
+    rc = 0;
+out_delete:
+    cJSON_Delete(j);
+    return rc;
+}
+
+/* cm_baseline_hook_t: the fixed baseline into the file */
+static void keep_hook(void *ctx, const cm_baseline_t *b)
+{
+    writer_t *w = ctx;
+    char *text = backend_cm_baseline_json(b);
+    if (!text) {
+        log_msg(LOG_WARNING, "cm", "the tracked modes' baseline is not stored: out of memory");
+        return;
+    }
+    writer_value_t v = {BACKEND_CM_BASELINE_KEY, text};
+    int rc = writer_commit_sync(w, b->t, NULL, 0, &v, 1, 2.0);
+    if (rc)
+        log_msg(LOG_WARNING, "cm", "the tracked modes' baseline is not stored (%s): kept in memory",
+                td_strerror(rc));
+    else
+        log_msg(LOG_NOTICE, "cm",
+                "the tracked modes' baseline is fixed and stored: mode 1 at %.3f Hz on the "
+                "housing angle",
+                b->n_modes > 0 ? b->freq_hz[CM_HOUSING][0] : NAN);
+    free(text);
+}
+
+void backend_cm_baseline_keep(cm_t *cm, writer_t *w, const char *stored, char *note,
+                              size_t note_len)
+{
+    if (note_len)
+        note[0] = '\0';
+    if (w)
+        cm_set_baseline_hook(cm, keep_hook, w);
+    if (!stored || !stored[0])
+        return;
+    cm_baseline_t b;
+    char why[200] = "";
+    if (backend_cm_baseline_parse(stored, &b, why, sizeof why)) {
+        td_why(note, note_len, "the stored baseline is unreadable (%s): learned anew", why);
+        return;
+    }
+    if (cm_baseline_set(cm, &b)) {
+        td_why(note, note_len,
+               "the stored baseline belongs to other model modes (mode 1 at %.3f Hz): learned anew",
+               b.n_modes > 0 ? b.model_hz[0] : NAN);
+        return;
+    }
+    td_why(note, note_len,
+           "the tracked modes' baseline from the file: mode 1 at %.3f Hz on the housing angle",
+           b.n_modes > 0 ? b.freq_hz[CM_HOUSING][0] : NAN);
+}
+
 static int off(api_error_t *err)
 {
     err->rc = TD_EUNAVAIL;

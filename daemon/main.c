@@ -435,6 +435,10 @@ int main(int argc, char **argv)
         log_msg(LOG_ERR, "storage", "%s", why);
         goto out_stop_writer;
     }
+    /* the tracked modes' stored baseline, read while the store is still this thread's */
+    char cm_baseline[WRITER_VALUE_MAX] = "";
+    if (store_get_value(st, BACKEND_CM_BASELINE_KEY, cm_baseline, sizeof cm_baseline))
+        cm_baseline[0] = '\0';
     if (cfg.engine_cpu >= 0)
         keep_off_cpu(cfg.engine_cpu);
     /* rig mode: the writer keeps only damping_cmd_Nspm of the engine's frames; the
@@ -463,6 +467,9 @@ int main(int argc, char **argv)
         }
         if (note[0])
             log_msg(LOG_WARNING, "monitor", "%s", note);
+        backend_cm_baseline_keep(cm, wr, cm_baseline, note, sizeof note);
+        if (note[0])
+            log_msg(LOG_NOTICE, "monitor", "%s", note);
     }
     wtc.cm = cm;
     if (!(mon = monitor_create(&mc, why, sizeof why)) ||

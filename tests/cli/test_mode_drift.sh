@@ -142,6 +142,22 @@ state=$(alarm_state mode_shift)
 [ "$state" = cleared_unacked ] && ok || bad "mode_shift after relearning: $state, want cleared_unacked"
 grep -q "the tracked modes' baseline is relearned (asked by ops from 127.0.0.1)" "$tmp/ref.log" && ok ||
     bad "no log line for the relearning: $(grep cm "$tmp/ref.log" | tail -3)"
+[ "$(grep -c "the tracked modes' baseline is fixed and stored" "$tmp/ref.log")" = 2 ] && ok ||
+    bad "want two 'fixed and stored' lines: $(grep cm: "$tmp/ref.log" | tail -3)"
+soft_hz=$("$PY" -c "import json; print(json.load(open('$tmp/body'))['tracked'][0]['baseline_hz'])")
+kill "$pid" && wait "$pid"
+pid=""
+
+# ---- a restart on the same file takes the stored baseline ----------------------------------------
+mv "$tmp/ref.log" "$tmp/ref1.log"
+start ref
+grep -q "the tracked modes' baseline from the file: mode 1 at" "$tmp/ref.log" && ok ||
+    bad "no 'baseline from the file' line: $(head -20 "$tmp/ref.log")"
+req 200 GET /metrics
+json_metrics "assert abs(float(re.search(r'^torsiond_mode_baseline_hz\{mode=\"1\"\} (\S+)$', t, re.M).group(1)) - $soft_hz) < 1e-6"
+replay soft.csv
+spectrum
+json "m = d['tracked'][0]; assert not d['baseline']['learning'] and abs(m['baseline_hz'] - $soft_hz) < 1e-9 and abs(m['shift_pct']) < 1.0, (d['baseline'], m)"
 kill "$pid" && wait "$pid"
 pid=""
 

@@ -239,12 +239,90 @@ static void test_off(void **state)
     free(txt);
 }
 
+/* The stored baseline: its JSON text parses back to what it was (NaN as
+ * null); bad texts are refused naming what is wrong; backend_cm_baseline_keep
+ * takes a text of the cm's modes, and says why it does not take another
+ * model's or an unreadable one. */
+static void test_baseline_text(void **state)
+{
+    (void)state;
+    lin_result_t *modes = NULL;
+    char note[700], why[300];
+    cm_t *cm =
+        backend_cm_create(&plant, &sim, 1000, 10, 1024, 0, &modes, note, sizeof note, why, sizeof why);
+    assert_non_null(cm);
+    cm_baseline_t b;
+    cm_baseline_get(cm, &b);
+    assert_int_equal(b.n_modes, 2);
+    b.t = 1797469640.25;
+    for (int ch = 0; ch < CM_N_CHANNELS; ch++)
+        for (int k = 0; k < 2; k++)
+            b.freq_hz[ch][k] = ch == CM_SHAFT_IN && k == 1 ? NAN : 40.0 + ch + 0.123456789012 * k;
+    char *text = backend_cm_baseline_json(&b);
+    assert_non_null(text);
+    assert_non_null(strstr(text, "\"shaft_in_torque_Nm\":[40,null]"));
+    cm_baseline_t p;
+    assert_int_equal(backend_cm_baseline_parse(text, &p, why, sizeof why), 0);
+    assert_true(p.t == b.t && p.n_modes == 2);
+    for (int k = 0; k < 2; k++) {
+        assert_true(p.model_hz[k] == b.model_hz[k]);
+        for (int ch = 0; ch < CM_N_CHANNELS; ch++)
+            assert_true(p.freq_hz[ch][k] == b.freq_hz[ch][k] ||
+                        (isnan(p.freq_hz[ch][k]) && isnan(b.freq_hz[ch][k])));
+    }
+    /* refusals */
+    static const struct {
+        const char *text, *why;
+        int rc;
+    } bad[] = {
+        {"{", "mode_baseline: not JSON", TD_EPARSE},
+        {"[]", "mode_baseline: expected {", TD_EINVAL},
+        {"{\"t\": 1, \"model_hz\": [41], \"freq_hz\": {}}",
+         "mode_baseline: freq_hz.shaft_in_torque_Nm: expected 1 numbers or nulls", TD_EINVAL},
+        {"{\"t\": 1, \"model_hz\": [1, 2, 3], \"freq_hz\": {}}", "mode_baseline: 3 modes, at most 2",
+         TD_EINVAL},
+        {"{\"t\": 1, \"model_hz\": [\"a\"], \"freq_hz\": {}}", "mode_baseline: model_hz[0]: not a number",
+         TD_EINVAL},
+        {"{\"t\": 1, \"model_hz\": [41], \"freq_hz\": {\"shaft_in_torque_Nm\": [41], "
+         "\"shaft_out_torque_Nm\": [true], \"housing_angle_rad\": [41]}}",
+         "mode_baseline: freq_hz.shaft_out_torque_Nm[0]: not a number or null", TD_EINVAL},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        why[0] = '\0';
+        assert_int_equal(backend_cm_baseline_parse(bad[i].text, &p, why, sizeof why), bad[i].rc);
+        if (!strstr(why, bad[i].why))
+            fail_msg("%s: why '%s', want '%s'", bad[i].text, why, bad[i].why);
+    }
+    /* keep: an unreadable text, another model's, then this one's */
+    backend_cm_baseline_keep(cm, NULL, "{", note, sizeof note);
+    assert_non_null(strstr(note, "the stored baseline is unreadable (mode_baseline: not JSON)"));
+    cm_baseline_t other = b;
+    other.model_hz[0] += 0.5;
+    char *ot = backend_cm_baseline_json(&other);
+    backend_cm_baseline_keep(cm, NULL, ot, note, sizeof note);
+    free(ot);
+    assert_non_null(strstr(note, "belongs to other model modes"));
+    cm_baseline_t g;
+    cm_baseline_get(cm, &g);
+    assert_true(isnan(g.t));
+    backend_cm_baseline_keep(cm, NULL, "", note, sizeof note);
+    assert_string_equal(note, "");
+    backend_cm_baseline_keep(cm, NULL, text, note, sizeof note);
+    assert_non_null(strstr(note, "the tracked modes' baseline from the file: mode 1 at 42.000 Hz"));
+    cm_baseline_get(cm, &g);
+    assert_true(g.t == b.t && g.freq_hz[CM_HOUSING][0] == 42.0);
+    free(text);
+    cm_destroy(cm);
+    free(modes);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_create),
         cmocka_unit_test(test_documents),
         cmocka_unit_test(test_off),
+        cmocka_unit_test(test_baseline_text),
     };
     return cmocka_run_group_tests(tests, setup, NULL);
 }
