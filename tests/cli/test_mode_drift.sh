@@ -6,7 +6,8 @@
 # `torsion eigen --operating nominal --json` predicts for the two plants (within
 # one bin) and raises mode_shift, while mode_drift (against the model, 12 %)
 # stays quiet; POST /api/v1/modes/baseline (rw) relearns on the new drive and the
-# shift returns to about 0. A second daemon fed the reference drive under
+# shift returns to about 0; a restart on the same file takes the stored baseline
+# back. A second daemon fed the reference drive under
 # semi-active control learns its own baseline and stays quiet. GET
 # /api/v1/spectrum?window= averages the newest segments and refuses a window
 # outside its limits; bad keys are refused naming them.
