@@ -652,6 +652,7 @@ static int setpoints_change(backend_t *b, const char *body, sp_parser_t parse, c
         rc = storage_refused(b, wrc, err);
         goto out;
     }
+    backend_cm_setpoints(b, &b->sp, &sp); /* the damping moves the modes: a new baseline */
     b->sp = sp; /* recorded: this is the set in force from now on, also after a restart */
     b->sp_version++;
     persist_etag(&b->ps, b->sp_version, etag, etag_len);

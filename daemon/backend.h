@@ -81,8 +81,14 @@ void backend_cm_metrics(backend_t *b, buf_t *o);
  * tracking as targets, densities over window_s with segment samples. The
  * cm_t or NULL with why (a bad window or segment, out of memory). */
 cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz, double window_s,
-                        int segment, double baseline_s, lin_result_t **modes, char *note, size_t note_len, char *why,
-                        size_t why_len);
+                        int segment, double baseline_s, lin_result_t **modes, char *note,
+                        size_t note_len, char *why, size_t why_len);
+
+/* A recorded setpoint change from old to now: a change of the damping mode,
+ * or of the constant mode's damping, moves the coupled modes (docs/spectrum.md
+ * §6: +2.1 % for mode 1 from off to semi-active), so the tracked modes'
+ * baseline is learned anew (cm_baseline_learn; logged). No-op without cm. */
+void backend_cm_setpoints(backend_t *b, const setpoints_t *old, const setpoints_t *now);
 
 /* The tracked modes' baseline in the file (docs/spectrum.md §6): the value
  * BACKEND_CM_BASELINE_KEY holds JSON {"t": frame time, "model_hz": [...],

@@ -20,8 +20,8 @@
 #define CM_RATE_WINDOW_S 60.0  /* damage rate over the last minute of frame time */
 
 cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz, double window_s,
-                        int segment, double baseline_s, lin_result_t **modes, char *note, size_t note_len, char *why,
-                        size_t why_len)
+                        int segment, double baseline_s, lin_result_t **modes, char *note,
+                        size_t note_len, char *why, size_t why_len)
 {
     *modes = NULL;
     if (note_len)
@@ -200,6 +200,21 @@ void backend_cm_baseline_keep(cm_t *cm, writer_t *w, const char *stored, char *n
            b.n_modes > 0 ? b.freq_hz[CM_HOUSING][0] : NAN);
 }
 
+void backend_cm_setpoints(backend_t *b, const setpoints_t *old, const setpoints_t *now)
+{
+    if (!b->cm)
+        return;
+    bool moved = old->mode != now->mode ||
+                 (now->mode == CTL_CONSTANT && old->damping_Nspm != now->damping_Nspm);
+    if (!moved)
+        return;
+    cm_baseline_learn(b->cm);
+    log_msg(LOG_NOTICE, "cm",
+            "the damping changed (%s to %s): the tracked modes' baseline is relearned once a "
+            "spectrum window of the new damping has come",
+            ctl_mode_name(old->mode), ctl_mode_name(now->mode));
+}
+
 static int off(api_error_t *err)
 {
     err->rc = TD_EUNAVAIL;
@@ -260,8 +275,8 @@ static int fatigue_doc(void *ctx, char **doc, api_error_t *err)
     return 0;
 }
 
-static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, double window_s,
-                        char **doc, api_error_t *err)
+static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, double window_s, char **doc,
+                        api_error_t *err)
 {
     backend_t *b = ctx;
     if (!b->cm)
@@ -282,8 +297,9 @@ static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, double w
         return TD_ENOMEM;
     }
     cm_spectrum_info_t si;
-    int rc = isnan(window_s) ? cm_spectrum(b->cm, (cm_channel_t)ch, psd, bins, &si)
-                             : cm_spectrum_recent(b->cm, (cm_channel_t)ch, window_s, psd, bins, &si);
+    int rc = isnan(window_s)
+                 ? cm_spectrum(b->cm, (cm_channel_t)ch, psd, bins, &si)
+                 : cm_spectrum_recent(b->cm, (cm_channel_t)ch, window_s, psd, bins, &si);
     if (rc == TD_EINVAL) {
         free(psd);
         cm_spectrum(b->cm, (cm_channel_t)ch, NULL, 0, &si);

@@ -617,7 +617,8 @@ int config_check(const config_t *c, char *why, size_t why_len)
         td_why(why, why_len, "spectrum_segment: must be a power of two in [256, 65536], got %d",
                c->spectrum_segment);
     else if (!(c->mode_baseline_s >= 0 && c->mode_baseline_s <= 86400))
-        td_why(why, why_len, "mode_baseline_s: must be in [0, 86400] s (0: learned on request only), got %g",
+        td_why(why, why_len,
+               "mode_baseline_s: must be in [0, 86400] s (0: learned on request only), got %g",
                c->mode_baseline_s);
     else if (!(c->rig_max_age_s >= 0.002 && c->rig_max_age_s <= 60))
         td_why(why, why_len, "rig_max_age_s: must be in [0.002, 60], got %g", c->rig_max_age_s);

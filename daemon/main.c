@@ -459,8 +459,8 @@ int main(int argc, char **argv)
     if (cfg.condition_monitoring) { /* FFTW's planning and LAPACK: here, not on the engine */
         char note[700];
         cm = backend_cm_create(&plant, &ec.sim, 1.0 / ec.period_s, cfg.spectrum_window_s,
-                               cfg.spectrum_segment, cfg.mode_baseline_s, &cm_modes, note, sizeof note, why,
-                               sizeof why);
+                               cfg.spectrum_segment, cfg.mode_baseline_s, &cm_modes, note,
+                               sizeof note, why, sizeof why);
         if (!cm) {
             log_msg(LOG_ERR, "monitor", "%s", why);
             goto out_stop_writer;

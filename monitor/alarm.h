@@ -47,7 +47,7 @@
     XX(engine_overruns, "count", "engine period overruns in the engine's timing window")          \
     XX(fatigue_rate, "per_h", "largest shaft section's fatigue damage rate, Miner damage per hour") \
     XX(mode_drift_pct, "pct", "largest |tracked - model| / model of the coupled modes, per cent") \
-    XX(mode_shift_pct, "pct", "largest |tracked - baseline| / baseline of the coupled modes, per cent")
+    XX(mode_shift_pct, "pct", "largest |tracked - baseline| / baseline of coupled modes, per cent") 
 
 typedef enum {
 #define XX(name, unit, what) ALARM_Q_##name,

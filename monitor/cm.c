@@ -11,7 +11,7 @@
 #include "monitor/fatigue.h"
 #include "monitor/spectrum.h"
 
-#define CHUNK 512 /* samples gathered per channel before they are fed */
+#define CHUNK             512  /* samples gathered per channel before they are fed */
 #define CM_BASE_DEFAULT_S 60.0 /* cm_baseline_learn's stretch when baseline_s is 0 */
 
 const char *const cm_channel_names[CM_N_CHANNELS] = {"shaft_in_torque_Nm", "shaft_out_torque_Nm",
@@ -38,7 +38,8 @@ struct cm {
     double *work; /* bins */
     long full;    /* segments of a full window */
     mtrack_base_t base[CM_N_CHANNELS];
-    bool base_wait; /* learning asked for: starts at the first full window */
+    bool base_wait;          /* learning asked for: starts at the first full window */
+    double base_wait_t;      /* ... at or after this frame time (-INFINITY: at once) */
     pthread_mutex_t spec_mu; /* the estimators: the feeder's use and cm_spectrum_recent's */
     cm_fatigue_t fwork;
     cm_spectrum_info_t swork[CM_N_CHANNELS];
@@ -160,6 +161,7 @@ cm_t *cm_create(const cm_config_t *cfg, char *why, size_t why_len)
     for (int i = 0; i < CM_N_CHANNELS; i++)
         mtrack_base_learn(&c->base[i], cfg->n_modes, learn_s); /* valid: checked above */
     c->base_wait = cfg->baseline_s > 0;
+    c->base_wait_t = -INFINITY;
     for (int i = 0; i < CM_N_CHANNELS; i++)
         c->base[i].learning = false; /* until the window is full */
     for (int i = 0; i < CM_N_CHANNELS; i++) {
@@ -291,10 +293,11 @@ static void evaluate(cm_t *c, double t, monitor_t *tell)
             c->base[ch].learning = false; /* until the window is full */
         }
         c->base_wait = true;
+        c->base_wait_t = t + c->cfg.spectrum_window_s; /* a window of data after the request */
     }
     /* learning starts at the first full window of the housing angle, on every channel (the
      * estimators' counts: this thread is their only writer) */
-    if (c->base_wait && spec_segments(c->spec[CM_HOUSING]) >= c->full) {
+    if (c->base_wait && t >= c->base_wait_t && spec_segments(c->spec[CM_HOUSING]) >= c->full) {
         for (int ch = 0; ch < CM_N_CHANNELS; ch++)
             c->base[ch].learning = true;
         c->base_wait = false;
@@ -339,8 +342,7 @@ static void evaluate(cm_t *c, double t, monitor_t *tell)
         for (int k = 0; k < si->n_track; k++) {
             cm_track_t *tr = &si->track[k];
             tr->base_hz = bs->learning ? NAN : bs->freq_hz[k];
-            tr->shift_pct =
-                tr->rc == 0 ? mtrack_base_shift_pct(bs, k, tr->pk.freq_hz) : NAN;
+            tr->shift_pct = tr->rc == 0 ? mtrack_base_shift_pct(bs, k, tr->pk.freq_hz) : NAN;
             if (bs->learning)
                 tr->shift_pct = NAN;
             if (ch == CM_HOUSING && isfinite(tr->shift_pct) &&

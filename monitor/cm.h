@@ -17,9 +17,8 @@
  * The baseline (monitor/modes_track.h, mtrack_base_t; one per channel) is the
  * drive's own settled tracked frequencies: learned over baseline_s of frame
  * time from the first evaluation whose density window is full (after the
- * creation, or after cm_baseline_learn), then fixed; a new start-up of the
- * plant does not touch it (it is the healthy drive's, which a later run is
- * compared with).
+ * creation), or holds only data after the request (cm_baseline_learn), then fixed; a new start-up
+ * of the plant does not touch it (it is the healthy drive's, which a later run is compared with).
  *
  * Non-finite samples (a rig's channel not given at a time stamp) are skipped:
  * the density joins the samples on either side. A new start-up (plant_t goes
@@ -67,8 +66,8 @@ typedef struct {
     int n_modes;              /* 0..CM_MAX_TRACK */
     double band_rel; /* half-width of a search band / model frequency (0: MTRACK_BAND_REL) */
     const double *damage_offset; /* per section, added to the damage (NULL: 0) */
-    double baseline_s; /* learn the baseline over this much frame time once the window is
-                          full (> 0), or not before cm_baseline_learn asks (0) */
+    double baseline_s;           /* learn the baseline over this much frame time once the window is
+                                    full (> 0), or not before cm_baseline_learn asks (0) */
 } cm_config_t;
 
 /* One section's figures. */
@@ -106,13 +105,13 @@ typedef struct {
 } cm_track_t;
 
 typedef struct {
-    double t;        /* frame time of the density (0: none yet) */
-    double df_hz;    /* bin width */
-    size_t bins;     /* N/2 + 1 */
-    long segments;   /* segments averaged (0: no density yet) */
-    double window_s; /* the configured window */
-    int segment;     /* N */
-    long full;       /* segments of a full window (the moving average's M) */
+    double t;           /* frame time of the density (0: none yet) */
+    double df_hz;       /* bin width */
+    size_t bins;        /* N/2 + 1 */
+    long segments;      /* segments averaged (0: no density yet) */
+    double window_s;    /* the configured window */
+    int segment;        /* N */
+    long full;          /* segments of a full window (the moving average's M) */
     bool base_learning; /* the baseline is being learned (or waits for a full window) */
     double base_t;      /* frame time the baseline was fixed (NaN: none yet) */
     int n_track;
@@ -153,16 +152,17 @@ int cm_spectrum_recent(cm_t *c, cm_channel_t ch, double window_s, double *psd, s
 double cm_window_min_s(const cm_t *c);
 
 /* Forgets the baseline of every channel and learns it anew over baseline_s
- * (the configured one; at least 60 s when that is 0) from the next
- * evaluation with a full window. Any thread (the request is taken at the
- * feeder's next evaluation). 0. */
+ * (the configured one; 60 s when that is 0), from the first evaluation whose
+ * window holds only data after the request (spectrum_window_s of frame time
+ * after the feeder's next evaluation, which takes the request). Any thread.
+ * 0. */
 int cm_baseline_learn(cm_t *c);
 
 /* A fixed baseline: what cm_baseline_hook_t is told and cm_baseline_set takes. */
 typedef struct {
-    double t;                                  /* frame time it was fixed */
-    int n_modes;                               /* 0..CM_MAX_TRACK */
-    double model_hz[CM_MAX_TRACK];             /* the model's frequencies it belongs to */
+    double t;                                    /* frame time it was fixed */
+    int n_modes;                                 /* 0..CM_MAX_TRACK */
+    double model_hz[CM_MAX_TRACK];               /* the model's frequencies it belongs to */
     double freq_hz[CM_N_CHANNELS][CM_MAX_TRACK]; /* per channel and mode (NaN: none) */
 } cm_baseline_t;
 
@@ -176,7 +176,7 @@ typedef void (*cm_baseline_hook_t)(void *ctx, const cm_baseline_t *b);
 void cm_set_baseline_hook(cm_t *c, cm_baseline_hook_t hook, void *ctx);
 
 /* Takes b as the baseline of every channel (a stored one, at a restart),
- * learning stopped. Before the first cm_feed only. 0; TD_EINVAL (b NULL,
+ * learning stopped. On the feeder's thread, or before feeding starts. 0; TD_EINVAL (b NULL,
  * b->n_modes not the cm's, b->model_hz not the cm's modes to 1e-9, or a
  * frequency neither NaN nor finite and > 0): nothing changed. */
 int cm_baseline_set(cm_t *c, const cm_baseline_t *b);

@@ -27,8 +27,9 @@ static int setup(void **state)
     return plant_reference(&plant);
 }
 
-/* 20 s of 1 kHz frames: a 41 Hz housing oscillation with noise, torques around their means */
-static void feed(cm_t *cm)
+/* 20 s of 1 kHz frames from t0 (Unix s): a 41 Hz housing oscillation with noise, torques
+ * around their means */
+static void feed_at(cm_t *cm, double t0)
 {
     enum { N = 20001 };
     frame_t *fr = calloc(N, sizeof *fr);
@@ -38,8 +39,8 @@ static void feed(cm_t *cm)
         s = s * 6364136223846793005ULL + 1442695040888963407ULL;
         double u = (double)(s >> 11) / 9007199254740992.0 - 0.5;
         double x = sin(2 * M_PI * 41.0 * k / 1000.0);
-        fr[k].t = 100 + k / 1000.0;
-        fr[k].plant_t = k / 1000.0;
+        fr[k].t = t0 + k / 1000.0;
+        fr[k].plant_t = t0 - 100 + k / 1000.0;
         fr[k].v[FRAME_CH_shaft_in_torque_Nm] = 143 + 100 * x + 20 * u;
         fr[k].v[FRAME_CH_shaft_out_torque_Nm] = 608 + 400 * x + 80 * u;
         fr[k].v[FRAME_CH_housing_angle_rad] = 0.01 * x + 0.001 * u;
@@ -48,13 +49,18 @@ static void feed(cm_t *cm)
     free(fr);
 }
 
+static void feed(cm_t *cm)
+{
+    feed_at(cm, 100);
+}
+
 static void test_create(void **state)
 {
     (void)state;
     lin_result_t *modes = NULL;
     char note[700], why[300];
-    cm_t *cm =
-        backend_cm_create(&plant, &sim, 1000, 60, 4096, 0, &modes, note, sizeof note, why, sizeof why);
+    cm_t *cm = backend_cm_create(&plant, &sim, 1000, 60, 4096, 0, &modes, note, sizeof note, why,
+                                 sizeof why);
     assert_non_null(cm);
     assert_non_null(modes);
     assert_string_equal(note, "");
@@ -67,7 +73,8 @@ static void test_create(void **state)
     cm_destroy(cm);
     free(modes);
     /* a bad segment: NULL, why names it, nothing to free */
-    cm = backend_cm_create(&plant, &sim, 1000, 60, 3, 0, &modes, note, sizeof note, why, sizeof why);
+    cm =
+        backend_cm_create(&plant, &sim, 1000, 60, 3, 0, &modes, note, sizeof note, why, sizeof why);
     assert_null(cm);
     assert_null(modes);
     assert_non_null(strstr(why, "segment"));
@@ -80,8 +87,8 @@ static void test_documents(void **state)
     memset(&b, 0, sizeof b);
     lin_result_t *modes = NULL;
     char note[700], why[300];
-    b.cm =
-        backend_cm_create(&plant, &sim, 1000, 10, 1024, 0, &modes, note, sizeof note, why, sizeof why);
+    b.cm = backend_cm_create(&plant, &sim, 1000, 10, 1024, 0, &modes, note, sizeof note, why,
+                             sizeof why);
     assert_non_null(b.cm);
     b.cm_modes = modes;
     api_backend_t be;
@@ -248,8 +255,8 @@ static void test_baseline_text(void **state)
     (void)state;
     lin_result_t *modes = NULL;
     char note[700], why[300];
-    cm_t *cm =
-        backend_cm_create(&plant, &sim, 1000, 10, 1024, 0, &modes, note, sizeof note, why, sizeof why);
+    cm_t *cm = backend_cm_create(&plant, &sim, 1000, 10, 1024, 0, &modes, note, sizeof note, why,
+                                 sizeof why);
     assert_non_null(cm);
     cm_baseline_t b;
     cm_baseline_get(cm, &b);
@@ -279,10 +286,10 @@ static void test_baseline_text(void **state)
         {"[]", "mode_baseline: expected {", TD_EINVAL},
         {"{\"t\": 1, \"model_hz\": [41], \"freq_hz\": {}}",
          "mode_baseline: freq_hz.shaft_in_torque_Nm: expected 1 numbers or nulls", TD_EINVAL},
-        {"{\"t\": 1, \"model_hz\": [1, 2, 3], \"freq_hz\": {}}", "mode_baseline: 3 modes, at most 2",
-         TD_EINVAL},
-        {"{\"t\": 1, \"model_hz\": [\"a\"], \"freq_hz\": {}}", "mode_baseline: model_hz[0]: not a number",
-         TD_EINVAL},
+        {"{\"t\": 1, \"model_hz\": [1, 2, 3], \"freq_hz\": {}}",
+         "mode_baseline: 3 modes, at most 2", TD_EINVAL},
+        {"{\"t\": 1, \"model_hz\": [\"a\"], \"freq_hz\": {}}",
+         "mode_baseline: model_hz[0]: not a number", TD_EINVAL},
         {"{\"t\": 1, \"model_hz\": [41], \"freq_hz\": {\"shaft_in_torque_Nm\": [41], "
          "\"shaft_out_torque_Nm\": [true], \"housing_angle_rad\": [41]}}",
          "mode_baseline: freq_hz.shaft_out_torque_Nm[0]: not a number or null", TD_EINVAL},
@@ -316,6 +323,56 @@ static void test_baseline_text(void **state)
     free(modes);
 }
 
+/* A setpoint change of the damping (mode, or the constant mode's c) relearns
+ * the baseline; one of the load does not. */
+static void test_setpoints_relearn(void **state)
+{
+    (void)state;
+    backend_t b;
+    memset(&b, 0, sizeof b);
+    lin_result_t *modes = NULL;
+    char note[700], why[300];
+    b.cm = backend_cm_create(&plant, &sim, 1000, 10, 1024, 0, &modes, note, sizeof note, why,
+                             sizeof why);
+    assert_non_null(b.cm);
+    cm_baseline_t bl;
+    cm_baseline_get(b.cm, &bl);
+    bl.t = 50;
+    for (int ch = 0; ch < CM_N_CHANNELS; ch++)
+        bl.freq_hz[ch][0] = bl.freq_hz[ch][1] = 41.0;
+    assert_int_equal(cm_baseline_set(b.cm, &bl), 0);
+    setpoints_t old = {.mode = CTL_OFF, .damping_Nspm = 0, .k = 1, .a = 1};
+    setpoints_t load = old, cst = old, cst2 = old;
+    load.k = 0.425;
+    cst.mode = cst2.mode = CTL_CONSTANT;
+    cst.damping_Nspm = 1000;
+    cst2.damping_Nspm = 2000;
+    cm_spectrum_info_t si;
+    backend_cm_setpoints(&b, &old, &load); /* the load: kept */
+    feed_at(b.cm, 100);
+    cm_spectrum(b.cm, CM_HOUSING, NULL, 0, &si);
+    assert_false(si.base_learning);
+    assert_true(si.track[0].base_hz == 41.0);
+    backend_cm_setpoints(&b, &old, &cst); /* off to constant: relearned */
+    feed_at(b.cm, 121);
+    cm_spectrum(b.cm, CM_HOUSING, NULL, 0, &si);
+    assert_true(si.base_learning && isnan(si.track[0].base_hz));
+    assert_int_equal(cm_baseline_set(b.cm, &bl), 0);
+    backend_cm_setpoints(&b, &cst, &cst); /* nothing changed */
+    feed_at(b.cm, 142);
+    cm_spectrum(b.cm, CM_HOUSING, NULL, 0, &si);
+    assert_false(si.base_learning);
+    backend_cm_setpoints(&b, &cst, &cst2); /* another constant c: relearned */
+    feed_at(b.cm, 163);
+    cm_spectrum(b.cm, CM_HOUSING, NULL, 0, &si);
+    assert_true(si.base_learning);
+    backend_t none;
+    memset(&none, 0, sizeof none);
+    backend_cm_setpoints(&none, &old, &cst); /* no cm: nothing */
+    cm_destroy(b.cm);
+    free(modes);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -323,6 +380,7 @@ int main(void)
         cmocka_unit_test(test_documents),
         cmocka_unit_test(test_off),
         cmocka_unit_test(test_baseline_text),
+        cmocka_unit_test(test_setpoints_relearn),
     };
     return cmocka_run_group_tests(tests, setup, NULL);
 }

@@ -602,15 +602,18 @@ static void test_baseline(void **state)
     assert_rel(si.track[0].shift_pct, 100 * (si.track[0].pk.freq_hz - base) / base, 1e-12);
     assert_int_equal(monitor_alarm(mon, "shift", &a), 0);
     assert_true(a.active);
-    /* relearn on the new drive: 20 s of it more (the window is full already) */
+    /* relearn on the new drive: a window (20 s) of data after the request, then 30 s */
     assert_int_equal(cm_baseline_learn(cm), 0);
-    resonance_step(fr, 40001, 41.0 * 0.97, 41.0 * 0.97, 0);
-    for (long k = 0; k < 40001; k++)
+    resonance_step(fr, 60001, 41.0 * 0.97, 41.0 * 0.97, 0);
+    for (long k = 0; k < 60001; k++)
         fr[k].t += (N + 1) / FS, fr[k].plant_t += (N + 1) / FS;
     cm_feed(cm, fr, 2000, mon);
     cm_spectrum(cm, CM_HOUSING, NULL, 0, &si);
     assert_true(si.base_learning && isnan(si.track[0].shift_pct));
-    cm_feed(cm, fr + 2000, 38001, mon);
+    cm_feed(cm, fr + 2000, 47000, mon); /* 49 s after the request: still learning */
+    cm_spectrum(cm, CM_HOUSING, NULL, 0, &si);
+    assert_true(si.base_learning && isnan(si.track[0].base_hz));
+    cm_feed(cm, fr + 49000, 12001, mon);
     cm_spectrum(cm, CM_HOUSING, NULL, 0, &si);
     assert_false(si.base_learning);
     assert_rel(si.track[0].base_hz, 41.0 * 0.97, 0.005);
@@ -648,6 +651,7 @@ static void test_baseline(void **state)
     assert_true(si.base_t == 500 && si.track[0].base_hz == 41.0);
     resonance_step(fr, 40001, 41.0 * 0.97, 41.0 * 0.97, 0);
     cm_feed(cm, fr, 40001, NULL);
+    assert_false(si.base_learning);
     cm_spectrum(cm, CM_HOUSING, NULL, 0, &si);
     assert_true(si.track[0].base_hz == 41.0 && fabs(si.track[0].shift_pct + 3.0) < 0.5);
     cm_spectrum(cm, CM_SHAFT_IN, NULL, 0, &si);

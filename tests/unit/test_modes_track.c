@@ -230,9 +230,9 @@ static void test_baseline(void **state)
     /* the shift: a mode 3 % lower reads -3 % */
     assert_true(fabs(mtrack_base_shift_pct(&b, 0, 0.97 * mean0) + 3.0) < 1e-9);
     assert_true(fabs(mtrack_base_shift_pct(&b, 1, 51.0) - 2.0) < 1e-9);
-    assert_true(isnan(mtrack_base_shift_pct(&b, 2, 41.0)));  /* never found */
-    assert_true(isnan(mtrack_base_shift_pct(&b, 1, NAN)));   /* not found now */
-    assert_true(isnan(mtrack_base_shift_pct(&b, 3, 41.0)));  /* out of range */
+    assert_true(isnan(mtrack_base_shift_pct(&b, 2, 41.0))); /* never found */
+    assert_true(isnan(mtrack_base_shift_pct(&b, 1, NAN)));  /* not found now */
+    assert_true(isnan(mtrack_base_shift_pct(&b, 3, 41.0))); /* out of range */
     assert_true(isnan(mtrack_base_shift_pct(&b, -1, 41.0)));
     /* set */
     double set[2] = {40.0, NAN};

@@ -359,9 +359,13 @@ static void test_threads(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_sine_peak),      cmocka_unit_test(test_white_noise),
-        cmocka_unit_test(test_parseval),       cmocka_unit_test(test_batch_invariance),
-        cmocka_unit_test(test_moving_average), cmocka_unit_test(test_psd_recent), cmocka_unit_test(test_bad_input_and_reset),
+        cmocka_unit_test(test_sine_peak),
+        cmocka_unit_test(test_white_noise),
+        cmocka_unit_test(test_parseval),
+        cmocka_unit_test(test_batch_invariance),
+        cmocka_unit_test(test_moving_average),
+        cmocka_unit_test(test_psd_recent),
+        cmocka_unit_test(test_bad_input_and_reset),
         cmocka_unit_test(test_threads),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
