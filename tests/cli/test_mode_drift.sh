@@ -159,6 +159,13 @@ json_metrics "assert abs(float(re.search(r'^torsiond_mode_baseline_hz\{mode=\"1\
 replay soft.csv
 spectrum
 json "m = d['tracked'][0]; assert not d['baseline']['learning'] and abs(m['baseline_hz'] - $soft_hz) < 1e-9 and abs(m['shift_pct']) < 1.0, (d['baseline'], m)"
+# a change of the damping relearns (it moves the modes); one of nothing does not
+req 200 PUT /api/v1/setpoints -H "$RW" -d '{"damping_mode": "constant", "damping_Nspm": 1000}'
+grep -q "the damping changed (semi-active to constant): the tracked modes' baseline is relearned" "$tmp/ref.log" && ok ||
+    bad "no relearning at the damping change: $(grep cm: "$tmp/ref.log" | tail -3)"
+replay soft2.csv
+spectrum
+json "assert d['baseline']['learning'] is False and d['tracked'][0]['baseline_hz'] != $soft_hz, d['tracked'][0]"
 kill "$pid" && wait "$pid"
 pid=""
 
