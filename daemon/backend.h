@@ -86,7 +86,7 @@ cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz,
 
 /* A recorded setpoint change from old to now: a change of the damping mode,
  * or of the constant mode's damping, moves the coupled modes (docs/spectrum.md
- * §6: +2.1 % for mode 1 from off to semi-active), so the tracked modes'
+ * §6: about +2 % for mode 1 from off to semi-active), so the tracked modes'
  * baseline is learned anew (cm_baseline_learn; logged). No-op without cm. */
 void backend_cm_setpoints(backend_t *b, const setpoints_t *old, const setpoints_t *now);
 
