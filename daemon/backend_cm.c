@@ -12,6 +12,7 @@
 
 #include "common/buf.h"
 #include "common/err.h"
+#include "common/log.h"
 #include "monitor/modes_track.h"
 
 #define CM_MODEL_FMAX_HZ 200.0 /* the modes torsion eigen --operating nominal lists by default */
@@ -19,8 +20,8 @@
 #define CM_RATE_WINDOW_S 60.0  /* damage rate over the last minute of frame time */
 
 cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz, double window_s,
-                        int segment, lin_result_t **modes, char *note, size_t note_len, char *why,
-                        size_t why_len)
+                        int segment, double baseline_s, lin_result_t **modes, char *note,
+                        size_t note_len, char *why, size_t why_len)
 {
     *modes = NULL;
     if (note_len)
@@ -51,7 +52,8 @@ cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz,
                       .eval_s = CM_EVAL_S,
                       .rate_window_s = CM_RATE_WINDOW_S,
                       .modes = targets,
-                      .n_modes = n};
+                      .n_modes = n,
+                      .baseline_s = baseline_s};
     cm_t *cm = cm_create(&cc, why, why_len);
     if (!cm) {
         free(r);
@@ -59,6 +61,158 @@ cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz,
     }
     *modes = r;
     return cm;
+}
+
+char *backend_cm_baseline_json(const cm_baseline_t *b)
+{
+    buf_t o = BUF_INIT;
+    buf_puts(&o, "{\"t\":");
+    buf_json_num(&o, b->t, 17);
+    buf_puts(&o, ",\"model_hz\":[");
+    for (int k = 0; k < b->n_modes; k++) {
+        if (k)
+            buf_putc(&o, ',');
+        buf_json_num(&o, b->model_hz[k], 17);
+    }
+    buf_puts(&o, "],\"freq_hz\":{");
+    for (int ch = 0; ch < CM_N_CHANNELS; ch++) {
+        buf_printf(&o, "%s\"%s\":[", ch ? "," : "", cm_channel_names[ch]);
+        for (int k = 0; k < b->n_modes; k++) {
+            if (k)
+                buf_putc(&o, ',');
+            buf_json_num(&o, b->freq_hz[ch][k], 17);
+        }
+        buf_putc(&o, ']');
+    }
+    buf_puts(&o, "}}");
+    int e = 0;
+    return buf_finish(&o, &e);
+}
+
+/* a number or null (NaN) from a JSON item; false when it is neither */
+static bool num_or_null(const cJSON *j, double *v)
+{
+    if (cJSON_IsNull(j))
+        *v = NAN;
+    else if (cJSON_IsNumber(j))
+        *v = j->valuedouble;
+    else
+        return false;
+    return true;
+}
+
+int backend_cm_baseline_parse(const char *text, cm_baseline_t *out, char *why, size_t why_len)
+{
+    cJSON *j = cJSON_Parse(text ? text : "");
+    if (!j) {
+        td_why(why, why_len, "%s: not JSON", BACKEND_CM_BASELINE_KEY);
+        return TD_EPARSE;
+    }
+    int rc = TD_EINVAL;
+    cm_baseline_t b = {.t = NAN};
+    const cJSON *t = cJSON_GetObjectItemCaseSensitive(j, "t");
+    const cJSON *m = cJSON_GetObjectItemCaseSensitive(j, "model_hz");
+    const cJSON *f = cJSON_GetObjectItemCaseSensitive(j, "freq_hz");
+    if (!t || !num_or_null(t, &b.t) || !cJSON_IsArray(m) || !cJSON_IsObject(f)) {
+        td_why(why, why_len, "%s: expected {\"t\": s, \"model_hz\": [...], \"freq_hz\": {...}}",
+               BACKEND_CM_BASELINE_KEY);
+        goto out_delete;
+    }
+    b.n_modes = cJSON_GetArraySize(m);
+    if (b.n_modes > CM_MAX_TRACK) {
+        td_why(why, why_len, "%s: %d modes, at most %d", BACKEND_CM_BASELINE_KEY, b.n_modes,
+               CM_MAX_TRACK);
+        goto out_delete;
+    }
+    for (int k = 0; k < b.n_modes; k++)
+        if (!cJSON_IsNumber(cJSON_GetArrayItem(m, k))) {
+            td_why(why, why_len, "%s: model_hz[%d]: not a number", BACKEND_CM_BASELINE_KEY, k);
+            goto out_delete;
+        } else {
+            b.model_hz[k] = cJSON_GetArrayItem(m, k)->valuedouble;
+        }
+    for (int ch = 0; ch < CM_N_CHANNELS; ch++) {
+        const cJSON *a = cJSON_GetObjectItemCaseSensitive(f, cm_channel_names[ch]);
+        if (!cJSON_IsArray(a) || cJSON_GetArraySize(a) != b.n_modes) {
+            td_why(why, why_len, "%s: freq_hz.%s: expected %d numbers or nulls",
+                   BACKEND_CM_BASELINE_KEY, cm_channel_names[ch], b.n_modes);
+            goto out_delete;
+        }
+        for (int k = 0; k < b.n_modes; k++)
+            if (!num_or_null(cJSON_GetArrayItem(a, k), &b.freq_hz[ch][k])) {
+                td_why(why, why_len, "%s: freq_hz.%s[%d]: not a number or null",
+                       BACKEND_CM_BASELINE_KEY, cm_channel_names[ch], k);
+                goto out_delete;
+            }
+    }
+    *out = b;
+    rc = 0;
+out_delete:
+    cJSON_Delete(j);
+    return rc;
+}
+
+/* cm_baseline_hook_t: the fixed baseline into the file */
+static void keep_hook(void *ctx, const cm_baseline_t *b)
+{
+    writer_t *w = ctx;
+    char *text = backend_cm_baseline_json(b);
+    if (!text) {
+        log_msg(LOG_WARNING, "cm", "the tracked modes' baseline is not stored: out of memory");
+        return;
+    }
+    writer_value_t v = {BACKEND_CM_BASELINE_KEY, text};
+    int rc = writer_commit_sync(w, b->t, NULL, 0, &v, 1, 2.0);
+    if (rc)
+        log_msg(LOG_WARNING, "cm", "the tracked modes' baseline is not stored (%s): kept in memory",
+                td_strerror(rc));
+    else
+        log_msg(LOG_NOTICE, "cm",
+                "the tracked modes' baseline is fixed and stored: mode 1 at %.3f Hz on the "
+                "housing angle",
+                b->n_modes > 0 ? b->freq_hz[CM_HOUSING][0] : NAN);
+    free(text);
+}
+
+void backend_cm_baseline_keep(cm_t *cm, writer_t *w, const char *stored, char *note,
+                              size_t note_len)
+{
+    if (note_len)
+        note[0] = '\0';
+    if (w)
+        cm_set_baseline_hook(cm, keep_hook, w);
+    if (!stored || !stored[0])
+        return;
+    cm_baseline_t b;
+    char why[200] = "";
+    if (backend_cm_baseline_parse(stored, &b, why, sizeof why)) {
+        td_why(note, note_len, "the stored baseline is unreadable (%s): learned anew", why);
+        return;
+    }
+    if (cm_baseline_set(cm, &b)) {
+        td_why(note, note_len,
+               "the stored baseline belongs to other model modes (mode 1 at %.3f Hz): learned anew",
+               b.n_modes > 0 ? b.model_hz[0] : NAN);
+        return;
+    }
+    td_why(note, note_len,
+           "the tracked modes' baseline from the file: mode 1 at %.3f Hz on the housing angle",
+           b.n_modes > 0 ? b.freq_hz[CM_HOUSING][0] : NAN);
+}
+
+void backend_cm_setpoints(backend_t *b, const setpoints_t *old, const setpoints_t *now)
+{
+    if (!b->cm)
+        return;
+    bool moved = old->mode != now->mode ||
+                 (now->mode == CTL_CONSTANT && old->damping_Nspm != now->damping_Nspm);
+    if (!moved)
+        return;
+    cm_baseline_learn(b->cm);
+    log_msg(LOG_NOTICE, "cm",
+            "the damping changed (%s to %s): the tracked modes' baseline is relearned once a "
+            "spectrum window of the new damping has come",
+            ctl_mode_name(old->mode), ctl_mode_name(now->mode));
 }
 
 static int off(api_error_t *err)
@@ -121,7 +275,7 @@ static int fatigue_doc(void *ctx, char **doc, api_error_t *err)
     return 0;
 }
 
-static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **doc,
+static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, double window_s, char **doc,
                         api_error_t *err)
 {
     backend_t *b = ctx;
@@ -143,7 +297,20 @@ static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **d
         return TD_ENOMEM;
     }
     cm_spectrum_info_t si;
-    if (cm_spectrum(b->cm, (cm_channel_t)ch, psd, bins, &si)) {
+    int rc = isnan(window_s)
+                 ? cm_spectrum(b->cm, (cm_channel_t)ch, psd, bins, &si)
+                 : cm_spectrum_recent(b->cm, (cm_channel_t)ch, window_s, psd, bins, &si);
+    if (rc == TD_EINVAL) {
+        free(psd);
+        cm_spectrum(b->cm, (cm_channel_t)ch, NULL, 0, &si);
+        err->rc = TD_EINVAL;
+        snprintf(err->message, sizeof err->message,
+                 "window: must be in [%g, %g] s (one %d-sample segment to the configured "
+                 "spectrum_window_s), got %g",
+                 cm_window_min_s(b->cm), si.window_s, si.segment, window_s);
+        return TD_EINVAL;
+    }
+    if (rc) {
         free(psd);
         err->rc = TD_EUNAVAIL;
         snprintf(err->message, sizeof err->message,
@@ -161,7 +328,8 @@ static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **d
                cm_channel_units[ch]);
     num(&o, "t", si.t);
     num(&o, "window_s", si.window_s);
-    buf_printf(&o, ",\"segment\":%d,\"segments\":%ld", si.segment, si.segments);
+    buf_printf(&o, ",\"segment\":%d,\"segments\":%ld,\"segments_full\":%ld", si.segment,
+               si.segments, si.full);
     num(&o, "df_hz", si.df_hz);
     num(&o, "fmax_hz", (double)(n - 1) * si.df_hz);
     buf_puts(&o, ",\"f\":[");
@@ -190,7 +358,9 @@ static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **d
         num(&o, "electrical", r->modes[k].electrical);
         buf_putc(&o, '}');
     }
-    buf_puts(&o, "],\"tracked\":[");
+    buf_printf(&o, "],\"baseline\":{\"learning\":%s", si.base_learning ? "true" : "false");
+    num(&o, "t", si.base_t);
+    buf_puts(&o, "},\"tracked\":[");
     for (int k = 0; k < si.n_track; k++) {
         const cm_track_t *tr = &si.track[k];
         bool found = tr->rc == 0;
@@ -202,6 +372,8 @@ static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **d
         num(&o, "damping_ratio", found ? tr->pk.damping_ratio : NAN);
         num(&o, "peak_hz", found ? tr->pk.peak_hz : NAN);
         num(&o, "drift_pct", tr->drift_pct);
+        num(&o, "baseline_hz", tr->base_hz);
+        num(&o, "shift_pct", tr->shift_pct);
         buf_puts(&o, ",\"why\":");
         buf_json_str(&o, tr->why);
         buf_putc(&o, '}');
@@ -217,11 +389,50 @@ static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **d
     return 0;
 }
 
+static int baseline_doc(void *ctx, const char *body, const api_client_t *who, char **doc,
+                        api_error_t *err)
+{
+    backend_t *b = ctx;
+    if (!b->cm)
+        return off(err);
+    const char *s = body ? body : "";
+    s += strspn(s, " \t\r\n");
+    if (*s) {
+        cJSON *j = cJSON_Parse(s);
+        bool empty = j && cJSON_IsObject(j) && !j->child;
+        cJSON_Delete(j);
+        if (!empty) {
+            err->rc = TD_EINVAL;
+            snprintf(err->message, sizeof err->message,
+                     "body: expected nothing or {} (the baseline is relearned from the live data)");
+            return TD_EINVAL;
+        }
+    }
+    cm_baseline_learn(b->cm);
+    log_msg(LOG_NOTICE, "cm", "the tracked modes' baseline is relearned (asked by %s from %s)",
+            who && who->token_id[0] ? who->token_id : "?", who ? who->address : "?");
+    cm_spectrum_info_t si;
+    cm_spectrum(b->cm, CM_HOUSING, NULL, 0, &si);
+    buf_t o = BUF_INIT;
+    buf_puts(&o, "{\"learning\":true");
+    num(&o, "window_s", si.window_s);
+    buf_putc(&o, '}');
+    int e = 0;
+    *doc = buf_finish(&o, &e);
+    if (!*doc) {
+        err->rc = TD_ENOMEM;
+        snprintf(err->message, sizeof err->message, "baseline: out of memory");
+        return TD_ENOMEM;
+    }
+    return 0;
+}
+
 void backend_bind_cm(backend_t *b, api_backend_t *be)
 {
     (void)b;
     be->fatigue = fatigue_doc;
     be->spectrum = spectrum_doc;
+    be->modes_baseline = baseline_doc;
 }
 
 /* a number, or null (NaN, infinite) */
@@ -265,6 +476,7 @@ void backend_cm_status(backend_t *b, cJSON *o)
     else
         cJSON_AddNullToObject(fo, "damage_rate_max_section");
     add_num(fo, "mode_drift_max_pct", f->drift_max_pct);
+    add_num(fo, "mode_shift_max_pct", f->shift_max_pct);
     free(f);
 }
 
@@ -337,6 +549,22 @@ void backend_cm_metrics(backend_t *b, buf_t *o)
     for (int k = 0; k < si.n_track; k++) {
         buf_printf(o, "torsiond_mode_drift_pct{mode=\"%d\"} ", k + 1);
         prom_num(o, si.track[k].drift_pct);
+        buf_putc(o, '\n');
+    }
+    buf_puts(o, "# HELP torsiond_mode_baseline_hz The drive's own settled frequency of a coupled "
+                "mode on the housing angle (NaN: not learned yet).\n"
+                "# TYPE torsiond_mode_baseline_hz gauge\n");
+    for (int k = 0; k < si.n_track; k++) {
+        buf_printf(o, "torsiond_mode_baseline_hz{mode=\"%d\"} ", k + 1);
+        prom_num(o, si.track[k].base_hz);
+        buf_putc(o, '\n');
+    }
+    buf_puts(o, "# HELP torsiond_mode_shift_pct (tracked - baseline) / baseline of a coupled "
+                "mode on the housing angle, per cent (NaN: not found or no baseline).\n"
+                "# TYPE torsiond_mode_shift_pct gauge\n");
+    for (int k = 0; k < si.n_track; k++) {
+        buf_printf(o, "torsiond_mode_shift_pct{mode=\"%d\"} ", k + 1);
+        prom_num(o, si.track[k].shift_pct);
         buf_putc(o, '\n');
     }
 }
