@@ -14,7 +14,8 @@
 #include "storage/codec.h"
 #include "storage/store.h"
 
-#define SCHEMA_VERSION  2 /* 2: rollup_1s keyed channel first (1: time first) */
+#define SCHEMA_VERSION  3 /* 3: the condition-monitoring series (cm_series, cm_series_names);
+                          * 2: rollup_1s keyed channel first (1: time first) */
 #define BUSY_TIMEOUT_MS 2000
 #define JOURNAL_LIMIT   (4 * 1024 * 1024) /* WAL bytes kept after a checkpoint */
 #define WAL_AUTOCHECKPOINT_BYTES (4 * 1024 * 1024) /* SQLite checkpoints (PASSIVE) past this */
@@ -113,6 +114,24 @@ typedef struct {
     long long pending; /* samples stored since the last commit */
 } ins_t;
 
+/* ---- the condition-monitoring series (store_cm.c) ---- */
+
+enum { CM_W_NAME_GET, CM_W_NAME_INS, CM_W_PUT, CM_W_IDS, CM_W_DEL, CM_W_N };
+enum { CM_R_LIST, CM_R_ID, CM_R_COUNT, CM_R_ROWS, CM_R_BUCKETS, CM_R_LATEST, CM_R_FIRST, CM_R_N };
+#define CM_CACHE 128 /* series ids the writer remembers */
+/* Version 3's tables: slow series keyed by series then time (ms), so that a
+ * series' range is one b-tree walk; value NULL: not known at t. */
+#define STORE_CM_SCHEMA_SQL                                                                         \
+    "CREATE TABLE cm_series_names(id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE,"              \
+    " unit TEXT NOT NULL);"                                                                        \
+    "CREATE TABLE cm_series(series INTEGER NOT NULL, t INTEGER NOT NULL, value REAL,"              \
+    " PRIMARY KEY(series, t)) WITHOUT ROWID;"
+
+typedef struct {
+    char name[STORE_CM_NAME_MAX];
+    int64_t id;
+} cm_id_t;
+
 typedef enum { STORE_MODE_NONE = 0, STORE_MODE_APPEND = 1, STORE_MODE_INSERT = 2 } store_mode_t;
 
 struct store {
@@ -135,6 +154,10 @@ struct store {
     store_mode_t mode;             /* what this store_t took since open */
     char (*names)[STORE_NAME_MAX]; /* nch channel names, for messages */
     ins_t *ins;                    /* store_insert's state (NULL until its first call) */
+    sqlite3_stmt *cm_st[CM_W_N];   /* store_cm.c's statements (prepared after the upgrades) */
+    cm_id_t cm_ids[CM_CACHE];      /* series ids known in the file (as of the open transaction) */
+    int cm_n;
+    double retention_cm;           /* s; <= 0 keeps forever */
     /* the current chunk: second t0, slots at t0 + off + i / rate, same for all channels */
     bool have_chunk;
     int64_t t0;
@@ -206,6 +229,17 @@ int write_failed(store_t *s, int rc);
 int ensure_txn(store_t *s);
 void stat_add(_Atomic long *x, long d);
 void stat_add_ll(_Atomic long long *x, long long d);
+
+/* ---- store_cm.c, used by store_open, the retention and the readers ---- */
+
+/* Prepares the writer's cm statements (the tables exist). SQLite code. */
+int cm_prepare(store_t *s);
+/* Deletes at most max_rows cm rows older than retention_cm; rows deleted or -SQLite code. */
+long cm_retention(store_t *s, double now_unix, int max_rows);
+/* The reader's connection and its CM_R_N statement slots (prepared by
+ * store_cm.c at first use, finalized by store_reader_close). */
+sqlite3 *reader_db(store_reader_t *r);
+sqlite3_stmt **reader_cm_st(store_reader_t *r);
 
 /* ---- store_insert.c, used by the writer's commit, rollback and close ---- */
 

@@ -1,5 +1,5 @@
 /* Opening the store: configuration checks, the schema (created, checked,
- * upgraded from version 1), repair of what a crash leaves, pragmas; and the
+ * upgraded from versions 1 and 2), repair of what a crash leaves, pragmas; and the
  * probe, which takes the same decisions on a file without writing to it. */
 #include "storage/internal.h"
 
@@ -43,9 +43,11 @@ static int check_config(const store_config_t *cfg, char *why, size_t why_len)
         td_why(why, why_len, "check_budget_s: not a number");
         return TD_EINVAL;
     }
-    const double ret[3] = {cfg->retention_raw_s, cfg->retention_1s_s, cfg->retention_1m_s};
-    static const char *const ret_name[3] = {"retention_raw_s", "retention_1s_s", "retention_1m_s"};
-    for (int k = 0; k < 3; k++)
+    const double ret[4] = {cfg->retention_raw_s, cfg->retention_1s_s, cfg->retention_1m_s,
+                           cfg->retention_cm_s};
+    static const char *const ret_name[4] = {"retention_raw_s", "retention_1s_s", "retention_1m_s",
+                                            "retention_cm_s"};
+    for (int k = 0; k < 4; k++)
         if (isnan(ret[k])) {
             td_why(why, why_len, "%s: not a number", ret_name[k]);
             return TD_EINVAL;
@@ -302,7 +304,24 @@ static int upgrade_v1(store_t *s, char *why, size_t why_len)
     return 0;
 }
 
-/* An existing file, read only (store_open upgrades a version-1 file after):
+/* Schema 2 to 3, inside store_open's transaction: the condition-monitoring
+ * series' tables, empty. */
+static int upgrade_v2(store_t *s, char *why, size_t why_len)
+{
+    static const char sql[] = STORE_CM_SCHEMA_SQL
+        "UPDATE meta SET value = '3' WHERE key = 'schema_version';";
+    char *msg = NULL;
+    int rc = sqlite3_exec(s->db, sql, NULL, NULL, &msg);
+    if (rc != SQLITE_OK) {
+        td_why(why, why_len, "schema_version: upgrading the file from 2 to 3: %s",
+               msg ? msg : sqlite3_errstr(rc));
+        sqlite3_free(msg);
+        return store_td(rc) ? store_td(rc) : TD_EIO;
+    }
+    return 0;
+}
+
+/* An existing file, read only (store_open upgrades a version-1 or -2 file after):
  * a schema version this build reads (*version), the rate and the channel
  * names in order, and the clean-shutdown marker (*crashed). Shared by
  * store_open and store_probe. */
@@ -561,6 +580,7 @@ store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t 
     s->retention[0] = cfg->retention_raw_s;
     s->retention[1] = cfg->retention_1s_s;
     s->retention[2] = cfg->retention_1m_s;
+    s->retention_cm = cfg->retention_cm_s;
     s->cap = (int)ceil(2 * cfg->rate_hz) + 1;
     s->last_t = -INFINITY;
     s->file_t0 = s->open_t0 = -1;
@@ -654,9 +674,17 @@ store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t 
         goto out_rollback;
     int version = SCHEMA_VERSION;
     if (exists ? check_schema(s->db, cfg, &version, crashed, why, why_len) ||
-                     (version == 1 && upgrade_v1(s, why, why_len)) || repair(s, why, why_len)
+                     (version == 1 && upgrade_v1(s, why, why_len)) ||
+                     (version <= 2 && upgrade_v2(s, why, why_len)) || repair(s, why, why_len)
                : fill_schema(s, cfg, why, why_len))
         goto out_rollback;
+    rc = cm_prepare(s);
+    if (rc != SQLITE_OK) {
+        char w2[400];
+        snprintf(w2, sizeof w2, "%s: not a torsiond store", what);
+        sql_fail(s->db, rc, w2, why, why_len);
+        goto out_rollback;
+    }
     s->open_t0 = s->file_t0;
     char now[32];
     snprintf(now, sizeof now, "%.3f", store_wall_now());

@@ -156,9 +156,11 @@ void agg_merge(agg_t *a, const agg_t *b)
  * why names the file and the version. */
 bool version_readable(const char *path, const char *v, char *why, size_t why_len)
 {
-    if (atoi(v) == 1 || atoi(v) == SCHEMA_VERSION)
+    char *end = NULL;
+    long n = strtol(v, &end, 10);
+    if (end != v && *end == '\0' && n >= 1 && n <= SCHEMA_VERSION)
         return true;
-    td_why(why, why_len, "schema_version: file %s has \"%s\", this build reads 1 and %d", path, v,
+    td_why(why, why_len, "schema_version: file %s has \"%s\", this build reads 1 to %d", path, v,
            SCHEMA_VERSION);
     return false;
 }

@@ -1,7 +1,8 @@
 /* Time-series store of torsiond on SQLite (WAL): raw samples packed in
  * one-second chunks per channel, rollup tiers (1 s, 1 min) with count, min,
  * max, sum and sum of squares (so RMS and peak-to-peak are exact), retention
- * per tier in bounded batches with incremental vacuum, an audit table of
+ * per tier in bounded batches with incremental vacuum, slow named series of
+ * condition monitoring (a value every few seconds), an audit table of
  * setpoint changes, an events table, values the daemon keeps across
  * restarts, and a clean-shutdown marker. Schema and guarantees:
  * docs/storage.md.
@@ -35,6 +36,7 @@ typedef struct {
     double retention_raw_s;      /* 86400 */
     double retention_1s_s;       /* 30 days */
     double retention_1m_s;       /* 2 years */
+    double retention_cm_s;       /* the condition-monitoring series (<= 0: kept forever) */
     double check_budget_s;       /* time allowed to the quick_check at open, s (0: 10 s;
                                   * < 0: no check) */
 } store_config_t;
@@ -60,7 +62,7 @@ store_t *store_open(const store_config_t *cfg, bool *crashed, char *why, size_t 
 typedef struct {
     bool exists;        /* the file holds the store's tables (false: missing, empty, or a
                          * database without them: store_open writes the schema) */
-    int schema_version; /* 1 (store_open upgrades it) or 2 */
+    int schema_version; /* 1 or 2 (store_open upgrades them) or 3 */
     bool crashed;       /* no clean-shutdown marker: store_open would set *crashed */
     double newest;      /* the newest sample, Unix s (-INFINITY: none), what store_last_t
                          * gives after store_open */
@@ -262,6 +264,55 @@ typedef struct {
     store_insert_stats_t insert; /* store_insert's samples (not in samples, committed, lost) */
 } store_stats_t;
 void store_stats(const store_t *s, store_stats_t *st);
+
+/* ---- condition-monitoring series ----
+ * Slow named series (fatigue damage, tracked mode frequencies: a value every
+ * few seconds), kept beside the sample tiers: rows (series, t in ms, value),
+ * value NULL where the figure was not known at t (docs/storage.md). */
+
+#define STORE_CM_NAME_MAX 96 /* bytes of a series' name with its NUL */
+#define STORE_CM_UNIT_MAX 16 /* bytes of its unit with its NUL */
+
+/* A series name: 1..STORE_CM_NAME_MAX-1 of [A-Za-z0-9_.-]. */
+bool store_cm_name_ok(const char *name);
+
+/* Writes value v of series `series` (unit: its unit, recorded when the series
+ * is new; NULL: "") at time t (Unix s, stored to the millisecond; a row at
+ * the same millisecond is replaced). A NaN v is stored as NULL (the figure
+ * was not known); infinite v or t, t < 0, a bad name or a unit of
+ * STORE_CM_UNIT_MAX bytes or more: TD_EINVAL, nothing written. Joins the
+ * open transaction (committed with the next store_commit); a failed write
+ * rolls it back as store_commit says and returns its code. Writer only. */
+int store_cm_put(store_t *s, const char *series, const char *unit, double t, double v);
+
+typedef struct {
+    char name[STORE_CM_NAME_MAX];
+    char unit[STORE_CM_UNIT_MAX];
+} store_cm_info_t;
+
+/* The series in the file, by name, into out[max]; returns how many there
+ * are (may exceed max; 0 for a file before schema 3), or a negative code
+ * with why. */
+int store_cm_list(store_reader_t *r, store_cm_info_t *out, int max, char *why, size_t why_len);
+
+/* Series `series` over [from, to) (Unix s), oldest first, into t[points] and
+ * v[points] (v NaN: a NULL row). When the range holds at most points rows,
+ * every row; else [from, to) is cut into points equal buckets and each
+ * bucket that holds rows gives its last row (decimation: a cumulative
+ * series keeps its exact values, and t says when). Returns the number of
+ * rows written (0..points), TD_ENOTFOUND (no such series, with why),
+ * TD_EINVAL (from >= to, not finite, points not in [1, 10000]) or another
+ * negative code. */
+long store_cm_read(store_reader_t *r, const char *series, double from, double to, int points,
+                   double *t, double *v, char *why, size_t why_len);
+
+/* The newest row of series at or before t (INFINITY: the newest of all) into
+ * *t_out and *v (NaN: NULL): 0, or TD_ENOTFOUND (no such series or no such
+ * row), another negative code. */
+int store_cm_latest(store_reader_t *r, const char *series, double t, double *t_out, double *v);
+
+/* The oldest row of series, as store_cm_latest. */
+int store_cm_first(store_reader_t *r, const char *series, double *t_out, double *v);
 
 /* ---- queries ---- */
 

@@ -51,6 +51,7 @@ static const char *const reader_sql[R_N_STMT] = {
 struct store_reader {
     sqlite3 *db;
     sqlite3_stmt *st[R_N_STMT];
+    sqlite3_stmt *cm[CM_R_N]; /* store_cm.c's, prepared at first use */
     double rate; /* Hz */
     int nch;
     char names[STORE_MAX_CHANNELS][STORE_NAME_MAX];
@@ -79,11 +80,22 @@ static void skipped(store_reader_t *r, bool chunk, int ch, double t, const char 
              chunk ? "chunk" : "rollup row", r->names[ch], t, what);
 }
 
+sqlite3 *reader_db(store_reader_t *r)
+{
+    return r->db;
+}
+
+sqlite3_stmt **reader_cm_st(store_reader_t *r)
+{
+    return r->cm;
+}
+
 void store_reader_close(store_reader_t *r)
 {
     if (!r)
         return;
     finalize_all(r->st, R_N_STMT);
+    finalize_all(r->cm, CM_R_N);
     sqlite3_close(r->db);
     free(r->dec);
     free(r);
@@ -114,7 +126,7 @@ store_reader_t *store_reader_open(const char *path, char *why, size_t why_len)
         sql_fail(r->db, rc, what, why, why_len);
         goto out_close;
     }
-    if (!version_readable(path, v, why, why_len)) /* the queries read 1 and 2 alike */
+    if (!version_readable(path, v, why, why_len)) /* the queries read 1 to 3 alike */
         goto out_close;
     rc = meta_get(r->db, "rate_hz", v, sizeof v);
     r->rate = strtod(v, NULL);

@@ -69,7 +69,7 @@ const char *const store_schema_sql =
     "CREATE TABLE audit(id INTEGER PRIMARY KEY, t REAL NOT NULL, client TEXT, token TEXT,"
     " field TEXT NOT NULL, old TEXT, new TEXT);"
     "CREATE TABLE events(id INTEGER PRIMARY KEY, t REAL NOT NULL, kind TEXT NOT NULL,"
-    " message TEXT);";
+    " message TEXT);" STORE_CM_SCHEMA_SQL;
 
 void stat_add(_Atomic long *x, long d)
 {
@@ -111,6 +111,7 @@ int write_failed(store_t *s, int rc)
     if (!sqlite3_get_autocommit(s->db))
         step_done(s->st[W_ROLLBACK]);
     s->in_txn = false;
+    s->cm_n = 0; /* series created in the transaction are gone */
     if (s->ins)
         ins_rolled_back(s);
     stat_add_ll(&s->lost, s->pending);
@@ -472,6 +473,12 @@ int store_retention(store_t *s, double now_unix, int max_rows)
             total += d;
         }
     }
+    if (s->retention_cm > 0 && total < max_rows) {
+        long d = cm_retention(s, now_unix, max_rows - (int)total);
+        if (d < 0)
+            return write_failed(s, (int)-d);
+        total += d;
+    }
     sqlite3_stmt *fl = s->st[W_FREELIST];
     long long free_pages = sqlite3_step(fl) == SQLITE_ROW ? sqlite3_column_int64(fl, 0) : 0;
     sqlite3_reset(fl);
@@ -618,6 +625,7 @@ int meta_set(store_t *s, const char *key, const char *value)
 void free_store(store_t *s)
 {
     finalize_all(s->st, W_N_STMT);
+    finalize_all(s->cm_st, CM_W_N);
     sqlite3_close(s->db); /* checkpoints and removes the WAL when it is the last connection */
     if (s->lock_fd >= 0)
         close(s->lock_fd); /* releases the lock, after the database is closed */

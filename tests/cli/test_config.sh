@@ -216,9 +216,9 @@ grep -qF "sqlite3 $vd/trunc.db .dump | sed" "$tmp/err" && ok || bad "damaged: no
 cp "$rt" "$vd/ch.db"
 sqlite3 "$vd/ch.db" "UPDATE channels SET name = 'motor_speed_Hz' WHERE id = 0"
 same "storage: channels[0]: file $vd/ch.db has \"motor_speed_Hz\", config \"motor_speed_rpm\"" --db "$vd/ch.db"
-cp "$rt" "$vd/v3.db"
-sqlite3 "$vd/v3.db" "UPDATE meta SET value = '3' WHERE key = 'schema_version'"
-same "storage: schema_version: file $vd/v3.db has \"3\", this build reads 1 and 2" --db "$vd/v3.db"
+cp "$rt" "$vd/v4.db"
+sqlite3 "$vd/v4.db" "UPDATE meta SET value = '4' WHERE key = 'schema_version'"
+same "storage: schema_version: file $vd/v4.db has \"4\", this build reads 1 to 3" --db "$vd/v4.db"
 same "storage: database $rt holds wall-clock time (real-time runs; newest sample " --db "$rt" --speed 4
 "$D" --port 0 --db "$vd/sim.db" --speed 1000 --token-file "$tmp/tokens" 2>"$tmp/vlog" &
 vpid=$!; pids="$pids $vpid"

@@ -259,7 +259,7 @@ static void test_create_reopen(void **state)
     sql_text(f->path, "SELECT value FROM meta WHERE key = 'channels'", v, sizeof v);
     assert_string_equal(v, "speed_rpm,torque_Nm,noise");
     sql_text(f->path, "SELECT value FROM meta WHERE key = 'schema_version'", v, sizeof v);
-    assert_string_equal(v, "2");
+    assert_string_equal(v, "3");
     sql_text(f->path, "SELECT value FROM meta WHERE key = 'rate_hz'", v, sizeof v);
     assert_string_equal(v, "1000");
     sql_text(f->path, "SELECT unit FROM channels WHERE name = 'torque_Nm'", v, sizeof v);
@@ -288,7 +288,7 @@ static void test_create_reopen(void **state)
 }
 
 /* A schema-1 file (rollup_1s keyed time first) is upgraded in place at open:
- * same rows, key channel first, version 2; readers read it before and after. */
+ * same rows, key channel first, version 3 (through 2); readers read it before and after. */
 static void test_upgrade_v1(void **state)
 {
     fx_t *f = *state;
@@ -308,8 +308,8 @@ static void test_upgrade_v1(void **state)
              "CREATE TABLE old(channel INTEGER NOT NULL, t INTEGER NOT NULL, count "
              "INTEGER NOT NULL, min REAL, max REAL, sum REAL, sumsq REAL, PRIMARY KEY(t, "
              "channel)) WITHOUT ROWID; INSERT INTO old SELECT * FROM rollup_1s; DROP TABLE "
-             "rollup_1s; ALTER TABLE old RENAME TO rollup_1s; UPDATE meta SET value = '1' "
-             "WHERE key = 'schema_version';");
+             "rollup_1s; ALTER TABLE old RENAME TO rollup_1s; DROP TABLE cm_series; DROP TABLE "
+             "cm_series_names; UPDATE meta SET value = '1' WHERE key = 'schema_version';");
     store_reader_t *r = reader_ok(f->path); /* a reader reads schema 1 as it is */
     store_bucket_t b[5];
     store_tier_t tier;
@@ -320,7 +320,8 @@ static void test_upgrade_v1(void **state)
     assert_false(crashed);
     char v[256];
     sql_text(f->path, "SELECT value FROM meta WHERE key = 'schema_version'", v, sizeof v);
-    assert_string_equal(v, "2");
+    assert_string_equal(v, "3"); /* through 2 */
+    assert_int_equal(sql_int(f->path, "SELECT count(*) FROM cm_series"), 0);
     sql_text(f->path, "SELECT sql FROM sqlite_master WHERE name = 'rollup_1s'", v, sizeof v);
     assert_non_null(strstr(v, "PRIMARY KEY(channel, t)"));
     assert_int_equal(sql_int(f->path, "SELECT count(*) FROM rollup_1s"), rows);

@@ -262,7 +262,7 @@ static void test_clean_file(void **state)
     assert_int_equal(store_probe(&cfg, "k", &pr, why, sizeof why), 0);
     assert_unchanged(f->dir, &before);
     assert_true(pr.exists);
-    assert_int_equal(pr.schema_version, 2);
+    assert_int_equal(pr.schema_version, 3);
     assert_false(pr.crashed);
     assert_true(pr.check_done);
     assert_int_equal(pr.value_rc, 0);
@@ -387,7 +387,7 @@ static void test_refusals(void **state)
     assert_refused_alike(f->dir, &cfg, TD_EINVAL, "channels[0]: file ");
     sql_exec(f->path, "UPDATE channels SET name = 'speed_rpm' WHERE id = 0");
     /* a newer schema */
-    sql_exec(f->path, "UPDATE meta SET value = '3' WHERE key = 'schema_version'");
+    sql_exec(f->path, "UPDATE meta SET value = '4' WHERE key = 'schema_version'");
     assert_refused_alike(f->dir, &cfg, TD_ENOTSUP, "schema_version: file ");
     /* version 1 is accepted (store_open upgrades it); the probe leaves it at 1 */
     sql_exec(f->path, "UPDATE meta SET value = '1' WHERE key = 'schema_version'");
@@ -395,7 +395,7 @@ static void test_refusals(void **state)
     char why[512] = "";
     assert_int_equal(store_probe(&cfg, NULL, &pr, why, sizeof why), 0);
     assert_int_equal(pr.schema_version, 1);
-    sql_exec(f->path, "UPDATE meta SET value = '2' WHERE key = 'schema_version'");
+    sql_exec(f->path, "UPDATE meta SET value = '3' WHERE key = 'schema_version'");
     /* tables that are not the store's */
     char foreign[160];
     snprintf(foreign, sizeof foreign, "%s/foreign.db", f->dir);
