@@ -72,11 +72,14 @@ struct writer {
     int n_recs;
     writer_stats_t stats;
     ingest_req_t *iq_head, *iq_tail; /* ingest batches, oldest first, until done */
+    writer_cm_row_t *cmq;            /* WRITER_CM_MAX: cm rows, oldest first, until committed */
+    int n_cm;
     unsigned long iq_unclaimed;      /* of them, not yet taken by the writer */
     unsigned long rig_pending, rig_committed, rig_lost; /* rig mode: frames (command samples) */
     /* ---- the thread's own */
     record_t claimed[WRITER_QUEUE_MAX]; /* copies of the records written this pass */
     int claimed_at[WRITER_QUEUE_MAX];   /* their places in recs */
+    int cm_claimed;                     /* cmq[0, cm_claimed) are in the open transaction */
     bool sync_in_txn;                   /* the open transaction holds a synchronous request */
     bool ingest_sync_in_txn;            /* ... a writer_insert_sync batch */
     bool ingest_in_txn;                 /* ... any ingest batch */
@@ -193,10 +196,34 @@ static void finish_txn(writer_t *w, int rc)
             r->in_txn = false;
     }
     compact(w);
+    if (rc == 0 && w->cm_claimed > 0) { /* committed cm rows go; rolled back ones are rewritten */
+        memmove(w->cmq, w->cmq + w->cm_claimed, (size_t)(w->n_cm - w->cm_claimed) * sizeof *w->cmq);
+        w->n_cm -= w->cm_claimed;
+        w->stats.cm_rows += (unsigned long)w->cm_claimed;
+    }
+    w->cm_claimed = 0;
     pthread_mutex_unlock(&w->mu);
     if (woke)
         pthread_cond_broadcast(&w->done);
     w->sync_in_txn = false;
+}
+
+/* Writes the cm rows not yet in the open transaction. 0 or the store's code
+ * (then rolled back). Rows below n_cm are only appended to by other threads,
+ * never changed, so they are read without the lock. */
+static int write_cm(writer_t *w)
+{
+    pthread_mutex_lock(&w->mu);
+    int n = w->n_cm;
+    pthread_mutex_unlock(&w->mu);
+    for (int i = w->cm_claimed; i < n; i++) {
+        const writer_cm_row_t *r = &w->cmq[i];
+        int rc = store_cm_put(w->st, r->series, r->unit, r->t, r->v);
+        if (rc)
+            return rc;
+        w->cm_claimed = i + 1;
+    }
+    return 0;
 }
 
 /* Fails the synchronous requests not yet claimed (under mu; storage fails or
@@ -775,6 +802,8 @@ static void pass(writer_t *w, bool final)
     if (append_frames(w, final))
         return;
     int rc = write_records(w, NULL);
+    if (!rc)
+        rc = write_cm(w);
     if (rc) {
         enter_failure(w, rc, NAN, store_errmsg(w->st));
         return;
@@ -861,7 +890,11 @@ writer_t *writer_start(store_t *st, engine_t *e, const writer_config_t *cfg)
     w->cfg.db_path = NULL;
     w->first_pending_t = w->last_t = w->gap_t0 = w->gap_t1 = NAN;
     w->work_cap = 256; /* grown when more wait; so a pass always takes some */
-    if (!(w->work = malloc(sizeof *w->work * w->work_cap))) {
+    w->work = malloc(sizeof *w->work * w->work_cap);
+    w->cmq = malloc(sizeof *w->cmq * WRITER_CM_MAX);
+    if (!w->work || !w->cmq) {
+        free(w->cmq);
+        free(w->work);
         free(w);
         return NULL;
     }
@@ -881,6 +914,7 @@ writer_t *writer_start(store_t *st, engine_t *e, const writer_config_t *cfg)
         pthread_cond_destroy(&w->wake);
         pthread_cond_destroy(&w->done);
         pthread_mutex_destroy(&w->mu);
+        free(w->cmq);
         free(w->work);
         free(w);
         return NULL;
@@ -1109,6 +1143,31 @@ int writer_insert_async(writer_t *w, const store_sample_t *x, size_t n)
     return rc;
 }
 
+int writer_cm(writer_t *w, const writer_cm_row_t *rows, int n)
+{
+    if (!w || n < 0 || (n > 0 && !rows))
+        return TD_EINVAL;
+    for (int i = 0; i < n; i++) {
+        const writer_cm_row_t *r = &rows[i];
+        if (!store_cm_name_ok(r->series) || !memchr(r->unit, '\0', sizeof r->unit) ||
+            !isfinite(r->t) || r->t < 0 || isinf(r->v))
+            return TD_EINVAL;
+    }
+    pthread_mutex_lock(&w->mu);
+    bool room = w->n_cm + n <= WRITER_CM_MAX;
+    if (room) {
+        memcpy(w->cmq + w->n_cm, rows, (size_t)n * sizeof *rows);
+        w->n_cm += n;
+    } else
+        w->stats.cm_dropped += (unsigned long)n;
+    pthread_mutex_unlock(&w->mu);
+    if (!room) {
+        LOG_RATELIMITED(LOG_WARNING, "storage", "cm queue full: %d rows dropped", n);
+        return TD_EBUSY;
+    }
+    return 0;
+}
+
 void writer_event(writer_t *w, double t, const char *kind, const char *message)
 {
     if (!w || !kind)
@@ -1142,6 +1201,7 @@ void writer_stop(writer_t *w)
     pthread_cond_destroy(&w->wake);
     pthread_cond_destroy(&w->done);
     pthread_mutex_destroy(&w->mu);
+    free(w->cmq);
     free(w->work);
     free(w);
 }
@@ -1152,6 +1212,7 @@ void writer_stats(writer_t *w, writer_stats_t *st)
     store_stats(w->st, &ss);
     pthread_mutex_lock(&w->mu);
     *st = w->stats;
+    st->cm_queued = (unsigned long)w->n_cm;
     st->frame_samples = w->cfg.rig ? 1 : FRAME_N_CHANNELS;
     if (w->cfg.rig) {
         st->frames = w->rig_committed;

@@ -43,6 +43,7 @@ typedef struct writer writer_t;
 #define WRITER_VALUE_MAX      1024         /* bytes of a value (writer_value_t) */
 #define WRITER_INGEST_SAMPLES 1000000LL    /* samples of ingest batches waiting or being stored */
 #define WRITER_INGEST_BYTES   (32LL << 20) /* and the bytes they hold (the samples, 24 each) */
+#define WRITER_CM_MAX         4096 /* condition-monitoring rows waiting for a commit */
 
 typedef struct {
     double commit_s;                /* 0: WRITER_COMMIT_S */
@@ -92,6 +93,9 @@ typedef struct {
     unsigned long frames_pending; /* appended, not yet committed */
     unsigned long commits, errors, audits, events;
     unsigned long events_dropped; /* asynchronous events refused by a full queue */
+    unsigned long cm_rows;        /* condition-monitoring rows committed (writer_cm) */
+    unsigned long cm_dropped;     /* refused by a full queue */
+    unsigned long cm_queued;      /* waiting for a commit now */
     unsigned long failures;       /* failure episodes since start */
     double last_commit_s;         /* duration of the last commit */
     unsigned long lag;            /* frames waiting in the ring */
@@ -140,6 +144,22 @@ int writer_commit_sync(writer_t *w, double t, const writer_audit_t *rows, int n_
  * full queue drops it and counts it (events_dropped). Never blocks for long;
  * any thread. */
 void writer_event(writer_t *w, double t, const char *kind, const char *message);
+
+/* One row of a condition-monitoring series (store_cm_put's arguments). */
+typedef struct {
+    char series[STORE_CM_NAME_MAX];
+    char unit[STORE_CM_UNIT_MAX];
+    double t; /* Unix s */
+    double v; /* NaN: stored as NULL */
+} writer_cm_row_t;
+
+/* Queues copies of rows[n] for store_cm_put: written into the open
+ * transaction at the next pass and committed with it; while storage fails
+ * they wait (kept, retried with the next transaction). 0; TD_EINVAL (a bad
+ * name, unit or time: nothing queued); TD_EBUSY (the queue would hold more
+ * than WRITER_CM_MAX rows: nothing queued, counted in cm_dropped). Never
+ * blocks for long; any thread (not the engine's: it copies under a lock). */
+int writer_cm(writer_t *w, const writer_cm_row_t *rows, int n);
 
 /* Stores x[n] (samples of any channels in any order, store_insert's rules)
  * and waits until the transaction holding it is committed: fsync'ed unless

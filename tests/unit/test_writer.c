@@ -1017,6 +1017,61 @@ static void test_ingest_kill9(void **state)
     }
 }
 
+static writer_cm_row_t cm_row(const char *series, double t, double v)
+{
+    writer_cm_row_t r = {.t = t, .v = v};
+    snprintf(r.series, sizeof r.series, "%s", series);
+    snprintf(r.unit, sizeof r.unit, "1");
+    return r;
+}
+
+/* Condition-monitoring rows: committed within a commit's cadence, NaN as
+ * NULL; bad rows refused whole; a full queue refuses and counts; rows queued
+ * while the disk is full are kept and land once it has room. */
+static void test_cm_rows(void **state)
+{
+    fx_t *f = *state;
+    writer_config_t wc = {.retry_s = 0.05, .db_path = f->path};
+    f->w = writer_start(f->st, NULL, &wc);
+    writer_cm_row_t rows[3] = {cm_row("fatigue.a.damage", T0, 1e-6),
+                               cm_row("fatigue.a.damage", T0 + 10, 2e-6),
+                               cm_row("fatigue.a.damage_rate_per_h", T0 + 10, NAN)};
+    assert_int_equal(writer_cm(f->w, rows, 3), 0);
+    WAIT_FOR(stats(f).cm_rows == 3, 2);
+    assert_int_equal(stats(f).cm_rows, 3);
+    assert_int_equal(stats(f).cm_queued, 0);
+    assert_int_equal(sql_int(f->path, "SELECT count(*) FROM cm_series"), 3);
+    assert_int_equal(sql_int(f->path, "SELECT count(*) FROM cm_series WHERE value IS NULL"), 1);
+    writer_cm_row_t bad[2] = {cm_row("ok", T0 + 20, 1), cm_row("not ok", T0 + 20, 1)};
+    assert_int_equal(writer_cm(f->w, bad, 2), TD_EINVAL);
+    bad[1] = cm_row("ok2", NAN, 1);
+    assert_int_equal(writer_cm(f->w, bad, 2), TD_EINVAL);
+    bad[1] = cm_row("ok2", T0, INFINITY);
+    assert_int_equal(writer_cm(f->w, bad, 2), TD_EINVAL);
+    assert_int_equal(writer_cm(NULL, bad, 1), TD_EINVAL);
+    assert_int_equal(writer_cm(f->w, NULL, 1), TD_EINVAL);
+    assert_int_equal(writer_cm(f->w, NULL, 0), 0);
+    writer_cm_row_t *many = calloc(WRITER_CM_MAX + 1, sizeof *many);
+    for (int i = 0; i <= WRITER_CM_MAX; i++)
+        many[i] = cm_row("many", T0 + i, i);
+    assert_int_equal(writer_cm(f->w, many, WRITER_CM_MAX + 1), TD_EBUSY);
+    assert_int_equal(stats(f).cm_dropped, WRITER_CM_MAX + 1);
+    /* the disk fills: rows wait, then land */
+    assert_int_equal(store_set_max_pages(f->st, sql_int(f->path, "PRAGMA page_count")), 0);
+    assert_int_equal(writer_cm(f->w, many, 2000), 0);
+    WAIT_FOR(stats(f).state == WRITER_DISK_FULL, 5);
+    assert_int_equal(stats(f).state, WRITER_DISK_FULL);
+    assert_int_equal(stats(f).cm_rows, 3);
+    assert_int_equal(stats(f).cm_queued, 2000);
+    assert_int_equal(store_set_max_pages(f->st, 1 << 30), 0); /* as test_ingest_disk_full */
+    WAIT_FOR(stats(f).cm_rows == 2003, 5);
+    assert_int_equal(stats(f).cm_rows, 2003);
+    assert_int_equal(stats(f).state, WRITER_OK);
+    assert_int_equal(sql_int(f->path, "SELECT count(*) FROM cm_series"), 2003);
+    assert_int_equal(sql_int(f->path, "SELECT max(value) FROM cm_series"), 1999);
+    free(many);
+}
+
 int main(int argc, char **argv)
 {
     if (argc == 3 && !strcmp(argv[1], "ingest-child"))
@@ -1031,7 +1086,7 @@ int main(int argc, char **argv)
         T(test_disk_full),        T(test_wal_bounded),         T(test_ingest_threads),
         T(test_group_commit),     T(test_ingest_backpressure), T(test_ingest_conflict),
         T(test_ingest_async),     T(test_rig_frames),          T(test_ingest_disk_full),
-        T(test_ingest_kill9),
+        T(test_ingest_kill9),     T(test_cm_rows),
     };
 #undef T
     return cmocka_run_group_tests(tests, NULL, NULL);
