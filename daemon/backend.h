@@ -18,6 +18,7 @@
 #include "daemon/rig.h"
 #include "daemon/udp.h"
 #include "daemon/writer.h"
+#include "daemon/cmstore.h"
 #include "monitor/cm.h"
 #include "monitor/monitor.h"
 
@@ -30,6 +31,7 @@ typedef struct {
     monitor_t *monitor; /* the figures derived from the frames (borrowed) */
     cm_t *cm;           /* condition monitoring (borrowed; NULL: off) */
     const lin_result_t *cm_modes; /* the model's linearised modes (borrowed; NULL: none) */
+    const cmstore_base_t *cm_base; /* where the damage is counted from (borrowed; NULL: cm off) */
     /* rig mode (borrowed; NULL in the simulation): the hub, its UDP listener and the
      * command out (each NULL when not configured) */
     rig_t *rig;
@@ -79,10 +81,12 @@ void backend_cm_metrics(backend_t *b, buf_t *o);
  * caller frees; NULL when the model refuses the plant: then nothing is
  * tracked, and why says so in *note), the first CM_MAX_TRACK of them worth
  * tracking as targets, densities over window_s with segment samples. The
- * cm_t or NULL with why (a bad window or segment, out of memory). */
+ * cm_t or NULL with why (a bad window or segment, out of memory).
+ * damage_offset: per section of p, added to the damage (copied; NULL: 0;
+ * daemon/cmstore.h's offsets). */
 cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz, double window_s,
                         int segment, lin_result_t **modes, char *note, size_t note_len, char *why,
-                        size_t why_len);
+                        size_t why_len, const double *damage_offset);
 
 /* The answer to a recorded change that storage refused (writer_commit_sync's
  * code rc): *err filled, its code returned. */

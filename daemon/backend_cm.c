@@ -20,7 +20,7 @@
 
 cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz, double window_s,
                         int segment, lin_result_t **modes, char *note, size_t note_len, char *why,
-                        size_t why_len)
+                        size_t why_len, const double *damage_offset)
 {
     *modes = NULL;
     if (note_len)
@@ -51,7 +51,8 @@ cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz,
                       .eval_s = CM_EVAL_S,
                       .rate_window_s = CM_RATE_WINDOW_S,
                       .modes = targets,
-                      .n_modes = n};
+                      .n_modes = n,
+                      .damage_offset = damage_offset};
     cm_t *cm = cm_create(&cc, why, why_len);
     if (!cm) {
         free(r);

@@ -17,6 +17,7 @@
 #include "common/err.h"
 #include "common/num.h"
 #include "common/frame.h"
+#include "api/query.h"
 #include "daemon/mqtt.h"
 #include "ingest/chanmap.h"
 #include "monitor/monitor.h"
@@ -78,6 +79,8 @@ void config_default(config_t *c)
     c->condition_monitoring = true;
     c->spectrum_window_s = 60;
     c->spectrum_segment = 4096;
+    c->cm_store_s = 10;
+    c->retention_cm_s = 2 * 365 * 86400.0;
 }
 
 bool config_mqtt_on(const config_t *c)
@@ -144,6 +147,9 @@ static const struct key {
     {"condition_monitoring", NULL, K_BOOL, FIELD(condition_monitoring)},
     {"spectrum_window_s", NULL, K_NUM, FIELD(spectrum_window_s)},
     {"spectrum_segment", NULL, K_INT, FIELD(spectrum_segment)},
+    {"cm_store_s", "--cm-store-s", K_NUM, FIELD(cm_store_s)},
+    {"retention_cm_s", NULL, K_NUM, FIELD(retention_cm_s)},
+    {"fatigue_since", "--fatigue-since", K_STR, FIELD(fatigue_since)},
     {"mqtt_tls_cert_file", NULL, K_STR, FIELD(mqtt_tls_cert_file)},
     {"mqtt_tls_key_file", NULL, K_STR, FIELD(mqtt_tls_key_file)},
 };
@@ -566,8 +572,26 @@ int config_args(config_t *c, int argc, char **argv, const char **config_path, bo
     return 0;
 }
 
+int config_since(const char *s, double *out, char *why, size_t why_len)
+{
+    /* RFC 3339 only ("2026-01-01T00:00:00Z"): the API's parser, without its other forms */
+    bool form = strlen(s) >= 20 && s[4] == '-' && s[7] == '-';
+    for (int i = 0; form && i < 4; i++)
+        form = s[i] >= '0' && s[i] <= '9';
+    char w[200] = "";
+    if (!form || query_parse_time("fatigue_since", s, 0, out, w, sizeof w)) {
+        td_why(why, why_len,
+               "fatigue_since: expected an RFC 3339 time such as 2026-01-01T00:00:00Z, got "
+               "'%.40s'%s%.200s",
+               s, w[0] ? "; " : "", w);
+        return TD_EINVAL;
+    }
+    return 0;
+}
+
 int config_check(const config_t *c, char *why, size_t why_len)
 {
+    char w2[320];
     if (c->port < 0 || c->port > 65535)
         td_why(why, why_len, "port: must be in [0, 65535], got %d", c->port);
     else if (!(c->speed >= 0.01 && c->speed <= 1000))
@@ -614,6 +638,12 @@ int config_check(const config_t *c, char *why, size_t why_len)
              (c->spectrum_segment & (c->spectrum_segment - 1)))
         td_why(why, why_len, "spectrum_segment: must be a power of two in [256, 65536], got %d",
                c->spectrum_segment);
+    else if (!(c->cm_store_s >= 1 && c->cm_store_s <= 3600))
+        td_why(why, why_len, "cm_store_s: must be in [1, 3600], got %g", c->cm_store_s);
+    else if (!(c->retention_cm_s > 0))
+        td_why(why, why_len, "retention_cm_s: must be > 0, got %g", c->retention_cm_s);
+    else if (c->fatigue_since[0] && config_since(c->fatigue_since, &(double){0}, w2, sizeof w2))
+        td_why(why, why_len, "%s", w2);
     else if (!(c->rig_max_age_s >= 0.002 && c->rig_max_age_s <= 60))
         td_why(why, why_len, "rig_max_age_s: must be in [0.002, 60], got %g", c->rig_max_age_s);
     else if (!(c->ingest_max_future_s >= 0 && c->ingest_max_future_s <= 86400))

@@ -87,6 +87,9 @@ typedef struct {
     bool condition_monitoring; /* fatigue, spectra, tracked modes (true) */
     double spectrum_window_s;  /* the densities' moving window, s (60) */
     int spectrum_segment;      /* Welch segment, samples (4096) */
+    double cm_store_s;         /* the figures stored every this much frame time, s (10) */
+    double retention_cm_s;     /* their rows kept this long, s (2 years) */
+    char fatigue_since[40];    /* damage counted from this RFC 3339 time ("": the records' start) */
     int n_alarms;         /* alarm.<id> entries, over the defaults (docs/operations.md, "Alarms") */
     config_alarm_t alarms[CONFIG_ALARMS_MAX];
 } config_t;
@@ -128,6 +131,11 @@ int config_args(config_t *c, int argc, char **argv, const char **config_path, bo
 /* Checks ranges and combinations; 0 or TD_EINVAL with why naming the key
  * ("spin_us: must be in [0, 500], got 900"). */
 int config_check(const config_t *c, char *why, size_t why_len);
+
+/* fatigue_since's value s (RFC 3339: "2026-01-01T00:00:00Z", an offset or a
+ * fraction allowed; 1970..2200) into *out, Unix s. 0, or TD_EINVAL with why
+ * naming the key and the value. */
+int config_since(const char *s, double *out, char *why, size_t why_len);
 
 /* Whether MQTT is on: one of mqtt_ingest_topic, mqtt_command_topic and
  * mqtt_status_topic is set. */

@@ -10,6 +10,7 @@
  * MQTT's status topic from this thread once a second. */
 #define _GNU_SOURCE /* sched_getaffinity, CPU_SET */
 #include <errno.h>
+#include <math.h>
 #include <sched.h>
 #include <signal.h>
 #include <stdatomic.h>
@@ -393,6 +394,8 @@ int main(int argc, char **argv)
     engine_t *eng = NULL;
     monitor_t *mon = NULL;
     cm_t *cm = NULL;              /* condition monitoring: NULL when off */
+    cmstore_t *cms = NULL;         /* its figures into the database */
+    cmstore_base_t cmb;            /* where its damage is counted from */
     lin_result_t *cm_modes = NULL; /* its model modes */
     watch_t *watch = NULL;
     rig_t *hub = NULL;
@@ -440,6 +443,7 @@ int main(int argc, char **argv)
     /* rig mode: the writer keeps only damping_cmd_Nspm of the engine's frames; the
      * measured channels come from the hub at the rig's time stamps */
     writer_config_t wc = {.db_path = cfg.db, .rig = rig_mode};
+    double run_t0 = fmax(wall_now(), store_last_t(st)); /* the file's clock, before the writer's */
     wr = writer_start(st, eng, &wc);
     monitor_config_t mc = {.Mn = ec.sim.load.Mn,
                            .window_s = 1.0,
@@ -454,17 +458,32 @@ int main(int argc, char **argv)
                           .writer = wr};
     if (cfg.condition_monitoring) { /* FFTW's planning and LAPACK: here, not on the engine */
         char note[700];
+        double since = NAN; /* the damage resumes from the stored series (docs/fatigue.md) */
+        if (cfg.fatigue_since[0])
+            config_since(cfg.fatigue_since, &since, why, sizeof why); /* checked by config_check */
+        if (cmstore_base_load(cfg.db, &plant, since, run_t0, &cmb, why,
+                              sizeof why)) {
+            log_msg(LOG_ERR, "monitor", "%s", why);
+            goto out_stop_writer;
+        }
+        if (cmb.note[0])
+            log_msg(LOG_WARNING, "monitor", "%s", cmb.note);
         cm = backend_cm_create(&plant, &ec.sim, 1.0 / ec.period_s, cfg.spectrum_window_s,
-                               cfg.spectrum_segment, &cm_modes, note, sizeof note, why,
-                               sizeof why);
+                               cfg.spectrum_segment, &cm_modes, note, sizeof note, why, sizeof why,
+                               cmb.offset);
         if (!cm) {
             log_msg(LOG_ERR, "monitor", "%s", why);
             goto out_stop_writer;
         }
         if (note[0])
             log_msg(LOG_WARNING, "monitor", "%s", note);
+        if (wr && !(cms = cmstore_create(cm, wr, &cmb, cfg.cm_store_s))) {
+            log_msg(LOG_ERR, "monitor", "condition monitoring: out of memory");
+            goto out_stop_writer;
+        }
     }
     wtc.cm = cm;
+    wtc.cmstore = cms;
     if (!(mon = monitor_create(&mc, why, sizeof why)) ||
         !(wtc.monitor = mon, watch = watch_start(&wtc))) {
         log_msg(LOG_ERR, "torsiond", "cannot start the monitor: %s", mon ? "no thread" : why);
@@ -504,6 +523,7 @@ int main(int argc, char **argv)
     be.monitor = mon;
     be.cm = cm;
     be.cm_modes = cm_modes;
+    be.cm_base = cm ? &cmb : NULL;
     be.rig = hub;
     be.udp = udp;
     be.cmdout = cmdout;
@@ -598,6 +618,7 @@ out_stop_writer:
     if (backend_ready)
         backend_free(&be);
     monitor_destroy(mon);
+    cmstore_destroy(cms); /* its poller (watch) stopped */
     cm_destroy(cm); /* its feeders (watch, hub) stopped */
     free(cm_modes);
     engine_destroy(eng); /* its thread stopped: no cmdout_post from here on */

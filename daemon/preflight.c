@@ -133,7 +133,8 @@ void preflight_store_config(const config_t *cfg, store_config_t *sc)
                            .rate_hz = 1000.0,
                            .retention_raw_s = cfg->retention_raw_s,
                            .retention_1s_s = cfg->retention_1s_s,
-                           .retention_1m_s = cfg->retention_1m_s};
+                           .retention_1m_s = cfg->retention_1m_s,
+                           .retention_cm_s = cfg->retention_cm_s};
 }
 
 /* A rig's clock may run ahead of ours by up to ingest_max_future_s, and its

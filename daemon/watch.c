@@ -68,8 +68,11 @@ static void *watch_main(void *arg)
         struct timespec ts = {0, (long)(WATCH_POLL_S * 1e9)};
         nanosleep(&ts, NULL);
         drain(w);
-        if (tick % facts_every == 0)
+        if (tick % facts_every == 0) {
             tell_facts(w);
+            if (w->c.cmstore)
+                cmstore_poll(w->c.cmstore);
+        }
     }
     drain(w);
     return NULL;

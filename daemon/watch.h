@@ -3,12 +3,14 @@
  * derived from the frames never run on the engine thread; and every
  * WATCH_FACTS_S tells the monitor the facts its alarms need that are not in
  * the frames (controller fallback, stale measurements, storage failing,
- * engine overruns), read from the engine's and the writer's snapshots. In
+ * engine overruns), read from the engine's and the writer's snapshots, and
+ * hands condition monitoring's figures to the database (cmstore_poll). In
  * rig mode there is no ring (the hub feeds the monitor) and the thread only
  * tells the facts. */
 #ifndef TORSION_WATCH_H
 #define TORSION_WATCH_H
 
+#include "daemon/cmstore.h"
 #include "daemon/engine.h"
 #include "daemon/ring.h"
 #include "daemon/writer.h"
@@ -21,6 +23,7 @@
 typedef struct {
     monitor_t *monitor; /* fed */
     cm_t *cm;           /* condition monitoring, fed the same frames after it (NULL: none) */
+    cmstore_t *cmstore; /* its figures to the database, polled with the facts (NULL: none) */
     ring_t *ring;       /* its consumer side; NULL: none (rig mode) */
     engine_t *engine;   /* fallback, staleness, overruns (NULL: not told) */
     writer_t *writer;   /* storage state (NULL: not told) */

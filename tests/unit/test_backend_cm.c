@@ -54,7 +54,8 @@ static void test_create(void **state)
     lin_result_t *modes = NULL;
     char note[700], why[300];
     cm_t *cm =
-        backend_cm_create(&plant, &sim, 1000, 60, 4096, &modes, note, sizeof note, why, sizeof why);
+        backend_cm_create(&plant, &sim, 1000, 60, 4096, &modes, note, sizeof note, why, sizeof why,
+                          NULL);
     assert_non_null(cm);
     assert_non_null(modes);
     assert_string_equal(note, "");
@@ -67,7 +68,8 @@ static void test_create(void **state)
     cm_destroy(cm);
     free(modes);
     /* a bad segment: NULL, why names it, nothing to free */
-    cm = backend_cm_create(&plant, &sim, 1000, 60, 3, &modes, note, sizeof note, why, sizeof why);
+    cm = backend_cm_create(&plant, &sim, 1000, 60, 3, &modes, note, sizeof note, why, sizeof why,
+                          NULL);
     assert_null(cm);
     assert_null(modes);
     assert_non_null(strstr(why, "segment"));
@@ -81,7 +83,8 @@ static void test_documents(void **state)
     lin_result_t *modes = NULL;
     char note[700], why[300];
     b.cm =
-        backend_cm_create(&plant, &sim, 1000, 10, 1024, &modes, note, sizeof note, why, sizeof why);
+        backend_cm_create(&plant, &sim, 1000, 10, 1024, &modes, note, sizeof note, why, sizeof why,
+                          NULL);
     assert_non_null(b.cm);
     b.cm_modes = modes;
     api_backend_t be;
