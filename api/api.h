@@ -29,6 +29,13 @@ typedef struct {
     bool csv;        /* format=csv */
 } api_history_req_t;
 
+/* GET /api/v1/fatigue/history and /api/v1/modes/history */
+typedef struct {
+    double from, to; /* Unix seconds, from < to */
+    int points;      /* at most this many rows per series (1..10000) */
+    const char *name; /* section (NULL: every one) or channel; points into the query */
+} api_cm_history_req_t;
+
 #define API_EVENT_KINDS 8
 
 /* GET /api/v1/events: ids after < id < before (0: no bound), times
@@ -126,6 +133,13 @@ typedef struct {
      * (condition monitoring off, or no density yet) */
     int (*spectrum)(void *ctx, const char *channel, double fmax_hz, char **doc,
                     api_error_t *err);
+    /* GET /api/v1/fatigue/history (q->name: a section or NULL) and
+     * GET /api/v1/modes/history (q->name: a channel): 0 with *doc (malloc'd),
+     * or TD_EINVAL (an unknown section or channel: *err names the known
+     * ones), TD_EUNAVAIL (condition monitoring off), a storage code */
+    int (*fatigue_history)(void *ctx, const api_cm_history_req_t *q, char **doc,
+                           api_error_t *err);
+    int (*modes_history)(void *ctx, const api_cm_history_req_t *q, char **doc, api_error_t *err);
 } api_backend_t;
 
 typedef struct {

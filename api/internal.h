@@ -192,6 +192,8 @@ enum MHD_Result h_ingest(req_t *r);
 enum MHD_Result h_command(req_t *r);
 enum MHD_Result h_fatigue(req_t *r);
 enum MHD_Result h_spectrum(req_t *r);
+enum MHD_Result h_fatigue_history(req_t *r);
+enum MHD_Result h_modes_history(req_t *r);
 enum MHD_Result h_alarms(req_t *r);
 enum MHD_Result h_alarms_config(req_t *r);
 enum MHD_Result h_alarm_action(req_t *r); /* POST /api/v1/alarms/{id}/ack and .../shelve */

@@ -385,6 +385,37 @@ int query_history(const query_t *q, api_history_req_t *h, char **names, char *wh
     return split_channels(*names, h, why, why_len);
 }
 
+int query_cm_history(const query_t *q, const char *name_key, api_cm_history_req_t *h, char *why,
+                     size_t why_len)
+{
+    memset(h, 0, sizeof *h);
+    h->points = HISTORY_DEFAULT_POINTS;
+    int rc = parse_time(q, "from", &h->from, why, why_len);
+    if (!rc)
+        rc = parse_time(q, "to", &h->to, why, why_len);
+    if (rc)
+        return rc;
+    if (!(h->from < h->to)) {
+        td_why(why, why_len, "to: must be greater than from");
+        return TD_EINVAL;
+    }
+    const char *v;
+    if ((v = query_get(q, "points"))) {
+        long p;
+        if (!query_parse_long(v, 1, HISTORY_MAX_POINTS, &p)) {
+            td_why(why, why_len, "points: must be an integer in [1, %d]", HISTORY_MAX_POINTS);
+            return TD_EINVAL;
+        }
+        h->points = (int)p;
+    }
+    h->name = query_get(q, name_key);
+    if (h->name && !h->name[0]) {
+        td_why(why, why_len, "%s: empty", name_key);
+        return TD_EINVAL;
+    }
+    return 0;
+}
+
 int query_list(const query_t *q, long *after, int *limit, char *why, size_t why_len)
 {
     long a = 0, l = LIST_DEFAULT_LIMIT;

@@ -68,6 +68,14 @@ int query_parse_time(const char *key, const char *s, double now, double *out, ch
  * TD_EINVAL with why, or TD_ENOMEM. */
 int query_history(const query_t *q, api_history_req_t *h, char **names, char *why, size_t why_len);
 
+/* The condition-monitoring history routes' parameters: from and to
+ * (required, as query_history reads them), points (1..HISTORY_MAX_POINTS,
+ * default HISTORY_DEFAULT_POINTS) and name_key's value (h->name, pointing
+ * into q; NULL when absent, "" refused). 0 or TD_EINVAL with why naming the
+ * parameter. */
+int query_cm_history(const query_t *q, const char *name_key, api_cm_history_req_t *h, char *why,
+                     size_t why_len);
+
 /* The events route's parameters: after, before (ids), limit, kind (one
  * kind or a comma list), from and to (times as query_parse_time reads them;
  * from <= t < to), order (asc or desc). The kinds point into *kinds, a

@@ -1,6 +1,6 @@
 /* Routes of condition monitoring: the fatigue consumed at the shaft sections
- * and a channel's density with the model's and the tracked modes
- * (docs/api.md). */
+ * and a channel's density with the model's and the tracked modes, and the
+ * stored series of both (docs/api.md). */
 #include "api/internal.h"
 
 #include <math.h>
@@ -49,4 +49,47 @@ enum MHD_Result h_spectrum(req_t *r)
     if (rc < 0)
         return reply_backend_error(r, rc, &err, "spectrum");
     return reply_doc(r, 200, doc, JSON_TYPE, "spectrum");
+}
+
+/* The two history routes: from, to, points and the name parameter. */
+static enum MHD_Result cm_history(req_t *r, const char *name_key, bool fatigue)
+{
+    const char *const keys[] = {"from", "to", "points", name_key, NULL};
+    query_t q;
+    enum MHD_Result ret;
+    if (!query_read(r, &q, keys, &ret))
+        return ret;
+    api_cm_history_req_t h;
+    char why[256];
+    if (query_cm_history(&q, name_key, &h, why, sizeof why))
+        return reply_error(r, 400, "%s", why);
+    if (!fatigue && !h.name)
+        return reply_error(r, 400,
+                           "channel: required (shaft_in_torque_Nm, shaft_out_torque_Nm or "
+                           "housing_angle_rad)");
+    api_error_t err;
+    memset(&err, 0, sizeof err);
+    char *doc = NULL;
+    int rc;
+    if (fatigue) {
+        NOT_IMPLEMENTED(r, fatigue_history);
+        rc = r->a->be.fatigue_history(r->a->be.ctx, &h, &doc, &err);
+    } else {
+        NOT_IMPLEMENTED(r, modes_history);
+        rc = r->a->be.modes_history(r->a->be.ctx, &h, &doc, &err);
+    }
+    const char *what = fatigue ? "fatigue history" : "modes history";
+    if (rc < 0)
+        return reply_backend_error(r, rc, &err, what);
+    return reply_doc(r, 200, doc, JSON_TYPE, what);
+}
+
+enum MHD_Result h_fatigue_history(req_t *r)
+{
+    return cm_history(r, "section", true);
+}
+
+enum MHD_Result h_modes_history(req_t *r)
+{
+    return cm_history(r, "channel", false);
 }

@@ -320,6 +320,8 @@ static const route_t routes[] = {
     {"/api/v1/command", M_GET, ALLOW_GET, true, h_command, NULL, 0},
     {"/api/v1/fatigue", M_GET, ALLOW_GET, true, h_fatigue, NULL, 0},
     {"/api/v1/spectrum", M_GET, ALLOW_GET, true, h_spectrum, NULL, 0},
+    {"/api/v1/fatigue/history", M_GET, ALLOW_GET, true, h_fatigue_history, NULL, 0},
+    {"/api/v1/modes/history", M_GET, ALLOW_GET, true, h_modes_history, NULL, 0},
     {"/api/v1/alarms", M_GET, ALLOW_GET, true, h_alarms, NULL, 0},
     {"/api/v1/alarms/config", M_GET, ALLOW_GET, true, h_alarms_config, NULL, 0},
     {"/api/v1/alarms/", M_POST, "POST, OPTIONS", true, NULL, h_alarm_action, R_PREFIX},

@@ -855,6 +855,16 @@ static void drop_reader(backend_t *b, int rc)
     pthread_setspecific(b->reader_key, NULL);
 }
 
+store_reader_t *backend_reader(backend_t *b, char *why, size_t why_len)
+{
+    return thread_reader(b, why, why_len);
+}
+
+void backend_drop_reader(backend_t *b, int rc)
+{
+    drop_reader(b, rc);
+}
+
 static void reader_destructor(void *r)
 {
     store_reader_close(r);

@@ -67,6 +67,12 @@ void backend_bind_alarms(backend_t *b, api_backend_t *be);
 void backend_alarms_status(backend_t *b, struct cJSON *o);
 void backend_alarms_metrics(backend_t *b, buf_t *o);
 
+/* The calling thread's store reader (opened on first use, closed with the
+ * thread), NULL with why; backend_drop_reader closes it after a failure rc
+ * that says the connection is bad (the next use opens a fresh one). */
+store_reader_t *backend_reader(backend_t *b, char *why, size_t why_len);
+void backend_drop_reader(backend_t *b, int rc);
+
 /* Condition monitoring's part (daemon/backend_cm.c): GET /api/v1/fatigue and
  * /api/v1/spectrum into *be; status.fatigue (compact: the largest damage and
  * rate and their sections; null when off) into o; the torsiond_fatigue_* and

@@ -1,7 +1,8 @@
 /* Condition monitoring's part of the API backend (daemon/backend.h): GET
  * /api/v1/fatigue and /api/v1/spectrum, status.fatigue and the /metrics
- * families, from monitor/cm.h's published figures; and its start (the model's
- * linearised modes, the tracking targets). */
+ * families, from monitor/cm.h's published figures; GET /api/v1/fatigue/history
+ * and /api/v1/modes/history from the stored series (daemon/cmstore.h); and
+ * its start (the model's linearised modes, the tracking targets). */
 #include "daemon/backend.h"
 
 #include <cjson/cJSON.h>
@@ -76,6 +77,22 @@ static void num(buf_t *o, const char *key, double v)
     buf_json_num(o, v, 10);
 }
 
+/* a time, Unix s, to the digit as /api/v1/history's from and to */
+static void num_t(buf_t *o, const char *key, double v)
+{
+    buf_printf(o, ",\"%s\":", key);
+    buf_json_num(o, v, 17);
+}
+
+/* ,"since":N|null,"counted_from":N,"counted_from_note":"..." (daemon/cmstore.h) */
+static void cm_since_fields(buf_t *o, const cmstore_base_t *cb)
+{
+    num_t(o, "since", cb ? cb->since : NAN);
+    num_t(o, "counted_from", cb ? cb->counted_from : NAN);
+    buf_puts(o, ",\"counted_from_note\":");
+    buf_json_str(o, cb ? cb->note : "");
+}
+
 static int fatigue_doc(void *ctx, char **doc, api_error_t *err)
 {
     backend_t *b = ctx;
@@ -92,6 +109,7 @@ static int fatigue_doc(void *ctx, char **doc, api_error_t *err)
     buf_puts(&o, "{\"t\":");
     buf_json_num(&o, fp->t > 0 ? fp->t : NAN, 17);
     num(&o, "rate_window_s", CM_RATE_WINDOW_S);
+    cm_since_fields(&o, b->cm_base);
     num(&o, "damage_rate_max_per_h", fp->rate_max_per_h);
     buf_puts(&o, ",\"sections\":[");
     for (int i = 0; i < fp->n_sections; i++) {
@@ -218,11 +236,228 @@ static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, char **d
     return 0;
 }
 
+/* ---- the stored series (daemon/cmstore.h) ---- */
+
+static int fail(api_error_t *err, int rc, const char *what)
+{
+    err->rc = rc;
+    snprintf(err->message, sizeof err->message, "%s", what);
+    return rc;
+}
+
+/* A history's columns: t and up to 2 series merged on t (the rows of one
+ * evaluation share their t). */
+typedef struct {
+    double *t, *a, *b; /* points each: t, sa's values, sb's at those t */
+    double *tb, *vb;    /* sb's rows as read */
+    long n;
+} cols_t;
+
+static void cols_free(cols_t *c)
+{
+    free(c->t);
+    free(c->a);
+    free(c->b);
+    free(c->tb);
+    free(c->vb);
+}
+
+/* Reads series sa (the t column) and sb (merged on t; NaN where it has no
+ * row at that t) over q. 0, or a code with err filled. A series not in the
+ * file yet is empty. */
+static int read_cols(backend_t *b, store_reader_t *r, const api_cm_history_req_t *q,
+                     const char *sa, const char *sb, cols_t *c, api_error_t *err)
+{
+    size_t p = (size_t)q->points;
+    memset(c, 0, sizeof *c);
+    c->t = malloc(p * sizeof *c->t);
+    c->a = malloc(p * sizeof *c->a);
+    c->b = malloc(p * sizeof *c->b);
+    c->tb = malloc(p * sizeof *c->tb);
+    c->vb = malloc(p * sizeof *c->vb);
+    if (!c->t || !c->a || !c->b || !c->tb || !c->vb)
+        return fail(err, TD_ENOMEM, "history: out of memory");
+    char why[256];
+    long n = store_cm_read(r, sa, q->from, q->to, q->points, c->t, c->a, why, sizeof why);
+    if (n == TD_ENOTFOUND)
+        n = 0;
+    if (n < 0) {
+        backend_drop_reader(b, (int)n);
+        return fail(err, (int)n, why);
+    }
+    long m = store_cm_read(r, sb, q->from, q->to, q->points, c->tb, c->vb, why, sizeof why);
+    if (m == TD_ENOTFOUND)
+        m = 0;
+    if (m < 0) {
+        backend_drop_reader(b, (int)m);
+        return fail(err, (int)m, why);
+    }
+    long j = 0; /* the value of sb at each t of sa (both ascending) */
+    for (long i = 0; i < n; i++) {
+        while (j < m && c->tb[j] < c->t[i])
+            j++;
+        c->b[i] = j < m && c->tb[j] == c->t[i] ? c->vb[j] : NAN;
+    }
+    c->n = n;
+    return 0;
+}
+
+static void arr(buf_t *o, const char *key, const double *v, long n, double sub, int digits)
+{
+    buf_printf(o, ",\"%s\":[", key);
+    for (long i = 0; i < n; i++) {
+        if (i)
+            buf_putc(o, ',');
+        buf_json_num(o, v[i] - sub, digits);
+    }
+    buf_putc(o, ']');
+}
+
+static void times(buf_t *o, const double *t, long n)
+{
+    buf_puts(o, ",\"t\":["); /* as /api/v1/history's t */
+    for (long i = 0; i < n; i++)
+        buf_printf(o, "%s%.3f", i ? "," : "", t[i]);
+    buf_putc(o, ']');
+}
+
+static int finish_doc(buf_t *o, char **doc, api_error_t *err)
+{
+    int e = 0;
+    *doc = buf_finish(o, &e);
+    return *doc ? 0 : fail(err, TD_ENOMEM, "history: out of memory");
+}
+
+static int fatigue_history_doc(void *ctx, const api_cm_history_req_t *q, char **doc,
+                               api_error_t *err)
+{
+    backend_t *b = ctx;
+    if (!b->cm)
+        return off(err);
+    cm_fatigue_t *fp = malloc(sizeof *fp);
+    if (!fp)
+        return fail(err, TD_ENOMEM, "fatigue history: out of memory");
+    cm_fatigue(b->cm, fp);
+    int only = -1;
+    if (q->name) {
+        for (int i = 0; i < fp->n_sections && only < 0; i++)
+            if (!strcmp(fp->s[i].name, q->name))
+                only = i;
+        if (only < 0) {
+            buf_t m = BUF_INIT;
+            for (int i = 0; i < fp->n_sections; i++)
+                buf_printf(&m, "%s%s", i ? ", " : "", fp->s[i].name);
+            snprintf(err->message, sizeof err->message, "section: expected one of %s, got '%.64s'",
+                     buf_str(&m) ? buf_str(&m) : "", q->name);
+            buf_reset(&m);
+            err->rc = TD_EINVAL;
+            free(fp);
+            return TD_EINVAL;
+        }
+    }
+    char why[256];
+    store_reader_t *r = backend_reader(b, why, sizeof why);
+    if (!r) {
+        free(fp);
+        return fail(err, TD_EUNAVAIL, why);
+    }
+    const cmstore_base_t *cb = b->cm_base;
+    buf_t o = BUF_INIT;
+    buf_puts(&o, "{\"since\":");
+    buf_json_num(&o, cb ? cb->since : NAN, 17);
+    num_t(&o, "counted_from", cb ? cb->counted_from : NAN);
+    num_t(&o, "from", q->from);
+    num_t(&o, "to", q->to);
+    buf_puts(&o, ",\"sections\":[");
+    int rc = 0, k = 0;
+    for (int i = 0; i < fp->n_sections && !rc; i++) {
+        if (only >= 0 && i != only)
+            continue;
+        char sa[STORE_CM_NAME_MAX], sb[STORE_CM_NAME_MAX];
+        cmstore_series(sa, "fatigue", fp->s[i].name, "damage");
+        cmstore_series(sb, "fatigue", fp->s[i].name, "damage_rate_per_h");
+        cols_t c;
+        rc = read_cols(b, r, q, sa, sb, &c, err);
+        if (!rc) {
+            buf_puts(&o, k++ ? ",{\"name\":" : "{\"name\":");
+            buf_json_str(&o, fp->s[i].name);
+            times(&o, c.t, c.n);
+            /* stored: damage counted by the file; shown: since counted_from */
+            arr(&o, "damage", c.a, c.n, cb && i < cb->n_sections ? cb->base[i] : 0, 10);
+            arr(&o, "damage_rate_per_h", c.b, c.n, 0, 10);
+            buf_putc(&o, '}');
+        }
+        cols_free(&c);
+    }
+    free(fp);
+    buf_puts(&o, "]}");
+    if (rc) {
+        buf_reset(&o);
+        return rc;
+    }
+    return finish_doc(&o, doc, err);
+}
+
+static int modes_history_doc(void *ctx, const api_cm_history_req_t *q, char **doc,
+                             api_error_t *err)
+{
+    backend_t *b = ctx;
+    if (!b->cm)
+        return off(err);
+    int ch = cm_channel_find(q->name);
+    if (ch < 0) {
+        err->rc = TD_EINVAL;
+        snprintf(err->message, sizeof err->message, "channel: expected %s, %s or %s, got '%.64s'",
+                 cm_channel_names[0], cm_channel_names[1], cm_channel_names[2],
+                 q->name ? q->name : "");
+        return TD_EINVAL;
+    }
+    cm_spectrum_info_t si;
+    cm_spectrum(b->cm, (cm_channel_t)ch, NULL, 0, &si);
+    char why[256];
+    store_reader_t *r = backend_reader(b, why, sizeof why);
+    if (!r)
+        return fail(err, TD_EUNAVAIL, why);
+    buf_t o = BUF_INIT;
+    buf_puts(&o, "{\"channel\":");
+    buf_json_str(&o, cm_channel_names[ch]);
+    num_t(&o, "from", q->from);
+    num_t(&o, "to", q->to);
+    buf_puts(&o, ",\"modes\":[");
+    int rc = 0;
+    for (int k = 0; k < si.n_track && !rc; k++) {
+        char sa[STORE_CM_NAME_MAX], sb[STORE_CM_NAME_MAX], fa[32], fb[32];
+        snprintf(fa, sizeof fa, "%d.freq_hz", k + 1);
+        snprintf(fb, sizeof fb, "%d.damping_ratio", k + 1);
+        cmstore_series(sa, "mode", cm_channel_names[ch], fa);
+        cmstore_series(sb, "mode", cm_channel_names[ch], fb);
+        cols_t c;
+        rc = read_cols(b, r, q, sa, sb, &c, err);
+        if (!rc) {
+            buf_printf(&o, "%s{\"mode\":%d", k ? "," : "", k + 1);
+            num(&o, "model_hz", si.track[k].model_hz);
+            times(&o, c.t, c.n);
+            arr(&o, "freq_hz", c.a, c.n, 0, 8);
+            arr(&o, "damping_ratio", c.b, c.n, 0, 6);
+            buf_putc(&o, '}');
+        }
+        cols_free(&c);
+    }
+    buf_puts(&o, "]}");
+    if (rc) {
+        buf_reset(&o);
+        return rc;
+    }
+    return finish_doc(&o, doc, err);
+}
+
 void backend_bind_cm(backend_t *b, api_backend_t *be)
 {
     (void)b;
     be->fatigue = fatigue_doc;
     be->spectrum = spectrum_doc;
+    be->fatigue_history = fatigue_history_doc;
+    be->modes_history = modes_history_doc;
 }
 
 /* a number, or null (NaN, infinite) */
@@ -266,6 +501,8 @@ void backend_cm_status(backend_t *b, cJSON *o)
     else
         cJSON_AddNullToObject(fo, "damage_rate_max_section");
     add_num(fo, "mode_drift_max_pct", f->drift_max_pct);
+    add_num(fo, "since", b->cm_base ? b->cm_base->since : NAN);
+    add_num(fo, "counted_from", b->cm_base ? b->cm_base->counted_from : NAN);
     free(f);
 }
 
@@ -302,7 +539,8 @@ void backend_cm_metrics(backend_t *b, buf_t *o)
         return;
     cm_fatigue(b->cm, f);
     buf_puts(o, "# HELP torsiond_fatigue_damage Palmgren-Miner damage of the shaft section since "
-                "start (1 = its life used up; the rainflow residue counted as half cycles).\n"
+                "fatigue_since (1 = its life used up; the rainflow residue counted as half "
+                "cycles).\n"
                 "# TYPE torsiond_fatigue_damage gauge\n");
     for (int i = 0; i < f->n_sections; i++) {
         buf_puts(o, "torsiond_fatigue_damage{section=\"");
