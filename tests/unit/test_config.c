@@ -367,6 +367,17 @@ static void test_check(void **state)
         {"engine_cpu = 1024",
          "engine_cpu: must be -1 (no pinning) or a CPU number in [0, 1023], got 1024"},
         {"log_level = 8", "log_level: must be in [0, 7], got 8"},
+        {"cm_store_s = 0.5", "cm_store_s: must be in [1, 3600], got 0.5"},
+        {"cm_store_s = 3601", "cm_store_s: must be in [1, 3600], got 3601"},
+        {"retention_cm_s = 0", "retention_cm_s: must be > 0, got 0"},
+        {"fatigue_since = yesterday",
+         "fatigue_since: expected an RFC 3339 time such as 2026-01-01T00:00:00Z, got 'yesterday'"},
+        {"fatigue_since = 1767225600",
+         "fatigue_since: expected an RFC 3339 time such as 2026-01-01T00:00:00Z, got "
+         "'1767225600'"},
+        {"fatigue_since = 2026-02-30T00:00:00Z",
+         "fatigue_since: expected an RFC 3339 time such as 2026-01-01T00:00:00Z, got "
+         "'2026-02-30T00:00:00Z'; fatigue_since: day 30 is not in 01..28 (2026-02)"},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
         config_t c;
@@ -376,6 +387,30 @@ static void test_check(void **state)
         assert_int_equal(config_check(&c, why, sizeof why), TD_EINVAL);
         assert_string_equal(why, cases[i].why);
     }
+}
+
+/* fatigue_since's times; the cm keys' defaults */
+static void test_since(void **state)
+{
+    (void)state;
+    double t = 0;
+    char why[256] = "";
+    assert_int_equal(config_since("2026-01-01T00:00:00Z", &t, why, sizeof why), 0);
+    assert_true(t == 1767225600.0);
+    assert_int_equal(config_since("2026-01-01T01:00:00+01:00", &t, why, sizeof why), 0);
+    assert_true(t == 1767225600.0);
+    assert_int_equal(config_since("now-1d", &t, why, sizeof why), TD_EINVAL);
+    assert_int_equal(config_since("", &t, why, sizeof why), TD_EINVAL);
+    config_t c;
+    config_default(&c);
+    assert_true(c.cm_store_s == 10);
+    assert_true(c.retention_cm_s == 2 * 365 * 86400.0);
+    assert_string_equal(c.fatigue_since, "");
+    assert_int_equal(config_check(&c, why, sizeof why), 0);
+    assert_int_equal(parse(&c, "fatigue_since = 2026-01-01T00:00:00Z\ncm_store_s = 1", why,
+                           sizeof why),
+                     0);
+    assert_int_equal(config_check(&c, why, sizeof why), 0);
 }
 
 /* channel.<rig> entries: kept in order, checked against the map as they
@@ -646,7 +681,7 @@ int main(void)
         cmocka_unit_test(test_parse_long_line),
         cmocka_unit_test(test_load),
         cmocka_unit_test(test_args),
-        cmocka_unit_test(test_check),
+        cmocka_unit_test(test_check), cmocka_unit_test(test_since),
         cmocka_unit_test(test_key_names_and_diff),
     };
     return cmocka_run_group_tests(tests, group_setup, group_teardown);

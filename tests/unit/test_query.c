@@ -160,6 +160,51 @@ static void test_history_times(void **state)
     free(names);
 }
 
+/* The cm history routes: from and to as /api/v1/history reads them, points
+ * with its default and bounds, the name parameter. */
+static void test_cm_history(void **state)
+{
+    (void)state;
+    query_t q;
+    api_cm_history_req_t h;
+    char why[256] = "";
+    const char *kv[] = {"from", "now-1d", "to", "2026-12-16T23:00:00Z", "section", "shaft_in", NULL};
+    build(&q, kv);
+    assert_int_equal(query_cm_history(&q, "section", &h, why, sizeof why), 0);
+    assert_true(h.from == NOW - 86400 && h.to == NOW);
+    assert_int_equal(h.points, HISTORY_DEFAULT_POINTS);
+    assert_string_equal(h.name, "shaft_in");
+    const char *pts[] = {"from", "1765926000", "to", "1765929600", "points", "10000", NULL};
+    build(&q, pts);
+    assert_int_equal(query_cm_history(&q, "channel", &h, why, sizeof why), 0);
+    assert_int_equal(h.points, 10000);
+    assert_null(h.name);
+    assert_true(h.from == 1765926000.0 && h.to == 1765929600.0);
+    const char *many[] = {"from", "1765926000", "to", "1765929600", "points", "10001", NULL};
+    build(&q, many);
+    assert_int_equal(query_cm_history(&q, "channel", &h, why, sizeof why), TD_EINVAL);
+    assert_string_equal(why, "points: must be an integer in [1, 10000]");
+    const char *zero[] = {"from", "1765926000", "to", "1765929600", "points", "0", NULL};
+    build(&q, zero);
+    assert_int_equal(query_cm_history(&q, "channel", &h, why, sizeof why), TD_EINVAL);
+    const char *order[] = {"from", "now", "to", "now-1h", NULL};
+    build(&q, order);
+    assert_int_equal(query_cm_history(&q, "channel", &h, why, sizeof why), TD_EINVAL);
+    assert_string_equal(why, "to: must be greater than from");
+    const char *nofrom[] = {"to", "now", NULL};
+    build(&q, nofrom);
+    assert_int_equal(query_cm_history(&q, "channel", &h, why, sizeof why), TD_EINVAL);
+    assert_string_equal(why, "from: required (Unix seconds, an RFC 3339 time or now-1h)");
+    const char *badto[] = {"from", "now-1h", "to", "2026-02-30T00:00:00Z", NULL};
+    build(&q, badto);
+    assert_int_equal(query_cm_history(&q, "channel", &h, why, sizeof why), TD_EINVAL);
+    assert_non_null(strstr(why, "to: "));
+    const char *empty[] = {"from", "now-1h", "to", "now", "channel", "", NULL};
+    build(&q, empty);
+    assert_int_equal(query_cm_history(&q, "channel", &h, why, sizeof why), TD_EINVAL);
+    assert_string_equal(why, "channel: empty");
+}
+
 static void test_history_filename(void **state)
 {
     (void)state;
@@ -279,6 +324,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_time_forms),     cmocka_unit_test(test_time_refusals),
         cmocka_unit_test(test_history_times),  cmocka_unit_test(test_history_filename),
+        cmocka_unit_test(test_cm_history),
         cmocka_unit_test(test_events),         cmocka_unit_test(test_events_refusals),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
