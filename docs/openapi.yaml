@@ -270,7 +270,7 @@ paths:
   /api/v1/fatigue:
     get:
       tags: [drive]
-      summary: Fatigue consumed at each shaft section (rainflow, S-N, Miner) since start
+      summary: Fatigue consumed at each shaft section (rainflow, S-N, Miner) since fatigue_since
       operationId: getFatigue
       security: [{}, {bearerAuth: []}]
       responses:
@@ -279,6 +279,92 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Fatigue"}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/fatigue/history:
+    get:
+      tags: [drive]
+      summary: The stored damage and damage rate of the shaft sections over a time range
+      description: |
+        The rows stored every `cm_store_s` of frame time (docs/fatigue.md). When
+        the range holds more rows than `points`, it is cut into `points` equal
+        buckets and each gives its last row (the damage is cumulative: its values
+        stay exact, `t` says when). `damage` is counted since `counted_from`, as
+        GET /api/v1/fatigue's.
+      operationId: getFatigueHistory
+      security: [{}, {bearerAuth: []}]
+      parameters:
+        - name: from
+          in: query
+          required: true
+          description: start (must be before `to`); a Time
+          schema: {$ref: "#/components/schemas/Time"}
+        - name: to
+          in: query
+          required: true
+          description: end; a Time
+          schema: {$ref: "#/components/schemas/Time"}
+        - name: section
+          in: query
+          required: false
+          description: one section (GET /api/v1/fatigue's names); default every one
+          schema: {type: string}
+        - name: points
+          in: query
+          required: false
+          description: at most this many rows per section
+          schema: {type: integer, minimum: 1, maximum: 10000, default: 1000}
+      responses:
+        "200":
+          description: per section the rows' times, damage and damage rate
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/FatigueHistory"}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/Unavailable"}
+
+  /api/v1/modes/history:
+    get:
+      tags: [drive]
+      summary: The stored frequency and damping ratio of the modes tracked on a channel over a time range
+      description: |
+        The rows stored every `cm_store_s` of frame time; null where the mode was
+        not found. Decimated to `points` as GET /api/v1/fatigue/history.
+      operationId: getModesHistory
+      security: [{}, {bearerAuth: []}]
+      parameters:
+        - name: channel
+          in: query
+          required: true
+          schema: {type: string, enum: [shaft_in_torque_Nm, shaft_out_torque_Nm, housing_angle_rad]}
+        - name: from
+          in: query
+          required: true
+          description: start (must be before `to`); a Time
+          schema: {$ref: "#/components/schemas/Time"}
+        - name: to
+          in: query
+          required: true
+          description: end; a Time
+          schema: {$ref: "#/components/schemas/Time"}
+        - name: points
+          in: query
+          required: false
+          description: at most this many rows per mode
+          schema: {type: integer, minimum: 1, maximum: 10000, default: 1000}
+      responses:
+        "200":
+          description: per tracked mode the rows' times, frequencies and damping ratios
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/ModesHistory"}
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
         "405": {$ref: "#/components/responses/MethodNotAllowed"}
@@ -1187,6 +1273,8 @@ components:
             damage_rate_max_per_h: {type: number, nullable: true}
             damage_rate_max_section: {type: string, nullable: true}
             mode_drift_max_pct: {type: number, nullable: true}
+            since: {type: number, nullable: true, description: "fatigue_since, Unix s (null: not configured)"}
+            counted_from: {type: number, nullable: true, description: "the damage is counted from this time, Unix s"}
 
     Alarm:
       type: object
@@ -1329,6 +1417,9 @@ components:
       properties:
         t: {type: number, nullable: true, description: "frame time of the last evaluation, Unix s"}
         rate_window_s: {type: number}
+        since: {type: number, nullable: true, description: "fatigue_since, Unix s (null: not configured)"}
+        counted_from: {type: number, nullable: true, description: "the damage is counted from this time, Unix s (docs/fatigue.md)"}
+        counted_from_note: {type: string, description: "why counted_from is not since (a date before the records or in the future); empty otherwise"}
         damage_rate_max_per_h: {type: number, nullable: true}
         sections:
           type: array
@@ -1344,6 +1435,45 @@ components:
               damage_rate_per_h: {type: number, nullable: true}
               life_h: {type: number, nullable: true, description: "(1 - damage) / rate; null when the rate is 0 or unknown"}
               max_amplitude_Pa: {type: number, nullable: true}
+    FatigueHistory:
+      type: object
+      properties:
+        since: {type: number, nullable: true, description: "fatigue_since, Unix s (null: not configured)"}
+        counted_from: {type: number, nullable: true, description: "damage is counted from this time, Unix s"}
+        from: {type: number}
+        to: {type: number}
+        sections:
+          type: array
+          items:
+            type: object
+            properties:
+              name: {type: string}
+              t: {type: array, items: {type: number}, description: "the rows' frame times, Unix s (3 decimals)"}
+              damage: {type: array, items: {type: number}, description: "cumulative, since counted_from (below 0 before it)"}
+              damage_rate_per_h:
+                type: array
+                items: {type: number, nullable: true}
+                description: null before a run's second evaluation
+    ModesHistory:
+      type: object
+      properties:
+        channel: {type: string}
+        from: {type: number}
+        to: {type: number}
+        modes:
+          type: array
+          items:
+            type: object
+            properties:
+              mode: {type: integer, minimum: 1}
+              model_hz: {type: number, description: the model's frequency this run tracks it against}
+              t: {type: array, items: {type: number}}
+              freq_hz:
+                type: array
+                items: {type: number, nullable: true}
+              damping_ratio:
+                type: array
+                items: {type: number, nullable: true}
     Spectrum:
       type: object
       properties:
