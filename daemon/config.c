@@ -147,9 +147,9 @@ static const struct key {
     {"condition_monitoring", NULL, K_BOOL, FIELD(condition_monitoring)},
     {"spectrum_window_s", NULL, K_NUM, FIELD(spectrum_window_s)},
     {"spectrum_segment", NULL, K_INT, FIELD(spectrum_segment)},
-    {"cm_store_s", "--cm-store-s", K_NUM, FIELD(cm_store_s)},
+    {"cm_store_s", NULL, K_NUM, FIELD(cm_store_s)},
     {"retention_cm_s", NULL, K_NUM, FIELD(retention_cm_s)},
-    {"fatigue_since", "--fatigue-since", K_STR, FIELD(fatigue_since)},
+    {"fatigue_since", NULL, K_STR, FIELD(fatigue_since)},
     {"mqtt_tls_cert_file", NULL, K_STR, FIELD(mqtt_tls_cert_file)},
     {"mqtt_tls_key_file", NULL, K_STR, FIELD(mqtt_tls_key_file)},
 };

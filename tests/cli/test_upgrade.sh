@@ -56,7 +56,8 @@ kill -TERM "$pid"; wait "$pid"
 # schema 2, as a build of that version wrote it: no cm tables
 sqlite3 "$db" "DROP TABLE cm_series; DROP TABLE cm_series_names;
   UPDATE meta SET value = '2' WHERE key = 'schema_version';"
-"$D" --port 0 --db "$db" --cm-store-s 1 2>"$tmp/log" &
+printf 'cm_store_s = 1\n' >"$tmp/cm.conf"
+"$D" --config "$tmp/cm.conf" --port 0 --db "$db" 2>"$tmp/log" &
 pid=$!
 if wait_ready "$tmp/log"; then
     [ "$(sqlite3 "$db" "SELECT value FROM meta WHERE key = 'schema_version'")" = 3 ] && ok || bad "2 not upgraded to 3"
