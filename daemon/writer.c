@@ -1147,6 +1147,8 @@ int writer_cm(writer_t *w, const writer_cm_row_t *rows, int n)
 {
     if (!w || n < 0 || (n > 0 && !rows))
         return TD_EINVAL;
+    if (n == 0)
+        return 0;
     for (int i = 0; i < n; i++) {
         const writer_cm_row_t *r = &rows[i];
         if (!store_cm_name_ok(r->series) || !memchr(r->unit, '\0', sizeof r->unit) ||
