@@ -93,6 +93,23 @@ static void cm_since_fields(buf_t *o, const cmstore_base_t *cb)
     buf_json_str(o, cb ? cb->note : "");
 }
 
+/* The figures as shown: with the damage consumed before the records
+ * (fatigue_initial, daemon/cmstore.h) and the life left after it. */
+static void cm_shown(const backend_t *b, cm_fatigue_t *f)
+{
+    const cmstore_base_t *cb = b->cm_base;
+    for (int i = 0; cb && i < f->n_sections && i < cb->n_sections; i++) {
+        cm_section_t *s = &f->s[i];
+        if (cb->initial[i] == 0)
+            continue;
+        s->damage += cb->initial[i];
+        s->damage_closed += cb->initial[i];
+        s->life_h = !isfinite(s->rate_per_h) ? NAN /* as monitor/cm.c's */
+                    : s->rate_per_h > 0      ? fmax(0.0, 1.0 - s->damage) / s->rate_per_h
+                                             : INFINITY;
+    }
+}
+
 static int fatigue_doc(void *ctx, char **doc, api_error_t *err)
 {
     backend_t *b = ctx;
@@ -105,6 +122,7 @@ static int fatigue_doc(void *ctx, char **doc, api_error_t *err)
         return TD_ENOMEM;
     }
     cm_fatigue(b->cm, fp);
+    cm_shown(b, fp);
     buf_t o = BUF_INIT;
     buf_puts(&o, "{\"t\":");
     buf_json_num(&o, fp->t > 0 ? fp->t : NAN, 17);
@@ -383,7 +401,8 @@ static int fatigue_history_doc(void *ctx, const api_cm_history_req_t *q, char **
             buf_json_str(&o, fp->s[i].name);
             times(&o, c.t, c.n);
             /* stored: damage counted by the file; shown: since counted_from */
-            arr(&o, "damage", c.a, c.n, cb && i < cb->n_sections ? cb->base[i] : 0, 10);
+            arr(&o, "damage", c.a, c.n,
+                cb && i < cb->n_sections ? cb->base[i] - cb->initial[i] : 0, 10);
             arr(&o, "damage_rate_per_h", c.b, c.n, 0, 10);
             buf_putc(&o, '}');
         }
@@ -482,6 +501,7 @@ void backend_cm_status(backend_t *b, cJSON *o)
         return;
     }
     cm_fatigue(b->cm, f);
+    cm_shown(b, f);
     int imax = -1, irate = -1;
     for (int i = 0; i < f->n_sections; i++) {
         if (imax < 0 || f->s[i].damage > f->s[imax].damage)
@@ -538,6 +558,7 @@ void backend_cm_metrics(backend_t *b, buf_t *o)
     if (!f)
         return;
     cm_fatigue(b->cm, f);
+    cm_shown(b, f);
     buf_puts(o, "# HELP torsiond_fatigue_damage Palmgren-Miner damage of the shaft section since "
                 "fatigue_since (1 = its life used up; the rainflow residue counted as half "
                 "cycles).\n"

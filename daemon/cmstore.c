@@ -43,9 +43,11 @@ static void utc(double t, char *out, size_t len)
 }
 
 int cmstore_base_load(const char *db_path, const plant_t *p, double since, double now,
-                      cmstore_base_t *out, char *why, size_t why_len)
+                      const double *initial, cmstore_base_t *out, char *why, size_t why_len)
 {
     memset(out, 0, sizeof *out);
+    for (int i = 0; initial && i < p->n_sections; i++)
+        out->initial[i] = initial[i];
     out->since = since;
     out->resumed_t = NAN;
     out->n_sections = p->n_sections;

@@ -10,8 +10,11 @@
  * The damage series hold the damage counted by this database since its
  * first record (the "absolute" damage A), whatever fatigue_since says; the
  * figures shown (cm's damage) are the damage since fatigue_since:
- *   shown = A - base (+ the rows' base, constant for a run)
- * where base is A at the date (cmstore_base_load). So a restart resumes A
+ *   cm's damage = A - base, shown = cm's damage + initial
+ * where base is A at the date (cmstore_base_load) and initial the damage
+ * consumed before the records (fatigue_initial.<section>), added only where
+ * the figures are shown: a large initial added to A's 1e-20 and taken off
+ * again would round A away. So a restart resumes A
  * from its newest row (the damage survives a kill -9 but for at most one
  * store_s), and a changed date only moves base.
  *
@@ -35,8 +38,10 @@ typedef struct {
     double counted_from; /* Unix s the damage shown is counted from */
     char note[CMSTORE_NOTE_MAX]; /* why counted_from is not since ("" when it is) */
     int n_sections;
-    double base[PLANT_MAX_SECTIONS];   /* A at counted_from (the stored rows minus base: shown) */
-    double offset[PLANT_MAX_SECTIONS]; /* cm_config_t.damage_offset: A's newest row - base */
+    double base[PLANT_MAX_SECTIONS];    /* A at counted_from */
+    double initial[PLANT_MAX_SECTIONS]; /* consumed before the records (fatigue_initial): added
+                                         * where the figures are shown, never stored */
+    double offset[PLANT_MAX_SECTIONS];  /* cm_config_t.damage_offset: A's newest row - base */
     double resumed_t;                  /* time of the newest damage row at start (NaN: none) */
 } cmstore_base_t;
 
@@ -56,9 +61,10 @@ void cmstore_series(char *out, const char *kind, const char *name, const char *f
  *   after the newest     counted from since, or from now when since is
  *                        later (in the future: note says so; a restart
  *                        after the date counts from it)
+ * initial (per section of p, copied into out; NULL: 0) is for the display.
  * 0, or a negative code with why (the database cannot be read). */
 int cmstore_base_load(const char *db_path, const plant_t *p, double since, double now,
-                      cmstore_base_t *out, char *why, size_t why_len);
+                      const double *initial, cmstore_base_t *out, char *why, size_t why_len);
 
 typedef struct cmstore cmstore_t;
 

@@ -334,6 +334,40 @@ int config_alarm_defs(const config_t *c, alarm_def_t *out, int max, int *n, char
     return 0;
 }
 
+/* A fatigue_initial.<section> = damage entry: given once, a number >= 0 (the
+ * section is checked against the plant by preflight). */
+static int add_initial(config_t *c, const char *section, const char *v, int line, char *why,
+                       size_t wl)
+{
+    if (!section[0] || strlen(section) >= sizeof c->initial[0].section) {
+        td_why(why, wl, "%s%.60s: expected a section name of 1 to %zu characters",
+               CONFIG_INITIAL_PREFIX, section, sizeof c->initial[0].section - 1);
+        return TD_EINVAL;
+    }
+    for (int i = 0; i < c->n_initial; i++)
+        if (!strcmp(c->initial[i].section, section)) {
+            td_why(why, wl, "%s%s given twice (first at line %d)", CONFIG_INITIAL_PREFIX, section,
+                   c->initial[i].line);
+            return TD_EPARSE;
+        }
+    if (c->n_initial == CONFIG_INITIAL_MAX) {
+        td_why(why, wl, "%s%s: at most %d entries", CONFIG_INITIAL_PREFIX, section,
+               CONFIG_INITIAL_MAX);
+        return TD_EINVAL;
+    }
+    double d;
+    if (!num_decimal(v, &d) || !(d >= 0) || !isfinite(d)) {
+        td_why(why, wl, "%s%s: expected a damage >= 0 (a number), got '%.40s'",
+               CONFIG_INITIAL_PREFIX, section, v);
+        return TD_EINVAL;
+    }
+    config_initial_t *e = &c->initial[c->n_initial++];
+    snprintf(e->section, sizeof e->section, "%s", section);
+    e->damage = d;
+    e->line = line;
+    return 0;
+}
+
 /* An alarm.<id> = spec entry: given once, and checked with the entries so far. */
 static int add_alarm(config_t *c, const char *id, const char *spec, int line, char *why,
                      size_t wl)
@@ -436,6 +470,15 @@ int config_parse(config_t *c, const char *text, size_t len, const char *name, ch
         }
         if (!strncmp(key, CHANMAP_KEY_PREFIX, strlen(CHANMAP_KEY_PREFIX))) {
             int rc = add_channel(&next, key + strlen(CHANMAP_KEY_PREFIX), value, lineno, msg,
+                                 sizeof msg);
+            if (rc) {
+                td_why(why, why_len, "%s:%d: %s", name, lineno, msg);
+                return rc;
+            }
+            continue;
+        }
+        if (!strncmp(key, CONFIG_INITIAL_PREFIX, strlen(CONFIG_INITIAL_PREFIX))) {
+            int rc = add_initial(&next, key + strlen(CONFIG_INITIAL_PREFIX), value, lineno, msg,
                                  sizeof msg);
             if (rc) {
                 td_why(why, why_len, "%s:%d: %s", name, lineno, msg);

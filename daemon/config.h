@@ -17,6 +17,16 @@
 #define CONFIG_CHANNELS_MAX 128        /* channel.<rig name> entries */
 #define CONFIG_ALARMS_MAX   32         /* alarm.<id> entries */
 #define CONFIG_ALARM_PREFIX "alarm."
+#define CONFIG_INITIAL_MAX  16 /* fatigue_initial.<section> entries */
+#define CONFIG_INITIAL_PREFIX "fatigue_initial."
+
+/* One fatigue_initial.<section> = damage entry: the damage a shaft section
+ * consumed before the database's records (docs/fatigue.md). */
+typedef struct {
+    char section[48];
+    double damage; /* >= 0, finite */
+    int line;      /* where the file gave it */
+} config_initial_t;
 
 /* One channel-map entry: key channel.<rig> = spec (ingest/chanmap.h). */
 typedef struct {
@@ -90,6 +100,8 @@ typedef struct {
     double cm_store_s;         /* the figures stored every this much frame time, s (10) */
     double retention_cm_s;     /* their rows kept this long, s (2 years) */
     char fatigue_since[40];    /* damage counted from this RFC 3339 time ("": the records' start) */
+    int n_initial;             /* fatigue_initial.<section> entries */
+    config_initial_t initial[CONFIG_INITIAL_MAX];
     int n_alarms;         /* alarm.<id> entries, over the defaults (docs/operations.md, "Alarms") */
     config_alarm_t alarms[CONFIG_ALARMS_MAX];
 } config_t;

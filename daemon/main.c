@@ -461,8 +461,9 @@ int main(int argc, char **argv)
         double since = NAN; /* the damage resumes from the stored series (docs/fatigue.md) */
         if (cfg.fatigue_since[0])
             config_since(cfg.fatigue_since, &since, why, sizeof why); /* checked by config_check */
-        if (cmstore_base_load(cfg.db, &plant, since, run_t0, &cmb, why,
-                              sizeof why)) {
+        double initial[PLANT_MAX_SECTIONS];
+        if (preflight_fatigue_initial(&cfg, &plant, initial, why, sizeof why) ||
+            cmstore_base_load(cfg.db, &plant, since, run_t0, initial, &cmb, why, sizeof why)) {
             log_msg(LOG_ERR, "monitor", "%s", why);
             goto out_stop_writer;
         }

@@ -16,6 +16,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "common/buf.h"
 #include "common/err.h"
 #include "common/log.h"
 #include "daemon/backend.h"
@@ -191,6 +192,8 @@ int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, c
     engine_destroy(probe);
     if (rc < 0)
         return rc;
+    if ((rc = preflight_fatigue_initial(cfg, ec->plant, NULL, why, why_len)) < 0)
+        return rc;
     char *eigen = NULL; /* the API's list of modes, which the start computes too */
     rc = backend_eigen_json(ec->plant, &eigen, why, why_len);
     free(eigen);
@@ -226,6 +229,32 @@ int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, c
                 ac.protect_reads ? ", and with protect_reads every read but /livez, /readyz "
                                    "and the dashboard's files"
                                  : "");
+    return 0;
+}
+
+int preflight_fatigue_initial(const config_t *cfg, const plant_t *p, double *out, char *why,
+                              size_t why_len)
+{
+    for (int i = 0; out && i < p->n_sections; i++)
+        out[i] = 0;
+    for (int k = 0; k < cfg->n_initial; k++) {
+        const config_initial_t *e = &cfg->initial[k];
+        int i = 0;
+        while (i < p->n_sections && strcmp(p->sections[i].name, e->section))
+            i++;
+        if (i == p->n_sections) {
+            buf_t m = BUF_INIT;
+            for (int j = 0; j < p->n_sections; j++)
+                buf_printf(&m, "%s%s", j ? ", " : "", p->sections[j].name);
+            td_why(why, why_len, "%s%s: the plant has no section %s (it has %s)",
+                   CONFIG_INITIAL_PREFIX, e->section, e->section,
+                   buf_str(&m) ? buf_str(&m) : "none");
+            buf_reset(&m);
+            return TD_EINVAL;
+        }
+        if (out)
+            out[i] = e->damage;
+    }
     return 0;
 }
 

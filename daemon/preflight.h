@@ -33,6 +33,12 @@ int preflight_db(const char *path, char *why, size_t why_len);
  * cfg's retention, the default check budget (the names are static). */
 void preflight_store_config(const config_t *cfg, store_config_t *sc);
 
+/* cfg's fatigue_initial.<section> entries against p's sections: each names
+ * one, else TD_EINVAL with why naming the key and the sections there are.
+ * out (NULL: not filled): per section of p, its entry's damage or 0. */
+int preflight_fatigue_initial(const config_t *cfg, const plant_t *p, double *out, char *why,
+                              size_t why_len);
+
 /* What an existing database at sc->path says of a run at speed_factor, now
  * being the wall clock (Unix s), found without writing anything: store_probe
  * (another process holds it; damaged; a schema version this build does not
@@ -52,7 +58,8 @@ int preflight_database(const store_config_t *sc, double speed_factor, double now
  * (preflight_cpu), rig mode's rules (source = rig runs at speed 1;
  * udp_listen only with source = rig), MQTT's keys and files when it is on
  * (mqttd_check: no connection), the engine configuration (an engine
- * is built from ec, on a rig source of its own in rig mode, and freed), the plant's modes the API
+ * is built from ec, on a rig source of its own in rig mode, and freed), the fatigue_initial
+ * entries against the plant's sections (preflight_fatigue_initial), the plant's modes the API
  * lists (backend_eigen_json), the API (api_open: token file, static_dir, bind address, the port
  * bound and listening), the database path (preflight_db) and, when the
  * database exists, its own verdicts on this run (preflight_database, on

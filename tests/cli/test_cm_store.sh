@@ -71,6 +71,12 @@ expect 2 "fatigue_since: expected an RFC 3339 time such as 2026-01-01T00:00:00Z,
     "$D" --config "$tmp/c.conf" --check-config
 conf 'fatigue_since = 2026-13-01T00:00:00Z'
 expect 2 "fatigue_since: month 13 is not in 01..12" "$D" --config "$tmp/c.conf" --check-config
+conf 'fatigue_initial.shaft_in = -0.1'
+expect 2 "fatigue_initial.shaft_in: expected a damage >= 0 (a number), got '-0.1'" \
+    "$D" --config "$tmp/c.conf" --check-config
+conf 'fatigue_initial.keyseat = 0.1'
+expect 2 "fatigue_initial.keyseat: the plant has no section keyseat (it has shaft_in, shaft_out)" \
+    "$D" --config "$tmp/c.conf" --check-config --port 0 --db "$tmp/check.db"
 
 # ---- run 1: rows appear, the shell reads them live, the history routes give them -------------
 start
@@ -159,13 +165,22 @@ assert o['damage'][i] == 0 and all(x < 0 for x in o['damage'][:i]) and o['damage
 assert d['since'] == $since_s"
 kill -TERM "$pid"; wait "$pid"; pid=""
 
-# ---- before the records: from the first; in the future: from the run's start -------------------
-start "fatigue_since = 2000-01-01T00:00:00Z"
+# ---- before the records: from the first, with damage consumed before them; in the future: ----
+# ---- from the run's start ------------------------------------------------------------------------
+before=$(q "SELECT c.value FROM cm_series c JOIN cm_series_names n ON n.id = c.series
+  WHERE n.name = 'fatigue.shaft_out.damage' ORDER BY t DESC LIMIT 1")
+start "fatigue_since = 2000-01-01T00:00:00Z" "fatigue_initial.shaft_out = 0.5"
 fatigue || bad "no evaluation with an early fatigue_since"
-json "assert d['since'] == 946684800 and abs(d['counted_from'] - $first_t) < 1e-3; \
-assert 'before the first record' in d['counted_from_note']"
+json "s = {x['name']: x for x in d['sections']}; assert d['since'] == 946684800 and abs(d['counted_from'] - $first_t) < 1e-3; \
+assert 'before the first record' in d['counted_from_note']; \
+assert s['shaft_out']['damage'] >= 0.5 + $before and s['shaft_in']['damage'] < 0.5"
 grep -q "fatigue_since 2000-01-01T00:00:00Z is before the first record" "$tmp/log" && ok || bad "not logged: $(cat "$tmp/log")"
+wait_rows $(($(rows) + 1)) 10 || bad "no row with fatigue_initial"
 kill -TERM "$pid"; wait "$pid"; pid=""
+# the rows stay the file's own damage: fatigue_initial is not stored
+q "SELECT max(value) FROM cm_series c JOIN cm_series_names n ON n.id = c.series
+  WHERE n.name = 'fatigue.shaft_out.damage'" | python3 -c "import sys; v = float(sys.stdin.read()); assert $before <= v < 0.5, v" &&
+    ok || bad "fatigue_initial went into the stored rows"
 newest=$(q "SELECT c.value FROM cm_series c JOIN cm_series_names n ON n.id = c.series
   WHERE n.name = 'fatigue.shaft_out.damage' ORDER BY t DESC LIMIT 1")
 newest_t=$(q "SELECT max(t) / 1000.0 FROM cm_series")

@@ -112,7 +112,7 @@ static void write_rows(const char *path)
 static void load(const char *path, double since, double now, cmstore_base_t *b)
 {
     char why[256] = "";
-    if (cmstore_base_load(path, &plant, since, now, b, why, sizeof why))
+    if (cmstore_base_load(path, &plant, since, now, NULL, b, why, sizeof why))
         fail_msg("cmstore_base_load: %s", why);
 }
 
@@ -166,6 +166,17 @@ static void test_base_cases(void **state)
     assert_true(b.counted_from == T0 + 100);
     assert_true(b.offset[0] == 0 && b.base[0] == A(0, 4));
     assert_non_null(strstr(b.note, "in the future"));
+    /* damage consumed before the records: added to what is shown, whatever the date */
+    double initial[PLANT_MAX_SECTIONS] = {0.25, 0.5};
+    char why[256] = "";
+    assert_int_equal(cmstore_base_load(f->path, &plant, T0 + 25, T0 + 100, initial, &b, why,
+                                       sizeof why),
+                     0);
+    for (int i = 0; i < 2; i++) {
+        assert_true(b.initial[i] == initial[i]);
+        assert_true(b.base[i] == A(i, 2));
+        assert_true(b.offset[i] == A(i, 4) - A(i, 2)); /* initial is the display's */
+    }
 }
 
 static void test_base_empty(void **state)
@@ -182,7 +193,7 @@ static void test_base_empty(void **state)
     assert_true(b.counted_from == T0);
     assert_non_null(strstr(b.note, "in the future"));
     char why[256] = "";
-    assert_int_equal(cmstore_base_load("/nonexistent/dir/x.db", &plant, NAN, T0, &b, why,
+    assert_int_equal(cmstore_base_load("/nonexistent/dir/x.db", &plant, NAN, T0, NULL, &b, why,
                                        sizeof why),
                      TD_EIO);
     assert_non_null(strstr(why, "/nonexistent/dir/x.db"));
@@ -212,8 +223,10 @@ static void test_poll(void **state)
     cm_t *cm = cm_create(&cc, why, sizeof why);
     assert_non_null(cm);
     cmstore_base_t b = {.n_sections = plant.n_sections};
-    for (int i = 0; i < plant.n_sections; i++)
+    for (int i = 0; i < plant.n_sections; i++) {
         b.base[i] = 0.5 * (i + 1);
+        b.initial[i] = 0.125; /* the display's: not in the rows */
+    }
     assert_null(cmstore_create(cm, w, &b, 0.5)); /* store_s < 1 */
     cmstore_t *c = cmstore_create(cm, w, &b, 5);
     assert_non_null(c);

@@ -411,6 +411,22 @@ static void test_since(void **state)
                            sizeof why),
                      0);
     assert_int_equal(config_check(&c, why, sizeof why), 0);
+    /* fatigue_initial.<section>: numbers >= 0, each section once */
+    assert_int_equal(parse(&c, "fatigue_initial.shaft_in = 0.125\nfatigue_initial.b = 0", why,
+                           sizeof why),
+                     0);
+    assert_int_equal(c.n_initial, 2);
+    assert_string_equal(c.initial[0].section, "shaft_in");
+    assert_true(c.initial[0].damage == 0.125 && c.initial[0].line == 1);
+    config_default(&c);
+    assert_int_equal(parse(&c, "fatigue_initial.a = 1\nfatigue_initial.a = 2", why, sizeof why),
+                     TD_EPARSE);
+    assert_non_null(strstr(why, "fatigue_initial.a given twice (first at line 1)"));
+    assert_int_equal(parse(&c, "fatigue_initial.a = -1", why, sizeof why), TD_EINVAL);
+    assert_non_null(strstr(why, "fatigue_initial.a: expected a damage >= 0 (a number), got '-1'"));
+    assert_int_equal(parse(&c, "fatigue_initial.a = x", why, sizeof why), TD_EINVAL);
+    assert_int_equal(parse(&c, "fatigue_initial. = 1", why, sizeof why), TD_EINVAL);
+    assert_int_equal(c.n_initial, 0); /* a refused file changes nothing */
 }
 
 /* channel.<rig> entries: kept in order, checked against the map as they

@@ -408,6 +408,30 @@ static void test_database(void **state)
     assert_non_null(strstr(why, want));
 }
 
+/* fatigue_initial.<section> entries against the plant's sections */
+static void test_fatigue_initial(void **state)
+{
+    (void)state;
+    plant_t p;
+    assert_int_equal(plant_reference(&p), 0);
+    config_t c;
+    config_default(&c);
+    const char *text = "fatigue_initial.shaft_out = 0.25\n";
+    char why[256] = "";
+    assert_int_equal(config_parse(&c, text, strlen(text), "t.conf", why, sizeof why), 0);
+    double out[PLANT_MAX_SECTIONS];
+    out[0] = out[1] = -1;
+    assert_int_equal(preflight_fatigue_initial(&c, &p, out, why, sizeof why), 0);
+    assert_true(!strcmp(p.sections[1].name, "shaft_out") && out[1] == 0.25 && out[0] == 0);
+    assert_int_equal(preflight_fatigue_initial(&c, &p, NULL, why, sizeof why), 0);
+    text = "fatigue_initial.keyseat = 0.1\n";
+    config_default(&c);
+    assert_int_equal(config_parse(&c, text, strlen(text), "t.conf", why, sizeof why), 0);
+    assert_int_equal(preflight_fatigue_initial(&c, &p, out, why, sizeof why), TD_EINVAL);
+    assert_string_equal(why, "fatigue_initial.keyseat: the plant has no section keyseat (it has "
+                             "shaft_in, shaft_out)");
+}
+
 static void test_exit_status(void **state)
 {
     (void)state;
@@ -428,6 +452,7 @@ int main(void)
         cmocka_unit_test(test_run),
         cmocka_unit_test(test_database),
         cmocka_unit_test(test_exit_status),
+        cmocka_unit_test(test_fatigue_initial),
     };
     return cmocka_run_group_tests(tests, group_setup, group_teardown);
 }
