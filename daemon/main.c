@@ -231,6 +231,7 @@ int main(int argc, char **argv)
                 printf("%s\n", config_key_name(k));
             printf("%s<rig name>\n", CHANMAP_KEY_PREFIX);
             printf("alarm.<id>\n");
+            printf("%s<section>\n", CONFIG_INITIAL_PREFIX);
             return 0;
         }
     }

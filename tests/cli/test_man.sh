@@ -59,7 +59,7 @@ while read -r k; do
     esac
 done <"$tmp/keys"
 while read -r k; do
-    grep -qxF -- "$k" "$tmp/keys" || case "$k" in channel.*|alarm.*) ;; *) echo "$k" ;; esac
+    grep -qxF -- "$k" "$tmp/keys" || case "$k" in channel.*|alarm.*|fatigue_initial.*) ;; *) echo "$k" ;; esac
 done <"$tmp/key_tags" >"$tmp/stale"
 [ ! -s "$tmp/stale" ] && ok || bad "torsiond.conf(5) documents keys the daemon lacks: $(tr '\n' ' ' <"$tmp/stale")"
 
