@@ -177,6 +177,12 @@ size_t config_diff(const config_t *a, const config_t *b, const char **names, siz
         if (!same && n++ < max)
             names[n - 1] = keys[i].name;
     }
+    bool same = a->n_initial == b->n_initial; /* the entries, in file order */
+    for (int k = 0; same && k < a->n_initial; k++)
+        same = !strcmp(a->initial[k].section, b->initial[k].section) &&
+               a->initial[k].damage == b->initial[k].damage;
+    if (!same && n++ < max)
+        names[n - 1] = CONFIG_INITIAL_PREFIX "<section>";
     return n;
 }
 

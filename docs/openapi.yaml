@@ -1449,7 +1449,7 @@ components:
             properties:
               name: {type: string}
               t: {type: array, items: {type: number}, description: "the rows' frame times, Unix s (3 decimals)"}
-              damage: {type: array, items: {type: number}, description: "cumulative, since counted_from (below 0 before it)"}
+              damage: {type: array, items: {type: number}, description: "cumulative, since counted_from, plus fatigue_initial (below it before counted_from)"}
               damage_rate_per_h:
                 type: array
                 items: {type: number, nullable: true}

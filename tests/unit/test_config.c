@@ -427,6 +427,12 @@ static void test_since(void **state)
     assert_int_equal(parse(&c, "fatigue_initial.a = x", why, sizeof why), TD_EINVAL);
     assert_int_equal(parse(&c, "fatigue_initial. = 1", why, sizeof why), TD_EINVAL);
     assert_int_equal(c.n_initial, 0); /* a refused file changes nothing */
+    config_t d = c;
+    assert_int_equal(parse(&d, "fatigue_initial.x = 0.5", why, sizeof why), 0);
+    const char *names[4];
+    assert_int_equal(config_diff(&c, &d, names, 4), 1);
+    assert_string_equal(names[0], "fatigue_initial.<section>");
+    assert_int_equal(config_diff(&d, &d, names, 4), 0);
 }
 
 /* channel.<rig> entries: kept in order, checked against the map as they
