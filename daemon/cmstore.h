@@ -34,15 +34,15 @@
 
 /* Where the damage is counted from, fixed for a run. */
 typedef struct {
-    double since;        /* fatigue_since, Unix s (NaN: not configured) */
-    double counted_from; /* Unix s the damage shown is counted from */
+    double since;                /* fatigue_since, Unix s (NaN: not configured) */
+    double counted_from;         /* Unix s the damage shown is counted from */
     char note[CMSTORE_NOTE_MAX]; /* why counted_from is not since ("" when it is) */
     int n_sections;
     double base[PLANT_MAX_SECTIONS];    /* A at counted_from */
     double initial[PLANT_MAX_SECTIONS]; /* consumed before the records (fatigue_initial): added
                                          * where the figures are shown, never stored */
     double offset[PLANT_MAX_SECTIONS];  /* cm_config_t.damage_offset: A's newest row - base */
-    double resumed_t;                  /* time of the newest damage row at start (NaN: none) */
+    double resumed_t;                   /* time of the newest damage row at start (NaN: none) */
 } cmstore_base_t;
 
 /* The series name of a section's (kind "fatigue") or a channel's mode

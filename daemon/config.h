@@ -175,8 +175,9 @@ int config_host_port(const char *s, char *host, size_t host_len, int *port);
 const char *config_key_name(size_t i);
 
 /* Names of the keys whose values differ between a and b, in the table's
- * order (then "fatigue_initial.<section>" when those entries differ), into names[max]; returns how many differ (may exceed max). For a
- * reload: what changed in the file, and so what a restart would apply. */
+ * order (then "fatigue_initial.<section>" when those entries differ), into
+ * names[max]; returns how many differ (may exceed max). For a reload: what
+ * changed in the file, and so what a restart would apply. */
 size_t config_diff(const config_t *a, const config_t *b, const char **names, size_t max);
 /* The alarm definitions in force: monitor_default_alarms, each replaced by
  * an alarm.<id> entry of its id or dropped by alarm.<id> = off, then the

@@ -218,10 +218,9 @@ int store_cm_list(store_reader_t *r, store_cm_info_t *out, int max, char *why, s
 long store_cm_read(store_reader_t *r, const char *series, double from, double to, int points,
                    double *t, double *v, char *why, size_t why_len)
 {
-    if (!r || !t || !v || !isfinite(from) || !isfinite(to) || !(from < to) ||
-        points < 1 || points > POINTS_MAX) {
-        td_why(why, why_len, "cm read: need from < to (finite) and points in [1, %d]",
-               POINTS_MAX);
+    if (!r || !t || !v || !isfinite(from) || !isfinite(to) || !(from < to) || points < 1 ||
+        points > POINTS_MAX) {
+        td_why(why, why_len, "cm read: need from < to (finite) and points in [1, %d]", POINTS_MAX);
         return TD_EINVAL;
     }
     int64_t id = 0;

@@ -169,9 +169,8 @@ static void test_base_cases(void **state)
     /* damage consumed before the records: added to what is shown, whatever the date */
     double initial[PLANT_MAX_SECTIONS] = {0.25, 0.5};
     char why[256] = "";
-    assert_int_equal(cmstore_base_load(f->path, &plant, T0 + 25, T0 + 100, initial, &b, why,
-                                       sizeof why),
-                     0);
+    assert_int_equal(
+        cmstore_base_load(f->path, &plant, T0 + 25, T0 + 100, initial, &b, why, sizeof why), 0);
     for (int i = 0; i < 2; i++) {
         assert_true(b.initial[i] == initial[i]);
         assert_true(b.base[i] == A(i, 2));
@@ -193,9 +192,9 @@ static void test_base_empty(void **state)
     assert_true(b.counted_from == T0);
     assert_non_null(strstr(b.note, "in the future"));
     char why[256] = "";
-    assert_int_equal(cmstore_base_load("/nonexistent/dir/x.db", &plant, NAN, T0, NULL, &b, why,
-                                       sizeof why),
-                     TD_EIO);
+    assert_int_equal(
+        cmstore_base_load("/nonexistent/dir/x.db", &plant, NAN, T0, NULL, &b, why, sizeof why),
+        TD_EIO);
     assert_non_null(strstr(why, "/nonexistent/dir/x.db"));
 }
 
@@ -277,7 +276,7 @@ static void test_poll(void **state)
         assert_true(v[0] >= b.base[i] && v[2] > v[0]); /* cumulative, over its base */
         cmstore_series(n, "fatigue", fig.s[i].name, "damage_rate_per_h");
         assert_int_equal(store_cm_read(r, n, T0, T0 + 100, 8, t, v, why, sizeof why), 3);
-        assert_true(isnan(v[0]));   /* one evaluation: no rate yet (NULL) */
+        assert_true(isnan(v[0])); /* one evaluation: no rate yet (NULL) */
         assert_true(v[2] > 0);
     }
     store_reader_close(r);

@@ -19,7 +19,7 @@
 #include "common/err.h"
 #include "storage/store.h"
 
-#define T0 1700000000.0
+#define T0  1700000000.0
 #define NCH 2
 
 static const char *const names[NCH] = {"a", "b"};
@@ -145,9 +145,8 @@ static void test_round_trip(void **state)
                      1);
     assert_true(v[0] == 42.5);
     /* empty range, unknown series */
-    assert_int_equal(store_cm_read(r, "fatigue.s1.damage", T0 + 30, T0 + 100, 10, t, v, why,
-                                   sizeof why),
-                     0);
+    assert_int_equal(
+        store_cm_read(r, "fatigue.s1.damage", T0 + 30, T0 + 100, 10, t, v, why, sizeof why), 0);
     assert_int_equal(store_cm_read(r, "nope", T0, T0 + 100, 10, t, v, why, sizeof why),
                      TD_ENOTFOUND);
     assert_non_null(strstr(why, "nope"));
@@ -204,8 +203,7 @@ static void test_decimation(void **state)
     store_t *s = open_ok(&cfg);
     enum { N = 1000 };
     for (int i = 0; i < N; i++) /* every 10 s, a cumulative series with gaps (NaN) */
-        assert_int_equal(store_cm_put(s, "c", "1", T0 + 10.0 * i, i % 97 == 5 ? NAN : i * 1e-6),
-                         0);
+        assert_int_equal(store_cm_put(s, "c", "1", T0 + 10.0 * i, i % 97 == 5 ? NAN : i * 1e-6), 0);
     assert_int_equal(store_commit(s), 0);
     store_reader_t *r = reader_ok(f->path);
     double t[100], v[100];
