@@ -79,6 +79,17 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         } else
             assert(why[0] != '\0');
     }
+    static const char *const ckeys[] = {"from", "to", "points", "section", NULL};
+    if (query_check(&q, ckeys, why, sizeof why) == 0) {
+        api_cm_history_req_t c;
+        why[0] = '\0';
+        if (query_cm_history(&q, "section", &c, why, sizeof why) == 0) {
+            assert(c.from >= HISTORY_T_MIN && c.to <= HISTORY_T_MAX && c.from < c.to);
+            assert(c.points >= 1 && c.points <= HISTORY_MAX_POINTS);
+            assert(!c.name || c.name[0]);
+        } else
+            assert(why[0] != '\0');
+    }
     static const char *const lkeys[] = {"after", "limit", NULL};
     if (query_check(&q, lkeys, why, sizeof why) == 0) {
         long after;
