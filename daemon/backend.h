@@ -18,6 +18,7 @@
 #include "daemon/rig.h"
 #include "daemon/udp.h"
 #include "daemon/writer.h"
+#include "daemon/cmstore.h"
 #include "monitor/cm.h"
 #include "monitor/monitor.h"
 
@@ -30,6 +31,7 @@ typedef struct {
     monitor_t *monitor; /* the figures derived from the frames (borrowed) */
     cm_t *cm;           /* condition monitoring (borrowed; NULL: off) */
     const lin_result_t *cm_modes; /* the model's linearised modes (borrowed; NULL: none) */
+    const cmstore_base_t *cm_base; /* where the damage is counted from (borrowed; NULL: cm off) */
     /* rig mode (borrowed; NULL in the simulation): the hub, its UDP listener and the
      * command out (each NULL when not configured) */
     rig_t *rig;
@@ -65,6 +67,12 @@ void backend_bind_alarms(backend_t *b, api_backend_t *be);
 void backend_alarms_status(backend_t *b, struct cJSON *o);
 void backend_alarms_metrics(backend_t *b, buf_t *o);
 
+/* The calling thread's store reader (opened on first use, closed with the
+ * thread), NULL with why; backend_drop_reader closes it after a failure rc
+ * that says the connection is bad (the next use opens a fresh one). */
+store_reader_t *backend_reader(backend_t *b, char *why, size_t why_len);
+void backend_drop_reader(backend_t *b, int rc);
+
 /* Condition monitoring's part (daemon/backend_cm.c): GET /api/v1/fatigue and
  * /api/v1/spectrum into *be; status.fatigue (compact: the largest damage and
  * rate and their sections; null when off) into o; the torsiond_fatigue_* and
@@ -79,10 +87,12 @@ void backend_cm_metrics(backend_t *b, buf_t *o);
  * caller frees; NULL when the model refuses the plant: then nothing is
  * tracked, and why says so in *note), the first CM_MAX_TRACK of them worth
  * tracking as targets, densities over window_s with segment samples. The
- * cm_t or NULL with why (a bad window or segment, out of memory). */
+ * cm_t or NULL with why (a bad window or segment, out of memory).
+ * damage_offset: per section of p, added to the damage (copied; NULL: 0;
+ * daemon/cmstore.h's offsets). */
 cm_t *backend_cm_create(const plant_t *p, const sim_config_t *sim, double fs_hz, double window_s,
                         int segment, double baseline_s, lin_result_t **modes, char *note,
-                        size_t note_len, char *why, size_t why_len);
+                        size_t note_len, char *why, size_t why_len, const double *damage_offset);
 
 /* A recorded setpoint change from old to now: a change of the damping mode,
  * or of the constant mode's damping, moves the coupled modes (docs/spectrum.md

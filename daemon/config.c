@@ -17,6 +17,7 @@
 #include "common/err.h"
 #include "common/num.h"
 #include "common/frame.h"
+#include "api/query.h"
 #include "daemon/mqtt.h"
 #include "ingest/chanmap.h"
 #include "monitor/monitor.h"
@@ -79,6 +80,8 @@ void config_default(config_t *c)
     c->spectrum_window_s = 60;
     c->spectrum_segment = 4096;
     c->mode_baseline_s = 600;
+    c->cm_store_s = 10;
+    c->retention_cm_s = 2 * 365 * 86400.0;
 }
 
 bool config_mqtt_on(const config_t *c)
@@ -146,6 +149,9 @@ static const struct key {
     {"spectrum_window_s", NULL, K_NUM, FIELD(spectrum_window_s)},
     {"spectrum_segment", NULL, K_INT, FIELD(spectrum_segment)},
     {"mode_baseline_s", NULL, K_NUM, FIELD(mode_baseline_s)},
+    {"cm_store_s", NULL, K_NUM, FIELD(cm_store_s)},
+    {"retention_cm_s", NULL, K_NUM, FIELD(retention_cm_s)},
+    {"fatigue_since", NULL, K_STR, FIELD(fatigue_since)},
     {"mqtt_tls_cert_file", NULL, K_STR, FIELD(mqtt_tls_cert_file)},
     {"mqtt_tls_key_file", NULL, K_STR, FIELD(mqtt_tls_key_file)},
 };
@@ -173,6 +179,12 @@ size_t config_diff(const config_t *a, const config_t *b, const char **names, siz
         if (!same && n++ < max)
             names[n - 1] = keys[i].name;
     }
+    bool same = a->n_initial == b->n_initial; /* the entries, in file order */
+    for (int k = 0; same && k < a->n_initial; k++)
+        same = !strcmp(a->initial[k].section, b->initial[k].section) &&
+               a->initial[k].damage == b->initial[k].damage;
+    if (!same && n++ < max)
+        names[n - 1] = CONFIG_INITIAL_PREFIX "<section>";
     return n;
 }
 
@@ -330,6 +342,40 @@ int config_alarm_defs(const config_t *c, alarm_def_t *out, int max, int *n, char
     return 0;
 }
 
+/* A fatigue_initial.<section> = damage entry: given once, a number >= 0 (the
+ * section is checked against the plant by preflight). */
+static int add_initial(config_t *c, const char *section, const char *v, int line, char *why,
+                       size_t wl)
+{
+    if (!section[0] || strlen(section) >= sizeof c->initial[0].section) {
+        td_why(why, wl, "%s%.60s: expected a section name of 1 to %zu characters",
+               CONFIG_INITIAL_PREFIX, section, sizeof c->initial[0].section - 1);
+        return TD_EINVAL;
+    }
+    for (int i = 0; i < c->n_initial; i++)
+        if (!strcmp(c->initial[i].section, section)) {
+            td_why(why, wl, "%s%s given twice (first at line %d)", CONFIG_INITIAL_PREFIX, section,
+                   c->initial[i].line);
+            return TD_EPARSE;
+        }
+    if (c->n_initial == CONFIG_INITIAL_MAX) {
+        td_why(why, wl, "%s%s: at most %d entries", CONFIG_INITIAL_PREFIX, section,
+               CONFIG_INITIAL_MAX);
+        return TD_EINVAL;
+    }
+    double d;
+    if (!num_decimal(v, &d) || !(d >= 0) || !isfinite(d)) {
+        td_why(why, wl, "%s%s: expected a damage >= 0 (a number), got '%.40s'",
+               CONFIG_INITIAL_PREFIX, section, v);
+        return TD_EINVAL;
+    }
+    config_initial_t *e = &c->initial[c->n_initial++];
+    snprintf(e->section, sizeof e->section, "%s", section);
+    e->damage = d;
+    e->line = line;
+    return 0;
+}
+
 /* An alarm.<id> = spec entry: given once, and checked with the entries so far. */
 static int add_alarm(config_t *c, const char *id, const char *spec, int line, char *why,
                      size_t wl)
@@ -432,6 +478,15 @@ int config_parse(config_t *c, const char *text, size_t len, const char *name, ch
         }
         if (!strncmp(key, CHANMAP_KEY_PREFIX, strlen(CHANMAP_KEY_PREFIX))) {
             int rc = add_channel(&next, key + strlen(CHANMAP_KEY_PREFIX), value, lineno, msg,
+                                 sizeof msg);
+            if (rc) {
+                td_why(why, why_len, "%s:%d: %s", name, lineno, msg);
+                return rc;
+            }
+            continue;
+        }
+        if (!strncmp(key, CONFIG_INITIAL_PREFIX, strlen(CONFIG_INITIAL_PREFIX))) {
+            int rc = add_initial(&next, key + strlen(CONFIG_INITIAL_PREFIX), value, lineno, msg,
                                  sizeof msg);
             if (rc) {
                 td_why(why, why_len, "%s:%d: %s", name, lineno, msg);
@@ -568,8 +623,26 @@ int config_args(config_t *c, int argc, char **argv, const char **config_path, bo
     return 0;
 }
 
+int config_since(const char *s, double *out, char *why, size_t why_len)
+{
+    /* RFC 3339 only ("2026-01-01T00:00:00Z"): the API's parser, without its other forms */
+    bool form = strlen(s) >= 20 && s[4] == '-' && s[7] == '-';
+    for (int i = 0; form && i < 4; i++)
+        form = s[i] >= '0' && s[i] <= '9';
+    char w[200] = "";
+    if (!form || query_parse_time("fatigue_since", s, 0, out, w, sizeof w)) {
+        td_why(why, why_len,
+               "fatigue_since: expected an RFC 3339 time such as 2026-01-01T00:00:00Z, got "
+               "'%.40s'%s%.200s",
+               s, w[0] ? "; " : "", w);
+        return TD_EINVAL;
+    }
+    return 0;
+}
+
 int config_check(const config_t *c, char *why, size_t why_len)
 {
+    char w2[320];
     if (c->port < 0 || c->port > 65535)
         td_why(why, why_len, "port: must be in [0, 65535], got %d", c->port);
     else if (!(c->speed >= 0.01 && c->speed <= 1000))
@@ -620,6 +693,12 @@ int config_check(const config_t *c, char *why, size_t why_len)
         td_why(why, why_len,
                "mode_baseline_s: must be in [0, 86400] s (0: learned on request only), got %g",
                c->mode_baseline_s);
+    else if (!(c->cm_store_s >= 1 && c->cm_store_s <= 3600))
+        td_why(why, why_len, "cm_store_s: must be in [1, 3600], got %g", c->cm_store_s);
+    else if (!(c->retention_cm_s > 0))
+        td_why(why, why_len, "retention_cm_s: must be > 0, got %g", c->retention_cm_s);
+    else if (c->fatigue_since[0] && config_since(c->fatigue_since, &(double){0}, w2, sizeof w2))
+        td_why(why, why_len, "%s", w2);
     else if (!(c->rig_max_age_s >= 0.002 && c->rig_max_age_s <= 60))
         td_why(why, why_len, "rig_max_age_s: must be in [0.002, 60], got %g", c->rig_max_age_s);
     else if (!(c->ingest_max_future_s >= 0 && c->ingest_max_future_s <= 86400))

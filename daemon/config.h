@@ -17,6 +17,16 @@
 #define CONFIG_CHANNELS_MAX 128        /* channel.<rig name> entries */
 #define CONFIG_ALARMS_MAX   32         /* alarm.<id> entries */
 #define CONFIG_ALARM_PREFIX "alarm."
+#define CONFIG_INITIAL_MAX  16 /* fatigue_initial.<section> entries */
+#define CONFIG_INITIAL_PREFIX "fatigue_initial."
+
+/* One fatigue_initial.<section> = damage entry: the damage a shaft section
+ * consumed before the database's records (docs/fatigue.md). */
+typedef struct {
+    char section[48];
+    double damage; /* >= 0, finite */
+    int line;      /* where the file gave it */
+} config_initial_t;
 
 /* One channel-map entry: key channel.<rig> = spec (ingest/chanmap.h). */
 typedef struct {
@@ -89,6 +99,11 @@ typedef struct {
     int spectrum_segment;      /* Welch segment, samples (4096) */
     double mode_baseline_s;    /* the tracked modes' baseline learned over this, s (600; 0: on
                                   request only) */
+    double cm_store_s;         /* the figures stored every this much frame time, s (10) */
+    double retention_cm_s;     /* their rows kept this long, s (2 years) */
+    char fatigue_since[40];    /* damage counted from this RFC 3339 time ("": the records' start) */
+    int n_initial;             /* fatigue_initial.<section> entries */
+    config_initial_t initial[CONFIG_INITIAL_MAX];
     int n_alarms;         /* alarm.<id> entries, over the defaults (docs/operations.md, "Alarms") */
     config_alarm_t alarms[CONFIG_ALARMS_MAX];
 } config_t;
@@ -131,6 +146,11 @@ int config_args(config_t *c, int argc, char **argv, const char **config_path, bo
  * ("spin_us: must be in [0, 500], got 900"). */
 int config_check(const config_t *c, char *why, size_t why_len);
 
+/* fatigue_since's value s (RFC 3339: "2026-01-01T00:00:00Z", an offset or a
+ * fraction allowed; 1970..2200) into *out, Unix s. 0, or TD_EINVAL with why
+ * naming the key and the value. */
+int config_since(const char *s, double *out, char *why, size_t why_len);
+
 /* Whether MQTT is on: one of mqtt_ingest_topic, mqtt_command_topic and
  * mqtt_status_topic is set. */
 bool config_mqtt_on(const config_t *c);
@@ -157,8 +177,9 @@ int config_host_port(const char *s, char *host, size_t host_len, int *port);
 const char *config_key_name(size_t i);
 
 /* Names of the keys whose values differ between a and b, in the table's
- * order, into names[max]; returns how many differ (may exceed max). For a
- * reload: what changed in the file, and so what a restart would apply. */
+ * order (then "fatigue_initial.<section>" when those entries differ), into
+ * names[max]; returns how many differ (may exceed max). For a reload: what
+ * changed in the file, and so what a restart would apply. */
 size_t config_diff(const config_t *a, const config_t *b, const char **names, size_t max);
 /* The alarm definitions in force: monitor_default_alarms, each replaced by
  * an alarm.<id> entry of its id or dropped by alarm.<id> = off, then the

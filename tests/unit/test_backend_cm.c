@@ -59,8 +59,9 @@ static void test_create(void **state)
     (void)state;
     lin_result_t *modes = NULL;
     char note[700], why[300];
-    cm_t *cm = backend_cm_create(&plant, &sim, 1000, 60, 4096, 0, &modes, note, sizeof note, why,
-                                 sizeof why);
+    cm_t *cm =
+        backend_cm_create(&plant, &sim, 1000, 60, 4096, 0, &modes, note, sizeof note, why, sizeof why,
+                          NULL);
     assert_non_null(cm);
     assert_non_null(modes);
     assert_string_equal(note, "");
@@ -73,8 +74,8 @@ static void test_create(void **state)
     cm_destroy(cm);
     free(modes);
     /* a bad segment: NULL, why names it, nothing to free */
-    cm =
-        backend_cm_create(&plant, &sim, 1000, 60, 3, 0, &modes, note, sizeof note, why, sizeof why);
+    cm = backend_cm_create(&plant, &sim, 1000, 60, 3, 0, &modes, note, sizeof note, why, sizeof why,
+                          NULL);
     assert_null(cm);
     assert_null(modes);
     assert_non_null(strstr(why, "segment"));
@@ -87,8 +88,9 @@ static void test_documents(void **state)
     memset(&b, 0, sizeof b);
     lin_result_t *modes = NULL;
     char note[700], why[300];
-    b.cm = backend_cm_create(&plant, &sim, 1000, 10, 1024, 0, &modes, note, sizeof note, why,
-                             sizeof why);
+    b.cm =
+        backend_cm_create(&plant, &sim, 1000, 10, 1024, 0, &modes, note, sizeof note, why, sizeof why,
+                          NULL);
     assert_non_null(b.cm);
     b.cm_modes = modes;
     api_backend_t be;
@@ -256,7 +258,7 @@ static void test_baseline_text(void **state)
     lin_result_t *modes = NULL;
     char note[700], why[300];
     cm_t *cm = backend_cm_create(&plant, &sim, 1000, 10, 1024, 0, &modes, note, sizeof note, why,
-                                 sizeof why);
+                                 sizeof why, NULL);
     assert_non_null(cm);
     cm_baseline_t b;
     cm_baseline_get(cm, &b);
@@ -333,7 +335,7 @@ static void test_setpoints_relearn(void **state)
     lin_result_t *modes = NULL;
     char note[700], why[300];
     b.cm = backend_cm_create(&plant, &sim, 1000, 10, 1024, 0, &modes, note, sizeof note, why,
-                             sizeof why);
+                             sizeof why, NULL);
     assert_non_null(b.cm);
     cm_baseline_t bl;
     cm_baseline_get(b.cm, &bl);
