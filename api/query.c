@@ -296,6 +296,33 @@ static int parse_time(const query_t *q, const char *key, double *out, char *why,
     return query_parse_time(key, v, q->now != 0 ? q->now : wall_now(), out, why, why_len);
 }
 
+/* from and to (required, from < to) and points (optional, [1,
+ * HISTORY_MAX_POINTS]; *points untouched when absent): the time range both
+ * history routes share. */
+static int parse_range(const query_t *q, double *from, double *to, int *points, char *why,
+                       size_t why_len)
+{
+    int rc = parse_time(q, "from", from, why, why_len);
+    if (!rc)
+        rc = parse_time(q, "to", to, why, why_len);
+    if (rc)
+        return rc;
+    if (!(*from < *to)) {
+        td_why(why, why_len, "to: must be greater than from");
+        return TD_EINVAL;
+    }
+    const char *v = query_get(q, "points");
+    if (v) {
+        long p;
+        if (!query_parse_long(v, 1, HISTORY_MAX_POINTS, &p)) {
+            td_why(why, why_len, "points: must be an integer in [1, %d]", HISTORY_MAX_POINTS);
+            return TD_EINVAL;
+        }
+        *points = (int)p;
+    }
+    return 0;
+}
+
 /* Splits the comma-separated channel list in names (modified) into h. */
 static int split_channels(char *names, api_history_req_t *h, char *why, size_t why_len)
 {
@@ -342,24 +369,9 @@ int query_history(const query_t *q, api_history_req_t *h, char **names, char *wh
         td_why(why, why_len, "channels: required (comma-separated channel names)");
         return TD_EINVAL;
     }
-    int rc = parse_time(q, "from", &h->from, why, why_len);
-    if (!rc)
-        rc = parse_time(q, "to", &h->to, why, why_len);
+    int rc = parse_range(q, &h->from, &h->to, &h->points, why, why_len);
     if (rc)
         return rc;
-    if (!(h->from < h->to)) {
-        td_why(why, why_len, "to: must be greater than from");
-        return TD_EINVAL;
-    }
-    const char *v;
-    if ((v = query_get(q, "points"))) {
-        long p;
-        if (!query_parse_long(v, 1, HISTORY_MAX_POINTS, &p)) {
-            td_why(why, why_len, "points: must be an integer in [1, %d]", HISTORY_MAX_POINTS);
-            return TD_EINVAL;
-        }
-        h->points = (int)p;
-    }
     /* one bucket may be narrower: there is no neighbour to share its t */
     double most = floor((h->to - h->from) / HISTORY_MIN_BUCKET_S + 1e-9);
     if (most < 1)
@@ -370,6 +382,7 @@ int query_history(const query_t *q, api_history_req_t *h, char **names, char *wh
                h->to - h->from, h->points);
         return TD_EINVAL;
     }
+    const char *v;
     if ((v = query_get(q, "format"))) {
         if (strcmp(v, "csv") == 0)
             h->csv = true;
@@ -390,24 +403,9 @@ int query_cm_history(const query_t *q, const char *name_key, api_cm_history_req_
 {
     memset(h, 0, sizeof *h);
     h->points = HISTORY_DEFAULT_POINTS;
-    int rc = parse_time(q, "from", &h->from, why, why_len);
-    if (!rc)
-        rc = parse_time(q, "to", &h->to, why, why_len);
+    int rc = parse_range(q, &h->from, &h->to, &h->points, why, why_len);
     if (rc)
         return rc;
-    if (!(h->from < h->to)) {
-        td_why(why, why_len, "to: must be greater than from");
-        return TD_EINVAL;
-    }
-    const char *v;
-    if ((v = query_get(q, "points"))) {
-        long p;
-        if (!query_parse_long(v, 1, HISTORY_MAX_POINTS, &p)) {
-            td_why(why, why_len, "points: must be an integer in [1, %d]", HISTORY_MAX_POINTS);
-            return TD_EINVAL;
-        }
-        h->points = (int)p;
-    }
     h->name = query_get(q, name_key);
     if (h->name && !h->name[0]) {
         td_why(why, why_len, "%s: empty", name_key);

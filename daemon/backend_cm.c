@@ -762,6 +762,17 @@ static void prom_num(buf_t *o, double v)
         buf_printf(o, "%.9g", v);
 }
 
+/* one gauge family with a sample per tracked mode (label mode="1"...) */
+static void mode_family(buf_t *o, const char *name, const char *help, const double *v, int n)
+{
+    buf_printf(o, "# HELP %s %s\n# TYPE %s gauge\n", name, help, name);
+    for (int k = 0; k < n; k++) {
+        buf_printf(o, "%s{mode=\"%d\"} ", name, k + 1);
+        prom_num(o, v[k]);
+        buf_putc(o, '\n');
+    }
+}
+
 void backend_cm_metrics(backend_t *b, buf_t *o)
 {
     if (!b->cm)
@@ -795,36 +806,27 @@ void backend_cm_metrics(backend_t *b, buf_t *o)
     free(f);
     cm_spectrum_info_t si;
     cm_spectrum(b->cm, CM_HOUSING, NULL, 0, &si);
-    buf_puts(o, "# HELP torsiond_mode_frequency_hz Frequency of a coupled mode tracked on the "
-                "housing angle's density (NaN: not found).\n"
-                "# TYPE torsiond_mode_frequency_hz gauge\n");
+    double freq[CM_MAX_TRACK], drift[CM_MAX_TRACK], base[CM_MAX_TRACK], shift[CM_MAX_TRACK];
     for (int k = 0; k < si.n_track; k++) {
-        buf_printf(o, "torsiond_mode_frequency_hz{mode=\"%d\"} ", k + 1);
-        prom_num(o, si.track[k].rc == 0 ? si.track[k].pk.freq_hz : NAN);
-        buf_putc(o, '\n');
+        freq[k] = si.track[k].rc == 0 ? si.track[k].pk.freq_hz : NAN;
+        drift[k] = si.track[k].drift_pct;
+        base[k] = si.track[k].base_hz;
+        shift[k] = si.track[k].shift_pct;
     }
-    buf_puts(o, "# HELP torsiond_mode_drift_pct (tracked - model) / model of a coupled mode on "
-                "the housing angle, per cent (NaN: not found).\n"
-                "# TYPE torsiond_mode_drift_pct gauge\n");
-    for (int k = 0; k < si.n_track; k++) {
-        buf_printf(o, "torsiond_mode_drift_pct{mode=\"%d\"} ", k + 1);
-        prom_num(o, si.track[k].drift_pct);
-        buf_putc(o, '\n');
-    }
-    buf_puts(o, "# HELP torsiond_mode_baseline_hz The drive's own settled frequency of a coupled "
-                "mode on the housing angle (NaN: not learned yet).\n"
-                "# TYPE torsiond_mode_baseline_hz gauge\n");
-    for (int k = 0; k < si.n_track; k++) {
-        buf_printf(o, "torsiond_mode_baseline_hz{mode=\"%d\"} ", k + 1);
-        prom_num(o, si.track[k].base_hz);
-        buf_putc(o, '\n');
-    }
-    buf_puts(o, "# HELP torsiond_mode_shift_pct (tracked - baseline) / baseline of a coupled "
-                "mode on the housing angle, per cent (NaN: not found or no baseline).\n"
-                "# TYPE torsiond_mode_shift_pct gauge\n");
-    for (int k = 0; k < si.n_track; k++) {
-        buf_printf(o, "torsiond_mode_shift_pct{mode=\"%d\"} ", k + 1);
-        prom_num(o, si.track[k].shift_pct);
-        buf_putc(o, '\n');
-    }
+    mode_family(o, "torsiond_mode_frequency_hz",
+                "Frequency of a coupled mode tracked on the housing angle's density (NaN: not "
+                "found).",
+                freq, si.n_track);
+    mode_family(o, "torsiond_mode_drift_pct",
+                "(tracked - model) / model of a coupled mode on the housing angle, per cent (NaN: "
+                "not found).",
+                drift, si.n_track);
+    mode_family(o, "torsiond_mode_baseline_hz",
+                "The drive's own settled frequency of a coupled mode on the housing angle (NaN: "
+                "not learned yet).",
+                base, si.n_track);
+    mode_family(o, "torsiond_mode_shift_pct",
+                "(tracked - baseline) / baseline of a coupled mode on the housing angle, per cent "
+                "(NaN: not found or no baseline).",
+                shift, si.n_track);
 }
