@@ -11,7 +11,7 @@
 set -u
 . "$(dirname "$0")/lib.sh"
 D=${TORSIOND:-build/torsiond}
-SPEED=6
+SPEED=10
 printf 'ops rw-secret-token-cm rw\n' >"$tmp/tokens"
 chmod 600 "$tmp/tokens"
 RW="Authorization: Bearer rw-secret-token-cm"
