@@ -29,7 +29,9 @@ static const char *eigen_help =
     "                   fluxes, load, housing damping) at the nominal operating point\n"
     "                   and print the coupled modes with damping ratio and housing\n"
     "                   participation (on the model's modes up to 10 kHz; every mode\n"
-    "                   checked, exit 2 when one cannot be trusted)\n"
+    "                   checked, exit 2 when one cannot be trusted; a mode with\n"
+    "                   damping ratio >= 0.707, no resonance, that is not converged\n"
+    "                   in the basis is kept, marked * (--json: converged false))\n"
     "  --damping-c C    with --operating: per-actuator damping, N s/m (default c_min)\n";
 
 /* Writes one CSV row: x, kind, then each mode's value. */
@@ -158,6 +160,8 @@ static int operating(const arg_opt_t *opts, const plant_t *p, const char *model,
         cJSON_AddNumberToObject(o, "torque_Nm", r.torque_Nm);
         cJSON_AddNumberToObject(o, "states", r.n_states);
         cJSON_AddNumberToObject(o, "basis_hz", r.basis_fmax_hz);
+        cJSON_AddNumberToObject(o, "truncation_limit", LIN_TRUNCATION_MAX);
+        cJSON_AddNumberToObject(o, "unconverged", r.n_unconverged);
         cJSON *arr = cJSON_AddArrayToObject(o, "modes");
         for (int k = 0; k < r.n_modes; k++) {
             cJSON *md = cJSON_CreateObject();
@@ -169,6 +173,7 @@ static int operating(const arg_opt_t *opts, const plant_t *p, const char *model,
             cJSON_AddNumberToObject(md, "residual", r.modes[k].residual);
             cJSON_AddNumberToObject(md, "error_bound", r.modes[k].error);
             cJSON_AddNumberToObject(md, "truncation", r.modes[k].truncation);
+            cJSON_AddBoolToObject(md, "converged", r.modes[k].converged);
             cJSON_AddItemToArray(arr, md);
         }
         char *js = cJSON_Print(o);
@@ -184,8 +189,14 @@ static int operating(const arg_opt_t *opts, const plant_t *p, const char *model,
     printf("%4s %14s %14s %10s %11s %10s\n", "mode", "frequency_Hz", "damping_ratio", "housing",
            "Re_1/s", "electric");
     for (int k = 0; k < r.n_modes; k++)
-        printf("%4d %14.3f %14.4f %10.4f %11.2f %10.3f\n", k + 1, r.modes[k].freq_hz,
-               r.modes[k].damping_ratio, r.modes[k].housing, r.modes[k].re, r.modes[k].electrical);
+        printf("%4d %14.3f %14.4f %10.4f %11.2f %10.3f%s\n", k + 1, r.modes[k].freq_hz,
+               r.modes[k].damping_ratio, r.modes[k].housing, r.modes[k].re, r.modes[k].electrical,
+               r.modes[k].converged ? "" : "  *");
+    if (r.n_unconverged > 0)
+        printf("* not converged in the modal basis: it moves by more than %.0e (relative) between "
+               "the modes up to %g Hz and those up to %g Hz; damping ratio >= %.3f (no "
+               "resonance): its figures are estimates (--json: truncation)\n",
+               LIN_TRUNCATION_MAX, 0.5 * r.basis_fmax_hz, r.basis_fmax_hz, LIN_RESONANT_ZETA);
     return 0;
 }
 

@@ -550,13 +550,21 @@ int lin_operating_modes(const plant_t *p, const sim_config_t *cfg, double c, dou
         for (int j = 0; j < 2 * n_half + 3; j++)
             best = fmin(best, hypot(wk.wr[j] - md->re, wk.wi[j] - md->im));
         md->truncation = best / hypot(md->re, md->im);
-        if (!(md->truncation <= LIN_TRUNCATION_MAX)) {
+        md->converged = md->truncation <= LIN_TRUNCATION_MAX;
+        /* a non-resonant mode is flagged, not refused (linear.h) */
+        if (!md->converged && md->damping_ratio >= LIN_RESONANT_ZETA && isfinite(md->truncation)) {
+            out->n_unconverged++;
+            continue;
+        }
+        if (!md->converged) {
             char what[96];
             mode_name(what, sizeof what, md->re, md->im);
             td_why(why, why_len,
-                   "linearisation: %s not converged in the modal basis: it moves by %.1e "
-                   "(relative) between the modes up to %g Hz and those up to %g Hz (limit %.0e)",
-                   what, md->truncation, 0.5 * fb, fb, LIN_TRUNCATION_MAX);
+                   "linearisation: %s (damping ratio %.3f) not converged in the modal basis: it "
+                   "moves by %.1e (relative) between the modes up to %g Hz and those up to %g Hz "
+                   "(limit %.0e for a resonant mode, damping ratio below %.3f)",
+                   what, md->damping_ratio, md->truncation, 0.5 * fb, fb, LIN_TRUNCATION_MAX,
+                   LIN_RESONANT_ZETA);
             rc = TD_ERANGE;
             goto out_work;
         }
@@ -572,6 +580,7 @@ out_mech:
 out:
     if (rc) {
         out->n_modes = 0;
+        out->n_unconverged = 0;
         if (why && why_len && !why[0])
             td_why(why, why_len, "%s", td_strerror(rc));
     }

@@ -9,6 +9,7 @@
 #ifndef TORSION_LINEAR_H
 #define TORSION_LINEAR_H
 
+#include <stdbool.h>
 #include <stddef.h>
 
 #include "sim.h"
@@ -20,12 +21,23 @@
  * the hybrid model's (hybrid_eigen), or the FEM's (fem_eigen, every pair
  * checked there). The housing damper couples the low modes to local modes of
  * the housing far above them (docs/model.md), hence the wide basis. Every
- * reported eigenvalue must agree within LIN_TRUNCATION_MAX (relative) with
- * the nearest one that the modes up to f_b / 2 give: an estimate of the
- * truncation, blind to modes above f_b. */
+ * reported eigenvalue is compared with the nearest one that the modes up to
+ * f_b / 2 give: an estimate of the truncation, blind to modes above f_b.
+ * A resonant mode (damping ratio below LIN_RESONANT_ZETA: the modes whose f
+ * and zeta are read, and tracked) must agree within LIN_TRUNCATION_MAX
+ * (relative), or the whole result is refused. A non-resonant one (zeta >=
+ * LIN_RESONANT_ZETA, every real eigenvalue among them) that misses the limit
+ * is reported with converged = false and its truncation: the damper's
+ * overdamped housing modes (|lambda| of some kHz, a slow convergence in the
+ * basis), whose pairs pass exceptional points as c varies (near critical
+ * damping a pair turns into two real roots, and the half basis may give the
+ * two roots, so that the estimate exceeds the pair's error by far;
+ * docs/model.md section 3). */
 #define LIN_BASIS_FACTOR    50.0
 #define LIN_BASIS_MIN_HZ    10000.0
 #define LIN_TRUNCATION_MAX  1e-4
+/* 1/sqrt(2): from it up a mode's receptance has no resonance peak */
+#define LIN_RESONANT_ZETA   0.70710678118654752
 #define LIN_BASIS_MAX_MODES 400 /* bounds the cost: a larger basis is refused */
 /* Acceptance limits of every reported eigenpair (lambda, v) of the state
  * matrix A: its relative residual ||A v - lambda v|| / (|lambda| ||v||) (a
@@ -47,6 +59,8 @@ typedef struct {
     double residual;      /* ||A v - lambda v|| / (|lambda| ||v||) */
     double error;         /* relative error bound of lambda (LIN_ERROR_MAX) */
     double truncation;    /* |lambda - lambda(modes up to f_b / 2)| / |lambda| */
+    bool converged;       /* truncation <= LIN_TRUNCATION_MAX; false only with damping_ratio
+                           * >= LIN_RESONANT_ZETA (above): its figures are estimates */
 } lin_mode_t;
 
 typedef struct {
@@ -59,6 +73,7 @@ typedef struct {
     double basis_fmax_hz; /* their upper frequency f_b, Hz */
     double a_norm;        /* 1-norm of the balanced state matrix, 1/s */
     int n_modes;          /* reported: one per complex pair or real eigenvalue */
+    int n_unconverged;    /* of them with converged = false */
     lin_mode_t modes[LIN_MAX_MODES];
 } lin_result_t;
 
@@ -69,12 +84,15 @@ typedef struct {
  * |lambda| <= 2 pi fmax_hz, sorted by frequency. The neutral rigid-body angle
  * (lambda = 0 exactly: no equation depends on it) is left out of the
  * eigenproblem and of the list. Every reported pair is checked (the limits
- * above). Returns 0; TD_EINVAL (no motor, fmax_hz <= 0, a bad configuration;
- * why says which); TD_ENOMEM; TD_ELAPACK; TD_ERANGE when the answer would be
- * wrong: the modal basis failed its model's checks or has more than
- * LIN_BASIS_MAX_MODES modes, a reported pair failed the residual or error
- * limit, a reported eigenvalue is not converged in the basis, or no mode was
- * found below fmax_hz although the mechanics has modes there. On failure out->n_modes is 0 and why
+ * above); a non-resonant mode (zeta >= LIN_RESONANT_ZETA) that misses
+ * LIN_TRUNCATION_MAX is kept, flagged converged = false, and counted in
+ * out->n_unconverged. Returns 0; TD_EINVAL (no motor, fmax_hz <= 0, a bad
+ * configuration; why says which); TD_ENOMEM; TD_ELAPACK; TD_ERANGE when the
+ * answer would be wrong: the modal basis failed its model's checks or has more
+ * than LIN_BASIS_MAX_MODES modes, a reported pair failed the residual or error
+ * limit, a reported resonant mode (zeta < LIN_RESONANT_ZETA) is not converged
+ * in the basis, or no mode was found below fmax_hz although the mechanics has
+ * modes there. On failure out->n_modes and out->n_unconverged are 0 and why
  * (if not NULL) gets a sentence naming the mode and the figure. */
 int lin_operating_modes(const plant_t *p, const sim_config_t *cfg, double c, double fmax_hz,
                         lin_result_t *out, char *why, size_t why_len);

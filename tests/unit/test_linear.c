@@ -202,6 +202,61 @@ static void test_truncation_estimate(void **state)
                            "more than 400"));
 }
 
+/* c = 625 N s/m on the reference drive: the damper's overdamped housing
+ * modes (|lambda| about 1.2e4 1/s) pass critical damping, and one of them is
+ * a pair at 165.6 Hz with zeta = 0.996, next to an exceptional point: the
+ * 5 kHz basis gives two real roots for it, and its estimate (8.9e-2) was
+ * refusing the whole result. It is kept, flagged (its move to a 20 kHz basis
+ * within the estimate); the resonant modes are converged and equal what the
+ * 20 kHz basis gives. The FEM gives the same. A real eigenvalue in the band
+ * at c = 100 (-884.7 1/s, estimate 2.1e-4) is flagged in the same way. */
+static void test_near_critical(void **state)
+{
+    (void)state;
+    plant_t p;
+    assert_int_equal(plant_reference(&p), 0);
+    sim_config_t cfg;
+    sim_config_default(&cfg);
+    cfg.housing = CHAIN_HOUSING_ELASTIC;
+    for (int model = 0; model < 2; model++) {
+        cfg.model = model ? SIM_FEM : SIM_HYBRID;
+        cfg.mode_fmax = 0.0;
+        if (lin_operating_modes(&p, &cfg, 625.0, 200.0, &r1, why, sizeof why))
+            fail_msg("c = 625: %s", why);
+        cfg.mode_fmax = 2 * LIN_BASIS_MIN_HZ;
+        if (lin_operating_modes(&p, &cfg, 625.0, 200.0, &r2, why, sizeof why))
+            fail_msg("c = 625, 20 kHz basis: %s", why);
+        assert_true(r1.basis_fmax_hz == LIN_BASIS_MIN_HZ && r2.n_basis > r1.n_basis);
+        assert_int_equal(r1.n_modes, r2.n_modes);
+        assert_int_equal(r1.n_unconverged, 1);
+        int resonant = 0;
+        for (int k = 0; k < r1.n_modes; k++) {
+            const lin_mode_t *a = &r1.modes[k], *b = &r2.modes[k];
+            if (a->converged) {
+                assert_true(a->truncation <= LIN_TRUNCATION_MAX);
+                if (a->damping_ratio < LIN_RESONANT_ZETA) {
+                    resonant++;
+                    if (!(lam_rel(a, b) < 1e-6))
+                        fail_msg("mode %d moves by %.2e to the 20 kHz basis", k + 1, lam_rel(a, b));
+                }
+                continue;
+            }
+            assert_true(fabs(a->freq_hz - 165.5) < 0.2 && a->damping_ratio > 0.99);
+            assert_true(a->truncation > 0.05 && a->truncation < 0.1);
+            assert_true(lam_rel(a, b) < a->truncation && lam_rel(a, b) > 1e-3);
+            assert_true(a->residual < 1e-10);
+        }
+        assert_int_equal(resonant, 5); /* 2.1, 15.9, 42.1, 48.8, 51.4 Hz */
+    }
+    assert_int_equal(lin_rc(&p, SIM_HYBRID, CHAIN_HOUSING_ELASTIC, 100.0, 200.0, &r1), 0);
+    assert_int_equal(r1.n_unconverged, 1);
+    for (int k = 0; k < r1.n_modes; k++)
+        if (!r1.modes[k].converged) {
+            assert_true(r1.modes[k].im == 0 && fabs(r1.modes[k].re + 884.7) < 0.1);
+            assert_true(r1.modes[k].truncation > LIN_TRUNCATION_MAX);
+        }
+}
+
 /* Refusals, TD_ERANGE with a reason and no modes: a 1e12 kg m^2 tool on
  * G x 1e5 shafts is beyond the FEM's eigen solver; the hybrid model solves
  * its mechanics, but the drive's speed then relaxes at -6.5e-10 1/s, below
@@ -300,10 +355,11 @@ static void test_bad_input(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_operating_point), cmocka_unit_test(test_fem_matches_hybrid),
-        cmocka_unit_test(test_stiff_and_light), cmocka_unit_test(test_truncation_estimate),
-        cmocka_unit_test(test_refusals),        cmocka_unit_test(test_rigid_and_coupling),
-        cmocka_unit_test(test_damping_optimum), cmocka_unit_test(test_bad_input),
+        cmocka_unit_test(test_operating_point),    cmocka_unit_test(test_fem_matches_hybrid),
+        cmocka_unit_test(test_stiff_and_light),    cmocka_unit_test(test_truncation_estimate),
+        cmocka_unit_test(test_near_critical),      cmocka_unit_test(test_refusals),
+        cmocka_unit_test(test_rigid_and_coupling), cmocka_unit_test(test_damping_optimum),
+        cmocka_unit_test(test_bad_input),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
