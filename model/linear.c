@@ -560,10 +560,10 @@ int lin_operating_modes(const plant_t *p, const sim_config_t *cfg, double c, dou
             char what[96];
             mode_name(what, sizeof what, md->re, md->im);
             td_why(why, why_len,
-                   "linearisation: %s (damping ratio %.3f) not converged in the modal basis: it "
-                   "moves by %.1e (relative) between the modes up to %g Hz and those up to %g Hz "
-                   "(limit %.0e for a resonant mode, damping ratio below %.3f)",
-                   what, md->damping_ratio, md->truncation, 0.5 * fb, fb, LIN_TRUNCATION_MAX,
+                   "linearisation: %s not converged in the modal basis: it moves by %.1e "
+                   "(relative) between the modes up to %g Hz and those up to %g Hz (limit %.0e "
+                   "for a resonant mode: damping ratio %.3f < %.3f)",
+                   what, md->truncation, 0.5 * fb, fb, LIN_TRUNCATION_MAX, md->damping_ratio,
                    LIN_RESONANT_ZETA);
             rc = TD_ERANGE;
             goto out_work;
