@@ -63,17 +63,14 @@ def first_mode(*args):
                        capture_output=True, text=True, check=True)
     d = json.loads(r.stdout)
     m = next(m for m in d["modes"] if m["frequency_hz"] > 1.0)
+    if not m["converged"]:  # eigen flags a non-resonant mode it could not converge
+        sys.exit(f"figures.sh: damping sweep: {args}: first mode above 1 Hz not converged: {m}")
     return d["damping_Nspm"], m
 
 with open(out, "w") as f:
     f.write("c_Nspm,frequency_hz,damping_ratio,housing_participation\n")
     for i in range(41):
-        c = 125.0 * i
-        try:
-            cc, m = first_mode("--damping-c", repr(c))
-        except subprocess.CalledProcessError as e:  # eigen refuses an unconverged basis
-            print(f"figures.sh: damping sweep: c = {c:g} left out: {e.stderr.strip()}", file=sys.stderr)
-            continue
+        cc, m = first_mode("--damping-c", repr(125.0 * i))
         f.write(f"{cc:g},{m['frequency_hz']:.6f},{m['damping_ratio']:.6f},{m['housing_participation']:.6f}\n")
 with open(out_rigid, "w") as f:
     _, m = first_mode("--housing", "rigid")

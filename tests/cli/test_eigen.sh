@@ -114,6 +114,27 @@ sed 1d "$tmp/out" >"$tmp/hy"
 expect 0 "" "$T" eigen --operating nominal --damping-c 1125 --model fem
 sed 1d "$tmp/out" | cmp -s "$tmp/hy" - && ok || bad "operating reference fem vs hybrid"
 grep -qE '^ +3 +2\.148 +0\.2175 ' "$tmp/out" && ok || bad "operating reference mode 3: $(cat "$tmp/out")"
+# c = 625: the damper's overdamped housing pair at 165.6 Hz (zeta 0.996) misses the
+# truncation limit next to an exceptional point; it is kept and flagged (*, converged
+# false), the resonant modes are converged (docs/model.md section 3); was exit 2
+expect 0 "" "$T" eigen --operating nominal --damping-c 625
+grep -qE '^ +8 +165\.566 +0\.9962 .*  \*$' "$tmp/out" && ok || bad "c = 625: flagged row: $(cat "$tmp/out")"
+[ "$(grep -c '\*$' "$tmp/out")" -eq 1 ] && grep -q '^\* not converged in the modal basis' "$tmp/out" && ok || bad "c = 625: one flagged row and the footnote"
+for model in hybrid fem; do
+    expect 0 "" "$T" eigen --operating nominal --damping-c 625 --model $model --json
+    python3 - "$tmp/out" <<'PY' && ok || bad "c = 625 --json ($model): converged flags"
+import json, sys
+o = json.load(open(sys.argv[1]))
+m = o["modes"]
+assert o["unconverged"] == 1 and o["truncation_limit"] == 1e-4, o
+bad = [x for x in m if not x["converged"]]
+assert len(bad) == 1 and abs(bad[0]["frequency_hz"] - 165.5) < 0.2 and bad[0]["truncation"] > 1e-4, bad
+assert bad[0]["damping_ratio"] > 0.99, bad
+ok = [x for x in m if x["converged"]]
+assert all(x["truncation"] <= 1e-4 for x in ok), ok
+assert [round(x["frequency_hz"], 3) for x in ok if x["frequency_hz"] > 1] == [2.125, 15.917, 42.096, 48.754, 51.449], ok
+PY
+done
 
 # hybrid model on shafts too stiff for its root search: refused, the FEM solves
 # them (G x 1e10: the hybrid model printed 4.508 Hz for 4.520 before)
