@@ -100,13 +100,14 @@ static void test_operating_point(void **state)
     for (int k = 0; k < r1.n_modes; k++) {
         assert_true(r1.modes[k].residual < 1e-10);
         assert_true(r1.modes[k].error < 1e-10);
-        assert_true(r1.modes[k].truncation <= LIN_TRUNCATION_MAX);
+        assert_true(r1.modes[k].truncation <= LIN_TRUNCATION_MAX && r1.modes[k].converged);
         assert_true(r1.modes[k].im >= 0 && r1.modes[k].freq_hz == r1.modes[k].im / (2 * M_PI));
         if (k > 0) /* by frequency, real ones slowest first */
             assert_true(r1.modes[k].freq_hz > r1.modes[k - 1].freq_hz ||
                         (r1.modes[k].freq_hz == 0 && r1.modes[k].re <= r1.modes[k - 1].re));
     }
     assert_true(r1.a_norm > 0);
+    assert_int_equal(r1.n_unconverged, 0);
     assert_string_equal(why, "");
 }
 
@@ -193,7 +194,9 @@ static void test_truncation_estimate(void **state)
     /* to 1 kHz fmax the hybrid's basis (50 kHz) does not converge: refused */
     assert_int_equal(lin_rc(&p, SIM_HYBRID, CHAIN_HOUSING_ELASTIC, 500.0, 1000.0, &r1), TD_ERANGE);
     assert_non_null(strstr(why, "not converged in the modal basis"));
+    assert_non_null(strstr(why, "for a resonant mode: damping ratio 0.1"));
     assert_int_equal(r1.n_modes, 0);
+    assert_int_equal(r1.n_unconverged, 0);
     /* to 5 kHz it would need 518 hybrid modes (250 kHz): refused before the
      * cost; the FEM has only 220, all of them */
     assert_int_equal(lin_rc(&p, SIM_HYBRID, CHAIN_HOUSING_ELASTIC, 500.0, 5000.0, &r1), TD_ERANGE);
