@@ -13,6 +13,7 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include <cmocka.h>
 
@@ -426,7 +427,7 @@ static void test_new_startup(void **state)
 typedef struct {
     cm_t *cm;
     atomic_bool stop;
-    long reads;
+    atomic_long reads;
     bool ok;
 } reader_t;
 
@@ -447,7 +448,7 @@ static void *reader(void *arg)
         int rc = cm_spectrum(r->cm, CM_HOUSING, psd, 513, &si);
         if (rc != 0 && rc != TD_EUNAVAIL)
             r->ok = false;
-        r->reads++;
+        atomic_fetch_add(&r->reads, 1);
     }
     return NULL;
 }
@@ -460,8 +461,13 @@ static void test_concurrent_readers(void **state)
     reader_t r = {.cm = cm_create(&c, why, sizeof why), .ok = true};
     assert_non_null(r.cm);
     atomic_init(&r.stop, false);
+    atomic_init(&r.reads, 0);
     pthread_t th;
     assert_int_equal(pthread_create(&th, NULL, reader, &r), 0);
+    /* the reader running before the feed (a loaded machine could let the whole
+     * feed pass before its thread is scheduled): a bound, not a timing claim */
+    for (int i = 0; i < 5000 && atomic_load(&r.reads) == 0; i++)
+        nanosleep(&(struct timespec){.tv_nsec = 1000000}, NULL);
     enum { N = 1000 };
     frame_t fr[N];
     for (int b = 0; b < 30; b++) {
@@ -474,7 +480,7 @@ static void test_concurrent_readers(void **state)
     atomic_store(&r.stop, true);
     pthread_join(th, NULL);
     assert_true(r.ok);
-    assert_true(r.reads > 0);
+    assert_true(atomic_load(&r.reads) > 0);
     cm_destroy(r.cm);
 }
 
