@@ -393,6 +393,8 @@ static int spectrum_doc(void *ctx, const char *channel, double fmax_hz, double w
         num(&o, "damping_ratio", r->modes[k].damping_ratio);
         num(&o, "housing", r->modes[k].housing);
         num(&o, "electrical", r->modes[k].electrical);
+        /* false: a non-resonant mode the modal basis has not converged (model/linear.h) */
+        buf_printf(&o, ",\"converged\":%s", r->modes[k].converged ? "true" : "false");
         buf_putc(&o, '}');
     }
     buf_printf(&o, "],\"baseline\":{\"learning\":%s", si.base_learning ? "true" : "false");

@@ -1541,6 +1541,7 @@ components:
               damping_ratio: {type: number}
               housing: {type: number}
               electrical: {type: number}
+              converged: {type: boolean, description: "false: a non-resonant mode (damping ratio >= 1/sqrt 2) that the modal basis has not converged to 1e-4 (docs/model.md section 3)"}
         baseline:
           type: object
           properties:

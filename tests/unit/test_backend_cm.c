@@ -127,6 +127,9 @@ static void test_documents(void **state)
     assert_string_equal(cJSON_GetObjectItem(o, "psd_unit")->valuestring, "(rad)^2/Hz");
     cJSON *mm = cJSON_GetObjectItem(o, "model_modes");
     assert_true(cJSON_GetArraySize(mm) >= 2);
+    /* the reference drive at c_min: every listed mode converged (model/linear.h) */
+    for (int k = 0; k < cJSON_GetArraySize(mm); k++)
+        assert_true(cJSON_IsTrue(cJSON_GetObjectItem(cJSON_GetArrayItem(mm, k), "converged")));
     cJSON *tr = cJSON_GetObjectItem(o, "tracked");
     assert_int_equal(cJSON_GetArraySize(tr), 2);
     cJSON *t0 = cJSON_GetArrayItem(tr, 0);
