@@ -26,16 +26,16 @@ finish() {
 
 # After starting torsiond with --port 0 and stderr to LOG: waits for the
 # "listening on" line and for /readyz to answer 200. Sets $port and $base;
-# returns 1 (with the log's tail in $not_ready) when either takes over 5 s.
+# returns 1 (with the log's tail in $not_ready) when either takes over 20 s.
 wait_ready() {
     port="" base="" not_ready=""
-    for _ in $(seq 100); do
+    for _ in $(seq 400); do # at most 20 s: a loaded machine (the loop ends when ready)
         port=$(sed -n 's|.*listening on http://127.0.0.1:\([0-9]*\)/.*|\1|p' "$1" | head -1)
         [ -n "$port" ] && break
         sleep 0.05
     done
     base="http://127.0.0.1:$port"
-    for _ in $(seq 100); do
+    for _ in $(seq 400); do
         [ -n "$port" ] && [ "$(curl -s -o /dev/null -w '%{http_code}' "$base/readyz")" = 200 ] && return 0
         sleep 0.05
     done

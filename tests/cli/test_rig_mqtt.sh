@@ -22,7 +22,14 @@ if [ ! -x "$MOSQ" ] || ! command -v mosquitto_sub >/dev/null 2>&1 || ! command -
 fi
 pids=""
 trap 'for p in $pids; do kill "$p" 2>/dev/null; done; sleep 0.2; [ -n "${KEEP:-}" ] && cp -r "$tmp" /tmp/keep-mqtt; rm -rf "$tmp"' EXIT
-stop() { kill "$1" 2>/dev/null; wait "$1" 2>/dev/null; }
+# stop PID: TERM, and KILL if it is still there after 5 s (a mosquitto_sub once
+# sat through TERM on a loaded machine and the wait hung the suite)
+stop() {
+    kill "$1" 2>/dev/null
+    for _ in $(seq 50); do kill -0 "$1" 2>/dev/null || break; sleep 0.1; done
+    kill -KILL "$1" 2>/dev/null
+    wait "$1" 2>/dev/null
+}
 free_port() { $PY -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
 printf 'ops %s rw\ndaq %s ingest\n' rw-secret-token-0123 daq-secret-token-0123 >"$tmp/tokens"
 chmod 600 "$tmp/tokens"
