@@ -132,9 +132,25 @@ tsan-unit: $(TSAN_TESTS)
 asan-unit: $(ASAN_TESTS)
 	@set -e; for t in $(ASAN_TESTS); do echo "== $$t (asan+ubsan)"; \
 	  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 $$t; done
-cli-test: $(BUILD)/torsion $(BUILD)/tools/ctl_offline
-	@set -e; for t in tests/cli/test_*.sh; do echo "== $$t"; s=$$(date +%s); \
-	  TORSION=$(BUILD)/torsion sh $$t; echo "== $$t: $$(( $$(date +%s) - s )) s"; done
+# the scripts, one at a time by default: CLI_JOBS=2 runs two at once (they mostly
+# wait on daemons: 228 s instead of about 420 s here), but two loaded daemons
+# side by side on 2 cores missed timing bounds (a readiness wait, a watchdog
+# poll), so make check keeps one lane. Each one's output is kept in
+# build/cli/NAME.log and printed whole when it ends, with its time; the longest
+# go first so that parallel lanes end together.
+CLI_JOBS  ?= 1
+CLI_FIRST := test_alarms test_durability test_cm test_faults test_fleet test_daemon test_rig
+CLI_ALL   := $(patsubst tests/cli/%.sh,%,$(wildcard tests/cli/test_*.sh))
+CLI_ORDER := $(filter $(CLI_ALL),$(CLI_FIRST)) $(filter-out $(CLI_FIRST),$(CLI_ALL))
+cli-test: $(BUILD)/torsion $(BUILD)/torsiond $(BUILD)/tools/ctl_offline
+	@mkdir -p $(BUILD)/cli; rm -f $(BUILD)/cli/*.ok
+	@$(MAKE) --no-print-directory -j$(CLI_JOBS) $(CLI_ORDER:%=$(BUILD)/cli/%.ok)
+$(BUILD)/cli/%.ok:
+	@s=$$(date +%s); \
+	if TORSION=$(BUILD)/torsion sh tests/cli/$*.sh >$(BUILD)/cli/$*.log 2>&1; then rc=0; else rc=$$?; fi; \
+	{ echo "== tests/cli/$*.sh"; cat $(BUILD)/cli/$*.log; \
+	  echo "== tests/cli/$*.sh: $$(( $$(date +%s) - s )) s$$([ $$rc = 0 ] || echo ", FAILED (exit $$rc)")"; }; \
+	[ $$rc = 0 ] && touch $@
 # every seed input and every crash reproducer found so far, through each fuzz
 # target under ASan+UBSan (seconds; no clang needed)
 fuzz-replay: $(FUZZ_REPLAY)

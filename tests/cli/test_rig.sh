@@ -294,8 +294,10 @@ sleep 1 # the poller is polling: the controller is not in fallback yet
 touch "$tmp/pause_a"
 wait "$sender" 2>/dev/null
 wait "$poller" && ok || bad "no fallback within rig_max_age_s + slack: $(head -c 600 "$tmp/body")"
-# from the last datagram sent: rig_max_age_s (0.1 s) and 0.3 s of slack (polls, scheduling)
-python3 -c "dt = float(open('$tmp/when').read()) - float(open('$tmp/last_a').read()); assert 0.1 <= dt < 0.4, dt" &&
+# from the last datagram sent: rig_max_age_s (0.1 s) and 0.9 s of slack for the HTTP poll
+# (a python3 poller on a loaded machine took 0.6 s once; the watchdog's own timing, within
+# stale_s and a few periods, is test_engine's test_rig_mode)
+python3 -c "dt = float(open('$tmp/when').read()) - float(open('$tmp/last_a').read()); assert 0.1 <= dt < 1.0, dt" &&
     ok || bad "fallback $(python3 -c "print(float(open('$tmp/when').read()) - float(open('$tmp/last_a').read()))") s after the last sample"
 json "assert d['controller']['reason'].startswith('t: the sample is') and d['rig']['stale'] is True, d['controller']"
 req 200 GET /api/v1/command
