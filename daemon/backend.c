@@ -468,6 +468,9 @@ static char *build_status(backend_t *b)
     cJSON_AddNumberToObject(st, "commits", (double)ws.commits);
     cJSON_AddNumberToObject(st, "errors", (double)ws.errors);
     cJSON_AddNumberToObject(st, "events_dropped", (double)ws.events_dropped);
+    cJSON_AddNumberToObject(st, "cm_rows", (double)ws.cm_rows);
+    cJSON_AddNumberToObject(st, "cm_dropped", (double)ws.cm_dropped);
+    cJSON_AddNumberToObject(st, "cm_queued", (double)ws.cm_queued);
     cJSON_AddNumberToObject(st, "bad_chunks", (double)atomic_load(&b->bad_chunks));
     cJSON_AddNumberToObject(st, "lag_frames", (double)ws.lag);
     cJSON_AddNumberToObject(st, "last_commit_ms", 1e3 * ws.last_commit_s);
@@ -1320,6 +1323,13 @@ static char *metrics_text(void *ctx)
       "torsiond_storage_state{state=\"ok\"} %d\ntorsiond_storage_state{state=\"disk_full\"} %d\n"
       "torsiond_storage_state{state=\"error\"} %d\n",
       ws.state == WRITER_OK, ws.state == WRITER_DISK_FULL, ws.state == WRITER_FAILING);
+    M("# HELP torsiond_storage_cm_rows_total Condition-monitoring series rows committed "
+      "(fatigue and tracked modes, every cm_store_s).\n"
+      "# TYPE torsiond_storage_cm_rows_total counter\ntorsiond_storage_cm_rows_total %lu\n"
+      "# HELP torsiond_storage_cm_dropped_total Condition-monitoring rows refused by a full "
+      "queue (storage failing for long).\n"
+      "# TYPE torsiond_storage_cm_dropped_total counter\ntorsiond_storage_cm_dropped_total %lu\n",
+      ws.cm_rows, ws.cm_dropped);
     M("# HELP torsiond_storage_failures_total Times storage started failing.\n"
       "# TYPE torsiond_storage_failures_total counter\ntorsiond_storage_failures_total %lu\n",
       ws.failures);

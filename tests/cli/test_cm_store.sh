@@ -101,6 +101,12 @@ assert o['t'] == sorted(o['t']) and all(b >= a for a, b in zip(o['damage'], o['d
 assert o['damage'][$n_file - 1] > 0 and abs(o['damage'][$n_file - 1] - $last_file) <= 1e-9 * $last_file; \
 assert d['since'] is None and d['counted_from'] <= o['t'][0]; \
 assert o['damage_rate_per_h'][0] is None and o['damage_rate_per_h'][-1] > 0"
+# the writer's counters: every row in the file was counted as committed, none refused
+req 200 "/api/v1/status"
+json "s = d['storage']; assert s['cm_rows'] >= $n_file * 18 and s['cm_dropped'] == 0 and s['cm_queued'] >= 0, s"
+req 200 /metrics
+grep -q '^torsiond_storage_cm_rows_total [1-9]' "$tmp/body" && grep -q '^torsiond_storage_cm_dropped_total 0$' "$tmp/body" &&
+    ok || bad "/metrics lacks the cm row counters: $(grep storage_cm "$tmp/body")"
 req 200 "/api/v1/fatigue/history?from=2020-01-01T00:00:00Z&to=now%2B10d&points=3&section=shaft_in" one
 req 200 "/api/v1/modes/history?channel=housing_angle_rad&from=2020-01-01T00:00:00Z&to=now%2B10d"
 json "o = B('one'); assert [x['name'] for x in o['sections']] == ['shaft_in'] and 1 <= len(o['sections'][0]['t']) <= 3; \
