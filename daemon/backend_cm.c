@@ -10,6 +10,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "common/buf.h"
 #include "common/err.h"
@@ -447,11 +448,33 @@ static int baseline_doc(void *ctx, const char *body, const api_client_t *who, ch
             return TD_EINVAL;
         }
     }
+    cm_spectrum_info_t si;
+    cm_spectrum(b->cm, CM_HOUSING, NULL, 0, &si);
+    /* audited before it is done, as every change an operator makes (a 2xx means recorded):
+     * the old value is the housing angle's baseline per mode, Hz (null: none) */
+    if (b->writer) {
+        buf_t oldv = BUF_INIT;
+        buf_putc(&oldv, '[');
+        for (int k = 0; k < si.n_track; k++) {
+            if (k)
+                buf_putc(&oldv, ',');
+            buf_json_num(&oldv, si.track[k].base_hz, 8);
+        }
+        buf_putc(&oldv, ']');
+        struct timespec ts;
+        clock_gettime(CLOCK_REALTIME, &ts);
+        writer_audit_t row = {who ? who->address : NULL,
+                              who && who->token_id[0] ? who->token_id : NULL, "modes.baseline",
+                              buf_str(&oldv) ? buf_str(&oldv) : "null", "\"relearn\""};
+        int wrc = writer_commit_sync(b->writer, ts.tv_sec + 1e-9 * ts.tv_nsec, &row, 1, NULL, 0,
+                                     BACKEND_SYNC_TIMEOUT_S);
+        buf_reset(&oldv);
+        if (wrc)
+            return backend_storage_refused(b, wrc, err);
+    }
     cm_baseline_learn(b->cm);
     log_msg(LOG_NOTICE, "cm", "the tracked modes' baseline is relearned (asked by %s from %s)",
             who && who->token_id[0] ? who->token_id : "?", who ? who->address : "?");
-    cm_spectrum_info_t si;
-    cm_spectrum(b->cm, CM_HOUSING, NULL, 0, &si);
     buf_t o = BUF_INIT;
     buf_puts(&o, "{\"learning\":true");
     num(&o, "window_s", si.window_s);

@@ -135,6 +135,10 @@ req 400 POST /api/v1/modes/baseline -H "$RW" -d '{"freq_hz": 41}'
 json "assert d['error']['message'].startswith('body: expected nothing or {}')"
 req 200 POST /api/v1/modes/baseline -H "$RW"
 json "assert d['learning'] is True"
+# audited: who asked, and the baseline it replaced (Hz per mode, the housing angle's)
+req 200 GET "/api/v1/audit?limit=1000"
+json "a = [r for r in d['audit'] if r['field'] == 'modes.baseline']; assert len(a) == 1, d; r = a[0]; \
+assert r['token'] == 'ops' and r['new'] == 'relearn' and isinstance(r['old'], list) and abs(r['old'][0] - $e_ref) < 0.5, r"
 replay soft2.csv
 spectrum
 json "m = d['tracked'][0]; b = d['baseline']; assert not b['learning'], b; \
