@@ -1358,7 +1358,19 @@ const FATIGUE_POLL_MS = 5000;
 const SPEC_COL = { psd: '#6cb6ff', mech: '#e3b341', elec: '#d2a8ff', track: '#56d364' };
 const ELECTRICAL_SHARE = 0.5; // a mode at least this electrical is drawn as electrical
 
-const spec = { chart: null, key: '', busy: false, seq: 0, json: null, tags: null, lastT: null };
+const spec = { chart: null, key: '', busy: false, seq: 0, json: null, tags: null, lastT: null, fullS: null };
+
+// the configured window (spectrum_window_s, from an answer without `window`): the
+// selector offers it as "full" and only the shorter windows below it
+function setFullWindow(s) {
+  if (spec.fullS === s) return;
+  spec.fullS = s;
+  const sel = $('spec-window');
+  for (const o of sel.options) {
+    if (!o.value) o.textContent = `full (${fmt(s, 0)} s)`;
+    else o.hidden = o.disabled = Number(o.value) >= s;
+  }
+}
 
 const psdOf = (json) => (Array.isArray(json.psd) ? json.psd.map((v) => (typeof v === 'number' && v > 0 ? v : null)) : []);
 const isElectrical = (m) => typeof m.electrical === 'number' && m.electrical >= ELECTRICAL_SHARE;
@@ -1503,13 +1515,16 @@ function drawSpectrum(json) {
 function specStatus(json) {
   const segS = json.segment / 1000;
   return `${fmt(json.segments, 0)} segment${json.segments === 1 ? '' : 's'} of ${fmt(json.segment, 0)} samples (${fmt(segS, 1)} s, Hann, 50 % overlap)` +
-    ` in the ${fmt(json.window_s, 0)} s window · df ${fmt(json.df_hz, 3)} Hz · up to ${fmt(json.fmax_hz, 1)} Hz` +
+    (spec.fullS != null && json.window_s < spec.fullS - 1e-6
+      ? ` in the newest ${fmt(json.window_s, 2)} s of the ${fmt(spec.fullS, 0)} s window` : ` in the ${fmt(json.window_s, 0)} s window`) + ` · df ${fmt(json.df_hz, 3)} Hz · up to ${fmt(json.fmax_hz, 1)} Hz` +
     ` · computed ${fmtClock(json.t)} · refreshed every ${SPEC_POLL_MS / 1000} s (drag to zoom, double-click to reset)`;
 }
 
 function renderModesTable(json) {
   const tracked = Array.isArray(json.tracked) ? json.tracked : [];
   const drift = alarmThreshold('mode_drift_pct');
+  const shift = alarmThreshold('mode_shift_pct');
+  const learning = !!(json.baseline && json.baseline.learning);
   const rows = (Array.isArray(json.model_modes) ? json.model_modes : []).map((m, i) => {
     const tr = document.createElement('tr');
     const t = tracked.find((x) => Number.isFinite(x.model_hz) && Math.abs(x.model_hz - m.freq_hz) < 1e-3 * Math.max(1, m.freq_hz));
@@ -1527,14 +1542,24 @@ function renderModesTable(json) {
       const lvl = drift != null && Math.abs(t.drift_pct) >= drift ? 'bad' : 'none';
       cells.push([`${fmt(t.freq_hz, 2)} Hz`, 'num'], [fmtSig(t.damping_ratio), 'num'],
         [`${t.drift_pct >= 0 ? '+' : '−'}${fmt(Math.abs(t.drift_pct), 1)} %`, 'num', lvl]);
+      if (Number.isFinite(t.baseline_hz)) cells.push([`${fmt(t.baseline_hz, 2)} Hz`, 'num']);
+      else cells.push([learning ? 'learning' : '—', 'muted']);
+      if (Number.isFinite(t.shift_pct)) {
+        cells.push([fmtPct(t.shift_pct, 2), 'num',
+          shift != null && Math.abs(t.shift_pct) >= shift ? 'bad' : 'none']);
+      } else {
+        cells.push(['—', 'muted']);
+      }
       tr.dataset.tracked = 'found';
     } else if (t) {
-      cells.push([`not found: ${t.why || 'no peak'}`, 'why', 'none', 3]);
+      cells.push([`not found: ${t.why || 'no peak'}`, 'why', 'none', 3],
+        [Number.isFinite(t.baseline_hz) ? `${fmt(t.baseline_hz, 2)} Hz` : learning ? 'learning' : '—', Number.isFinite(t.baseline_hz) ? 'num' : 'muted'],
+        ['—', 'muted']);
       tr.dataset.tracked = 'missing';
     } else {
-      cells.push(['not tracked', 'muted', 'none', 3]);
+      cells.push(['not tracked', 'muted', 'none', 5]);
     }
-    const heads = ['Mode', 'Model f', 'Model ζ', 'Kind', 'Housing', 'Tracked f', 'Tracked ζ', 'Drift'];
+    const heads = ['Mode', 'Model f', 'Model ζ', 'Kind', 'Housing', 'Tracked f', 'Tracked ζ', 'Drift', 'Baseline f', 'Shift'];
     let col = 0;
     for (const [text, cls, lvl, span] of cells) {
       const td = document.createElement('td');
@@ -1542,6 +1567,8 @@ function renderModesTable(json) {
       td.dataset.label = heads[col];
       if (cls) td.className = cls;
       if (lvl) td.dataset.level = lvl;
+      if (lvl === 'bad' && heads[col] === 'Shift') td.title = `at or above the mode_shift alarm's ${fmt(shift, 1)} %`;
+      if (lvl === 'bad' && heads[col] === 'Drift') td.title = `at or above the mode_drift alarm's ${fmt(drift, 1)} %`;
       if (span) td.colSpan = span;
       col += span || 1;
       tr.append(td);
@@ -1554,7 +1581,7 @@ function renderModesTable(json) {
   if (!rows.length) {
     const tr = document.createElement('tr');
     tr.className = 'none';
-    tr.innerHTML = '<td colspan="8">no model modes</td>';
+    tr.innerHTML = '<td colspan="10">no model modes</td>';
     rows.push(tr);
   }
   $('spec-modes-body').replaceChildren(...rows);
@@ -1568,6 +1595,7 @@ function specMessage(text) {
   box.hidden = !!text;
   $('spec-key').hidden = !!text;
   $('spec-modes').closest('.table-wrap').hidden = !!text;
+  $('spec-baseline-row').hidden = !!text;
   $('spectrum').dataset.state = text ? (spec.off ? 'off' : 'waiting') : 'drawn';
 }
 
@@ -1577,11 +1605,19 @@ async function loadSpectrum(force = false) {
   const seq = ++spec.seq;
   const channel = $('spec-channel').value;
   const fmaxHz = $('spec-fmax').value;
+  const win = $('spec-window').value;
   try {
-    const { json } = await request(`${API}/spectrum?${new URLSearchParams({ channel, fmax: fmaxHz })}`);
+    const q = new URLSearchParams({ channel, fmax: fmaxHz });
+    if (win) q.set('window', win);
+    const { json } = await request(`${API}/spectrum?${q}`);
     if (seq !== spec.seq) return;
     if (!json || !Array.isArray(json.f)) throw new ApiError(0, 'bad_response', 'unexpected spectrum response');
     spec.off = false;
+    if (!win && Number.isFinite(json.window_s)) setFullWindow(json.window_s);
+    const box = $('chart-spectrum');
+    box.dataset.window = win;
+    box.dataset.segments = String(json.segments);
+    box.dataset.windowS = String(json.window_s);
     if (!globalThis.uPlot) {
       specMessage(`${json.channel}: density of ${json.f.length} bins loaded, not drawn (uPlot did not load)`);
       return;
@@ -1591,6 +1627,7 @@ async function loadSpectrum(force = false) {
     if (!sameKey || json.t !== spec.lastT) {
       drawSpectrum(json);
       renderModesTable(json);
+      renderBaseline(json);
       spec.lastT = json.t;
     }
     setText($('spec-status'), specStatus(json));
@@ -1613,6 +1650,11 @@ function initSpectrum() {
   const reload = () => { spec.lastT = null; loadSpectrum(true); };
   $('spec-channel').addEventListener('change', reload);
   $('spec-fmax').addEventListener('change', reload);
+  $('spec-window').addEventListener('change', reload);
+  $('spec-relearn').addEventListener('click', relearnBaseline);
+  $('token').addEventListener('input', relearnVisible);
+  $('token-forget').addEventListener('click', () => setTimeout(relearnVisible, 0));
+  relearnVisible();
   loadSpectrum();
   setInterval(() => { if (!document.hidden) loadSpectrum(); }, SPEC_POLL_MS);
 }
@@ -1673,9 +1715,30 @@ function renderFatigue(json) {
   }
   $('fat-rows').replaceChildren(...rows);
   setText($('fat-window'), fmt(json.rate_window_s, 0));
+  renderSince(json);
   setText($('fat-status'), json.t == null ? 'not evaluated yet'
     : `evaluated ${fmtClock(json.t)} · refreshed every ${FATIGUE_POLL_MS / 1000} s` +
       (limit != null ? ` · rate alarm at ${fmtSci(limit, 1)} per hour` : ''));
+}
+
+// the header: since when the damage is counted, and why that differs from fatigue_since
+function fmtDate(unix) {
+  if (!Number.isFinite(unix)) return '—';
+  const d = new Date(unix * 1000);
+  return `${d.getFullYear()}-${pad2(d.getMonth() + 1)}-${pad2(d.getDate())} ${pad2(d.getHours())}:${pad2(d.getMinutes())}:${pad2(d.getSeconds())}`;
+}
+
+function renderSince(json) {
+  const h = $('fat-since');
+  const cf = json.counted_from;
+  setText(h, Number.isFinite(cf) ? `consumed since ${fmtDate(cf)}` : 'consumed since —');
+  h.dataset.countedFrom = Number.isFinite(cf) ? String(cf) : '';
+  const note = typeof json.counted_from_note === 'string' ? json.counted_from_note : '';
+  const sinceTxt = Number.isFinite(json.since) ? `fatigue_since ${fmtDate(json.since)}` : 'no fatigue_since configured';
+  h.title = note || `${sinceTxt}; counted from ${Number.isFinite(cf) ? new Date(cf * 1000).toISOString() : '—'}`;
+  const p = $('fat-since-note');
+  p.hidden = !note;
+  setText(p, note);
 }
 
 function fatigueMessage(text, off) {
@@ -1710,6 +1773,343 @@ async function loadFatigue() {
 function initFatigue() {
   loadFatigue();
   setInterval(() => { if (!document.hidden) loadFatigue(); }, FATIGUE_POLL_MS);
+}
+
+// ------------------------------------------ condition monitoring: history
+
+// The stored figures (every cm_store_s of frame time): the fatigue history
+// under the fatigue table, the tracked modes' frequencies in their own card.
+// Each has its own range (1 h / 24 h / 7 d) ending at the daemon's clock.
+const CM_HIST_POLL_MS = 10000;
+const CM_HIST_POINTS = 600;
+const SECTION_COL = ['#6cb6ff', '#e3b341', '#56d364', '#d2a8ff', '#f778ba', '#ffa657'];
+const MODE_COL = ['#56d364', '#f778ba', '#ffa657', '#6cb6ff'];
+const fatHist = { range: 3600, chart: null, key: '', seq: 0, busy: false, from: 0, to: 0 };
+const modesHist = { range: 3600, chart: null, key: '', seq: 0, busy: false, from: 0, to: 0, lines: [] };
+
+function cmRangeName(s) {
+  return s >= 604800 ? '7 d' : s >= 86400 ? '24 h' : '1 h';
+}
+
+// [from, to] of the last `range` seconds of the daemon's clock (the newest row included)
+function cmRange(range) {
+  const to = (latest && Number.isFinite(latest.time) ? latest.time : Date.now() / 1000) + 1;
+  return { from: to - range, to };
+}
+
+const posOrNull = (v) => (typeof v === 'number' && Number.isFinite(v) && v > 0 ? v : null);
+const numOrNull = (v) => (typeof v === 'number' && Number.isFinite(v) ? v : null);
+
+// the x range shown: the asked range, from the first stored row when that is later
+// (a new daemon: its rows fill the plot instead of a sliver at its right edge), a minute at least
+function cmXRange(json, ts) {
+  const to = json.to;
+  const first = ts.length ? ts[0] : json.from;
+  return { from: Math.max(json.from, Math.min(first, to - 60)), to };
+}
+
+// a signed percentage, no sign on a value that rounds to zero: −2.2 %, +0.40 %, 0.00 %
+function fmtPct(v, digits) {
+  const r = Number(Math.abs(v).toFixed(digits));
+  return `${r === 0 ? '' : v < 0 ? '−' : '+'}${fmt(Math.abs(v), digits)} %`;
+}
+
+// one x axis for several series with their own t: the sorted union, nulls where a series has no row
+function joinSeries(list) {
+  const ts = [...new Set(list.flatMap((s) => s.t))].sort((a, b) => a - b);
+  const idx = new Map(ts.map((t, i) => [t, i]));
+  const cols = [];
+  for (const s of list) {
+    for (const ys of s.ys) {
+      const col = new Array(ts.length).fill(null);
+      s.t.forEach((t, i) => { col[idx.get(t)] = ys[i] ?? null; });
+      cols.push(col);
+    }
+  }
+  return [ts, ...cols];
+}
+
+function cmKey(box, items) {
+  box.replaceChildren(...items.map(([colour, dash, text]) => {
+    const s = document.createElement('span');
+    s.className = 'key-item';
+    const k = document.createElement('span');
+    k.className = 'key key-line';
+    k.style.borderTopColor = colour;
+    k.style.borderTopStyle = dash;
+    s.append(k, text);
+    return s;
+  }));
+}
+
+function cmHistMessage(prefix, text) {
+  const msg = $(`${prefix}-msg`);
+  msg.hidden = !text;
+  setText(msg, text || '');
+  $(`chart-${prefix === 'fat-hist' ? 'fatigue' : 'modes'}`).hidden = !!text;
+  $(`${prefix === 'fat-hist' ? 'fat' : 'modes'}-key`).hidden = !!text;
+}
+
+function drawFatigueHistory(json) {
+  const secs = json.sections.filter((s) => Array.isArray(s.t));
+  const data = joinSeries(secs.map((s) => ({ t: s.t, ys: [s.damage.map(posOrNull), s.damage_rate_per_h.map(posOrNull)] })));
+  ({ from: fatHist.from, to: fatHist.to } = cmXRange(json, data[0]));
+  const key = `${fatHist.range}|${secs.map((s) => s.name).join()}`;
+  const box = $('chart-fatigue');
+  box.dataset.sections = secs.map((s) => s.name).join(',');
+  box.dataset.points = String(data[0].length);
+  const n = data[0].length;
+  box.dataset.last = n ? JSON.stringify({ t: data[0][n - 1], damage: data[1][n - 1] }) : '';
+  box.dataset.series = secs.map((s) => `${s.name} damage|${s.name} rate /h`).join('|');
+  if (fatHist.chart && fatHist.key === key) {
+    fatHist.chart.setData(data);
+    return;
+  }
+  if (fatHist.chart) fatHist.chart.destroy();
+  fatHist.key = key;
+  box.replaceChildren();
+  const series = [{ value: (u, v) => (v == null ? '—' : fmtClock(v)) }];
+  const keys = [];
+  secs.forEach((s, i) => {
+    const c = SECTION_COL[i % SECTION_COL.length];
+    series.push({ label: `${s.name} damage`, stroke: c, width: 2, scale: 'dmg', value: (u, v) => fmtSci(v, 3) },
+      { label: `${s.name} rate /h`, stroke: c, width: 1.25, dash: [5, 4], scale: 'rate', value: (u, v) => fmtSci(v, 2) });
+    keys.push([c, 'solid', `${s.name}: damage`], [c, 'dashed', `${s.name}: rate per hour`]);
+  });
+  cmKey($('fat-key'), keys);
+  fatHist.chart = makeChart(box, {
+    legend: { show: false },
+    cursor: { drag: { x: true, y: false } },
+    scales: {
+      x: { time: true, range: () => [fatHist.from, fatHist.to] },
+      dmg: { distr: 3, log: 10 },
+      rate: { distr: 3, log: 10 },
+    },
+    series,
+    axes: [axis({ values: timeValues, space: 80 }),
+      axis({ scale: 'dmg', label: 'damage', values: logValues, splits: logSplits, filter: (u, sp) => sp }),
+      axis({ scale: 'rate', side: 1, label: 'rate per hour', values: logValues, splits: logSplits, filter: (u, sp) => sp, grid: { show: false } })],
+  }, data);
+}
+
+async function loadFatigueHistory(force = false) {
+  if (fatHist.busy && !force) return;
+  fatHist.busy = true;
+  const seq = ++fatHist.seq;
+  const r = cmRange(fatHist.range);
+  const status = $('fat-hist-status');
+  try {
+    const q = new URLSearchParams({ from: r.from.toFixed(3), to: r.to.toFixed(3), points: String(CM_HIST_POINTS) });
+    const { json } = await request(`${API}/fatigue/history?${q}`);
+    if (seq !== fatHist.seq) return;
+    if (!json || !Array.isArray(json.sections)) throw new ApiError(0, 'bad_response', 'unexpected fatigue history response');
+    const n = Math.max(0, ...json.sections.map((s) => (Array.isArray(s.t) ? s.t.length : 0)));
+    $('fatigue').dataset.history = n ? 'drawn' : 'empty';
+    if (!n) {
+      cmHistMessage('fat-hist', `No stored figures yet in the last ${cmRangeName(fatHist.range)}: the daemon stores them every cm_store_s (default 10 s) of frame time.`);
+      setText(status, '');
+      return;
+    }
+    if (!globalThis.uPlot) { setText(status, `${n} stored rows per section loaded, not drawn (uPlot did not load)`); return; }
+    cmHistMessage('fat-hist', '');
+    drawFatigueHistory(json);
+    setText(status, `last ${cmRangeName(fatHist.range)}: ${fmt(n, 0)} stored rows per section${shownFrom(fatHist, json)} · refreshed every ${CM_HIST_POLL_MS / 1000} s (drag to zoom, double-click to reset)`);
+  } catch (e) {
+    if (seq !== fatHist.seq) return;
+    if (e.status === 503) {
+      const u = cmUnavailable(e, 'fatigue history');
+      $('fatigue').dataset.history = 'unavailable';
+      cmHistMessage('fat-hist', u.text);
+      setText(status, '');
+    } else {
+      setText(status, `fatigue history: ${e.message}`);
+    }
+  } finally {
+    if (seq === fatHist.seq) fatHist.busy = false;
+  }
+}
+
+// the model's frequency (dashed) and the baseline (dotted) of each mode across the plot
+function drawModeLines(u) {
+  const ctx = u.ctx;
+  const { left, top, width, height } = u.bbox;
+  const dpr = devicePixelRatio;
+  ctx.save();
+  for (const l of modesHist.lines) {
+    if (!Number.isFinite(l.hz)) continue;
+    const y = Math.round(u.valToPos(l.hz, 'y', true));
+    if (y < top || y > top + height) continue;
+    ctx.strokeStyle = l.colour;
+    ctx.globalAlpha = l.kind === 'model' ? 0.8 : 1;
+    ctx.lineWidth = 1.25 * dpr;
+    ctx.setLineDash(l.kind === 'model' ? [6 * dpr, 4 * dpr] : [2 * dpr, 3 * dpr]);
+    ctx.beginPath();
+    ctx.moveTo(left, y + 0.5);
+    ctx.lineTo(left + width, y + 0.5);
+    ctx.stroke();
+  }
+  ctx.restore();
+}
+
+// the y range: the tracked frequencies and the lines, with a margin
+function modesYRange(u, min, max) {
+  const vals = [min, max, ...modesHist.lines.map((l) => l.hz)].filter(Number.isFinite);
+  if (!vals.length) return [0, 1];
+  const lo = Math.min(...vals);
+  const hi = Math.max(...vals);
+  const pad = Math.max(0.5, 0.06 * (hi - lo));
+  return [lo - pad, hi + pad];
+}
+
+function drawModesHistory(json) {
+  const modes = json.modes.filter((m) => Array.isArray(m.t));
+  const tracked = spec.json && spec.json.channel === json.channel && Array.isArray(spec.json.tracked) ? spec.json.tracked : [];
+  modesHist.lines = [];
+  const keys = [];
+  modes.forEach((m, i) => {
+    const c = MODE_COL[i % MODE_COL.length];
+    const b = tracked.find((t) => t.mode === m.mode);
+    modesHist.lines.push({ kind: 'model', hz: m.model_hz, colour: c, mode: m.mode });
+    keys.push([c, 'solid', `mode ${m.mode}: tracked`], [c, 'dashed', `model ${fmt(m.model_hz, 2)} Hz`]);
+    if (b && Number.isFinite(b.baseline_hz)) {
+      modesHist.lines.push({ kind: 'baseline', hz: b.baseline_hz, colour: c, mode: m.mode });
+      keys.push([c, 'dotted', `baseline ${fmt(b.baseline_hz, 2)} Hz`]);
+    } else {
+      keys.push([c, 'dotted', spec.json && spec.json.baseline && spec.json.baseline.learning ? 'baseline: being learned' : 'no baseline']);
+    }
+  });
+  cmKey($('modes-key'), keys);
+  const data = joinSeries(modes.map((m) => ({ t: m.t, ys: [m.freq_hz.map(numOrNull)] })));
+  ({ from: modesHist.from, to: modesHist.to } = cmXRange(json, data[0]));
+  const box = $('chart-modes');
+  box.dataset.channel = json.channel;
+  box.dataset.modes = String(modes.length);
+  box.dataset.points = String(data[0].length);
+  box.dataset.lines = modesHist.lines.map((l) => `${l.kind}:${l.mode}:${l.hz}`).join(',');
+  const key = `${json.channel}|${modesHist.range}|${modes.map((m) => m.mode).join()}`;
+  if (modesHist.chart && modesHist.key === key) {
+    modesHist.chart.setData(data);
+    return;
+  }
+  if (modesHist.chart) modesHist.chart.destroy();
+  modesHist.key = key;
+  box.replaceChildren();
+  modesHist.chart = makeChart(box, {
+    legend: { show: false },
+    cursor: { drag: { x: true, y: false } },
+    hooks: { draw: [drawModeLines] },
+    scales: { x: { time: true, range: () => [modesHist.from, modesHist.to] }, y: { range: modesYRange } },
+    series: [{ value: (u, v) => (v == null ? '—' : fmtClock(v)) },
+      ...modes.map((m, i) => ({ label: `mode ${m.mode}`, stroke: MODE_COL[i % MODE_COL.length], width: 2, spanGaps: false,
+        points: { show: true, size: 4 }, value: (u, v) => (v == null ? 'not found' : `${fmt(v, 2)} Hz`) }))],
+    axes: [axis({ values: timeValues, space: 80 }), axis({ label: 'Hz' })],
+  }, data);
+}
+
+async function loadModesHistory(force = false) {
+  if (modesHist.busy && !force) return;
+  modesHist.busy = true;
+  const seq = ++modesHist.seq;
+  const channel = $('spec-channel').value;
+  const r = cmRange(modesHist.range);
+  const status = $('modes-status');
+  setText($('modes-channel'), `on ${channel}`);
+  try {
+    const q = new URLSearchParams({ channel, from: r.from.toFixed(3), to: r.to.toFixed(3), points: String(CM_HIST_POINTS) });
+    const { json } = await request(`${API}/modes/history?${q}`);
+    if (seq !== modesHist.seq) return;
+    if (!json || !Array.isArray(json.modes)) throw new ApiError(0, 'bad_response', 'unexpected modes history response');
+    const n = Math.max(0, ...json.modes.map((m) => (Array.isArray(m.t) ? m.t.length : 0)));
+    $('modes').dataset.state = n ? 'drawn' : 'empty';
+    if (!n) {
+      cmHistMessage('modes', `No stored figures yet in the last ${cmRangeName(modesHist.range)}: the daemon stores the tracked modes every cm_store_s (default 10 s) of frame time.`);
+      setText(status, '');
+      return;
+    }
+    if (!globalThis.uPlot) { setText(status, `${n} stored rows per mode loaded, not drawn (uPlot did not load)`); return; }
+    cmHistMessage('modes', '');
+    drawModesHistory(json);
+    const missing = json.modes.reduce((a, m) => a + m.freq_hz.filter((v) => v == null).length, 0);
+    setText(status, `last ${cmRangeName(modesHist.range)}: ${fmt(n, 0)} stored rows per mode${shownFrom(modesHist, json)}` +
+      (missing ? `, ${fmt(missing, 0)} where a mode was not found (gaps)` : '') +
+      ` · refreshed every ${CM_HIST_POLL_MS / 1000} s (drag to zoom, double-click to reset)`);
+  } catch (e) {
+    if (seq !== modesHist.seq) return;
+    if (e.status === 503) {
+      const u = cmUnavailable(e, 'tracked modes are stored');
+      $('modes').dataset.state = u.off ? 'off' : 'waiting';
+      cmHistMessage('modes', u.text);
+      setText(status, '');
+    } else {
+      setText(status, `tracked modes: ${e.message}`);
+    }
+  } finally {
+    if (seq === modesHist.seq) modesHist.busy = false;
+  }
+}
+
+function shownFrom(st, json) {
+  return st.from > json.from + 1 ? ` (the first stored ${fmtClock(st.from)}, shown from there)` : '';
+}
+
+function initRangeButtons(groupId, state, load) {
+  const bs = [...document.querySelectorAll(`#${groupId} button[data-cmrange]`)];
+  for (const b of bs) {
+    b.addEventListener('click', () => {
+      state.range = Number(b.dataset.cmrange);
+      for (const o of bs) o.setAttribute('aria-pressed', String(o === b));
+      load(true);
+    });
+  }
+}
+
+function initCmHistory() {
+  initRangeButtons('fat-range', fatHist, loadFatigueHistory);
+  initRangeButtons('modes-range', modesHist, loadModesHistory);
+  $('spec-channel').addEventListener('change', () => loadModesHistory(true));
+  loadFatigueHistory();
+  loadModesHistory();
+  setInterval(() => {
+    if (document.hidden) return;
+    loadFatigueHistory();
+    loadModesHistory();
+  }, CM_HIST_POLL_MS);
+}
+
+// the baseline's state under the modes table, and the relearn button (with a token only)
+function renderBaseline(json) {
+  const b = json.baseline;
+  const text = !b ? 'baseline: not reported by this daemon'
+    : b.learning ? 'baseline: being learned (the shift is not evaluated meanwhile)'
+      : `baseline of the tracked modes fixed ${Number.isFinite(b.t) ? fmtClock(b.t) : '—'}` +
+        (alarmThreshold('mode_shift_pct') != null ? ` · mode_shift alarm at ±${fmt(alarmThreshold('mode_shift_pct'), 1)} %` : '');
+  setText($('spec-baseline'), text);
+}
+
+function relearnVisible() {
+  $('spec-relearn').hidden = !token();
+}
+
+async function relearnBaseline() {
+  const btn = $('spec-relearn');
+  if (!token()) { relearnVisible(); return; }
+  btn.disabled = true;
+  formStatus('spec-relearn-msg', 'asking the daemon to relearn the baseline…', 'none');
+  try {
+    const { json } = await request(`${API}/modes/baseline`, {
+      method: 'POST', headers: { 'Content-Type': 'application/json', Authorization: `Bearer ${token()}` }, body: '{}',
+    });
+    const w = json && Number.isFinite(json.window_s) ? json.window_s : null;
+    formStatus('spec-relearn-msg', `relearning: the baseline is learned anew once the ${w != null ? `${fmt(w, 0)} s ` : ''}window holds only data from now on; the shift is not evaluated meanwhile`, 'ok');
+    spec.lastT = null;
+    setTimeout(() => loadSpectrum(true), 300);
+  } catch (e) {
+    const why = e.status === 403 ? `${e.message} (403: this token may only read; relearning needs an rw token)`
+      : e.status === 401 ? `${e.message} (401: missing or unknown token)` : e.message;
+    formStatus('spec-relearn-msg', `not relearned: ${why}`, 'bad');
+  } finally {
+    btn.disabled = false;
+  }
 }
 
 // -------------------------------------------------------------------- start
@@ -1912,6 +2312,7 @@ async function main() {
   initHistory();
   initSpectrum();
   initFatigue();
+  initCmHistory();
   initSetpoints();
   $('reconnect').addEventListener('click', () => { stream.attempt = 0; connect(); });
   requestAnimationFrame(frame);

@@ -30,10 +30,10 @@ function check(name, cond, detail = '') {
   return !!cond;
 }
 const watchdog = setTimeout(() => {
-  console.log('FAIL - the condition-monitoring test did not finish within 60 s');
+  console.log('FAIL - the condition-monitoring test did not finish within 100 s');
   console.log(`# ${passed} ok, ${failed + 1} failed`);
   process.exit(1);
-}, 60000);
+}, 100000);
 
 async function apiGet(b, path) {
   const res = await fetch(b + path, { cache: 'no-store' });
@@ -60,10 +60,12 @@ const page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
 const pageErrors = [];
 const consoleErrors = [];
 let allow503 = false;
+let allow403 = false;
 page.on('pageerror', (e) => pageErrors.push(e.message));
 page.on('console', (m) => {
   if (m.type() !== 'error') return;
   if (allow503 && /status of 503/.test(m.text())) return;
+  if (allow403 && /status of 403/.test(m.text())) return;
   consoleErrors.push(m.text());
 });
 const until = (fn, arg, timeout) => page.waitForFunction(fn, arg, { timeout, polling: 100 }).then(() => true, () => false);
@@ -122,8 +124,104 @@ async function main() {
   check('the panel states segments, window and df', new RegExp(`\\d+ segments? of 4,096 samples.* ${sp.window_s} s window · df ${en(sp.df_hz, 3)} Hz`).test(status), status);
   const rows = await page.$$eval('#spec-modes-body tr', (rs) => rs.map((r) => r.textContent));
   check(`the modes table has a row per model mode (${rows.length})`, rows.length === sp.model_modes.length, rows.join(' | '));
+
+  // ---------------------------------------------------------------- baseline, shift, window
+  // the test's daemon learns its baseline mode_baseline_s = 8 s after its first full window
+  let learned = null;
+  for (let i = 0; i < 40 && !learned; i++) {
+    const b = await apiGet(base, '/api/v1/spectrum?channel=shaft_in_torque_Nm&fmax=120');
+    if (b.json?.baseline && !b.json.baseline.learning && b.json.tracked?.some((t) => Number.isFinite(t.baseline_hz))) learned = b.json;
+    else await page.waitForTimeout(500);
+  }
+  check('the daemon fixes a baseline within 20 s (spectrum_window_s 20, mode_baseline_s 8)', !!learned, '');
+  if (learned) {
+    await until((t) => document.getElementById('spec-baseline').textContent.startsWith('baseline of the tracked modes fixed')
+      && [...document.querySelectorAll('#spec-modes-body td[data-label="Baseline f"]')].some((td) => / Hz$/.test(td.textContent)), null, 8000);
+    const b = await apiGet(base, '/api/v1/spectrum?channel=shaft_in_torque_Nm&fmax=120');
+    const cfg = await apiGet(base, '/api/v1/alarms/config');
+    const shiftLimit = (cfg.json?.alarms || []).find((a) => a.quantity === 'mode_shift_pct' && a.direction === 'high')?.threshold;
+    const cells = await page.$$eval('#spec-modes-body tr', (rs) => rs.map((r) => ({
+      freq: Number(r.dataset.freq), tracked: r.dataset.tracked,
+      base: r.querySelector('td[data-label="Baseline f"]')?.textContent, shift: r.querySelector('td[data-label="Shift"]')?.textContent,
+      level: r.querySelector('td[data-label="Shift"]')?.dataset.level,
+    })));
+    for (const t of (b.json?.tracked || []).filter((x) => x.found && Number.isFinite(x.baseline_hz))) {
+      const row = cells.find((c) => Math.abs(c.freq - t.model_hz) < 1e-3 * Math.max(1, t.model_hz));
+      check(`mode ${t.mode}: baseline column ${row?.base} = the API's ${t.baseline_hz.toFixed(3)} Hz`, row && row.base === `${en(t.baseline_hz, 2)} Hz`, JSON.stringify(row));
+      const m = row && /^([+−]?)([\d.]+) %$/.exec(row.shift || '');
+      const v = m ? (m[1] === '−' ? -1 : 1) * Number(m[2]) : NaN;
+      check(`mode ${t.mode}: shift column ${row?.shift} near the API's ${t.shift_pct?.toFixed(2)} % (the tracked frequency moves a little each second)`,
+        Number.isFinite(t.shift_pct) && Math.abs(v - t.shift_pct) < 1.0, JSON.stringify(row));
+      check(`mode ${t.mode}: shift in red exactly when at/above the mode_shift alarm's ${shiftLimit} %`,
+        Number.isFinite(shiftLimit) && (row?.level === 'bad') === (Math.abs(v) >= shiftLimit), JSON.stringify(row));
+    }
+  }
+  const fullS = sp.window_s;
+  check(`the window selector offers "full (${fullS} s)" and only shorter windows`, await page.evaluate((f) => {
+    const o = [...document.getElementById('spec-window').options];
+    return o[0].textContent === `full (${f} s)` && o.filter((x) => x.value && !x.disabled).every((x) => Number(x.value) < f)
+      && o.some((x) => x.value === '10' && !x.disabled);
+  }, fullS), await page.$eval('#spec-window', (s) => s.outerHTML));
+  const winReq = page.waitForRequest((r) => /\/api\/v1\/spectrum\?.*window=10/.test(r.url()), { timeout: 5000 }).then(() => true, () => false);
+  await page.selectOption('#spec-window', '10');
+  const sentWin = await winReq;
+  const w10 = await apiGet(base, '/api/v1/spectrum?channel=shaft_in_torque_Nm&fmax=120&window=10');
+  const shownWin = await until((w) => {
+    const b = document.getElementById('chart-spectrum');
+    return b.dataset.window === '10' && Number(b.dataset.segments) === w.segments
+      && document.getElementById('spec-status').textContent.includes(`in the newest ${w.text} s of the ${w.full} s window`);
+  }, { segments: w10.json?.segments, text: en(w10.json?.window_s ?? 0, 2), full: en(fullS, 0) }, 5000);
+  check(`window 10 s: the request says window=10, the panel shows the API's ${w10.json?.segments} segments in ${w10.json?.window_s} s`,
+    sentWin && shownWin, `${await page.textContent('#spec-status')} ${JSON.stringify(await page.$eval('#chart-spectrum', (x) => ({ ...x.dataset })))}`);
   await page.locator('#spectrum').screenshot({ path: `${shots}/dashboard-spectrum.png` });
   console.log(`# screenshot: ${shots}/dashboard-spectrum.png`);
+  await page.selectOption('#spec-window', '');
+  const backFull = await until((f) => document.getElementById('spec-status').textContent.includes(` in the ${f} s window`)
+    && !document.getElementById('chart-spectrum').dataset.window, en(fullS, 0), 5000);
+  check('window back to full: the whole window again, no window parameter', backFull, await page.textContent('#spec-status'));
+
+  // ---------------------------------------------------------------- relearn
+  check('no token: no "Relearn baseline" button', await page.isHidden('#spec-relearn'), '');
+  await page.fill('#token', process.env.RO_TOKEN || 'x');
+  allow403 = true; // the ro token's answer, which the page reports in words
+  check('a token typed: the "Relearn baseline" button shows', await page.isVisible('#spec-relearn'), '');
+  await page.click('#spec-relearn');
+  const roMsg = await until(() => /^not relearned: .*403: this token may only read/.test(document.getElementById('spec-relearn-msg').textContent), null, 5000);
+  check('a ro token: the 403 in words', roMsg, await page.textContent('#spec-relearn-msg'));
+  await page.fill('#token', process.env.RW_TOKEN || 'x');
+  await page.click('#spec-relearn');
+  const rwMsg = await until(() => /^relearning: /.test(document.getElementById('spec-relearn-msg').textContent), null, 5000);
+  const after = await apiGet(base, '/api/v1/spectrum?channel=shaft_in_torque_Nm&fmax=120');
+  check('the rw token: relearning reported, the API says the baseline is being learned', rwMsg && after.json?.baseline?.learning === true,
+    `${await page.textContent('#spec-relearn-msg')} ${JSON.stringify(after.json?.baseline)}`);
+  const learnShown = await until(() => /being learned/.test(document.getElementById('spec-baseline').textContent)
+    && [...document.querySelectorAll('#spec-modes-body td[data-label="Baseline f"]')].some((td) => td.textContent === 'learning'), null, 6000);
+  check('while learned anew: the panel and the baseline column say "learning"', learnShown, await page.textContent('#spec-baseline'));
+  allow403 = false;
+  await page.click('#token-forget');
+  check('token forgotten: the button is gone again', await page.isHidden('#spec-relearn'), '');
+
+  // ---------------------------------------------------------------- tracked modes chart
+  const mDrawn = await until(() => document.getElementById('modes').dataset.state === 'drawn'
+    && document.querySelector('#chart-modes .uplot canvas') && Number(document.getElementById('chart-modes').dataset.points) >= 2, null, 10000);
+  check('Tracked modes chart draws the stored frequencies', mDrawn, `${await page.getAttribute('#modes', 'data-state')} ${await page.textContent('#modes-msg')}`);
+  const mh = await apiGet(base, `/api/v1/modes/history?channel=shaft_in_torque_Nm&from=now-1h&to=now%2B1h`);
+  const mbox = await page.$eval('#chart-modes', (x) => ({ ...x.dataset }));
+  check(`the chart has the API's modes (${(mh.json?.modes || []).map((m) => m.mode).join(', ')}) on shaft_in_torque_Nm`,
+    mh.status === 200 && mbox.channel === 'shaft_in_torque_Nm' && Number(mbox.modes) === mh.json.modes.length && mh.json.modes.length > 0, JSON.stringify(mbox));
+  for (const m of mh.json?.modes || []) {
+    check(`mode ${m.mode}: the model's ${m.model_hz.toFixed(2)} Hz drawn as a line`, (mbox.lines || '').split(',').includes(`model:${m.mode}:${m.model_hz}`), mbox.lines);
+  }
+  const modePx = await page.evaluate(() => {
+    const cv = document.querySelector('#chart-modes .uplot canvas');
+    const d = cv.getContext('2d').getImageData(0, 0, cv.width, cv.height).data;
+    let n = 0;
+    for (let i = 0; i < d.length; i += 4) if (d[i + 3] > 200 && Math.abs(d[i] - 0x56) + Math.abs(d[i + 1] - 0xd3) + Math.abs(d[i + 2] - 0x64) < 60) n++;
+    return n;
+  });
+  check(`mode 1's trace is drawn (${modePx} px of its colour)`, modePx >= 40, String(modePx));
+  await page.locator('#modes').screenshot({ path: `${shots}/dashboard-modes.png` });
+  console.log(`# screenshot: ${shots}/dashboard-modes.png`);
 
   await page.selectOption('#spec-channel', 'housing_angle_rad');
   const rad = await until(() => {
@@ -191,19 +289,81 @@ async function main() {
   check(`the section with the largest rate (${top?.name}) is marked, and only it`,
     ui.filter((r) => r.top).map((r) => r.name).join() === top?.name
     && (await page.textContent(`#fat-rows tr[data-section="${top?.name}"]`)).includes('largest rate'), JSON.stringify(ui.map((r) => [r.name, r.top])));
+
+  // ---------------------------------------------------------------- fatigue: since, history
+  const sinceTxt = await page.textContent('#fat-since');
+  const cf = fa.json?.counted_from;
+  const d = new Date(cf * 1000);
+  const p2 = (n) => String(n).padStart(2, '0');
+  const cfText = `${d.getFullYear()}-${p2(d.getMonth() + 1)}-${p2(d.getDate())} ${p2(d.getHours())}:${p2(d.getMinutes())}:${p2(d.getSeconds())}`;
+  check(`the header says "consumed since ${cfText}" (the API's counted_from ${cf})`,
+    sinceTxt === `consumed since ${cfText}` && Number(await page.getAttribute('#fat-since', 'data-counted-from')) === cf, sinceTxt);
+  const note = fa.json?.counted_from_note || '';
+  check('the counted_from_note shown (or no note when the API has none)', note
+    ? await page.isVisible('#fat-since-note') && (await page.textContent('#fat-since-note')) === note
+    : await page.isHidden('#fat-since-note') && (await page.getAttribute('#fat-since', 'title')).includes('counted from'), note);
+  const fhDrawn = await until(() => document.getElementById('fatigue').dataset.history === 'drawn'
+    && document.querySelector('#chart-fatigue .uplot canvas') && Number(document.getElementById('chart-fatigue').dataset.points) >= 2, null, 12000);
+  check('the fatigue history chart draws the stored rows', fhDrawn, `${await page.getAttribute('#fatigue', 'data-history')} ${await page.textContent('#fat-hist-msg')}`);
+  const fh = await apiGet(base, '/api/v1/fatigue/history?from=now-1h&to=now%2B1h');
+  const fbox = await page.$eval('#chart-fatigue', (x) => ({ ...x.dataset }));
+  check(`the chart has the API's sections (${(fh.json?.sections || []).map((s) => s.name).join(', ')})`,
+    fh.status === 200 && fbox.sections === fh.json.sections.map((s) => s.name).join(','), JSON.stringify(fbox));
+  const series = (await page.getAttribute('#chart-fatigue', 'data-series')).split('|');
+  check(`two series per section: damage and rate (${series.length})`, series.length === 2 * (fh.json?.sections?.length || -1)
+    && fh.json.sections.every((s) => series.includes(`${s.name} damage`) && series.includes(`${s.name} rate /h`)), series.join(', '));
+  // the chart's newest damage against the API's value at the same t
+  const lastPt = JSON.parse(await page.getAttribute('#chart-fatigue', 'data-last') || '{}');
+  const s0 = fh.json?.sections?.[0];
+  const j = s0 ? s0.t.indexOf(lastPt.t) : -1;
+  check(`the chart's newest ${s0?.name} damage is the API's row at that time (${lastPt.damage})`, j >= 0 && (s0.damage[j] === lastPt.damage || (lastPt.damage === null && !(s0.damage[j] > 0))), `${JSON.stringify(lastPt)} idx ${j}`);
+  const damPx = await page.evaluate(() => {
+    const cv = document.querySelector('#chart-fatigue .uplot canvas');
+    const d2 = cv.getContext('2d').getImageData(0, 0, cv.width, cv.height).data;
+    let n = 0;
+    for (let i = 0; i < d2.length; i += 4) if (d2[i + 3] > 200 && Math.abs(d2[i] - 0x6c) + Math.abs(d2[i + 1] - 0xb6) + Math.abs(d2[i + 2] - 0xff) < 60) n++;
+    return n;
+  });
+  check(`the first section's traces are drawn (${damPx} px of its colour)`, damPx >= 40, String(damPx));
   await page.locator('#fatigue').screenshot({ path: `${shots}/dashboard-fatigue.png` });
   console.log(`# screenshot: ${shots}/dashboard-fatigue.png`);
+  const hreq = page.waitForRequest((r) => /\/api\/v1\/fatigue\/history\?/.test(r.url()), { timeout: 5000 });
+  await page.click('#fat-range button[data-cmrange="86400"]');
+  const hurl = new URL((await hreq.catch(() => null))?.url() || 'http://x/');
+  const span = Number(hurl.searchParams.get('to')) - Number(hurl.searchParams.get('from'));
+  check(`range 24 h: the request spans 86400 s (${span})`, Math.abs(span - 86400) < 0.01, hurl.search);
+  // a new daemon's empty series, and a 503, in words
+  allow503 = true;
+  await page.route('**/api/v1/fatigue/history?*', (r) => r.fulfill({ status: 200, contentType: 'application/json',
+    body: '{"since":null,"counted_from":1,"from":0,"to":1,"sections":[{"name":"shaft_in","t":[],"damage":[],"damage_rate_per_h":[]}]}' }));
+  await page.click('#fat-range button[data-cmrange="3600"]');
+  const empty = await until(() => document.getElementById('fatigue').dataset.history === 'empty'
+    && /^No stored figures yet .*cm_store_s/.test(document.getElementById('fat-hist-msg').textContent) && document.getElementById('chart-fatigue').hidden, null, 5000);
+  check('no stored rows yet: the history says so, no chart', empty, await page.textContent('#fat-hist-msg'));
+  await page.unroute('**/api/v1/fatigue/history?*');
+  await page.route('**/api/v1/fatigue/history?*', (r) => r.fulfill({ status: 503, contentType: 'application/json',
+    body: '{"error":{"code":"unavailable","message":"fatigue history: no storage"}}' }));
+  await page.click('#fat-range button[data-cmrange="86400"]');
+  const h503 = await until(() => document.getElementById('fatigue').dataset.history === 'unavailable'
+    && /fatigue history: no storage/.test(document.getElementById('fat-hist-msg').textContent), null, 5000);
+  check('a 503 of the history: its reason in words', h503, await page.textContent('#fat-hist-msg'));
+  await page.unroute('**/api/v1/fatigue/history?*');
+  await page.click('#fat-range button[data-cmrange="3600"]');
+  check('the history back after the 503', await until(() => document.getElementById('fatigue').dataset.history === 'drawn'
+    && !document.getElementById('chart-fatigue').hidden, null, 5000), await page.textContent('#fat-hist-msg'));
+  allow503 = false;
 
   // ---------------------------------------------------------------- phone width
   await page.setViewportSize({ width: 400, height: 900 });
   await page.waitForTimeout(700);
-  const fit = await page.evaluate(() => ['spectrum', 'fatigue'].map((id) => {
+  const fit = await page.evaluate(() => ['spectrum', 'modes', 'fatigue'].map((id) => {
     const c = document.getElementById(id);
     return { id, over: c.scrollWidth - c.clientWidth };
   }));
   check('400 px wide: neither panel is wider than the screen', fit.every((f) => f.over <= 1), JSON.stringify(fit));
   await page.locator('#spectrum').screenshot({ path: `${shots}/dashboard-spectrum-400x900.png` });
   await page.locator('#fatigue').screenshot({ path: `${shots}/dashboard-fatigue-400x900.png` });
+  await page.locator('#modes').screenshot({ path: `${shots}/dashboard-modes-400x900.png` });
   console.log(`# screenshots: ${shots}/dashboard-spectrum-400x900.png, dashboard-fatigue-400x900.png`);
   check('no console errors or page errors on the running daemon', !consoleErrors.length && !pageErrors.length,
     [...consoleErrors, ...pageErrors].join(' | '));

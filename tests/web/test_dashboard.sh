@@ -81,7 +81,10 @@ rw=$(head -c 18 /dev/urandom | base64 | tr '+/' '-_')
 ro=$(head -c 18 /dev/urandom | base64 | tr '+/' '-_')
 printf 'ops %s rw\nviewer %s ro\n' "$rw" "$ro" >"$tmp/tokens"
 chmod 600 "$tmp/tokens"
-"$D" --port 0 --db "$tmp/t.db" --token-file "$tmp/tokens" --speed 4 --static-dir "$web" 2>"$tmp/log" &
+# the condition-monitoring figures stored every second, a 20 s spectrum window and
+# an 8 s baseline, so that cm.mjs sees history, a fixed baseline and the shift soon
+printf 'cm_store_s = 1\nspectrum_window_s = 20\nmode_baseline_s = 8\n' >"$tmp/on.conf"
+"$D" --config "$tmp/on.conf" --port 0 --db "$tmp/t.db" --token-file "$tmp/tokens" --speed 4 --static-dir "$web" 2>"$tmp/log" &
 pid=$!
 wait_ready "$tmp/log" && ok || { bad "torsiond did not become ready: $not_ready"; finish; exit 1; }
 
@@ -106,8 +109,8 @@ if wait_ready "$tmp/log-off"; then
     ok
     off_base=$base
     base=$on_base
-    command -v timeout >/dev/null 2>&1 && to="timeout 70"
-    ( CHROMIUM=$CHROMIUM $to node tests/web/cm.mjs "$base" "$off_base" "$root/build" 2>&1; echo "$?" >"$tmp/rc" ) | tee "$tmp/cm"
+    command -v timeout >/dev/null 2>&1 && to="timeout 110"
+    ( RW_TOKEN=$rw RO_TOKEN=$ro CHROMIUM=$CHROMIUM $to node tests/web/cm.mjs "$base" "$off_base" "$root/build" 2>&1; echo "$?" >"$tmp/rc" ) | tee "$tmp/cm"
     n_ok=$(grep -c '^ok - ' "$tmp/cm")
     n_fail=$(grep -c '^FAIL - ' "$tmp/cm")
     pass=$((pass + n_ok))
