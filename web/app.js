@@ -1850,6 +1850,12 @@ function cmHistMessage(prefix, text) {
   $(`${prefix === 'fat-hist' ? 'fat' : 'modes'}-key`).hidden = !!text;
 }
 
+// a log scale's range: the data and a third of a decade each side, so no line lies on the frame
+function logPad(u, min, max) {
+  if (!(min > 0) || !(max > 0)) return [1e-40, 1];
+  return [min / 2.2, max * 2.2];
+}
+
 function drawFatigueHistory(json) {
   const secs = json.sections.filter((s) => Array.isArray(s.t));
   const data = joinSeries(secs.map((s) => ({ t: s.t, ys: [s.damage.map(posOrNull), s.damage_rate_per_h.map(posOrNull)] })));
@@ -1872,8 +1878,8 @@ function drawFatigueHistory(json) {
   const keys = [];
   secs.forEach((s, i) => {
     const c = SECTION_COL[i % SECTION_COL.length];
-    series.push({ label: `${s.name} damage`, stroke: c, width: 2, scale: 'dmg', value: (u, v) => fmtSci(v, 3) },
-      { label: `${s.name} rate /h`, stroke: c, width: 1.25, dash: [5, 4], scale: 'rate', value: (u, v) => fmtSci(v, 2) });
+    series.push({ label: `${s.name} damage`, stroke: c, width: 2, scale: 'dmg', points: { show: false }, value: (u, v) => fmtSci(v, 3) },
+      { label: `${s.name} rate /h`, stroke: c, width: 1.25, dash: [5, 4], scale: 'rate', points: { show: false }, value: (u, v) => fmtSci(v, 2) });
     keys.push([c, 'solid', `${s.name}: damage`], [c, 'dashed', `${s.name}: rate per hour`]);
   });
   cmKey($('fat-key'), keys);
@@ -1882,8 +1888,8 @@ function drawFatigueHistory(json) {
     cursor: { drag: { x: true, y: false } },
     scales: {
       x: { time: true, range: () => [fatHist.from, fatHist.to] },
-      dmg: { distr: 3, log: 10 },
-      rate: { distr: 3, log: 10 },
+      dmg: { distr: 3, log: 10, range: logPad },
+      rate: { distr: 3, log: 10, range: logPad },
     },
     series,
     axes: [axis({ values: timeValues, space: 80 }),
@@ -2077,8 +2083,13 @@ function initCmHistory() {
 }
 
 // the baseline's state under the modes table, and the relearn button (with a token only)
+let lastBaselineKey = '';
 function renderBaseline(json) {
   const b = json.baseline;
+  // a baseline fixed or forgotten: the tracked-modes chart redraws its lines
+  const bkey = `${json.channel}|${b ? `${b.learning}|${b.t}` : ''}`;
+  if (lastBaselineKey && bkey !== lastBaselineKey) setTimeout(() => loadModesHistory(true), 0);
+  lastBaselineKey = bkey;
   const text = !b ? 'baseline: not reported by this daemon'
     : b.learning ? 'baseline: being learned (the shift is not evaluated meanwhile)'
       : `baseline of the tracked modes fixed ${Number.isFinite(b.t) ? fmtClock(b.t) : '—'}` +

@@ -68,6 +68,16 @@ page.on('console', (m) => {
   if (allow403 && /status of 403/.test(m.text())) return;
   consoleErrors.push(m.text());
 });
+// an element's screenshot below the sticky page header
+async function shot(sel, path) {
+  await page.evaluate((q) => {
+    const h = document.querySelector('header');
+    const top = document.querySelector(q).getBoundingClientRect().top + window.scrollY;
+    window.scrollTo(0, Math.max(0, top - (h ? h.getBoundingClientRect().height : 0) - 8));
+  }, sel);
+  await page.locator(sel).screenshot({ path });
+  console.log(`# screenshot: ${path}`);
+}
 const until = (fn, arg, timeout) => page.waitForFunction(fn, arg, { timeout, polling: 100 }).then(() => true, () => false);
 
 async function main() {
@@ -173,12 +183,38 @@ async function main() {
   }, { segments: w10.json?.segments, text: en(w10.json?.window_s ?? 0, 2), full: en(fullS, 0) }, 5000);
   check(`window 10 s: the request says window=10, the panel shows the API's ${w10.json?.segments} segments in ${w10.json?.window_s} s`,
     sentWin && shownWin, `${await page.textContent('#spec-status')} ${JSON.stringify(await page.$eval('#chart-spectrum', (x) => ({ ...x.dataset })))}`);
-  await page.locator('#spectrum').screenshot({ path: `${shots}/dashboard-spectrum.png` });
-  console.log(`# screenshot: ${shots}/dashboard-spectrum.png`);
+  await shot('#spectrum', `${shots}/dashboard-spectrum.png`);
   await page.selectOption('#spec-window', '');
   const backFull = await until((f) => document.getElementById('spec-status').textContent.includes(` in the ${f} s window`)
     && !document.getElementById('chart-spectrum').dataset.window, en(fullS, 0), 5000);
   check('window back to full: the whole window again, no window parameter', backFull, await page.textContent('#spec-status'));
+
+  // ---------------------------------------------------------------- tracked modes chart
+  const mDrawn = await until(() => document.getElementById('modes').dataset.state === 'drawn'
+    && document.querySelector('#chart-modes .uplot canvas') && Number(document.getElementById('chart-modes').dataset.points) >= 2, null, 10000);
+  check('Tracked modes chart draws the stored frequencies', mDrawn, `${await page.getAttribute('#modes', 'data-state')} ${await page.textContent('#modes-msg')}`);
+  const mh = await apiGet(base, `/api/v1/modes/history?channel=shaft_in_torque_Nm&from=now-1h&to=now%2B1h`);
+  const mbox = await page.$eval('#chart-modes', (x) => ({ ...x.dataset }));
+  check(`the chart has the API's modes (${(mh.json?.modes || []).map((m) => m.mode).join(', ')}) on shaft_in_torque_Nm`,
+    mh.status === 200 && mbox.channel === 'shaft_in_torque_Nm' && Number(mbox.modes) === mh.json.modes.length && mh.json.modes.length > 0, JSON.stringify(mbox));
+  for (const m of mh.json?.modes || []) {
+    check(`mode ${m.mode}: the model's ${m.model_hz.toFixed(2)} Hz drawn as a line`, (mbox.lines || '').split(',').includes(`model:${m.mode}:${m.model_hz}`), mbox.lines);
+    const tb = (learned?.tracked || []).find((t) => t.mode === m.mode);
+    if (tb && Number.isFinite(tb.baseline_hz)) {
+      check(`mode ${m.mode}: the baseline ${tb.baseline_hz.toFixed(2)} Hz drawn as a line`, await until((want) =>
+        (document.getElementById('chart-modes').dataset.lines || '').split(',').includes(want), `baseline:${m.mode}:${tb.baseline_hz}`, 5000),
+      await page.getAttribute('#chart-modes', 'data-lines'));
+    }
+  }
+  const modePx = await page.evaluate(() => {
+    const cv = document.querySelector('#chart-modes .uplot canvas');
+    const d = cv.getContext('2d').getImageData(0, 0, cv.width, cv.height).data;
+    let n = 0;
+    for (let i = 0; i < d.length; i += 4) if (d[i + 3] > 200 && Math.abs(d[i] - 0x56) + Math.abs(d[i + 1] - 0xd3) + Math.abs(d[i + 2] - 0x64) < 60) n++;
+    return n;
+  });
+  check(`mode 1's trace is drawn (${modePx} px of its colour)`, modePx >= 40, String(modePx));
+  await shot('#modes', `${shots}/dashboard-modes.png`);
 
   // ---------------------------------------------------------------- relearn
   check('no token: no "Relearn baseline" button', await page.isHidden('#spec-relearn'), '');
@@ -191,7 +227,13 @@ async function main() {
   await page.fill('#token', process.env.RW_TOKEN || 'x');
   await page.click('#spec-relearn');
   const rwMsg = await until(() => /^relearning: /.test(document.getElementById('spec-relearn-msg').textContent), null, 5000);
-  const after = await apiGet(base, '/api/v1/spectrum?channel=shaft_in_torque_Nm&fmax=120');
+  // the next evaluation (once a second of frame time) reports the baseline forgotten
+  let after = null;
+  for (let i = 0; i < 20; i++) {
+    after = await apiGet(base, '/api/v1/spectrum?channel=shaft_in_torque_Nm&fmax=120');
+    if (after.json?.baseline?.learning === true) break;
+    await page.waitForTimeout(150);
+  }
   check('the rw token: relearning reported, the API says the baseline is being learned', rwMsg && after.json?.baseline?.learning === true,
     `${await page.textContent('#spec-relearn-msg')} ${JSON.stringify(after.json?.baseline)}`);
   const learnShown = await until(() => /being learned/.test(document.getElementById('spec-baseline').textContent)
@@ -200,28 +242,6 @@ async function main() {
   allow403 = false;
   await page.click('#token-forget');
   check('token forgotten: the button is gone again', await page.isHidden('#spec-relearn'), '');
-
-  // ---------------------------------------------------------------- tracked modes chart
-  const mDrawn = await until(() => document.getElementById('modes').dataset.state === 'drawn'
-    && document.querySelector('#chart-modes .uplot canvas') && Number(document.getElementById('chart-modes').dataset.points) >= 2, null, 10000);
-  check('Tracked modes chart draws the stored frequencies', mDrawn, `${await page.getAttribute('#modes', 'data-state')} ${await page.textContent('#modes-msg')}`);
-  const mh = await apiGet(base, `/api/v1/modes/history?channel=shaft_in_torque_Nm&from=now-1h&to=now%2B1h`);
-  const mbox = await page.$eval('#chart-modes', (x) => ({ ...x.dataset }));
-  check(`the chart has the API's modes (${(mh.json?.modes || []).map((m) => m.mode).join(', ')}) on shaft_in_torque_Nm`,
-    mh.status === 200 && mbox.channel === 'shaft_in_torque_Nm' && Number(mbox.modes) === mh.json.modes.length && mh.json.modes.length > 0, JSON.stringify(mbox));
-  for (const m of mh.json?.modes || []) {
-    check(`mode ${m.mode}: the model's ${m.model_hz.toFixed(2)} Hz drawn as a line`, (mbox.lines || '').split(',').includes(`model:${m.mode}:${m.model_hz}`), mbox.lines);
-  }
-  const modePx = await page.evaluate(() => {
-    const cv = document.querySelector('#chart-modes .uplot canvas');
-    const d = cv.getContext('2d').getImageData(0, 0, cv.width, cv.height).data;
-    let n = 0;
-    for (let i = 0; i < d.length; i += 4) if (d[i + 3] > 200 && Math.abs(d[i] - 0x56) + Math.abs(d[i + 1] - 0xd3) + Math.abs(d[i + 2] - 0x64) < 60) n++;
-    return n;
-  });
-  check(`mode 1's trace is drawn (${modePx} px of its colour)`, modePx >= 40, String(modePx));
-  await page.locator('#modes').screenshot({ path: `${shots}/dashboard-modes.png` });
-  console.log(`# screenshot: ${shots}/dashboard-modes.png`);
 
   await page.selectOption('#spec-channel', 'housing_angle_rad');
   const rad = await until(() => {
@@ -258,6 +278,9 @@ async function main() {
   const shown = await until(() => document.getElementById('fatigue').dataset.state === 'shown'
     && document.querySelectorAll('#fat-rows tr[data-section]').length > 0, null, 10000);
   check('Fatigue panel lists sections', shown, await page.textContent('#fatigue'));
+  // read the table just after a refresh (every 5 s), then the API: both of the same second
+  const st0 = await page.textContent('#fat-status');
+  await until((t) => document.getElementById('fat-status').textContent !== t, st0, 7000);
   const fa = await apiGet(base, '/api/v1/fatigue');
   check('GET /api/v1/fatigue from node: 200 with sections', fa.status === 200 && fa.json.sections?.length > 0, JSON.stringify(fa.json).slice(0, 200));
   const secs = fa.json?.sections || [];
@@ -325,8 +348,7 @@ async function main() {
     return n;
   });
   check(`the first section's traces are drawn (${damPx} px of its colour)`, damPx >= 40, String(damPx));
-  await page.locator('#fatigue').screenshot({ path: `${shots}/dashboard-fatigue.png` });
-  console.log(`# screenshot: ${shots}/dashboard-fatigue.png`);
+  await shot('#fatigue', `${shots}/dashboard-fatigue.png`);
   const hreq = page.waitForRequest((r) => /\/api\/v1\/fatigue\/history\?/.test(r.url()), { timeout: 5000 });
   await page.click('#fat-range button[data-cmrange="86400"]');
   const hurl = new URL((await hreq.catch(() => null))?.url() || 'http://x/');
