@@ -2088,7 +2088,13 @@ function renderBaseline(json) {
   const b = json.baseline;
   // a baseline fixed or forgotten: the tracked-modes chart redraws its lines
   const bkey = `${json.channel}|${b ? `${b.learning}|${b.t}` : ''}`;
-  if (lastBaselineKey && bkey !== lastBaselineKey) setTimeout(() => loadModesHistory(true), 0);
+  if (lastBaselineKey && bkey !== lastBaselineKey) {
+    setTimeout(() => loadModesHistory(true), 0);
+    // the relearning asked here is done: say so instead of "relearning"
+    if (b && !b.learning && /^relearning: /.test($('spec-relearn-msg').textContent)) {
+      formStatus('spec-relearn-msg', `relearned: the new baseline was fixed ${fmtClock(b.t)}`, 'ok');
+    }
+  }
   lastBaselineKey = bkey;
   const text = !b ? 'baseline: not reported by this daemon'
     : b.learning ? 'baseline: being learned (the shift is not evaluated meanwhile)'

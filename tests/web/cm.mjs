@@ -1,17 +1,26 @@
 // The dashboard's condition-monitoring panels in Debian's Chromium against
 // running daemons: the Spectrum panel (the density drawn, the model's modes
 // marked with the frequencies and damping ratios of GET /api/v1/spectrum, the
-// tracked modes with their drift, a channel switch, the wait for the first
-// density) and the Fatigue panel (the plant's sections with the values of
-// GET /api/v1/fatigue, the largest rate marked), then a daemon with
-// condition_monitoring = false, whose panels say so. Run by
-// tests/web/test_dashboard.sh, which starts both daemons:
+// tracked modes with their drift, the baseline and shift columns against the
+// API, the window selector's request and segments, the "Relearn baseline"
+// button: absent without a token, a ro token's 403 in words, the rw token's
+// relearning; a channel switch, the wait for the first density), the Tracked
+// modes chart (GET /api/v1/modes/history: its modes, the model's and the
+// baseline's lines) and the Fatigue panel (the plant's sections with the values
+// of GET /api/v1/fatigue, the largest rate marked, the "since" heading against
+// counted_from, the history chart against GET /api/v1/fatigue/history, its
+// range, its empty and 503 states), then a daemon with condition_monitoring =
+// false, whose panels say so. Run by tests/web/test_dashboard.sh, which starts
+// both daemons (the first with cm_store_s = 1, spectrum_window_s = 20,
+// mode_baseline_s = 8):
 //
-//   node tests/web/cm.mjs URL OFF_URL SHOT_DIR
+//   RW_TOKEN=... RO_TOKEN=... node tests/web/cm.mjs URL OFF_URL SHOT_DIR
 //
-// Screenshots: SHOT_DIR/dashboard-spectrum.png, dashboard-fatigue.png (1400x1000),
-// dashboard-spectrum-400x900.png, dashboard-fatigue-400x900.png, dashboard-cm-off.png.
-// Environment: CHROMIUM (default /usr/bin/chromium). Prints "ok - ..." or
+// Screenshots: SHOT_DIR/dashboard-spectrum.png, dashboard-modes.png,
+// dashboard-fatigue.png (1400x1000), dashboard-spectrum-400x900.png,
+// dashboard-fatigue-400x900.png, dashboard-modes-400x900.png, dashboard-cm-off.png.
+// Environment: CHROMIUM (default /usr/bin/chromium), RW_TOKEN and RO_TOKEN (the
+// first daemon's tokens). Prints "ok - ..." or
 // "FAIL - ...: detail" per check, then "# N ok, M failed"; exits 1 on a failure.
 
 import { chromium } from 'playwright-core';
@@ -386,7 +395,7 @@ async function main() {
   await page.locator('#spectrum').screenshot({ path: `${shots}/dashboard-spectrum-400x900.png` });
   await page.locator('#fatigue').screenshot({ path: `${shots}/dashboard-fatigue-400x900.png` });
   await page.locator('#modes').screenshot({ path: `${shots}/dashboard-modes-400x900.png` });
-  console.log(`# screenshots: ${shots}/dashboard-spectrum-400x900.png, dashboard-fatigue-400x900.png`);
+  console.log(`# screenshots: ${shots}/dashboard-spectrum-400x900.png, dashboard-fatigue-400x900.png, dashboard-modes-400x900.png`);
   check('no console errors or page errors on the running daemon', !consoleErrors.length && !pageErrors.length,
     [...consoleErrors, ...pageErrors].join(' | '));
 

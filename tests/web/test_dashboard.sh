@@ -6,7 +6,7 @@
 # from the stream, live charts, setpoints with good, read-only and unknown
 # tokens and an out-of-range value, history, the event log, and the
 # stalled/disconnected states when the daemon stops and dies; the Spectrum and
-# Fatigue panels (tests/web/cm.mjs), with a second daemon started with
+# Fatigue panels and their stored history (tests/web/cm.mjs), with a second daemon started with
 # condition_monitoring = false for their "off" state.
 #
 # Needs node + npm (playwright-core is installed from tests/web/package-lock.json
