@@ -1746,6 +1746,7 @@ function fatigueMessage(text, off) {
   msg.hidden = !text;
   setText(msg, text || '');
   $('fat-body').hidden = !!text;
+  if (off) setText($('fat-since'), '');
   $('fatigue').dataset.state = text ? (off ? 'off' : 'waiting') : 'shown';
 }
 

@@ -412,6 +412,9 @@ async function main() {
     && await page.isHidden('#chart-spectrum') && await page.isVisible('#spec-msg'), specMsg);
   check('condition monitoring off: the Fatigue panel says so, no table', offShown && /condition_monitoring = false/.test(fatMsg)
     && await page.isHidden('#fat-table') && await page.isVisible('#fat-msg'), fatMsg);
+  const offModes = await until(() => document.getElementById('modes').dataset.state === 'off'
+    && /condition_monitoring = false/.test(document.getElementById('modes-msg').textContent) && document.getElementById('chart-modes').hidden, null, 5000);
+  check('condition monitoring off: the Tracked modes panel says so, no chart', offModes, await page.textContent('#modes-msg'));
   // both panels, from the top of the page (a scrolled page puts the sticky header over them)
   await page.evaluate(() => window.scrollTo(0, 0));
   const clip = await page.evaluate(() => {
