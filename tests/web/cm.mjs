@@ -331,7 +331,7 @@ async function main() {
   check(`the header says "consumed since ${cfText}" (the API's counted_from ${cf})`,
     sinceTxt === `consumed since ${cfText}` && Number(await page.getAttribute('#fat-since', 'data-counted-from')) === cf, sinceTxt);
   const note = fa.json?.counted_from_note || '';
-  check('the counted_from_note shown (or no note when the API has none)', note
+  check(`the counted_from_note shown when the API has one, else the heading's tooltip ("${note}")`, note
     ? await page.isVisible('#fat-since-note') && (await page.textContent('#fat-since-note')) === note
     : await page.isHidden('#fat-since-note') && (await page.getAttribute('#fat-since', 'title')).includes('counted from'), note);
   const fhDrawn = await until(() => document.getElementById('fatigue').dataset.history === 'drawn'

@@ -82,8 +82,9 @@ ro=$(head -c 18 /dev/urandom | base64 | tr '+/' '-_')
 printf 'ops %s rw\nviewer %s ro\n' "$rw" "$ro" >"$tmp/tokens"
 chmod 600 "$tmp/tokens"
 # the condition-monitoring figures stored every second, a 20 s spectrum window and
-# an 8 s baseline, so that cm.mjs sees history, a fixed baseline and the shift soon
-printf 'cm_store_s = 1\nspectrum_window_s = 20\nmode_baseline_s = 8\n' >"$tmp/on.conf"
+# an 8 s baseline, so that cm.mjs sees history, a fixed baseline and the shift soon;
+# the fatigue counted from a date (the Fatigue heading's "since" is not the start)
+printf 'cm_store_s = 1\nspectrum_window_s = 20\nmode_baseline_s = 8\nfatigue_since = 2026-01-01T00:00:00Z\n' >"$tmp/on.conf"
 "$D" --config "$tmp/on.conf" --port 0 --db "$tmp/t.db" --token-file "$tmp/tokens" --speed 4 --static-dir "$web" 2>"$tmp/log" &
 pid=$!
 wait_ready "$tmp/log" && ok || { bad "torsiond did not become ready: $not_ready"; finish; exit 1; }
