@@ -2089,7 +2089,7 @@ function renderBaseline(json) {
   const b = json.baseline;
   // a baseline fixed or forgotten: the tracked-modes chart redraws its lines
   const bkey = `${json.channel}|${b ? `${b.learning}|${b.t}` : ''}`;
-  if (lastBaselineKey && bkey !== lastBaselineKey) {
+  if (bkey !== lastBaselineKey) {
     setTimeout(() => loadModesHistory(true), 0);
     // the relearning asked here is done: say so instead of "relearning"
     if (b && !b.learning && /^relearning: /.test($('spec-relearn-msg').textContent)) {

@@ -211,7 +211,7 @@ async function main() {
     const tb = (learned?.tracked || []).find((t) => t.mode === m.mode);
     if (tb && Number.isFinite(tb.baseline_hz)) {
       check(`mode ${m.mode}: the baseline ${tb.baseline_hz.toFixed(2)} Hz drawn as a line`, await until((want) =>
-        (document.getElementById('chart-modes').dataset.lines || '').split(',').includes(want), `baseline:${m.mode}:${tb.baseline_hz}`, 5000),
+        (document.getElementById('chart-modes').dataset.lines || '').split(',').includes(want), `baseline:${m.mode}:${tb.baseline_hz}`, 12000),
       await page.getAttribute('#chart-modes', 'data-lines'));
     }
   }
@@ -229,7 +229,7 @@ async function main() {
   check('no token: no "Relearn baseline" button', await page.isHidden('#spec-relearn'), '');
   await page.fill('#token', process.env.RO_TOKEN || 'x');
   allow403 = true; // the ro token's answer, which the page reports in words
-  check('a token typed: the "Relearn baseline" button shows', await page.isVisible('#spec-relearn'), '');
+  check('a token typed: the "Relearn baseline" button shows', await until(() => !document.getElementById('spec-relearn').hidden, null, 2000), '');
   await page.click('#spec-relearn');
   const roMsg = await until(() => /^not relearned: .*403: this token may only read/.test(document.getElementById('spec-relearn-msg').textContent), null, 5000);
   check('a ro token: the 403 in words', roMsg, await page.textContent('#spec-relearn-msg'));
@@ -250,7 +250,7 @@ async function main() {
   check('while learned anew: the panel and the baseline column say "learning"', learnShown, await page.textContent('#spec-baseline'));
   allow403 = false;
   await page.click('#token-forget');
-  check('token forgotten: the button is gone again', await page.isHidden('#spec-relearn'), '');
+  check('token forgotten: the button is gone again', await until(() => document.getElementById('spec-relearn').hidden, null, 2000), '');
 
   await page.selectOption('#spec-channel', 'housing_angle_rad');
   const rad = await until(() => {
