@@ -91,10 +91,13 @@ gaps=$(q "SELECT group_concat(d) FROM (SELECT t - lag(t) OVER (ORDER BY t) AS d 
   JOIN cm_series_names n ON n.id = c.series WHERE n.name = 'fatigue.shaft_out.damage' ORDER BY t LIMIT -1 OFFSET 2)")
 python3 -c "g = [int(x) for x in '$gaps'.split(',')]; assert g and all(1000 <= x <= 3000 for x in g), g" &&
     ok || bad "rows not every 2 s of frame time: $gaps"
+# the file's rows first, in one read (a row committed between two reads, or after the request,
+# would make them disagree): the answer holds at least these
+both=$(q "SELECT count(*) || ' ' || (SELECT c.value FROM cm_series c JOIN cm_series_names n ON n.id = c.series
+  WHERE n.name = 'fatigue.shaft_out.damage' ORDER BY t DESC LIMIT 1) FROM cm_series c
+  JOIN cm_series_names n ON n.id = c.series WHERE n.name = 'fatigue.shaft_out.damage'")
+n_file=${both% *} last_file=${both#* }
 req 200 "/api/v1/fatigue/history?from=2020-01-01T00:00:00Z&to=now%2B10d&points=10000"
-n_file=$(rows)
-last_file=$(q "SELECT c.value FROM cm_series c JOIN cm_series_names n ON n.id = c.series
-  WHERE n.name = 'fatigue.shaft_out.damage' ORDER BY t DESC LIMIT 1")
 json "s = {x['name']: x for x in d['sections']}; assert set(s) == {'shaft_in', 'shaft_out'}; \
 o = s['shaft_out']; assert len(o['t']) == len(o['damage']) == len(o['damage_rate_per_h']) >= $n_file; \
 assert o['t'] == sorted(o['t']) and all(b >= a for a, b in zip(o['damage'], o['damage'][1:])); \
