@@ -3,7 +3,17 @@
 # substring of stderr (the command's stdout lands in $tmp/out).
 T=${TORSION:-build/torsion}
 tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
+# on any exit, a daemon the script left running ($pid, and the list $pids, as the scripts
+# name them) is stopped, by PID and only while that PID is still one of ours (a torsion
+# process): a script that gives up half-way (`finish; exit 1`) must not leave it behind.
+# Scripts that set their own EXIT trap do this themselves.
+lib_cleanup() {
+    for p in ${pid:-} ${pids:-}; do
+        grep -q torsion "/proc/$p/cmdline" 2>/dev/null && kill "$p" 2>/dev/null
+    done
+    rm -rf "$tmp"
+}
+trap lib_cleanup EXIT
 pass=0 fail=0
 ok() { pass=$((pass + 1)); }
 bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
