@@ -13,8 +13,8 @@ static const char *const cm_writer_sql[CM_W_N] = {
     [CM_W_NAME_INS] = "INSERT INTO cm_series_names(name, unit) VALUES(?1, ?2)",
     [CM_W_PUT] = "INSERT OR REPLACE INTO cm_series(series, t, value) VALUES(?1, ?2, ?3)",
     [CM_W_IDS] = "SELECT id FROM cm_series_names ORDER BY id",
-    [CM_W_DEL] = "DELETE FROM cm_series WHERE series = ?3 AND t IN (SELECT t FROM cm_series "
-                 "WHERE series = ?3 AND t <= ?1 ORDER BY t LIMIT ?2)",
+    [CM_W_DEL] = ("DELETE FROM cm_series WHERE series = ?3 AND t IN (SELECT t FROM cm_series "
+                  "WHERE series = ?3 AND t <= ?1 ORDER BY t LIMIT ?2)"),
 };
 
 static const char *const cm_reader_sql[CM_R_N] = {
