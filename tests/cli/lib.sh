@@ -52,3 +52,26 @@ wait_ready() {
     not_ready=$(tail -5 "$1")
     return 1
 }
+
+# wait_ingest_settled [SECONDS]: after a sender has finished, waits (at most SECONDS, default
+# 10) until $base's writer has no ingested samples queued and the ingest counters held still
+# over 0.25 s (datagrams still in the socket are read, what was queued is committed). rig.ingest
+# .stored counts what the hub handed to the writer's queue, not what is in the file yet.
+wait_ingest_settled() {
+    python3 - "$base" "${1:-10}" <<'PY'
+import json, sys, time, urllib.request
+base, end = sys.argv[1], time.time() + float(sys.argv[2])
+prev = None
+while True:
+    d = json.load(urllib.request.urlopen(base + '/api/v1/status', timeout=5))
+    g, r = d['storage']['ingest'], d.get('rig') or {}
+    now = (g['stored'], g['refused'], g['busy'], g['failed'], json.dumps(r.get('ingest')),
+           json.dumps(r.get('udp')))
+    if g['queued_samples'] == 0 and now == prev:
+        sys.exit(0)
+    if time.time() > end:
+        sys.exit('ingest not settled within %s s: %s' % (sys.argv[2], json.dumps(g)[:300]))
+    prev = None if g['queued_samples'] else now
+    time.sleep(0.25)
+PY
+}

@@ -189,7 +189,9 @@ wait_status 5 "d['mqtt']['msgs_refused']==1 and d['rig']['ingest']['refused']['s
 now=$(date +%s)
 mosquitto_pub -h 127.0.0.1 -p "$mport" -q 1 -t rig/r1/lp -m "torsion housing_torque_Nm=410.5,shaft_in_torque_Nm=120.25 ${now}000000000"
 mosquitto_pub -h 127.0.0.1 -p "$mport" -q 1 -t rig/r1/json -m "{\"t0\":$now.5,\"rate_hz\":1000,\"channels\":{\"housing_torque_Nm\":[7.5,8.5]}}"
-wait_status 5 "d['rig']['ingest']['stored']==20014 and d['mqtt']['msgs_in']==204 and d['mqtt']['msgs_refused']==1"
+# rig.ingest.stored counts what the hub handed to the writer's queue; the rows are in the file
+# once the writer has no ingested samples queued
+wait_status 5 "d['rig']['ingest']['stored']==20014 and d['mqtt']['msgs_in']==204 and d['mqtt']['msgs_refused']==1 and d['storage']['ingest']['stored']==20014 and d['storage']['ingest']['queued_samples']==0"
 curl -s "$base/api/v1/raw?channel=housing_torque_Nm&from=$now&to=$((now + 1))" >"$tmp/raw.json"
 $PY -c "
 import json; d=json.load(open('$tmp/raw.json'))

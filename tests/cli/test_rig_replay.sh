@@ -109,7 +109,8 @@ expect 0 "sent 3001 rows, 30010 samples in 3001 datagrams" $R "$tmp/run.csv" --u
     --pause-at 1.5 --pause-for 0.5 --json
 cp "$tmp/out" "$tmp/udp.json"
 report "$tmp/udp.json" "d['pause'] == {'row': 1500, 'shift_ns': 500000000}"
-sleep 0.5 # the last periods' datagrams; the writer's queue committed (0.2 s)
+wait_ingest_settled 10 2>"$tmp/perr" && ok || bad "$(cat "$tmp/perr")"
+sleep 0.1 # the last periods' command datagrams
 touch "$tmp/poll_stop"
 wait "$poller"
 cp "$tmp/cmds" "$tmp/cmds_udp"
