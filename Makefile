@@ -1,6 +1,6 @@
 # torsiond — one hand-written Makefile. `make` builds build/torsion;
 # `make check` installs missing packages, builds, and runs every test
-# (plain and ASan+UBSan builds of the unit tests, then the CLI tests).
+# (plain, ASan+UBSan and TSan builds of the unit tests, then the CLI, web and API tests).
 
 CC      ?= cc
 BUILD   := build
@@ -37,7 +37,7 @@ FUZZ_CFLAGS := -O1 -g -std=c17 $(WARN) -D_XOPEN_SOURCE=700 -MMD -MP -I. -I$(BUIL
                -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
 FUZZ_OBJ := $(LIB_SRC:%.c=$(BUILD)/fuzz/obj/%.o) $(BUILD)/fuzz/obj/gen/plant_reference_json.o
 
-.PHONY: all install uninstall web check layers unit asan-unit tsan-unit cli-test web-test api-test rules-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
+.PHONY: all install uninstall web check layers units unit asan-unit tsan-unit cli-test web-test api-test rules-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
 all: $(BUILD)/torsion $(if $(wildcard daemon/main.c),$(BUILD)/torsiond)
 
 deps:
@@ -125,6 +125,28 @@ $(BUILD)/bench/%: $(BUILD)/obj/bench/%.o $(BUILD)/libtorsion.a
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS) $^ $(LDLIBS) -o $@
 
+# every unit test binary (plain, ASan+UBSan, TSan) as its own job, UNIT_JOBS at once: the
+# tests mostly wait (deadlines, threads, a broker), 8 s of CPU in 39 s for the plain ones, so
+# running them side by side takes the wall time of the longest few. Each one's output is
+# kept in build/ut/NAME.KIND.log and printed whole when it ends; the slowest go first.
+UNIT_JOBS ?= 3
+UNIT_SLOW := asan.test_writer asan.test_api tsan.test_writer tsan.test_monitor asan.test_engine \
+             plain.test_api plain.test_writer tsan.test_engine asan.test_monitor plain.test_engine
+UNIT_ALL  := $(TESTS:$(BUILD)/tests/%=plain.%) $(ASAN_TESTS:$(BUILD)/asan/tests/%=asan.%) \
+             $(TSAN_TESTS:$(BUILD)/tsan/tests/%=tsan.%)
+UNIT_ORDER := $(filter $(UNIT_ALL),$(UNIT_SLOW)) $(filter-out $(UNIT_SLOW),$(UNIT_ALL))
+units: $(TESTS) $(ASAN_TESTS) $(TSAN_TESTS)
+	@mkdir -p $(BUILD)/ut; rm -f $(BUILD)/ut/*.ok
+	@$(MAKE) --no-print-directory -j$(UNIT_JOBS) $(UNIT_ORDER:%=$(BUILD)/ut/%.ok)
+$(BUILD)/ut/%.ok:
+	@k=$$(echo $* | cut -d. -f1); t=$$(echo $* | cut -d. -f2-); \
+	case $$k in plain) b=$(BUILD)/tests/$$t;; asan) b=$(BUILD)/asan/tests/$$t;; tsan) b=$(BUILD)/tsan/tests/$$t;; esac; \
+	s=$$(date +%s); \
+	if ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
+	   TSAN_OPTIONS=halt_on_error=1 $$b >$(BUILD)/ut/$*.log 2>&1; then rc=0; else rc=$$?; fi; \
+	{ echo "== $$b ($$k)"; [ $$rc = 0 ] && tail -1 $(BUILD)/ut/$*.log || cat $(BUILD)/ut/$*.log; \
+	  echo "== $$b ($$k): $$(( $$(date +%s) - s )) s$$([ $$rc = 0 ] || echo ", FAILED (exit $$rc)")"; }; \
+	[ $$rc = 0 ] && touch $@
 unit: $(TESTS)
 	@set -e; for t in $(TESTS); do echo "== $$t"; $$t; done
 tsan-unit: $(TSAN_TESTS)
@@ -132,24 +154,34 @@ tsan-unit: $(TSAN_TESTS)
 asan-unit: $(ASAN_TESTS)
 	@set -e; for t in $(ASAN_TESTS); do echo "== $$t (asan+ubsan)"; \
 	  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 $$t; done
-# the scripts, one at a time by default: CLI_JOBS=2 runs two at once (they mostly
-# wait on daemons: 228 s instead of about 420 s here), but two loaded daemons
-# side by side on 2 cores missed timing bounds (a readiness wait, a watchdog
-# poll), so make check keeps one lane. Each one's output is kept in
-# build/cli/NAME.log and printed whole when it ends, with its time; the longest
-# go first so that parallel lanes end together.
+# the scripts: one main lane, in which the daemons' timing is checked, one script at a
+# time; beside its first two (test_alarms and test_faults mostly wait on real time: 18 and
+# 24 % of the 2 cores), a side lane of the offline tools and the short daemon scripts, which
+# check no timing (34 s). CLI_JOBS=2 instead runs any two at once (228 s instead of about
+# 300 s), but two loaded daemons side by side missed timing bounds (a readiness wait, a
+# watchdog poll), so make check keeps the main lane alone. Each script's output is kept in
+# build/cli/NAME.log and printed whole when it ends, with its time.
 CLI_JOBS  ?= 1
-CLI_FIRST := test_alarms test_durability test_cm test_faults test_fleet test_daemon test_rig
+CLI_FIRST := test_alarms test_faults test_durability test_cm test_fleet test_daemon test_rig
+CLI_SIDE  := test_design test_eigen test_fatigue test_simulate test_spectrum test_control \
+             test_man test_install test_upgrade test_backup
 CLI_ALL   := $(patsubst tests/cli/%.sh,%,$(wildcard tests/cli/test_*.sh))
 CLI_ORDER := $(filter $(CLI_ALL),$(CLI_FIRST)) $(filter-out $(CLI_FIRST),$(CLI_ALL))
+CLI_MAIN  := $(filter-out $(CLI_SIDE),$(CLI_ORDER))
+CLI_SIDE_ON := $(filter $(CLI_ALL),$(CLI_SIDE))
 cli-test: $(BUILD)/torsion $(BUILD)/torsiond $(BUILD)/tools/ctl_offline
 	@mkdir -p $(BUILD)/cli; rm -f $(BUILD)/cli/*.ok
-	@$(MAKE) --no-print-directory -j$(CLI_JOBS) $(CLI_ORDER:%=$(BUILD)/cli/%.ok)
+	@if [ "$(CLI_JOBS)" = 1 ]; then \
+	  $(MAKE) --no-print-directory $(CLI_SIDE_ON:%=$(BUILD)/cli/%.ok) & side=$$!; \
+	  $(MAKE) --no-print-directory $(CLI_MAIN:%=$(BUILD)/cli/%.ok); rc=$$?; \
+	  wait $$side || rc=1; exit $$rc; \
+	else $(MAKE) --no-print-directory -j$(CLI_JOBS) $(CLI_ORDER:%=$(BUILD)/cli/%.ok); fi
 $(BUILD)/cli/%.ok:
 	@s=$$(date +%s); \
 	if TORSION=$(BUILD)/torsion sh tests/cli/$*.sh >$(BUILD)/cli/$*.log 2>&1; then rc=0; else rc=$$?; fi; \
 	{ echo "== tests/cli/$*.sh"; cat $(BUILD)/cli/$*.log; \
-	  echo "== tests/cli/$*.sh: $$(( $$(date +%s) - s )) s$$([ $$rc = 0 ] || echo ", FAILED (exit $$rc)")"; }; \
+	  echo "== tests/cli/$*.sh: $$(( $$(date +%s) - s )) s$$([ $$rc = 0 ] || echo ", FAILED (exit $$rc)")"; } \
+	  >$(BUILD)/cli/$*.out; cat $(BUILD)/cli/$*.out; \
 	[ $$rc = 0 ] && touch $@
 # every seed input and every crash reproducer found so far, through each fuzz
 # target under ASan+UBSan (seconds; no clang needed)
@@ -183,7 +215,7 @@ check:
 	@mkdir -p $(BUILD); sh scripts/npm-ci.sh >$(BUILD)/npm-ci.log 2>&1 & npm=$$!; \
 	  $(MAKE) --no-print-directory -j$$(nproc 2>/dev/null || echo 2) all $(TESTS) $(ASAN_TESTS) $(TSAN_TESTS) $(FUZZ_REPLAY); \
 	  rc=$$?; wait $$npm || { echo "npm-ci failed (the tests that need it retry):"; cat $(BUILD)/npm-ci.log; }; exit $$rc
-	@$(MAKE) --no-print-directory unit asan-unit tsan-unit fuzz-replay rules-test cli-test web-test api-test
+	@$(MAKE) --no-print-directory units fuzz-replay rules-test cli-test web-test api-test
 
 # the alerting rules shipped for Prometheus, against their unit tests (promtool:
 # Debian's prometheus package, which deps.sh check installs)
