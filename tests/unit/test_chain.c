@@ -132,6 +132,144 @@ static void test_modes_normalise(void **state)
     chain_destroy(c);
 }
 
+/* chain_scatter1 adds v T_a^T T_a: on a plain node v at its own diagonal; on
+ * the sun of an elastic-housing gear (u_sun = kappa u_c - r phi_R) the outer
+ * product of (kappa, -r) on (carrier, housing); with a rigid housing only
+ * kappa^2 v on the carrier; on a rigid (eliminated) housing nothing. The
+ * matrix is pre-filled to check that the call adds instead of storing. The
+ * values are chosen so that every product and sum is exact in binary
+ * (kappa = 4.25, r = 3.25, v = 2 or -0.5), hence the exact comparisons. */
+static void test_scatter1(void **state)
+{
+    (void)state;
+    plant_t p = geared(7900);
+    const double kap = 4.25, r = 3.25;
+    for (int rigid = 0; rigid < 2; rigid++) {
+        chain_t *c = chain_create(&p, rigid ? CHAIN_HOUSING_RIGID : CHAIN_HOUSING_PLANT, NULL, NULL);
+        assert_non_null(c);
+        const int n = c->n_red;
+        assert_int_equal(n, rigid ? 3 : 4);
+        double *m = malloc((size_t)n * n * sizeof *m), *e = malloc((size_t)n * n * sizeof *e);
+        assert_non_null(m);
+        assert_non_null(e);
+        for (int i = 0; i < n * n; i++)
+            m[i] = e[i] = 1.0 + i; /* exact small integers */
+        int car = c->nodes[c->carrier_full[0]].red[0], hou = c->housing_red[0];
+        /* the sun */
+        chain_scatter1(c, c->sun_full[0], 2.0, m);
+        e[car * n + car] += kap * kap * 2.0;
+        if (!rigid) {
+            assert_true(hou >= 0);
+            e[car * n + hou] += -kap * r * 2.0;
+            e[hou * n + car] += -kap * r * 2.0;
+            e[hou * n + hou] += r * r * 2.0;
+        }
+        for (int i = 0; i < n * n; i++)
+            assert_true(m[i] == e[i]);
+        /* a plain shaft node (the motor end) and the end node, negative v */
+        chain_scatter1(c, 0, -0.5, m);
+        e[c->nodes[0].red[0] * (n + 1)] += -0.5;
+        int last = c->n_full - 1;
+        chain_scatter1(c, last, 2.0, m);
+        e[c->nodes[last].red[0] * (n + 1)] += 2.0;
+        /* the housing: its own diagonal if elastic, nothing if rigid */
+        chain_scatter1(c, c->housing_full[0], 2.0, m);
+        if (!rigid)
+            e[hou * (n + 1)] += 2.0;
+        for (int i = 0; i < n; i++)
+            for (int j = 0; j < n; j++) {
+                assert_true(m[i * n + j] == e[i * n + j]);
+                /* what was added is symmetric (the pre-fill is not) */
+                double di = m[i * n + j] - (1.0 + i * n + j), dj = m[j * n + i] - (1.0 + j * n + i);
+                assert_true(di == dj);
+            }
+        free(e);
+        free(m);
+        chain_destroy(c);
+    }
+}
+
+/* modes_scale(m, k, s): mode k's full amplitudes and housing angles times s,
+ * its modal mass times s^2; frequency and residual unchanged; every other
+ * mode untouched. The modal mass stays the generalised mass u^T M u of the
+ * scaled amplitudes: checked on a lumped chain (couplings only, so reduced
+ * and full coordinates coincide and M is chain_add_lumped's diagonal). */
+static void test_modes_scale(void **state)
+{
+    (void)state;
+    plant_t p = geared(7900);
+    chain_t *c = chain_create(&p, CHAIN_HOUSING_PLANT, NULL, NULL);
+    assert_non_null(c);
+    modes_t m, ref;
+    assert_int_equal(modes_alloc(&m, c, 3), 0);
+    assert_int_equal(modes_alloc(&ref, c, 3), 0);
+    for (int k = 0; k < 3; k++) {
+        m.freq_hz[k] = 10.0 * k;
+        m.modal_mass[k] = 0.5 + k;
+        m.residual[k] = 1e-12 * (k + 1);
+        for (int i = 0; i < m.n_full; i++)
+            m.u_full[k * m.n_full + i] = sin(1.0 + k + 0.7 * i);
+        for (int g = 0; g < PLANT_MAX_GEARS; g++)
+            m.housing[k * PLANT_MAX_GEARS + g] = cos(2.0 + k + g);
+    }
+    size_t nf = (size_t)3 * m.n_full * sizeof(double), nh = (size_t)3 * PLANT_MAX_GEARS * sizeof(double);
+    memcpy(ref.freq_hz, m.freq_hz, 3 * sizeof(double));
+    memcpy(ref.modal_mass, m.modal_mass, 3 * sizeof(double));
+    memcpy(ref.residual, m.residual, 3 * sizeof(double));
+    memcpy(ref.u_full, m.u_full, nf);
+    memcpy(ref.housing, m.housing, nh);
+    const double s = -2.5;
+    modes_scale(&m, 1, s);
+    for (int k = 0; k < 3; k++) {
+        double f = k == 1 ? s : 1.0;
+        assert_true(m.freq_hz[k] == ref.freq_hz[k]);
+        assert_true(m.residual[k] == ref.residual[k]);
+        assert_true(m.modal_mass[k] == ref.modal_mass[k] * f * f); /* 6.25 x 1.5: exact */
+        for (int i = 0; i < m.n_full; i++)
+            assert_true(m.u_full[k * m.n_full + i] == ref.u_full[k * m.n_full + i] * f);
+        for (int g = 0; g < PLANT_MAX_GEARS; g++)
+            assert_true(m.housing[k * PLANT_MAX_GEARS + g] == ref.housing[k * PLANT_MAX_GEARS + g] * f);
+    }
+    /* s = 0 is allowed and zeroes the mode */
+    modes_scale(&m, 2, 0.0);
+    assert_true(m.modal_mass[2] == 0.0 && m.u_full[2 * m.n_full] == 0.0);
+    assert_true(m.freq_hz[2] == ref.freq_hz[2]);
+    modes_free(&ref);
+    modes_free(&m);
+    chain_destroy(c);
+
+    /* generalised mass: three disks on two couplings */
+    plant_t q;
+    fx_init(&q);
+    fx_add(&q, fx_coupling("c1", 1e4, 0.3, 0.2));
+    fx_add(&q, fx_coupling("c2", 2e4, 0.1, 0.7));
+    c = chain_create(&q, CHAIN_HOUSING_PLANT, NULL, NULL);
+    assert_non_null(c);
+    const int n = c->n_red;
+    assert_int_equal(n, c->n_full);
+    double *M = calloc((size_t)n * n, sizeof *M);
+    assert_non_null(M);
+    chain_add_lumped(c, M, NULL);
+    assert_int_equal(modes_alloc(&m, c, 1), 0);
+    for (int i = 0; i < n; i++)
+        m.u_full[i] = 1.0 - 0.8 * i;
+    double mm = 0.0;
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++)
+            mm += m.u_full[i] * M[i * n + j] * m.u_full[j];
+    m.modal_mass[0] = mm;
+    modes_scale(&m, 0, 1.0 / 3.0); /* inexact factor: compare to rounding */
+    mm = 0.0;
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++)
+            mm += m.u_full[i] * M[i * n + j] * m.u_full[j];
+    /* a few roundings in each of two sums of n^2 = 16 terms: 1e-14 relative */
+    assert_true(fabs(m.modal_mass[0] - mm) < 1e-14 * mm);
+    modes_free(&m);
+    free(M);
+    chain_destroy(c);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -139,6 +277,8 @@ int main(void)
         cmocka_unit_test(test_layout_rigid),
         cmocka_unit_test(test_elastic_needs_k0),
         cmocka_unit_test(test_modes_normalise),
+        cmocka_unit_test(test_scatter1),
+        cmocka_unit_test(test_modes_scale),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
