@@ -531,6 +531,70 @@ static void test_power_balance(void **state)
     assert_true(worst < 1e-6);
 }
 
+/* motor_derivs_u with a caller's voltage u against the stator-frame equations
+ * of motor.h, built forwards from chosen currents (so that the test does not
+ * share the inversion psi -> i with the code):
+ *   psi_s = Ls i_s + Lm i_r, psi_r = Lm i_s + Lr i_r,
+ *   dpsi_s/dt = u - R1 i_s, dpsi_r/dt = -R2 i_r + p w J psi_r,
+ * Ls = L1 + M/2, Lr = L2 + M/2, Lm = 3M/2. The code recovers the currents
+ * from x, which costs cond([Ls Lm; Lm Lr]) ~ (Ls + Lr)^2 / (Ls Lr - Lm^2)
+ * (a few hundred for the reference motor's leakage) roundings: 1e-11 of the
+ * terms' scale leaves a wide margin and still catches any wrong term. */
+static void test_derivs_u(void **state)
+{
+    (void)state;
+    motor_params_t m;
+    motor_reference(&m);
+    const double Ls = m.L1 + 0.5 * m.M, Lr = m.L2 + 0.5 * m.M, Lm = 1.5 * m.M;
+    const double cur[3][4] = {{30.0, -12.0, -25.0, 8.0}, {-5.0, 40.0, 3.0, -38.0}, {0, 0, 0, 0}};
+    const double us[3][2] = {{400.0, -250.0}, {-10.0, 690.0}, {123.0, 45.0}};
+    const double ws[3] = {0.0, 150.0, -40.0};
+    for (int c = 0; c < 3; c++)
+        for (int k = 0; k < 3; k++) {
+            const double *i = cur[c], *u = us[k], w = ws[(c + k) % 3];
+            double x[4] = {Ls * i[0] + Lm * i[2], Ls * i[1] + Lm * i[3],
+                           Lm * i[0] + Lr * i[2], Lm * i[1] + Lr * i[3]};
+            double e[4] = {u[0] - m.R1 * i[0], u[1] - m.R1 * i[1],
+                           -m.R2 * i[2] - m.p * w * x[3], -m.R2 * i[3] + m.p * w * x[2]};
+            double d[4];
+            motor_derivs_u(&m, u, x, w, d);
+            double scale = hypot(u[0], u[1]) + (m.R1 + m.R2) * (fabs(i[0]) + fabs(i[1]) + fabs(i[2]) + fabs(i[3])) +
+                           m.p * fabs(w) * (fabs(x[2]) + fabs(x[3])) + 1.0;
+            for (int r = 0; r < 4; r++)
+                assert_true(fabs(d[r] - e[r]) < 1e-11 * scale);
+        }
+
+    /* the voltage enters the stator rows with unit gain and nothing else:
+     * changing u changes dpsi_s/dt by exactly the change (up to one
+     * rounding of each difference) and leaves the rotor rows bit-identical */
+    const double x[4] = {0.8, -0.3, 0.75, -0.2}, ua[2] = {300.0, -100.0}, ub[2] = {-50.0, 420.0};
+    double da[4], db[4];
+    motor_derivs_u(&m, ua, x, 140.0, da);
+    motor_derivs_u(&m, ub, x, 140.0, db);
+    for (int r = 0; r < 2; r++)
+        assert_true(fabs((da[r] - db[r]) - (ua[r] - ub[r])) < 1e-12 * 500.0);
+    assert_true(da[2] == db[2] && da[3] == db[3]);
+
+    /* DC at standstill is an equilibrium: u constant, w = 0, i_s = u / R1,
+     * i_r = 0 (psi_s = Ls u / R1, psi_r = Lm u / R1) gives dx/dt = 0 */
+    const double u0[2] = {20.0, -35.0};
+    double xe[4] = {Ls * u0[0] / m.R1, Ls * u0[1] / m.R1, Lm * u0[0] / m.R1, Lm * u0[1] / m.R1};
+    double de[4];
+    motor_derivs_u(&m, u0, xe, 0.0, de);
+    for (int r = 0; r < 4; r++)
+        assert_true(fabs(de[r]) < 1e-11 * hypot(u0[0], u0[1]));
+
+    /* with the supply's own voltage it is motor_derivs (which is defined so) */
+    for (int k = 0; k < 5; k++) {
+        double t = 0.0037 * k, u[2], d1[4], d2[4];
+        motor_voltage(&m, t, u);
+        motor_derivs_u(&m, u, x, 150.0, d1);
+        motor_derivs(&m, t, x, 150.0, d2);
+        for (int r = 0; r < 4; r++)
+            assert_true(d1[r] == d2[r]);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -544,6 +608,7 @@ int main(void)
         cmocka_unit_test(test_fit_rejects),
         cmocka_unit_test(test_check),
         cmocka_unit_test(test_power_balance),
+        cmocka_unit_test(test_derivs_u),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
