@@ -11,6 +11,8 @@
 #include <cmocka.h>
 
 #include "common/err.h"
+#include "model/fem.h"
+#include "model/hybrid.h"
 #include "model/sim.h"
 
 static plant_t ref(void)
@@ -354,6 +356,141 @@ static void test_bad_config(void **state)
     sim_destroy(s);
 }
 
+/* sim_system is the plant's assembled system: for FEM the fem.h matrices of
+ * the same plant, mesh and housing (copied, so equal to the bit), C zero with
+ * Voigt off, b the unit vector on phi_R (NULL for a rigid housing), fm of
+ * unit total, fl the tool node's row, c0 = n R^2 c of the current actuator
+ * damping; for the hybrid model the modal equations (4) of hybrid_eigen's
+ * modes below mode_fmax: M = diag(modal masses), K = diag(M_k w_k^2), C the
+ * Voigt inner products, b the housing modal displacements, fl the modes at
+ * the tool. The borrowed pointers stay the same across steps. */
+static void test_system(void **state)
+{
+    (void)state;
+    plant_t p = ref();
+    p.gears[0].damping = 800.0;
+    const plant_gear_t *g = &p.gears[0];
+    const double c0_scale = g->actuators * g->arm_radius * g->arm_radius;
+    for (int hs = 0; hs < 2; hs++) {
+        chain_housing_t housing = hs ? CHAIN_HOUSING_ELASTIC : CHAIN_HOUSING_RIGID;
+        for (int voigt = 0; voigt < 2; voigt++) {
+            sim_config_t c;
+            sim_config_default(&c);
+            c.model = SIM_FEM;
+            c.housing = housing;
+            c.voigt_on = voigt;
+            sim_t *s = make(&p, &c);
+            fem_t *f = fem_create(&p, housing, c.mesh_size, NULL);
+            assert_non_null(f);
+            sim_system_t sys;
+            sim_system(s, &sys);
+            const int n = fem_n_dof(f);
+            assert_int_equal(sys.n, n);
+            assert_int_equal(sim_n_dof(s), n);
+            const double *M = fem_mass(f), *K = fem_stiffness(f), *C = fem_damping(f);
+            for (int i = 0; i < n * n; i++) {
+                assert_true(sys.M[i] == M[i]);
+                assert_true(sys.K[i] == K[i]);
+                assert_true(sys.C[i] == (voigt ? C[i] : 0.0));
+            }
+            const chain_t *ch = fem_chain(f);
+            if (hs) {
+                assert_non_null(sys.b);
+                for (int i = 0; i < n; i++)
+                    assert_true(sys.b[i] == (i == ch->housing_red[0] ? 1.0 : 0.0));
+                assert_true(sys.c0 == c0_scale * 800.0);
+            } else {
+                assert_null(sys.b);
+                assert_true(sys.c0 == 0.0);
+            }
+            /* the motor torque is distributed with unit total (16 ulp of the
+             * sum), the tool load acts on the tool's node alone */
+            double sum = 0.0;
+            int tool_red = ch->nodes[ch->junction_left[p.bodies[p.tool].at]].red[0];
+            for (int i = 0; i < n; i++) {
+                sum += sys.fm[i];
+                assert_true(sys.fl[i] == (i == tool_red ? 1.0 : 0.0));
+            }
+            assert_true(fabs(sum - 1.0) < 16 * 2.2e-16 * n);
+            /* c0 follows the actuator's lag; the pointers are borrowed */
+            if (hs) {
+                const double *Mp = sys.M;
+                sim_frame_t fr;
+                for (int k = 0; k < 3; k++)
+                    assert_int_equal(sim_step(s, 2000.0), 0);
+                sim_frame(s, &fr);
+                sim_system(s, &sys);
+                assert_true(fr.damping_Nspm > 800.0 && fr.damping_Nspm < 2000.0);
+                assert_true(sys.c0 == c0_scale * fr.damping_Nspm);
+                assert_true(sys.M == Mp);
+            }
+            fem_destroy(f);
+            sim_destroy(s);
+        }
+    }
+
+    /* hybrid: the modal system */
+    sim_config_t c;
+    sim_config_default(&c);
+    c.housing = CHAIN_HOUSING_ELASTIC;
+    sim_t *s = make(&p, &c);
+    hybrid_t *h = hybrid_create(&p, CHAIN_HOUSING_ELASTIC, NULL);
+    assert_non_null(h);
+    modes_t m;
+    assert_int_equal(hybrid_eigen(h, c.mode_fmax, &m), 0);
+    sim_system_t sys;
+    sim_system(s, &sys);
+    const int n = m.n_modes;
+    assert_int_equal(sys.n, n);
+    assert_true(n >= 3);
+    const chain_t *ch = hybrid_chain(h);
+    const int tool = ch->junction_left[p.bodies[p.tool].at];
+    for (int i = 0; i < n; i++) {
+        double w = 2.0 * M_PI * m.freq_hz[i];
+        for (int j = 0; j < n; j++) {
+            double mij = i == j ? m.modal_mass[i] : 0.0, kij = i == j ? m.modal_mass[i] * w * w : 0.0;
+            assert_true(sys.M[i * n + j] == mij);
+            /* w^2 formed in another order in the code: a few ulp */
+            assert_true(fabs(sys.K[i * n + j] - kij) <= 1e-15 * kij);
+            double cij = hybrid_inner_voigt(h, &m, i, j);
+            assert_true(fabs(sys.C[i * n + j] - cij) <= 1e-15 * fabs(cij));
+        }
+        assert_true(sys.b[i] == m.housing[i * PLANT_MAX_GEARS]);
+        assert_true(sys.fl[i] == m.u_full[(size_t)i * m.n_full + tool]);
+    }
+    assert_true(sys.K[0] == 0.0); /* the rigid-body mode: exactly 0 Hz */
+    assert_true(sys.c0 == c0_scale * 800.0);
+    modes_free(&m);
+    hybrid_destroy(h);
+    sim_destroy(s);
+}
+
+/* sim_steps counts the steps taken since creation; setting the state or the
+ * speed does not step. Each step advances the frame time by dt. */
+static void test_steps(void **state)
+{
+    (void)state;
+    plant_t p = ref();
+    sim_config_t c;
+    sim_config_default(&c);
+    c.housing = CHAIN_HOUSING_RIGID;
+    sim_t *s = make(&p, &c);
+    assert_true(sim_steps(s) == 0);
+    sim_frame_t f;
+    for (long k = 1; k <= 25; k++) {
+        assert_int_equal(sim_step(s, 0.0), 0);
+        assert_true(sim_steps(s) == k);
+        sim_frame(s, &f);
+        /* t accumulates dt by addition: k roundings of at most half an ulp */
+        assert_true(fabs(f.t - k * c.dt) <= k * 2.2e-16 * f.t);
+    }
+    assert_int_equal(sim_set_speed(s, 1000.0), 0);
+    assert_true(sim_steps(s) == 25);
+    assert_int_equal(sim_step(s, 0.0), 0);
+    assert_true(sim_steps(s) == 26);
+    sim_destroy(s);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -367,6 +504,8 @@ int main(void)
         cmocka_unit_test(test_actuator_lag),
         cmocka_unit_test(test_set_load),
         cmocka_unit_test(test_bad_config),
+        cmocka_unit_test(test_system),
+        cmocka_unit_test(test_steps),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
