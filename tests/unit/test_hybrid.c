@@ -391,6 +391,245 @@ static void test_rounding_refusals(void **state)
     hybrid_destroy(h);
 }
 
+/* log10 |det A| and its sign by Gaussian elimination with partial pivoting
+ * (independent of the LDL^T that hybrid_log_det uses). */
+static double lu_log_det(const double *a, int n, int *sign)
+{
+    double *w = malloc((size_t)n * n * sizeof *w), ld = 0.0;
+    assert_non_null(w);
+    memcpy(w, a, (size_t)n * n * sizeof *w);
+    int sg = 1;
+    for (int k = 0; k < n; k++) {
+        int p = k;
+        for (int i = k + 1; i < n; i++)
+            if (fabs(w[i * n + k]) > fabs(w[p * n + k]))
+                p = i;
+        if (p != k) {
+            for (int j = 0; j < n; j++) {
+                double t = w[k * n + j];
+                w[k * n + j] = w[p * n + j];
+                w[p * n + j] = t;
+            }
+            sg = -sg;
+        }
+        double piv = w[k * n + k];
+        if (piv == 0.0) {
+            ld = -INFINITY;
+            break;
+        }
+        if (piv < 0)
+            sg = -sg;
+        ld += log10(fabs(piv));
+        for (int i = k + 1; i < n; i++) {
+            double l = w[i * n + k] / piv;
+            for (int j = k; j < n; j++)
+                w[i * n + j] -= l * w[k * n + j];
+        }
+    }
+    free(w);
+    *sign = sg;
+    return ld;
+}
+
+static double max_abs(const double *a, int n)
+{
+    double m = 0.0;
+    for (int i = 0; i < n; i++)
+        m = fmax(m, fabs(a[i]));
+    return m;
+}
+
+/* C(omega) of eq. (3) entry by entry against hand-built matrices:
+ * - a shaft of 0.3 + 0.7 m with a disk I at its end: each member adds the
+ *   dynamic stiffness k beta [cot(beta l), -1/sin(beta l); .., cot(beta l)]
+ *   (k = G J_E, beta = omega sqrt(rho / G)) on its two junctions, the disk
+ *   -omega^2 I on its diagonal, zeros elsewhere;
+ * - a single 1 m member at omega = 0 (the static k/l [1 -1; -1 1], exact)
+ *   and on both sides of the series branch (beta l = 1e-4);
+ * - two couplings and an elastic-housing gear (test_housing_mode's
+ *   Lagrangian): C = K - omega^2 M exactly.
+ * Tolerances: the test forms beta from rho / G, the code from
+ * rho J_E / (G J_E), a relative 1e-16 apart; the member terms amplify that by
+ * beta l / sin^2(beta l) < 10 at the frequencies used (all away from the
+ * members' clamped-clamped poles): 1e-12 of the matrix's largest entry. */
+static void test_char_matrix(void **state)
+{
+    (void)state;
+    const double G = 80e9, rho = 7800, je = 1e-6, k = G * je, Idisk = 0.02;
+    plant_t p;
+    fx_init(&p);
+    fx_add(&p, fx_shaft("a", 0.3, G, rho, je));
+    fx_add(&p, fx_shaft("b", 0.7, G, rho, je));
+    fx_body(&p, "disk", 2, Idisk);
+    hybrid_t *h = hybrid_create(&p, CHAIN_HOUSING_PLANT, NULL);
+    assert_non_null(h);
+    assert_int_equal(hybrid_chain(h)->n_red, 3);
+    const double fs[3] = {700.0, 1900.0, 3500.0}; /* poles: 2287.6, 4575, 5338 Hz */
+    for (int q = 0; q < 3; q++) {
+        double w = 2 * M_PI * fs[q], b = w * sqrt(rho / G), c[9];
+        double a11 = k * b / tan(b * 0.3), a12 = -k * b / sin(b * 0.3);
+        double b11 = k * b / tan(b * 0.7), b12 = -k * b / sin(b * 0.7);
+        double e[9] = {a11, a12, 0, a12, a11 + b11, b12, 0, b12, b11 - w * w * Idisk};
+        for (int i = 0; i < 9; i++)
+            c[i] = NAN;
+        hybrid_char_matrix(h, w, c); /* writes every entry */
+        double tol = 1e-12 * max_abs(e, 9);
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) {
+                assert_true(fabs(c[3 * i + j] - e[3 * i + j]) < tol);
+                assert_true(c[3 * i + j] == c[3 * j + i]);
+            }
+        assert_true(c[2] == 0.0 && c[6] == 0.0);
+    }
+    hybrid_destroy(h);
+
+    fx_init(&p);
+    fx_add(&p, fx_shaft("s", 1.0, G, rho, je));
+    h = hybrid_create(&p, CHAIN_HOUSING_PLANT, NULL);
+    assert_non_null(h);
+    double c[4];
+    hybrid_char_matrix(h, 0.0, c);
+    assert_true(c[0] == k && c[3] == k && c[1] == -k && c[2] == -k);
+    const double bls[2] = {0.99e-4, 1.01e-4}; /* series branch below 1e-4 */
+    for (int q = 0; q < 2; q++) {
+        double bl = bls[q], w = bl / sqrt(rho / G);
+        hybrid_char_matrix(h, w, c);
+        /* the series' truncation is bl^4 / 45 ~ 2e-18: a few ulp either side */
+        assert_true(rel(c[0], k * bl * cos(bl) / sin(bl)) < 1e-14);
+        assert_true(rel(c[1], -k * bl / sin(bl)) < 1e-14);
+        assert_true(c[0] == c[3] && c[1] == c[2]);
+    }
+    hybrid_destroy(h);
+
+    const double I1 = 0.3, IS = 0.004, IC = 0.2, IR = 0.03, I3 = 6.0;
+    const double k1 = 5e4, k2 = 4e5, K0 = 7900, r = 3.25, kap = 1 + r;
+    fx_init(&p);
+    fx_add(&p, fx_coupling("k1", k1, I1, 0));
+    fx_add(&p, fx_coupling("k2", k2, 0, I3));
+    fx_gear(&p, 1, r, IS, IC, IR, K0);
+    h = hybrid_create(&p, CHAIN_HOUSING_PLANT, NULL);
+    assert_non_null(h);
+    assert_int_equal(hybrid_chain(h)->n_red, 4); /* (theta0, phi_R, theta_c, theta2) */
+    const double M[16] = {I1, 0, 0, 0,
+                          0, IR + r * r * IS, -kap * r * IS, 0,
+                          0, -kap * r * IS, IC + kap * kap * IS, 0,
+                          0, 0, 0, I3};
+    const double av[4] = {-1, -r, kap, 0}, bv[4] = {0, 0, -1, 1};
+    for (int q = 0; q < 3; q++) {
+        double w = 2 * M_PI * (q == 0 ? 0.0 : (q == 1 ? 37.0 : 450.0)), cg[16], e[16];
+        for (int i = 0; i < 4; i++)
+            for (int j = 0; j < 4; j++)
+                e[4 * i + j] = k1 * av[i] * av[j] + k2 * bv[i] * bv[j] + (i == 1 && j == 1 ? K0 : 0) -
+                               w * w * M[4 * i + j];
+        hybrid_char_matrix(h, w, cg);
+        /* sums of a few products of exact-ish data: 1e-13 of the largest */
+        double tol = 1e-13 * (max_abs(e, 16) + w * w * I3);
+        for (int i = 0; i < 16; i++)
+            assert_true(fabs(cg[i] - e[i]) < tol);
+    }
+    hybrid_destroy(h);
+}
+
+/* hybrid_log_det against closed forms and an independent LU:
+ * - one uniform member: det C = k^2 beta^2 (cot^2 - 1/sin^2) = -(k beta)^2
+ *   for every omega > 0 off the poles: the free-free roots beta l = n pi
+ *   coincide with the member's poles and cancel (test_root_on_pole), so det
+ *   has no zero there; at omega = 0 it is singular (rigid-body mode);
+ * - members of 0.3 and 0.7 m: det C = -(k beta)^3 sin(beta L) /
+ *   (sin(beta l_a) sin(beta l_b)), zero at the free-free roots
+ *   f_n = n c / (2 L) and changing sign across each;
+ * - the mixed plant (couplings, shafts, an elastic gear): log10 |det| and
+ *   sign equal those of an LU of hybrid_char_matrix, and the sign changes
+ *   across every elastic root hybrid_eigen finds.
+ * Tolerances are given at each check. */
+static void test_log_det(void **state)
+{
+    (void)state;
+    const double G = 80e9, rho = 7800, je = 1e-6, k = G * je, cw = sqrt(G / rho);
+    plant_t p;
+    fx_init(&p);
+    fx_add(&p, fx_shaft("s", 1.0, G, rho, je));
+    hybrid_t *h = hybrid_create(&p, CHAIN_HOUSING_PLANT, NULL);
+    assert_non_null(h);
+    const double f1[4] = {100.0, 1000.0, 2500.0, 4000.0}; /* poles at n 1601 Hz */
+    for (int q = 0; q < 4; q++) {
+        double w = 2 * M_PI * f1[q], b = w / cw;
+        int sg = 0;
+        double ld = hybrid_log_det(h, w, &sg);
+        /* the subtraction cot^2 - 1/sin^2 loses 1/sin^2 (< 30 here) digits'
+         * worth of ulps: 1e-12 in log10 is a relative 2.3e-12 */
+        assert_true(fabs(ld - 2 * log10(k * b)) < 1e-12);
+        assert_int_equal(sg, -1);
+    }
+    int sg0 = 0;
+    /* rounding only: |det| <= a few eps (k/l)^2 */
+    assert_true(hybrid_log_det(h, 0.0, &sg0) < 2 * log10(k) - 13);
+    hybrid_destroy(h);
+
+    fx_init(&p);
+    fx_add(&p, fx_shaft("a", 0.3, G, rho, je));
+    fx_add(&p, fx_shaft("b", 0.7, G, rho, je));
+    h = hybrid_create(&p, CHAIN_HOUSING_PLANT, NULL);
+    assert_non_null(h);
+    const double f2[5] = {300.0, 1200.0, 2000.0, 2900.0, 4000.0};
+    for (int q = 0; q < 5; q++) {
+        double w = 2 * M_PI * f2[q], b = w / cw;
+        double det = -pow(k * b, 3) * sin(b) / (sin(0.3 * b) * sin(0.7 * b));
+        int sg = 0;
+        double ld = hybrid_log_det(h, w, &sg);
+        /* three pivots of a well-scaled 3 x 3, frequencies away from roots
+         * and poles: 1e-11 in log10 */
+        assert_true(fabs(ld - log10(fabs(det))) < 1e-11);
+        assert_int_equal(sg, det < 0 ? -1 : 1);
+    }
+    for (int n = 1; n <= 3; n++) {
+        double wn = 2 * M_PI * n * cw / 2.0; /* L = 1 m */
+        int below = 0, above = 0;
+        double lb = hybrid_log_det(h, wn * (1 - 1e-6), &below);
+        double la = hybrid_log_det(h, wn * (1 + 1e-6), &above);
+        assert_int_equal(below, -above);
+        /* near a simple root |det| ~ |det'| d omega: 1e-6 relative off the
+         * root, against a scale (k beta)^3 / |sin sin| well above it */
+        double b = wn / cw, scale = log10(pow(k * b, 3) / fabs(sin(0.3 * b) * sin(0.7 * b)));
+        assert_true(lb < scale - 4 && la < scale - 4);
+        assert_true(lb > scale - 8 && la > scale - 8);
+    }
+    hybrid_destroy(h);
+
+    p = mixed_plant();
+    h = hybrid_create(&p, CHAIN_HOUSING_PLANT, NULL);
+    assert_non_null(h);
+    const int n = hybrid_chain(h)->n_red;
+    double *c = malloc((size_t)n * n * sizeof *c);
+    assert_non_null(c);
+    modes_t m;
+    assert_int_equal(hybrid_eigen(h, 3000, &m), 0);
+    assert_true(m.n_modes >= 6);
+    for (int q = 1; q < m.n_modes; q++) {
+        /* halfway (geometric) between consecutive roots: far from both */
+        double wq = 2 * M_PI * sqrt(m.freq_hz[q] * (q + 1 < m.n_modes ? m.freq_hz[q + 1] : 1.2 * m.freq_hz[q]));
+        int sh = 0, sl = 0;
+        double ld = hybrid_log_det(h, wq, &sh);
+        hybrid_char_matrix(h, wq, c);
+        double ll = lu_log_det(c, n, &sl);
+        /* two backward-stable factorisations of the same matrix: the
+         * determinants differ by about n cond(C) eps; 1e-8 in log10 allows
+         * cond(C) up to 1e6 (measured: 1.4e-14). Between the roots at 1104
+         * and 2240 Hz the sign changes once more, at a member's pole. */
+        assert_true(fabs(ld - ll) < 1e-8);
+        assert_int_equal(sh, sl);
+        /* and across the root */
+        double w = 2 * M_PI * m.freq_hz[q];
+        int below = 0, above = 0;
+        hybrid_log_det(h, w * (1 - 1e-7), &below);
+        hybrid_log_det(h, w * (1 + 1e-7), &above);
+        assert_int_equal(below, -above);
+    }
+    modes_free(&m);
+    free(c);
+    hybrid_destroy(h);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -404,6 +643,8 @@ int main(void)
         cmocka_unit_test(test_orthogonality),
         cmocka_unit_test(test_fem_convergence),
         cmocka_unit_test(test_rounding_refusals),
+        cmocka_unit_test(test_char_matrix),
+        cmocka_unit_test(test_log_det),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
