@@ -67,8 +67,13 @@ void buf_vprintf(buf_t *b, const char *fmt, va_list ap)
 {
     if (b->err)
         return;
-    if (b->cap - b->len < 64 && !grow(b, 64))
-        return;
+    /* spare room to format into: 64 bytes, or what the limit leaves (a text
+     * that fits must not be refused for the reserve) */
+    if (b->cap - b->len < 64) {
+        size_t room = b->len < b->limit ? b->limit - b->len : 0;
+        if (!grow(b, room < 64 ? room : 64))
+            return;
+    }
     va_list cp;
     va_copy(cp, ap);
     size_t spare = b->cap - b->len;

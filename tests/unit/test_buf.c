@@ -159,12 +159,108 @@ static void test_json_num(void **state)
     buf_reset(&b);
 }
 
+/* A va_list wrapper, as a caller of buf_vprintf (a logger, a message
+ * builder) has one. */
+static void __attribute__((format(printf, 2, 3))) vp(buf_t *b, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    buf_vprintf(b, fmt, ap);
+    va_end(ap);
+}
+
+/* buf_vprintf: appends the formatted text, growing past the first
+ * allocation (formatting again with the same va_list, which it must copy);
+ * the text equals vsnprintf's. */
+static void test_vprintf_growth(void **state)
+{
+    (void)state;
+    buf_t b;
+    buf_init(&b, 0);
+    vp(&b, "%d-%s", 42, "a");
+    assert_string_equal(buf_str(&b), "42-a");
+    assert_int_equal(b.len, 4);
+    size_t cap0 = b.cap;
+    char big[3000], want[3100];
+    memset(big, 'y', sizeof big - 1);
+    big[sizeof big - 1] = '\0';
+    vp(&b, "<%s|%d|%s>", big, 7, "end"); /* past the first allocation: formatted twice */
+    assert_int_equal(buf_error(&b), 0);
+    assert_true(b.cap > cap0);
+    snprintf(want, sizeof want, "42-a<%s|%d|%s>", big, 7, "end");
+    assert_string_equal(buf_str(&b), want);
+    assert_int_equal(b.len, strlen(want));
+    vp(&b, "%s", ""); /* an empty text appends nothing */
+    assert_int_equal(b.len, strlen(want));
+    for (int i = 0; i < 1000; i++) /* many small appends across several growths */
+        vp(&b, "%03d,", i);
+    assert_int_equal(b.len, strlen(want) + 4000);
+    assert_memory_equal(buf_str(&b) + strlen(want), "000,001,002,", 12);
+    assert_string_equal(buf_str(&b) + b.len - 4, "999,");
+    int err = -1;
+    char *s = buf_finish(&b, &err);
+    assert_int_equal(err, 0);
+    assert_int_equal(strlen(s), strlen(want) + 4000);
+    free(s);
+}
+
+/* buf_vprintf under a limit: a text that fits is appended whole, even within
+ * the last bytes of the limit; one that would pass it sets TD_ETOOBIG, leaves
+ * the text as it was, and every later append (formatted or not) is ignored. */
+static void test_vprintf_sticky(void **state)
+{
+    (void)state;
+    buf_t b;
+    buf_init(&b, 10);
+    vp(&b, "%d", 12345); /* 5 of 10 bytes */
+    assert_int_equal(buf_error(&b), 0);
+    assert_string_equal(buf_str(&b), "12345");
+    vp(&b, "%s", "abcde"); /* exactly the limit */
+    assert_int_equal(buf_error(&b), 0);
+    assert_string_equal(buf_str(&b), "12345abcde");
+    vp(&b, "%c", 'x'); /* one byte past it */
+    assert_int_equal(buf_error(&b), TD_ETOOBIG);
+    assert_string_equal(buf_str(&b), "12345abcde");
+    assert_int_equal(b.len, 10);
+    vp(&b, "%s", ""); /* sticky: ignored, error kept */
+    buf_puts(&b, "z");
+    assert_int_equal(buf_error(&b), TD_ETOOBIG);
+    assert_int_equal(b.len, 10);
+    int err = 0;
+    assert_null(buf_finish(&b, &err));
+    assert_int_equal(err, TD_ETOOBIG);
+
+    /* within 64 bytes of a larger limit */
+    buf_init(&b, 4096);
+    char fill[4100];
+    memset(fill, 'f', 4090);
+    fill[4090] = '\0';
+    buf_puts(&b, fill);
+    vp(&b, "%d", 123456); /* 4096 bytes: fits */
+    assert_int_equal(buf_error(&b), 0);
+    assert_int_equal(b.len, 4096);
+    assert_string_equal(buf_str(&b) + 4090, "123456");
+    vp(&b, "%d", 7);
+    assert_int_equal(buf_error(&b), TD_ETOOBIG);
+    assert_int_equal(b.len, 4096);
+    buf_reset(&b);
+
+    /* the first formatted append larger than the limit */
+    buf_init(&b, 100);
+    vp(&b, "%0200d", 1);
+    assert_int_equal(buf_error(&b), TD_ETOOBIG);
+    assert_string_equal(buf_str(&b), "");
+    assert_int_equal(b.len, 0);
+    buf_reset(&b);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_append_and_finish), cmocka_unit_test(test_printf_growth),
         cmocka_unit_test(test_limit_sticky),      cmocka_unit_test(test_json_str),
         cmocka_unit_test(test_utf8_valid),        cmocka_unit_test(test_json_num),
+        cmocka_unit_test(test_vprintf_growth),    cmocka_unit_test(test_vprintf_sticky),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
