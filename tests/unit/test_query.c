@@ -2,6 +2,7 @@
  * history and events routes (Unix seconds, RFC 3339, relative to now)
  * against known instants, each refusal with its message, the events
  * route's parameters and orders, and the CSV download's file name. */
+#include <limits.h>
 #include <math.h>
 #include <stdbool.h>
 #include <setjmp.h>
@@ -319,6 +320,147 @@ static void test_events_refusals(void **state)
     }
 }
 
+/* query_parse_long: a strict decimal integer in [lo, hi] into *out. */
+static void test_parse_long(void **state)
+{
+    (void)state;
+    long v = -7;
+    assert_true(query_parse_long("0", 0, 10, &v));
+    assert_int_equal(v, 0);
+    assert_true(query_parse_long("42", 1, 1000, &v));
+    assert_int_equal(v, 42);
+    assert_true(query_parse_long("-15", -20, 0, &v));
+    assert_int_equal(v, -15);
+    assert_true(query_parse_long("1000", 1, 1000, &v)); /* both bounds inclusive */
+    assert_int_equal(v, 1000);
+    assert_true(query_parse_long("1", 1, 1000, &v));
+    assert_int_equal(v, 1);
+    assert_true(query_parse_long("9223372036854775807", 0, LONG_MAX, &v));
+    assert_true(v == LONG_MAX);
+    assert_true(query_parse_long("-9223372036854775808", LONG_MIN, 0, &v));
+    assert_true(v == LONG_MIN);
+    static const char *const bad[] = {
+        "",      /* empty */
+        " 5",    /* blanks */
+        "5 ",    "\t5", "+5", /* no '+' */
+        "0x10",  /* no hex */
+        "5x",    "12abc", "1.0", "1e3", "5.", /* trailing junk */
+        "-",     "--5", "-+5", "- 5",
+        "abc",   "nan", "inf",
+        "9223372036854775808",  /* overflow */
+        "-9223372036854775809", /* underflow */
+        "99999999999999999999999",
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        v = -7;
+        if (query_parse_long(bad[i], LONG_MIN, LONG_MAX, &v))
+            print_error("'%s' accepted as %ld\n", bad[i], v);
+        assert_false(query_parse_long(bad[i], LONG_MIN, LONG_MAX, &v));
+    }
+    assert_false(query_parse_long(NULL, 0, 10, &v));
+    /* out of range */
+    assert_false(query_parse_long("0", 1, 1000, &v));
+    assert_false(query_parse_long("1001", 1, 1000, &v));
+    assert_false(query_parse_long("-1", 0, LONG_MAX, &v));
+    assert_false(query_parse_long("11", 0, 10, &v));
+}
+
+/* query_parse_number: a finite decimal number into *out; no hex, inf, nan,
+ * blanks or trailing junk, and nothing that overflows a double. */
+static void test_parse_number(void **state)
+{
+    (void)state;
+    double v = -7;
+    assert_true(query_parse_number("1700000000.5", &v));
+    assert_true(v == 1700000000.5);
+    assert_true(query_parse_number("1.7e9", &v));
+    assert_true(v == 1.7e9);
+    assert_true(query_parse_number("1.7E9", &v));
+    assert_true(v == 1.7e9);
+    assert_true(query_parse_number("-2.5", &v));
+    assert_true(v == -2.5);
+    assert_true(query_parse_number("0", &v));
+    assert_true(v == 0);
+    assert_true(query_parse_number(".5", &v));
+    assert_true(v == 0.5);
+    assert_true(query_parse_number("5.", &v));
+    assert_true(v == 5);
+    assert_true(query_parse_number("2.5e-3", &v));
+    assert_true(v == 2.5e-3);
+    assert_true(query_parse_number("1e308", &v));
+    assert_true(v == 1e308);
+    static const char *const bad[] = {
+        "",     " 1",  "1 ",  "1\n",             /* empty, blanks */
+        "nan",  "NaN", "-nan", "inf", "-inf", "infinity", "INF", /* not finite */
+        "0x10", "0x1p3",                          /* no hex */
+        "1e",   "1e+", "1.5.5", "5x", "1,5", "1..2", "--1", "1-", /* trailing junk */
+        "e5",   ".",   "-",   "+",  "abc",
+        "1e309", "-1e309", "1e99999",             /* overflow */
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        v = -7;
+        if (query_parse_number(bad[i], &v))
+            print_error("'%s' accepted as %g\n", bad[i], v);
+        assert_false(query_parse_number(bad[i], &v));
+    }
+    assert_false(query_parse_number(NULL, &v));
+}
+
+/* Their refusals reach the client as messages naming the parameter: the
+ * list routes' after and limit (query_list), a time in Unix seconds
+ * (query_parse_time), the history route's points. */
+static void test_parse_messages(void **state)
+{
+    (void)state;
+    query_t q;
+    long after = -1;
+    int limit = -1;
+    char why[256] = "";
+    const char *none[] = {NULL};
+    build(&q, none);
+    assert_int_equal(query_list(&q, &after, &limit, why, sizeof why), 0);
+    assert_int_equal(after, 0);
+    assert_int_equal(limit, LIST_DEFAULT_LIMIT);
+    const char *good[] = {"after", "17", "limit", "1000", NULL};
+    build(&q, good);
+    assert_int_equal(query_list(&q, &after, &limit, why, sizeof why), 0);
+    assert_int_equal(after, 17);
+    assert_int_equal(limit, 1000);
+    static const struct {
+        const char *kv[3], *what;
+    } bad[] = {
+        {{"after", "", NULL}, "after: must be an integer >= 0 (an id)"},
+        {{"after", "-1", NULL}, "after: must be an integer >= 0 (an id)"},
+        {{"after", "3x", NULL}, "after: must be an integer >= 0 (an id)"},
+        {{"after", "99999999999999999999", NULL}, "after: must be an integer >= 0 (an id)"},
+        {{"limit", "", NULL}, "limit: must be an integer in [1, 1000]"},
+        {{"limit", "0", NULL}, "limit: must be an integer in [1, 1000]"},
+        {{"limit", "1001", NULL}, "limit: must be an integer in [1, 1000]"},
+        {{"limit", "+5", NULL}, "limit: must be an integer in [1, 1000]"},
+        {{"limit", "5.0", NULL}, "limit: must be an integer in [1, 1000]"},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        const char *kv[3] = {bad[i].kv[0], bad[i].kv[1], NULL};
+        build(&q, kv);
+        why[0] = '\0';
+        assert_int_equal(query_list(&q, &after, &limit, why, sizeof why), TD_EINVAL);
+        assert_string_equal(why, bad[i].what);
+    }
+    double t = 0;
+    const char *const bad_t[] = {"1e400", "nan", "1700000000.5x", "0x10"};
+    for (size_t i = 0; i < sizeof bad_t / sizeof bad_t[0]; i++) {
+        why[0] = '\0';
+        assert_int_equal(query_parse_time("to", bad_t[i], NOW, &t, why, sizeof why), TD_EINVAL);
+        char want[128];
+        snprintf(want, sizeof want, "to: '%s' is not a time", bad_t[i]);
+        if (strncmp(why, want, strlen(want)) != 0)
+            print_error("%s: got '%s'\n", bad_t[i], why);
+        assert_true(strncmp(why, want, strlen(want)) == 0);
+    }
+    assert_int_equal(query_parse_time("to", "1700000000.5", NOW, &t, why, sizeof why), 0);
+    assert_true(t == 1700000000.5);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -326,6 +468,8 @@ int main(void)
         cmocka_unit_test(test_history_times),  cmocka_unit_test(test_history_filename),
         cmocka_unit_test(test_cm_history),
         cmocka_unit_test(test_events),         cmocka_unit_test(test_events_refusals),
+        cmocka_unit_test(test_parse_long),     cmocka_unit_test(test_parse_number),
+        cmocka_unit_test(test_parse_messages),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
