@@ -48,6 +48,53 @@ static void test_window_sine(void **state)
     assert_true(st.pp == 0 && st.mean == 1);
 }
 
+/* win_reset: the open window is forgotten (no statistics for it, ever); the
+ * next sample starts a new window at its own time, even one earlier than the
+ * forgotten window's (a new start-up), and the span is kept. */
+static void test_window_reset(void **state)
+{
+    (void)state;
+    win_t w;
+    win_init(&w, 1.0);
+    win_stats_t st;
+    memset(&st, 0, sizeof st);
+    for (int i = 0; i < 600; i++) /* 0.6 s of 100 at t = 50 */
+        assert_false(win_add(&w, 50.0 + i * 1e-3, 100.0, &st));
+    win_reset(&w);
+    assert_int_equal(w.n, 0);
+    assert_true(w.span_s == 1.0);
+    /* a new start-up: the clock starts again at 0 */
+    int closed = 0;
+    for (int i = 0; i <= 1000; i++) {
+        double x = i < 1000 ? (i % 2 ? -1.0 : 3.0) : 7.0;
+        if (win_add(&w, i * 1e-3, x, &st)) {
+            closed++;
+            assert_int_equal(i, 1000); /* [0, 1) closes at t = 1, not before */
+        }
+    }
+    assert_int_equal(closed, 1);
+    assert_true(st.t0 == 0.0 && st.t1 == 1.0);
+    assert_int_equal(st.n, 1000); /* none of the 600 forgotten samples */
+    assert_true(st.min == -1.0 && st.max == 3.0 && st.pp == 4.0);
+    assert_true(fabs(st.mean - 1.0) < 1e-12);
+    assert_true(fabs(st.rms - sqrt(5.0)) < 1e-12);
+    /* a gap: reset, and the sample after it opens [t, t + span) */
+    win_reset(&w);
+    assert_false(win_add(&w, 10.25, 2.0, &st));
+    assert_false(win_add(&w, 11.0, 4.0, &st));
+    assert_true(win_add(&w, 11.25, 0.0, &st));
+    assert_true(st.t0 == 10.25 && st.t1 == 11.25);
+    assert_int_equal(st.n, 2);
+    assert_true(st.min == 2.0 && st.max == 4.0 && st.mean == 3.0);
+    /* a reset of an empty window changes nothing */
+    win_reset(&w);
+    win_reset(&w);
+    assert_false(win_add(&w, 20.0, 1.0, &st));
+    assert_true(win_add(&w, 21.0, 1.0, &st));
+    assert_int_equal(st.n, 1);
+    assert_true(st.t0 == 20.0 && st.mean == 1.0 && st.pp == 0.0);
+}
+
 static frame_t frame(double t, double plant_t, double tin, double tout)
 {
     frame_t f;
@@ -419,6 +466,7 @@ static void test_monitor_threads(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {cmocka_unit_test(test_window_sine),
+                                       cmocka_unit_test(test_window_reset),
                                        cmocka_unit_test(test_monitor_figures),
                                        cmocka_unit_test(test_monitor_alarms),
                                        cmocka_unit_test(test_monitor_set_alarms),

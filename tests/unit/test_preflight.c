@@ -19,6 +19,7 @@
 #include <cmocka.h>
 
 #include "common/err.h"
+#include "daemon/persist.h"
 #include "daemon/preflight.h"
 
 static char g_dir[64];
@@ -444,6 +445,59 @@ static void test_exit_status(void **state)
         assert_int_equal(preflight_exit_status(two[i]), 2);
 }
 
+/* time_base_slack: a rig's clock may lead ours by ingest_max_future_s (its
+ * samples keep their stamps), so with source = rig a newest sample that far
+ * ahead passes the time-base rule when the start adds the slack to the wall
+ * clock, as main.c and preflight_run do; the simulation has none. */
+static void test_time_base_slack(void **state)
+{
+    (void)state;
+    config_t sim, rig;
+    char why[1024] = "";
+    config_default(&sim);
+    assert_true(time_base_slack(&sim) == 0);
+    sim.ingest_max_future_s = 500; /* not the simulation's concern */
+    assert_true(time_base_slack(&sim) == 0);
+    config_default(&rig);
+    const char *text = "source = rig\n";
+    assert_int_equal(config_parse(&rig, text, strlen(text), "t.conf", why, sizeof why), 0);
+    assert_true(time_base_slack(&rig) == 60); /* ingest_max_future_s's default */
+    config_default(&rig);
+    text = "source = rig\ningest_max_future_s = 30\n";
+    assert_int_equal(config_parse(&rig, text, strlen(text), "t.conf", why, sizeof why), 0);
+    assert_true(time_base_slack(&rig) == 30);
+    config_default(&rig);
+    text = "source = rig\ningest_max_future_s = 0\n";
+    assert_int_equal(config_parse(&rig, text, strlen(text), "t.conf", why, sizeof why), 0);
+    assert_true(time_base_slack(&rig) == 0);
+
+    /* in use: a rig's file whose newest sample is 20 s ahead of the wall clock */
+    config_default(&rig);
+    text = "source = rig\ningest_max_future_s = 30\n";
+    assert_int_equal(config_parse(&rig, text, strlen(text), "t.conf", why, sizeof why), 0);
+    char dir[128], db[200];
+    path_in(dir, sizeof dir, "slack");
+    assert_int_equal(mkdir(dir, 0700), 0);
+    snprintf(db, sizeof db, "%s/t.db", dir);
+    snprintf(rig.db, sizeof rig.db, "%s", db);
+    store_config_t sc;
+    preflight_store_config(&rig, &sc);
+    double now = 1.8e9;
+    make_store(db, true, now + 20, "wall");
+    assert_int_equal(preflight_database(&sc, 1, now, why, sizeof why), TD_ECONFLICT);
+    assert_non_null(strstr(why, "is 20 s ahead of the wall clock"));
+    assert_int_equal(preflight_database(&sc, 1, now + time_base_slack(&rig), why, sizeof why), 0);
+    assert_int_equal(preflight_database(&sc, 1, now + time_base_slack(&sim), why, sizeof why),
+                     TD_ECONFLICT);
+    /* beyond the slack (and the rule's own margin) a rig's file is refused too */
+    unlink(db);
+    make_store(db, true, now + 30 + PERSIST_AHEAD_S + 5, "wall");
+    assert_int_equal(preflight_database(&sc, 1, now + time_base_slack(&rig), why, sizeof why),
+                     TD_ECONFLICT);
+    assert_non_null(strstr(why, "is 6 s ahead of the wall clock"));
+    unlink(db);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -453,6 +507,7 @@ int main(void)
         cmocka_unit_test(test_database),
         cmocka_unit_test(test_exit_status),
         cmocka_unit_test(test_fatigue_initial),
+        cmocka_unit_test(test_time_base_slack),
     };
     return cmocka_run_group_tests(tests, group_setup, group_teardown);
 }
