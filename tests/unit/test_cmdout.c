@@ -293,6 +293,152 @@ static void test_no_target_and_bad_ones(void **state)
     assert_non_null(strstr(why, "command_udp: cannot resolve no.such.host.invalid: "));
 }
 
+/* the seq of a received line (0 if none) */
+static uint64_t seq_of(const char *line)
+{
+    const char *p = strstr(line, ",seq=");
+    return p ? strtoull(p + 5, NULL, 10) : 0;
+}
+
+/* cmdout_on_command: cmdout_post through a void * context, in the shape of
+ * engine_config_t.on_command. Each command is delivered to the receiver as
+ * cmdout_format writes it; after a burst the newest one arrives. */
+static void test_on_command(void **state)
+{
+    (void)state;
+    int port;
+    int fd = receiver(&port);
+    int big = 1 << 20;
+    setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
+    cmdout_t *c = start_to(port, false);
+    void (*on_command)(void *, const engine_command_t *) = cmdout_on_command;
+    void *ctx = c;
+    char got[512];
+    for (uint64_t s = 1; s <= 10; s++) {
+        engine_command_t e = cmd(s);
+        on_command(ctx, &e);
+        assert_true(recv_one(fd, got, sizeof got, 2000) > 0);
+        buf_t b = BUF_INIT;
+        cmdout_format(&e, &b);
+        assert_string_equal(got, buf_str(&b));
+        buf_reset(&b);
+    }
+    /* a burst: whatever is skipped, the newest arrives, last */
+    for (uint64_t s = 11; s <= 5000; s++) {
+        engine_command_t e = cmd(s);
+        on_command(ctx, &e);
+    }
+    uint64_t prev = 10;
+    for (int i = 0; i < 6000 && prev != 5000; i++) {
+        if (recv_one(fd, got, sizeof got, 2000) < 0)
+            break;
+        uint64_t s = seq_of(got);
+        assert_true(s > prev);
+        prev = s;
+    }
+    assert_int_equal(prev, 5000);
+    assert_int_equal(recv_one(fd, got, sizeof got, 50), -1); /* nothing after the newest */
+    cmdout_stats_t st;
+    for (int i = 0; i < 200; i++) {
+        cmdout_stats(c, &st);
+        if (st.sent + st.skipped == 5000)
+            break;
+        nap_ms(5);
+    }
+    assert_int_equal(st.sent + st.skipped, 5000);
+    assert_int_equal(st.errors, 0);
+    cmdout_stop(c);
+    close(fd);
+}
+
+static engine_command_t g_last; /* the engine's latest command: read after engine_stop joins */
+
+static void on_command_rec(void *ctx, const engine_command_t *cmd_)
+{
+    g_last = *cmd_;
+    cmdout_on_command(ctx, cmd_);
+}
+
+/* Wired as the daemon wires it (engine_config_t.on_command, command_ctx the
+ * cmdout_t): a running engine's commands reach the receiver in order, and the
+ * last command of the run is the last datagram, as cmdout_format writes it. */
+static void test_on_command_engine(void **state)
+{
+    (void)state;
+    int port;
+    int fd = receiver(&port);
+    int big = 1 << 20;
+    setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
+    cmdout_t *c = start_to(port, false);
+    plant_t p;
+    assert_int_equal(plant_reference(&p), 0);
+    engine_config_t ec = {.plant = &p,
+                          .period_s = 1e-3,
+                          .ring_frames = 1 << 10,
+                          .on_command = on_command_rec,
+                          .command_ctx = c};
+    sim_config_default(&ec.sim);
+    ec.initial = (setpoints_t){.mode = CTL_SEMI_ACTIVE,
+                               .damping_Nspm = 1125,
+                               .epsilon = 1,
+                               .c_base_Nspm = 1125,
+                               .smoothing_s = 5e-3,
+                               .k = 1,
+                               .a = 1,
+                               .load_kind = LOAD_SQUARE,
+                               .seed = 1,
+                               .speed_factor = 1};
+    char why[256] = "";
+    memset(&g_last, 0, sizeof g_last);
+    engine_t *e = engine_create(&ec, why, sizeof why);
+    if (!e)
+        fail_msg("engine_create: %s", why);
+    assert_int_equal(engine_start(e), 0);
+    char got[512], last_line[512] = "";
+    uint64_t prev = 0;
+    int received = 0;
+    for (int i = 0; i < 100; i++) { /* about 0.1 s of periods */
+        if (recv_one(fd, got, sizeof got, 2000) < 0)
+            break;
+        assert_true(strncmp(got, "torsion_command damping_Nspm=", 29) == 0);
+        uint64_t s = seq_of(got);
+        assert_true(s > prev);
+        prev = s;
+        received++;
+    }
+    engine_stop(e); /* joined: g_last is the run's last command */
+    assert_int_equal(received, 100);
+    assert_true(g_last.seq >= prev);
+    for (int i = 0; i < 20000 && prev != g_last.seq; i++) {
+        if (recv_one(fd, got, sizeof got, 2000) < 0)
+            break;
+        uint64_t s = seq_of(got);
+        assert_true(s > prev);
+        prev = s;
+        snprintf(last_line, sizeof last_line, "%s", got);
+    }
+    assert_int_equal(prev, g_last.seq);
+    if (last_line[0]) { /* the newest as formatted */
+        buf_t b = BUF_INIT;
+        cmdout_format(&g_last, &b);
+        assert_string_equal(last_line, buf_str(&b));
+        buf_reset(&b);
+    }
+    assert_int_equal(recv_one(fd, got, sizeof got, 50), -1);
+    cmdout_stats_t st;
+    for (int i = 0; i < 200; i++) {
+        cmdout_stats(c, &st);
+        if (st.sent + st.skipped == g_last.seq)
+            break;
+        nap_ms(5);
+    }
+    assert_int_equal(st.sent + st.skipped, g_last.seq);
+    assert_int_equal(st.errors, 0);
+    engine_destroy(e);
+    cmdout_stop(c);
+    close(fd);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -301,6 +447,8 @@ int main(void)
         cmocka_unit_test(test_burst_sends_the_newest),
         cmocka_unit_test(test_send_errors),
         cmocka_unit_test(test_no_target_and_bad_ones),
+        cmocka_unit_test(test_on_command),
+        cmocka_unit_test(test_on_command_engine),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -165,7 +165,8 @@ static void test_encode_raw(void **state)
     assert_int_equal(out[0], CODEC_RAW);
     for (int i = 0; i < n; i++) {
         const uint8_t *p = out + 1 + 4 * i;
-        uint32_t b = (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+        uint32_t b =
+            (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
         assert_int_equal(b, pat[i]);
     }
     assert_int_equal(out[1 + 4 * n], 0xa5); /* nothing written past 1 + 4 n */

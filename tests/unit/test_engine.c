@@ -482,12 +482,69 @@ static void test_site_limits(void **state)
     engine_destroy(e);
 }
 
+/* engine_plant: the engine's own copy of the configured plant (engine_config_t
+ * says copied): equal to the plant given, not the caller's object, unchanged
+ * when the caller's changes or goes, the same object while the engine runs,
+ * and the plant whose actuator limits the setpoint ranges come from. */
+static void test_plant(void **state)
+{
+    (void)state;
+    plant_t p, ref;
+    engine_t *e = make(&p);
+    assert_int_equal(plant_reference(&ref), 0);
+    const plant_t *ep = engine_plant(e);
+    assert_non_null(ep);
+    assert_true(ep != &p);
+    assert_string_equal(ep->name, ref.name);
+    assert_int_equal(ep->n_elements, ref.n_elements);
+    assert_int_equal(ep->n_bodies, ref.n_bodies);
+    assert_int_equal(ep->n_gears, ref.n_gears);
+    assert_int_equal(ep->n_sections, ref.n_sections);
+    assert_true(ep->gears[0].c_min == ref.gears[0].c_min);
+    assert_true(ep->gears[0].c_max == ref.gears[0].c_max);
+    assert_true(ep->gears[0].K0 == ref.gears[0].K0 && ep->mesh_size == ref.mesh_size);
+    assert_string_equal(ep->sections[1].name, ref.sections[1].name);
+    /* the caller's plant changes (or its storage is reused): the engine's does not */
+    snprintf(p.name, sizeof p.name, "changed");
+    p.gears[0].c_max = 1;
+    p.n_sections = 0;
+    assert_true(engine_plant(e) == ep);
+    assert_string_equal(ep->name, ref.name);
+    assert_true(ep->gears[0].c_max == ref.gears[0].c_max);
+    assert_int_equal(ep->n_sections, ref.n_sections);
+    engine_range_t r[ENGINE_N_RANGES];
+    engine_setpoint_ranges(e, r); /* from the engine's plant, not the caller's */
+    assert_true(r[0].lo == ep->gears[0].c_min && r[0].hi == ep->gears[0].c_max);
+    /* running: the same object, the same plant */
+    assert_int_equal(engine_start(e), 0);
+    sleep_s(0.02);
+    assert_true(engine_plant(e) == ep);
+    assert_string_equal(engine_plant(e)->name, ref.name);
+    engine_stop(e);
+    engine_destroy(e);
+    /* another plant (the actuator's range changed), another engine: its own */
+    plant_t q;
+    assert_int_equal(plant_reference(&q), 0);
+    q.gears[0].c_max = 4000;
+    engine_config_t c = {
+        .plant = &q, .initial = defaults(), .period_s = 1e-3, .ring_frames = 1 << 10};
+    sim_config_default(&c.sim);
+    char why[256] = "";
+    engine_t *e2 = engine_create(&c, why, sizeof why);
+    if (!e2)
+        fail_msg("engine_create: %s", why);
+    assert_true(engine_plant(e2)->gears[0].c_max == 4000);
+    assert_true(engine_plant(e2) != &q);
+    engine_destroy(e2);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_runs_paced),      cmocka_unit_test(test_commands),
         cmocka_unit_test(test_timing_window),   cmocka_unit_test(test_storage_backpressure),
         cmocka_unit_test(test_check_setpoints), cmocka_unit_test(test_setpoint_ranges), cmocka_unit_test(test_site_limits), cmocka_unit_test(test_rig_mode), cmocka_unit_test(test_snapshot_while_commands),
+        cmocka_unit_test(test_plant),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

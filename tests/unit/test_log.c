@@ -156,7 +156,8 @@ static void test_limited(void **state)
     capture_begin();
     log_limited(&lim, LOG_ERR, "storage", "disk full");
     out = capture_end();
-    assert_string_equal(out, "<3>storage: disk full\n<3>storage: (1 similar messages suppressed)\n");
+    assert_string_equal(out, "<3>storage: disk full\n"
+                             "<3>storage: (1 similar messages suppressed)\n");
     free(out);
     assert_int_equal(lim.dropped, 0);
 

@@ -286,6 +286,158 @@ static void test_refusals(void **state)
     hub_close(&h);
 }
 
+/* rig_accept on batches built by hand (as a transport with its own parser
+ * would hand them): accepted counts our channels' samples less the engine's
+ * damping_cmd_Nspm (ignored, with the report's ignored ones); storage gets
+ * the frame's channels only, in the batch's order; the report's duplicates
+ * add to the store's; the newest values take a batch whatever storage says;
+ * an empty batch (or one with nothing to store) is accepted without the
+ * store; a refusal is counted by its reason and its accepted samples, as
+ * dropped when not waited for, and no batch is counted. */
+static void test_accept_direct(void **state)
+{
+    (void)state;
+    hub_t h;
+    hub_open(&h, true);
+    double t = unix_now() - 1;
+    const ingest_sample_t in[] = {
+        {.t = t, .v = 400, .ch = FRAME_CH_housing_torque_Nm},
+        {.t = t, .v = 5, .ch = FRAME_CH_damping_cmd_Nspm}, /* the engine's own */
+        {.t = t, .v = 0.5, .ch = SOURCE_RIG_RATE},         /* the controller's, not stored */
+        {.t = t + 2e-3, .v = 401, .ch = FRAME_CH_housing_torque_Nm},
+        {.t = t + 1e-3, .v = 1465, .ch = FRAME_CH_motor_speed_rpm},
+    };
+    ingest_batch_t b = {.s = (ingest_sample_t *)in, .n = 5, .cap = 5};
+    rig_result_t res;
+    char why[256] = "stale";
+    /* no report (rep NULL) */
+    assert_int_equal(rig_accept(h.rig, &b, NULL, true, &res, why, sizeof why), 0);
+    assert_string_equal(why, "");
+    assert_int_equal(res.accepted, 4);
+    assert_int_equal(res.ignored, 1);
+    assert_int_equal(res.unknown, 0);
+    assert_int_equal(res.n_unknown, 0);
+    assert_int_equal(res.stored, 3);
+    assert_int_equal(res.duplicates, 1); /* the fake store's */
+    assert_int_equal(res.out_of_order, 2);
+    assert_int_equal(res.late, 3);
+    assert_int_equal(F.calls, 1);
+    assert_true(F.last_wait);
+    assert_int_equal(F.n, 3);
+    assert_false(F.bad_channel);
+    assert_int_equal(F.s[0].ch, FRAME_CH_housing_torque_Nm); /* in the batch's order */
+    assert_true(F.s[0].v == 400);
+    assert_int_equal(F.s[1].ch, FRAME_CH_housing_torque_Nm);
+    assert_true(F.s[1].v == 401);
+    assert_int_equal(F.s[2].ch, FRAME_CH_motor_speed_rpm);
+    source_meas_t m;
+    assert_int_equal(h.src->ops->read(h.src, &m), 0);
+    assert_true(m.v[FRAME_CH_housing_torque_Nm] == 401); /* the newest of the batch */
+    assert_true(m.v[FRAME_CH_motor_speed_rpm] == 1465);
+    assert_true(m.housing_rate_rads == 0.5);
+    assert_false(m.v[FRAME_CH_damping_cmd_Nspm] == 5); /* not the rig's to set */
+    rig_stats_t st;
+    rig_stats(h.rig, &st);
+    assert_int_equal(st.batches, 1);
+    assert_int_equal(st.samples, 4);
+    assert_int_equal(st.stored, 3);
+    assert_int_equal(st.ignored, 1);
+    assert_int_equal(st.updates, 3); /* housing torque, motor speed, rate */
+    assert_true(st.newest_t == t + 2e-3);
+
+    /* with a report: its duplicates, ignored and unknown names join; res may be NULL */
+    ingest_report_t rep;
+    memset(&rep, 0, sizeof rep);
+    rep.duplicates = 4;
+    rep.ignored = 2;
+    rep.unknown = 3;
+    rep.n_unknown = 1;
+    snprintf(rep.unknown_names[0], sizeof rep.unknown_names[0], "oil_C");
+    const ingest_sample_t older[] = {{.t = t - 5, .v = 1, .ch = FRAME_CH_housing_torque_Nm}};
+    ingest_batch_t b2 = {.s = (ingest_sample_t *)older, .n = 1, .cap = 1};
+    assert_int_equal(rig_accept(h.rig, &b2, &rep, false, &res, why, sizeof why), 0);
+    assert_int_equal(res.accepted, 1);
+    assert_int_equal(res.duplicates, 4 + 1);
+    assert_int_equal(res.ignored, 2);
+    assert_int_equal(res.unknown, 3);
+    assert_int_equal(res.n_unknown, 1);
+    assert_string_equal(res.unknown_names[0], "oil_C");
+    assert_false(F.last_wait);
+    assert_int_equal(F.events, 1);
+    assert_string_equal(F.last_msg, "unknown channel 'oil_C': its values are dropped");
+    assert_int_equal(h.src->ops->read(h.src, &m), 0);
+    assert_true(m.v[FRAME_CH_housing_torque_Nm] == 401); /* older: no newest value changed */
+    assert_int_equal(rig_accept(h.rig, &b2, &rep, true, NULL, why, sizeof why), 0);
+    assert_int_equal(F.events, 1); /* the name reported once */
+    rig_stats(h.rig, &st);
+    assert_int_equal(st.batches, 3);
+    assert_int_equal(st.samples, 6);
+    assert_int_equal(st.duplicates, 1 + 5 + 5);
+    assert_int_equal(st.ignored, 1 + 2 + 2);
+    assert_int_equal(st.unknown, 6);
+    assert_int_equal(st.updates, 3);
+    assert_true(st.newest_t == t + 2e-3); /* an older batch does not move it back */
+
+    /* empty, or nothing to store: accepted without the store */
+    ingest_batch_t empty = INGEST_BATCH_INIT;
+    assert_int_equal(rig_accept(h.rig, &empty, NULL, true, &res, why, sizeof why), 0);
+    assert_int_equal(res.accepted, 0);
+    assert_int_equal(res.stored, 0);
+    const ingest_sample_t unstored[] = {{.t = t + 3e-3, .v = 0.75, .ch = SOURCE_RIG_RATE},
+                                        {.t = t + 3e-3, .v = 9, .ch = FRAME_CH_damping_cmd_Nspm}};
+    ingest_batch_t b3 = {.s = (ingest_sample_t *)unstored, .n = 2, .cap = 2};
+    assert_int_equal(rig_accept(h.rig, &b3, NULL, true, &res, why, sizeof why), 0);
+    assert_int_equal(res.accepted, 1);
+    assert_int_equal(res.ignored, 1);
+    assert_int_equal(res.stored, 0);
+    assert_int_equal(F.calls, 3); /* neither reached the store */
+    assert_int_equal(h.src->ops->read(h.src, &m), 0);
+    assert_true(m.housing_rate_rads == 0.75);
+    rig_stats(h.rig, &st);
+    assert_int_equal(st.batches, 5);
+    assert_int_equal(st.samples, 7);
+
+    /* refused by the store: the newest values taken, the refusal counted */
+    const ingest_sample_t newer[] = {{.t = t + 5e-3, .v = 402, .ch = FRAME_CH_housing_torque_Nm},
+                                     {.t = t + 5e-3, .v = 9, .ch = FRAME_CH_damping_cmd_Nspm},
+                                     {.t = t + 5e-3, .v = 1466, .ch = FRAME_CH_motor_speed_rpm}};
+    ingest_batch_t b4 = {.s = (ingest_sample_t *)newer, .n = 3, .cap = 3};
+    F.rc = TD_EBUSY;
+    assert_int_equal(rig_accept(h.rig, &b4, NULL, true, &res, why, sizeof why), TD_EBUSY);
+    assert_string_equal(why, "fake: busy, retry later");
+    assert_int_equal(res.accepted, 2);
+    assert_int_equal(res.stored, 0);
+    assert_int_equal(h.src->ops->read(h.src, &m), 0);
+    assert_true(m.v[FRAME_CH_housing_torque_Nm] == 402);
+    F.rc = TD_ECONFLICT;
+    assert_int_equal(rig_accept(h.rig, &b4, NULL, false, &res, why, sizeof why), TD_ECONFLICT);
+    F.rc = 0;
+    rig_stats(h.rig, &st);
+    assert_int_equal(st.batches, 5); /* unchanged */
+    assert_int_equal(st.samples, 7);
+    assert_int_equal(st.stored, 3 + 1 + 1);
+    assert_int_equal(st.refused[RIG_REFUSED_BUSY], 1);
+    assert_int_equal(st.refused[RIG_REFUSED_CONFLICT], 1);
+    assert_int_equal(st.refused_samples, 4);
+    assert_int_equal(st.dropped, 1); /* the one not waited for */
+    assert_int_equal(st.dropped_samples, 2);
+    assert_int_equal(st.updates, 3 + 1 + 2); /* the rate; then torque and speed */
+    assert_true(st.newest_t == t + 3e-3); /* b3's rate sample; not b4's (refused) */
+    hub_close(&h);
+
+    /* no store (this build stores none): refused, the newest values taken */
+    hub_open(&h, false);
+    assert_int_equal(rig_accept(h.rig, &b, NULL, true, &res, why, sizeof why), TD_ENOTSUP);
+    assert_string_equal(why, "storage of rig samples is not in this build");
+    assert_int_equal(h.src->ops->read(h.src, &m), 0);
+    assert_true(m.v[FRAME_CH_housing_torque_Nm] == 401);
+    assert_int_equal(rig_accept(h.rig, &empty, NULL, true, &res, why, sizeof why), 0);
+    rig_stats(h.rig, &st);
+    assert_int_equal(st.refused[RIG_REFUSED_NOT_STORED], 1);
+    assert_int_equal(st.batches, 1); /* the empty one */
+    hub_close(&h);
+}
+
 static void test_unknown_once(void **state)
 {
     (void)state;
@@ -473,6 +625,7 @@ int main(void)
         cmocka_unit_test(test_refusals),        cmocka_unit_test(test_unknown_once),
         cmocka_unit_test(test_monitor_frames),  cmocka_unit_test(test_angle_derivative),
         cmocka_unit_test(test_concurrent),
+        cmocka_unit_test(test_accept_direct),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
