@@ -13,7 +13,7 @@ LDLIBS  := -llapacke -llapack -lblas -lcjson -lsqlite3 -lmicrohttpd -lmosquitto 
 SANFLAGS := -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
 TSANFLAGS := -O1 -g -fsanitize=thread
 # the tests of the modules that share state between threads, also run under ThreadSanitizer
-TSAN_TESTS := $(addprefix $(BUILD)/tsan/tests/,test_engine test_source test_source_rig test_rig test_udp test_cmdout test_writer test_monitor test_watch test_mqtt test_mqttd test_cm)
+TSAN_TESTS := $(addprefix $(BUILD)/tsan/tests/,test_engine test_source test_source_rig test_rig test_udp test_cmdout test_writer test_monitor test_watch test_mqtt test_mqttd test_cm test_ring test_log)
 
 LIB_SRC  := $(wildcard common/*.c model/*.c control/*.c storage/*.c api/*.c ingest/*.c monitor/*.c) $(filter-out daemon/main.c,$(wildcard daemon/*.c))
 GEN_SRC  := $(BUILD)/gen/plant_reference_json.c
@@ -37,7 +37,7 @@ FUZZ_CFLAGS := -O1 -g -std=c17 $(WARN) -D_XOPEN_SOURCE=700 -MMD -MP -I. -I$(BUIL
                -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
 FUZZ_OBJ := $(LIB_SRC:%.c=$(BUILD)/fuzz/obj/%.o) $(BUILD)/fuzz/obj/gen/plant_reference_json.o
 
-.PHONY: all install uninstall web check layers units unit asan-unit tsan-unit cli-test web-test api-test rules-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
+.PHONY: all install uninstall web check layers untested units unit asan-unit tsan-unit cli-test web-test api-test rules-test fuzz fuzz-replay bench deps format clean run calibrate validate docs
 all: $(BUILD)/torsion $(if $(wildcard daemon/main.c),$(BUILD)/torsiond)
 
 deps:
@@ -46,6 +46,11 @@ deps:
 # each layer includes only what docs/architecture.md allows it
 layers:
 	@sh scripts/layers.sh
+
+# every public function named by a unit test, or listed with its integration test
+# in tests/untested.allow
+untested:
+	@sh scripts/untested.sh
 
 $(GEN_SRC): plants/pulverizer.json scripts/embed.sh
 	@mkdir -p $(@D)
@@ -212,6 +217,7 @@ api-test: $(BUILD)/torsiond
 check:
 	@scripts/deps.sh check
 	@sh scripts/layers.sh
+	@sh scripts/untested.sh
 	@mkdir -p $(BUILD); sh scripts/npm-ci.sh >$(BUILD)/npm-ci.log 2>&1 & npm=$$!; \
 	  $(MAKE) --no-print-directory -j$$(nproc 2>/dev/null || echo 2) all $(TESTS) $(ASAN_TESTS) $(TSAN_TESTS) $(FUZZ_REPLAY); \
 	  rc=$$?; wait $$npm || { echo "npm-ci failed (the tests that need it retry):"; cat $(BUILD)/npm-ci.log; }; exit $$rc

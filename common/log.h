@@ -8,7 +8,9 @@
 
 enum { LOG_ERR = 3, LOG_WARNING = 4, LOG_NOTICE = 5, LOG_INFO = 6, LOG_DEBUG = 7 };
 
-/* Messages above this priority number are not formatted (default LOG_INFO). */
+/* Messages above this priority number are not formatted (default LOG_INFO).
+ * log_msg writes one line "<level>module: text", the text cut at 511 bytes;
+ * the lines of concurrent callers never interleave (one lock around each). */
 void log_set_level(int level);
 bool log_enabled(int level);
 void log_msg(int level, const char *module, const char *fmt, ...)

@@ -70,13 +70,13 @@ int preflight_database(const store_config_t *sc, double speed_factor, double now
  * when no token file is configured. Returns 0, or the first refusal's code
  * with why: one message with one prefix, e.g. "tokens: /etc/torsiond/tokens:
  * No such file or directory". */
+int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, char *why,
+                  size_t why_len);
+
 /* Seconds the database's newest sample may be ahead of the wall clock beyond
  * the time-base rule's own margin: a rig's clock may lead ours by up to
  * ingest_max_future_s (its samples keep their stamps); 0 for the simulation. */
 double time_base_slack(const config_t *cfg);
-
-int preflight_run(const config_t *cfg, const engine_config_t *ec, api_t **api, char *why,
-                  size_t why_len);
 
 /* The exit status of a start refused with rc: 1 (runtime failure) when a
  * resource is busy or short now and a later start may pass (TD_EBUSY: port

@@ -70,6 +70,9 @@ static inline bool ring_pop(ring_t *r, frame_t *f)
     return true;
 }
 
+/* Items pushed and not yet popped (0 .. capacity): exact on the producer's or
+ * the consumer's thread, a snapshot anywhere else (the writer's lag, the
+ * engine's three-quarters check). */
 static inline size_t ring_used(ring_t *r)
 {
     return atomic_load_explicit(&r->head, memory_order_acquire) -
