@@ -22,25 +22,22 @@ cat tests/unit/*.c tests/fuzz/*.c >"$tmp/tests"
 # the allowed ones: "name  why" lines, # comments
 sed -e 's/#.*//' "$allow" | awk 'NF { print $1 }' | sort -u >"$tmp/allowed"
 
-bad=0 n=0 listed=0
-while read -r h f; do
-    n=$((n + 1))
-    if grep -qw -- "$f" "$tmp/tests"; then
-        if grep -qx -- "$f" "$tmp/allowed"; then
-            echo "untested: $f ($h) has a unit test now: take it out of $allow"
-            bad=1
-        fi
-    elif grep -qx -- "$f" "$tmp/allowed"; then
-        listed=$((listed + 1))
-    else
-        echo "untested: $f ($h): no test in tests/unit or tests/fuzz names it (add one, or list it in $allow with the test that covers it)"
-        bad=1
-    fi
-done <"$tmp/public"
 awk '{ print $2 }' "$tmp/public" | sort -u >"$tmp/names"
-for f in $(comm -23 "$tmp/allowed" "$tmp/names"); do
+# the names some test file holds as a word: one grep over the tests for all of them
+grep -ohwF -f "$tmp/names" "$tmp/tests" | sort -u >"$tmp/named"
+bad=0
+comm -12 "$tmp/named" "$tmp/allowed" | while read -r f; do
+    echo "untested: $f has a unit test now: take it out of $allow"
+done >"$tmp/out"
+comm -23 "$tmp/names" "$tmp/named" | comm -23 - "$tmp/allowed" | while read -r f; do
+    h=$(awk -v f="$f" '$2 == f { print $1; exit }' "$tmp/public")
+    echo "untested: $f ($h): no test in tests/unit or tests/fuzz names it (add one, or list it in $allow with the test that covers it)"
+done >>"$tmp/out"
+comm -23 "$tmp/allowed" "$tmp/names" | while read -r f; do
     echo "untested: $f is listed in $allow but no public header declares it"
-    bad=1
-done
+done >>"$tmp/out"
+n=$(wc -l <"$tmp/names")
+listed=$(comm -12 "$tmp/names" "$tmp/allowed" | comm -23 - "$tmp/named" | wc -l)
+[ -s "$tmp/out" ] && { cat "$tmp/out"; bad=1; }
 [ "$bad" = 0 ] || exit 1
-echo "untested: $n public functions, $((n - listed)) named by a unit test, $listed covered by the integration tests listed in $allow"
+echo "untested: $((n)) public functions, $((n - listed)) named by a unit test, $((listed)) covered by the integration tests listed in $allow"
