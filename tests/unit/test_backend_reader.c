@@ -20,6 +20,7 @@
 #include "common/err.h"
 #include "daemon/backend.h"
 #include "storage/store.h"
+#include "tests/unit/tmpdb.h"
 
 static const char *const names[] = {"a", "b"};
 
@@ -28,27 +29,13 @@ typedef struct {
     backend_t b;
 } fx_t;
 
-static void remove_db(const char *path)
-{
-    char p[96];
-    unlink(path);
-    const char *ext[] = {"-wal", "-shm", ".lock"};
-    for (int i = 0; i < 3; i++) {
-        snprintf(p, sizeof p, "%s%s", path, ext[i]);
-        unlink(p);
-    }
-}
-
 static int setup(void **state)
 {
     fx_t *f = calloc(1, sizeof *f);
     if (!f)
         return -1;
-    snprintf(f->path, sizeof f->path, "/tmp/test_backend_reader_XXXXXX");
-    int fd = mkstemp(f->path);
-    if (fd < 0)
+    if (tmpdb_make(f->path, sizeof f->path, "test_backend_reader") != 0)
         goto free_f;
-    close(fd);
     store_config_t cfg = {.path = f->path,
                           .n_channels = 2,
                           .channels = names,
@@ -71,7 +58,7 @@ static int setup(void **state)
     *state = f;
     return 0;
 remove:
-    remove_db(f->path);
+    tmpdb_remove(f->path);
 free_f:
     free(f);
     return -1;
@@ -82,7 +69,7 @@ static int teardown(void **state)
     fx_t *f = *state;
     store_reader_close(pthread_getspecific(f->b.reader_key));
     pthread_key_delete(f->b.reader_key);
-    remove_db(f->path);
+    tmpdb_remove(f->path);
     free(f);
     return 0;
 }

@@ -20,6 +20,7 @@
 #include "common/err.h"
 #include "common/log.h"
 #include "daemon/cmstore.h"
+#include "tests/unit/tmpdb.h"
 
 #define T0 1700000000.0
 #define FS 1000.0
@@ -31,25 +32,11 @@ typedef struct {
     char path[64];
 } fx_t;
 
-static void remove_db(const char *path)
-{
-    char p[96];
-    unlink(path);
-    const char *ext[] = {"-wal", "-shm", ".lock"};
-    for (int i = 0; i < 3; i++) {
-        snprintf(p, sizeof p, "%s%s", path, ext[i]);
-        unlink(p);
-    }
-}
-
 static int setup(void **state)
 {
     fx_t *f = calloc(1, sizeof *f);
-    snprintf(f->path, sizeof f->path, "/tmp/test_cmstore_XXXXXX");
-    int fd = mkstemp(f->path);
-    if (fd < 0)
+    if (tmpdb_make(f->path, sizeof f->path, "test_cmstore") != 0)
         return -1;
-    close(fd);
     *state = f;
     log_set_level(LOG_WARNING);
     return plant_reference(&plant);
@@ -58,7 +45,7 @@ static int setup(void **state)
 static int teardown(void **state)
 {
     fx_t *f = *state;
-    remove_db(f->path);
+    tmpdb_remove(f->path);
     free(f);
     return 0;
 }

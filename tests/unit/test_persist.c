@@ -19,6 +19,7 @@
 #include "common/err.h"
 #include "daemon/backend.h"
 #include "daemon/persist.h"
+#include "tests/unit/tmpdb.h"
 
 #define NOW 1800000000.0
 
@@ -26,24 +27,11 @@ typedef struct {
     char path[64];
 } fx_t;
 
-static void remove_db(const char *path)
-{
-    const char *ext[] = {"", "-wal", "-shm", ".lock"};
-    for (int i = 0; i < 4; i++) {
-        char p[96];
-        snprintf(p, sizeof p, "%s%s", path, ext[i]);
-        unlink(p);
-    }
-}
-
 static int setup(void **state)
 {
     fx_t *f = calloc(1, sizeof *f);
-    snprintf(f->path, sizeof f->path, "/tmp/test_persist_XXXXXX");
-    int fd = mkstemp(f->path);
-    if (fd < 0)
+    if (tmpdb_make(f->path, sizeof f->path, "test_persist") != 0)
         return -1;
-    close(fd);
     *state = f;
     return 0;
 }
@@ -51,7 +39,7 @@ static int setup(void **state)
 static int teardown(void **state)
 {
     fx_t *f = *state;
-    remove_db(f->path);
+    tmpdb_remove(f->path);
     free(f);
     return 0;
 }
@@ -143,7 +131,7 @@ static void test_new_file(void **state)
     assert_string_equal(etag, expect);
     store_close(st, true);
     /* a new file at speed > 1 holds simulated time */
-    remove_db(f->path);
+    tmpdb_remove(f->path);
     st = open_store(f->path);
     c = config(4);
     assert_int_equal(persist_load(&p, st, f->path, &c, NOW, why, sizeof why), 0);
@@ -256,7 +244,7 @@ static void test_time_base(void **state)
     assert_non_null(strstr(why, "is 5880 s ahead of the wall clock"));
     assert_non_null(strstr(why, f->path));
     assert_non_null(strstr(why, "check the system clock, or start with another --db"));
-    remove_db(f->path);
+    tmpdb_remove(f->path);
     /* a row dated 2100 in a file that does not say: simulated; at speed 1 refused */
     make_file(f->path, 4102444800.0, NULL);
     assert_int_equal(load(f->path, 1, NOW, &p, why, sizeof why), TD_ECONFLICT);
@@ -265,14 +253,14 @@ static void test_time_base(void **state)
     assert_int_equal(load(f->path, 10, NOW, &p, why, sizeof why), 0); /* a simulation goes on */
     assert_int_equal(p.time_base, PERSIST_TIME_SIMULATED);
     assert_true(p.epoch_min == 4102444800.0);
-    remove_db(f->path);
+    tmpdb_remove(f->path);
     /* samples behind the wall clock and no time base (an older build's file): wall clock */
     make_file(f->path, NOW - 3600, NULL);
     assert_int_equal(load(f->path, 2, NOW, &p, why, sizeof why), TD_ECONFLICT);
     assert_int_equal(load(f->path, 1, NOW, &p, why, sizeof why), 0);
     assert_int_equal(p.time_base, PERSIST_TIME_WALL);
     assert_false(p.time_base_known);
-    remove_db(f->path);
+    tmpdb_remove(f->path);
     /* a simulated file whose newest sample is behind the wall clock is still simulated */
     make_file(f->path, NOW - 3600, "simulated");
     assert_int_equal(load(f->path, 1, NOW, &p, why, sizeof why), TD_ECONFLICT);
@@ -299,7 +287,7 @@ static void test_check_probe(void **state)
                          .rate_hz = 1000};
     int refusals = 0, n = 0;
     for (size_t i = 0; i < sizeof files / sizeof files[0]; i++) {
-        remove_db(f->path);
+        tmpdb_remove(f->path);
         if (isnan(files[i].newest)) {
             store_t *st = open_store(f->path);
             if (files[i].time_base)

@@ -23,6 +23,7 @@
 
 #include "common/err.h"
 #include "storage/store.h"
+#include "tests/unit/tmpdb.h"
 
 #define T0   1700000040.0 /* a whole minute */
 #define RATE 1000.0
@@ -35,26 +36,11 @@ typedef struct {
     char path[64];
 } fx_t;
 
-static void remove_db(const char *path)
-{
-    char p[96];
-    unlink(path);
-    snprintf(p, sizeof p, "%s-wal", path);
-    unlink(p);
-    snprintf(p, sizeof p, "%s-shm", path);
-    unlink(p);
-    snprintf(p, sizeof p, "%s.lock", path);
-    unlink(p);
-}
-
 static int setup(void **state)
 {
     fx_t *f = calloc(1, sizeof *f);
-    snprintf(f->path, sizeof f->path, "/tmp/test_store_XXXXXX");
-    int fd = mkstemp(f->path);
-    if (fd < 0)
-        return -1;
-    close(fd); /* an empty file: SQLite makes it a new database */
+    if (tmpdb_make(f->path, sizeof f->path, "test_store") != 0)
+        return -1; /* an empty file: SQLite makes it a new database */
     *state = f;
     return 0;
 }
@@ -62,7 +48,7 @@ static int setup(void **state)
 static int teardown(void **state)
 {
     fx_t *f = *state;
-    remove_db(f->path);
+    tmpdb_remove(f->path);
     free(f);
     return 0;
 }
@@ -1035,7 +1021,7 @@ static void test_bad_inputs(void **state)
     cfg = config(junk);
     assert_null(store_open(&cfg, NULL, why, sizeof why));
     assert_non_null(strstr(why, junk));
-    remove_db(junk);
+    tmpdb_remove(junk);
 
     /* appends out of order, NULL values */
     cfg = config(f->path);
@@ -1454,7 +1440,7 @@ static void test_corrupt_files(void **state)
     snprintf(copy, sizeof copy, "%s.bad", f->path);
     int refused = 0, total = 0;
     for (int k = 0; k < 22; k++) {
-        remove_db(copy);
+        tmpdb_remove(copy);
         copy_file(f->path, copy);
         if (k < 4) { /* truncated */
             const long at[4] = {size / 2, size - page, page + 100, 100};
@@ -1500,7 +1486,7 @@ static void test_corrupt_files(void **state)
     }
     assert_true(refused >= total / 2); /* the damage above is rarely harmless */
     /* a file too large for the budget gets the check of its small tables only */
-    remove_db(copy);
+    tmpdb_remove(copy);
     copy_file(f->path, copy);
     store_config_t cfg = config(copy);
     cfg.check_budget_s = 1e-9;
@@ -1517,7 +1503,7 @@ static void test_corrupt_files(void **state)
     s = store_open(&cfg, NULL, why, sizeof why);
     assert_non_null(s);
     store_close(s, false);
-    remove_db(copy);
+    tmpdb_remove(copy);
     cfg = config(f->path);
     s = open_ok(&cfg, NULL);
     store_stats(s, &st);

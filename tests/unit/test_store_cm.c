@@ -18,6 +18,7 @@
 
 #include "common/err.h"
 #include "storage/store.h"
+#include "tests/unit/tmpdb.h"
 
 #define T0  1700000000.0
 #define NCH 2
@@ -28,25 +29,11 @@ typedef struct {
     char path[64];
 } fx_t;
 
-static void remove_db(const char *path)
-{
-    char p[96];
-    unlink(path);
-    const char *ext[] = {"-wal", "-shm", ".lock"};
-    for (int i = 0; i < 3; i++) {
-        snprintf(p, sizeof p, "%s%s", path, ext[i]);
-        unlink(p);
-    }
-}
-
 static int setup(void **state)
 {
     fx_t *f = calloc(1, sizeof *f);
-    snprintf(f->path, sizeof f->path, "/tmp/test_store_cm_XXXXXX");
-    int fd = mkstemp(f->path);
-    if (fd < 0)
+    if (tmpdb_make(f->path, sizeof f->path, "test_store_cm") != 0)
         return -1;
-    close(fd);
     *state = f;
     return 0;
 }
@@ -54,7 +41,7 @@ static int setup(void **state)
 static int teardown(void **state)
 {
     fx_t *f = *state;
-    remove_db(f->path);
+    tmpdb_remove(f->path);
     free(f);
     return 0;
 }

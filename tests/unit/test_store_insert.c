@@ -25,6 +25,7 @@
 
 #include "common/err.h"
 #include "storage/store.h"
+#include "tests/unit/tmpdb.h"
 
 #define T0   1700000040.0 /* a whole minute */
 #define S0   1700000040LL
@@ -39,24 +40,11 @@ typedef struct {
     char path[64];
 } fx_t;
 
-static void remove_db(const char *path)
-{
-    const char *ext[] = {"", "-wal", "-shm", ".lock"};
-    for (int i = 0; i < 4; i++) {
-        char p[96];
-        snprintf(p, sizeof p, "%s%s", path, ext[i]);
-        unlink(p);
-    }
-}
-
 static int setup(void **state)
 {
     fx_t *f = calloc(1, sizeof *f);
-    snprintf(f->path, sizeof f->path, "/tmp/test_store_insert_XXXXXX");
-    int fd = mkstemp(f->path);
-    if (fd < 0)
+    if (tmpdb_make(f->path, sizeof f->path, "test_store_insert") != 0)
         return -1;
-    close(fd);
     *state = f;
     return 0;
 }
@@ -64,7 +52,7 @@ static int setup(void **state)
 static int teardown(void **state)
 {
     fx_t *f = *state;
-    remove_db(f->path);
+    tmpdb_remove(f->path);
     free(f);
     return 0;
 }
@@ -735,7 +723,7 @@ static void test_bad_input(void **state)
     assert_int_equal(st.insert.stored, 2);
     store_close(s, true);
     /* a rate that is not a whole number of Hz has no whole-slot grid */
-    remove_db(f->path);
+    tmpdb_remove(f->path);
     cfg.rate_hz = 512.5;
     s = open_ok(&cfg, NULL);
     assert_int_equal(store_insert(s, &good, 1, &r, why, sizeof why), TD_ENOTSUP);

@@ -27,6 +27,7 @@
 #include "common/err.h"
 #include "common/log.h"
 #include "daemon/writer.h"
+#include "tests/unit/tmpdb.h"
 
 #define T0 1700000040.0
 
@@ -52,16 +53,6 @@ static void sleep_s(double s)
     nanosleep(&ts, NULL);
 }
 
-static void remove_db(const char *path)
-{
-    const char *ext[] = {"", "-wal", "-shm", ".lock"};
-    for (int i = 0; i < 4; i++) {
-        char p[96];
-        snprintf(p, sizeof p, "%s%s", path, ext[i]);
-        unlink(p);
-    }
-}
-
 static store_t *open_store(const char *path)
 {
     store_config_t sc = {.path = path,
@@ -82,11 +73,8 @@ static store_t *open_store(const char *path)
 static int setup(void **state)
 {
     fx_t *f = calloc(1, sizeof *f);
-    snprintf(f->path, sizeof f->path, "/tmp/test_writer_XXXXXX");
-    int fd = mkstemp(f->path);
-    if (fd < 0)
+    if (tmpdb_make(f->path, sizeof f->path, "test_writer") != 0)
         return -1;
-    close(fd);
     if (plant_reference(&f->plant))
         return -1;
     engine_config_t c = {.plant = &f->plant, .period_s = 1e-3, .ring_frames = 1 << 16};
@@ -117,7 +105,7 @@ static int teardown(void **state)
     writer_stop(f->w);
     store_close(f->st, true);
     engine_destroy(f->e);
-    remove_db(f->path);
+    tmpdb_remove(f->path);
     free(f);
     return 0;
 }
