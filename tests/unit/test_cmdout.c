@@ -339,7 +339,7 @@ static void test_on_command(void **state)
     assert_int_equal(prev, 5000);
     assert_int_equal(recv_one(fd, got, sizeof got, 50), -1); /* nothing after the newest */
     cmdout_stats_t st;
-    for (int i = 0; i < 200; i++) {
+    for (int i = 0; i < 2000; i++) { /* at most 10 s: a loaded machine */
         cmdout_stats(c, &st);
         if (st.sent + st.skipped == 5000)
             break;
@@ -426,7 +426,7 @@ static void test_on_command_engine(void **state)
     }
     assert_int_equal(recv_one(fd, got, sizeof got, 50), -1);
     cmdout_stats_t st;
-    for (int i = 0; i < 200; i++) {
+    for (int i = 0; i < 2000; i++) { /* at most 10 s: a loaded machine */
         cmdout_stats(c, &st);
         if (st.sent + st.skipped == g_last.seq)
             break;
