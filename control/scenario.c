@@ -32,6 +32,7 @@ void scenario_startup(scenario_t *s)
 void scenario_meas(const sim_frame_t *f, ctl_meas_t *m)
 {
     m->t = f->t;
+    m->age_s = 0; /* measured at this tick: an offline run has no transport delay */
     m->housing_torque_Nm = f->housing_torque_Nm;
     m->housing_angle_rad = f->housing_angle_rad;
     m->housing_rate_rads = f->housing_rate_rads;

@@ -45,7 +45,8 @@ int scenario_run(const plant_t *p, const scenario_t *s, const ctl_config_t *c,
  * averaged: J = (pp_in / M_n + pp_out ratio / M_n) / 2. */
 double scenario_criterion(const scenario_metrics_t *m, double Mn, double ratio);
 
-/* Measurements a rig would give, from a simulated frame. */
+/* Measurements a rig would give, from a simulated frame, taken at the
+ * frame's tick (age 0). Writes every field of *m. */
 void scenario_meas(const sim_frame_t *f, ctl_meas_t *m);
 
 #endif

@@ -51,6 +51,39 @@ static void test_semi_active_bounded(void **state)
     assert_true(m.c_mean > c.c_base_Nspm); /* the response-dependent part adds damping */
 }
 
+/* Leaves NaN bit patterns (all ones) in the stack below the caller's frame. */
+static __attribute__((noinline)) void dirty_stack(void)
+{
+    volatile unsigned char junk[1 << 16];
+    memset((void *)junk, 0xff, sizeof junk);
+}
+
+/* A semi-active run measures every tick afresh: no sample is stale, so the
+ * controller never falls back, whatever the stack held (the measurement's
+ * age was once left unset, and stale garbage made the law fall back to c_base
+ * for part of a run, differently from one call to the next). */
+static void test_semi_active_no_stale_samples(void **state)
+{
+    (void)state;
+    plant_t p;
+    assert_int_equal(plant_reference(&p), 0);
+    scenario_t s;
+    scenario_resonant(&s);
+    s.duration = s.to = 1.0;
+    s.from = 0.5;
+    ctl_config_t c;
+    ctl_config_default(&c, &p.gears[0]);
+    c.mode = CTL_SEMI_ACTIVE;
+    scenario_metrics_t a, b;
+    char why[256];
+    assert_int_equal(scenario_run(&p, &s, &c, &a, NULL, NULL, why, sizeof why), 0);
+    dirty_stack();
+    assert_int_equal(scenario_run(&p, &s, &c, &b, NULL, NULL, why, sizeof why), 0);
+    assert_int_equal((int)a.fallbacks, 0);
+    assert_int_equal((int)b.fallbacks, 0);
+    assert_true(a.pp_in == b.pp_in && a.pp_out == b.pp_out && a.c_mean == b.c_mean);
+}
+
 static void test_criterion(void **state)
 {
     (void)state;
@@ -66,7 +99,9 @@ static void test_meas_mapping(void **state)
                      .housing_rate_rads = 4, .motor_speed_rpm = 5, .tool_speed_rpm = 6,
                      .shaft_in_torque_Nm = 7, .shaft_out_torque_Nm = 8, .damping_Nspm = 9};
     ctl_meas_t m;
+    memset(&m, 0xff, sizeof m); /* whatever was there before: every field is written */
     scenario_meas(&f, &m);
+    assert_true(m.age_s == 0); /* measured at the tick: never stale */
     assert_true(m.t == 1.5 && m.housing_torque_Nm == 2 && m.housing_angle_rad == 3 &&
                 m.housing_rate_rads == 4 && m.motor_speed_rpm == 5 && m.tool_speed_rpm == 6 &&
                 m.shaft_in_torque_Nm == 7 && m.shaft_out_torque_Nm == 8 && m.damping_Nspm == 9);
@@ -96,6 +131,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_constant_reaches_actuator),
         cmocka_unit_test(test_semi_active_bounded),
+        cmocka_unit_test(test_semi_active_no_stale_samples),
         cmocka_unit_test(test_criterion),
         cmocka_unit_test(test_meas_mapping),
         cmocka_unit_test(test_bad),
