@@ -24,7 +24,8 @@
 static const char *design_help =
     "usage: torsion design [--plant FILE] [--model hybrid|fem] [--no-static-correction]\n"
     "                      [--law constant|semi-active|both] [--k0 LO:HI:N] [--c LO:HI:N]\n"
-    "                      [--c-base LO:HI:N] [--epsilon LO:HI:N] [--no-refine] [--refine-scan N]\n"
+    "                      [--c-base LO:HI:N] [--epsilon LO:HI:N] [--no-refine] [--refine-epsilon]\n"
+    "                      [--refine-scan N]\n"
     "                      [--max-housing-angle RAD] [--max-stroke-mm MM] [--c-max C]\n"
     "                      [--all] [--json] [--csv FILE]\n"
     "Evaluates housing-support designs over simulated runs of the paper's two cases\n"
@@ -41,6 +42,8 @@ static const char *design_help =
     "  --law L             which laws to scan (default constant)\n"
     "  --no-refine         constant law: skip the optimal c per K0 and case (Brent, as\n"
     "                      torsion optimize; --refine-scan N samples first, default 11)\n"
+    "  --refine-epsilon    semi-active law: add the optimal epsilon within the --epsilon\n"
+    "                      range per K0, c_base and case (Brent on ln epsilon to 1 %)\n"
     "  --max-housing-angle RAD, --max-stroke-mm MM\n"
     "                      limits of the peak housing angle over both runs (stroke = R angle)\n"
     "  --c-max C           the actuators' upper limit, N s/m (default the plant's)\n"
@@ -243,6 +246,7 @@ int cmd_design(int argc, char **argv)
                         {"epsilon", true, NULL},
                         {"no-refine", false, NULL},
                         {"refine-scan", true, NULL},
+                        {"refine-epsilon", false, NULL},
                         {"max-housing-angle", true, NULL},
                         {"max-stroke-mm", true, NULL},
                         {"c-max", true, NULL},
@@ -284,15 +288,15 @@ int cmd_design(int argc, char **argv)
         return 2;
     }
     /* an axis of a law that is not scanned would be ignored: refuse it */
-    const char *only_c[] = {"c", "no-refine", "refine-scan"}, *only_sa[] = {"c-base", "epsilon"};
-    for (int i = 0; i < 3; i++)
+    const char *only_c[] = {"c", "no-refine"}, *only_sa[] = {"c-base", "epsilon", "refine-epsilon"};
+    for (int i = 0; i < 2; i++)
         if (!use_c && args_get(opts, only_c[i])) {
             fprintf(stderr,
                     "torsion design: --%s: applies to the constant law (--law constant or both)\n",
                     only_c[i]);
             return 2;
         }
-    for (int i = 0; i < 2; i++)
+    for (int i = 0; i < 3; i++)
         if (!use_sa && args_get(opts, only_sa[i])) {
             fprintf(stderr,
                     "torsion design: --%s: applies to the semi-active law (--law semi-active or "
@@ -341,8 +345,21 @@ int cmd_design(int argc, char **argv)
         return 2;
     }
     bool refine = use_c && !args_get(opts, "no-refine");
+    bool refine_eps = use_sa && args_get(opts, "refine-epsilon");
+    if (args_get(opts, "refine-scan") && !refine && !refine_eps) {
+        fprintf(stderr, "torsion design: --refine-scan: there is no refinement to scan for (the "
+                        "constant law without --no-refine, or --refine-epsilon)\n");
+        return 2;
+    }
+    if (refine_eps && !(re.hi > re.lo)) {
+        fprintf(stderr, "torsion design: --refine-epsilon: needs an --epsilon range LO:HI:N with "
+                        "LO < HI to search in, got %g:%g\n",
+                re.lo, re.hi);
+        return 2;
+    }
     size_t n_max = (size_t)rk.n * ((use_c ? (size_t)rc.n + (refine ? 2u : 0u) : 0u) +
-                                   (use_sa ? (size_t)rb.n * (size_t)re.n : 0u));
+                                   (use_sa ? (size_t)rb.n * ((size_t)re.n + (refine_eps ? 2u : 0u))
+                                           : 0u));
     if (n_max > DESIGN_MAX_PTS) {
         fprintf(stderr, "torsion design: the scan has %zu points, more than %d: use coarser axes\n",
                 n_max, DESIGN_MAX_PTS);
@@ -400,6 +417,12 @@ int cmd_design(int argc, char **argv)
                 if ((rcode = design_eval(d, &pt, &e[n++], why, sizeof why)) != 0)
                     goto out_run_failed;
             }
+        for (int ib = 0; refine_eps && ib < rb.n; ib++)
+            for (int w = 0; w < 2; w++)
+                if ((rcode = design_refine_epsilon(d, K0, range_at(&rb, ib), re.lo, re.hi,
+                                                   w == 0 ? DESIGN_RESONANT : DESIGN_STARTUP,
+                                                   (int)rscan, 0.01, &e[n++], why, sizeof why)) != 0)
+                    goto out_run_failed;
         for (size_t i = first; i < n; i++)
             e[i].f_housing_hz = fh[ik];
     }
@@ -430,7 +453,8 @@ int cmd_design(int argc, char **argv)
         add_range(in, "c_base", &rb, use_sa);
         add_range(in, "epsilon", &re, use_sa);
         cJSON_AddBoolToObject(in, "refine", refine);
-        if (refine)
+        cJSON_AddBoolToObject(in, "refine_epsilon", refine_eps);
+        if (refine || refine_eps)
             cJSON_AddNumberToObject(in, "refine_scan", rscan);
         cJSON_AddNumberToObject(in, "c_min_Nspm", cfg.c_min);
         cJSON_AddNumberToObject(in, "c_max_Nspm", cfg.c_max);
@@ -465,8 +489,9 @@ int cmd_design(int argc, char **argv)
     }
     printf("passive drive (rigid housing, damping off): J resonant %.4f, start-up %.4f\n",
            d->J_passive_res, d->J_passive_start);
-    printf("%zu points (%s law%s), %zu feasible, %zu on the front; %.1f s of simulation\n", n, law,
-           refine ? ", optimal c per K0 and case added" : "", feasible, front, secs);
+    printf("%zu points (%s law%s%s), %zu feasible, %zu on the front; %.1f s of simulation\n", n, law,
+           refine ? ", optimal c per K0 and case added" : "",
+           refine_eps ? ", optimal epsilon per K0, c_base and case added" : "", feasible, front, secs);
     if (isfinite(cfg.max_angle_rad))
         printf("limit: housing angle <= %.4g rad (stroke <= %.1f mm at R = %g m)\n",
                cfg.max_angle_rad, 1e3 * cfg.max_angle_rad * p.gears[0].arm_radius,

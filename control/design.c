@@ -142,6 +142,24 @@ bool design_check(design_eval_t *e, const design_config_t *cfg)
     return bad == 0;
 }
 
+/* The controller of design point pt on gear g: the law, its parameters, and
+ * the angle guard raised for the study (the runs measure the law, not the
+ * safety fallback). */
+static void point_ctl(const design_point_t *pt, const plant_gear_t *g, ctl_config_t *cc)
+{
+    ctl_config_default(cc, g);
+    cc->angle_max_rad = DESIGN_ANGLE_GUARD_RAD;
+    if (pt->law == DESIGN_CONSTANT) {
+        cc->mode = CTL_CONSTANT;
+        cc->constant_Nspm = pt->c;
+    } else {
+        cc->mode = CTL_SEMI_ACTIVE;
+        cc->c_base_Nspm = pt->c;
+        cc->epsilon = pt->epsilon;
+        cc->fallback_Nspm = pt->c;
+    }
+}
+
 int design_eval(const design_t *d, const design_point_t *pt, design_eval_t *out, char *why,
                 size_t why_len)
 {
@@ -168,17 +186,7 @@ int design_eval(const design_t *d, const design_point_t *pt, design_eval_t *out,
     plant_t q = d->plant;
     q.gears[0].K0 = pt->K0;
     ctl_config_t cc;
-    ctl_config_default(&cc, &q.gears[0]);
-    cc.angle_max_rad = DESIGN_ANGLE_GUARD_RAD;
-    if (pt->law == DESIGN_CONSTANT) {
-        cc.mode = CTL_CONSTANT;
-        cc.constant_Nspm = pt->c;
-    } else {
-        cc.mode = CTL_SEMI_ACTIVE;
-        cc.c_base_Nspm = pt->c;
-        cc.epsilon = pt->epsilon;
-        cc.fallback_Nspm = pt->c;
-    }
+    point_ctl(pt, &q.gears[0], &cc);
     track_t t = {.R = q.gears[0].arm_radius,
                  .from = d->resonant.from,
                  .to = d->resonant.to,
@@ -208,23 +216,26 @@ int design_eval(const design_t *d, const design_point_t *pt, design_eval_t *out,
 
 typedef struct {
     const design_t *d;
-    double K0;
+    design_point_t pt; /* the point searched; the variable is set per call */
+    bool epsilon;      /* the variable: ln(epsilon) of the semi-active law, else c */
     design_case_t which;
-    design_eval_t last;
     char why[256];
 } refine_arg_t;
 
 /* J of one case only: the other run is not needed while searching */
-static double refine_objective(double c, void *argp, int *err)
+static double refine_objective(double x, void *argp, int *err)
 {
     refine_arg_t *a = argp;
     const design_t *d = a->d;
+    design_point_t pt = a->pt;
+    if (a->epsilon)
+        pt.epsilon = exp(x);
+    else
+        pt.c = x;
     plant_t q = d->plant;
-    q.gears[0].K0 = a->K0;
+    q.gears[0].K0 = pt.K0;
     ctl_config_t cc;
-    ctl_config_default(&cc, &q.gears[0]);
-    cc.mode = CTL_CONSTANT;
-    cc.constant_Nspm = c;
+    point_ctl(&pt, &q.gears[0], &cc);
     scenario_metrics_t m;
     int rc = scenario_run(&q, a->which == DESIGN_RESONANT ? &d->resonant : &d->startup, &cc, &m,
                           NULL, NULL, a->why, sizeof a->why);
@@ -235,8 +246,7 @@ static double refine_objective(double c, void *argp, int *err)
     return criterion(d, &m);
 }
 
-int design_refine(const design_t *d, double K0, design_case_t which, int n_scan, double tol,
-                  design_eval_t *out, char *why, size_t why_len)
+static int refine_check(double K0, design_case_t which, char *why, size_t why_len)
 {
     if (!(K0 > 0 && isfinite(K0))) {
         td_why(why, why_len, "K0: must be finite and > 0 N m/rad, got %g", K0);
@@ -246,14 +256,53 @@ int design_refine(const design_t *d, double K0, design_case_t which, int n_scan,
         td_why(why, why_len, "case: unknown (%d)", (int)which);
         return TD_EINVAL;
     }
-    refine_arg_t a = {.d = d, .K0 = K0, .which = which};
+    return 0;
+}
+
+int design_refine(const design_t *d, double K0, design_case_t which, int n_scan, double tol,
+                  design_eval_t *out, char *why, size_t why_len)
+{
+    int rc = refine_check(K0, which, why, why_len);
+    if (rc)
+        return rc;
+    refine_arg_t a = {.d = d, .pt = {.K0 = K0, .law = DESIGN_CONSTANT}, .which = which};
     opt_result_t r;
-    int rc = opt_minimize(refine_objective, &a, d->cfg.c_min, d->cfg.c_max, n_scan, tol, &r);
+    rc = opt_minimize(refine_objective, &a, d->cfg.c_min, d->cfg.c_max, n_scan, tol, &r);
     if (rc) {
         td_why(why, why_len, "refine at K0 = %g: %s", K0, a.why[0] ? a.why : td_strerror(rc));
         return rc;
     }
     design_point_t pt = {.K0 = K0, .law = DESIGN_CONSTANT, .c = r.x};
+    return design_eval(d, &pt, out, why, why_len);
+}
+
+int design_refine_epsilon(const design_t *d, double K0, double c_base, double eps_lo,
+                          double eps_hi, design_case_t which, int n_scan, double tol,
+                          design_eval_t *out, char *why, size_t why_len)
+{
+    int rc = refine_check(K0, which, why, why_len);
+    if (rc)
+        return rc;
+    if (!(eps_lo > 0 && eps_hi > eps_lo && isfinite(eps_hi))) {
+        td_why(why, why_len, "epsilon: the range must be 0 < lo < hi, got %g..%g", eps_lo, eps_hi);
+        return TD_EINVAL;
+    }
+    if (!(tol > 0 && isfinite(tol))) {
+        td_why(why, why_len, "epsilon: the tolerance must be > 0, got %g", tol);
+        return TD_EINVAL;
+    }
+    design_point_t pt = {.K0 = K0, .law = DESIGN_SEMI_ACTIVE, .c = c_base, .epsilon = eps_lo};
+    if (!(c_base >= d->cfg.c_min && c_base <= d->cfg.c_max)) /* infeasible, not run */
+        return design_eval(d, &pt, out, why, why_len);
+    refine_arg_t a = {.d = d, .pt = pt, .epsilon = true, .which = which};
+    opt_result_t r;
+    rc = opt_minimize(refine_objective, &a, log(eps_lo), log(eps_hi), n_scan, log1p(tol), &r);
+    if (rc) {
+        td_why(why, why_len, "refine epsilon at K0 = %g, c_base = %g: %s", K0, c_base,
+               a.why[0] ? a.why : td_strerror(rc));
+        return rc;
+    }
+    pt.epsilon = exp(r.x);
     return design_eval(d, &pt, out, why, why_len);
 }
 

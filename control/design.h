@@ -7,7 +7,7 @@
  * Constraints (a housing-angle limit, the actuators' c range) mark points
  * infeasible; the Pareto front is taken over the feasible ones.
  *
- * Plain data; no globals, no I/O. design_eval() and design_refine() only
+ * Plain data; no globals, no I/O. design_eval() and the design_refine*() only
  * read the design_t that design_init() filled. Nothing here keeps a pointer
  * to the caller's data. */
 #ifndef TORSION_DESIGN_H
@@ -100,6 +100,17 @@ typedef enum { DESIGN_RESONANT = 0, DESIGN_STARTUP = 1 } design_case_t;
  * design point into *out. Returns 0 or an error as design_eval. */
 int design_refine(const design_t *d, double K0, design_case_t which, int n_scan, double tol,
                   design_eval_t *out, char *why, size_t why_len);
+
+/* The semi-active law's epsilon in [eps_lo, eps_hi] that minimises J of case
+ * `which` at K0 with c_base, searched on ln(epsilon) as the grid is log-spaced
+ * (opt_minimize: n_scan samples then Brent until the bracket is narrower than
+ * a factor 1 + tol in epsilon), evaluated as a design point into *out. A
+ * c_base outside [c_min, c_max] is not searched: *out is that infeasible
+ * point (DESIGN_BAD_C). Returns 0 or an error as design_eval; TD_EINVAL also
+ * for a range that is not 0 < eps_lo < eps_hi or tol <= 0. */
+int design_refine_epsilon(const design_t *d, double K0, double c_base, double eps_lo,
+                          double eps_hi, design_case_t which, int n_scan, double tol,
+                          design_eval_t *out, char *why, size_t why_len);
 
 /* The housing mode of plant p with K0 (elastic housing, hybrid model): of
  * the modes up to 300 Hz, the one whose housing carries the largest share of

@@ -43,6 +43,38 @@ else
     bad "python3 needed to parse --json output"
 fi
 
+# the semi-active law with --refine-epsilon: per K0 and c_base two more points, the epsilon
+# within the range that minimises J of each case, no worse than any grid point
+expect 0 "" "$T" design --law semi-active --k0 3967:3967:1 --c-base 400:400:1 --epsilon 0.5:8:5 \
+    --refine-epsilon --refine-scan 5 --json
+python3 - "$tmp/out" <<'PY' && ok || bad "design --refine-epsilon --json"
+import json, sys
+o = json.load(open(sys.argv[1]))
+i = o["inputs"]
+assert i["refine_epsilon"] is True and i["refine"] is False and i["refine_scan"] == 5, i
+pts = o["points"]
+assert len(pts) == 7, len(pts)                      # 5 grid points + 2 refined
+grid, ref = pts[:5], pts[5:]
+assert all(abs(p["epsilon"] - e) < 1e-9 for p, e in zip(grid, (0.5, 1, 2, 4, 8))), grid
+for p, key in zip(ref, ("reduction_resonant", "reduction_startup")):
+    assert p["law"] == "semi-active" and p["c_base_Nspm"] == 400 and 0.5 <= p["epsilon"] <= 8, p
+    assert p[key] >= max(g[key] for g in grid) - 1e-9, (key, p[key], [g[key] for g in grid])
+PY
+# at the paper's K0 the resonant optimum is the epsilon torsion optimize finds (3.947,
+# docs/validation.md): 8.5 % below passive
+expect 0 "" "$T" design --law semi-active --k0 7900:7900:1 --epsilon 0.5:8:5 --refine-epsilon --json
+python3 -c "
+import json; p = json.load(open('$tmp/out'))['points'][5]
+assert abs(p['epsilon'] / 3.947 - 1) < 0.01 and abs(p['reduction_resonant'] - 0.085) < 0.001, p" && ok ||
+    bad "design --refine-epsilon at K0 = 7900: $(head -c 300 "$tmp/out")"
+expect 0 "" "$T" design --law semi-active --k0 3967:3967:1 --c-base 400:400:1 --epsilon 0.5:8:3 --refine-epsilon
+grep -q '^5 points (semi-active law, optimal epsilon per K0, c_base and case added), ' "$tmp/out" && ok ||
+    bad "design --refine-epsilon summary: $(grep points "$tmp/out")"
+expect 2 "--refine-epsilon: applies to the semi-active law" "$T" design --refine-epsilon
+expect 2 "--refine-epsilon: needs an --epsilon range LO:HI:N with LO < HI" "$T" design --law semi-active \
+    --epsilon 2:2:1 --refine-epsilon
+expect 2 "--refine-scan: there is no refinement to scan for" "$T" design --law semi-active --refine-scan 5
+
 # a stroke limit: points above it are kept, marked infeasible, off the front
 expect 0 "" "$T" design --k0 1000:7900:2 --c 100:1000:2 --no-refine --max-stroke-mm 100 --json --csv "$tmp/d.csv"
 python3 - "$tmp/out" "$tmp/d.csv" <<'PY' && ok || bad "design stroke limit"

@@ -252,6 +252,68 @@ static void test_softer_support_table(void **state)
     assert_true(fabs(e.red_start - 0.414) < 0.003);
 }
 
+/* The optimal epsilon of the semi-active law (design_refine_epsilon): within
+ * the range, no worse than any point of the log grid it starts from (its scan
+ * samples are the grid's values, and Brent keeps the best so far), the same
+ * figures as design_eval at that epsilon, and the bad inputs refused. */
+static void test_refine_epsilon(void **state)
+{
+    (void)state;
+    const design_t *d = ref_design();
+    char why[256] = "";
+    const double lo = 0.5, hi = 8, grid[] = {0.5, 1, 2, 4, 8};
+    for (int w = 0; w < 2; w++) {
+        design_case_t which = w == 0 ? DESIGN_RESONANT : DESIGN_STARTUP;
+        design_eval_t e;
+        assert_int_equal(design_refine_epsilon(d, 3967, 400, lo, hi, which, 5, 0.01, &e, why,
+                                               sizeof why),
+                         0);
+        assert_int_equal(e.at.law, DESIGN_SEMI_ACTIVE);
+        assert_true(e.at.K0 == 3967 && e.at.c == 400);
+        assert_true(e.at.epsilon >= lo && e.at.epsilon <= hi);
+        double J = w == 0 ? e.J_res : e.J_start, best = INFINITY;
+        for (size_t i = 0; i < sizeof grid / sizeof grid[0]; i++) {
+            design_point_t g = {.K0 = 3967, .law = DESIGN_SEMI_ACTIVE, .c = 400, .epsilon = grid[i]};
+            design_eval_t eg;
+            assert_int_equal(design_eval(d, &g, &eg, why, sizeof why), 0);
+            best = fmin(best, w == 0 ? eg.J_res : eg.J_start);
+        }
+        /* the scan's ln-spaced samples are the grid's values to an ulp or so */
+        assert_true(J <= best * (1 + 1e-9));
+        design_point_t again = e.at;
+        design_eval_t ea;
+        assert_int_equal(design_eval(d, &again, &ea, why, sizeof why), 0);
+        assert_true(ea.J_res == e.J_res && ea.J_start == e.J_start && ea.stroke_mm == e.stroke_mm);
+    }
+    design_eval_t e;
+    assert_int_equal(design_refine_epsilon(d, -1, 400, lo, hi, DESIGN_RESONANT, 5, 0.01, &e, why,
+                                           sizeof why),
+                     TD_EINVAL);
+    assert_non_null(strstr(why, "K0"));
+    assert_int_equal(design_refine_epsilon(d, 7900, 400, lo, hi, (design_case_t)3, 5, 0.01, &e,
+                                           why, sizeof why),
+                     TD_EINVAL);
+    const double bad[][2] = {{0, 8}, {-1, 8}, {8, 8}, {8, 0.5}, {0.5, INFINITY}, {NAN, 8}};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        assert_int_equal(design_refine_epsilon(d, 7900, 400, bad[i][0], bad[i][1],
+                                               DESIGN_RESONANT, 5, 0.01, &e, why, sizeof why),
+                         TD_EINVAL);
+        assert_non_null(strstr(why, "epsilon"));
+    }
+    assert_int_equal(design_refine_epsilon(d, 7900, 400, lo, hi, DESIGN_RESONANT, 5, 0, &e, why,
+                                           sizeof why),
+                     TD_EINVAL);
+    assert_int_equal(design_refine_epsilon(d, 7900, 400, lo, hi, DESIGN_RESONANT, 2, 0.01, &e, why,
+                                           sizeof why),
+                     TD_EINVAL); /* opt_minimize wants >= 3 samples */
+    /* a c_base above c_max: the infeasible point, not searched */
+    assert_int_equal(design_refine_epsilon(d, 7900, d->cfg.c_max + 1, lo, hi, DESIGN_RESONANT, 5,
+                                           0.01, &e, why, sizeof why),
+                     0);
+    assert_int_equal(e.infeasible, DESIGN_BAD_C);
+    assert_true(isnan(e.J_res));
+}
+
 static void test_housing_mode(void **state)
 {
     (void)state;
@@ -324,6 +386,7 @@ int main(void)
         cmocka_unit_test(test_bad_input),
         cmocka_unit_test(test_paper_support_matches_optimize),
         cmocka_unit_test(test_softer_support_table),
+        cmocka_unit_test(test_refine_epsilon),
         cmocka_unit_test(test_housing_mode),
         cmocka_unit_test(test_limits_monotonic),
     };
