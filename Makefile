@@ -162,14 +162,14 @@ asan-unit: $(ASAN_TESTS)
 # the scripts: one main lane, in which the daemons' timing is checked, one script at a
 # time; beside its first two (test_alarms and test_faults mostly wait on real time: 18 and
 # 24 % of the 2 cores), a side lane of the offline tools and the short daemon scripts, which
-# check no timing (about 57 s). CLI_JOBS=2 instead runs any two at once (228 s instead of about
+# check no timing (about 45 s). CLI_JOBS=2 instead runs any two at once (228 s instead of about
 # 300 s), but two loaded daemons side by side missed timing bounds (a readiness wait, a
 # watchdog poll), so make check keeps the main lane alone. Each script's output is kept in
 # build/cli/NAME.log and printed whole when it ends, with its time.
 CLI_JOBS  ?= 1
 CLI_FIRST := test_alarms test_faults test_durability test_cm test_fleet test_daemon test_rig
 CLI_SIDE  := test_design test_eigen test_fatigue test_simulate test_spectrum test_control \
-             test_man test_install test_upgrade test_backup test_reload test_systemd test_run test_config
+             test_man test_install test_upgrade test_backup test_reload test_systemd test_run
 CLI_ALL   := $(patsubst tests/cli/%.sh,%,$(wildcard tests/cli/test_*.sh))
 CLI_ORDER := $(filter $(CLI_ALL),$(CLI_FIRST)) $(filter-out $(CLI_FIRST),$(CLI_ALL))
 CLI_MAIN  := $(filter-out $(CLI_SIDE),$(CLI_ORDER))

@@ -216,6 +216,17 @@ static double speed_of(const engine_t *e)
     return e->cfg.rig ? 1.0 : e->sp.speed_factor;
 }
 
+/* SCHED_FIFO priority 20 for a real-time run (speed <= 1), when allowed (root
+ * or CAP_SYS_NICE); a run faster than real time computes flat out and would
+ * starve the machine at that priority, so it runs as an ordinary thread.
+ * e->realtime says what the thread has now. */
+static void set_priority(engine_t *e, bool rt)
+{
+    struct sched_param prio = {.sched_priority = rt ? 20 : 0};
+    int rc = pthread_setschedparam(pthread_self(), rt ? SCHED_FIFO : SCHED_OTHER, &prio);
+    e->realtime = rt && rc == 0;
+}
+
 static void queue_event(engine_t *e, const char *kind, const char *fmt, const char *arg)
 {
     if (e->n_pending_ev >= (int)(sizeof e->pending_ev / sizeof e->pending_ev[0]))
@@ -518,8 +529,8 @@ static void *engine_main(void *arg)
     engine_t *e = arg;
     thread_name("td-engine");
     /* real-time priority when allowed (root or CAP_SYS_NICE); else best effort */
-    struct sched_param prio = {.sched_priority = 20};
-    e->realtime = pthread_setschedparam(pthread_self(), SCHED_FIFO, &prio) == 0;
+    bool rt_asked = speed_of(e) <= 1;
+    set_priority(e, rt_asked);
     if (e->cfg.pin) {
         cpu_set_t set;
         CPU_ZERO(&set);
@@ -548,6 +559,8 @@ static void *engine_main(void *arg)
         clock_gettime(CLOCK_MONOTONIC, &woke);
         double late_us = (mono_s(&woke) - mono_s(&next)) * 1e6;
         apply_commands(e);
+        if ((speed_of(e) <= 1) != rt_asked) /* a speed change across real time */
+            set_priority(e, rt_asked = !rt_asked);
         /* plant time owed this period */
         e->step_acc += speed_of(e);
         while (e->step_acc >= 1.0 - 1e-12) {

@@ -36,7 +36,8 @@ finish() {
 
 # After starting torsiond with --port 0 and stderr to LOG: waits for the
 # "listening on" line and for /readyz to answer 200. Sets $port and $base;
-# returns 1 (with the log's tail in $not_ready) when either takes over 20 s.
+# returns 1 when either takes over 20 s, with the log's tail, the last /readyz answer
+# and the status document's engine and storage in $not_ready.
 wait_ready() {
     port="" base="" not_ready=""
     for _ in $(seq 400); do # at most 20 s: a loaded machine (the loop ends when ready)
@@ -45,11 +46,22 @@ wait_ready() {
         sleep 0.05
     done
     base="http://127.0.0.1:$port"
-    for _ in $(seq 400); do
-        [ -n "$port" ] && [ "$(curl -s -o /dev/null -w '%{http_code}' "$base/readyz")" = 200 ] && return 0
+    code="" end=$(($(date +%s) + 20))
+    while [ -n "$port" ] && [ "$(date +%s)" -le "$end" ]; do
+        code=$(curl -s -m 2 -o "$tmp/.readyz" -w '%{http_code}' "$base/readyz")
+        [ "$code" = 200 ] && return 0
         sleep 0.05
     done
-    not_ready=$(tail -5 "$1")
+    # what the daemon said, and why it is not ready: the last answer and its status document
+    not_ready="$(tail -5 "$1") | port '${port}', last /readyz: ${code:-no answer} $(head -c 200 "$tmp/.readyz" 2>/dev/null)"
+    [ -n "$port" ] && not_ready="$not_ready | status: $(curl -s -m 5 "$base/api/v1/status" | python3 -c '
+import json, sys
+try:
+    d = json.load(sys.stdin)
+except ValueError:
+    sys.exit(print("not JSON"))
+s = d.get("storage") or {}
+print("engine", json.dumps(d.get("engine", d.get("timing")))[:300], "storage", s.get("state"), s.get("last_error"))' 2>&1)"
     return 1
 }
 

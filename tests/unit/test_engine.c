@@ -3,6 +3,7 @@
  * timing windows, spinning and pinning. */
 #define _GNU_SOURCE /* sched_getaffinity */
 #include <math.h>
+#include <pthread.h>
 #include <sched.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -486,6 +487,51 @@ static void test_site_limits(void **state)
  * says copied): equal to the plant given, not the caller's object, unchanged
  * when the caller's changes or goes, the same object while the engine runs,
  * and the plant whose actuator limits the setpoint ranges come from. */
+/* Whether this process may run a thread at SCHED_FIFO 20 (root, CAP_SYS_NICE
+ * or RLIMIT_RTPRIO): tried on a thread of its own. */
+static void *try_fifo(void *arg)
+{
+    struct sched_param prio = {.sched_priority = 20};
+    *(bool *)arg = pthread_setschedparam(pthread_self(), SCHED_FIFO, &prio) == 0;
+    return NULL;
+}
+
+/* Real-time priority for a real-time run only: at speed 1 the engine thread
+ * has SCHED_FIFO whenever the process may have it; faster than real time it
+ * computes flat out and runs as an ordinary thread (it would otherwise starve
+ * the machine: 88 % of a core at SCHED_FIFO at speed 1000). */
+static void test_priority_by_speed(void **state)
+{
+    (void)state;
+    bool can = false;
+    pthread_t th;
+    assert_int_equal(pthread_create(&th, NULL, try_fifo, &can), 0);
+    assert_int_equal(pthread_join(th, NULL), 0);
+    const double speeds[] = {1, 10};
+    for (int i = 0; i < 2; i++) {
+        plant_t p;
+        assert_int_equal(plant_reference(&p), 0);
+        engine_config_t c = {.plant = &p, .initial = defaults(), .period_s = 1e-3,
+                             .ring_frames = 1 << 16};
+        c.initial.speed_factor = speeds[i];
+        sim_config_default(&c.sim);
+        char why[256] = "";
+        engine_t *e = engine_create(&c, why, sizeof why);
+        if (!e)
+            fail_msg("engine_create: %s", why);
+        assert_int_equal(engine_start(e), 0);
+        engine_snapshot_t s = {0};
+        for (int k = 0; k < 200 && !s.running; k++) { /* at most 2 s */
+            sleep_s(0.01);
+            engine_snapshot(e, &s);
+        }
+        engine_stop(e);
+        engine_destroy(e);
+        assert_true(s.running);
+        assert_true(s.realtime == (speeds[i] <= 1 && can));
+    }
+}
+
 static void test_plant(void **state)
 {
     (void)state;
@@ -544,6 +590,7 @@ int main(void)
         cmocka_unit_test(test_runs_paced),      cmocka_unit_test(test_commands),
         cmocka_unit_test(test_timing_window),   cmocka_unit_test(test_storage_backpressure),
         cmocka_unit_test(test_check_setpoints), cmocka_unit_test(test_setpoint_ranges), cmocka_unit_test(test_site_limits), cmocka_unit_test(test_rig_mode), cmocka_unit_test(test_snapshot_while_commands),
+        cmocka_unit_test(test_priority_by_speed),
         cmocka_unit_test(test_plant),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
