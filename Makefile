@@ -12,6 +12,9 @@ FFTW_LIBS := $(shell pkg-config --libs fftw3 2>/dev/null || echo -lfftw3)
 LDLIBS  := -llapacke -llapack -lblas -lcjson -lsqlite3 -lmicrohttpd -lmosquitto $(FFTW_LIBS) -lpthread -lm
 SANFLAGS := -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
 TSANFLAGS := -O1 -g -fsanitize=thread
+# how the sanitized tests run: stop at the first report, leaks included
+ASAN_ENV := ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1
+TSAN_ENV := TSAN_OPTIONS=halt_on_error=1
 # the tests of the modules that share state between threads, also run under ThreadSanitizer
 TSAN_TESTS := $(addprefix $(BUILD)/tsan/tests/,test_engine test_source test_source_rig test_rig test_udp test_cmdout test_writer test_monitor test_watch test_mqtt test_mqttd test_cm test_ring test_log)
 
@@ -147,18 +150,17 @@ $(BUILD)/ut/%.ok:
 	@k=$$(echo $* | cut -d. -f1); t=$$(echo $* | cut -d. -f2-); \
 	case $$k in plain) b=$(BUILD)/tests/$$t;; asan) b=$(BUILD)/asan/tests/$$t;; tsan) b=$(BUILD)/tsan/tests/$$t;; esac; \
 	s=$$(date +%s); \
-	if ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
-	   TSAN_OPTIONS=halt_on_error=1 $$b >$(BUILD)/ut/$*.log 2>&1; then rc=0; else rc=$$?; fi; \
+	if $(ASAN_ENV) $(TSAN_ENV) $$b >$(BUILD)/ut/$*.log 2>&1; then rc=0; else rc=$$?; fi; \
 	{ echo "== $$b ($$k)"; [ $$rc = 0 ] && tail -1 $(BUILD)/ut/$*.log || cat $(BUILD)/ut/$*.log; \
 	  echo "== $$b ($$k): $$(( $$(date +%s) - s )) s$$([ $$rc = 0 ] || echo ", FAILED (exit $$rc)")"; }; \
 	[ $$rc = 0 ] && touch $@
 unit: $(TESTS)
 	@set -e; for t in $(TESTS); do echo "== $$t"; $$t; done
 tsan-unit: $(TSAN_TESTS)
-	@set -e; for t in $(TSAN_TESTS); do echo "== $$t (tsan)"; TSAN_OPTIONS=halt_on_error=1 $$t; done
+	@set -e; for t in $(TSAN_TESTS); do echo "== $$t (tsan)"; $(TSAN_ENV) $$t; done
 asan-unit: $(ASAN_TESTS)
 	@set -e; for t in $(ASAN_TESTS); do echo "== $$t (asan+ubsan)"; \
-	  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 $$t; done
+	  $(ASAN_ENV) $$t; done
 # the scripts: one main lane, in which the daemons' timing is checked, one script at a
 # time; beside its first two (test_alarms and test_faults mostly wait on real time: 18 and
 # 24 % of the 2 cores), a side lane of the offline tools and the short daemon scripts, which

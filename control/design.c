@@ -142,6 +142,15 @@ bool design_check(design_eval_t *e, const design_config_t *cfg)
     return bad == 0;
 }
 
+/* 0 for a support stiffness K0 > 0 and finite, else TD_EINVAL with why. */
+static int check_k0(double K0, char *why, size_t why_len)
+{
+    if (K0 > 0 && isfinite(K0))
+        return 0;
+    td_why(why, why_len, "K0: must be finite and > 0 N m/rad, got %g", K0);
+    return TD_EINVAL;
+}
+
 /* The controller of design point pt on gear g: the law, its parameters, and
  * the angle guard raised for the study (the runs measure the law, not the
  * safety fallback). */
@@ -167,10 +176,8 @@ int design_eval(const design_t *d, const design_point_t *pt, design_eval_t *out,
     out->at = *pt;
     out->f_housing_hz = out->J_res = out->J_start = out->red_res = out->red_start = NAN;
     out->angle_rad = out->angle_pp_rad = out->stroke_mm = out->force_N = out->c_mean_res = NAN;
-    if (!(pt->K0 > 0 && isfinite(pt->K0))) {
-        td_why(why, why_len, "K0: must be finite and > 0 N m/rad, got %g", pt->K0);
+    if (check_k0(pt->K0, why, why_len))
         return TD_EINVAL;
-    }
     if (pt->law != DESIGN_CONSTANT && pt->law != DESIGN_SEMI_ACTIVE) {
         td_why(why, why_len, "law: unknown (%d)", (int)pt->law);
         return TD_EINVAL;
@@ -248,10 +255,8 @@ static double refine_objective(double x, void *argp, int *err)
 
 static int refine_check(double K0, design_case_t which, char *why, size_t why_len)
 {
-    if (!(K0 > 0 && isfinite(K0))) {
-        td_why(why, why_len, "K0: must be finite and > 0 N m/rad, got %g", K0);
+    if (check_k0(K0, why, why_len))
         return TD_EINVAL;
-    }
     if (which != DESIGN_RESONANT && which != DESIGN_STARTUP) {
         td_why(why, why_len, "case: unknown (%d)", (int)which);
         return TD_EINVAL;

@@ -291,6 +291,8 @@ static void apply_commands(engine_t *e)
             continue; /* validated by the API already; keep the old set */
         e->sp = *sp;
         e->sp_version++;
+        if (!e->cfg.rig && (old.speed_factor <= 1) != (sp->speed_factor <= 1))
+            set_priority(e, sp->speed_factor <= 1); /* across real time */
         if (old.mode != sp->mode)
             queue_event(e, "mode", "damping mode %s", ctl_mode_name(sp->mode));
         if (old.k != sp->k || old.a != sp->a || old.load_kind != sp->load_kind ||
@@ -529,8 +531,7 @@ static void *engine_main(void *arg)
     engine_t *e = arg;
     thread_name("td-engine");
     /* real-time priority when allowed (root or CAP_SYS_NICE); else best effort */
-    bool rt_asked = speed_of(e) <= 1;
-    set_priority(e, rt_asked);
+    set_priority(e, speed_of(e) <= 1);
     if (e->cfg.pin) {
         cpu_set_t set;
         CPU_ZERO(&set);
@@ -559,8 +560,6 @@ static void *engine_main(void *arg)
         clock_gettime(CLOCK_MONOTONIC, &woke);
         double late_us = (mono_s(&woke) - mono_s(&next)) * 1e6;
         apply_commands(e);
-        if ((speed_of(e) <= 1) != rt_asked) /* a speed change across real time */
-            set_priority(e, rt_asked = !rt_asked);
         /* plant time owed this period */
         e->step_acc += speed_of(e);
         while (e->step_acc >= 1.0 - 1e-12) {

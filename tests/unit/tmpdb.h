@@ -8,8 +8,9 @@
 #include <stdio.h>
 #include <unistd.h>
 
-/* Creates an empty file /tmp/NAME_XXXXXX and writes its name into path[len];
- * 0, or -1 when the name does not fit or mkstemp fails. */
+/* Creates an empty file named /tmp/NAME_ and six characters mkstemp picks
+ * (the template's X's), and writes that name into path[len]; 0, or -1 when
+ * the name does not fit or mkstemp fails. */
 static inline int tmpdb_make(char *path, size_t len, const char *name)
 {
     int n = snprintf(path, len, "/tmp/%s_XXXXXX", name);
